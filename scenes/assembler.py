@@ -1,0 +1,104 @@
+"""What is where at frame t: the per-frame world state every stage reads.
+
+Static geometry is held once, in object space, with its transform; only transforms and the
+body's vertices change per frame. The body is evaluated in blocks of frames and cached.
+"""
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from .body_model import BodyModel
+from .conventions import transform_points, transform_vectors
+from .manifest import Instance, Sequence
+
+BODY_BLOCK = 64  # frames evaluated together (and cached) by the body model
+
+
+@dataclass
+class BodyState:
+    """World frame, metres, z-up: vertices (V, 3), joints (55, 3), normals (V, 3), float32."""
+    vertices: np.ndarray
+    joints: np.ndarray
+    normals: np.ndarray
+
+
+@dataclass
+class FrameState:
+    frame: int
+    part_transforms: dict      # instance id -> (P, 4, 4) world-from-part
+    body: BodyState | None
+
+
+class SceneAssembler:
+    def __init__(self, sequence: Sequence, body_model: BodyModel | None = None):
+        self.sequence = sequence
+        self._body_model = body_model
+        self._cache = {}  # block index -> (vertices, joints, normals) world frame
+
+    @property
+    def instances(self) -> list[Instance]:
+        return self.sequence.instances
+
+    @property
+    def frames(self):
+        return self.sequence.frames
+
+    @cached_property
+    def body_model(self) -> BodyModel | None:
+        if self.sequence.human is None:
+            return None
+        return self._body_model or BodyModel.load(self.sequence.human.model_path)
+
+    def instance(self, name_or_id):
+        for inst in self.instances:
+            if inst.name == name_or_id or inst.id == name_or_id:
+                return inst
+        raise KeyError(name_or_id)
+
+    def _block(self, index):
+        if index not in self._cache:
+            if len(self._cache) > 8:
+                self._cache.pop(next(iter(self._cache)))
+            human = self.sequence.human
+            window = slice(index * BODY_BLOCK, min((index + 1) * BODY_BLOCK, self.frames))
+            p = {k: (v if k == "betas" else v[window]) for k, v in human.params.items()}
+            out = self.body_model.forward(
+                p["global_orient"], p["body_pose"], p["left_hand_pose"], p["right_hand_pose"],
+                p["transl"], betas=p["betas"], jaw_pose=p.get("jaw_pose"), leye_pose=p.get("leye_pose"),
+                reye_pose=p.get("reye_pose"), expression=p.get("expression"),
+                use_pca=human.use_pca, flat_hand_mean=human.flat_hand_mean)
+            m = human.model_to_world
+            self._cache[index] = (
+                transform_points(m, out.vertices).astype(np.float32),
+                transform_points(m, out.joints).astype(np.float32),
+                transform_vectors(m, out.normals).astype(np.float32),
+            )
+        return self._cache[index]
+
+    def body(self, frame: int) -> BodyState | None:
+        if self.sequence.human is None:
+            return None
+        if not 0 <= frame < self.frames:
+            raise IndexError(f"frame {frame} outside 0..{self.frames - 1}")
+        v, j, n = self._block(frame // BODY_BLOCK)
+        k = frame % BODY_BLOCK
+        return BodyState(v[k], j[k], n[k])
+
+    def body_joints(self, frames=None) -> np.ndarray:
+        """(T, 55, 3) world joints for the given frames (default: all)."""
+        frames = range(self.frames) if frames is None else frames
+        return np.stack([self.body(t).joints for t in frames])
+
+    def frame(self, t: int) -> FrameState:
+        if not 0 <= t < self.frames:
+            raise IndexError(f"frame {t} outside 0..{self.frames - 1}")
+        transforms = {inst.id: inst.part_transforms(t) for inst in self.instances}
+        return FrameState(t, transforms, self.body(t))
+
+    def world_parts(self, t: int):
+        """Yield (instance, part, world vertices (V, 3)) at frame t — for exporters and tests."""
+        for inst in self.instances:
+            mats = inst.part_transforms(t)
+            for part, m in zip(inst.parts, mats):
+                yield inst, part, transform_points(m, part.vertices)

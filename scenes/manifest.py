@@ -1,0 +1,226 @@
+"""Load and validate a sequence manifest into plain data: instances, human motion, actions."""
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pydantic import ValidationError
+
+from .articulated import ArticulatedModel
+from .classes import class_id
+from .conventions import Y_UP_TO_Z_UP
+from .errors import InputError, check_finite, check_shape
+from .manifest_schema import SequenceManifest
+from .meshes import MeshPart, ensure_uv, group_parts, load_mesh_parts
+from .motion import load_motion
+from .pose_tracks import load_pose_track
+
+
+@dataclass
+class Instance:
+    """One labelled thing in the world. Part p's world transform at frame t is
+    `world_from_object(t) @ object_from_part(t)[p]`."""
+    id: int
+    name: str
+    class_name: str
+    kind: str                      # "static" | "rigid" | "articulated"
+    parts: list[MeshPart]
+    world_from_object: np.ndarray  # (4, 4) or (T, 4, 4)
+    object_from_part: np.ndarray   # (P, 4, 4) or (T, P, 4, 4)
+
+    @property
+    def class_id(self):
+        return class_id(self.class_name)
+
+    @property
+    def dynamic(self):
+        return self.kind != "static"
+
+    def part_transforms(self, t: int) -> np.ndarray:
+        """(P, 4, 4) world-from-part at frame t."""
+        w = self.world_from_object if self.world_from_object.ndim == 2 else self.world_from_object[t]
+        o = self.object_from_part if self.object_from_part.ndim == 3 else self.object_from_part[t]
+        return w @ o
+
+
+@dataclass
+class Human:
+    id: int
+    name: str
+    model_path: Path
+    params: dict                   # per-frame SMPL-X parameters, see scenes/motion.py
+    use_pca: bool
+    flat_hand_mean: bool
+    model_to_world: np.ndarray     # (4, 4)
+
+
+@dataclass
+class Sequence:
+    path: Path
+    manifest: SequenceManifest
+    instances: list[Instance]
+    human: Human | None
+    action_names: list[str] = field(default_factory=list)
+    action_labels: np.ndarray | None = None   # (T, A) bool
+
+    @property
+    def frames(self):
+        return self.manifest.frames
+
+    @property
+    def fps(self):
+        return self.manifest.fps
+
+    @property
+    def name(self):
+        return self.manifest.name
+
+    def labels(self) -> dict:
+        """labels.json content: instance ids, names and classes, and the class table."""
+        from .classes import classes_json
+
+        instances = {str(i.id): {"name": i.name, "class": i.class_name} for i in self.instances}
+        if self.human is not None:
+            instances[str(self.human.id)] = {"name": self.human.name, "class": "human"}
+        return {"instances": instances, "classes": classes_json()}
+
+
+def _read_manifest(path: Path) -> dict:
+    if not path.is_file():
+        raise InputError("sequence manifest not found", file=path)
+    text = path.read_text()
+    try:
+        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        raise InputError(f"cannot parse manifest ({exc})", file=path) from None
+    if not isinstance(data, dict):
+        raise InputError("manifest must be a mapping", file=path)
+    return data
+
+
+def _matrix(value, file, field_name):
+    m = check_shape(np.asarray(value, np.float64), (4, 4), file=file, field=field_name)
+    return check_finite(m, file=file, field=field_name)
+
+
+def _frames_match(array, frames, file, field_name):
+    if len(array) != frames:
+        raise InputError(f"has {len(array)} frames but the manifest says frames: {frames}",
+                         file=file, field=field_name, frame=min(len(array), frames))
+    return array
+
+
+def load_sequence(path) -> Sequence:
+    path = Path(path).resolve()
+    raw = _read_manifest(path)
+    try:
+        manifest = SequenceManifest.model_validate(raw)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        raise InputError(first["msg"], file=path, field=loc) from None
+    root = path.parent
+    frames = manifest.frames
+    instances: list[Instance] = []
+    next_id = 1
+
+    for i, spec in enumerate(manifest.static):
+        where = f"static[{i}]"
+        class_id(spec.class_, file=path, field=f"{where}.class")
+        parts = load_mesh_parts(root / spec.mesh, spec.up)
+        world = np.eye(4) if spec.transform is None else _matrix(spec.transform, path, f"{where}.transform")
+        for pattern_class in spec.node_classes.values():
+            class_id(pattern_class, file=path, field=f"{where}.node_classes")
+        for name, (cls, group) in group_parts(parts, spec.expand, spec.node_classes, spec.class_, spec.name).items():
+            _apply_material(group, spec.material, root)
+            instances.append(Instance(next_id, name, cls, "static", group, world,
+                                      np.stack([p.node_transform for p in group])))
+            next_id += 1
+
+    for i, spec in enumerate(manifest.rigid):
+        where = f"rigid[{i}]"
+        class_id(spec.class_, file=path, field=f"{where}.class")
+        parts = load_mesh_parts(root / spec.mesh, spec.up)
+        _apply_material(parts, spec.material, root)
+        poses = _frames_match(load_pose_track(root / spec.poses), frames, root / spec.poses, f"{where}.poses")
+        instances.append(Instance(next_id, spec.name, spec.class_, "rigid", parts, poses,
+                                  np.stack([p.node_transform for p in parts])))
+        next_id += 1
+
+    for i, spec in enumerate(manifest.articulated):
+        where = f"articulated[{i}]"
+        class_id(spec.class_, file=path, field=f"{where}.class")
+        model = ArticulatedModel(root / spec.urdf)
+        joint_values = {}
+        if spec.joints:
+            jpath = root / spec.joints
+            if not jpath.is_file():
+                raise InputError("joint-value file not found", file=jpath)
+            with np.load(jpath, allow_pickle=False) as npz:
+                joint_values = {k: np.asarray(npz[k], np.float64).reshape(-1) for k in npz.files}
+            for name, values in joint_values.items():
+                _frames_match(values, frames, jpath, name)
+                check_finite(values, file=jpath, field=name)
+            model.check_limits(joint_values, file=jpath)
+        if isinstance(spec.base_pose, str):
+            base = _frames_match(load_pose_track(root / spec.base_pose), frames, root / spec.base_pose,
+                                 f"{where}.base_pose")
+        else:
+            base = np.eye(4) if spec.base_pose is None else _matrix(spec.base_pose, path, f"{where}.base_pose")
+        fix = (Y_UP_TO_Z_UP if spec.up == "y" else np.eye(4)) @ np.diag([spec.scale] * 3 + [1.0])
+        base = base @ fix
+        instances.append(Instance(next_id, spec.name, spec.class_, "articulated", model.parts, base,
+                                  model.part_transforms(joint_values, frames)))
+        next_id += 1
+
+    human = None
+    if manifest.human is not None:
+        spec = manifest.human
+        model_path = root / spec.model
+        if not model_path.is_file():
+            raise InputError("SMPL-X model file not found", file=model_path, field="human.model")
+        params = load_motion(root / spec.motion, spec.motion_format, spec.frame_start, frames)
+        to_world = np.eye(4) if spec.model_to_world is None else _matrix(spec.model_to_world, path,
+                                                                         "human.model_to_world")
+        human = Human(next_id, spec.name, model_path, params, spec.use_pca, spec.flat_hand_mean, to_world)
+        next_id += 1
+
+    names, labels = [], None
+    if manifest.actions is not None:
+        lpath = root / manifest.actions.labels
+        if not lpath.is_file():
+            raise InputError("action-label file not found", file=lpath)
+        labels = np.load(lpath, allow_pickle=False).astype(bool)
+        check_shape(labels, (frames, len(manifest.actions.names)), file=lpath, field="actions.labels")
+        names = list(manifest.actions.names)
+    _check_unique_names(instances, human, path)
+    return Sequence(path, manifest, instances, human, names, labels)
+
+
+def _apply_material(parts, spec, root):
+    if spec is None:
+        return
+    from PIL import Image
+
+    for part in parts:
+        if spec.base_color is not None:
+            part.material.base_color = tuple(spec.base_color)
+        if spec.roughness is not None:
+            part.material.roughness = spec.roughness
+        if spec.metallic is not None:
+            part.material.metallic = spec.metallic
+        if spec.texture is not None:
+            tex = root / spec.texture
+            if not tex.is_file():
+                raise InputError("texture not found", file=tex)
+            part.material.texture = np.asarray(Image.open(tex).convert("RGB"))
+            ensure_uv(part)
+
+
+def _check_unique_names(instances, human, path):
+    seen = set()
+    for name in [i.name for i in instances] + ([human.name] if human else []):
+        if name in seen:
+            raise InputError(f"instance name '{name}' is used twice", file=path, field="name")
+        seen.add(name)

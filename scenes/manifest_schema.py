@@ -1,0 +1,96 @@
+"""The sequence manifest's schema (YAML or JSON), validated with pydantic.
+
+Paths are relative to the manifest's folder. Units: metres; world z-up; fps frames per second.
+"""
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Matrix4 = list[list[float]]
+FORMAT = "hsi-render/sequence-1"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class MaterialSpec(_Strict):
+    """Overrides what the mesh file says; base_color is linear RGB in [0, 1]."""
+    base_color: tuple[float, float, float] | None = None
+    texture: str | None = None
+    roughness: float | None = Field(None, ge=0, le=1)
+    metallic: float | None = Field(None, ge=0, le=1)
+
+
+class StaticSpec(_Strict):
+    name: str
+    mesh: str
+    # Class of the instance; with `expand`, the default for nodes no entry of `node_classes` matches.
+    class_: str = Field("other", alias="class")
+    transform: Matrix4 | None = None
+    expand: bool = False                 # one instance per glTF node (node names kept)
+    node_classes: dict[str, str] = {}    # fnmatch pattern on node name -> class
+    up: Literal["z", "y"] = "z"          # the mesh file's up axis; y-up files are converted
+    material: MaterialSpec | None = None
+    face_normals: bool = True            # flat shading: safe for hard edges on shared vertices
+
+
+class RigidSpec(_Strict):
+    name: str
+    mesh: str
+    class_: str = Field(alias="class")
+    poses: str                           # see scenes/pose_tracks.py for the accepted encodings
+    up: Literal["z", "y"] = "z"
+    material: MaterialSpec | None = None
+    face_normals: bool = True
+
+
+class ArticulatedSpec(_Strict):
+    name: str
+    urdf: str
+    class_: str = Field(alias="class")
+    joints: str | None = None            # npz: one (T,) array per URDF joint name
+    base_pose: Matrix4 | str | None = None  # a fixed 4x4, or a pose-track file
+    scale: float = 1.0                   # PartNet-Mobility is in normalised units, not metres
+    up: Literal["z", "y"] = "z"
+
+
+class HumanSpec(_Strict):
+    name: str = "human"
+    model: str                           # SMPLX_{NEUTRAL,MALE,FEMALE}.npz / .pkl
+    gender: Literal["neutral", "male", "female"] = "neutral"
+    motion: str                          # AMASS-style npz, hsi-render npz, or TRUMANS pkl
+    motion_format: Literal["auto", "amass", "smplx", "trumans"] = "auto"
+    frame_start: int = Field(0, ge=0)    # first frame of the motion file used
+    use_pca: bool = False
+    flat_hand_mean: bool = True
+    model_to_world: Matrix4 | None = None   # applied after the body model (e.g. y-up -> z-up)
+
+
+class ActionsSpec(_Strict):
+    names: list[str]
+    labels: str                          # npy (T, A) multi-hot
+
+
+class LightSpec(_Strict):
+    type: Literal["area", "constant", "envmap", "point"]
+    center: tuple[float, float, float] | None = None
+    size: tuple[float, float] | None = None      # area: width, depth (m), facing down
+    radiance: float | tuple[float, float, float] = 1.0   # W m^-2 sr^-1 (area, constant)
+    intensity: float | tuple[float, float, float] = 1.0  # W sr^-1 (point)
+    filename: str | None = None                  # envmap
+
+
+class SequenceManifest(_Strict):
+    format: Literal["hsi-render/sequence-1"] = FORMAT
+    name: str
+    fps: float = Field(30.0, gt=0)
+    frames: int = Field(gt=0)
+    split: Literal["train", "val", "test", "none"] = "none"
+    scene_id: int | None = None
+    static: list[StaticSpec] = []
+    rigid: list[RigidSpec] = []
+    articulated: list[ArticulatedSpec] = []
+    human: HumanSpec | None = None
+    actions: ActionsSpec | None = None
+    lights: list[LightSpec] = []

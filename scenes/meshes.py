@@ -1,0 +1,127 @@
+"""Mesh files (OBJ, PLY, GLB/glTF) -> plain mesh parts with PBR materials, via trimesh."""
+from dataclasses import dataclass, field
+from fnmatch import fnmatch
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from .conventions import Y_UP_TO_Z_UP
+from .errors import InputError
+
+
+@dataclass
+class Material:
+    """PBR parameters: base_color linear RGB; texture uint8 (H, W, 3|4) sRGB-encoded."""
+    base_color: tuple = (0.6, 0.6, 0.6)
+    texture: np.ndarray | None = None
+    roughness: float = 0.6
+    metallic: float = 0.0
+    name: str = ""
+
+
+@dataclass
+class MeshPart:
+    """One renderable piece in its object space: vertices (V, 3) float64 metres, faces (F, 3)."""
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    uv: np.ndarray | None = None           # (V, 2), v up (OBJ convention)
+    material: Material = field(default_factory=Material)
+    node_transform: np.ndarray = field(default_factory=lambda: np.eye(4))  # object <- part
+
+
+def _srgb_to_linear(c):
+    c = np.asarray(c, np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def material_from_visual(visual) -> tuple[Material, np.ndarray | None]:
+    """trimesh visual -> (Material, per-vertex uv or None)."""
+    mat = Material()
+    uv = None
+    if isinstance(visual, trimesh.visual.texture.TextureVisuals):
+        src = visual.material
+        if getattr(visual, "uv", None) is not None and len(visual.uv):
+            uv = np.asarray(visual.uv, np.float64)
+        if isinstance(src, trimesh.visual.material.PBRMaterial):
+            if src.baseColorFactor is not None:
+                mat.base_color = tuple(np.asarray(src.baseColorFactor[:3], np.float64) / 255.0)
+            if src.baseColorTexture is not None:
+                mat.texture = np.asarray(src.baseColorTexture.convert("RGB"))
+            if src.roughnessFactor is not None:
+                mat.roughness = float(src.roughnessFactor)
+            if src.metallicFactor is not None:
+                mat.metallic = float(src.metallicFactor)
+            mat.name = src.name or ""
+        elif isinstance(src, trimesh.visual.material.SimpleMaterial):
+            if src.diffuse is not None:
+                mat.base_color = tuple(_srgb_to_linear(np.asarray(src.diffuse[:3]) / 255.0))
+            if src.image is not None:
+                mat.texture = np.asarray(src.image.convert("RGB"))
+                mat.base_color = (1.0, 1.0, 1.0)
+            mat.name = src.name or ""
+    elif isinstance(visual, trimesh.visual.color.ColorVisuals) and visual.defined:
+        mat.base_color = tuple(_srgb_to_linear(np.asarray(visual.main_color[:3]) / 255.0))
+    if mat.texture is None:
+        uv = None
+    return mat, uv
+
+
+def _part_from_trimesh(name, mesh, path, node_transform=None):
+    if not isinstance(mesh, trimesh.Trimesh):
+        return None  # point clouds, paths: nothing to render
+    if len(mesh.faces) == 0:
+        raise InputError(f"mesh '{name}' has zero faces", file=path)
+    if not np.isfinite(mesh.vertices).all():
+        raise InputError(f"mesh '{name}' has NaN/inf vertices", file=path)
+    material, uv = material_from_visual(mesh.visual)
+    return MeshPart(name, np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
+                    uv, material, np.eye(4) if node_transform is None else np.asarray(node_transform))
+
+
+def load_mesh_parts(path, up="z") -> list[MeshPart]:
+    """All mesh parts of a file, each with its node transform (scene-graph placement), z-up."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("mesh file not found", file=path)
+    try:
+        scene = trimesh.load(path, force="scene", process=False)
+    except Exception as exc:  # trimesh raises many kinds for corrupt files
+        raise InputError(f"cannot read mesh ({type(exc).__name__}: {exc})", file=path) from None
+    parts = []
+    # glTF is y-up by definition; other files say so in the manifest (`up: y`).
+    axis_fix = Y_UP_TO_Z_UP if (up == "y" or path.suffix.lower() in (".glb", ".gltf")) else np.eye(4)
+    for node_name in scene.graph.nodes_geometry:
+        transform, geometry_name = scene.graph[node_name]
+        part = _part_from_trimesh(node_name, scene.geometry[geometry_name], path,
+                                  axis_fix @ transform)
+        if part is not None:
+            parts.append(part)
+    if not parts:
+        raise InputError("mesh file holds no triangles", file=path)
+    return parts
+
+
+def group_parts(parts, expand, node_classes, default_class, base_name):
+    """Group parts into instances: {instance_name: (class, [parts])}."""
+    if not expand:
+        return {base_name: (default_class, parts)}
+    groups = {}
+    for part in parts:
+        cls = next((c for pattern, c in node_classes.items() if fnmatch(part.name, pattern)), default_class)
+        groups[f"{base_name}/{part.name}"] = (cls, [part])
+    return groups
+
+
+def ensure_uv(part: MeshPart) -> MeshPart:
+    """Give a textured part UVs with xatlas when its file had none (vertices are split at seams)."""
+    if part.uv is not None or part.material.texture is None:
+        return part
+    import xatlas
+
+    vmapping, faces, uv = xatlas.parametrize(part.vertices.astype(np.float32), part.faces.astype(np.uint32))
+    part.vertices = part.vertices[vmapping]
+    part.faces = faces.astype(np.int64)
+    part.uv = uv.astype(np.float64)
+    return part
