@@ -1,0 +1,229 @@
+"""Render a sequence (or one preview frame): camera -> update -> ground truth -> RGB -> files."""
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from scenes.assembler import SceneAssembler
+from scenes.io_utils import write_json
+from scenes.manifest import load_sequence
+from scenes.pinhole import PinholeCamera, intrinsics_from_fov, load_cameras, look_at
+
+from . import writers
+from .passes import ALL_PASSES, DEFAULT_PASSES, GT_PASSES, cast_ground_truth, frame_seed, render_rgb
+
+DEFAULT_FOV_X = 60.0
+
+
+@dataclass
+class RenderSettings:
+    width: int = 640
+    height: int = 480
+    spp: int = 64
+    max_depth: int = 8
+    seed: int = 0
+    variant: str = "llvm_ad_rgb"
+    passes: tuple = DEFAULT_PASSES
+    exposure: float = 0.0
+    threads: int | None = None
+    rfilter: str = "gaussian"
+    fov_x: float = DEFAULT_FOV_X
+    video: bool = True
+    progress: bool = True
+
+
+@dataclass
+class Timings:
+    update: list = field(default_factory=list)
+    ground_truth: list = field(default_factory=list)
+    rgb: list = field(default_factory=list)
+    write: list = field(default_factory=list)
+
+    def summary(self):
+        return {k: {"mean_s": float(np.mean(v)) if v else 0.0, "total_s": float(np.sum(v))}
+                for k, v in self.__dict__.items()}
+
+
+def parse_passes(text):
+    passes = tuple(p.strip() for p in text.split(",") if p.strip())
+    unknown = [p for p in passes if p not in ALL_PASSES]
+    if unknown:
+        raise ValueError(f"unknown pass(es) {unknown}; choose from {', '.join(ALL_PASSES)}")
+    return passes
+
+
+def fixed_camera(assembler, width, height, fov_x=DEFAULT_FOV_X):
+    """A look-at camera seeing the whole motion: the fallback and the preview default."""
+    if assembler.sequence.human is not None:
+        path = assembler.body_joints(range(0, assembler.frames, max(1, assembler.frames // 16)))[:, 0]
+        target = path.mean(0)
+        target[2] = 1.0
+    else:
+        pts = np.vstack([v for _, _, v in assembler.world_parts(0)])
+        target = (pts.min(0) + pts.max(0)) / 2
+    eye = target + np.array([-2.2, -2.2, 0.6])
+    return PinholeCamera(intrinsics_from_fov(width, height, fov_x), look_at(eye, target), width, height)
+
+
+def plan_cameras(assembler, settings, camera_file=None, frames=None):
+    """One PinholeCamera per frame: from camera_file, else the adaptive planner (camera/)."""
+    frames = list(range(assembler.frames)) if frames is None else list(frames)
+    if camera_file is not None:
+        cams, cam_frames = load_cameras(camera_file)
+        if len(cams) == 1:  # a single fixed camera
+            return {t: cams[0] for t in frames}, None
+        by_frame = dict(zip(cam_frames, cams))
+        missing = [t for t in frames if t not in by_frame]
+        if missing:
+            from scenes.errors import InputError
+            raise InputError("camera file lacks frames", file=camera_file, frame=missing[0])
+        return {t: by_frame[t] for t in frames}, None
+    if assembler.sequence.human is None:
+        cam = fixed_camera(assembler, settings.width, settings.height, settings.fov_x)
+        return {t: cam for t in frames}, None
+    from camera.planner import PlannerConfig, plan_sequence
+
+    result = plan_sequence(assembler, PlannerConfig(width=settings.width, height=settings.height,
+                                                    fov_x=settings.fov_x), variant=settings.variant)
+    return {t: result.cameras[t] for t in frames}, result
+
+
+def _contact_labels(assembler, frames, passes):
+    """{frame: (V,) uint32 instance id touched per body vertex} from annotate/, if asked for."""
+    if "contact" not in passes or assembler.sequence.human is None:
+        return None
+    from annotate.contact import ContactAnnotator
+
+    annotator = ContactAnnotator(assembler)
+    out = {}
+    for t in frames:
+        inst = annotator.frame(t).instance
+        out[t] = np.where(inst >= 0, inst, 0).astype(np.uint32)
+    return out
+
+
+class FrameRenderer:
+    """Builds the Mitsuba scene once; renders frames into files by parameter updates."""
+
+    def __init__(self, assembler, settings: RenderSettings):
+        from .mitsuba_scene import MitsubaScene
+
+        self.assembler = assembler
+        self.settings = settings
+        self.mscene = MitsubaScene(assembler, settings.variant, settings.width, settings.height,
+                                   settings.spp, settings.max_depth, geometry_only="rgb" not in settings.passes,
+                                   threads=settings.threads, rfilter=settings.rfilter)
+        model = assembler.body_model
+        self.vertex_part = None if model is None else model.vertex_part.astype(np.uint32)
+        self.timings = Timings()
+
+    def render(self, t, camera, vertex_contact=None):
+        s = self.settings
+        t0 = time.perf_counter()
+        self.mscene.set_frame(self.assembler.frame(t), camera)
+        t1 = time.perf_counter()
+        gt = cast_ground_truth(self.mscene, camera, self.vertex_part, vertex_contact)
+        t2 = time.perf_counter()
+        rgb = render_rgb(self.mscene, s.spp, frame_seed(self.assembler.sequence.name, t, s.seed)) \
+            if "rgb" in s.passes else None
+        t3 = time.perf_counter()
+        self.timings.update.append(t1 - t0)
+        self.timings.ground_truth.append(t2 - t1)
+        self.timings.rgb.append(t3 - t2)
+        return rgb, gt
+
+    def write(self, out_dir, t, rgb, gt):
+        t0 = time.perf_counter()
+        s = self.settings
+        name = f"{t:06d}"
+        writers.write_exr(out_dir / "exr" / f"{name}.exr", writers.exr_channels(rgb, gt, s.passes))
+        rgb8 = None
+        if rgb is not None:
+            rgb8 = writers.encode_srgb8(rgb, s.exposure)
+            writers.write_png(out_dir / "rgb" / f"{name}.png", rgb8)
+        if "depth" in s.passes:
+            writers.write_png(out_dir / "preview" / "depth" / f"{name}.png", writers.depth_preview(gt.depth))
+        if "instance" in s.passes:
+            writers.write_png(out_dir / "preview" / "instance" / f"{name}.png", writers.id_palette(gt.instance))
+        if "semantic" in s.passes:
+            writers.write_png(out_dir / "preview" / "semantic" / f"{name}.png", writers.id_palette(gt.semantic))
+        if "contact" in s.passes:
+            writers.write_png(out_dir / "preview" / "contact" / f"{name}.png",
+                              writers.contact_overlay(rgb8, gt.contact, gt.part))
+        self.timings.write.append(time.perf_counter() - t0)
+        return rgb8
+
+
+def _versions():
+    import importlib.metadata as md
+
+    out = {}
+    for pkg in ("hsi-render", "mitsuba", "drjit", "numpy", "trimesh"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, camera_file=None,
+                    assembler=None):
+    """Render frames of a sequence into out_dir (layout in README). Returns meta dict."""
+    from tqdm import tqdm
+
+    out_dir = Path(out_dir)
+    assembler = assembler or SceneAssembler(load_sequence(seq_path))
+    frames = list(range(assembler.frames)) if frames is None else list(frames)
+    t_plan = time.perf_counter()
+    cameras, plan = plan_cameras(assembler, settings, camera_file, frames)
+    plan_s = time.perf_counter() - t_plan
+    if plan is not None:
+        from camera.outputs import write_plan
+        write_plan(out_dir, plan, assembler, plot=True)
+    contacts = _contact_labels(assembler, frames, settings.passes)
+    renderer = FrameRenderer(assembler, settings)
+    write_json(out_dir / "labels.json", assembler.sequence.labels())
+    write_json(out_dir / "camera.json", camera_json(cameras, settings))
+    video = []
+    bar = tqdm(frames, desc=f"render {assembler.sequence.name}", unit="frame", disable=not settings.progress)
+    for t in bar:
+        rgb, gt = renderer.render(t, cameras[t], None if contacts is None else contacts[t])
+        rgb8 = renderer.write(out_dir, t, rgb, gt)
+        if rgb8 is not None and settings.video:
+            video.append(rgb8)
+    if video:
+        writers.write_mp4(out_dir / "preview.mp4", video, assembler.sequence.fps)
+    meta = {
+        "versions": _versions(), "variant": settings.variant, "spp": settings.spp, "seed": settings.seed,
+        "max_depth": settings.max_depth, "resolution": [settings.width, settings.height],
+        "passes": list(settings.passes), "frames": [frames[0], frames[-1]] if frames else [],
+        "timings": {"camera_plan_s": plan_s, **renderer.timings.summary()},
+        "rgb_reproducibility": "ids/depth/normal/contact bit-identical for a seed; RGB up to float-atomics noise",
+    }
+    write_json(out_dir / "meta.json", meta)
+    return meta
+
+
+def camera_json(cameras: dict, settings):
+    return {"convention": "opencv", "width": settings.width, "height": settings.height,
+            "frames": [cam.to_json(t) for t, cam in sorted(cameras.items())]}
+
+
+def render_preview(seq_path, frame, out_png, settings: RenderSettings, camera_file=None):
+    """One shot: RGB of one frame as a PNG (fixed look-at camera unless camera_file is given)."""
+    assembler = SceneAssembler(load_sequence(seq_path))
+    if not 0 <= frame < assembler.frames:
+        from scenes.errors import InputError
+        raise InputError(f"frame {frame} outside 0..{assembler.frames - 1}", file=seq_path, frame=frame)
+    if camera_file is not None:
+        cameras, _ = plan_cameras(assembler, settings, camera_file, [frame])
+        camera = cameras[frame]
+    else:
+        camera = fixed_camera(assembler, settings.width, settings.height, settings.fov_x)
+    settings.passes = ("rgb",)
+    renderer = FrameRenderer(assembler, settings)
+    rgb, _ = renderer.render(frame, camera)
+    writers.write_png(out_png, writers.encode_srgb8(rgb, settings.exposure))
+    return out_png

@@ -1,0 +1,108 @@
+"""All file output of render/: multi-channel EXR, PNG previews, MP4, JSON. Atomic writes only."""
+import numpy as np
+
+from scenes.io_utils import atomic_path
+
+EXR_CHANNELS = {  # channel name -> (GroundTruth field or "rgb", component)
+    "R": ("rgb", 0), "G": ("rgb", 1), "B": ("rgb", 2), "A": ("alpha", None),
+    "depth.Z": ("depth", None), "distance.Z": ("distance", None),
+    "normal.X": ("normal", 0), "normal.Y": ("normal", 1), "normal.Z": ("normal", 2),
+    "instance": ("instance", None), "semantic": ("semantic", None),
+    "contact": ("contact", None), "part": ("part", None),
+}
+ID_CHANNELS = ("instance", "semantic", "contact", "part")
+
+
+def exr_channels(rgb, gt, passes):
+    """{channel name: (H, W) array} for the requested passes; ids as uint32, the rest float32."""
+    out = {}
+    for name, (source, comp) in EXR_CHANNELS.items():
+        wanted = source in passes or (source == "alpha" and "rgb" in passes)
+        if source == "rgb":
+            if rgb is None or "rgb" not in passes:
+                continue
+            arr = rgb[..., comp]
+        else:
+            if not wanted:
+                continue
+            arr = getattr(gt, source)
+            arr = arr if comp is None else arr[..., comp]
+        dtype = np.uint32 if name in ID_CHANNELS else np.float32
+        out[name] = np.ascontiguousarray(arr, dtype)
+    return out
+
+
+def write_exr(path, channels: dict):
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with atomic_path(path) as tmp:
+        with OpenEXR.File(header, channels) as exr:
+            exr.write(str(tmp))
+
+
+def read_exr(path) -> dict:
+    import OpenEXR
+
+    with OpenEXR.File(str(path), separate_channels=True) as exr:
+        return {name: np.array(ch.pixels) for name, ch in exr.channels().items()}
+
+
+def encode_srgb8(rgb_linear, exposure=0.0):
+    """Linear Rec.709 -> sRGB-encoded uint8, exposure in stops."""
+    import colour
+
+    scaled = np.clip(rgb_linear * (2.0 ** exposure), 0.0, 1.0)
+    encoded = colour.cctf_encoding(scaled, function="sRGB")
+    return np.round(np.clip(encoded, 0, 1) * 255).astype(np.uint8)
+
+
+def write_png(path, image_u8):
+    from PIL import Image
+
+    with atomic_path(path) as tmp:
+        Image.fromarray(image_u8).save(tmp, format="PNG")
+
+
+def id_palette(ids):
+    """Stable distinct colours per id (0 = black)."""
+    ids = np.asarray(ids, np.uint64)
+    h = (ids * np.uint64(2654435761)) & np.uint64(0xFFFFFF)
+    rgb = np.stack([(h >> np.uint64(16)) & np.uint64(255), (h >> np.uint64(8)) & np.uint64(255),
+                    h & np.uint64(255)], -1).astype(np.uint8)
+    rgb = (rgb // 2 + 96).astype(np.uint8)
+    rgb[ids == 0] = 0
+    return rgb
+
+
+def depth_preview(depth):
+    from matplotlib import colormaps
+
+    finite = np.isfinite(depth)
+    out = np.zeros(depth.shape + (3,), np.uint8)
+    if finite.any():
+        lo, hi = np.percentile(depth[finite], [1, 99])
+        norm = np.clip((depth - lo) / max(hi - lo, 1e-6), 0, 1)
+        out[finite] = (colormaps["turbo"](1.0 - norm[finite])[:, :3] * 255).astype(np.uint8)
+    return out
+
+
+def contact_overlay(rgb_u8, contact, part=None):
+    """RGB dimmed, contact pixels painted by the touched instance's colour."""
+    base = (rgb_u8.astype(np.float32) * 0.5).astype(np.uint8) if rgb_u8 is not None else \
+        np.where((part > 0)[..., None], 90, 20).astype(np.uint8) * np.ones(3, np.uint8)
+    mask = contact > 0
+    out = base.copy()
+    out[mask] = (0.3 * base[mask] + 0.7 * np.array([255, 40, 40])).astype(np.uint8)
+    return out
+
+
+def write_mp4(path, frames_u8, fps):
+    import imageio.v2 as imageio
+
+    with atomic_path(path) as tmp:
+        writer = imageio.get_writer(str(tmp), format="FFMPEG", fps=fps, codec="libx264",
+                                    quality=8, macro_block_size=1, pixelformat="yuv420p")
+        for frame in frames_u8:
+            writer.append_data(frame)
+        writer.close()

@@ -1,0 +1,87 @@
+"""Pinhole cameras in OpenCV's convention (x right, y down, z forward; pixel centres at integers).
+
+Shared by camera/ (which plans them) and render/ (which renders through them).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class PinholeCamera:
+    """K (3, 3); world_to_camera (4, 4), OpenCV axes, world z-up metres."""
+    K: np.ndarray
+    world_to_camera: np.ndarray
+    width: int
+    height: int
+
+    @property
+    def camera_to_world(self):
+        return np.linalg.inv(self.world_to_camera)
+
+    @property
+    def center(self):
+        return self.camera_to_world[:3, 3]
+
+    def pixel_rays(self):
+        """Rays through every pixel centre, row-major: origins (3,), directions (H*W, 3) unit,
+        and cos_z (H*W,) — the camera-z component of each unit direction (planar depth = t·cos_z)."""
+        u, v = np.meshgrid(np.arange(self.width), np.arange(self.height))
+        pix = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], axis=1)
+        d_cam = pix @ np.linalg.inv(self.K).T
+        d_cam /= np.linalg.norm(d_cam, axis=1, keepdims=True)
+        d_world = d_cam @ self.camera_to_world[:3, :3].T
+        return self.center, d_world, d_cam[:, 2]
+
+    def project(self, points):
+        """points (N, 3) world -> pixel coordinates (N, 2) and camera depth z (N,)."""
+        cam = points @ self.world_to_camera[:3, :3].T + self.world_to_camera[:3, 3]
+        uvw = cam @ self.K.T
+        return uvw[:, :2] / uvw[:, 2:3], cam[:, 2]
+
+    def to_json(self, frame):
+        return {"frame": int(frame), "K": self.K.tolist(), "world_to_camera": self.world_to_camera.tolist()}
+
+
+def intrinsics_from_fov(width, height, fov_x_deg):
+    """Square pixels, centred principal point ((W-1)/2, (H-1)/2)."""
+    fx = (width / 2) / np.tan(np.radians(fov_x_deg) / 2)
+    return np.array([[fx, 0, (width - 1) / 2], [0, fx, (height - 1) / 2], [0, 0, 1.0]])
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)):
+    """world_to_camera (4, 4) in OpenCV axes for a camera at eye looking at target."""
+    eye, target, up = (np.asarray(a, np.float64) for a in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:
+        x = np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    r = np.stack([x, y, z])
+    m = np.eye(4)
+    m[:3, :3] = r
+    m[:3, 3] = -r @ eye
+    return m
+
+
+def load_cameras(path):
+    """camera.json -> (list[PinholeCamera], frames list)."""
+    import json
+
+    from .errors import InputError
+
+    try:
+        data = json.loads(open(path).read())
+        w, h = int(data["width"]), int(data["height"])
+        if data.get("convention", "opencv") != "opencv":
+            raise InputError("only the 'opencv' convention is accepted", file=path, field="convention")
+        cams = [PinholeCamera(np.asarray(f["K"], np.float64), np.asarray(f["world_to_camera"], np.float64), w, h)
+                for f in data["frames"]]
+        frames = [int(f["frame"]) for f in data["frames"]]
+    except FileNotFoundError:
+        raise InputError("camera file not found", file=path) from None
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"malformed camera file ({exc})", file=path) from None
+    return cams, frames
