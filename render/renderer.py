@@ -85,7 +85,7 @@ def plan_cameras(assembler, settings, camera_file=None, frames=None):
         return {t: cam for t in frames}, None
     from camera.planner import PlannerConfig, plan_sequence
 
-    result = plan_sequence(assembler, PlannerConfig(width=settings.width, height=settings.height,
+    result = plan_sequence(assembler, PlannerConfig(width=settings.width, height_px=settings.height,
                                                     fov_x=settings.fov_x), variant=settings.variant)
     return {t: result.cameras[t] for t in frames}, result
 

@@ -158,18 +158,26 @@ class BodyModel:
         frames = len(full_pose)
         rot = Rotation.from_rotvec(full_pose.reshape(-1, 3).astype(np.float64)).as_matrix()
         rot = rot.reshape(frames, NUM_JOINTS, 3, 3).astype(np.float32)
-        v = np.broadcast_to(v_shaped, (frames,) + v_shaped.shape)
+        num_verts = self.num_vertices
+        joints_shaped = self.joint_regressor @ v_shaped                      # (J, 3)
+        v = np.broadcast_to(v_shaped.reshape(1, -1), (frames, num_verts * 3))
+        joints_rest = np.broadcast_to(joints_shaped, (frames, NUM_JOINTS, 3))
         if expression is not None and expression.shape[1] > 0:
             num_expr = min(expression.shape[1], self.expr_dirs.shape[2])
-            v = v + np.einsum("vck,tk->tvc", self.expr_dirs[:, :, :num_expr], expression[:, :num_expr])
-        joints_rest = np.einsum("jv,tvc->tjc", self.joint_regressor, v)
+            dirs = self.expr_dirs[:, :, :num_expr].reshape(-1, num_expr)     # (V*3, E)
+            v = v + expression[:, :num_expr] @ dirs.T
+            joints_rest = joints_rest + (expression[:, :num_expr] @ (
+                self.joint_regressor @ self.expr_dirs[:, :, :num_expr].reshape(num_verts, -1)
+            ).reshape(NUM_JOINTS * 3, num_expr).T).reshape(frames, NUM_JOINTS, 3)
         pose_feature = (rot[:, 1:] - np.eye(3, dtype=np.float32)).reshape(frames, -1)
-        v_posed = v + (pose_feature @ self.pose_dirs).reshape(frames, -1, 3)
-        transforms, posed_joints = self._chain_transforms(rot, joints_rest)  # (T, J, 3, 4)
+        v_posed = (v + pose_feature @ self.pose_dirs).reshape(frames, num_verts, 3)
+        transforms, posed_joints = self._chain_transforms(rot, np.ascontiguousarray(joints_rest))
         # Per-vertex blended transforms: (V, J) @ (J, T*12) as one BLAS product.
-        blended = (self.weights @ transforms.transpose(1, 0, 2, 3).reshape(NUM_JOINTS, -1))
-        blended = blended.reshape(-1, frames, 3, 4).transpose(1, 0, 2, 3)
-        verts = np.einsum("tvck,tvk->tvc", blended[..., :3], v_posed) + blended[..., 3]
+        blended = self.weights @ transforms.transpose(1, 0, 2, 3).reshape(NUM_JOINTS, -1)
+        blended = blended.reshape(num_verts, frames, 3, 4).transpose(1, 0, 2, 3)  # (T, V, 3, 4)
+        verts = blended[..., 3].copy()
+        for k in range(3):
+            verts += blended[..., k] * v_posed[:, :, k, None]
         return verts, posed_joints
 
     def _chain_transforms(self, rot, joints_rest):
@@ -193,10 +201,14 @@ class BodyModel:
 
     def vertex_normals(self, vertices):
         """vertices (T, V, 3) -> area-weighted unit vertex normals (T, V, 3)."""
-        tri = vertices[:, self.faces]  # (T, F, 3, 3)
-        face_n = np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])
         frames = vertices.shape[0]
-        acc = self._incidence @ face_n.transpose(1, 0, 2).reshape(len(self.faces), -1)
-        acc = acc.reshape(-1, frames, 3).transpose(1, 0, 2)
-        norm = np.linalg.norm(acc, axis=2, keepdims=True)
-        return (acc / np.maximum(norm, 1e-12)).astype(np.float32)
+        flat = vertices.transpose(1, 0, 2)  # (V, T, 3): gathers below read contiguous rows
+        p0, p1, p2 = (flat[self.faces[:, c]] for c in range(3))
+        a, b = p1 - p0, p2 - p0
+        face_n = np.empty_like(a)  # the cross product, by components (np.cross is slow here)
+        face_n[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+        face_n[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+        face_n[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+        acc = (self._incidence @ face_n.reshape(len(self.faces), -1)).reshape(-1, frames, 3)
+        inv = 1.0 / np.maximum(np.sqrt((acc * acc).sum(axis=2, keepdims=True)), 1e-12)
+        return (acc * inv).transpose(1, 0, 2).astype(np.float32)

@@ -123,13 +123,17 @@ def write_demo_sequence(out_dir, frames: int = 120) -> Path:
     hand_world = transform_points(Y_UP_TO_Z_UP, body.joints[:, JOINT_INDEX["right_middle1"]])
     grasp = int(np.argmax(labels[:, 2]))
     bottle_height = 0.24
-    bottle_base = hand_world[grasp] - [0, 0, bottle_height * 0.55]
+    grip_offset = _grip_offset(model, transform_points(Y_UP_TO_Z_UP, body.vertices[grasp]), hand_world[grasp])
+    bottle_base = hand_world[grasp] + grip_offset - [0, 0, bottle_height * 0.55]
     bottle = trimesh.creation.cylinder(radius=0.035, height=bottle_height, sections=24)
     bottle.apply_translation([0, 0, bottle_height / 2])
     _write_mesh(assets / "bottle.obj", bottle)
     poses = np.tile(np.eye(4), (frames, 1, 1))
     poses[:, :3, 3] = bottle_base
-    poses[grasp:, :3, 3] = hand_world[grasp:] - [0, 0, bottle_height * 0.55]
+    # Once grasped, the bottle moves rigidly with the hand (a frame built on three hand joints).
+    hand_frames = _hand_frames(transform_points(Y_UP_TO_Z_UP, body.joints))
+    held = hand_frames[grasp:] @ np.linalg.inv(hand_frames[grasp]) @ poses[grasp]
+    poses[grasp:] = held
     save_pose_track(assets / "bottle_poses.npy", poses)
 
     table_top = float(bottle_base[2])
@@ -202,6 +206,36 @@ def write_demo_sequence(out_dir, frames: int = 120) -> Path:
     manifest_path = out / "sequence.yaml"
     write_text(manifest_path, yaml.safe_dump(manifest, sort_keys=False))
     return manifest_path
+
+
+def _hand_frames(joints):
+    """(T, 4, 4) right-hand frames from the wrist, middle and pinky knuckles."""
+    wrist, middle, pinky = (joints[:, JOINT_INDEX[n]] for n in ("right_wrist", "right_middle1", "right_pinky1"))
+    x = middle - wrist
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    z = np.cross(x, pinky - wrist)
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    y = np.cross(z, x)
+    out = np.tile(np.eye(4), (len(joints), 1, 1))
+    out[:, :3, :3] = np.stack([x, y, z], axis=2)
+    out[:, :3, 3] = wrist
+    return out
+
+
+def _grip_offset(model, vertices, hand, radius=0.035, distance=0.05):
+    """Horizontal offset from the hand joint to the bottle's axis: of 16 directions, the one whose
+    cylinder holds the fewest right-hand vertices (the palm side, with the fingers around it)."""
+    from .smplx_layout import PART_NAMES
+
+    hand_verts = vertices[model.vertex_part == PART_NAMES.index("right_hand") + 1]
+    best, best_count = None, None
+    for angle in np.linspace(0, 2 * np.pi, 16, endpoint=False):
+        offset = distance * np.array([np.cos(angle), np.sin(angle), 0.0])
+        axis = hand + offset
+        count = int((np.linalg.norm((hand_verts - axis)[:, :2], axis=1) < radius).sum())
+        if best_count is None or count < best_count:
+            best, best_count = offset, count
+    return best
 
 
 def _pose(xy, yaw):

@@ -1,0 +1,62 @@
+"""camera.json, camera_plan.json and the plan's plots (θ over time, top-down map, heat map)."""
+from pathlib import Path
+
+import numpy as np
+
+from scenes.io_utils import atomic_path, write_json
+
+
+def write_plan(out_dir, result, assembler, plot=True):
+    out_dir = Path(out_dir)
+    plan = dict(result.plan)
+    plan["timings"] = result.timings
+    write_json(out_dir / "camera_plan.json", plan)
+    width, height = result.cameras[0].width, result.cameras[0].height
+    write_json(out_dir / "camera.json", {"convention": "opencv", "width": width, "height": height,
+                                         "frames": [c.to_json(t) for t, c in enumerate(result.cameras)]})
+    if plot:
+        plot_plan(out_dir, result, assembler)
+
+
+def _save(fig, path):
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+
+
+def plot_plan(out_dir, result, assembler):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plan = result.plan
+    keys = np.array(plan["keyframes"])
+    angles = np.array(plan["proposal_angles"])
+    chosen = np.array(plan["chosen"])
+    fig, ax = plt.subplots(figsize=(8, 3))
+    ax.plot(np.arange(len(result.theta)), np.degrees(result.theta), label="spline θ(t)")
+    ax.plot(keys, np.degrees(np.unwrap(angles[chosen])), "o", label="keyframe choice")
+    ax.set_xlabel("frame"); ax.set_ylabel("θ (deg, human frame, unwrapped)"); ax.legend()
+    _save(fig, out_dir / "plots" / "camera_theta.png"); plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 6))
+    for inst, part, verts in assembler.world_parts(0):
+        if inst.class_name in ("floor", "ceiling"):
+            continue
+        ax.plot(verts[:, 0], verts[:, 1], ",", color="0.6")
+    eyes = np.array([c.center for c in result.cameras])
+    ax.plot(result.origin[:, 0], result.origin[:, 1], "-", color="tab:red", label="human (root on floor)")
+    ax.plot(eyes[:, 0], eyes[:, 1], "-", color="tab:blue", label="camera")
+    ax.plot(eyes[keys, 0], eyes[keys, 1], "o", color="tab:blue", ms=4)
+    ax.set_aspect("equal"); ax.legend(loc="upper right"); ax.set_title("top-down (world x, y, m)")
+    _save(fig, out_dir / "plots" / "camera_map.png"); plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    counts = np.array(plan["visible_counts"], float)
+    counts[~np.array(plan["valid"])] = np.nan
+    im = ax.imshow(counts.T, aspect="auto", origin="lower", cmap="viridis",
+                   extent=(-0.5, len(keys) - 0.5, -0.5, len(angles) - 0.5))
+    ax.plot(np.arange(len(keys)), chosen, "r.-", label="chosen")
+    ax.set_xlabel("keyframe"); ax.set_ylabel("proposal"); ax.legend(loc="upper right")
+    fig.colorbar(im, ax=ax, label="visible hand joints (blank = invalid)")
+    _save(fig, out_dir / "plots" / "camera_visibility.png"); plt.close(fig)

@@ -1,0 +1,185 @@
+"""The adaptive camera of TRUMANS B.7: ring proposals per keyframe, hand visibility by ray
+casting, a per-keyframe threshold, exact Viterbi, and a spline between keyframes."""
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from scenes.conventions import transform_points
+from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+from scenes.smplx_layout import HAND_JOINT_SETS
+
+from .dp import viterbi
+from .human_frame import human_frames, ring_positions
+from .trajectory import cameras_along, interpolate_angles, keyframe_indices
+
+
+@dataclass
+class PlannerConfig:
+    camera_height: float = 1.4        # above the floor, m
+    radius: float = 2.0               # ring radius, m
+    keyframe_interval: int = 30       # frames
+    proposals: int = 20               # per keyframe, evenly spaced in θ
+    active_hand_distance: float = 0.20   # m; farther than this from every dynamic object -> right hand
+    visible_distance: float = 0.10    # m; first hit within this of the joint counts as visible
+    visible_fraction: float = 0.75    # base threshold: this share of the hand's joints
+    coverage_weight: float = 1.0
+    rotation_weight: float = 0.5      # per radian of camera turn
+    facing_sigma: float = 15.0        # frames; smoothing of the human frame
+    wall_margin: float = 0.15         # m kept between a pulled-in camera and what blocked it
+    min_radius: float = 0.75          # m; a proposal pulled in closer than this is dropped
+    width: int = 640
+    height_px: int = 480
+    fov_x: float = 60.0
+
+
+@dataclass
+class PlanResult:
+    cameras: list
+    plan: dict
+    theta: np.ndarray
+    radius: np.ndarray
+    origin: np.ndarray
+    facing: np.ndarray
+    timings: dict = field(default_factory=dict)
+
+
+def _dynamic_trees(assembler):
+    """Per dynamic part: (instance, part index, trimesh in part space) for closest points."""
+    import trimesh
+
+    return [(inst, p, trimesh.Trimesh(part.vertices, part.faces, process=False))
+            for inst in assembler.instances if inst.dynamic for p, part in enumerate(inst.parts)]
+
+
+def hand_object_distances(assembler, frame, joints, trees=None):
+    """Min distance of each hand's joints to the dynamic objects' surfaces: {"left": d, "right": d}."""
+    trees = _dynamic_trees(assembler) if trees is None else trees
+    out = {}
+    for side, idx in HAND_JOINT_SETS.items():
+        pts = joints[list(idx)]
+        best = np.inf
+        for inst, p, mesh in trees:
+            world = inst.part_transforms(frame)[p]
+            scale = np.cbrt(abs(np.linalg.det(world[:3, :3])))
+            local = transform_points(np.linalg.inv(world), pts)
+            lo, hi = mesh.bounds
+            gap = np.linalg.norm(np.maximum(0, np.maximum(lo - local, local - hi)), axis=1).min() * scale
+            if gap >= min(best, 1e3):
+                continue  # its bounding box is already farther than the best surface
+            _, dist, _ = mesh.nearest.on_surface(local)
+            best = min(best, float(dist.min()) * scale)
+        out[side] = best
+    return out
+
+
+def active_hand(distances, threshold):
+    """The hand nearest a dynamic object; the right hand when both are farther than threshold."""
+    if min(distances.values()) > threshold:
+        return "right"
+    return min(distances, key=distances.get)
+
+
+def visibility_counts(assembler, scenes, cfg, keyframes, joints_k, origin_k, facing_k, angles, hands):
+    """Visible-joint counts (K, N) and proposal validity (K, N) and radii (K, N)."""
+    k_count, n = len(keyframes), len(angles)
+    K = intrinsics_from_fov(cfg.width, cfg.height_px, cfg.fov_x)
+    # Validity: pull each proposal in along its ring ray until it clears static geometry.
+    centre = origin_k.copy()
+    centre[:, 2] += cfg.camera_height
+    ring = ring_positions(origin_k, facing_k, angles, cfg.radius, cfg.camera_height)  # (K, N, 3)
+    out_dirs = ((ring - centre[:, None]) / cfg.radius).reshape(-1, 3)
+    t_block = scenes.first_hit_static(np.repeat(centre, n, axis=0), out_dirs, np.full(k_count * n, cfg.radius))
+    radius = np.where(np.isfinite(t_block), t_block - cfg.wall_margin, cfg.radius).reshape(k_count, n)
+    valid = radius >= cfg.min_radius
+    radius = np.clip(radius, cfg.min_radius, cfg.radius)
+    eyes = ring_positions(origin_k, facing_k, angles, radius, cfg.camera_height)  # (K, N, 3)
+    # Rays camera -> hand joint, for all keyframes: static part in one call.
+    targets = np.stack([joints_k[k][list(HAND_JOINT_SETS[hands[k]])] for k in range(k_count)])  # (K, J, 3)
+    j_count = targets.shape[1]
+    o = np.repeat(eyes[:, :, None], j_count, axis=2)                   # (K, N, J, 3)
+    vec = targets[:, None] - o
+    length = np.linalg.norm(vec, axis=-1)
+    d = vec / length[..., None]
+    max_t = length + cfg.visible_distance
+    t_static = scenes.first_hit_static(o.reshape(-1, 3), d.reshape(-1, 3), max_t.ravel()).reshape(o.shape[:3])
+    t_dynamic = np.empty_like(t_static)
+    t0 = time.perf_counter()
+    for k, frame in enumerate(keyframes):
+        scenes.set_frame(frame)
+        t_dynamic[k] = scenes.first_hit_dynamic(o[k].reshape(-1, 3), d[k].reshape(-1, 3),
+                                                max_t[k].ravel()).reshape(n, j_count)
+    dynamic_s = time.perf_counter() - t0
+    t_hit = np.minimum(t_static, t_dynamic)
+    # A ray that reaches the joint unobstructed (joint outside every mesh) sees it.
+    t_hit = np.where(np.isfinite(t_hit), t_hit, length)
+    hit = o + d * t_hit[..., None]
+    near = np.linalg.norm(hit - targets[:, None], axis=-1) < cfg.visible_distance
+    inside = np.zeros_like(near)
+    for k in range(k_count):
+        for i in range(n):
+            target = np.array([origin_k[k, 0], origin_k[k, 1], eyes[k, i, 2]])
+            cam = PinholeCamera(K, look_at(eyes[k, i], target), cfg.width, cfg.height_px)
+            uv, z = cam.project(hit[k, i])
+            inside[k, i] = (z > 0) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= cfg.width - 0.5) & \
+                (uv[:, 1] >= -0.5) & (uv[:, 1] <= cfg.height_px - 0.5)
+    counts = (near & inside).sum(axis=2)
+    rays = o.size // 3 * 2 + k_count * n
+    return counts, valid, radius, {"dynamic_update_and_cast_s": dynamic_s, "rays": int(rays)}
+
+
+def thresholds_for(counts, valid, joint_count, fraction):
+    """Base threshold ceil(fraction·J), lowered per keyframe to the best valid proposal's count
+    so that one proposal captures the interaction (none when no joint is visible at all)."""
+    base = int(np.ceil(fraction * joint_count))
+    best = np.where(valid, counts, 0).max(axis=1)
+    thresholds = np.minimum(base, best)
+    thresholds = np.where(best == 0, base, thresholds)
+    captures = valid & (counts >= thresholds[:, None]) & (counts > 0)
+    return thresholds, captures
+
+
+def plan_sequence(assembler, cfg: PlannerConfig | None = None, variant="llvm_ad_rgb", scenes=None) -> PlanResult:
+    from scenes.ray_scenes import RayScenes
+
+    cfg = cfg or PlannerConfig()
+    timings = {}
+    t0 = time.perf_counter()
+    frames = assembler.frames
+    joints = assembler.body_joints()
+    timings["body_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    origin, facing = human_frames(joints, cfg.facing_sigma)
+    keyframes = keyframe_indices(frames, cfg.keyframe_interval)
+    angles = np.linspace(0.0, 2 * np.pi, cfg.proposals, endpoint=False)  # 0 = in front of the body
+    trees = _dynamic_trees(assembler)
+    hands = [active_hand(hand_object_distances(assembler, int(f), joints[f], trees), cfg.active_hand_distance)
+             for f in keyframes]
+    timings["active_hand_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    scenes = scenes or RayScenes(assembler, variant)
+    timings["scene_build_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    counts, valid, radius_kn, ray_stats = visibility_counts(
+        assembler, scenes, cfg, keyframes, joints[keyframes], origin[keyframes], facing[keyframes], angles, hands)
+    timings["visibility_s"] = time.perf_counter() - t0
+    timings.update(ray_stats)
+    joint_count = len(HAND_JOINT_SETS["right"])
+    thresholds, captures = thresholds_for(counts, valid, joint_count, cfg.visible_fraction)
+    t0 = time.perf_counter()
+    chosen, value = viterbi(angles, captures, valid, cfg.coverage_weight, cfg.rotation_weight)
+    timings["dp_s"] = time.perf_counter() - t0
+    theta = interpolate_angles(keyframes, angles[chosen], frames)
+    radius = np.interp(np.arange(frames), keyframes, radius_kn[np.arange(len(keyframes)), chosen])
+    K = intrinsics_from_fov(cfg.width, cfg.height_px, cfg.fov_x)
+    cameras = cameras_along(origin, facing, theta, radius, cfg.camera_height, K, cfg.width, cfg.height_px)
+    plan = {
+        "keyframes": keyframes.tolist(), "proposal_angles": angles.tolist(),
+        "visible_counts": counts.tolist(), "valid": valid.tolist(), "active_hand": hands,
+        "thresholds": thresholds.tolist(), "captures": captures.tolist(), "chosen": chosen.tolist(),
+        "objective": {"coverage_weight": cfg.coverage_weight, "rotation_weight": cfg.rotation_weight,
+                      "value": value},
+        "proposal_radius": radius_kn.tolist(), "config": asdict(cfg),
+        "hand_joints": {s: list(v) for s, v in HAND_JOINT_SETS.items()},
+    }
+    return PlanResult(cameras, plan, theta, radius, origin, facing, timings)
