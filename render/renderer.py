@@ -90,20 +90,6 @@ def plan_cameras(assembler, settings, camera_file=None, frames=None):
     return {t: result.cameras[t] for t in frames}, result
 
 
-def _contact_labels(assembler, frames, passes):
-    """{frame: (V,) uint32 instance id touched per body vertex} from annotate/, if asked for."""
-    if "contact" not in passes or assembler.sequence.human is None:
-        return None
-    from annotate.contact import ContactAnnotator
-
-    annotator = ContactAnnotator(assembler)
-    out = {}
-    for t in frames:
-        inst = annotator.frame(t).instance
-        out[t] = np.where(inst >= 0, inst, 0).astype(np.uint32)
-    return out
-
-
 class FrameRenderer:
     """Builds the Mitsuba scene once; renders frames into files by parameter updates."""
 
@@ -169,7 +155,7 @@ def _versions():
 
 
 def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, camera_file=None,
-                    assembler=None):
+                    assembler=None, annotate=True):
     """Render frames of a sequence into out_dir (layout in README). Returns meta dict."""
     from tqdm import tqdm
 
@@ -182,7 +168,12 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
     if plan is not None:
         from camera.outputs import write_plan
         write_plan(out_dir, plan, assembler, plot=True)
-    contacts = _contact_labels(assembler, frames, settings.passes)
+    contacts = None
+    if assembler.sequence.human is not None and annotate:
+        from annotate.export import annotate_sequence
+
+        contacts = annotate_sequence(assembler, out_dir, cameras, frames, variant=settings.variant,
+                                     progress=settings.progress)
     renderer = FrameRenderer(assembler, settings)
     write_json(out_dir / "labels.json", assembler.sequence.labels())
     write_json(out_dir / "camera.json", camera_json(cameras, settings))

@@ -1,0 +1,85 @@
+"""`hsi-render annotate`: every label a dataset ships beside its images, under DIR/annotations/.
+
+  contact.npz        frames (T,), contact (T, V) bool, contact_instance (T, V) int32 (−1 none,
+                     else a labels.json instance id), signed_distance (T, V) float32 (negative
+                     inside, +inf farther than the query band), distance_threshold (m),
+                     angle_threshold_deg
+  penetration.json   per-frame max/mean/median/count and the sequence summary (Fig. A3)
+  keypoints.npz      see annotate/keypoints.py
+  smplx_world.npz, smplx_camera.npz   SMPL-X parameters per frame in both frames (+ K)
+  actions.npz        names (A,), labels (T, A) multi-hot
+  object_poses.npz   per dynamic instance `<name>` (T, 4, 4) world-from-object
+  plots/penetration_curve.png, plots/penetration_bars.png
+"""
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from scenes.io_utils import atomic_path, write_json
+
+from . import penetration
+from .contact import ContactAnnotator, ContactConfig
+from .keypoints import project_keypoints
+from .smplx_params import world_and_camera_params
+
+
+def _save_npz(path, **arrays):
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+
+
+def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactConfig | None = None,
+                      variant="llvm_ad_rgb", progress=True):
+    """Write all annotations; returns {frame: (V,) uint32 touched instance id (0 none)} for render."""
+    out = Path(out_dir) / "annotations"
+    frames = list(range(assembler.frames)) if frames is None else list(frames)
+    seq = assembler.sequence
+    timings = {}
+    contact_labels = {}
+    if seq.human is not None:
+        annotator = ContactAnnotator(assembler, config)
+        cfg = annotator.config
+        count, verts = len(frames), assembler.body_model.num_vertices
+        contact = np.zeros((count, verts), bool)
+        instance = np.full((count, verts), -1, np.int32)
+        signed = np.zeros((count, verts), np.float32)
+        t0 = time.perf_counter()
+        for i, t in enumerate(tqdm(frames, desc="contact", unit="frame", disable=not progress)):
+            result = annotator.frame(t)
+            contact[i], instance[i], signed[i] = result.contact, result.instance, result.signed_distance
+            contact_labels[t] = np.where(result.instance >= 0, result.instance, 0).astype(np.uint32)
+        timings["contact_s"] = time.perf_counter() - t0
+        _save_npz(out / "contact.npz", frames=np.asarray(frames, np.int32), contact=contact,
+                  contact_instance=instance, signed_distance=signed,
+                  distance_threshold=np.float32(cfg.distance_threshold),
+                  angle_threshold_deg=np.float32(cfg.angle_threshold_deg))
+        per_frame = [dict(frame=int(t), **penetration.frame_stats(signed[i])) for i, t in enumerate(frames)]
+        summary = penetration.summary(per_frame)
+        write_json(out / "penetration.json", {"per_frame": per_frame, "summary": summary,
+                                              "non_watertight": annotator.non_watertight})
+        penetration.plot(summary, out / "plots" / "penetration")
+        if cameras is not None:
+            from scenes.ray_scenes import RayScenes
+
+            t0 = time.perf_counter()
+            kp = project_keypoints(RayScenes(assembler, variant), assembler, cameras, frames)
+            _save_npz(out / "keypoints.npz", **kp)
+            world, camera = world_and_camera_params(assembler, cameras, frames)
+            _save_npz(out / "smplx_world.npz", **world)
+            _save_npz(out / "smplx_camera.npz", **camera)
+            timings["keypoints_params_s"] = time.perf_counter() - t0
+    if seq.action_labels is not None:
+        _save_npz(out / "actions.npz", names=np.array(seq.action_names), labels=seq.action_labels[frames])
+    poses = {}
+    for inst in assembler.instances:
+        if inst.dynamic:
+            w = inst.world_from_object
+            poses[inst.name] = w[frames] if w.ndim == 3 else np.tile(w, (len(frames), 1, 1))
+            if inst.kind == "articulated":  # and every part's world pose, for part-level labels
+                poses[f"{inst.name}.parts"] = np.stack([inst.part_transforms(t) for t in frames])
+    if poses:
+        _save_npz(out / "object_poses.npz", **poses)
+    write_json(out / "annotate_meta.json", {"frames": [frames[0], frames[-1]] if frames else [], "timings": timings})
+    return contact_labels

@@ -1,0 +1,229 @@
+"""hsi-render's command line. Each subcommand is a thin layer over the stages' public functions."""
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+
+
+def _resolution(text):
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+        assert w > 0 and h > 0
+        return w, h
+    except (ValueError, AssertionError):
+        raise argparse.ArgumentTypeError(f"resolution must look like 640x480, got '{text}'") from None
+
+
+def _frame_range(text):
+    try:
+        a, b = text.split(":")
+        return int(a), int(b)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"frames must look like A:B (B exclusive), got '{text}'") from None
+
+
+def _add_render_options(p, spp=64, res=(640, 480)):
+    p.add_argument("--res", type=_resolution, default=res, help="WxH (default %(default)s)")
+    p.add_argument("--spp", type=int, default=spp, help="samples per pixel for RGB")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-depth", type=int, default=8, help="path length limit")
+    p.add_argument("--variant", default="llvm_ad_rgb",
+                   help="Mitsuba variant: llvm_ad_rgb (CPU), scalar_rgb, cuda_ad_rgb, llvm_ad_spectral, …")
+    p.add_argument("--exposure", type=float, default=0.0, help="stops, for the PNGs")
+    p.add_argument("--threads", type=int, default=None, help="Dr.Jit threads (default: all cores)")
+    p.add_argument("--camera", type=Path, default=None, help="camera.json to use instead of the planner")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _settings(args, passes=None):
+    from .renderer import RenderSettings, parse_passes
+    from .passes import DEFAULT_PASSES
+
+    w, h = args.res
+    return RenderSettings(width=w, height=h, spp=args.spp, max_depth=args.max_depth, seed=args.seed,
+                          variant=args.variant, exposure=args.exposure, threads=args.threads,
+                          passes=parse_passes(passes) if passes else DEFAULT_PASSES,
+                          progress=not args.quiet)
+
+
+def cmd_demo(args):
+    from scenes.demo import write_demo_sequence
+
+    from .renderer import render_sequence
+
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    manifest = write_demo_sequence(out / "sequence", frames=args.frames)
+    print(f"demo sequence: {manifest}")
+    settings = _settings(args, args.passes)
+    render_sequence(manifest, out / "render", settings)
+    print(f"rendered {args.frames} frames in {time.perf_counter() - t0:.1f} s")
+    render = out / "render"
+    print(f"outputs under {render}/:\n  rgb/*.png, exr/*.exr (all channels), preview.mp4, preview/{{depth,instance,"
+          f"semantic,contact}}/*.png\n  camera.json, camera_plan.json, plots/*.png, labels.json, meta.json, "
+          f"annotations/ (contact.npz, penetration.json, keypoints.npz, smplx_*.npz, …)")
+
+
+def cmd_render(args):
+    from .renderer import render_sequence
+
+    frames = range(*args.frames) if args.frames else None
+    meta = render_sequence(args.sequence, args.out, _settings(args, args.passes), frames=frames,
+                           camera_file=args.camera)
+    print(f"wrote {args.out} ({meta['timings']})")
+
+
+def cmd_preview(args):
+    from .renderer import render_preview
+
+    path = render_preview(args.sequence, args.frame, args.out, _settings(args), camera_file=args.camera)
+    print(f"wrote {path}")
+
+
+def cmd_export(args):
+    from scenes.assembler import SceneAssembler
+    from scenes.export_gltf import export_frame
+    from scenes.manifest import load_sequence
+
+    assembler = SceneAssembler(load_sequence(args.sequence))
+    if not 0 <= args.frame < assembler.frames:
+        from scenes.errors import InputError
+        raise InputError(f"frame {args.frame} outside 0..{assembler.frames - 1}", file=args.sequence, frame=args.frame)
+    print(f"wrote {export_frame(assembler, args.frame, args.out)}")
+
+
+def cmd_import_trumans(args):
+    from scenes.trumans import import_trumans
+
+    splits = None
+    if args.splits:
+        splits = {}
+        for item in args.splits.split(","):
+            name, span = item.split("=")
+            lo, hi = span.split("-")
+            splits[name] = (int(lo), int(hi))
+    paths = import_trumans(args.root, args.out, args.model, args.segment, args.scene, args.scene_id, splits)
+    for p in paths:
+        print(f"wrote {p}")
+
+
+def cmd_camera(args):
+    from camera.outputs import write_plan
+    from camera.planner import PlannerConfig, plan_sequence
+    from scenes.assembler import SceneAssembler
+    from scenes.manifest import load_sequence
+
+    assembler = SceneAssembler(load_sequence(args.sequence))
+    w, h = args.res
+    result = plan_sequence(assembler, PlannerConfig(width=w, height_px=h, keyframe_interval=args.keyframe_interval,
+                                                    proposals=args.proposals, radius=args.radius,
+                                                    camera_height=args.height), variant=args.variant)
+    write_plan(args.out, result, assembler, plot=args.plot)
+    print(f"wrote {args.out}/camera.json, camera_plan.json" + (", plots/" if args.plot else ""))
+
+
+def cmd_annotate(args):
+    from annotate.contact import ContactConfig
+    from annotate.export import annotate_sequence
+    from scenes.assembler import SceneAssembler
+    from scenes.manifest import load_sequence
+    from scenes.pinhole import load_cameras
+
+    assembler = SceneAssembler(load_sequence(args.sequence))
+    cameras = None
+    camera_file = args.camera or (Path(args.out) / "camera.json")
+    if Path(camera_file).is_file():
+        cams, frames = load_cameras(camera_file)
+        cameras = dict(zip(frames, cams)) if len(cams) > 1 else {t: cams[0] for t in range(assembler.frames)}
+    config = ContactConfig(distance_threshold=args.distance, angle_threshold_deg=args.angle)
+    annotate_sequence(assembler, args.out, cameras, config=config, variant=args.variant, progress=not args.quiet)
+    print(f"wrote {args.out}/annotations/" + ("" if cameras else " (no camera.json: no keypoints/camera params)"))
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(prog="hsi-render", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("demo", help="generate and render the embedded demo")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--frames", type=int, default=120)
+    p.add_argument("--passes", default=None)
+    _add_render_options(p, spp=16, res=(320, 240))
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("render", help="render a sequence: RGB + ground truth + annotations")
+    p.add_argument("sequence", type=Path)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--frames", type=_frame_range, default=None, help="A:B, B exclusive")
+    p.add_argument("--passes", default=None, help="comma list of rgb,depth,distance,normal,instance,"
+                                                  "semantic,contact,part,alpha")
+    _add_render_options(p)
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("preview", help="one RGB frame as a PNG")
+    p.add_argument("sequence", type=Path)
+    p.add_argument("--frame", type=int, required=True)
+    p.add_argument("--out", required=True, type=Path)
+    _add_render_options(p, spp=16)
+    p.set_defaults(func=cmd_preview)
+
+    p = sub.add_parser("export", help="one assembled frame as glTF (.glb)")
+    p.add_argument("sequence", type=Path)
+    p.add_argument("--frame", type=int, required=True)
+    p.add_argument("--out", required=True, type=Path)
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("import-trumans", help="TRUMANS data -> sequence manifests")
+    p.add_argument("root", type=Path)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--segment", default=None)
+    p.add_argument("--model", default="standin", help="SMPL-X model file, or 'standin'")
+    p.add_argument("--scene", type=Path, default=None, help="scene mesh for segment pickles")
+    p.add_argument("--scene-id", type=int, default=None)
+    p.add_argument("--splits", default=None, help="e.g. train=1-70,val=71-80,test=91-100")
+    p.set_defaults(func=cmd_import_trumans)
+
+    p = sub.add_parser("camera", help="plan the adaptive camera (TRUMANS B.7)")
+    p.add_argument("sequence", type=Path)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--plot", action="store_true")
+    p.add_argument("--res", type=_resolution, default=(640, 480))
+    p.add_argument("--keyframe-interval", type=int, default=30)
+    p.add_argument("--proposals", type=int, default=20)
+    p.add_argument("--radius", type=float, default=2.0)
+    p.add_argument("--height", type=float, default=1.4)
+    p.add_argument("--variant", default="llvm_ad_rgb")
+    p.set_defaults(func=cmd_camera)
+
+    p = sub.add_parser("annotate", help="contact, penetration, keypoints, parameters, labels")
+    p.add_argument("sequence", type=Path)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--camera", type=Path, default=None)
+    p.add_argument("--distance", type=float, default=0.02, help="contact distance threshold (m)")
+    p.add_argument("--angle", type=float, default=60.0, help="contact angle threshold (deg)")
+    p.add_argument("--variant", default="llvm_ad_rgb")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_annotate)
+    return parser
+
+
+def main(argv=None):
+    from scenes.errors import InputError
+    from scenes.mitsuba_runtime import BackendError
+
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
+    try:
+        args.func(args)
+    except (InputError, BackendError) as exc:
+        print(f"hsi-render: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,41 @@
+"""`hsi-render export`: one assembled frame as a .glb, one node per instance named as in
+labels.json, in glTF's own convention (+Y up: world (x, y, z) -> (x, z, −y)), metres."""
+import numpy as np
+import trimesh
+
+from .conventions import Z_UP_TO_Y_UP, transform_points
+from .io_utils import atomic_path
+
+
+def _material(part_material):
+    color = np.clip(np.append(part_material.base_color, 1.0), 0, 1)
+    return trimesh.visual.material.PBRMaterial(baseColorFactor=(color * 255).astype(np.uint8),
+                                               roughnessFactor=part_material.roughness,
+                                               metallicFactor=part_material.metallic)
+
+
+def frame_scene(assembler, frame) -> trimesh.Scene:
+    scene = trimesh.Scene()
+    for inst in assembler.instances:
+        mats = inst.part_transforms(frame)
+        pieces = []
+        for part, m in zip(inst.parts, mats):
+            mesh = trimesh.Trimesh(transform_points(Z_UP_TO_Y_UP @ m, part.vertices), part.faces, process=False)
+            mesh.visual = trimesh.visual.TextureVisuals(material=_material(part.material))
+            pieces.append(mesh)
+        merged = pieces[0] if len(pieces) == 1 else trimesh.util.concatenate(pieces)
+        scene.add_geometry(merged, node_name=inst.name, geom_name=inst.name)
+    body = assembler.body(frame)
+    if body is not None:
+        human = assembler.sequence.human
+        mesh = trimesh.Trimesh(transform_points(Z_UP_TO_Y_UP, body.vertices), assembler.body_model.faces,
+                               process=False)
+        scene.add_geometry(mesh, node_name=human.name, geom_name=human.name)
+    return scene
+
+
+def export_frame(assembler, frame, path):
+    scene = frame_scene(assembler, frame)
+    with atomic_path(path) as tmp:
+        scene.export(tmp, file_type="glb")
+    return path

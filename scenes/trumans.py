@@ -1,0 +1,196 @@
+"""`hsi-render import-trumans`: TRUMANS data -> hsi-render sequence manifests (z-up).
+
+Two inputs are understood:
+  * the released layout under ROOT: concatenated per-frame arrays (`human_pose.npy (N, 63)`,
+    `human_orient.npy`, `human_transl.npy`, `left_hand_pose.npy`, `right_hand_pose.npy`,
+    `seg_name.npy`, `frame_id.npy`, `scene_flag.npy` into `scene_list.npy`, `action_label.npy
+    (N, 10)`), `Object_all/Object_pose/<seg>.npy` (dict name -> location (T, 3) y-up, rotation
+    (T, 3) xyz Euler), `Object_all/Object_mesh/<name>.obj`, `Scene/<scene>.obj`, `Actions/<seg>.txt`;
+  * per-segment pickles `*_smplx_results.pkl` (as in the official visualiser), with an optional
+    scene mesh (`--scene room.glb`).
+TRUMANS is y-up (floor y = 0, the body faces +z at zero yaw); hsi-render is z-up. The body is
+converted by `model_to_world = Y_UP_TO_Z_UP`, meshes by `up: y`, and object poses P_y by
+C·P_y·C⁻¹ with C = Y_UP_TO_Z_UP. Splits follow B.2 (scenes 1–70 train, 71–80 val, 91–100 test).
+"""
+import io
+import re
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .conventions import Y_UP_TO_Z_UP
+from .errors import InputError
+from .io_utils import atomic_path, write_text
+from .motion import save_motion
+from .pose_tracks import save_pose_track
+from .safe_pickle import _NumpyOnlyUnpickler, load_numpy_pickle
+
+DEFAULT_SPLITS = {"train": (1, 70), "val": (71, 80), "test": (91, 100)}
+TRUMANS_ACTIONS = ["lie down", "squat", "mouse", "keyboard", "laptop", "phone", "book", "bottle", "pen", "vase"]
+FPS = 30
+
+
+def split_for(scene_id, splits=None):
+    splits = splits or DEFAULT_SPLITS
+    if scene_id is None:
+        return "none"
+    for name, (lo, hi) in splits.items():
+        if lo <= scene_id <= hi:
+            return name
+    return "none"
+
+
+def scene_number(name):
+    match = re.search(r"(\d+)", str(name))
+    return int(match.group(1)) if match else None
+
+
+def load_object_npy(path):
+    """An object-dtype .npy (a pickled dict) read with the numpy-only unpickler."""
+    with open(path, "rb") as fh:
+        version = np.lib.format.read_magic(fh)
+        np.lib.format._read_array_header(fh, version)
+        data = _NumpyOnlyUnpickler(io.BytesIO(fh.read()), encoding="latin1").load()
+    if isinstance(data, np.ndarray) and data.dtype == object and data.shape == ():
+        data = data.item()
+    return data
+
+
+def _convert_pose(location, rotation_xyz):
+    from scipy.spatial.transform import Rotation
+
+    poses = np.tile(np.eye(4), (len(location), 1, 1))
+    poses[:, :3, :3] = Rotation.from_euler("xyz", rotation_xyz).as_matrix()
+    poses[:, :3, 3] = location
+    return Y_UP_TO_Z_UP @ poses @ np.linalg.inv(Y_UP_TO_Z_UP)
+
+
+def _model_entry(model, out_dir):
+    if model == "standin":
+        from .standin_model import write_standin
+
+        path = write_standin(out_dir / "SMPLX_MALE.npz")
+        return path.name
+    path = Path(model).resolve()
+    if not path.is_file():
+        raise InputError("SMPL-X model file not found (pass --model PATH or --model standin)", file=path)
+    return str(path)
+
+
+def _write_manifest(path, manifest):
+    write_text(path, yaml.safe_dump(manifest, sort_keys=False))
+    return path
+
+
+def import_segment_pickle(pkl, out_dir, model, scene_mesh=None, scene_id=None, splits=None):
+    """One `*_smplx_results.pkl` segment -> OUT/<segment>/sequence.yaml."""
+    pkl = Path(pkl)
+    data = load_numpy_pickle(pkl)
+    name = pkl.name.replace("_smplx_results.pkl", "")
+    seq_dir = Path(out_dir) / re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+    frames = len(data["global_orient"])
+    params = {k: np.asarray(data[k], np.float64) for k in
+              ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression", "transl")
+              if k in data}
+    betas = np.asarray(data.get("betas", np.zeros(10))).reshape(-1)
+    params["betas"] = betas if betas.size else np.zeros(10)
+    save_motion(seq_dir / "motion.npz", params)
+    manifest = {
+        "format": "hsi-render/sequence-1", "name": name, "fps": FPS, "frames": frames,
+        "split": split_for(scene_id, splits), "scene_id": scene_id,
+        "human": {"name": "human", "model": _model_entry(model, seq_dir), "gender": "male",
+                  "motion": "motion.npz", "motion_format": "smplx", "flat_hand_mean": True,
+                  "model_to_world": Y_UP_TO_Z_UP.tolist()},
+    }
+    if scene_mesh is not None:
+        manifest["static"] = [{"name": "scene", "class": "other", "mesh": str(Path(scene_mesh).resolve()),
+                               "expand": True}]
+    return _write_manifest(seq_dir / "sequence.yaml", manifest)
+
+
+def import_release(root, out_dir, model, segment=None, splits=None):
+    """The released layout -> one manifest per segment. Returns the manifest paths."""
+    root, out_dir = Path(root), Path(out_dir)
+    arrays = {}
+    for key in ("human_pose", "human_orient", "human_transl", "left_hand_pose", "right_hand_pose",
+                "seg_name", "frame_id", "scene_flag", "scene_list", "action_label"):
+        path = root / f"{key}.npy"
+        if not path.is_file():
+            if key == "action_label":
+                continue
+            raise InputError("missing TRUMANS array", file=path)
+        arrays[key] = np.load(path, allow_pickle=False)
+    seg_names = arrays["seg_name"].astype(str)
+    total = len(seg_names)
+    for key, arr in arrays.items():
+        if key != "scene_list" and len(arr) != total:
+            raise InputError(f"has {len(arr)} rows, seg_name has {total}", file=root / f"{key}.npy", frame=min(len(arr), total))
+    written = []
+    for seg in dict.fromkeys(seg_names):
+        if segment is not None and seg != segment:
+            continue
+        rows = np.flatnonzero(seg_names == seg)
+        rows = rows[np.argsort(arrays["frame_id"][rows], kind="stable")]
+        scene_name = str(arrays["scene_list"][int(arrays["scene_flag"][rows[0]])])
+        scene_id = scene_number(scene_name)
+        seq_dir = out_dir / re.sub(r"[^A-Za-z0-9_.-]", "_", seg)
+        params = {"global_orient": arrays["human_orient"][rows], "body_pose": arrays["human_pose"][rows],
+                  "transl": arrays["human_transl"][rows], "left_hand_pose": arrays["left_hand_pose"][rows],
+                  "right_hand_pose": arrays["right_hand_pose"][rows], "betas": np.zeros(10)}
+        save_motion(seq_dir / "motion.npz", params)
+        frames = len(rows)
+        manifest = {"format": "hsi-render/sequence-1", "name": seg, "fps": FPS, "frames": frames,
+                    "split": split_for(scene_id, splits), "scene_id": scene_id, "static": [], "rigid": []}
+        scene_mesh = root / "Scene" / f"{scene_name}.obj"
+        if scene_mesh.is_file():
+            manifest["static"].append({"name": scene_name, "class": "other", "mesh": str(scene_mesh.resolve()),
+                                       "up": "y"})
+        pose_file = root / "Object_all" / "Object_pose" / f"{seg}.npy"
+        if pose_file.is_file():
+            for obj_name, track in load_object_npy(pose_file).items():
+                mesh = root / "Object_all" / "Object_mesh" / f"{obj_name}.obj"
+                poses = _convert_pose(np.asarray(track["location"]), np.asarray(track["rotation"]))
+                if len(poses) != frames:
+                    raise InputError(f"object '{obj_name}' has {len(poses)} frames, the motion {frames}",
+                                     file=pose_file, field=obj_name)
+                save_pose_track(seq_dir / f"pose_{obj_name}.npy", poses)
+                manifest["rigid"].append({"name": obj_name, "class": _guess_class(obj_name),
+                                          "mesh": str(mesh.resolve()), "poses": f"pose_{obj_name}.npy", "up": "y"})
+        if "action_label" in arrays:
+            with atomic_path(seq_dir / "actions.npy") as tmp, open(tmp, "wb") as fh:
+                np.save(fh, arrays["action_label"][rows].astype(bool))
+            manifest["actions"] = {"names": TRUMANS_ACTIONS, "labels": "actions.npy"}
+        manifest["human"] = {"name": "human", "model": _model_entry(model, seq_dir), "gender": "male",
+                             "motion": "motion.npz", "motion_format": "smplx",
+                             "model_to_world": Y_UP_TO_Z_UP.tolist()}
+        written.append(_write_manifest(seq_dir / "sequence.yaml", manifest))
+    if segment is not None and not written:
+        raise InputError(f"no segment named '{segment}'", file=root / "seg_name.npy", field="seg_name")
+    return written
+
+
+def _guess_class(name):
+    from .classes import OBJECT_CLASSES
+
+    lowered = name.lower()
+    for cls in OBJECT_CLASSES:
+        if cls.split("_")[-1] in lowered:
+            return cls
+    return "other"
+
+
+def import_trumans(root, out_dir, model, segment=None, scene_mesh=None, scene_id=None, splits=None):
+    root = Path(root)
+    if not root.exists():
+        raise InputError("TRUMANS root not found", file=root)
+    if (root / "seg_name.npy").is_file():
+        return import_release(root, out_dir, model, segment, splits)
+    pickles = sorted(root.glob("*_smplx_results.pkl")) if root.is_dir() else [root]
+    if segment is not None:
+        pickles = [p for p in pickles if p.name.startswith(segment)]
+    if not pickles:
+        raise InputError("neither the released layout (seg_name.npy) nor *_smplx_results.pkl found", file=root)
+    if scene_mesh is None and root.is_dir() and (root / "room.glb").is_file():
+        scene_mesh = root / "room.glb"
+    return [import_segment_pickle(p, out_dir, model, scene_mesh, scene_id, splits) for p in pickles]
