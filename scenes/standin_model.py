@@ -102,7 +102,7 @@ def _tube(a, b, radii, rings, around, cap_rings=3):
     ru, rw = radii
     r_axial = min(ru, rw)
     # Ring axial offsets and radial scales: cap at a, cylinder, cap at b.
-    cap = np.linspace(0, np.pi / 2, cap_rings + 1)[1:]
+    cap = np.linspace(0, np.pi / 2, cap_rings + 2)[1:-1]  # the pole closes the cap: no zero-radius ring
     offsets, scales = [], []
     for angle in cap[::-1]:
         offsets.append(-r_axial * np.sin(angle)); scales.append(np.cos(angle))

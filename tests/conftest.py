@@ -1,0 +1,60 @@
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+FIXTURES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures"
+os.environ.setdefault("DRJIT_NUM_THREADS", "2")
+
+
+@pytest.fixture(scope="session")
+def standin_path(tmp_path_factory):
+    from scenes.standin_model import write_standin
+
+    return write_standin(tmp_path_factory.mktemp("model") / "SMPLX_NEUTRAL.npz")
+
+
+@pytest.fixture(scope="session")
+def body_model(standin_path):
+    from scenes.body_model import BodyModel
+
+    return BodyModel.load(standin_path)
+
+
+@pytest.fixture(scope="session")
+def demo_manifest(tmp_path_factory):
+    from scenes.demo import write_demo_sequence
+
+    return write_demo_sequence(tmp_path_factory.mktemp("demo") / "sequence", frames=40)
+
+
+@pytest.fixture(scope="session")
+def demo_assembler(demo_manifest):
+    from scenes.assembler import SceneAssembler
+    from scenes.manifest import load_sequence
+
+    return SceneAssembler(load_sequence(demo_manifest))
+
+
+def write_yaml(path, data):
+    import yaml
+
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def box_obj(path, extents=(1, 1, 1), center=(0, 0, 0)):
+    import trimesh
+
+    mesh = trimesh.creation.box(extents=extents, transform=trimesh.transformations.translation_matrix(center))
+    mesh.export(path)
+    return path
+
+
+def zero_motion(frames, **overrides):
+    params = {"global_orient": np.zeros((frames, 3)), "body_pose": np.zeros((frames, 63)),
+              "left_hand_pose": np.zeros((frames, 45)), "right_hand_pose": np.zeros((frames, 45)),
+              "transl": np.zeros((frames, 3)), "betas": np.zeros(10)}
+    params.update(overrides)
+    return params

@@ -1,0 +1,59 @@
+"""Per-frame world state: transforms, articulation, body placement, glTF export."""
+import numpy as np
+import trimesh
+
+from scenes.conventions import Y_UP_TO_Z_UP
+
+
+def test_rigid_object_follows_its_pose_track(demo_assembler):
+    bottle = demo_assembler.instance("bottle")
+    for t in (0, 20, 39):
+        world = bottle.part_transforms(t)[0]
+        np.testing.assert_allclose(world, bottle.world_from_object[t] @ bottle.object_from_part[0])
+
+
+def test_static_instances_share_one_transform(demo_assembler):
+    table = demo_assembler.instance("table")
+    np.testing.assert_array_equal(table.part_transforms(0), table.part_transforms(39))
+    assert table.world_from_object.shape == (4, 4)
+
+
+def test_cabinet_door_rotates_about_its_hinge(demo_assembler):
+    """A door point's distance to the hinge axis is invariant; its angle changes by the joint value."""
+    cab = demo_assembler.instance("cabinet")
+    door = [i for i, p in enumerate(cab.parts) if "door" in p.name][0]
+    values = np.load(demo_assembler.sequence.path.parent / "assets" / "cabinet" / "joints.npz")["door_hinge"]
+    t_open = int(np.argmax(values))
+    p0 = cab.part_transforms(0)[door] @ np.append(cab.parts[door].vertices[0], 1)
+    p1 = cab.part_transforms(t_open)[door] @ np.append(cab.parts[door].vertices[0], 1)
+    hinge = cab.part_transforms(0)[door] @ np.array([0, 0, 0, 1.0])
+    r0, r1 = np.linalg.norm((p0 - hinge)[:2]), np.linalg.norm((p1 - hinge)[:2])
+    np.testing.assert_allclose(r0, r1, atol=1e-9)
+    a0 = np.arctan2(*(p0 - hinge)[:2][::-1]); a1 = np.arctan2(*(p1 - hinge)[:2][::-1])
+    np.testing.assert_allclose(abs((a1 - a0 + np.pi) % (2 * np.pi) - np.pi), values[t_open], atol=1e-6)
+    np.testing.assert_allclose(p0[2], p1[2], atol=1e-12)  # a vertical hinge keeps heights
+
+
+def test_body_stands_on_the_floor_upright(demo_assembler):
+    body = demo_assembler.body(0)
+    assert abs(body.vertices[:, 2].min()) < 0.03  # feet on z = 0
+    assert body.joints[15, 2] > body.joints[0, 2] > body.joints[7, 2]  # head > pelvis > ankle
+
+
+def test_body_cache_is_consistent(demo_assembler):
+    a = demo_assembler.body(33).vertices.copy()
+    demo_assembler._cache.clear()
+    np.testing.assert_array_equal(demo_assembler.body(33).vertices, a)
+
+
+def test_export_glb_names_nodes_and_converts_to_y_up(demo_assembler, tmp_path):
+    from scenes.export_gltf import export_frame
+
+    path = export_frame(demo_assembler, 10, tmp_path / "frame.glb")
+    scene = trimesh.load(path, force="scene")
+    names = {inst["name"] for inst in demo_assembler.sequence.labels()["instances"].values()}
+    assert names <= set(scene.graph.nodes_geometry)
+    body = demo_assembler.body(10).vertices
+    exported = scene.geometry["human"].vertices
+    np.testing.assert_allclose(exported, body @ np.linalg.inv(Y_UP_TO_Z_UP)[:3, :3].T, atol=1e-5)
+    assert exported[:, 1].max() > 1.5  # up is +Y in glTF

@@ -1,0 +1,159 @@
+"""SMPL-X forward model against independent computations (template, hand-written LBS)."""
+import pickle
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from scenes.body_model import BodyModel
+from scenes.errors import InputError
+from scenes.smplx_layout import JOINT_INDEX, NUM_JOINTS, PARENTS, PART_NAMES
+from tests.conftest import zero_motion
+
+
+def _forward(model, frames=1, **overrides):
+    p = zero_motion(frames, **overrides)
+    return model.forward(p["global_orient"], p["body_pose"], p["left_hand_pose"], p["right_hand_pose"],
+                         p["transl"], betas=p["betas"])
+
+
+def test_standin_has_official_layout(standin_path):
+    with np.load(standin_path) as data:
+        assert data["v_template"].shape == (10475, 3)
+        assert data["shapedirs"].shape == (10475, 3, 400)
+        assert data["posedirs"].shape == (10475, 3, 486)
+        assert data["J_regressor"].shape == (55, 10475)
+        assert data["weights"].shape == (10475, 55)
+        assert data["kintree_table"].shape == (2, 55)
+        assert data["hands_componentsl"].shape == (45, 45)
+        assert data["vt"].shape[1] == 2 and data["ft"].shape == data["f"].shape
+        np.testing.assert_allclose(data["weights"].sum(1), 1.0, atol=1e-9)
+
+
+def test_rest_pose_returns_the_template(body_model):
+    out = _forward(body_model)
+    np.testing.assert_allclose(out.vertices[0], body_model.v_template, atol=1e-6)
+    np.testing.assert_allclose(out.joints[0], body_model.joint_regressor @ body_model.v_template, atol=1e-6)
+
+
+def _subtree(joint):
+    members = {joint}
+    for j in range(NUM_JOINTS):
+        if PARENTS[j] in members:
+            members.add(j)
+    return sorted(members)
+
+
+def test_single_joint_rotation_matches_hand_written_lbs(body_model):
+    """Rotating one joint moves each vertex by its subtree weight, as LBS predicts:
+    v' = w·(R (v − J) + J) + (1 − w)·v (pose correctives removed to isolate skinning)."""
+    model = BodyModel({**_raw(body_model), "posedirs": np.zeros((10475, 3, 486))})
+    elbow = JOINT_INDEX["left_elbow"]
+    rotvec = np.array([0.3, -0.5, 0.8])
+    body_pose = np.zeros((1, 63))
+    body_pose[0, (elbow - 1) * 3:elbow * 3] = rotvec
+    out = _forward(model, body_pose=body_pose)
+    v = model.v_template.astype(np.float64)
+    joint = (model.joint_regressor @ v)[elbow]
+    w = model.weights[:, _subtree(elbow)].sum(1)[:, None]
+    R = Rotation.from_rotvec(rotvec).as_matrix()
+    expected = w * ((v - joint) @ R.T + joint) + (1 - w) * v
+    np.testing.assert_allclose(out.vertices[0], expected, atol=2e-5)
+    untouched = w[:, 0] == 0
+    assert untouched.sum() > 5000
+    np.testing.assert_allclose(out.vertices[0][untouched], model.v_template[untouched], atol=1e-6)
+
+
+def test_global_orient_rotates_about_the_pelvis_and_transl_shifts(body_model):
+    rotvec = np.array([[0.0, 1.2, 0.0]])
+    transl = np.array([[0.5, -0.2, 3.0]])
+    out = _forward(body_model, global_orient=rotvec, transl=transl)
+    v = body_model.v_template.astype(np.float64)
+    pelvis = (body_model.joint_regressor @ v)[0]
+    R = Rotation.from_rotvec(rotvec[0]).as_matrix()
+    np.testing.assert_allclose(out.vertices[0], (v - pelvis) @ R.T + pelvis + transl, atol=2e-5)
+
+
+def test_pose_correctives_are_added_as_posedirs_times_rotation_feature(body_model):
+    """With skinning removed (all weight on the root, root unrotated), the output is exactly
+    v_template + posedirs · (R − I)."""
+    raw = _raw(body_model)
+    weights = np.zeros((10475, 55)); weights[:, 0] = 1
+    model = BodyModel({**raw, "weights": weights})
+    body_pose = np.random.default_rng(1).normal(size=(1, 63)) * 0.4
+    out = _forward(model, body_pose=body_pose)
+    R = Rotation.from_rotvec(body_pose.reshape(21, 3)).as_matrix()
+    feature = np.zeros((54, 3, 3))
+    feature[:21] = R - np.eye(3)
+    posedirs = raw["posedirs"].reshape(-1, 486)
+    expected = model.v_template + (posedirs @ feature.reshape(-1)).reshape(-1, 3)
+    np.testing.assert_allclose(out.vertices[0], expected, atol=2e-5)
+
+
+def test_hand_pca_equals_full_pose_of_its_components(body_model):
+    coeffs = np.random.default_rng(2).normal(size=(2, 6))
+    full = coeffs @ body_model.hand_components["left"][:6]
+    a = body_model.forward(np.zeros((2, 3)), np.zeros((2, 63)), coeffs, np.zeros((2, 6)), np.zeros((2, 3)),
+                           use_pca=True, flat_hand_mean=True)
+    b = body_model.forward(np.zeros((2, 3)), np.zeros((2, 63)), full, np.zeros((2, 45)), np.zeros((2, 3)))
+    np.testing.assert_allclose(a.vertices, b.vertices, atol=1e-5)
+    c = body_model.forward(np.zeros((1, 3)), np.zeros((1, 63)), np.zeros((1, 45)), np.zeros((1, 45)),
+                           np.zeros((1, 3)), flat_hand_mean=False)
+    assert np.abs(c.vertices[0] - body_model.v_template).max() > 1e-3  # the mean hand is applied
+
+
+def test_normals_match_brute_force_accumulation(body_model):
+    out = _forward(body_model, body_pose=np.random.default_rng(3).normal(size=(1, 63)) * 0.3)
+    v, f = out.vertices[0].astype(np.float64), body_model.faces
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    acc = np.zeros_like(v)
+    for c in range(3):
+        np.add.at(acc, f[:, c], fn)
+    acc /= np.linalg.norm(acc, axis=1, keepdims=True)
+    np.testing.assert_allclose(out.normals[0], acc, atol=1e-4)
+
+
+def test_every_part_has_vertices(body_model):
+    parts = np.unique(body_model.vertex_part)
+    assert set(parts) == set(range(1, len(PART_NAMES) + 1))
+
+
+def test_pkl_and_npz_files_load_alike(body_model, standin_path, tmp_path):
+    raw = dict(np.load(standin_path))
+    pkl = tmp_path / "SMPLX_NEUTRAL.pkl"
+    pkl.write_bytes(pickle.dumps(raw))
+    other = BodyModel.load(pkl)
+    pose = np.random.default_rng(4).normal(size=(1, 63)) * 0.3
+    np.testing.assert_allclose(_forward(other, body_pose=pose).vertices, _forward(body_model, body_pose=pose).vertices)
+
+
+def test_pickle_with_code_is_refused(tmp_path):
+    class Evil:
+        def __reduce__(self):
+            return (print, ("pwned",))
+
+    path = tmp_path / "evil.pkl"
+    path.write_bytes(pickle.dumps({"v_template": Evil()}))
+    with pytest.raises(InputError, match="refusing"):
+        BodyModel.load(path)
+
+
+def test_model_errors_name_the_file_and_key(tmp_path, standin_path):
+    with pytest.raises(InputError, match="not found"):
+        BodyModel.load(tmp_path / "missing.npz")
+    raw = dict(np.load(standin_path))
+    del raw["weights"]
+    path = tmp_path / "broken.npz"
+    np.savez(path, **raw)
+    with pytest.raises(InputError, match="weights"):
+        BodyModel.load(path)
+
+
+def test_nan_pose_is_rejected(body_model):
+    pose = np.zeros((1, 63)); pose[0, 5] = np.nan
+    with pytest.raises(InputError, match="NaN"):
+        _forward(body_model, body_pose=pose)
+
+
+def _raw(model):
+    return {k: v for k, v in np.load(model.path).items()}

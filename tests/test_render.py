@@ -1,0 +1,156 @@
+"""Ground-truth passes against analytic scenes; EXR layout; camera.json consistency."""
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from render.passes import cast_ground_truth
+from render.renderer import FrameRenderer, RenderSettings, fixed_camera, render_sequence
+from render.writers import read_exr
+from scenes.assembler import SceneAssembler
+from scenes.manifest import load_sequence
+from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+from tests.conftest import write_yaml
+
+W, H = 96, 72
+
+
+def _static_scene(tmp_path, mesh, name="thing", cls="other"):
+    mesh.export(tmp_path / f"{name}.obj")
+    path = write_yaml(tmp_path / "s.yaml", {"name": "analytic", "frames": 1,
+                                            "static": [{"name": name, "class": cls, "mesh": f"{name}.obj"}]})
+    return SceneAssembler(load_sequence(path))
+
+
+def _renderer(assembler, passes=("depth", "distance", "normal", "instance", "semantic")):
+    return FrameRenderer(assembler, RenderSettings(width=W, height=H, spp=4, passes=passes, progress=False))
+
+
+def test_plane_depth_is_exact_and_distance_is_depth_over_cos(tmp_path):
+    plane = trimesh.Trimesh([[3, -10, -10], [3, 10, -10], [3, 10, 10], [3, -10, 10]], [[0, 1, 2], [0, 2, 3]])
+    assembler = _static_scene(tmp_path, plane, "wall", "wall")
+    cam = PinholeCamera(intrinsics_from_fov(W, H, 70), look_at([0, 0, 0], [1, 0, 0]), W, H)
+    renderer = _renderer(assembler)
+    _, gt = renderer.render(0, cam)
+    np.testing.assert_array_less(np.abs(gt.depth - 3.0) / 3.0, 1e-4)
+    _, dirs, cos_z = cam.pixel_rays()
+    np.testing.assert_allclose(gt.distance.ravel(), gt.depth.ravel() / cos_z, rtol=1e-5)
+    # The wall faces the camera: normal (−x world) is −z in camera axes.
+    np.testing.assert_allclose(gt.normal.reshape(-1, 3), np.tile([0, 0, -1.0], (W * H, 1)), atol=1e-5)
+    assert (gt.instance == 1).all() and (gt.semantic == 23).all()
+
+
+def test_box_mask_equals_its_analytic_projection(tmp_path):
+    box = trimesh.creation.box(extents=[0.8, 0.5, 0.6])
+    box.apply_transform(trimesh.transformations.rotation_matrix(0.4, [0, 0, 1]))
+    box.apply_translation([2.5, 0.2, 0.1])
+    assembler = _static_scene(tmp_path, box, "box", "table")
+    cam = PinholeCamera(intrinsics_from_fov(W, H, 60), look_at([0, -0.5, 0.9], [2.5, 0.2, 0.1]), W, H)
+    _, gt = _renderer(assembler).render(0, cam)
+    # Silhouette of a convex box = convex hull of its projected corners (all in front of the camera).
+    from matplotlib.path import Path as MplPath
+    from scipy.spatial import ConvexHull
+
+    uv, z = cam.project(box.vertices)
+    assert (z > 0).all()
+    hull = uv[ConvexHull(uv).vertices]
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    centres = np.stack([u.ravel(), v.ravel()], 1).astype(float)
+    inside = MplPath(hull).contains_points(centres).reshape(H, W)
+    # Distance of each pixel centre to the hull's edges, to skip ambiguous pixels.
+    dist = np.full(len(centres), np.inf)
+    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
+        ab = b - a
+        s = np.clip(((centres - a) @ ab) / (ab @ ab), 0, 1)
+        dist = np.minimum(dist, np.linalg.norm(centres - (a + s[:, None] * ab), axis=1))
+    clear = dist.reshape(H, W) > 1e-3
+    assert inside.sum() > 300
+    np.testing.assert_array_equal((gt.instance == 1)[clear], inside[clear])
+
+
+def test_ground_truth_is_bit_identical_across_runs(demo_assembler):
+    renderer = FrameRenderer(demo_assembler, RenderSettings(width=W, height=H, spp=2, progress=False,
+                                                            passes=("depth", "normal", "instance", "part")))
+    cam = fixed_camera(demo_assembler, W, H)
+    _, a = renderer.render(12, cam)
+    renderer.render(30, cam)
+    _, b = renderer.render(12, cam)
+    for field in ("depth", "normal", "instance", "part"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+@pytest.fixture(scope="module")
+def rendered_demo(demo_manifest, tmp_path_factory):
+    out = tmp_path_factory.mktemp("render")
+    settings = RenderSettings(width=W, height=H, spp=4, progress=False)
+    render_sequence(demo_manifest, out, settings, frames=range(0, 40, 13))
+    return out
+
+
+def test_exr_has_documented_channels_types_and_size(rendered_demo):
+    import OpenEXR
+
+    with OpenEXR.File(str(rendered_demo / "exr" / "000013.exr"), separate_channels=True) as exr:
+        channels = exr.channels()
+        names = set(channels)
+        assert {"R", "G", "B", "A", "depth.Z", "normal.X", "normal.Y", "normal.Z", "instance", "semantic",
+                "contact", "part"} <= names
+        for name in ("instance", "semantic", "contact", "part"):
+            assert channels[name].pixels.dtype == np.uint32
+        assert channels["depth.Z"].pixels.dtype == np.float32
+        assert channels["R"].pixels.shape == (H, W)
+
+
+def test_body_vertices_project_onto_human_pixels(rendered_demo, demo_assembler):
+    cams = json.loads((rendered_demo / "camera.json").read_text())
+    labels = json.loads((rendered_demo / "labels.json").read_text())
+    human_id = int([k for k, v in labels["instances"].items() if v["class"] == "human"][0])
+    assert cams["convention"] == "opencv" and cams["width"] == W
+    frame = next(f for f in cams["frames"] if f["frame"] == 26)
+    channels = read_exr(rendered_demo / "exr" / "000026.exr")
+    K, w2c = np.array(frame["K"]), np.array(frame["world_to_camera"])
+    verts = demo_assembler.body(26).vertices.astype(np.float64)
+    cam_pts = verts @ w2c[:3, :3].T + w2c[:3, 3]
+    uv = cam_pts @ K.T
+    uv = uv[:, :2] / uv[:, 2:]
+    pix = np.round(uv).astype(int)
+    ok = (pix[:, 0] >= 0) & (pix[:, 0] < W) & (pix[:, 1] >= 0) & (pix[:, 1] < H)
+    depth = channels["depth.Z"][pix[ok, 1], pix[ok, 0]]
+    # Unoccluded: the rendered surface at that pixel is the vertex itself (within 2 cm).
+    visible = np.abs(depth - cam_pts[ok, 2]) < 0.02
+    assert visible.sum() > 200
+    ids = channels["instance"][pix[ok, 1], pix[ok, 0]][visible]
+    assert (ids == human_id).mean() > 0.97
+
+
+def test_outputs_and_previews_exist(rendered_demo):
+    for rel in ("rgb/000000.png", "preview/depth/000000.png", "preview/instance/000013.png",
+                "preview/contact/000026.png", "preview.mp4", "meta.json", "camera_plan.json",
+                "plots/camera_theta.png", "annotations/contact.npz"):
+        assert (rendered_demo / rel).is_file(), rel
+    meta = json.loads((rendered_demo / "meta.json").read_text())
+    assert meta["variant"] == "llvm_ad_rgb" and meta["resolution"] == [W, H]
+    rgb = read_exr(rendered_demo / "exr" / "000000.exr")
+    assert np.isfinite(rgb["R"]).all() and rgb["R"].mean() > 0.01
+
+
+def test_contact_channel_shows_touched_instances(rendered_demo):
+    labels = json.loads((rendered_demo / "labels.json").read_text())
+    ids = set()
+    for f in ("000000", "000013", "000026", "000039"):
+        ids |= set(np.unique(read_exr(rendered_demo / "exr" / f"{f}.exr")["contact"]).tolist())
+    assert {str(i) for i in ids - {0}} <= set(labels["instances"])
+    assert len(ids - {0}) >= 1  # the feet touch the floor
+
+
+def test_libllvm_problems_stop_with_a_clear_message(monkeypatch):
+    from scenes import mitsuba_runtime
+
+    monkeypatch.setenv("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM-15.so.1")
+    with pytest.raises(mitsuba_runtime.BackendError, match="libllvm19"):
+        mitsuba_runtime.ensure_libllvm()
+    monkeypatch.delenv("DRJIT_LIBLLVM_PATH")
+    monkeypatch.setattr(mitsuba_runtime, "_LLVM_GLOBS", ("/nonexistent/libLLVM*.so",))
+    with pytest.raises(mitsuba_runtime.BackendError, match="apt-get install libllvm19"):
+        mitsuba_runtime.ensure_libllvm()
