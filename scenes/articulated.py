@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .meshes import MeshPart, _part_from_trimesh
+from .meshes import MeshPart, load_mesh_parts
 
 LIMIT_TOLERANCE = 1e-6
 
@@ -19,7 +19,9 @@ class ArticulatedModel:
         if not self.path.is_file():
             raise InputError("URDF file not found", file=self.path)
         try:
-            self.urdf = yourdfpy.URDF.load(str(self.path), build_scene_graph=True, load_meshes=True)
+            # Meshes are loaded here, not by yourdfpy: its loader merges multi-material OBJs into
+            # one mesh and drops their textures.
+            self.urdf = yourdfpy.URDF.load(str(self.path), build_scene_graph=True, load_meshes=False)
         except Exception as exc:
             raise InputError(f"cannot parse URDF ({type(exc).__name__}: {exc})", file=self.path) from None
         self.joint_names = list(self.urdf.actuated_joint_names)
@@ -29,14 +31,33 @@ class ArticulatedModel:
             lo = -np.inf if limit is None or limit.lower is None else limit.lower
             hi = np.inf if limit is None or limit.upper is None else limit.upper
             self.limits[name] = (lo, hi)
-        scene = self.urdf.scene
-        self._geometry_nodes = list(scene.graph.nodes_geometry)
         self.parts: list[MeshPart] = []
-        for node in self._geometry_nodes:
-            _, geometry_name = scene.graph[node]
-            part = _part_from_trimesh(node, scene.geometry[geometry_name], self.path)
-            if part is not None:
-                self.parts.append(part)
+        self._part_links = []    # link name of each part
+        self._part_offsets = []  # link-from-part: visual origin · scale · the file's node transform
+        for link in self.urdf.robot.links:
+            for visual in link.visuals:
+                mesh = visual.geometry.mesh if visual.geometry is not None else None
+                if mesh is None:
+                    continue
+                origin = np.eye(4) if visual.origin is None else np.asarray(visual.origin)
+                scale = np.eye(4)
+                if mesh.scale is not None:
+                    scale[:3, :3] = np.diag(np.broadcast_to(np.asarray(mesh.scale, float), 3))
+                for part in load_mesh_parts(self._resolve(mesh.filename)):
+                    part.name = f"{link.name}/{part.name}"
+                    self.parts.append(part)
+                    self._part_links.append(link.name)
+                    self._part_offsets.append(origin @ scale @ part.node_transform)
+                    part.node_transform = np.eye(4)
+        if not self.parts:
+            raise InputError("URDF has no visual meshes", file=self.path)
+
+    def _resolve(self, filename):
+        name = filename.replace("package://", "").replace("file://", "")
+        path = Path(name) if Path(name).is_absolute() else self.path.parent / name
+        if not path.is_file():
+            raise InputError(f"URDF mesh '{filename}' not found", file=path)
+        return path
 
     def check_limits(self, joint_values: dict, file=None):
         for name, values in joint_values.items():
@@ -52,14 +73,14 @@ class ArticulatedModel:
     def part_transforms(self, joint_values: dict, frames: int) -> np.ndarray:
         """(frames, P, 4, 4): object-from-part transform of each visual part per frame."""
         out = np.empty((frames, len(self.parts), 4, 4))
-        names = [p.name for p in self.parts]
-        # Frames with equal joint values share FK: most objects rest most of the time.
         keys = np.stack([np.asarray(joint_values.get(j, np.zeros(frames)), np.float64)
                          for j in self.joint_names], axis=1) if self.joint_names else np.zeros((frames, 0))
+        # Frames with equal joint values share FK: most objects rest most of the time.
         unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+        offsets = np.stack(self._part_offsets)
+        base = self.urdf.base_link
         for row, cfg in enumerate(unique):
             self.urdf.update_cfg(dict(zip(self.joint_names, cfg)))
-            graph = self.urdf.scene.graph
-            mats = np.stack([graph.get(name)[0] for name in names])
-            out[inverse.reshape(-1) == row] = mats
+            links = {name: self.urdf.get_transform(frame_to=name, frame_from=base) for name in set(self._part_links)}
+            out[inverse.reshape(-1) == row] = np.stack([links[n] for n in self._part_links]) @ offsets
         return out

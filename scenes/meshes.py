@@ -86,7 +86,9 @@ def load_mesh_parts(path, up="z") -> list[MeshPart]:
     if not path.is_file():
         raise InputError("mesh file not found", file=path)
     try:
-        scene = trimesh.load(path, force="scene", process=False)
+        # PartNet-Mobility's materials point at ../images/: let texture paths leave the folder.
+        resolver = trimesh.resolvers.FilePathResolver(path.parent, allow_anywhere=True)
+        scene = trimesh.load(path, force="scene", process=False, resolver=resolver)
     except Exception as exc:  # trimesh raises many kinds for corrupt files
         raise InputError(f"cannot read mesh ({type(exc).__name__}: {exc})", file=path) from None
     parts = []

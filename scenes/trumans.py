@@ -48,10 +48,16 @@ def scene_number(name):
 
 def load_object_npy(path):
     """An object-dtype .npy (a pickled dict) read with the numpy-only unpickler."""
+    import pickle
+
+    fmt = np.lib.format
     with open(path, "rb") as fh:
-        version = np.lib.format.read_magic(fh)
-        np.lib.format._read_array_header(fh, version)
-        data = _NumpyOnlyUnpickler(io.BytesIO(fh.read()), encoding="latin1").load()
+        version = fmt.read_magic(fh)
+        (fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0)(fh)
+        try:
+            data = _NumpyOnlyUnpickler(io.BytesIO(fh.read()), encoding="latin1").load()
+        except (pickle.UnpicklingError, EOFError) as exc:
+            raise InputError(f"not a numpy-only pickle ({exc})", file=path) from None
     if isinstance(data, np.ndarray) and data.dtype == object and data.shape == ():
         data = data.item()
     return data

@@ -1,0 +1,65 @@
+"""The command line end to end on tiny settings, and its error handling."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from render.cli import main
+
+
+def test_demo_runs_the_whole_pipeline(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--frames", "12", "--res", "48x36", "--spp", "2", "--quiet"]) == 0
+    render = tmp_path / "render"
+    for rel in ("exr/000011.exr", "rgb/000000.png", "preview.mp4", "camera.json", "camera_plan.json",
+                "labels.json", "meta.json", "annotations/contact.npz", "annotations/keypoints.npz",
+                "annotations/penetration.json", "annotations/plots/penetration_curve.png",
+                "plots/camera_map.png", "plots/camera_visibility.png"):
+        assert (render / rel).is_file(), rel
+    assert (tmp_path / "sequence" / "sequence.yaml").is_file()
+    assert "outputs under" in capsys.readouterr().out
+    contact = np.load(render / "annotations" / "contact.npz")
+    assert contact["contact"].shape == (12, 10475) and contact["contact_instance"].dtype == np.int32
+    kp = np.load(render / "annotations" / "keypoints.npz")
+    assert kp["joints_2d"].shape == (12, 55, 2) and set(np.unique(kp["visibility"])) <= {0, 1, 2}
+
+
+def test_preview_export_camera_annotate_commands(tmp_path, demo_manifest):
+    png = tmp_path / "p.png"
+    assert main(["preview", str(demo_manifest), "--frame", "3", "--res", "40x30", "--spp", "2", "--out", str(png)]) == 0
+    assert png.stat().st_size > 100
+    assert main(["export", str(demo_manifest), "--frame", "3", "--out", str(tmp_path / "f.glb")]) == 0
+    assert main(["camera", str(demo_manifest), "--out", str(tmp_path / "cam"), "--plot", "--res", "40x30"]) == 0
+    plan = json.loads((tmp_path / "cam" / "camera_plan.json").read_text())
+    assert len(plan["chosen"]) == len(plan["keyframes"])
+    assert main(["annotate", str(demo_manifest), "--out", str(tmp_path / "cam"), "--quiet"]) == 0
+    world = np.load(tmp_path / "cam" / "annotations" / "smplx_camera.npz")
+    assert world["K"].shape == (40, 3, 3)
+
+
+def test_camera_frame_params_reproduce_the_body_in_camera_coordinates(tmp_path, demo_manifest, demo_assembler):
+    """SMPL-X parameters written for the camera frame, run through the body model, give the
+    world body transformed by world_to_camera (an independent check of the re-parameterisation)."""
+    main(["camera", str(demo_manifest), "--out", str(tmp_path), "--res", "40x30"])
+    main(["annotate", str(demo_manifest), "--out", str(tmp_path), "--quiet"])
+    cam = np.load(tmp_path / "annotations" / "smplx_camera.npz")
+    t = 17
+    model = demo_assembler.body_model
+    out = model.forward(cam["global_orient"][t:t + 1], cam["body_pose"][t:t + 1], cam["left_hand_pose"][t:t + 1],
+                        cam["right_hand_pose"][t:t + 1], cam["transl"][t:t + 1], betas=cam["betas"],
+                        with_normals=False)
+    w2c = cam["world_to_camera"][t]
+    expected = demo_assembler.body(t).vertices @ w2c[:3, :3].T + w2c[:3, 3]
+    np.testing.assert_allclose(out.vertices[0], expected, atol=1e-4)
+
+
+def test_bad_input_exits_2_with_a_message(tmp_path, capsys):
+    assert main(["render", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "missing.yaml" in err and "not found" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_console_script_help():
+    result = subprocess.run([sys.executable, "-m", "render.cli", "--help"], capture_output=True, text=True)
+    assert result.returncode == 0 and "import-trumans" in result.stdout

@@ -1,0 +1,128 @@
+"""Integration tests on real inputs no one here wrote (../shared/fixtures). Skipped, with a
+message, only where that folder is absent (a user's clone); CI always has it."""
+import numpy as np
+import pytest
+import trimesh
+import yaml
+
+from tests.conftest import FIXTURES, write_yaml
+
+pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason=f"real fixtures not found at {FIXTURES}")
+TRUMANS = FIXTURES / "trumans"
+SEGMENT = TRUMANS / "2023-02-12@22-16-01_smplx_results.pkl"
+CABINET = FIXTURES / "partnet-mobility" / "40147" / "mobility.urdf"
+
+
+@pytest.fixture(scope="module")
+def imported(tmp_path_factory):
+    from scenes.trumans import import_trumans
+
+    out = tmp_path_factory.mktemp("trumans")
+    paths = import_trumans(SEGMENT, out, "standin", scene_mesh=TRUMANS / "room.glb", scene_id=75)
+    return paths[0]
+
+
+def test_import_segment_converts_to_z_up_and_tags_split(imported):
+    from scenes.assembler import SceneAssembler
+    from scenes.manifest import load_sequence
+
+    seq = load_sequence(imported)
+    assert seq.frames == 2660 and seq.manifest.split == "val" and seq.fps == 30
+    assembler = SceneAssembler(seq)
+    pts = np.vstack([v for _, _, v in assembler.world_parts(0)])
+    lo, hi = pts.min(0), pts.max(0)
+    assert hi[2] - lo[2] < 4.5 and lo[2] > -0.5           # the room's height is along z now
+    assert -4.5 < lo[1] < -3.9 and 3.7 < hi[1] < 4.3       # y-up z in [-4.0, 4.2] became y = −z
+    for t in (0, 1300, 2659):
+        joints = assembler.body(t).joints
+        assert joints[15, 2] > joints[0, 2] > joints[7, 2]  # upright in z: head > pelvis > ankle
+    labels = seq.labels()["instances"]
+    names = {v["name"] for v in labels.values()}
+    assert "scene/sofa_032.002" in names and len(names) == 13  # 12 glTF nodes + the human
+
+
+def test_import_refuses_code_in_pickles(tmp_path):
+    import pickle
+
+    from scenes.errors import InputError
+    from scenes.trumans import import_trumans
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("pwned",))
+
+    bad = tmp_path / "x_smplx_results.pkl"
+    bad.write_bytes(pickle.dumps({"global_orient": Evil()}))
+    with pytest.raises(InputError, match="refusing"):
+        import_trumans(tmp_path, tmp_path / "out", "standin")
+
+
+def test_room_glb_renders_textured(imported, tmp_path):
+    from render.renderer import FrameRenderer, RenderSettings
+    from scenes.assembler import SceneAssembler
+    from scenes.manifest import load_sequence
+    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+
+    assembler = SceneAssembler(load_sequence(imported))
+    textured = [p for inst in assembler.instances for p in inst.parts if p.material.texture is not None]
+    assert len(textured) >= 8 and all(p.uv is not None for p in textured)
+    renderer = FrameRenderer(assembler, RenderSettings(width=96, height=72, spp=8, progress=False,
+                                                       passes=("rgb", "instance")))
+    cam = PinholeCamera(intrinsics_from_fov(96, 72, 80), look_at([0.0, -3.5, 1.6], [0.0, 0.5, 0.6]), 96, 72)
+    rgb, gt = renderer.render(0, cam)
+    assert len(np.unique(gt.instance)) >= 5
+    assert np.isfinite(rgb).all() and rgb.mean() > 0.02
+    # Texture detail: colour varies within a single instance.
+    biggest = np.bincount(gt.instance.ravel())[1:].argmax() + 1
+    assert rgb[gt.instance == biggest].std(axis=0).max() > 0.01
+
+
+def _trimesh_contact(mesh, points, normals, threshold, angle_deg):
+    """Independent reference: trimesh's exact closest points and signed distance."""
+    closest, dist, _ = trimesh.proximity.closest_point(mesh, points)
+    inside = mesh.contains(points)
+    vec = closest - points
+    cos = np.einsum("ij,ij->i", normals, vec) / np.maximum(np.linalg.norm(vec, axis=1), 1e-12)
+    return inside | ((dist <= threshold) & (cos > np.cos(np.radians(angle_deg))))
+
+
+@pytest.mark.parametrize("name", ["table", "sofa", "basin", "bed"])
+def test_contact_agrees_with_trimesh_on_watertight_objects(name, tmp_path):
+    from annotate.contact import ContactAnnotator, ContactConfig
+    from scenes.assembler import SceneAssembler
+    from scenes.manifest import load_sequence
+
+    mesh = trimesh.load(TRUMANS / "objects" / f"{name}.obj", force="mesh")
+    path = write_yaml(tmp_path / "s.yaml", {"name": name, "frames": 1, "static": [
+        {"name": name, "class": "other", "mesh": str(TRUMANS / "objects" / f"{name}.obj")}]})
+    annotator = ContactAnnotator(SceneAssembler(load_sequence(path)), ContactConfig(distance_threshold=0.02))
+    rng = np.random.default_rng(0)
+    surface, face = trimesh.sample.sample_surface(mesh, 3000, seed=1)
+    offsets = rng.uniform(-0.04, 0.04, (3000, 1)) * mesh.face_normals[face]
+    points = surface + offsets + rng.normal(scale=0.003, size=(3000, 3))
+    normals = rng.normal(size=(3000, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    ours = annotator.label(points, normals, 0).contact
+    reference = _trimesh_contact(mesh, points, normals, 0.02, 60.0)
+    assert (ours == reference).mean() > 0.995
+
+
+def test_partnet_cabinet_loads_and_articulates(tmp_path):
+    from scenes.assembler import SceneAssembler
+    from scenes.errors import InputError
+    from scenes.manifest import load_sequence
+
+    np.savez(tmp_path / "joints.npz", joint_0=np.array([0.0, 1.2]), joint_1=np.array([0.0, 0.3]))
+    spec = {"name": "cab", "frames": 2, "articulated": [
+        {"name": "cabinet", "class": "cabinet", "urdf": str(CABINET), "joints": "joints.npz", "scale": 0.6,
+         "up": "y"}]}
+    assembler = SceneAssembler(load_sequence(write_yaml(tmp_path / "s.yaml", spec)))
+    cab = assembler.instance("cabinet")
+    assert len(cab.parts) > 10 and any(p.material.texture is not None for p in cab.parts)
+    moved = [np.abs(cab.part_transforms(1)[i] - cab.part_transforms(0)[i]).max() > 1e-6 for i in range(len(cab.parts))]
+    assert any(moved) and not all(moved)  # door and drawer move, the body does not
+    pts = np.vstack([v for _, _, v in assembler.world_parts(0)])
+    assert 0.5 < pts[:, 2].max() - pts[:, 2].min() < 2.0  # scaled to metres, standing along z
+    np.savez(tmp_path / "joints.npz", joint_0=np.array([0.0, 2.0]), joint_1=np.array([0.0, 0.3]))
+    with pytest.raises(InputError, match=r"joint_0.*frame 1"):
+        load_sequence(tmp_path / "s.yaml")
