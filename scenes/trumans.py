@@ -133,7 +133,7 @@ def import_release(root, out_dir, model, segment=None, splits=None):
         if key != "scene_list" and len(arr) != total:
             raise InputError(f"has {len(arr)} rows, seg_name has {total}", file=root / f"{key}.npy", frame=min(len(arr), total))
     written = []
-    for seg in dict.fromkeys(seg_names):
+    for seg in map(str, dict.fromkeys(seg_names)):
         if segment is not None and seg != segment:
             continue
         rows = np.flatnonzero(seg_names == seg)
