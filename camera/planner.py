@@ -80,7 +80,8 @@ def active_hand(distances, threshold):
     return min(distances, key=distances.get)
 
 
-def visibility_counts(assembler, scenes, cfg, keyframes, joints_k, origin_k, facing_k, angles, hands):
+def visibility_counts(assembler, scenes, cfg, keyframes, joints_k, origin_k, facing_k, angles, hands,
+                      body_vertices=None):
     """Visible-joint counts (K, N) and proposal validity (K, N) and radii (K, N)."""
     k_count, n = len(keyframes), len(angles)
     K = intrinsics_from_fov(cfg.width, cfg.height_px, cfg.fov_x)
@@ -106,7 +107,7 @@ def visibility_counts(assembler, scenes, cfg, keyframes, joints_k, origin_k, fac
     t_dynamic = np.empty_like(t_static)
     t0 = time.perf_counter()
     for k, frame in enumerate(keyframes):
-        scenes.set_frame(frame)
+        scenes.set_frame(frame, None if body_vertices is None else body_vertices[k])
         t_dynamic[k] = scenes.first_hit_dynamic(o[k].reshape(-1, 3), d[k].reshape(-1, 3),
                                                 max_t[k].ravel()).reshape(n, j_count)
     dynamic_s = time.perf_counter() - t0
@@ -147,10 +148,11 @@ def plan_sequence(assembler, cfg: PlannerConfig | None = None, variant="llvm_ad_
     t0 = time.perf_counter()
     frames = assembler.frames
     joints = assembler.body_joints()
+    keyframes = keyframe_indices(frames, cfg.keyframe_interval)
+    key_bodies = [b.vertices for b in assembler.bodies(keyframes)]
     timings["body_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     origin, facing = human_frames(joints, cfg.facing_sigma)
-    keyframes = keyframe_indices(frames, cfg.keyframe_interval)
     angles = np.linspace(0.0, 2 * np.pi, cfg.proposals, endpoint=False)  # 0 = in front of the body
     trees = _dynamic_trees(assembler)
     hands = [active_hand(hand_object_distances(assembler, int(f), joints[f], trees), cfg.active_hand_distance)
@@ -161,7 +163,8 @@ def plan_sequence(assembler, cfg: PlannerConfig | None = None, variant="llvm_ad_
     timings["scene_build_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     counts, valid, radius_kn, ray_stats = visibility_counts(
-        assembler, scenes, cfg, keyframes, joints[keyframes], origin[keyframes], facing[keyframes], angles, hands)
+        assembler, scenes, cfg, keyframes, joints[keyframes], origin[keyframes], facing[keyframes], angles, hands,
+        key_bodies)
     timings["visibility_s"] = time.perf_counter() - t0
     timings.update(ray_stats)
     joint_count = len(HAND_JOINT_SETS["right"])

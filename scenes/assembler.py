@@ -60,15 +60,9 @@ class SceneAssembler:
         if index not in self._cache:
             if len(self._cache) > 8:
                 self._cache.pop(next(iter(self._cache)))
-            human = self.sequence.human
             window = slice(index * BODY_BLOCK, min((index + 1) * BODY_BLOCK, self.frames))
-            p = {k: (v if k == "betas" else v[window]) for k, v in human.params.items()}
-            out = self.body_model.forward(
-                p["global_orient"], p["body_pose"], p["left_hand_pose"], p["right_hand_pose"],
-                p["transl"], betas=p["betas"], jaw_pose=p.get("jaw_pose"), leye_pose=p.get("leye_pose"),
-                reye_pose=p.get("reye_pose"), expression=p.get("expression"),
-                use_pca=human.use_pca, flat_hand_mean=human.flat_hand_mean)
-            m = human.model_to_world
+            out = self.body_model.forward(**self._model_kwargs(self._params(window)))
+            m = self.sequence.human.model_to_world
             self._cache[index] = (
                 transform_points(m, out.vertices).astype(np.float32),
                 transform_points(m, out.joints).astype(np.float32),
@@ -85,10 +79,33 @@ class SceneAssembler:
         k = frame % BODY_BLOCK
         return BodyState(v[k], j[k], n[k])
 
+    def _params(self, frames):
+        human = self.sequence.human
+        return {k: (v if k == "betas" else v[frames]) for k, v in human.params.items()}
+
+    def _model_kwargs(self, p):
+        human = self.sequence.human
+        return dict(global_orient=p["global_orient"], body_pose=p["body_pose"],
+                    left_hand_pose=p["left_hand_pose"], right_hand_pose=p["right_hand_pose"],
+                    transl=p["transl"], betas=p["betas"], jaw_pose=p.get("jaw_pose"),
+                    leye_pose=p.get("leye_pose"), reye_pose=p.get("reye_pose"),
+                    expression=p.get("expression"), use_pca=human.use_pca, flat_hand_mean=human.flat_hand_mean)
+
     def body_joints(self, frames=None) -> np.ndarray:
-        """(T, 55, 3) world joints for the given frames (default: all)."""
-        frames = range(self.frames) if frames is None else frames
-        return np.stack([self.body(t).joints for t in frames])
+        """(T, 55, 3) world joints for the given frames (default: all), without skinning the mesh."""
+        frames = np.arange(self.frames) if frames is None else np.asarray(list(frames))
+        joints = self.body_model.joints(**self._model_kwargs(self._params(frames)))
+        return transform_points(self.sequence.human.model_to_world, joints).astype(np.float32)
+
+    def bodies(self, frames) -> list:
+        """BodyState for an arbitrary set of frames, evaluated in one batch (e.g. keyframes)."""
+        frames = np.asarray(list(frames))
+        out = self.body_model.forward(**self._model_kwargs(self._params(frames)))
+        m = self.sequence.human.model_to_world
+        v, j, n = (transform_points(m, out.vertices), transform_points(m, out.joints),
+                   transform_vectors(m, out.normals))
+        return [BodyState(v[i].astype(np.float32), j[i].astype(np.float32), n[i].astype(np.float32))
+                for i in range(len(frames))]
 
     def frame(self, t: int) -> FrameState:
         if not 0 <= t < self.frames:

@@ -117,12 +117,9 @@ class BodyModel:
         betas = np.asarray(betas, np.float32)
         return np.einsum("vck,k->vc", self.shape_dirs[:, :, : len(betas)], betas)
 
-    def forward(self, global_orient, body_pose, left_hand_pose, right_hand_pose, transl,
-                betas=None, jaw_pose=None, leye_pose=None, reye_pose=None, expression=None,
-                use_pca=False, flat_hand_mean=True, with_normals=True):
-        """Pose arrays per frame (axis-angle, radians): global_orient (T,3), body_pose (T,63),
-        hand poses (T,45) or (T,K) PCA, jaw/leye/reye (T,3), expression (T,E), transl (T,3) metres;
-        betas (B,) for the whole sequence. Returns BodyOutput in the model's frame."""
+    def _full_pose(self, global_orient, body_pose, left_hand_pose, right_hand_pose, jaw_pose, leye_pose,
+                   reye_pose, use_pca, flat_hand_mean):
+        """(T, 55*3) axis-angle of every joint, in SMPL-X's joint order."""
         frames = len(global_orient)
         zeros3 = np.zeros((frames, 3), np.float32)
         full_pose = np.concatenate(
@@ -137,7 +134,36 @@ class BodyModel:
             ],
             axis=1,
         )
-        check_finite(full_pose, field="pose")
+        return check_finite(full_pose, field="pose")
+
+    def joints(self, global_orient, body_pose, left_hand_pose, right_hand_pose, transl, betas=None,
+               jaw_pose=None, leye_pose=None, reye_pose=None, expression=None, use_pca=False,
+               flat_hand_mean=True):
+        """Posed joints only (T, 55, 3), without skinning the mesh: cheap for long sequences."""
+        full_pose = self._full_pose(global_orient, body_pose, left_hand_pose, right_hand_pose, jaw_pose,
+                                    leye_pose, reye_pose, use_pca, flat_hand_mean)
+        frames = len(full_pose)
+        rot = Rotation.from_rotvec(full_pose.reshape(-1, 3).astype(np.float64)).as_matrix()
+        rot = rot.reshape(frames, NUM_JOINTS, 3, 3).astype(np.float32)
+        v_shaped = self.v_template + self._shape_offsets(betas)
+        joints_rest = np.broadcast_to(self.joint_regressor @ v_shaped, (frames, NUM_JOINTS, 3))
+        if expression is not None and np.asarray(expression).shape[1] > 0:
+            expression = np.asarray(expression, np.float32)
+            num_expr = min(expression.shape[1], self.expr_dirs.shape[2])
+            regressed = np.einsum("jv,vck->jck", self.joint_regressor, self.expr_dirs[:, :, :num_expr])
+            joints_rest = joints_rest + np.einsum("jck,tk->tjc", regressed, expression[:, :num_expr])
+        _, posed = self._chain_transforms(rot, np.ascontiguousarray(joints_rest))
+        return posed + np.asarray(transl, np.float32).reshape(frames, 1, 3)
+
+    def forward(self, global_orient, body_pose, left_hand_pose, right_hand_pose, transl,
+                betas=None, jaw_pose=None, leye_pose=None, reye_pose=None, expression=None,
+                use_pca=False, flat_hand_mean=True, with_normals=True):
+        """Pose arrays per frame (axis-angle, radians): global_orient (T,3), body_pose (T,63),
+        hand poses (T,45) or (T,K) PCA, jaw/leye/reye (T,3), expression (T,E), transl (T,3) metres;
+        betas (B,) for the whole sequence. Returns BodyOutput in the model's frame."""
+        full_pose = self._full_pose(global_orient, body_pose, left_hand_pose, right_hand_pose, jaw_pose,
+                                    leye_pose, reye_pose, use_pca, flat_hand_mean)
+        frames = len(full_pose)
         v_shaped = self.v_template + self._shape_offsets(betas)
         transl = np.asarray(transl, np.float32).reshape(frames, 3)
         expression = None if expression is None else np.asarray(expression, np.float32)

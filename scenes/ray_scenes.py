@@ -32,15 +32,16 @@ class RayScenes:
         self.dynamic_triangles = sum(len(part.faces) for _, _, _, part in self._moving) + (
             len(assembler.body_model.faces) if self.has_body else 0)
 
-    def set_frame(self, t):
+    def set_frame(self, t, body_vertices=None):
+        """Move the dynamic scene to frame t (body_vertices: pass them when already evaluated)."""
         if self.dynamic is None:
             return
-        state = self.assembler.frame(t)
         for key, inst, p, part in self._moving:
             set_mesh_vertices(self.mi, self.dynamic_params, key,
-                              transform_points(state.part_transforms[inst.id][p], part.vertices))
+                              transform_points(inst.part_transforms(t)[p], part.vertices))
         if self.has_body:
-            set_mesh_vertices(self.mi, self.dynamic_params, "human", state.body.vertices)
+            vertices = self.assembler.body(t).vertices if body_vertices is None else body_vertices
+            set_mesh_vertices(self.mi, self.dynamic_params, "human", vertices)
         self.dynamic_params.update()
 
     def _cast(self, scene, origins, dirs, max_t):

@@ -157,3 +157,11 @@ def test_nan_pose_is_rejected(body_model):
 
 def _raw(model):
     return {k: v for k, v in np.load(model.path).items()}
+
+
+def test_joints_only_path_equals_full_forward(body_model):
+    rng = np.random.default_rng(5)
+    args = dict(global_orient=rng.normal(size=(3, 3)) * 0.3, body_pose=rng.normal(size=(3, 63)) * 0.3,
+                left_hand_pose=rng.normal(size=(3, 45)) * 0.3, right_hand_pose=rng.normal(size=(3, 45)) * 0.3,
+                transl=rng.normal(size=(3, 3)), betas=rng.normal(size=10), expression=rng.normal(size=(3, 10)))
+    np.testing.assert_allclose(body_model.joints(**args), body_model.forward(**args).joints, atol=1e-5)
