@@ -198,12 +198,15 @@ class BodyModel:
         pose_feature = (rot[:, 1:] - np.eye(3, dtype=np.float32)).reshape(frames, -1)
         v_posed = (v + pose_feature @ self.pose_dirs).reshape(frames, num_verts, 3)
         transforms, posed_joints = self._chain_transforms(rot, np.ascontiguousarray(joints_rest))
-        # Per-vertex blended transforms: (V, J) @ (J, T*12) as one BLAS product.
-        blended = self.weights @ transforms.transpose(1, 0, 2, 3).reshape(NUM_JOINTS, -1)
-        blended = blended.reshape(num_verts, frames, 3, 4).transpose(1, 0, 2, 3)  # (T, V, 3, 4)
+        # Per-vertex blended transforms: (V, J) @ (J, T*12) as one BLAS product, kept in its
+        # (V, T, 3, 4) layout; the (smaller) posed vertices are moved to (V, T, 3) instead.
+        blended = (self.weights @ transforms.transpose(1, 0, 2, 3).reshape(NUM_JOINTS, -1))
+        blended = blended.reshape(num_verts, frames, 3, 4)
+        v_posed = np.ascontiguousarray(v_posed.transpose(1, 0, 2))
         verts = blended[..., 3].copy()
         for k in range(3):
             verts += blended[..., k] * v_posed[:, :, k, None]
+        verts = verts.transpose(1, 0, 2)
         return verts, posed_joints
 
     def _chain_transforms(self, rot, joints_rest):

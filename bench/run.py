@@ -1,0 +1,36 @@
+"""Benchmarks for the issues' numbers. `python bench/run.py` lists them; `python bench/run.py NAME`
+runs one and prints its figures as one JSON object on its last line."""
+import importlib
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+BENCHMARKS = {
+    "body_model": ("bench.bench_body", "SMPL-X-sized stand-in, 1,000 frames, pose correctives on (>= 500 frames/s)"),
+    "assembler_room": ("bench.bench_assembler", "load the real room.glb fixture and build the frame state"),
+    "render_overhead": ("bench.bench_render", "640x480, 64 spp, depth 8, ~20k-triangle room + body: our frame vs plain Mitsuba (<= 10 %)"),
+    "gt_passes": ("bench.bench_gt", "demo at 640x480, depth/normal/ids/contact without RGB, update + write (>= 8 frames/s)"),
+    "memory": ("bench.bench_memory", "RSS over 300 frames in one process (< 10 % growth after frame 20)"),
+    "camera_plan": ("bench.bench_camera", "plan 18,000 frames: 600 keyframes x 20 proposals x 16 joints (<= 15 s)"),
+    "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
+}
+
+
+def main(argv):
+    if len(argv) < 2:
+        for name, (_, what) in BENCHMARKS.items():
+            print(f"{name:16s} {what}")
+        return 0
+    name = argv[1]
+    if name not in BENCHMARKS:
+        print(f"unknown benchmark '{name}'; run without arguments for the list", file=sys.stderr)
+        return 2
+    result = importlib.import_module(BENCHMARKS[name][0]).run()
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
