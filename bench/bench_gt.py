@@ -31,6 +31,7 @@ def run(frames=60):
     for t in range(frames):
         _, gt = renderer.render(t, cameras[t], contacts[t])
         renderer.write(out, t, None, gt)
+    renderer.flush()
     total = time.perf_counter() - t0
     split = {k: v["mean_s"] for k, v in renderer.timings.summary().items() if k != "rgb"}
     return {"benchmark": "gt_passes", "frames": frames, "resolution": [640, 480], "fps": frames / total,

@@ -24,6 +24,7 @@ def run(frames=300, res=(320, 240)):
         renderer.write(out, t, rgb, gt)
         if t % 10 == 0 or t == frames - 1:
             samples.append((t, rss_mib()))
+    renderer.flush()
     at20 = next(m for t, m in samples if t >= 20)
     final = samples[-1][1]
     return {"benchmark": "memory", "frames": frames, "rss_mib_frame20": at20, "rss_mib_final": final,

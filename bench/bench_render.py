@@ -71,6 +71,7 @@ def run(frames=(30, 60)):
         t0 = time.perf_counter()
         rgb, gt = renderer.render(t, cameras[t], vertex_part)
         renderer.write(out, t, rgb, gt)
+        renderer.flush()  # the whole frame, files on disk
         ours.append(time.perf_counter() - t0)
         for key in parts:
             parts[key].append(getattr(renderer.timings, key)[-1])

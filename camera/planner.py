@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from scenes.conventions import transform_points
-from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+from scenes.pinhole import intrinsics_from_fov
 from scenes.smplx_layout import HAND_JOINT_SETS
 
 from .dp import viterbi
@@ -116,14 +116,20 @@ def visibility_counts(assembler, scenes, cfg, keyframes, joints_k, origin_k, fac
     t_hit = np.where(np.isfinite(t_hit), t_hit, length)
     hit = o + d * t_hit[..., None]
     near = np.linalg.norm(hit - targets[:, None], axis=-1) < cfg.visible_distance
-    inside = np.zeros_like(near)
-    for k in range(k_count):
-        for i in range(n):
-            target = np.array([origin_k[k, 0], origin_k[k, 1], eyes[k, i, 2]])
-            cam = PinholeCamera(K, look_at(eyes[k, i], target), cfg.width, cfg.height_px)
-            uv, z = cam.project(hit[k, i])
-            inside[k, i] = (z > 0) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= cfg.width - 0.5) & \
-                (uv[:, 1] >= -0.5) & (uv[:, 1] <= cfg.height_px - 0.5)
+    # Project every hit into its own proposal camera at once (optical axis horizontal, towards
+    # the body's vertical axis: the rows of look_at's rotation, vectorised).
+    forward = np.zeros_like(eyes)
+    forward[..., :2] = origin_k[:, None, :2] - eyes[..., :2]
+    forward /= np.linalg.norm(forward, axis=-1, keepdims=True)
+    right = np.cross(forward, np.array([0.0, 0.0, 1.0]))
+    right /= np.linalg.norm(right, axis=-1, keepdims=True)
+    down = np.cross(forward, right)
+    rel = hit - eyes[:, :, None]
+    cam = np.stack([np.einsum("knjc,knc->knj", rel, axis) for axis in (right, down, forward)], axis=-1)
+    z = cam[..., 2]
+    u = K[0, 0] * cam[..., 0] / np.where(z > 0, z, 1) + K[0, 2]
+    v = K[1, 1] * cam[..., 1] / np.where(z > 0, z, 1) + K[1, 2]
+    inside = (z > 0) & (u >= -0.5) & (u <= cfg.width - 0.5) & (v >= -0.5) & (v <= cfg.height_px - 0.5)
     counts = (near & inside).sum(axis=2)
     rays = o.size // 3 * 2 + k_count * n
     return counts, valid, radius, {"dynamic_update_and_cast_s": dynamic_s, "rays": int(rays)}

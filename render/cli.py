@@ -143,6 +143,31 @@ def cmd_annotate(args):
     print(f"wrote {args.out}/annotations/" + ("" if cameras else " (no camera.json: no keypoints/camera params)"))
 
 
+def cmd_batch(args):
+    from .batch import BatchOptions, print_summary, run_batch
+    from .renderer import parse_passes
+    from .passes import DEFAULT_PASSES
+
+    w, h = args.res
+    options = BatchOptions(width=w, height=h, spp=args.spp, max_depth=args.max_depth, seed=args.seed,
+                           variant=args.variant, passes=parse_passes(args.passes) if args.passes else DEFAULT_PASSES,
+                           chunk=args.chunk, workers=args.workers, recycle=args.recycle, force=args.force,
+                           progress=not args.quiet)
+    summary = run_batch(args.dataset, args.out, options, args.split, args.ray)
+    print_summary(summary)
+    return 1 if summary["failures"] else 0
+
+
+def cmd_check(args):
+    from .check import check_output
+
+    seq_dirs, problems = check_output(args.out)
+    for problem in problems:
+        print(problem)
+    print(f"checked {len(seq_dirs)} sequence(s): {len(problems)} problem(s)")
+    return 1 if problems else 0
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog="hsi-render", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true")
@@ -163,6 +188,23 @@ def build_parser():
                                                   "semantic,contact,part,alpha")
     _add_render_options(p)
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("batch", help="render a whole dataset: parallel, resumable")
+    p.add_argument("dataset", type=Path, help="folder (searched recursively) or index file of manifests")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--split", choices=("train", "val", "test", "all"), default="all")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--ray", default=None, metavar="ADDRESS", help="'auto', an address, or 'local' (start one)")
+    p.add_argument("--chunk", type=int, default=30, help="frames per work unit")
+    p.add_argument("--recycle", type=int, default=4, help="units per worker process before it is replaced")
+    p.add_argument("--force", action="store_true", help="re-render what is already complete")
+    p.add_argument("--passes", default=None)
+    _add_render_options(p)
+    p.set_defaults(func=cmd_batch)
+
+    p = sub.add_parser("check", help="verify a render/batch output folder")
+    p.add_argument("out", type=Path)
+    p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("preview", help="one RGB frame as a PNG")
     p.add_argument("sequence", type=Path)
@@ -218,11 +260,10 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     try:
-        args.func(args)
+        return args.func(args) or 0
     except (InputError, BackendError) as exc:
         print(f"hsi-render: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    return 0
 
 
 if __name__ == "__main__":

@@ -104,6 +104,12 @@ class FrameRenderer:
         model = assembler.body_model
         self.vertex_part = None if model is None else model.vertex_part.astype(np.uint32)
         self.timings = Timings()
+        # Files are encoded and written on one background thread (zlib and OpenEXR release the
+        # GIL), overlapping the next frame's ray casts; at most MAX_PENDING frames wait.
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hsi-writer")
+        self._pending = []
 
     def render(self, t, camera, vertex_contact=None):
         s = self.settings
@@ -120,14 +126,27 @@ class FrameRenderer:
         self.timings.rgb.append(t3 - t2)
         return rgb, gt
 
+    MAX_PENDING = 2
+
     def write(self, out_dir, t, rgb, gt):
+        """Queue the frame's files; returns the sRGB 8-bit image (or None without RGB)."""
+        rgb8 = writers.encode_srgb8(rgb, self.settings.exposure) if rgb is not None else None
+        while len(self._pending) >= self.MAX_PENDING:
+            self._pending.pop(0).result()
+        self._pending.append(self._writer.submit(self._write_files, Path(out_dir), t, rgb, rgb8, gt))
+        return rgb8
+
+    def flush(self):
+        """Wait for every queued file; re-raises the first write error."""
+        while self._pending:
+            self._pending.pop(0).result()
+
+    def _write_files(self, out_dir, t, rgb, rgb8, gt):
         t0 = time.perf_counter()
         s = self.settings
         name = f"{t:06d}"
         writers.write_exr(out_dir / "exr" / f"{name}.exr", writers.exr_channels(rgb, gt, s.passes))
-        rgb8 = None
-        if rgb is not None:
-            rgb8 = writers.encode_srgb8(rgb, s.exposure)
+        if rgb8 is not None:
             writers.write_png(out_dir / "rgb" / f"{name}.png", rgb8)
         if "depth" in s.passes:
             writers.write_png(out_dir / "preview" / "depth" / f"{name}.png", writers.depth_preview(gt.depth))
@@ -139,7 +158,6 @@ class FrameRenderer:
             writers.write_png(out_dir / "preview" / "contact" / f"{name}.png",
                               writers.contact_overlay(rgb8, gt.contact, gt.part))
         self.timings.write.append(time.perf_counter() - t0)
-        return rgb8
 
 
 def _versions():
@@ -184,6 +202,7 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
         rgb8 = renderer.write(out_dir, t, rgb, gt)
         if rgb8 is not None and settings.video:
             video.append(rgb8)
+    renderer.flush()
     if video:
         writers.write_mp4(out_dir / "preview.mp4", video, assembler.sequence.fps)
     meta = {
@@ -216,5 +235,5 @@ def render_preview(seq_path, frame, out_png, settings: RenderSettings, camera_fi
     settings.passes = ("rgb",)
     renderer = FrameRenderer(assembler, settings)
     rgb, _ = renderer.render(frame, camera)
-    writers.write_png(out_png, writers.encode_srgb8(rgb, settings.exposure))
+    writers.write_png(out_png, writers.encode_srgb8(rgb, settings.exposure), compress_level=6)
     return out_png

@@ -57,11 +57,12 @@ def encode_srgb8(rgb_linear, exposure=0.0):
     return np.round(np.clip(encoded, 0, 1) * 255).astype(np.uint8)
 
 
-def write_png(path, image_u8):
+def write_png(path, image_u8, compress_level=1):
+    """Lossless; zlib level 1 costs a few % in size and saves most of the encoding time."""
     from PIL import Image
 
     with atomic_path(path) as tmp:
-        Image.fromarray(image_u8).save(tmp, format="PNG")
+        Image.fromarray(image_u8).save(tmp, format="PNG", compress_level=compress_level)
 
 
 def id_palette(ids):
@@ -75,15 +76,23 @@ def id_palette(ids):
     return rgb
 
 
-def depth_preview(depth):
-    from matplotlib import colormaps
+_TURBO_LUT = None
 
+
+def depth_preview(depth):
+    """Turbo colour map (near = red), 1st–99th percentile range; black where nothing is hit."""
+    global _TURBO_LUT
+    if _TURBO_LUT is None:
+        from matplotlib import colormaps
+
+        _TURBO_LUT = (colormaps["turbo"](np.linspace(1, 0, 256))[:, :3] * 255).astype(np.uint8)
     finite = np.isfinite(depth)
     out = np.zeros(depth.shape + (3,), np.uint8)
     if finite.any():
-        lo, hi = np.percentile(depth[finite], [1, 99])
-        norm = np.clip((depth - lo) / max(hi - lo, 1e-6), 0, 1)
-        out[finite] = (colormaps["turbo"](1.0 - norm[finite])[:, :3] * 255).astype(np.uint8)
+        values = depth[finite]
+        lo, hi = np.percentile(values, [1, 99])
+        index = np.clip((values - lo) * (255.0 / max(hi - lo, 1e-6)), 0, 255).astype(np.uint8)
+        out[finite] = _TURBO_LUT[index]
     return out
 
 

@@ -58,7 +58,7 @@ class SceneAssembler:
 
     def _block(self, index):
         if index not in self._cache:
-            if len(self._cache) > 8:
+            if len(self._cache) >= 2:  # sequential access needs the current block and one more
                 self._cache.pop(next(iter(self._cache)))
             window = slice(index * BODY_BLOCK, min((index + 1) * BODY_BLOCK, self.frames))
             out = self.body_model.forward(**self._model_kwargs(self._params(window)))

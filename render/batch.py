@@ -1,0 +1,367 @@
+"""`hsi-render batch`: a whole dataset, resumable, in parallel (process pool or Ray).
+
+Work runs in two phases. `prepare` units plan each sequence's camera and write its labels,
+cameras and annotations (a sequence-wide step); `chunk` units render (sequence, frames a..b)
+by parameter updates of a Mitsuba scene their worker builds once per sequence. Each finished
+chunk leaves a marker `DIR/<seq>/.done/chunk_AAAAAA_BBBBBB.json`, written last and atomically;
+a re-run skips units whose marker exists and redoes the rest. Every file is written under a
+temporary name and renamed, so a kill at any moment leaves no half-written file under a final
+name (stale temporaries are swept at start). A unit that fails is recorded in
+DIR/failures.json with its traceback and the batch goes on; a worker that dies is replaced and
+its units are retried once.
+"""
+import json
+import logging
+import multiprocessing
+import os
+import shutil
+import sys
+import time
+import traceback
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from scenes.io_utils import write_json
+
+log = logging.getLogger("hsi-render.batch")
+
+DONE_DIR = ".done"
+
+
+@dataclass(frozen=True)
+class Unit:
+    kind: str           # "prepare" | "chunk"
+    manifest: str
+    name: str
+    start: int = 0
+    stop: int = 0
+
+    @property
+    def label(self):
+        return f"{self.name}[{self.start}:{self.stop}]" if self.kind == "chunk" else f"{self.name}:prepare"
+
+
+@dataclass
+class BatchOptions:
+    width: int = 640
+    height: int = 480
+    spp: int = 64
+    max_depth: int = 8
+    seed: int = 0
+    variant: str = "llvm_ad_rgb"
+    passes: tuple = ("rgb", "depth", "normal", "instance", "semantic", "contact", "part", "alpha")
+    chunk: int = 30
+    workers: int = 1
+    recycle: int = 4          # units per worker process before it is replaced (Mitsuba leaks per load)
+    force: bool = False
+    progress: bool = True
+
+
+def discover(dataset, split="all"):
+    """Manifest paths under a folder (recursively) or listed in an index file (one per line, or
+    a JSON list), filtered by their split tag."""
+    import yaml
+
+    from scenes.errors import InputError
+
+    dataset = Path(dataset)
+    if dataset.is_dir():
+        candidates = sorted(p for p in dataset.rglob("*") if p.suffix in (".yaml", ".yml", ".json") and p.is_file())
+    elif dataset.is_file():
+        text = dataset.read_text()
+        entries = json.loads(text) if dataset.suffix == ".json" else [l.strip() for l in text.splitlines() if l.strip()]
+        candidates = [(dataset.parent / e).resolve() for e in entries]
+    else:
+        raise InputError("dataset folder or index file not found", file=dataset)
+    manifests = []
+    for path in candidates:
+        try:
+            data = json.loads(path.read_text()) if path.suffix == ".json" else yaml.safe_load(path.read_text())
+        except Exception:
+            continue
+        if not isinstance(data, dict) or data.get("format") != "hsi-render/sequence-1":
+            continue
+        if split != "all" and data.get("split", "none") != split:
+            continue
+        manifests.append((path.resolve(), str(data["name"]), int(data["frames"])))
+    names = [n for _, n, _ in manifests]
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise InputError(f"two sequences are named '{dup}': output folders would collide", file=dataset)
+    return manifests
+
+
+def _marker(out_dir, unit):
+    return Path(out_dir) / unit.name / DONE_DIR / (f"chunk_{unit.start:06d}_{unit.stop:06d}.json"
+                                                   if unit.kind == "chunk" else "prepare.json")
+
+
+def plan_units(manifests, out_dir, options):
+    prepare, chunks = [], []
+    for path, name, frames in manifests:
+        prepare.append(Unit("prepare", str(path), name))
+        for a in range(0, frames, options.chunk):
+            chunks.append(Unit("chunk", str(path), name, a, min(a + options.chunk, frames)))
+    if options.force:
+        return prepare, chunks
+    todo = lambda units: [u for u in units if not _marker(out_dir, u).is_file()]  # noqa: E731
+    return todo(prepare), todo(chunks)
+
+
+def sweep_temporaries(out_dir):
+    """Remove `.name.tmp-PID.ext` files left by killed processes."""
+    for path in Path(out_dir).rglob(".*.tmp-*"):
+        if path.is_file():
+            path.unlink()
+
+
+# ---- worker side --------------------------------------------------------------------------
+
+_worker_state = {}
+
+
+def _init_worker(options_dict, threads):
+    os.environ.setdefault("PYTHONHASHSEED", "0")
+    _worker_state.clear()
+    _worker_state["options"] = BatchOptions(**options_dict)
+    _worker_state["threads"] = threads
+
+
+def _settings(options, threads):
+    from .renderer import RenderSettings
+
+    return RenderSettings(width=options.width, height=options.height, spp=options.spp,
+                          max_depth=options.max_depth, seed=options.seed, variant=options.variant,
+                          passes=tuple(options.passes), threads=threads, progress=False, video=False)
+
+
+def _prepare(unit, out_dir, settings):
+    from annotate.export import annotate_sequence
+    from scenes.assembler import SceneAssembler
+    from scenes.manifest import load_sequence
+
+    from .renderer import camera_json, plan_cameras
+
+    seq_dir = Path(out_dir) / unit.name
+    assembler = SceneAssembler(load_sequence(unit.manifest))
+    cameras, plan = plan_cameras(assembler, settings)
+    if plan is not None:
+        from camera.outputs import write_plan
+        write_plan(seq_dir, plan, assembler, plot=True)
+    write_json(seq_dir / "camera.json", camera_json(cameras, settings))
+    write_json(seq_dir / "labels.json", assembler.sequence.labels())
+    if assembler.sequence.human is not None:
+        annotate_sequence(assembler, seq_dir, cameras, variant=settings.variant, progress=False)
+    write_json(seq_dir / "meta.json", {"variant": settings.variant, "spp": settings.spp, "seed": settings.seed,
+                                       "resolution": [settings.width, settings.height],
+                                       "passes": list(settings.passes), "frames": assembler.frames})
+    return assembler.frames
+
+
+def _chunk(unit, out_dir, settings):
+    import numpy as np
+
+    from scenes.pinhole import load_cameras
+
+    from .renderer import FrameRenderer
+
+    seq_dir = Path(out_dir) / unit.name
+    cached = _worker_state.get("sequence")
+    if cached is None or cached[0] != unit.manifest:
+        from scenes.assembler import SceneAssembler
+        from scenes.manifest import load_sequence
+
+        assembler = SceneAssembler(load_sequence(unit.manifest))
+        renderer = FrameRenderer(assembler, settings)  # the scene is built once per sequence per worker
+        cams, frames = load_cameras(seq_dir / "camera.json")
+        contact = None
+        contact_file = seq_dir / "annotations" / "contact.npz"
+        if "contact" in settings.passes and contact_file.is_file():
+            with np.load(contact_file) as data:
+                contact = {int(t): np.maximum(row, 0).astype(np.uint32)
+                           for t, row in zip(data["frames"], data["contact_instance"])}
+        cached = (unit.manifest, renderer, dict(zip(frames, cams)), contact)
+        _worker_state["sequence"] = cached
+    _, renderer, cameras, contact = cached
+    for t in range(unit.start, unit.stop):
+        rgb, gt = renderer.render(t, cameras[t], None if contact is None else contact[t])
+        renderer.write(seq_dir, t, rgb, gt)
+    renderer.flush()
+    return unit.stop - unit.start
+
+
+def run_unit(unit, out_dir, options=None, threads=None):
+    """Run one unit; returns a result dict (never raises: failures are data)."""
+    options = options or _worker_state["options"]
+    threads = threads if threads is not None else _worker_state.get("threads")
+    t0 = time.perf_counter()
+    try:
+        settings = _settings(options, threads)
+        frames = (_prepare if unit.kind == "prepare" else _chunk)(unit, out_dir, settings)
+        write_json(_marker(out_dir, unit), {"unit": asdict(unit), "seconds": time.perf_counter() - t0})
+        return {"unit": asdict(unit), "ok": True, "frames": frames if unit.kind == "chunk" else 0,
+                "seconds": time.perf_counter() - t0}
+    except Exception as exc:
+        return {"unit": asdict(unit), "ok": False, "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(), "seconds": time.perf_counter() - t0}
+
+
+# ---- parent side --------------------------------------------------------------------------
+
+class Progress:
+    def __init__(self, total_frames, enabled):
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total_frames, unit="frame", desc="batch", disable=not enabled, smoothing=0.1)
+        self.enabled = enabled
+
+    def update(self, result):
+        unit = result["unit"]
+        self.bar.update(result.get("frames", 0))
+        label = Unit(**unit).label
+        status = "ok" if result["ok"] else f"FAILED ({result['error']})"
+        message = f"{label}: {status} in {result['seconds']:.1f} s"
+        if result["ok"] and result.get("frames"):
+            message += f" ({result['frames'] / max(result['seconds'], 1e-9):.2f} frames/s)"
+        log.info(message)
+        if self.enabled:
+            self.bar.write(message)
+
+    def close(self):
+        self.bar.close()
+
+
+def _run_local(units, out_dir, options, progress, results):
+    """Process pool; a broken pool (a worker died) is rebuilt and its in-flight units retried once."""
+    if not units:
+        return
+    threads = max(1, (os.cpu_count() or 1) // options.workers)
+    attempts = {u: 0 for u in units}
+    queue = list(units)
+    while queue:
+        # spawn, not fork: forking a process whose Dr.Jit thread pool is running is unsafe.
+        pool = ProcessPoolExecutor(max_workers=options.workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_init_worker, initargs=(asdict(options), threads),
+                                   max_tasks_per_child=options.recycle)
+        futures = {}
+        try:
+            while queue or futures:
+                while queue and len(futures) < options.workers * 2:
+                    unit = queue.pop(0)
+                    attempts[unit] += 1
+                    futures[pool.submit(run_unit, unit, out_dir)] = unit
+                done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                for future in done:
+                    unit = futures.pop(future)
+                    result = future.result()
+                    results.append(result)
+                    progress.update(result)
+        except BrokenProcessPool:
+            lost = list(futures.values())
+            for unit in lost:
+                if attempts[unit] < 2:
+                    log.warning("worker died; retrying %s", unit.label)
+                    queue.insert(0, unit)
+                else:
+                    result = {"unit": asdict(unit), "ok": False, "error": "worker process died (twice)",
+                              "traceback": "", "seconds": 0.0}
+                    results.append(result)
+                    progress.update(result)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_ray(units, out_dir, options, address, progress, results):
+    import ray
+
+    ray.init(address=None if address in (None, "local") else address, ignore_reinit_error=True,
+             include_dashboard=False, log_to_driver=False)
+    try:
+        gpus = 1 if options.variant.startswith("cuda") else 0
+        threads = max(1, int(ray.cluster_resources().get("CPU", 1)) // max(1, options.workers))
+        remote = ray.remote(num_cpus=1, num_gpus=gpus, max_calls=options.recycle)(_ray_unit)
+        refs = {remote.remote(unit, str(out_dir), asdict(options), threads): unit for unit in units}
+        while refs:
+            done, _ = ray.wait(list(refs), num_returns=1)
+            unit = refs.pop(done[0])
+            try:
+                result = ray.get(done[0])
+            except Exception as exc:  # the worker died
+                result = {"unit": asdict(unit), "ok": False, "error": f"ray worker failed: {exc}",
+                          "traceback": "", "seconds": 0.0}
+            results.append(result)
+            progress.update(result)
+    finally:
+        ray.shutdown()
+
+
+def _ray_unit(unit, out_dir, options_dict, threads):
+    _init_worker(options_dict, threads)
+    return run_unit(unit, out_dir)
+
+
+def disk_usage(path):
+    return sum(p.stat().st_size for p in Path(path).rglob("*") if p.is_file())
+
+
+def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=None):
+    """Render every sequence of a dataset. Returns the summary dict (summary['failures'] > 0 on failure)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(out_dir / "batch.log")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    log.propagate = False  # the log file and the progress bar report; no duplicate stderr lines
+    t0 = time.perf_counter()
+    try:
+        sweep_temporaries(out_dir)
+        manifests = discover(dataset, split)
+        prepare, chunks = plan_units(manifests, out_dir, options)
+        total = sum(u.stop - u.start for u in chunks)
+        log.info("%d sequences, %d prepare + %d chunk units to run (%d frames)", len(manifests), len(prepare),
+                 len(chunks), total)
+        progress = Progress(total, options.progress)
+        results = []
+        runner = (lambda units: _run_ray(units, out_dir, options, ray_address, progress, results)) if ray_address \
+            else (lambda units: _run_local(units, out_dir, options, progress, results))
+        runner(prepare)
+        failed = {r["unit"]["name"] for r in results if not r["ok"]}
+        runner([u for u in chunks if u.name not in failed])  # no cameras/labels: nothing to render
+        progress.close()
+        _record_failures(out_dir, results)
+        elapsed = time.perf_counter() - t0
+        frames = sum(r.get("frames", 0) for r in results if r["ok"])
+        failures = [r for r in results if not r["ok"]]
+        summary = {"sequences": len(manifests), "frames_rendered": frames, "seconds": elapsed,
+                   "frames_per_s": frames / elapsed if elapsed else 0.0, "failures": len(failures),
+                   "failed_sequences": sorted({r["unit"]["name"] for r in failures}),
+                   "disk_bytes": disk_usage(out_dir), "workers": options.workers,
+                   "backend": "ray" if ray_address else "process-pool"}
+        write_json(out_dir / "summary.json", summary)
+        log.info("summary: %s", summary)
+        return summary
+    finally:
+        log.removeHandler(handler)
+        handler.close()
+
+
+def _record_failures(out_dir, results):
+    """failures.json keeps earlier failures of sequences that did not succeed since."""
+    path = Path(out_dir) / "failures.json"
+    previous = json.loads(path.read_text()) if path.is_file() else []
+    fixed = {(r["unit"]["name"], r["unit"]["kind"], r["unit"]["start"]) for r in results if r["ok"]}
+    keep = [f for f in previous if (f["unit"]["name"], f["unit"]["kind"], f["unit"]["start"]) not in fixed]
+    new = [{"unit": r["unit"], "error": r["error"], "traceback": r["traceback"]} for r in results if not r["ok"]]
+    write_json(path, keep + new)
+
+
+def print_summary(summary, stream=sys.stdout):
+    gib = summary["disk_bytes"] / 2**30
+    print(f"{summary['sequences']} sequences, {summary['frames_rendered']} frames in {summary['seconds']:.1f} s "
+          f"({summary['frames_per_s']:.2f} frames/s), {summary['failures']} failed, {gib:.2f} GiB on disk",
+          file=stream)
+    if summary["failed_sequences"]:
+        print("failed: " + ", ".join(summary["failed_sequences"]) + " (see failures.json)", file=stream)
