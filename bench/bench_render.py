@@ -76,7 +76,7 @@ def run(frames=(30, 60)):
         for key in parts:
             parts[key].append(getattr(renderer.timings, key)[-1])
         scene = _plain_scene(mi, assembler, t, cameras[t], folder)
-        mi.render(scene, spp=SPP, seed=1)  # its own warm-up (kernel cache)
+        np.asarray(mi.render(scene, spp=SPP, seed=1))  # its own warm-up, evaluated (Dr.Jit is lazy)
         t0 = time.perf_counter()
         image = mi.render(scene, spp=SPP, seed=2)
         np.asarray(image)

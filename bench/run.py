@@ -14,6 +14,7 @@ BENCHMARKS = {
     "gt_passes": ("bench.bench_gt", "demo at 640x480, depth/normal/ids/contact without RGB, update + write (>= 8 frames/s)"),
     "memory": ("bench.bench_memory", "RSS over 300 frames in one process (< 10 % growth after frame 20)"),
     "camera_plan": ("bench.bench_camera", "plan 18,000 frames: 600 keyframes x 20 proposals x 16 joints (<= 15 s)"),
+    "batch": ("bench.bench_batch", "demo dataset with 1 and 2 workers: frames/s, scheduling + I/O overhead (< 5 %)"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 

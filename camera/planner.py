@@ -45,10 +45,10 @@ class PlanResult:
 
 
 def _dynamic_trees(assembler):
-    """Per dynamic part: (instance, part index, trimesh in part space) for closest points."""
-    import trimesh
+    """Per dynamic part: (instance, part index, BVH in part space) for closest points."""
+    from scenes.geometry_queries import MeshQuery
 
-    return [(inst, p, trimesh.Trimesh(part.vertices, part.faces, process=False))
+    return [(inst, p, MeshQuery(part.vertices, part.faces))
             for inst in assembler.instances if inst.dynamic for p, part in enumerate(inst.parts)]
 
 
@@ -67,7 +67,8 @@ def hand_object_distances(assembler, frame, joints, trees=None):
             gap = np.linalg.norm(np.maximum(0, np.maximum(lo - local, local - hi)), axis=1).min() * scale
             if gap >= min(best, 1e3):
                 continue  # its bounding box is already farther than the best surface
-            _, dist, _ = mesh.nearest.on_surface(local)
+            reach = gap / scale + float(np.linalg.norm(hi - lo)) + 1e-3  # the surface is within this
+            _, dist, _, _ = mesh.query(local, reach)
             best = min(best, float(dist.min()) * scale)
         out[side] = best
     return out

@@ -185,11 +185,14 @@ def _chunk(unit, out_dir, settings):
         cached = (unit.manifest, renderer, dict(zip(frames, cams)), contact)
         _worker_state["sequence"] = cached
     _, renderer, cameras, contact = cached
+    timings = renderer.timings
+    before = len(timings.rgb)
     for t in range(unit.start, unit.stop):
         rgb, gt = renderer.render(t, cameras[t], None if contact is None else contact[t])
         renderer.write(seq_dir, t, rgb, gt)
     renderer.flush()
-    return unit.stop - unit.start
+    render_s = sum(sum(getattr(timings, k)[before:]) for k in ("update", "ground_truth", "rgb"))
+    return unit.stop - unit.start, render_s
 
 
 def run_unit(unit, out_dir, options=None, threads=None):
@@ -199,9 +202,13 @@ def run_unit(unit, out_dir, options=None, threads=None):
     t0 = time.perf_counter()
     try:
         settings = _settings(options, threads)
-        frames = (_prepare if unit.kind == "prepare" else _chunk)(unit, out_dir, settings)
+        frames, render_s = (0, 0.0) if unit.kind == "prepare" else (None, None)
+        if unit.kind == "prepare":
+            _prepare(unit, out_dir, settings)
+        else:
+            frames, render_s = _chunk(unit, out_dir, settings)
         write_json(_marker(out_dir, unit), {"unit": asdict(unit), "seconds": time.perf_counter() - t0})
-        return {"unit": asdict(unit), "ok": True, "frames": frames if unit.kind == "chunk" else 0,
+        return {"unit": asdict(unit), "ok": True, "frames": frames, "render_s": render_s,
                 "seconds": time.perf_counter() - t0}
     except Exception as exc:
         return {"unit": asdict(unit), "ok": False, "error": f"{type(exc).__name__}: {exc}",
@@ -327,9 +334,12 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
         results = []
         runner = (lambda units: _run_ray(units, out_dir, options, ray_address, progress, results)) if ray_address \
             else (lambda units: _run_local(units, out_dir, options, progress, results))
+        t_prepare = time.perf_counter()
         runner(prepare)
+        t_chunks = time.perf_counter()
         failed = {r["unit"]["name"] for r in results if not r["ok"]}
         runner([u for u in chunks if u.name not in failed])  # no cameras/labels: nothing to render
+        chunk_wall = time.perf_counter() - t_chunks
         progress.close()
         _record_failures(out_dir, results)
         elapsed = time.perf_counter() - t0
@@ -339,7 +349,9 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
                    "frames_per_s": frames / elapsed if elapsed else 0.0, "failures": len(failures),
                    "failed_sequences": sorted({r["unit"]["name"] for r in failures}),
                    "disk_bytes": disk_usage(out_dir), "workers": options.workers,
-                   "backend": "ray" if ray_address else "process-pool"}
+                   "backend": "ray" if ray_address else "process-pool",
+                   "prepare_s": t_chunks - t_prepare, "render_phase_s": chunk_wall,
+                   "frame_render_s_total": sum(r.get("render_s") or 0.0 for r in results if r["ok"])}
         write_json(out_dir / "summary.json", summary)
         log.info("summary: %s", summary)
         return summary

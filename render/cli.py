@@ -168,6 +168,19 @@ def cmd_check(args):
     return 1 if problems else 0
 
 
+def cmd_augment(args):
+    from annotate.augment.pipeline import augment_sequence
+
+    scale = [float(x) for x in args.scale.split(",")]
+    manifest, report = augment_sequence(args.sequence, args.object, args.out, scale=scale if len(scale) == 3 else scale[0],
+                                        replace=args.replace, window=args.window)
+    for event in report["events"]:
+        print(f"{event['joint']} frames {event['frames'][0]}-{event['frames'][1]}: "
+              f"{event['distance_before_ik_m']['max'] * 100:.1f} cm -> {event['distance_after_ik_m']['max'] * 100:.1f} cm "
+              f"from target")
+    print(f"wrote {manifest} (+ augment_report.json, augment_steps.png); {len(report['events'])} contact event(s)")
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog="hsi-render", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true")
@@ -201,6 +214,15 @@ def build_parser():
     p.add_argument("--passes", default=None)
     _add_render_options(p)
     p.set_defaults(func=cmd_batch)
+
+    p = sub.add_parser("augment", help="vary an object and re-target the motion (TRUMANS B.5)")
+    p.add_argument("sequence", type=Path)
+    p.add_argument("--object", required=True, help="instance name of a rigid or static object")
+    p.add_argument("--scale", default="1.0", help="uniform factor or sx,sy,sz")
+    p.add_argument("--replace", type=Path, default=None, help="replacement mesh of the same class")
+    p.add_argument("--window", type=int, default=30, help="W of A3, frames")
+    p.add_argument("--out", required=True, type=Path)
+    p.set_defaults(func=cmd_augment)
 
     p = sub.add_parser("check", help="verify a render/batch output folder")
     p.add_argument("out", type=Path)

@@ -65,15 +65,21 @@ def write_png(path, image_u8, compress_level=1):
         Image.fromarray(image_u8).save(tmp, format="PNG", compress_level=compress_level)
 
 
-def id_palette(ids):
-    """Stable distinct colours per id (0 = black)."""
-    ids = np.asarray(ids, np.uint64)
+def _palette_colours(count):
+    """Stable distinct colours for ids 0..count-1 (0 = black), from a multiplicative hash."""
+    ids = np.arange(count, dtype=np.uint64)
     h = (ids * np.uint64(2654435761)) & np.uint64(0xFFFFFF)
     rgb = np.stack([(h >> np.uint64(16)) & np.uint64(255), (h >> np.uint64(8)) & np.uint64(255),
                     h & np.uint64(255)], -1).astype(np.uint8)
     rgb = (rgb // 2 + 96).astype(np.uint8)
-    rgb[ids == 0] = 0
+    rgb[0] = 0
     return rgb
+
+
+def id_palette(ids):
+    """(H, W) ids -> (H, W, 3) uint8 colours, via a lookup table."""
+    ids = np.asarray(ids)
+    return _palette_colours(int(ids.max()) + 1 if ids.size else 1)[ids]
 
 
 _TURBO_LUT = None
@@ -90,7 +96,7 @@ def depth_preview(depth):
     out = np.zeros(depth.shape + (3,), np.uint8)
     if finite.any():
         values = depth[finite]
-        lo, hi = np.percentile(values, [1, 99])
+        lo, hi = np.percentile(values[::7], [1, 99])  # a preview: a subsample sets the range
         index = np.clip((values - lo) * (255.0 / max(hi - lo, 1e-6)), 0, 255).astype(np.uint8)
         out[finite] = _TURBO_LUT[index]
     return out

@@ -12,7 +12,7 @@ from .body_model import BodyModel
 from .conventions import transform_points, transform_vectors
 from .manifest import Instance, Sequence
 
-BODY_BLOCK = 64  # frames evaluated together (and cached) by the body model
+BODY_BLOCK = 16  # frames evaluated together (and cached, two blocks) by the body model
 
 
 @dataclass

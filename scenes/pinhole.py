@@ -2,6 +2,7 @@
 
 Shared by camera/ (which plans them) and render/ (which renders through them).
 """
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,10 +27,7 @@ class PinholeCamera:
     def pixel_rays(self):
         """Rays through every pixel centre, row-major: origins (3,), directions (H*W, 3) unit,
         and cos_z (H*W,) — the camera-z component of each unit direction (planar depth = t·cos_z)."""
-        u, v = np.meshgrid(np.arange(self.width), np.arange(self.height))
-        pix = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], axis=1)
-        d_cam = pix @ np.linalg.inv(self.K).T
-        d_cam /= np.linalg.norm(d_cam, axis=1, keepdims=True)
+        d_cam = _camera_directions(self.K.tobytes(), self.width, self.height)
         d_world = d_cam @ self.camera_to_world[:3, :3].T
         return self.center, d_world, d_cam[:, 2]
 
@@ -41,6 +39,18 @@ class PinholeCamera:
 
     def to_json(self, frame):
         return {"frame": int(frame), "K": self.K.tolist(), "world_to_camera": self.world_to_camera.tolist()}
+
+
+@functools.lru_cache(maxsize=8)
+def _camera_directions(k_bytes, width, height):
+    """Unit camera-space directions through each pixel centre; fixed per intrinsics, so cached."""
+    K = np.frombuffer(k_bytes, np.float64).reshape(3, 3)
+    u, v = np.meshgrid(np.arange(width), np.arange(height))
+    pix = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], axis=1)
+    d_cam = pix @ np.linalg.inv(K).T
+    d_cam /= np.linalg.norm(d_cam, axis=1, keepdims=True)
+    d_cam.setflags(write=False)
+    return d_cam
 
 
 def intrinsics_from_fov(width, height, fov_x_deg):

@@ -1,0 +1,88 @@
+"""Cyclic-coordinate-descent IK on the SMPL-X kinematic chain (as TRUMANS uses), vectorised
+over frames. Only the chains ending in targeted joints move; everything else keeps its pose."""
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from scenes.smplx_layout import JOINT_INDEX, NUM_JOINTS, PARENTS
+
+# The joints CCD may rotate to move each end effector, nearest first.
+CHAINS = {
+    "left_wrist": ("left_elbow", "left_shoulder", "left_collar"),
+    "right_wrist": ("right_elbow", "right_shoulder", "right_collar"),
+    "left_ankle": ("left_knee", "left_hip"),
+    "right_ankle": ("right_knee", "right_hip"),
+}
+
+
+def _full_rotations(model, params):
+    full = model._full_pose(params["global_orient"], params["body_pose"], params["left_hand_pose"],
+                            params["right_hand_pose"], params.get("jaw_pose"), params.get("leye_pose"),
+                            params.get("reye_pose"), params.get("use_pca", False), params.get("flat_hand_mean", True))
+    frames = len(full)
+    return Rotation.from_rotvec(full.reshape(-1, 3).astype(np.float64)).as_matrix().reshape(frames, NUM_JOINTS, 3, 3)
+
+
+def _forward(model, rot, joints_rest, transl):
+    """World rotations (T, J, 3, 3) and joint positions (T, J, 3) in the model frame."""
+    frames = rot.shape[0]
+    rel = joints_rest.copy()
+    rel[:, 1:] -= joints_rest[:, PARENTS[1:]]
+    world_rot = np.empty_like(rot)
+    world_pos = np.empty_like(joints_rest)
+    world_rot[:, 0], world_pos[:, 0] = rot[:, 0], rel[:, 0]
+    for j in range(1, NUM_JOINTS):
+        p = PARENTS[j]
+        world_rot[:, j] = world_rot[:, p] @ rot[:, j]
+        world_pos[:, j] = world_pos[:, p] + np.einsum("tck,tk->tc", world_rot[:, p], rel[:, j])
+    return world_rot, world_pos + transl[:, None]
+
+
+def _rotation_between(a, b):
+    """(T, 3, 3) rotations taking directions a to b (T, 3)."""
+    a = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+    b = b / np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
+    axis = np.cross(a, b)
+    sin = np.linalg.norm(axis, axis=1)
+    cos = np.einsum("ij,ij->i", a, b)
+    angle = np.arctan2(sin, cos)
+    axis = axis / np.maximum(sin, 1e-12)[:, None]
+    return Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
+
+
+def solve_ccd(model, params, targets, weights=None, iterations=20, max_step=0.5):
+    """params: SMPL-X parameters (model frame); targets {effector joint name: (T, 3) model-frame
+    positions}; weights {name: (T,) in [0, 1]} blends each target with the current position.
+    Returns a new body_pose (T, 63). Joints off the targeted chains are untouched."""
+    rot = _full_rotations(model, params)
+    frames = rot.shape[0]
+    joints_rest = np.broadcast_to(model.rest_joints(params.get("betas")).astype(np.float64), (frames, NUM_JOINTS, 3)).copy()
+    transl = np.asarray(params["transl"], np.float64)
+    for _ in range(iterations):
+        for effector, goal in targets.items():
+            e = JOINT_INDEX[effector]
+            for joint_name in CHAINS[effector]:
+                j = JOINT_INDEX[joint_name]
+                world_rot, pos = _forward(model, rot, joints_rest, transl)
+                to_effector = pos[:, e] - pos[:, j]
+                to_goal = np.asarray(goal, np.float64) - pos[:, j]
+                delta = _rotation_between(to_effector, to_goal)
+                step = Rotation.from_matrix(delta).as_rotvec()
+                norm = np.linalg.norm(step, axis=1, keepdims=True)
+                step = step * np.minimum(1.0, max_step / np.maximum(norm, 1e-12))  # damped
+                if weights is not None and effector in weights:
+                    step = step * np.asarray(weights[effector])[:, None]
+                delta = Rotation.from_rotvec(step).as_matrix()
+                parent = world_rot[:, PARENTS[j]]
+                # Local rotation so that the joint's world rotation becomes delta · G_j.
+                rot[:, j] = np.swapaxes(parent, 1, 2) @ delta @ world_rot[:, j]
+    return Rotation.from_matrix(rot[:, 1:22].reshape(-1, 3, 3)).as_rotvec().reshape(frames, 63)
+
+
+def effector_positions(model, params, body_pose=None):
+    """(T, 55, 3) model-frame joints for params (with an optional replacement body_pose)."""
+    p = dict(params)
+    if body_pose is not None:
+        p["body_pose"] = body_pose
+    return model.joints(p["global_orient"], p["body_pose"], p["left_hand_pose"], p["right_hand_pose"], p["transl"],
+                        betas=p.get("betas"), jaw_pose=p.get("jaw_pose"), leye_pose=p.get("leye_pose"),
+                        reye_pose=p.get("reye_pose"), expression=p.get("expression"))

@@ -1,0 +1,43 @@
+"""Batch rendering of a small demo dataset: frames/s with 1 and 2 workers, and the scheduling +
+I/O overhead per frame: the render phase's wall time × workers, less the workers' own
+update/ground-truth/RGB time, per frame, as a share of the mean frame time."""
+import shutil
+import tempfile
+from pathlib import Path
+
+import yaml
+
+from bench.common import machine
+
+
+def _dataset(root, sequences=2, frames=60):
+    from scenes.demo import write_demo_sequence
+
+    for i in range(sequences):
+        manifest = write_demo_sequence(root / f"seq_{i}", frames=frames)
+        data = yaml.safe_load(manifest.read_text())
+        data["name"] = f"seq_{i}"
+        manifest.write_text(yaml.safe_dump(data))
+
+
+def run():
+    from render.batch import BatchOptions, run_batch
+
+    root = Path(tempfile.mkdtemp())
+    _dataset(root / "data")
+    out = {}
+    for workers in (1, 2):
+        target = root / f"out{workers}"
+        summary = run_batch(root / "data", target, BatchOptions(width=320, height=240, spp=16, chunk=15,
+                                                                workers=workers, progress=False))
+        frames = summary["frames_rendered"]
+        per_frame = summary["frame_render_s_total"] / frames
+        overhead = (summary["render_phase_s"] * workers - summary["frame_render_s_total"]) / frames
+        out[f"workers_{workers}"] = {"frames": frames, "render_phase_fps": frames / summary["render_phase_s"],
+                                     "overall_fps": summary["frames_per_s"], "prepare_s": summary["prepare_s"],
+                                     "frame_s": per_frame, "overhead_s_per_frame": overhead,
+                                     "overhead_fraction": overhead / per_frame}
+        shutil.rmtree(target)
+    speedup = out["workers_2"]["render_phase_fps"] / out["workers_1"]["render_phase_fps"]
+    return {"benchmark": "batch", "resolution": [320, 240], "spp": 16, **out, "speedup_2_vs_1": speedup,
+            "target_overhead_fraction": 0.05, **machine()}

@@ -1,0 +1,172 @@
+"""Batch rendering: determinism across worker counts and kills, failure isolation, check, Ray."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from render.batch import BatchOptions, discover, run_batch
+from render.check import check_output
+from render.writers import read_exr
+
+FRAMES = 8
+GT = ("depth.Z", "normal.X", "normal.Y", "normal.Z", "instance", "semantic", "contact", "part")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    from scenes.demo import write_demo_sequence
+
+    root = tmp_path_factory.mktemp("dataset")
+    for name, split in (("seq_a", "train"), ("seq_b", "test")):
+        manifest = write_demo_sequence(root / name, frames=FRAMES)
+        data = yaml.safe_load(manifest.read_text())
+        data.update(name=name, split=split)
+        manifest.write_text(yaml.safe_dump(data))
+    return root
+
+
+def _options(**kw):
+    base = dict(width=32, height=24, spp=1, chunk=2, workers=1, progress=False)
+    base.update(kw)
+    return BatchOptions(**base)
+
+
+def _channels(out):
+    return {(p.parent.parent.name, p.name): read_exr(p) for p in sorted(Path(out).glob("*/exr/*.exr"))}
+
+
+def _assert_same_ground_truth(a, b):
+    assert a.keys() == b.keys() and len(a) == 2 * FRAMES
+    for key in a:
+        for name in GT:
+            np.testing.assert_array_equal(a[key][name], b[key][name], err_msg=f"{key} {name}")
+        np.testing.assert_allclose(a[key]["R"], b[key]["R"], atol=2e-2)
+
+
+@pytest.fixture(scope="module")
+def reference(dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("reference")
+    summary = run_batch(dataset, out, _options())
+    assert summary["failures"] == 0 and summary["frames_rendered"] == 2 * FRAMES
+    return out
+
+
+def test_discover_filters_by_split(dataset):
+    assert [name for _, name, _ in discover(dataset, "train")] == ["seq_a"]
+    assert len(discover(dataset, "all")) == 2
+
+
+def test_reference_run_passes_check_and_writes_summary(reference):
+    seq_dirs, problems = check_output(reference)
+    assert len(seq_dirs) == 2 and problems == []
+    summary = json.loads((reference / "summary.json").read_text())
+    assert summary["frames_rendered"] == 2 * FRAMES and summary["disk_bytes"] > 0
+    assert (reference / "batch.log").is_file()
+
+
+def test_rerun_skips_finished_work(dataset, reference):
+    before = {p: p.stat().st_mtime_ns for p in reference.glob("*/exr/*.exr")}
+    summary = run_batch(dataset, reference, _options())
+    assert summary["frames_rendered"] == 0
+    assert {p: p.stat().st_mtime_ns for p in reference.glob("*/exr/*.exr")} == before
+
+
+def test_two_workers_give_the_same_outputs(dataset, reference, tmp_path):
+    run_batch(dataset, tmp_path, _options(workers=2))
+    _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
+
+
+def test_check_finds_missing_and_corrupt_frames(reference, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(reference, copy)
+    (copy / "seq_a" / "exr" / "000003.exr").unlink()
+    (copy / "seq_b" / "exr" / "000005.exr").write_bytes(b"not an exr")
+    _, problems = check_output(copy)
+    assert any("seq_a: frame 3: missing" in p for p in problems)
+    assert any("seq_b: frame 5: corrupt" in p for p in problems)
+    from render.cli import main
+    assert main(["check", str(copy)]) == 1
+
+
+def test_bad_sequence_fails_alone(dataset, tmp_path):
+    import shutil
+
+    root = tmp_path / "ds"
+    shutil.copytree(dataset / "seq_a", root / "seq_a")
+    bad = root / "broken"
+    bad.mkdir()
+    (bad / "sequence.yaml").write_text(yaml.safe_dump({"format": "hsi-render/sequence-1", "name": "broken",
+                                                        "frames": 4, "static": [{"name": "x", "class": "other",
+                                                                                 "mesh": "missing.obj"}]}))
+    summary = run_batch(root, tmp_path / "out", _options())
+    assert summary["failures"] == 1 and summary["failed_sequences"] == ["broken"]
+    failures = json.loads((tmp_path / "out" / "failures.json").read_text())
+    assert failures[0]["unit"]["name"] == "broken" and "missing.obj" in failures[0]["error"]
+    assert "Traceback" in failures[0]["traceback"]
+    assert len(list((tmp_path / "out" / "seq_a" / "exr").glob("*.exr"))) == FRAMES
+
+
+def _batch_process(dataset, out, workers):
+    cmd = [sys.executable, "-m", "render.cli", "batch", str(dataset), "--out", str(out), "--workers", str(workers),
+           "--res", "32x24", "--spp", "1", "--chunk", "2", "--quiet"]
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _wait_for_markers(out, count, proc, timeout=240):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if len(list(Path(out).glob("*/.done/chunk_*.json"))) >= count:
+            return True
+        if proc.poll() is not None:
+            return False
+        time.sleep(0.05)
+    raise TimeoutError("batch made no progress")
+
+
+def _children(pid):
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
+    return [int(x) for x in out.split()]
+
+
+def test_sigkill_of_the_parent_then_rerun_is_bit_identical(dataset, reference, tmp_path):
+    proc = _batch_process(dataset, tmp_path, workers=1)
+    _wait_for_markers(tmp_path, 1, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    time.sleep(1.0)  # orphaned workers notice the closed pipe and exit
+    for child in _children(proc.pid):
+        os.kill(child, signal.SIGKILL)
+    assert len(list(tmp_path.glob("*/.done/chunk_*.json"))) < 2 * FRAMES // 2
+    summary = run_batch(dataset, tmp_path, _options())
+    assert summary["failures"] == 0 and 0 < summary["frames_rendered"] < 2 * FRAMES
+    assert check_output(tmp_path)[1] == []
+    _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
+
+
+def test_sigkill_of_a_worker_is_survived(dataset, reference, tmp_path):
+    proc = _batch_process(dataset, tmp_path, workers=2)
+    _wait_for_markers(tmp_path, 1, proc)
+    victims = [c for c in _children(proc.pid) if Path(f"/proc/{c}/cmdline").is_file()
+               and b"multiprocessing" in Path(f"/proc/{c}/cmdline").read_bytes()]
+    assert victims, "no worker process found"
+    os.kill(victims[0], signal.SIGKILL)
+    assert proc.wait(timeout=300) == 0  # the unit is retried on a new worker
+    assert check_output(tmp_path)[1] == []
+    _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
+
+
+def test_ray_cluster_renders_the_same_dataset(dataset, reference, tmp_path):
+    pytest.importorskip("ray", reason="the Ray extra is not installed (pip install hsi-render[ray])")
+    summary = run_batch(dataset, tmp_path, _options(), ray_address="local")
+    assert summary["backend"] == "ray" and summary["failures"] == 0
+    _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
