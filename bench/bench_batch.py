@@ -20,24 +20,27 @@ def _dataset(root, sequences=2, frames=60):
         manifest.write_text(yaml.safe_dump(data))
 
 
-def run():
+def run(frames=150):
     from render.batch import BatchOptions, run_batch
 
     root = Path(tempfile.mkdtemp())
-    _dataset(root / "data")
+    _dataset(root / "data", frames=frames)
     out = {}
     for workers in (1, 2):
         target = root / f"out{workers}"
-        summary = run_batch(root / "data", target, BatchOptions(width=320, height=240, spp=16, chunk=15,
+        summary = run_batch(root / "data", target, BatchOptions(width=320, height=240, spp=8, chunk=30,
                                                                 workers=workers, progress=False))
         frames = summary["frames_rendered"]
         per_frame = summary["frame_render_s_total"] / frames
-        overhead = (summary["render_phase_s"] * workers - summary["frame_render_s_total"]) / frames
+        busy = summary["render_phase_s"] * workers
+        overhead = (busy - summary["frame_render_s_total"]) / frames           # all of it
+        per_frame_overhead = overhead - summary["scene_setup_s_total"] / frames  # less one-off scene builds
         out[f"workers_{workers}"] = {"frames": frames, "render_phase_fps": frames / summary["render_phase_s"],
                                      "overall_fps": summary["frames_per_s"], "prepare_s": summary["prepare_s"],
-                                     "frame_s": per_frame, "overhead_s_per_frame": overhead,
-                                     "overhead_fraction": overhead / per_frame}
+                                     "frame_s": per_frame, "scene_setup_s_total": summary["scene_setup_s_total"],
+                                     "overhead_s_per_frame": overhead, "overhead_fraction": overhead / per_frame,
+                                     "per_frame_overhead_fraction": per_frame_overhead / per_frame}
         shutil.rmtree(target)
     speedup = out["workers_2"]["render_phase_fps"] / out["workers_1"]["render_phase_fps"]
-    return {"benchmark": "batch", "resolution": [320, 240], "spp": 16, **out, "speedup_2_vs_1": speedup,
+    return {"benchmark": "batch", "resolution": [320, 240], "spp": 8, **out, "speedup_2_vs_1": speedup,
             "target_overhead_fraction": 0.05, **machine()}

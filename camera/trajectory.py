@@ -2,7 +2,7 @@
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from scenes.pinhole import PinholeCamera, look_at
+from scenes.pinhole import PinholeCamera
 
 
 
@@ -25,12 +25,15 @@ def interpolate_angles(keyframes, angles, frames):
 
 
 def cameras_along(origin, facing, theta, radius, height, K, width, height_px):
-    """One PinholeCamera per frame, optical axis horizontal towards the human's vertical axis."""
+    """One PinholeCamera per frame, optical axis horizontal towards the human's vertical axis
+    (look_at's construction, vectorised over frames)."""
     world_angle = facing + theta
     eyes = origin + np.stack([radius * np.cos(world_angle), radius * np.sin(world_angle),
                               np.full(len(theta), height)], axis=1)
-    cams = []
-    for t in range(len(theta)):
-        target = np.array([origin[t, 0], origin[t, 1], eyes[t, 2]])
-        cams.append(PinholeCamera(K, look_at(eyes[t], target), width, height_px))
-    return cams
+    forward = np.stack([-np.cos(world_angle), -np.sin(world_angle), np.zeros(len(theta))], axis=1)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    down = np.cross(forward, right)
+    world_to_camera = np.tile(np.eye(4), (len(theta), 1, 1))
+    world_to_camera[:, :3, :3] = np.stack([right, down, forward], axis=1)
+    world_to_camera[:, :3, 3] = -np.einsum("tij,tj->ti", world_to_camera[:, :3, :3], eyes)
+    return [PinholeCamera(K, m, width, height_px) for m in world_to_camera]

@@ -54,7 +54,7 @@ class BatchOptions:
     passes: tuple = ("rgb", "depth", "normal", "instance", "semantic", "contact", "part", "alpha")
     chunk: int = 30
     workers: int = 1
-    recycle: int = 4          # units per worker process before it is replaced (Mitsuba leaks per load)
+    recycle: int = 4          # sequences per worker process before it is replaced (Mitsuba leaks per load)
     force: bool = False
     progress: bool = True
 
@@ -169,7 +169,9 @@ def _chunk(unit, out_dir, settings):
 
     seq_dir = Path(out_dir) / unit.name
     cached = _worker_state.get("sequence")
+    setup_s = 0.0
     if cached is None or cached[0] != unit.manifest:
+        t_setup = time.perf_counter()
         from scenes.assembler import SceneAssembler
         from scenes.manifest import load_sequence
 
@@ -184,6 +186,7 @@ def _chunk(unit, out_dir, settings):
                            for t, row in zip(data["frames"], data["contact_instance"])}
         cached = (unit.manifest, renderer, dict(zip(frames, cams)), contact)
         _worker_state["sequence"] = cached
+        setup_s = time.perf_counter() - t_setup
     _, renderer, cameras, contact = cached
     timings = renderer.timings
     before = len(timings.rgb)
@@ -192,7 +195,7 @@ def _chunk(unit, out_dir, settings):
         renderer.write(seq_dir, t, rgb, gt)
     renderer.flush()
     render_s = sum(sum(getattr(timings, k)[before:]) for k in ("update", "ground_truth", "rgb"))
-    return unit.stop - unit.start, render_s
+    return unit.stop - unit.start, render_s, setup_s
 
 
 def run_unit(unit, out_dir, options=None, threads=None):
@@ -202,13 +205,13 @@ def run_unit(unit, out_dir, options=None, threads=None):
     t0 = time.perf_counter()
     try:
         settings = _settings(options, threads)
-        frames, render_s = (0, 0.0) if unit.kind == "prepare" else (None, None)
+        frames, render_s, setup_s = 0, 0.0, 0.0
         if unit.kind == "prepare":
             _prepare(unit, out_dir, settings)
         else:
-            frames, render_s = _chunk(unit, out_dir, settings)
+            frames, render_s, setup_s = _chunk(unit, out_dir, settings)
         write_json(_marker(out_dir, unit), {"unit": asdict(unit), "seconds": time.perf_counter() - t0})
-        return {"unit": asdict(unit), "ok": True, "frames": frames, "render_s": render_s,
+        return {"unit": asdict(unit), "ok": True, "frames": frames, "render_s": render_s, "setup_s": setup_s,
                 "seconds": time.perf_counter() - t0}
     except Exception as exc:
         return {"unit": asdict(unit), "ok": False, "error": f"{type(exc).__name__}: {exc}",
@@ -245,13 +248,16 @@ def _run_local(units, out_dir, options, progress, results):
     if not units:
         return
     threads = max(1, (os.cpu_count() or 1) // options.workers)
+    # Recycling counts sequences: a worker takes about `recycle` sequences' worth of chunks.
+    per_sequence = max(sum(1 for u in units if u.name == name) for name in {u.name for u in units})
+    tasks_per_child = max(1, options.recycle * per_sequence)
     attempts = {u: 0 for u in units}
     queue = list(units)
     while queue:
         # spawn, not fork: forking a process whose Dr.Jit thread pool is running is unsafe.
         pool = ProcessPoolExecutor(max_workers=options.workers, mp_context=multiprocessing.get_context("spawn"),
                                    initializer=_init_worker, initargs=(asdict(options), threads),
-                                   max_tasks_per_child=options.recycle)
+                                   max_tasks_per_child=tasks_per_child)
         futures = {}
         try:
             while queue or futures:
@@ -288,7 +294,8 @@ def _run_ray(units, out_dir, options, address, progress, results):
     try:
         gpus = 1 if options.variant.startswith("cuda") else 0
         threads = max(1, int(ray.cluster_resources().get("CPU", 1)) // max(1, options.workers))
-        remote = ray.remote(num_cpus=1, num_gpus=gpus, max_calls=options.recycle)(_ray_unit)
+        per_sequence = max(sum(1 for u in units if u.name == name) for name in {u.name for u in units})
+        remote = ray.remote(num_cpus=1, num_gpus=gpus, max_calls=options.recycle * per_sequence)(_ray_unit)
         refs = {remote.remote(unit, str(out_dir), asdict(options), threads): unit for unit in units}
         while refs:
             done, _ = ray.wait(list(refs), num_returns=1)
@@ -351,7 +358,8 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
                    "disk_bytes": disk_usage(out_dir), "workers": options.workers,
                    "backend": "ray" if ray_address else "process-pool",
                    "prepare_s": t_chunks - t_prepare, "render_phase_s": chunk_wall,
-                   "frame_render_s_total": sum(r.get("render_s") or 0.0 for r in results if r["ok"])}
+                   "frame_render_s_total": sum(r.get("render_s") or 0.0 for r in results if r["ok"]),
+                   "scene_setup_s_total": sum(r.get("setup_s") or 0.0 for r in results if r["ok"])}
         write_json(out_dir / "summary.json", summary)
         log.info("summary: %s", summary)
         return summary

@@ -209,7 +209,7 @@ def build_parser():
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--ray", default=None, metavar="ADDRESS", help="'auto', an address, or 'local' (start one)")
     p.add_argument("--chunk", type=int, default=30, help="frames per work unit")
-    p.add_argument("--recycle", type=int, default=4, help="units per worker process before it is replaced")
+    p.add_argument("--recycle", type=int, default=4, help="sequences per worker process before it is replaced")
     p.add_argument("--force", action="store_true", help="re-render what is already complete")
     p.add_argument("--passes", default=None)
     _add_render_options(p)

@@ -31,8 +31,10 @@ def _to_numpy(x):
     return np.asarray(x)
 
 
-def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None) -> GroundTruth:
-    """vertex_part (V,) / vertex_contact (V,) per-body-vertex labels (uint32; 0 = none)."""
+def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None, body_normals=None) -> GroundTruth:
+    """vertex_part (V,) / vertex_contact (V,) per-body-vertex labels (uint32; 0 = none);
+    body_normals (V, 3): the body's vertex normals this frame, interpolated at body hits (the
+    other meshes are flat-shaded, so their normal is the face normal)."""
     mi = mscene.mi
     import drjit as dr
 
@@ -45,17 +47,29 @@ def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None) -> 
         d = mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3)))
         ray = mi.Ray3f(o, d)
         pi = mscene.scene.ray_intersect_preliminary(ray, coherent=True)
-        si = pi.compute_surface_interaction(ray, mi.RayFlags.All)
+        # Minimal: position and geometric normal only; UVs, derivatives and shading frames cost
+        # several times more and are not needed (the body's smooth normal is interpolated below).
+        si = pi.compute_surface_interaction(ray, mi.RayFlags.Minimal)
         shape_idx = mscene.shape_index(pi.shape)
         valid = pi.is_valid()
         t = dr.select(valid, pi.t, dr.inf)
-        dr.eval(t, shape_idx, pi.prim_index, pi.prim_uv, si.sh_frame.n)
+        dr.eval(t, shape_idx, pi.prim_index, pi.prim_uv, si.n)
         t = _to_numpy(t)
         shape_idx = _to_numpy(shape_idx)
         prim = _to_numpy(pi.prim_index)
         bary = np.stack([_to_numpy(pi.prim_uv.x), _to_numpy(pi.prim_uv.y)], 1)
-        normals = np.stack([_to_numpy(si.sh_frame.n.x), _to_numpy(si.sh_frame.n.y), _to_numpy(si.sh_frame.n.z)], 1)
+        normals = np.stack([_to_numpy(si.n.x), _to_numpy(si.n.y), _to_numpy(si.n.z)], 1)
     hit = shape_idx >= 0
+    on_body = hit & (shape_idx == mscene.human_shape_index)
+    body_corner = None
+    if on_body.any() and mscene.body_model is not None:
+        faces = mscene.body_model.faces[prim[on_body]]
+        b = bary[on_body]
+        weights = np.stack([1 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]], 1)
+        body_corner = faces[np.arange(len(faces)), np.argmax(weights, axis=1)]  # the nearest vertex
+        if body_normals is not None:
+            smooth = np.einsum("fk,fkc->fc", weights, body_normals[faces])
+            normals[on_body] = smooth / np.maximum(np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12)
     safe_idx = np.where(hit, shape_idx, 0)
     instance = np.where(hit, mscene.shape_instance_ids[safe_idx], 0).astype(np.uint32)
     semantic = np.where(hit, mscene.shape_semantic_ids[safe_idx], 0).astype(np.uint32)
@@ -69,16 +83,11 @@ def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None) -> 
     n_cam[~hit] = 0
     part = np.zeros(h * w, np.uint32)
     contact = np.zeros(h * w, np.uint32)
-    on_body = hit & (shape_idx == mscene.human_shape_index)
-    if on_body.any() and mscene.body_model is not None:
-        faces = mscene.body_model.faces[prim[on_body]]
-        b = bary[on_body]
-        corner = np.argmax(np.stack([1 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]], 1), axis=1)
-        vertex = faces[np.arange(len(faces)), corner]
+    if body_corner is not None:
         if vertex_part is not None:
-            part[on_body] = vertex_part[vertex]
+            part[on_body] = vertex_part[body_corner]
         if vertex_contact is not None:
-            contact[on_body] = vertex_contact[vertex]
+            contact[on_body] = vertex_contact[body_corner]
     return GroundTruth(depth.reshape(h, w), distance.reshape(h, w), n_cam.reshape(h, w, 3).astype(np.float32),
                        instance.reshape(h, w), semantic.reshape(h, w), contact.reshape(h, w),
                        part.reshape(h, w), hit.reshape(h, w).astype(np.float32))
@@ -100,10 +109,10 @@ def _cast_scalar(mscene, origin, dirs):
         ray = mi.Ray3f(o, mi.Vector3f(*d))
         pi = mscene.scene.ray_intersect_preliminary(ray)
         if pi.is_valid():
-            si = pi.compute_surface_interaction(ray)
+            si = pi.compute_surface_interaction(ray, mi.RayFlags.Minimal)
             t[i], idx[i], prim[i] = pi.t, ids[si.shape.id()], pi.prim_index
             bary[i] = (pi.prim_uv.x, pi.prim_uv.y)
-            normals[i] = (si.sh_frame.n.x, si.sh_frame.n.y, si.sh_frame.n.z)
+            normals[i] = (si.n.x, si.n.y, si.n.z)
     return t, idx, prim, bary, normals
 
 

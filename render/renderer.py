@@ -114,9 +114,11 @@ class FrameRenderer:
     def render(self, t, camera, vertex_contact=None):
         s = self.settings
         t0 = time.perf_counter()
-        self.mscene.set_frame(self.assembler.frame(t), camera)
+        state = self.assembler.frame(t)
+        self.mscene.set_frame(state, camera)
         t1 = time.perf_counter()
-        gt = cast_ground_truth(self.mscene, camera, self.vertex_part, vertex_contact)
+        gt = cast_ground_truth(self.mscene, camera, self.vertex_part, vertex_contact,
+                               None if state.body is None else state.body.normals)
         t2 = time.perf_counter()
         rgb = render_rgb(self.mscene, s.spp, frame_seed(self.assembler.sequence.name, t, s.seed)) \
             if "rgb" in s.passes else None

@@ -159,3 +159,17 @@ def test_wall_between_proposal_and_hand_hides_the_hand(demo_manifest, tmp_path):
     assert before[0, target] > 0
     assert plan["valid"][0][target]
     assert after[0, target] == 0
+
+
+def test_vectorised_cameras_equal_look_at():
+    from camera.trajectory import cameras_along
+    from scenes.pinhole import intrinsics_from_fov, look_at
+
+    rng = np.random.default_rng(0)
+    origin = np.c_[rng.normal(size=(5, 2)), np.zeros(5)]
+    facing, theta, radius = rng.uniform(-3, 3, 5), rng.uniform(-3, 3, 5), rng.uniform(1, 2, 5)
+    cams = cameras_along(origin, facing, theta, radius, 1.4, intrinsics_from_fov(64, 48, 60), 64, 48)
+    for t, cam in enumerate(cams):
+        a = facing[t] + theta[t]
+        eye = origin[t] + [radius[t] * np.cos(a), radius[t] * np.sin(a), 1.4]
+        np.testing.assert_allclose(cam.world_to_camera, look_at(eye, [origin[t, 0], origin[t, 1], 1.4]), atol=1e-12)

@@ -154,3 +154,26 @@ def test_libllvm_problems_stop_with_a_clear_message(monkeypatch):
     monkeypatch.setattr(mitsuba_runtime, "_LLVM_GLOBS", ("/nonexistent/libLLVM*.so",))
     with pytest.raises(mitsuba_runtime.BackendError, match="apt-get install libllvm19"):
         mitsuba_runtime.ensure_libllvm()
+
+
+def test_body_normals_equal_mitsubas_shading_normals(demo_assembler):
+    """Our interpolated body normals against Mitsuba's own shading frame (a second method)."""
+    import drjit as dr
+
+    renderer = FrameRenderer(demo_assembler, RenderSettings(width=W, height=H, spp=2, progress=False,
+                                                            passes=("normal", "instance")))
+    cam = fixed_camera(demo_assembler, W, H)
+    _, gt = renderer.render(20, cam)
+    mi = renderer.mscene.mi
+    origin, dirs, _ = cam.pixel_rays()
+    ray = mi.Ray3f(mi.Point3f(*(mi.Float(np.full(len(dirs), c, np.float32)) for c in origin)),
+                   mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3))))
+    si = renderer.mscene.scene.ray_intersect(ray, mi.RayFlags.All, coherent=True)
+    n = np.stack([np.asarray(si.sh_frame.n.x), np.asarray(si.sh_frame.n.y), np.asarray(si.sh_frame.n.z)], 1)
+    n_cam = n @ cam.world_to_camera[:3, :3].T
+    d_cam = dirs @ cam.world_to_camera[:3, :3].T
+    n_cam[np.sum(n_cam * d_cam, axis=1) > 0] *= -1
+    body = (gt.instance == demo_assembler.sequence.human.id).ravel()
+    assert body.sum() > 50
+    np.testing.assert_allclose(gt.normal.reshape(-1, 3)[body], n_cam[body], atol=2e-4)
+    dr.eval()
