@@ -63,7 +63,7 @@ def cmd_demo(args):
     print(f"rendered {args.frames} frames in {time.perf_counter() - t0:.1f} s")
     render = out / "render"
     print(f"outputs under {render}/:\n  rgb/*.png, exr/*.exr (all channels), preview.mp4, preview/{{depth,instance,"
-          f"semantic,contact}}/*.png\n  camera.json, camera_plan.json, plots/*.png, labels.json, meta.json, "
+          f"contact}}/*.png\n  camera.json, camera_plan.json, plots/*.png, labels.json, meta.json, "
           f"annotations/ (contact.npz, penetration.json, keypoints.npz, smplx_*.npz, …)")
 
 

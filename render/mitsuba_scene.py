@@ -76,6 +76,10 @@ class MitsubaScene:
         self.shape_instance_ids = np.array([self._owner.get(k, (0, 0))[0] for k in self.shape_keys], np.uint32)
         self.shape_semantic_ids = np.array([self._owner.get(k, (0, 0))[1] for k in self.shape_keys], np.uint32)
         self.human_shape_index = self.shape_keys.index("human") if "human" in self.shape_keys else -1
+        # Id tables indexed by shape index + 1 (entry 0: misses), for gathers inside the kernel.
+        if "scalar" not in mi.variant():
+            self.instance_table = mi.UInt32(np.concatenate([[0], self.shape_instance_ids]).astype(np.uint32))
+            self.semantic_table = mi.UInt32(np.concatenate([[0], self.shape_semantic_ids]).astype(np.uint32))
         self._shape_ptrs = [mi.ShapePtr(s) for s in shapes]
         self.current_frame = 0
 

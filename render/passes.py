@@ -27,70 +27,84 @@ class GroundTruth:
     alpha: np.ndarray
 
 
-def _to_numpy(x):
-    return np.asarray(x)
-
-
 def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None, body_normals=None) -> GroundTruth:
     """vertex_part (V,) / vertex_contact (V,) per-body-vertex labels (uint32; 0 = none);
     body_normals (V, 3): the body's vertex normals this frame, interpolated at body hits (the
     other meshes are flat-shaded, so their normal is the face normal)."""
     mi = mscene.mi
-    import drjit as dr
-
     h, w = camera.height, camera.width
     origin, dirs, cos_z = camera.pixel_rays()
+    R = camera.world_to_camera[:3, :3]
     if "scalar" in mi.variant():
         t, shape_idx, prim, bary, normals = _cast_scalar(mscene, origin, dirs)
+        hit = shape_idx >= 0
+        safe = np.where(hit, shape_idx, 0)
+        instance = np.where(hit, mscene.shape_instance_ids[safe], 0).astype(np.uint32)
+        semantic = np.where(hit, mscene.shape_semantic_ids[safe], 0).astype(np.uint32)
+        distance = np.where(hit, t, np.inf).astype(np.float32)
+        depth = np.where(hit, t * cos_z, np.inf).astype(np.float32)
+        n_cam = (normals @ R.T).astype(np.float32)
+        d_cam = dirs @ R.T
+        n_cam[np.sum(n_cam * d_cam, axis=1) > 0] *= -1
+        n_cam[~hit] = 0
     else:
-        o = mi.Point3f(*(mi.Float(np.full(len(dirs), c, np.float32)) for c in origin))
-        d = mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3)))
-        ray = mi.Ray3f(o, d)
-        pi = mscene.scene.ray_intersect_preliminary(ray, coherent=True)
-        # Minimal: position and geometric normal only; UVs, derivatives and shading frames cost
-        # several times more and are not needed (the body's smooth normal is interpolated below).
-        si = pi.compute_surface_interaction(ray, mi.RayFlags.Minimal)
-        shape_idx = mscene.shape_index(pi.shape)
-        valid = pi.is_valid()
-        t = dr.select(valid, pi.t, dr.inf)
-        dr.eval(t, shape_idx, pi.prim_index, pi.prim_uv, si.n)
-        t = _to_numpy(t)
-        shape_idx = _to_numpy(shape_idx)
-        prim = _to_numpy(pi.prim_index)
-        bary = np.stack([_to_numpy(pi.prim_uv.x), _to_numpy(pi.prim_uv.y)], 1)
-        normals = np.stack([_to_numpy(si.n.x), _to_numpy(si.n.y), _to_numpy(si.n.z)], 1)
-    hit = shape_idx >= 0
+        depth, distance, n_cam, instance, semantic, shape_idx, prim, bary = _cast_vectorised(
+            mscene, origin, dirs, cos_z, R)
+        hit = shape_idx >= 0
+    part = np.zeros(h * w, np.uint32)
+    contact = np.zeros(h * w, np.uint32)
     on_body = hit & (shape_idx == mscene.human_shape_index)
-    body_corner = None
     if on_body.any() and mscene.body_model is not None:
         faces = mscene.body_model.faces[prim[on_body]]
         b = bary[on_body]
         weights = np.stack([1 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]], 1)
-        body_corner = faces[np.arange(len(faces)), np.argmax(weights, axis=1)]  # the nearest vertex
-        if body_normals is not None:
-            smooth = np.einsum("fk,fkc->fc", weights, body_normals[faces])
-            normals[on_body] = smooth / np.maximum(np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12)
-    safe_idx = np.where(hit, shape_idx, 0)
-    instance = np.where(hit, mscene.shape_instance_ids[safe_idx], 0).astype(np.uint32)
-    semantic = np.where(hit, mscene.shape_semantic_ids[safe_idx], 0).astype(np.uint32)
-    distance = np.where(hit, t, np.inf).astype(np.float32)
-    depth = np.where(hit, t * cos_z, np.inf).astype(np.float32)
-    # Normals in camera axes, turned towards the camera (rays hit back faces of open meshes too).
-    n_cam = normals @ camera.world_to_camera[:3, :3].T
-    d_cam = dirs @ camera.world_to_camera[:3, :3].T
-    flip = np.sum(n_cam * d_cam, axis=1) > 0
-    n_cam[flip] *= -1
-    n_cam[~hit] = 0
-    part = np.zeros(h * w, np.uint32)
-    contact = np.zeros(h * w, np.uint32)
-    if body_corner is not None:
+        corner = faces[np.arange(len(faces)), np.argmax(weights, axis=1)]  # the nearest vertex
         if vertex_part is not None:
-            part[on_body] = vertex_part[body_corner]
+            part[on_body] = vertex_part[corner]
         if vertex_contact is not None:
-            contact[on_body] = vertex_contact[body_corner]
-    return GroundTruth(depth.reshape(h, w), distance.reshape(h, w), n_cam.reshape(h, w, 3).astype(np.float32),
+            contact[on_body] = vertex_contact[corner]
+        if body_normals is not None:  # smooth shading normal, as Mitsuba interpolates it
+            smooth = np.einsum("fk,fkc->fc", weights, body_normals[faces]) @ R.T
+            smooth /= np.maximum(np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12)
+            d_cam = dirs[on_body] @ R.T
+            smooth[np.sum(smooth * d_cam, axis=1) > 0] *= -1
+            n_cam[on_body] = smooth
+    return GroundTruth(depth.reshape(h, w), distance.reshape(h, w), n_cam.reshape(h, w, 3),
                        instance.reshape(h, w), semantic.reshape(h, w), contact.reshape(h, w),
                        part.reshape(h, w), hit.reshape(h, w).astype(np.float32))
+
+
+def _cast_vectorised(mscene, origin, dirs, cos_z, R):
+    """One Dr.Jit kernel: intersection, ids by table lookup, planar depth, camera-space normals
+    turned towards the camera (rays also hit back faces of open meshes)."""
+    import drjit as dr
+
+    mi = mscene.mi
+    n = len(dirs)
+    d = mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3)))
+    # Camera values enter as opaque variables, not literals: one compiled kernel for every frame.
+    ray = mi.Ray3f(mi.Point3f(*(dr.opaque(mi.Float, float(c), n) for c in origin)), d)
+    pi = mscene.scene.ray_intersect_preliminary(ray, coherent=True)
+    # Minimal: position and geometric normal only; UVs, derivatives and shading frames cost more.
+    si = pi.compute_surface_interaction(ray, mi.RayFlags.Minimal)
+    valid = pi.is_valid()
+    shape_idx = mscene.shape_index(pi.shape)
+    lookup = dr.select(valid, shape_idx + 1, 0)
+    instance = dr.gather(mi.UInt32, mscene.instance_table, lookup)
+    semantic = dr.gather(mi.UInt32, mscene.semantic_table, lookup)
+    distance = dr.select(valid, pi.t, dr.inf)
+    depth = dr.select(valid, pi.t * mi.Float(np.ascontiguousarray(cos_z, np.float32)), dr.inf)
+    rows = [[dr.opaque(mi.Float, float(x)) for x in row] for row in R]
+    cam_n = [rows[i][0] * si.n.x + rows[i][1] * si.n.y + rows[i][2] * si.n.z for i in range(3)]
+    cam_d = [rows[i][0] * d.x + rows[i][1] * d.y + rows[i][2] * d.z for i in range(3)]
+    facing = cam_n[0] * cam_d[0] + cam_n[1] * cam_d[1] + cam_n[2] * cam_d[2]
+    sign = dr.select(valid, dr.select(facing > 0, -1.0, 1.0), 0.0)
+    cam_n = [c * sign for c in cam_n]
+    outputs = [depth, distance, *cam_n, instance, semantic, shape_idx, pi.prim_index, pi.prim_uv.x, pi.prim_uv.y]
+    dr.eval(*outputs)
+    depth, distance, nx, ny, nz, instance, semantic, shape_idx, prim, bu, bv = (np.asarray(o) for o in outputs)
+    normals = np.stack([nx, ny, nz], axis=1)
+    return depth, distance, normals, instance, semantic, shape_idx, prim, np.stack([bu, bv], axis=1)
 
 
 def _cast_scalar(mscene, origin, dirs):

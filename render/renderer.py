@@ -104,11 +104,11 @@ class FrameRenderer:
         model = assembler.body_model
         self.vertex_part = None if model is None else model.vertex_part.astype(np.uint32)
         self.timings = Timings()
-        # Files are encoded and written on one background thread (zlib and OpenEXR release the
+        # Files are encoded and written on two background threads (zlib and OpenEXR release the
         # GIL), overlapping the next frame's ray casts; at most MAX_PENDING frames wait.
         from concurrent.futures import ThreadPoolExecutor
 
-        self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hsi-writer")
+        self._writer = ThreadPoolExecutor(max_workers=2, thread_name_prefix="hsi-writer")
         self._pending = []
 
     def render(self, t, camera, vertex_contact=None):
@@ -128,7 +128,7 @@ class FrameRenderer:
         self.timings.rgb.append(t3 - t2)
         return rgb, gt
 
-    MAX_PENDING = 2
+    MAX_PENDING = 3
 
     def write(self, out_dir, t, rgb, gt):
         """Queue the frame's files; returns the sRGB 8-bit image (or None without RGB)."""
@@ -154,8 +154,6 @@ class FrameRenderer:
             writers.write_png(out_dir / "preview" / "depth" / f"{name}.png", writers.depth_preview(gt.depth))
         if "instance" in s.passes:
             writers.write_png(out_dir / "preview" / "instance" / f"{name}.png", writers.id_palette(gt.instance))
-        if "semantic" in s.passes:
-            writers.write_png(out_dir / "preview" / "semantic" / f"{name}.png", writers.id_palette(gt.semantic))
         if "contact" in s.passes:
             writers.write_png(out_dir / "preview" / "contact" / f"{name}.png",
                               writers.contact_overlay(rgb8, gt.contact, gt.part))

@@ -25,10 +25,10 @@ class PinholeCamera:
         return self.camera_to_world[:3, 3]
 
     def pixel_rays(self):
-        """Rays through every pixel centre, row-major: origins (3,), directions (H*W, 3) unit,
-        and cos_z (H*W,) — the camera-z component of each unit direction (planar depth = t·cos_z)."""
+        """Rays through every pixel centre, row-major: origin (3,), directions (H*W, 3) unit
+        float32, and cos_z (H*W,) — the camera-z component of each direction (depth = t·cos_z)."""
         d_cam = _camera_directions(self.K.tobytes(), self.width, self.height)
-        d_world = d_cam @ self.camera_to_world[:3, :3].T
+        d_world = d_cam @ self.camera_to_world[:3, :3].T.astype(np.float32)
         return self.center, d_world, d_cam[:, 2]
 
     def project(self, points):
@@ -49,6 +49,7 @@ def _camera_directions(k_bytes, width, height):
     pix = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], axis=1)
     d_cam = pix @ np.linalg.inv(K).T
     d_cam /= np.linalg.norm(d_cam, axis=1, keepdims=True)
+    d_cam = d_cam.astype(np.float32)  # what the ray caster takes; halves the per-frame rotation
     d_cam.setflags(write=False)
     return d_cam
 
