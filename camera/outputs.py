@@ -39,11 +39,18 @@ def plot_plan(out_dir, result, assembler):
     ax.set_xlabel("frame"); ax.set_ylabel("θ (deg, human frame, unwrapped)"); ax.legend()
     _save(fig, out_dir / "plots" / "camera_theta.png"); plt.close(fig)
 
+    from scipy.spatial import ConvexHull, QhullError
+
     fig, ax = plt.subplots(figsize=(6, 6))
     for inst, part, verts in assembler.world_parts(0):
         if inst.class_name in ("floor", "ceiling"):
             continue
-        ax.plot(verts[:, 0], verts[:, 1], ",", color="0.6")
+        try:  # each part's footprint: the outline of its vertices seen from above
+            hull = ConvexHull(verts[:, :2])
+            outline = verts[np.append(hull.vertices, hull.vertices[0]), :2]
+            ax.plot(outline[:, 0], outline[:, 1], "-", color="0.55", lw=0.8)
+        except (QhullError, ValueError):
+            ax.plot(verts[:, 0], verts[:, 1], ".", color="0.6", ms=1)
     eyes = np.array([c.center for c in result.cameras])
     ax.plot(result.origin[:, 0], result.origin[:, 1], "-", color="tab:red", label="human (root on floor)")
     ax.plot(eyes[:, 0], eyes[:, 1], "-", color="tab:blue", label="camera")
