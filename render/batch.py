@@ -221,11 +221,17 @@ def run_unit(unit, out_dir, options=None, threads=None):
 # ---- parent side --------------------------------------------------------------------------
 
 class Progress:
-    def __init__(self, total_frames, enabled):
+    """The overall bar (frames/s, ETA) and a status line per finished unit with its sequence's
+    progress, frames/s and ETA."""
+
+    def __init__(self, total_frames, enabled, frames_per_sequence=None):
         from tqdm import tqdm
 
         self.bar = tqdm(total=total_frames, unit="frame", desc="batch", disable=not enabled, smoothing=0.1)
         self.enabled = enabled
+        self.todo = dict(frames_per_sequence or {})
+        self.done = {name: 0 for name in self.todo}
+        self.started = {}
 
     def update(self, result):
         unit = result["unit"]
@@ -233,8 +239,15 @@ class Progress:
         label = Unit(**unit).label
         status = "ok" if result["ok"] else f"FAILED ({result['error']})"
         message = f"{label}: {status} in {result['seconds']:.1f} s"
+        name = unit["name"]
         if result["ok"] and result.get("frames"):
-            message += f" ({result['frames'] / max(result['seconds'], 1e-9):.2f} frames/s)"
+            self.started.setdefault(name, time.perf_counter() - result["seconds"])
+            self.done[name] = self.done.get(name, 0) + result["frames"]
+            elapsed = time.perf_counter() - self.started[name]
+            rate = self.done[name] / max(elapsed, 1e-9)
+            left = self.todo.get(name, self.done[name]) - self.done[name]
+            message += (f"; {name}: {self.done[name]}/{self.todo.get(name, self.done[name])} frames, "
+                        f"{rate:.2f} frames/s, ETA {left / max(rate, 1e-9):.0f} s")
         log.info(message)
         if self.enabled:
             self.bar.write(message)
@@ -337,7 +350,10 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
         total = sum(u.stop - u.start for u in chunks)
         log.info("%d sequences, %d prepare + %d chunk units to run (%d frames)", len(manifests), len(prepare),
                  len(chunks), total)
-        progress = Progress(total, options.progress)
+        per_sequence = {}
+        for u in chunks:
+            per_sequence[u.name] = per_sequence.get(u.name, 0) + u.stop - u.start
+        progress = Progress(total, options.progress, per_sequence)
         results = []
         runner = (lambda units: _run_ray(units, out_dir, options, ray_address, progress, results)) if ray_address \
             else (lambda units: _run_local(units, out_dir, options, progress, results))
