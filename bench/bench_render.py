@@ -22,7 +22,7 @@ def _plain_scene(mi, assembler, frame, camera, folder):
     import trimesh
 
     from render.materials import bsdf_for
-    from scenes.conventions import OPENCV_TO_MITSUBA_CAMERA, transform_points
+    from scenes.conventions import OPENCV_TO_MITSUBA_CAMERA
 
     scene = {"type": "scene", "integrator": {"type": "path", "max_depth": DEPTH}}
     for inst, part, verts in assembler.world_parts(frame):

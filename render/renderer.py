@@ -1,5 +1,4 @@
 """Render a sequence (or one preview frame): camera -> update -> ground truth -> RGB -> files."""
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,7 +11,7 @@ from scenes.manifest import load_sequence
 from scenes.pinhole import PinholeCamera, intrinsics_from_fov, load_cameras, look_at
 
 from . import writers
-from .passes import ALL_PASSES, DEFAULT_PASSES, GT_PASSES, cast_ground_truth, frame_seed, render_rgb
+from .passes import ALL_PASSES, DEFAULT_PASSES, cast_ground_truth, frame_seed, render_rgb
 
 DEFAULT_FOV_X = 60.0
 
@@ -50,7 +49,8 @@ def parse_passes(text):
     passes = tuple(p.strip() for p in text.split(",") if p.strip())
     unknown = [p for p in passes if p not in ALL_PASSES]
     if unknown:
-        raise ValueError(f"unknown pass(es) {unknown}; choose from {', '.join(ALL_PASSES)}")
+        from scenes.errors import InputError
+        raise InputError(f"unknown pass(es) {unknown}; choose from {', '.join(ALL_PASSES)}", field="--passes")
     return passes
 
 

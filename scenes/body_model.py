@@ -152,7 +152,7 @@ class BodyModel:
             num_expr = min(expression.shape[1], self.expr_dirs.shape[2])
             regressed = np.einsum("jv,vck->jck", self.joint_regressor, self.expr_dirs[:, :, :num_expr])
             joints_rest = joints_rest + np.einsum("jck,tk->tjc", regressed, expression[:, :num_expr])
-        _, posed = self._chain_transforms(rot, np.ascontiguousarray(joints_rest))
+        _, posed = self.chain_transforms(rot, np.ascontiguousarray(joints_rest))
         return posed + np.asarray(transl, np.float32).reshape(frames, 1, 3)
 
     def forward(self, global_orient, body_pose, left_hand_pose, right_hand_pose, transl,
@@ -197,7 +197,7 @@ class BodyModel:
             ).reshape(NUM_JOINTS * 3, num_expr).T).reshape(frames, NUM_JOINTS, 3)
         pose_feature = (rot[:, 1:] - np.eye(3, dtype=np.float32)).reshape(frames, -1)
         v_posed = (v + pose_feature @ self.pose_dirs).reshape(frames, num_verts, 3)
-        transforms, posed_joints = self._chain_transforms(rot, np.ascontiguousarray(joints_rest))
+        transforms, posed_joints = self.chain_transforms(rot, np.ascontiguousarray(joints_rest))
         # Per-vertex blended transforms: (V, J) @ (J, T*12) as one BLAS product, kept in its
         # (V, T, 3, 4) layout; the (smaller) posed vertices are moved to (V, T, 3) instead.
         blended = (self.weights @ transforms.transpose(1, 0, 2, 3).reshape(NUM_JOINTS, -1))
@@ -209,7 +209,7 @@ class BodyModel:
         verts = verts.transpose(1, 0, 2)
         return verts, posed_joints
 
-    def _chain_transforms(self, rot, joints_rest):
+    def chain_transforms(self, rot, joints_rest):
         """World transforms G_j along the tree minus the rest joint offset (T, J, 3, 4), and the
         posed joint positions (T, J, 3)."""
         frames = rot.shape[0]
@@ -223,7 +223,7 @@ class BodyModel:
             world_rot[:, j] = world_rot[:, p] @ rot[:, j]
             world_pos[:, j] = world_pos[:, p] + np.einsum("tck,tk->tc", world_rot[:, p], rel[:, j])
         offset = world_pos - np.einsum("tjck,tjk->tjc", world_rot, joints_rest)
-        out = np.empty((frames, NUM_JOINTS, 3, 4), np.float32)
+        out = np.empty((frames, NUM_JOINTS, 3, 4), rot.dtype)
         out[..., :3] = world_rot
         out[..., 3] = offset
         return out, world_pos

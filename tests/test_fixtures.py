@@ -3,7 +3,6 @@ message, only where that folder is absent (a user's clone); CI always has it."""
 import numpy as np
 import pytest
 import trimesh
-import yaml
 
 from tests.conftest import FIXTURES, write_yaml
 

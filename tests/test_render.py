@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 import trimesh
 
-from render.passes import cast_ground_truth
 from render.renderer import FrameRenderer, RenderSettings, fixed_camera, render_sequence
 from render.writers import read_exr
 from scenes.assembler import SceneAssembler

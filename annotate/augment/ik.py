@@ -24,17 +24,8 @@ def _full_rotations(model, params):
 
 def _forward(model, rot, joints_rest, transl):
     """World rotations (T, J, 3, 3) and joint positions (T, J, 3) in the model frame."""
-    frames = rot.shape[0]
-    rel = joints_rest.copy()
-    rel[:, 1:] -= joints_rest[:, PARENTS[1:]]
-    world_rot = np.empty_like(rot)
-    world_pos = np.empty_like(joints_rest)
-    world_rot[:, 0], world_pos[:, 0] = rot[:, 0], rel[:, 0]
-    for j in range(1, NUM_JOINTS):
-        p = PARENTS[j]
-        world_rot[:, j] = world_rot[:, p] @ rot[:, j]
-        world_pos[:, j] = world_pos[:, p] + np.einsum("tck,tk->tc", world_rot[:, p], rel[:, j])
-    return world_rot, world_pos + transl[:, None]
+    transforms, pos = model.chain_transforms(rot, joints_rest)
+    return transforms[..., :3], pos + transl[:, None]
 
 
 def _rotation_between(a, b):

@@ -19,7 +19,7 @@ import trimesh
 import yaml
 
 from scenes.assembler import SceneAssembler
-from scenes.conventions import transform_points, transform_vectors
+from scenes.conventions import transform_vectors
 from scenes.errors import InputError
 from scenes.io_utils import atomic_path, write_json, write_text
 from scenes.manifest import load_sequence
