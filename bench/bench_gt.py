@@ -8,7 +8,7 @@ import numpy as np
 from bench.common import demo_sequence, machine
 
 
-def run(frames=60):
+def run(frames=120):
     from annotate.contact import ContactAnnotator
     from render.renderer import FrameRenderer, RenderSettings, plan_cameras
     from scenes.assembler import SceneAssembler
@@ -17,7 +17,7 @@ def run(frames=60):
     manifest, _ = demo_sequence(120)
     assembler = SceneAssembler(load_sequence(manifest))
     settings = RenderSettings(width=640, height=480, progress=False,
-                              passes=("depth", "normal", "instance", "semantic", "contact", "part"))
+                              passes=("depth", "normal", "instance", "semantic", "contact"))  # the list
     cameras, _ = plan_cameras(assembler, settings)
     annotator = ContactAnnotator(assembler)
     t0 = time.perf_counter()
