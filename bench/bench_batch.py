@@ -22,14 +22,16 @@ def _dataset(root, sequences=2, frames=60):
 
 def run(frames=150):
     from render.batch import BatchOptions, run_batch
+    from render.renderer import RenderSettings
 
     root = Path(tempfile.mkdtemp())
     _dataset(root / "data", frames=frames)
     out = {}
     for workers in (1, 2):
         target = root / f"out{workers}"
-        summary = run_batch(root / "data", target, BatchOptions(width=320, height=240, spp=8, chunk=30,
-                                                                workers=workers, progress=False))
+        options = BatchOptions(render=RenderSettings(width=320, height=240, spp=8), chunk=30, workers=workers,
+                               progress=False)
+        summary = run_batch(root / "data", target, options)
         frames = summary["frames_rendered"]
         per_frame = summary["frame_render_s_total"] / frames
         busy = summary["render_phase_s"] * workers

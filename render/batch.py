@@ -19,10 +19,12 @@ import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from scenes.io_utils import write_json
+
+from .renderer import RenderSettings
 
 log = logging.getLogger("hsi-render.batch")
 
@@ -44,13 +46,8 @@ class Unit:
 
 @dataclass
 class BatchOptions:
-    width: int = 640
-    height: int = 480
-    spp: int = 64
-    max_depth: int = 8
-    seed: int = 0
-    variant: str = "llvm_ad_rgb"
-    passes: tuple = ("rgb", "depth", "normal", "instance", "semantic", "contact", "part", "alpha")
+    """How to render (the same settings as `render`) and how to schedule it."""
+    render: RenderSettings = field(default_factory=RenderSettings)
     chunk: int = 30
     workers: int = 1
     recycle: int = 4          # sequences per worker process before it is replaced (Mitsuba leaks per load)
@@ -121,19 +118,14 @@ def sweep_temporaries(out_dir):
 _worker_state = {}
 
 
-def _init_worker(options_dict, threads):
-    os.environ.setdefault("PYTHONHASHSEED", "0")
+def _init_worker(options, threads):
     _worker_state.clear()
-    _worker_state["options"] = BatchOptions(**options_dict)
+    _worker_state["options"] = options
     _worker_state["threads"] = threads
 
 
 def _settings(options, threads):
-    from .renderer import RenderSettings
-
-    return RenderSettings(width=options.width, height=options.height, spp=options.spp,
-                          max_depth=options.max_depth, seed=options.seed, variant=options.variant,
-                          passes=tuple(options.passes), threads=threads, progress=False, video=False)
+    return replace(options.render, threads=threads, progress=False, video=False)
 
 
 def _prepare(unit, out_dir, settings):
@@ -268,7 +260,7 @@ def _run_local(units, out_dir, options, progress, results):
     while queue:
         # spawn, not fork: forking a process whose Dr.Jit thread pool is running is unsafe.
         pool = ProcessPoolExecutor(max_workers=options.workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_init_worker, initargs=(asdict(options), threads),
+                                   initializer=_init_worker, initargs=(options, threads),
                                    max_tasks_per_child=tasks_per_child)
         futures = {}
         try:
@@ -304,11 +296,11 @@ def _run_ray(units, out_dir, options, address, progress, results):
     ray.init(address=None if address in (None, "local") else address, ignore_reinit_error=True,
              include_dashboard=False, log_to_driver=False)
     try:
-        gpus = 1 if options.variant.startswith("cuda") else 0
+        gpus = 1 if options.render.variant.startswith("cuda") else 0
         threads = max(1, int(ray.cluster_resources().get("CPU", 1)) // max(1, options.workers))
         per_sequence = max(sum(1 for u in units if u.name == name) for name in {u.name for u in units})
         remote = ray.remote(num_cpus=1, num_gpus=gpus, max_calls=options.recycle * per_sequence)(_ray_unit)
-        refs = {remote.remote(unit, str(out_dir), asdict(options), threads): unit for unit in units}
+        refs = {remote.remote(unit, str(out_dir), options, threads): unit for unit in units}
         while refs:
             done, _ = ray.wait(list(refs), num_returns=1)
             unit = refs.pop(done[0])
@@ -323,8 +315,8 @@ def _run_ray(units, out_dir, options, address, progress, results):
         ray.shutdown()
 
 
-def _ray_unit(unit, out_dir, options_dict, threads):
-    _init_worker(options_dict, threads)
+def _ray_unit(unit, out_dir, options, threads):
+    _init_worker(options, threads)
     return run_unit(unit, out_dir)
 
 

@@ -145,14 +145,9 @@ def cmd_annotate(args):
 
 def cmd_batch(args):
     from .batch import BatchOptions, print_summary, run_batch
-    from .renderer import parse_passes
-    from .passes import DEFAULT_PASSES
 
-    w, h = args.res
-    options = BatchOptions(width=w, height=h, spp=args.spp, max_depth=args.max_depth, seed=args.seed,
-                           variant=args.variant, passes=parse_passes(args.passes) if args.passes else DEFAULT_PASSES,
-                           chunk=args.chunk, workers=args.workers, recycle=args.recycle, force=args.force,
-                           progress=not args.quiet)
+    options = BatchOptions(render=_settings(args, args.passes), chunk=args.chunk, workers=args.workers,
+                           recycle=args.recycle, force=args.force, progress=not args.quiet)
     summary = run_batch(args.dataset, args.out, options, args.split, args.ray)
     print_summary(summary)
     return 1 if summary["failures"] else 0

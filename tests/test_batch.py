@@ -13,6 +13,7 @@ import yaml
 
 from render.batch import BatchOptions, discover, run_batch
 from render.check import check_output
+from render.renderer import RenderSettings
 from render.writers import read_exr
 
 FRAMES = 8
@@ -34,7 +35,7 @@ def dataset(tmp_path_factory):
 
 
 def _options(**kw):
-    base = dict(width=32, height=24, spp=1, chunk=2, workers=1, progress=False)
+    base = dict(render=RenderSettings(width=32, height=24, spp=1), chunk=2, workers=1, progress=False)
     base.update(kw)
     return BatchOptions(**base)
 
