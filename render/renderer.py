@@ -232,8 +232,9 @@ def render_preview(seq_path, frame, out_png, settings: RenderSettings, camera_fi
         camera = cameras[frame]
     else:
         camera = fixed_camera(assembler, settings.width, settings.height, settings.fov_x)
-    settings.passes = ("rgb",)
-    renderer = FrameRenderer(assembler, settings)
+    from dataclasses import replace
+
+    renderer = FrameRenderer(assembler, replace(settings, passes=("rgb",)))
     rgb, _ = renderer.render(frame, camera)
     writers.write_png(out_png, writers.encode_srgb8(rgb, settings.exposure), compress_level=6)
     return out_png
