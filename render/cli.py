@@ -193,7 +193,7 @@ def build_parser():
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--frames", type=_frame_range, default=None, help="A:B, B exclusive")
     p.add_argument("--passes", default=None, help="comma list of rgb,depth,distance,normal,instance,"
-                                                  "semantic,contact,part,alpha")
+                                                  "semantic,contact,part,alpha,albedo")
     _add_render_options(p)
     p.set_defaults(func=cmd_render)
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-GT_PASSES = ("depth", "distance", "normal", "instance", "semantic", "contact", "part", "alpha")
+GT_PASSES = ("depth", "distance", "normal", "instance", "semantic", "contact", "part", "alpha", "albedo")
 ALL_PASSES = ("rgb",) + GT_PASSES
 DEFAULT_PASSES = ("rgb", "depth", "normal", "instance", "semantic", "contact", "part", "alpha")
 
@@ -16,7 +16,8 @@ DEFAULT_PASSES = ("rgb", "depth", "normal", "instance", "semantic", "contact", "
 @dataclass
 class GroundTruth:
     """(H, W) arrays: depth/distance float32 metres (+inf on misses); normal (H, W, 3) float32
-    unit, camera (OpenCV) axes, facing the camera; instance/semantic/contact/part uint32; alpha."""
+    unit, camera (OpenCV) axes, facing the camera; instance/semantic/contact/part uint32; alpha;
+    albedo (H, W, 3) float32 linear diffuse reflectance, when asked for."""
     depth: np.ndarray
     distance: np.ndarray
     normal: np.ndarray
@@ -25,9 +26,11 @@ class GroundTruth:
     contact: np.ndarray
     part: np.ndarray
     alpha: np.ndarray
+    albedo: np.ndarray | None = None
 
 
-def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None, body_normals=None) -> GroundTruth:
+def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None, body_normals=None,
+                      albedo=False) -> GroundTruth:
     """vertex_part (V,) / vertex_contact (V,) per-body-vertex labels (uint32; 0 = none);
     body_normals (V, 3): the body's vertex normals this frame, interpolated at body hits (the
     other meshes are flat-shaded, so their normal is the face normal)."""
@@ -36,7 +39,7 @@ def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None, bod
     origin, dirs, cos_z = camera.pixel_rays()
     R = camera.world_to_camera[:3, :3]
     if "scalar" in mi.variant():
-        t, shape_idx, prim, bary, normals = _cast_scalar(mscene, origin, dirs)
+        t, shape_idx, prim, bary, normals, albedo_rgb = _cast_scalar(mscene, origin, dirs, albedo)
         hit = shape_idx >= 0
         safe = np.where(hit, shape_idx, 0)
         instance = np.where(hit, mscene.shape_instance_ids[safe], 0).astype(np.uint32)
@@ -48,8 +51,8 @@ def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None, bod
         n_cam[np.sum(n_cam * d_cam, axis=1) > 0] *= -1
         n_cam[~hit] = 0
     else:
-        depth, distance, n_cam, instance, semantic, shape_idx, prim, bary = _cast_vectorised(
-            mscene, origin, dirs, cos_z, R)
+        depth, distance, n_cam, instance, semantic, shape_idx, prim, bary, albedo_rgb = _cast_vectorised(
+            mscene, origin, dirs, cos_z, R, albedo)
         hit = shape_idx >= 0
     part = np.zeros(h * w, np.uint32)
     contact = np.zeros(h * w, np.uint32)
@@ -71,10 +74,11 @@ def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None, bod
             n_cam[on_body] = smooth
     return GroundTruth(depth.reshape(h, w), distance.reshape(h, w), n_cam.reshape(h, w, 3),
                        instance.reshape(h, w), semantic.reshape(h, w), contact.reshape(h, w),
-                       part.reshape(h, w), hit.reshape(h, w).astype(np.float32))
+                       part.reshape(h, w), hit.reshape(h, w).astype(np.float32),
+                       None if albedo_rgb is None else albedo_rgb.reshape(h, w, 3).astype(np.float32))
 
 
-def _cast_vectorised(mscene, origin, dirs, cos_z, R):
+def _cast_vectorised(mscene, origin, dirs, cos_z, R, albedo=False):
     """One Dr.Jit kernel: intersection, ids by table lookup, planar depth, camera-space normals
     turned towards the camera (rays also hit back faces of open meshes)."""
     import drjit as dr
@@ -101,13 +105,19 @@ def _cast_vectorised(mscene, origin, dirs, cos_z, R):
     sign = dr.select(valid, dr.select(facing > 0, -1.0, 1.0), 0.0)
     cam_n = [c * sign for c in cam_n]
     outputs = [depth, distance, *cam_n, instance, semantic, shape_idx, pi.prim_index, pi.prim_uv.x, pi.prim_uv.y]
+    if albedo:  # the BSDF's diffuse reflectance at the hit (textures need the full interaction)
+        full = pi.compute_surface_interaction(ray, mi.RayFlags.All)
+        reflectance = full.bsdf(ray).eval_diffuse_reflectance(full, valid)
+        outputs += [dr.select(valid, reflectance[k], 0.0) for k in range(3)]
     dr.eval(*outputs)
-    depth, distance, nx, ny, nz, instance, semantic, shape_idx, prim, bu, bv = (np.asarray(o) for o in outputs)
+    arrays = [np.asarray(o) for o in outputs]
+    depth, distance, nx, ny, nz, instance, semantic, shape_idx, prim, bu, bv = arrays[:11]
+    albedo_rgb = np.stack(arrays[11:14], axis=1) if albedo else None
     normals = np.stack([nx, ny, nz], axis=1)
-    return depth, distance, normals, instance, semantic, shape_idx, prim, np.stack([bu, bv], axis=1)
+    return depth, distance, normals, instance, semantic, shape_idx, prim, np.stack([bu, bv], axis=1), albedo_rgb
 
 
-def _cast_scalar(mscene, origin, dirs):
+def _cast_scalar(mscene, origin, dirs, albedo=False):
     """The scalar variant has no vectorised rays: the same queries, one ray at a time."""
     mi = mscene.mi
     n = len(dirs)
@@ -116,6 +126,7 @@ def _cast_scalar(mscene, origin, dirs):
     prim = np.zeros(n, np.int64)
     bary = np.zeros((n, 2), np.float32)
     normals = np.zeros((n, 3), np.float32)
+    reflectance = np.zeros((n, 3), np.float32) if albedo else None
     shapes = mscene.scene.shapes()
     ids = {s.id(): k for k, s in enumerate(shapes)}
     o = mi.Point3f(*origin)
@@ -127,7 +138,10 @@ def _cast_scalar(mscene, origin, dirs):
             t[i], idx[i], prim[i] = pi.t, ids[si.shape.id()], pi.prim_index
             bary[i] = (pi.prim_uv.x, pi.prim_uv.y)
             normals[i] = (si.n.x, si.n.y, si.n.z)
-    return t, idx, prim, bary, normals
+            if albedo:
+                full = pi.compute_surface_interaction(ray, mi.RayFlags.All)
+                reflectance[i] = np.asarray(full.bsdf(ray).eval_diffuse_reflectance(full)).reshape(3)
+    return t, idx, prim, bary, normals, reflectance
 
 
 def render_rgb(mscene, spp, seed) -> np.ndarray:

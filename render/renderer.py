@@ -99,7 +99,7 @@ class FrameRenderer:
         self.assembler = assembler
         self.settings = settings
         self.mscene = MitsubaScene(assembler, settings.variant, settings.width, settings.height,
-                                   settings.spp, settings.max_depth, geometry_only="rgb" not in settings.passes,
+                                   settings.spp, settings.max_depth, geometry_only=not {"rgb", "albedo"} & set(settings.passes),
                                    threads=settings.threads, rfilter=settings.rfilter)
         model = assembler.body_model
         self.vertex_part = None if model is None else model.vertex_part.astype(np.uint32)
@@ -118,7 +118,7 @@ class FrameRenderer:
         self.mscene.set_frame(state, camera)
         t1 = time.perf_counter()
         gt = cast_ground_truth(self.mscene, camera, self.vertex_part, vertex_contact,
-                               None if state.body is None else state.body.normals)
+                               None if state.body is None else state.body.normals, "albedo" in s.passes)
         t2 = time.perf_counter()
         rgb = render_rgb(self.mscene, s.spp, frame_seed(self.assembler.sequence.name, t, s.seed)) \
             if "rgb" in s.passes else None

@@ -9,6 +9,7 @@ EXR_CHANNELS = {  # channel name -> (GroundTruth field or "rgb", component)
     "normal.X": ("normal", 0), "normal.Y": ("normal", 1), "normal.Z": ("normal", 2),
     "instance": ("instance", None), "semantic": ("semantic", None),
     "contact": ("contact", None), "part": ("part", None),
+    "albedo.R": ("albedo", 0), "albedo.G": ("albedo", 1), "albedo.B": ("albedo", 2),
 }
 ID_CHANNELS = ("instance", "semantic", "contact", "part")
 

@@ -176,3 +176,16 @@ def test_body_normals_equal_mitsubas_shading_normals(demo_assembler):
     assert body.sum() > 50
     np.testing.assert_allclose(gt.normal.reshape(-1, 3)[body], n_cam[body], atol=2e-4)
     dr.eval()
+
+
+def test_albedo_is_the_diffuse_reflectance(tmp_path):
+    """A plane of known reflectance (a manifest material) seen head-on: albedo equals it."""
+    plane = trimesh.Trimesh([[3, -10, -10], [3, 10, -10], [3, 10, 10], [3, -10, 10]], [[0, 1, 2], [0, 2, 3]])
+    plane.export(tmp_path / "wall.obj")
+    path = write_yaml(tmp_path / "s.yaml", {"name": "albedo", "frames": 1, "static": [
+        {"name": "wall", "class": "wall", "mesh": "wall.obj", "material": {"base_color": [0.2, 0.4, 0.6],
+                                                                          "roughness": 1.0}}]})
+    assembler = SceneAssembler(load_sequence(path))
+    cam = PinholeCamera(intrinsics_from_fov(W, H, 70), look_at([0, 0, 0], [1, 0, 0]), W, H)
+    _, gt = _renderer(assembler, passes=("albedo", "instance")).render(0, cam)
+    np.testing.assert_allclose(gt.albedo.reshape(-1, 3), np.tile([0.2, 0.4, 0.6], (W * H, 1)), atol=1e-6)
