@@ -122,6 +122,13 @@ def _init_worker(options, threads):
     _worker_state.clear()
     _worker_state["options"] = options
     _worker_state["threads"] = threads
+    # Dr.Jit's thread count must be set before the first scene of the process (cores / workers).
+    from scenes.mitsuba_runtime import init_mitsuba
+
+    try:
+        init_mitsuba(options.render.variant, threads)
+    except Exception as exc:  # reported by each unit, not as a broken pool
+        _worker_state["init_error"] = exc
 
 
 def _settings(options, threads):
@@ -195,6 +202,8 @@ def run_unit(unit, out_dir, options=None, threads=None):
     threads = threads if threads is not None else _worker_state.get("threads")
     t0 = time.perf_counter()
     try:
+        if "init_error" in _worker_state:
+            raise _worker_state["init_error"]
         settings = _settings(options, threads)
         frames, render_s, setup_s = 0, 0.0, 0.0
         if unit.kind == "prepare":
