@@ -84,8 +84,11 @@ class ContactAnnotator:
         cos_limit = np.cos(np.radians(cfg.angle_threshold_deg))
         band = cfg.distance_threshold
         body_lo, body_hi = vertices.min(0) - band, vertices.max(0) + band
+        transforms = {}  # per instance, not per piece: a mesh splits into many pieces
         for target in self.targets:
-            world = target.instance.part_transforms(t)[target.part_index]
+            if target.instance_id not in transforms:
+                transforms[target.instance_id] = target.instance.part_transforms(t)
+            world = transforms[target.instance_id][target.part_index]
             lo, hi = target.query.bounds
             world_lo, world_hi = _world_box(world, lo, hi)
             if np.any(world_lo > body_hi) or np.any(world_hi < body_lo):

@@ -1,4 +1,5 @@
-"""camera.json, camera_plan.json and the plan's plots (θ over time, top-down map, heat map)."""
+"""camera_plan.json and the plan's plots (θ over time, top-down map, heat map); camera.json
+itself is written by whoever decides the frames (scenes.pinhole.cameras_json)."""
 from pathlib import Path
 
 import numpy as np
@@ -11,9 +12,6 @@ def write_plan(out_dir, result, assembler, plot=True):
     plan = dict(result.plan)
     plan["timings"] = result.timings
     write_json(out_dir / "camera_plan.json", plan)
-    width, height = result.cameras[0].width, result.cameras[0].height
-    write_json(out_dir / "camera.json", {"convention": "opencv", "width": width, "height": height,
-                                         "frames": [c.to_json(t) for t, c in enumerate(result.cameras)]})
     if plot:
         plot_plan(out_dir, result, assembler)
 

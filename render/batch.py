@@ -140,7 +140,9 @@ def _prepare(unit, out_dir, settings):
     from scenes.assembler import SceneAssembler
     from scenes.manifest import load_sequence
 
-    from .renderer import camera_json, plan_cameras
+    from scenes.pinhole import cameras_json
+
+    from .renderer import plan_cameras
 
     seq_dir = Path(out_dir) / unit.name
     assembler = SceneAssembler(load_sequence(unit.manifest))
@@ -148,7 +150,7 @@ def _prepare(unit, out_dir, settings):
     if plan is not None:
         from camera.outputs import write_plan
         write_plan(seq_dir, plan, assembler, plot=True)
-    write_json(seq_dir / "camera.json", camera_json(cameras, settings))
+    write_json(seq_dir / "camera.json", cameras_json(cameras))
     write_json(seq_dir / "labels.json", assembler.sequence.labels())
     if assembler.sequence.human is not None:
         annotate_sequence(assembler, seq_dir, cameras, variant=settings.variant, progress=False)
@@ -161,7 +163,7 @@ def _prepare(unit, out_dir, settings):
 def _chunk(unit, out_dir, settings):
     import numpy as np
 
-    from scenes.pinhole import load_cameras
+    from scenes.pinhole import cameras_for_frames
 
     from .renderer import FrameRenderer
 
@@ -175,14 +177,14 @@ def _chunk(unit, out_dir, settings):
 
         assembler = SceneAssembler(load_sequence(unit.manifest))
         renderer = FrameRenderer(assembler, settings)  # the scene is built once per sequence per worker
-        cams, frames = load_cameras(seq_dir / "camera.json")
+        cameras = cameras_for_frames(seq_dir / "camera.json", range(assembler.frames))
         contact = None
         contact_file = seq_dir / "annotations" / "contact.npz"
         if "contact" in settings.passes and contact_file.is_file():
             with np.load(contact_file) as data:
                 contact = {int(t): np.maximum(row, 0).astype(np.uint32)
                            for t, row in zip(data["frames"], data["contact_instance"])}
-        cached = (unit.manifest, renderer, dict(zip(frames, cams)), contact)
+        cached = (unit.manifest, renderer, cameras, contact)
         _worker_state["sequence"] = cached
         setup_s = time.perf_counter() - t_setup
     _, renderer, cameras, contact = cached

@@ -114,7 +114,9 @@ def cmd_camera(args):
     from camera.outputs import write_plan
     from camera.planner import PlannerConfig, plan_sequence
     from scenes.assembler import SceneAssembler
+    from scenes.io_utils import write_json
     from scenes.manifest import load_sequence
+    from scenes.pinhole import cameras_json
 
     assembler = SceneAssembler(load_sequence(args.sequence))
     w, h = args.res
@@ -122,6 +124,7 @@ def cmd_camera(args):
                                                     proposals=args.proposals, radius=args.radius,
                                                     camera_height=args.height), variant=args.variant)
     write_plan(args.out, result, assembler, plot=args.plot)
+    write_json(Path(args.out) / "camera.json", cameras_json(dict(enumerate(result.cameras))))
     print(f"wrote {args.out}/camera.json, camera_plan.json" + (", plots/" if args.plot else ""))
 
 
@@ -130,14 +133,13 @@ def cmd_annotate(args):
     from annotate.export import annotate_sequence
     from scenes.assembler import SceneAssembler
     from scenes.manifest import load_sequence
-    from scenes.pinhole import load_cameras
+    from scenes.pinhole import cameras_for_frames
 
     assembler = SceneAssembler(load_sequence(args.sequence))
     cameras = None
     camera_file = args.camera or (Path(args.out) / "camera.json")
     if Path(camera_file).is_file():
-        cams, frames = load_cameras(camera_file)
-        cameras = dict(zip(frames, cams)) if len(cams) > 1 else {t: cams[0] for t in range(assembler.frames)}
+        cameras = cameras_for_frames(camera_file, range(assembler.frames))
     config = ContactConfig(distance_threshold=args.distance, angle_threshold_deg=args.angle)
     annotate_sequence(assembler, args.out, cameras, config=config, variant=args.variant, progress=not args.quiet)
     print(f"wrote {args.out}/annotations/" + ("" if cameras else " (no camera.json: no keypoints/camera params)"))

@@ -8,7 +8,7 @@ import numpy as np
 from scenes.assembler import SceneAssembler
 from scenes.io_utils import write_json
 from scenes.manifest import load_sequence
-from scenes.pinhole import PinholeCamera, intrinsics_from_fov, load_cameras, look_at
+from scenes.pinhole import PinholeCamera, cameras_for_frames, cameras_json, intrinsics_from_fov, look_at
 
 from . import writers
 from .passes import ALL_PASSES, DEFAULT_PASSES, cast_ground_truth, frame_seed, render_rgb
@@ -71,15 +71,7 @@ def plan_cameras(assembler, settings, camera_file=None, frames=None):
     """One PinholeCamera per frame: from camera_file, else the adaptive planner (camera/)."""
     frames = list(range(assembler.frames)) if frames is None else list(frames)
     if camera_file is not None:
-        cams, cam_frames = load_cameras(camera_file)
-        if len(cams) == 1:  # a single fixed camera
-            return {t: cams[0] for t in frames}, None
-        by_frame = dict(zip(cam_frames, cams))
-        missing = [t for t in frames if t not in by_frame]
-        if missing:
-            from scenes.errors import InputError
-            raise InputError("camera file lacks frames", file=camera_file, frame=missing[0])
-        return {t: by_frame[t] for t in frames}, None
+        return cameras_for_frames(camera_file, frames), None
     if assembler.sequence.human is None:
         cam = fixed_camera(assembler, settings.width, settings.height, settings.fov_x)
         return {t: cam for t in frames}, None
@@ -194,7 +186,7 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
                                      progress=settings.progress)
     renderer = FrameRenderer(assembler, settings)
     write_json(out_dir / "labels.json", assembler.sequence.labels())
-    write_json(out_dir / "camera.json", camera_json(cameras, settings))
+    write_json(out_dir / "camera.json", cameras_json(cameras))
     video = []
     bar = tqdm(frames, desc=f"render {assembler.sequence.name}", unit="frame", disable=not settings.progress)
     for t in bar:
@@ -214,11 +206,6 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
     }
     write_json(out_dir / "meta.json", meta)
     return meta
-
-
-def camera_json(cameras: dict, settings):
-    return {"convention": "opencv", "width": settings.width, "height": settings.height,
-            "frames": [cam.to_json(t) for t, cam in sorted(cameras.items())]}
 
 
 def render_preview(seq_path, frame, out_png, settings: RenderSettings, camera_file=None):

@@ -96,3 +96,25 @@ def load_cameras(path):
     except (KeyError, ValueError, TypeError) as exc:
         raise InputError(f"malformed camera file ({exc})", file=path) from None
     return cams, frames
+
+
+def cameras_json(cameras: dict) -> dict:
+    """{frame: PinholeCamera} -> camera.json content (all cameras share one image size)."""
+    first = next(iter(cameras.values()))
+    return {"convention": "opencv", "width": first.width, "height": first.height,
+            "frames": [cam.to_json(t) for t, cam in sorted(cameras.items())]}
+
+
+def cameras_for_frames(path, frames) -> dict:
+    """camera.json -> {frame: PinholeCamera} for `frames`: a file with one camera is a fixed
+    camera for all of them; otherwise every frame must be listed."""
+    from .errors import InputError
+
+    cams, cam_frames = load_cameras(path)
+    if len(cams) == 1:
+        return {t: cams[0] for t in frames}
+    by_frame = dict(zip(cam_frames, cams))
+    missing = [t for t in frames if t not in by_frame]
+    if missing:
+        raise InputError("camera file lacks frames", file=path, frame=missing[0])
+    return {t: by_frame[t] for t in frames}

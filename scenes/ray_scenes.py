@@ -36,9 +36,12 @@ class RayScenes:
         """Move the dynamic scene to frame t (body_vertices: pass them when already evaluated)."""
         if self.dynamic is None:
             return
+        transforms = {}  # per instance, not per part: an articulated object has many parts
         for key, inst, p, part in self._moving:
+            if inst.id not in transforms:
+                transforms[inst.id] = inst.part_transforms(t)
             set_mesh_vertices(self.mi, self.dynamic_params, key,
-                              transform_points(inst.part_transforms(t)[p], part.vertices))
+                              transform_points(transforms[inst.id][p], part.vertices))
         if self.has_body:
             vertices = self.assembler.body(t).vertices if body_vertices is None else body_vertices
             set_mesh_vertices(self.mi, self.dynamic_params, "human", vertices)

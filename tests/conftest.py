@@ -58,3 +58,10 @@ def zero_motion(frames, **overrides):
               "transl": np.zeros((frames, 3)), "betas": np.zeros(10)}
     params.update(overrides)
     return params
+
+
+class CodeInPickle:
+    """Unpickling this calls a function: what a numpy-only unpickler must refuse."""
+
+    def __reduce__(self):
+        return (print, ("pwned",))

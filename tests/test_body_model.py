@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 from scenes.body_model import BodyModel
 from scenes.errors import InputError
 from scenes.smplx_layout import JOINT_INDEX, NUM_JOINTS, PARENTS, PART_NAMES
-from tests.conftest import zero_motion
+from tests.conftest import CodeInPickle, zero_motion
 
 
 def _forward(model, frames=1, **overrides):
@@ -128,12 +128,8 @@ def test_pkl_and_npz_files_load_alike(body_model, standin_path, tmp_path):
 
 
 def test_pickle_with_code_is_refused(tmp_path):
-    class Evil:
-        def __reduce__(self):
-            return (print, ("pwned",))
-
     path = tmp_path / "evil.pkl"
-    path.write_bytes(pickle.dumps({"v_template": Evil()}))
+    path.write_bytes(pickle.dumps({"v_template": CodeInPickle()}))
     with pytest.raises(InputError, match="refusing"):
         BodyModel.load(path)
 

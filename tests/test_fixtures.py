@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from tests.conftest import FIXTURES, write_yaml
+from tests.conftest import CodeInPickle, FIXTURES, write_yaml
 
 pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason=f"real fixtures not found at {FIXTURES}")
 TRUMANS = FIXTURES / "trumans"
@@ -46,12 +46,8 @@ def test_import_refuses_code_in_pickles(tmp_path):
     from scenes.errors import InputError
     from scenes.trumans import import_trumans
 
-    class Evil:
-        def __reduce__(self):
-            return (print, ("pwned",))
-
     bad = tmp_path / "x_smplx_results.pkl"
-    bad.write_bytes(pickle.dumps({"global_orient": Evil()}))
+    bad.write_bytes(pickle.dumps({"global_orient": CodeInPickle()}))
     with pytest.raises(InputError, match="refusing"):
         import_trumans(tmp_path, tmp_path / "out", "standin")
 

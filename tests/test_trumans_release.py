@@ -7,6 +7,7 @@ from scenes.errors import InputError
 from scenes.manifest import load_sequence
 from scenes.pose_tracks import load_pose_track
 from scenes.trumans import import_trumans, split_for
+from tests.conftest import CodeInPickle
 
 
 def _write_release(root, frames=(4, 3)):
@@ -66,12 +67,8 @@ def test_object_pose_pickles_with_code_are_refused(tmp_path):
     root.mkdir()
     _write_release(root)
 
-    class Evil:
-        def __reduce__(self):
-            return (print, ("pwned",))
-
     arr = np.empty((), dtype=object)
-    arr[()] = {"bottle_01": Evil()}
+    arr[()] = {"bottle_01": CodeInPickle()}
     np.save(root / "Object_all" / "Object_pose" / "seg_a.npy", arr, allow_pickle=True)
     with pytest.raises(InputError, match="seg_a.npy.*refusing"):
         import_trumans(root, tmp_path / "out", "standin")
