@@ -21,6 +21,7 @@ from scenes.geometry_queries import MeshQuery, is_watertight
 log = logging.getLogger(__name__)
 
 DEFAULT_CLASSES = None  # None = every instance: dynamic objects, furniture, floor and walls
+NEVER_TOUCHED = {"light"}  # emitter rectangles on the ceiling: left out unless named in `classes`
 
 
 @dataclass
@@ -58,6 +59,8 @@ class ContactAnnotator:
         for inst in assembler.instances:
             if self.config.classes is not None and inst.class_name not in self.config.classes:
                 continue
+            if self.config.classes is None and inst.class_name in NEVER_TOUCHED:
+                continue
             for p, part in enumerate(inst.parts):
                 if not is_watertight(part.vertices, part.faces):
                     self.non_watertight.append(f"{inst.name}[{p}]")
@@ -67,6 +70,9 @@ class ContactAnnotator:
                 for verts, faces in _components(part.vertices, part.faces):
                     self.targets.append(_Target(inst.id, inst.name, p, MeshQuery(verts, faces, self.config.device),
                                                 inst))
+        self._by_instance = {}
+        for target in self.targets:
+            self._by_instance.setdefault(target.instance_id, []).append(target)
         if self.non_watertight:
             log.warning("non-watertight meshes (inside tests use winding numbers, robust to holes): %s",
                         ", ".join(self.non_watertight))
@@ -76,6 +82,8 @@ class ContactAnnotator:
         return self.label(body.vertices, body.normals, t)
 
     def label(self, vertices, normals, t) -> ContactFrame:
+        """B.6 per object: the closest point and the inside test span all pieces of an instance,
+        so an internal face (a leg's top hidden in a table top) is never "the surface"."""
         cfg = self.config
         n = len(vertices)
         best_sd = np.full(n, np.inf, np.float32)
@@ -84,41 +92,66 @@ class ContactAnnotator:
         cos_limit = np.cos(np.radians(cfg.angle_threshold_deg))
         band = cfg.distance_threshold
         body_lo, body_hi = vertices.min(0) - band, vertices.max(0) + band
-        transforms = {}  # per instance, not per piece: a mesh splits into many pieces
-        for target in self.targets:
-            if target.instance_id not in transforms:
-                transforms[target.instance_id] = target.instance.part_transforms(t)
-            world = transforms[target.instance_id][target.part_index]
-            lo, hi = target.query.bounds
-            world_lo, world_hi = _world_box(world, lo, hi)
-            if np.any(world_lo > body_hi) or np.any(world_hi < body_lo):
-                continue  # nowhere near the body
-            candidates = np.flatnonzero(np.all((vertices >= world_lo - band) & (vertices <= world_hi + band), axis=1))
-            if len(candidates) == 0:
+        for inst_id, pieces in self._by_instance.items():
+            transforms = pieces[0].instance.part_transforms(t)  # once per instance, not per piece
+            dist = np.full(n, np.inf)
+            closest = np.zeros((n, 3))
+            inside = np.zeros(n, bool)
+            # Culling by box + band is exact for the contact decision: a culled piece is farther
+            # than the band, so it can be neither the touched surface nor contain the vertex.
+            for target in pieces:
+                world = transforms[target.part_index]
+                idx = self._near_piece(target, world, vertices, band, body_lo, body_hi)
+                if idx is None:
+                    continue
+                self._query_piece(target, world, vertices, idx, dist, closest, inside, band, None)
+            hit = np.flatnonzero(np.isfinite(dist))
+            if len(hit) == 0:
                 continue
-            scale = np.cbrt(abs(np.linalg.det(world[:3, :3])))
-            local = transform_points(np.linalg.inv(world), vertices[candidates])
-            grow = band / scale
-            near = np.all((local >= lo - grow) & (local <= hi + grow), axis=1)
-            idx = candidates[near]
-            local = local[near]
-            if len(idx) == 0:
-                continue
-            # Any point inside the grown box has its closest surface point within the box diagonal.
-            max_dist = float(np.linalg.norm(hi - lo + 2 * grow))
-            closest, dist, sign, _ = target.query.query(local, max_dist)
-            sd = (np.where(sign < 0, -dist, dist) * scale).astype(np.float32)
-            to_surface = transform_points(world, closest) - vertices[idx]
+            deep = hit[inside[hit] & (dist[hit] > band)]
+            if len(deep):  # exact depth: a culled piece may still hold the nearest surface
+                for target in pieces:
+                    self._query_piece(target, transforms[target.part_index], vertices, deep, dist, closest,
+                                      inside, band, dist[deep])
+            sd = np.where(inside[hit], -dist[hit], dist[hit]).astype(np.float32)
+            to_surface = closest[hit] - vertices[hit]
             length = np.linalg.norm(to_surface, axis=1)
-            cos_angle = np.einsum("ij,ij->i", normals[idx], to_surface) / np.maximum(length, 1e-12)
-            touching = (sd < 0) | ((sd <= band) & (cos_angle > cos_limit))
-            best_sd[idx] = np.minimum(best_sd[idx], sd)
+            cos_angle = np.einsum("ij,ij->i", normals[hit], to_surface) / np.maximum(length, 1e-12)
+            touching = inside[hit] | ((sd <= band) & (cos_angle > cos_limit))
+            best_sd[hit] = np.minimum(best_sd[hit], sd)
             # The touched instance: the nearest (deepest) of the objects in contact.
-            take = touching & (sd < contact_sd[idx])
-            best_inst[idx[take]] = target.instance_id
-            contact_sd[idx[take]] = sd[take]
+            take = touching & (sd < contact_sd[hit])
+            best_inst[hit[take]] = inst_id
+            contact_sd[hit[take]] = sd[take]
         return ContactFrame(best_inst >= 0, best_inst, best_sd)
 
+    @staticmethod
+    def _near_piece(target, world, vertices, band, body_lo, body_hi):
+        """Indices of the vertices inside the piece's world box grown by the band (None: none)."""
+        lo, hi = target.query.bounds
+        world_lo, world_hi = _world_box(world, lo, hi)
+        if np.any(world_lo > body_hi) or np.any(world_hi < body_lo):
+            return None  # nowhere near the body
+        idx = np.flatnonzero(np.all((vertices >= world_lo - band) & (vertices <= world_hi + band), axis=1))
+        return idx if len(idx) else None
+
+    @staticmethod
+    def _query_piece(target, world, vertices, idx, dist, closest, inside, band, max_dist):
+        """Merge one piece's closest points into the instance's running minimum (world units)."""
+        scale = np.cbrt(abs(np.linalg.det(world[:3, :3])))
+        local = transform_points(np.linalg.inv(world), vertices[idx])
+        lo, hi = target.query.bounds
+        if max_dist is None:  # any point in the grown box has its closest point within its diagonal
+            limit = float(np.linalg.norm(hi - lo + 2 * band / scale)) + 1e-6
+        else:
+            limit = float(np.max(max_dist)) / scale + 1e-6
+        c, d, sign, face = target.query.query(local, limit)
+        found = face >= 0
+        d_world = np.where(found, d * scale, np.inf)
+        inside[idx] |= found & (sign < 0)
+        better = d_world < dist[idx]
+        dist[idx[better]] = d_world[better]
+        closest[idx[better]] = transform_points(world, c[better])
 
 def _world_box(world, lo, hi):
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])

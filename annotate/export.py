@@ -81,5 +81,7 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
                 poses[f"{inst.name}.parts"] = np.stack([inst.part_transforms(t) for t in frames])
     if poses:
         _save_npz(out / "object_poses.npz", **poses)
+    # Contact ids are instance ids: name them beside the annotations even without a render.
+    write_json(Path(out_dir) / "labels.json", seq.labels())
     write_json(out / "annotate_meta.json", {"frames": [frames[0], frames[-1]] if frames else [], "timings": timings})
     return contact_labels

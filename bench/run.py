@@ -15,6 +15,7 @@ BENCHMARKS = {
     "memory": ("bench.bench_memory", "RSS over 300 frames in one process (< 10 % growth after frame 20)"),
     "camera_plan": ("bench.bench_camera", "plan 18,000 frames: 600 keyframes x 20 proposals x 16 joints (<= 15 s)"),
     "batch": ("bench.bench_batch", "demo dataset with 1 and 2 workers: frames/s, scheduling + I/O overhead (< 5 %)"),
+    "scene_scaling": ("bench.bench_scene_scaling", "update/GT/write per frame vs static size 20k-4M triangles, 640x480 (update <= 60 ms, flat within 2x; GT >= 8 frames/s at 1M)"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 

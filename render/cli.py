@@ -26,7 +26,10 @@ def _frame_range(text):
 
 
 def _add_render_options(p, spp=64, res=(640, 480)):
-    p.add_argument("--res", type=_resolution, default=res, help="WxH (default %(default)s)")
+    p.set_defaults(default_res=res)
+    p.add_argument("--res", type=_resolution, default=None,
+                   help=f"WxH (default: a --camera file's own size, else {res[0]}x{res[1]}); a camera "
+                        "file of another size is rescaled to it")
     p.add_argument("--spp", type=int, default=spp, help="samples per pixel for RGB")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-depth", type=int, default=8, help="path length limit")
@@ -42,8 +45,8 @@ def _settings(args, passes=None):
     from .renderer import RenderSettings, parse_passes
     from .passes import DEFAULT_PASSES
 
-    w, h = args.res
-    return RenderSettings(width=w, height=h, spp=args.spp, max_depth=args.max_depth, seed=args.seed,
+    w, h = args.res or args.default_res
+    return RenderSettings(width=w, height=h, explicit_resolution=args.res is not None, spp=args.spp, max_depth=args.max_depth, seed=args.seed,
                           variant=args.variant, exposure=args.exposure, threads=args.threads,
                           passes=parse_passes(passes) if passes else DEFAULT_PASSES,
                           progress=not args.quiet)
@@ -119,7 +122,7 @@ def cmd_camera(args):
     from scenes.pinhole import cameras_json
 
     assembler = SceneAssembler(load_sequence(args.sequence))
-    w, h = args.res
+    w, h = args.res or (640, 480)
     result = plan_sequence(assembler, PlannerConfig(width=w, height_px=h, keyframe_interval=args.keyframe_interval,
                                                     proposals=args.proposals, radius=args.radius,
                                                     camera_height=args.height), variant=args.variant)

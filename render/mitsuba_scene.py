@@ -1,146 +1,164 @@
-"""The Mitsuba scene of a sequence: built once with `mi.load_dict`, then updated per frame.
+"""The path-tracing scene of a sequence: built once with `mi.load_dict`, then updated per frame.
 
-Only what moves is written per frame (body vertices, moving objects' vertices, the sensor) via
-`mi.traverse` + `params.update()`: reloading a scene per frame leaks memory (Mitsuba issue 1890)
-and costs seconds. Every vertex write rebuilds the whole BVH (~0.8 µs per scene triangle).
+Static geometry sits in one shapegroup; rigid objects and articulated parts each sit in a group
+of their own and are moved by their instance transform; only the body's vertices are rewritten.
+Mitsuba 3.9.1 still re-commits every group's BVH on an update (Embree's medium quality, about
+0.2 µs per triangle against 0.8 µs for the flat scene's high-quality rebuild), so this scene is
+updated only when RGB is rendered; ground truth uses scenes.ray_scenes, which never rebuilds the
+static geometry. Reloading per frame instead leaks memory (Mitsuba issue 1890).
 """
 import numpy as np
 
 from scenes.conventions import OPENCV_TO_MITSUBA_CAMERA, transform_points
+from scenes.errors import InputError
 from scenes.mitsuba_runtime import init_mitsuba, make_mesh, set_mesh_vertices
+from scenes.ray_scenes import _mitsuba_uv, matrix_param, matrix_param_scalar
 
 from .materials import bsdf_for
 
 SENSOR_KEY = "sensor"
+STATIC_GROUP = "static_group"
 
 
-def _shape_key(inst_id, part_index):
-    return f"i{inst_id}_p{part_index}"
+def bsdf_properties(mi, inst, part):
+    """Material of a part (inst None: the body) as shape Properties."""
+    props = mi.Properties()
+    if inst is None:
+        props["bsdf"] = mi.load_dict(bsdf_for(mi, None, "human", False))
+    else:
+        props["bsdf"] = mi.load_dict(bsdf_for(mi, part.material, inst.class_name, part.uv is not None))
+    return props
+
+
+def check_sensor_camera(camera, where=None):
+    """What the perspective sensor can represent: square pixels (fx == fy), no skew."""
+    K = camera.K
+    if abs(K[0, 0] - K[1, 1]) > 1e-6 * abs(K[0, 0]):
+        raise InputError(f"RGB needs square pixels (fx == fy), got fx={K[0, 0]:g}, fy={K[1, 1]:g}",
+                         file=where, field="K")
+    if abs(K[0, 1]) > 1e-9 * abs(K[0, 0]):
+        raise InputError("RGB needs a K without skew (K[0][1] == 0)", file=where, field="K")
+
+
+def sensor_parameters(camera):
+    """OpenCV K (pixel centres at integers) -> Mitsuba's x_fov (degrees) and principal-point
+    offsets (fractions of the film size from its centre; Mitsuba's pixel i spans [i, i+1), and
+    its offsets point the other way from OpenCV's in both axes, measured in tests/test_render)."""
+    K, w, h = camera.K, camera.width, camera.height
+    fov_x = float(np.degrees(2 * np.arctan(w / (2 * K[0, 0]))))
+    offset_x = -float((K[0, 2] + 0.5 - w / 2) / w)
+    offset_y = -float((K[1, 2] + 0.5 - h / 2) / h)
+    return fov_x, offset_x, offset_y
 
 
 class MitsubaScene:
-    """Geometry (+ materials and emitters unless geometry_only) of a sequence in one mi.Scene.
-
-    shape_instance_ids[k] / shape_semantic_ids[k]: the ids of scene.shapes()[k] (0 for emitters).
-    """
+    """Materials, emitters, sensor and integrator of a sequence in one mi.Scene (RGB only)."""
 
     def __init__(self, assembler, variant="llvm_ad_rgb", width=640, height=480, spp=16,
-                 max_depth=8, geometry_only=False, threads=None, rfilter="gaussian"):
+                 max_depth=8, threads=None, rfilter="gaussian", camera=None):
         self.mi = mi = init_mitsuba(variant, threads)
         self.assembler = assembler
         self.sequence = assembler.sequence
         self.width, self.height = width, height
-        self.geometry_only = geometry_only
         scene_dict = {"type": "scene"}
-        self._moving = []  # (key, instance, part_index, part)
-        self._owner = {}   # shape key -> (instance id, class id)
+        static_group = {"type": "shapegroup"}
+        self._moving = []  # (key, instance, part index)
         frame0 = assembler.frame(0)
         for inst in assembler.instances:
             mats = frame0.part_transforms[inst.id]
             for p, part in enumerate(inst.parts):
-                key = _shape_key(inst.id, p)
-                props = mi.Properties()
-                if not geometry_only:
-                    props["bsdf"] = mi.load_dict(bsdf_for(mi, part.material, inst.class_name, part.uv is not None))
-                uv = None if part.uv is None else np.stack([part.uv[:, 0], 1.0 - part.uv[:, 1]], 1)
-                scene_dict[key] = make_mesh(mi, key, transform_points(mats[p], part.vertices), part.faces,
-                                            uv=uv, props=props)
-                self._owner[key] = (inst.id, inst.class_id)
-                if inst.dynamic:
-                    self._moving.append((key, inst, p, part))
+                key = f"i{inst.id}_p{p}"
+                props = bsdf_properties(mi, inst, part)
+                if inst.emission is not None:  # emitters cannot be instanced: world-space mesh
+                    props["emitter"] = mi.load_dict({"type": "area", "radiance": {
+                        "type": "rgb", "value": list(inst.emission)}})
+                    scene_dict[key] = make_mesh(mi, key, transform_points(mats[p], part.vertices), part.faces,
+                                                props=props)
+                elif inst.dynamic:
+                    scene_dict[f"{key}_group"] = {"type": "shapegroup", key: make_mesh(
+                        mi, key, part.vertices, part.faces, uv=_mitsuba_uv(part), props=props)}
+                    scene_dict[f"{key}_inst"] = {"type": "instance", "to_world": matrix_param_scalar(mi, mats[p]),
+                                                 "shapegroup": {"type": "ref", "id": f"{key}_group"}}
+                    self._moving.append((key, inst, p))
+                else:
+                    static_group[key] = make_mesh(mi, key, transform_points(mats[p], part.vertices), part.faces,
+                                                  uv=_mitsuba_uv(part), props=props)
+        if len(static_group) > 1:
+            scene_dict[STATIC_GROUP] = static_group
+            scene_dict["static"] = {"type": "instance", "shapegroup": {"type": "ref", "id": STATIC_GROUP}}
         self.body_model = assembler.body_model
         if self.body_model is not None:
-            human = self.sequence.human
-            props = mi.Properties()
-            if not geometry_only:
-                props["bsdf"] = mi.load_dict(bsdf_for(mi, None, "human", False))
             body = frame0.body
             scene_dict["human"] = make_mesh(mi, "human", body.vertices, self.body_model.faces,
-                                            normals=body.normals, props=props)
-            from scenes.classes import class_id
-            self._owner["human"] = (human.id, class_id("human"))
-        if not geometry_only:
-            scene_dict.update(self._emitters(mi))
-            scene_dict["integrator"] = {"type": "path", "max_depth": int(max_depth)}
-            scene_dict[SENSOR_KEY] = {
-                "type": "perspective", "fov_axis": "x", "fov": 60.0, "near_clip": 0.01, "far_clip": 1000.0,
-                "to_world": mi.ScalarTransform4f(),
-                "film": {"type": "hdrfilm", "width": width, "height": height, "pixel_format": "rgb",
-                         "rfilter": {"type": rfilter}},
-                "sampler": {"type": "independent", "sample_count": int(spp)},
-            }
+                                            normals=body.normals, props=bsdf_properties(mi, None, None))
+        scene_dict.update(self._emitters())
+        scene_dict["integrator"] = {"type": "path", "max_depth": int(max_depth)}
+        fov_x, off_x, off_y = (60.0, 0.0, 0.0) if camera is None else sensor_parameters(camera)
+        scene_dict[SENSOR_KEY] = {
+            "type": "perspective", "fov_axis": "x", "fov": fov_x, "near_clip": 0.01, "far_clip": 1000.0,
+            "principal_point_offset_x": off_x, "principal_point_offset_y": off_y,
+            "to_world": mi.ScalarTransform4f(),
+            "film": {"type": "hdrfilm", "width": width, "height": height, "pixel_format": "rgb",
+                     "rfilter": {"type": rfilter}},
+            "sampler": {"type": "independent", "sample_count": int(spp)},
+        }
+        self._principal = (off_x, off_y)
+        self._intrinsics = None
         self.scene = mi.load_dict(scene_dict)
         self.params = mi.traverse(self.scene)
-        shapes = self.scene.shapes()
-        self.shape_keys = [s.id() for s in shapes]
-        self.shape_instance_ids = np.array([self._owner.get(k, (0, 0))[0] for k in self.shape_keys], np.uint32)
-        self.shape_semantic_ids = np.array([self._owner.get(k, (0, 0))[1] for k in self.shape_keys], np.uint32)
-        self.human_shape_index = self.shape_keys.index("human") if "human" in self.shape_keys else -1
-        # Id tables indexed by shape index + 1 (entry 0: misses), for gathers inside the kernel.
-        if "scalar" not in mi.variant():
-            self.instance_table = mi.UInt32(np.concatenate([[0], self.shape_instance_ids]).astype(np.uint32))
-            self.semantic_table = mi.UInt32(np.concatenate([[0], self.shape_semantic_ids]).astype(np.uint32))
-        self._shape_ptrs = [mi.ShapePtr(s) for s in shapes]
-        self.current_frame = 0
+        self.current_frame = None
 
-    def _emitters(self, mi):
+    def _emitters(self):
+        """Non-geometric lights (area lights are instances of class `light`, see scenes.manifest)."""
         lights = self.sequence.manifest.lights
-        out = {}
         if not lights:
             return {"ambient": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}}}
-        T = mi.ScalarTransform4f
+        out = {}
         for i, light in enumerate(lights):
             radiance = light.radiance if isinstance(light.radiance, (int, float)) else list(light.radiance)
-            if light.type == "area":
-                w, d = light.size or (1.0, 1.0)
-                to_world = (T().translate(list(light.center)) @ T().rotate([1, 0, 0], 180.0)
-                            @ T().scale([w / 2, d / 2, 1.0]))
-                out[f"light_{i}"] = {"type": "rectangle", "to_world": to_world,
-                                     "emitter": {"type": "area", "radiance": {"type": "rgb", "value": radiance}}}
-            elif light.type == "constant":
+            if light.type == "constant":
                 out[f"light_{i}"] = {"type": "constant", "radiance": {"type": "rgb", "value": radiance}}
             elif light.type == "point":
+                if light.center is None:
+                    raise InputError("a point light needs `center`", file=self.sequence.path,
+                                     field=f"lights[{i}].center")
                 intensity = light.intensity if isinstance(light.intensity, (int, float)) else list(light.intensity)
                 out[f"light_{i}"] = {"type": "point", "position": list(light.center),
                                      "intensity": {"type": "rgb", "value": intensity}}
             elif light.type == "envmap":
-                out[f"light_{i}"] = {"type": "envmap", "filename": str(self.sequence.path.parent / light.filename),
+                path = self.sequence.path.parent / (light.filename or "")
+                if not light.filename or not path.is_file():
+                    raise InputError("environment map not found", file=path, field=f"lights[{i}].filename")
+                out[f"light_{i}"] = {"type": "envmap", "filename": str(path),
                                      "scale": float(radiance if isinstance(radiance, (int, float)) else 1.0)}
         return out
 
-    def set_frame(self, frame_state, camera=None):
-        """Write what moves at this frame (and the camera) in one params.update()."""
+    def set_frame(self, frame_state, camera):
+        """Stage what moves at this frame (and the camera); one params.update()."""
         mi = self.mi
-        for key, inst, p, part in self._moving:
-            world = frame_state.part_transforms[inst.id][p]
-            set_mesh_vertices(mi, self.params, key, transform_points(world, part.vertices))
+        for key, inst, p in self._moving:
+            self.params[f"{key}_inst.to_world"] = matrix_param(mi, frame_state.part_transforms[inst.id][p])
         if frame_state.body is not None:
             set_mesh_vertices(mi, self.params, "human", frame_state.body.vertices, frame_state.body.normals)
-        if camera is not None and not self.geometry_only:
-            self._set_sensor(camera)
+        self._set_sensor(camera)
         self.params.update()
         self.current_frame = frame_state.frame
 
     def _set_sensor(self, camera):
-        K = camera.K
-        if abs(K[0, 0] - K[1, 1]) > 1e-6 * K[0, 0]:
-            raise ValueError("the RGB sensor needs square pixels (fx == fy)")
-        if abs(K[0, 2] - (self.width - 1) / 2) > 1e-6 or abs(K[1, 2] - (self.height - 1) / 2) > 1e-6:
-            raise ValueError("the RGB sensor needs a centred principal point ((W-1)/2, (H-1)/2)")
-        fov_x = np.degrees(2 * np.arctan(self.width / (2 * K[0, 0])))
+        if (camera.width, camera.height) != (self.width, self.height):
+            raise InputError(f"camera is {camera.width}x{camera.height} but the film is {self.width}x{self.height}",
+                             field="width")
+        key = (camera.K.tobytes(), camera.width, camera.height)
+        if key != self._intrinsics:
+            # The principal point is fixed when the scene is built; fov can change per frame.
+            fov_x, off_x, off_y = sensor_parameters(camera)
+            if max(abs(off_x - self._principal[0]), abs(off_y - self._principal[1])) > 1e-9:
+                raise InputError("the principal point must be the same for every frame", field="K")
+            check_sensor_camera(camera)
+            self.params[f"{SENSOR_KEY}.x_fov"] = fov_x
+            self._intrinsics = key
         to_world = camera.camera_to_world @ OPENCV_TO_MITSUBA_CAMERA
-        self.params[f"{SENSOR_KEY}.x_fov"] = float(fov_x)
-        self.params[f"{SENSOR_KEY}.to_world"] = self.mi.ScalarTransform4f(to_world.tolist()) \
-            if "scalar" in self.mi.variant() else self.mi.Transform4f(to_world.tolist())
-
-    def shape_index(self, shape_ptr):
-        """Per-ray index into scene.shapes() (-1 for misses), vectorised: one masked select per
-        shape, evaluated in a single kernel."""
-        mi, dr = self.mi, __import__("drjit")
-        index = mi.Int32(-1)
-        for k, ptr in enumerate(self._shape_ptrs):
-            index = dr.select(shape_ptr == ptr, k, index)
-        return index
+        self.params[f"{SENSOR_KEY}.to_world"] = matrix_param(self.mi, to_world)
 
     @property
     def sensor(self):

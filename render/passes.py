@@ -29,21 +29,22 @@ class GroundTruth:
     albedo: np.ndarray | None = None
 
 
-def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None, body_normals=None,
+def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, body_normals=None,
                       albedo=False) -> GroundTruth:
-    """vertex_part (V,) / vertex_contact (V,) per-body-vertex labels (uint32; 0 = none);
-    body_normals (V, 3): the body's vertex normals this frame, interpolated at body hits (the
-    other meshes are flat-shaded, so their normal is the face normal)."""
-    mi = mscene.mi
+    """scenes: a scenes.ray_scenes.RayScenes at this frame. vertex_part (V,) / vertex_contact
+    (V,) per-body-vertex labels (uint32; 0 = none); body_normals (V, 3): the body's vertex
+    normals this frame, interpolated at body hits (the other meshes are flat-shaded, so their
+    normal is the face normal)."""
+    mi = scenes.mi
     h, w = camera.height, camera.width
     origin, dirs, cos_z = camera.pixel_rays()
     R = camera.world_to_camera[:3, :3]
     if "scalar" in mi.variant():
-        t, shape_idx, prim, bary, normals, albedo_rgb = _cast_scalar(mscene, origin, dirs, albedo)
-        hit = shape_idx >= 0
-        safe = np.where(hit, shape_idx, 0)
-        instance = np.where(hit, mscene.shape_instance_ids[safe], 0).astype(np.uint32)
-        semantic = np.where(hit, mscene.shape_semantic_ids[safe], 0).astype(np.uint32)
+        t, leaf, prim, bary, normals, albedo_rgb = _cast_scalar(scenes, origin, dirs, albedo)
+        hit = leaf >= 0
+        safe = np.where(hit, leaf, 0)
+        instance = np.where(hit, scenes.leaf_instance[safe], 0).astype(np.uint32)
+        semantic = np.where(hit, scenes.leaf_class[safe], 0).astype(np.uint32)
         distance = np.where(hit, t, np.inf).astype(np.float32)
         depth = np.where(hit, t * cos_z, np.inf).astype(np.float32)
         n_cam = (normals @ R.T).astype(np.float32)
@@ -51,14 +52,18 @@ def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None, bod
         n_cam[np.sum(n_cam * d_cam, axis=1) > 0] *= -1
         n_cam[~hit] = 0
     else:
-        depth, distance, n_cam, instance, semantic, shape_idx, prim, bary, albedo_rgb = _cast_vectorised(
-            mscene, origin, dirs, cos_z, R, albedo)
-        hit = shape_idx >= 0
+        from scenes.pinhole import _camera_directions
+
+        dirs_cam = _camera_directions(camera.K.tobytes(), w, h)
+        depth, distance, n_cam, instance, semantic, leaf, prim, bary, albedo_rgb = _cast_vectorised(
+            scenes, origin, dirs, cos_z, R, albedo, (camera.K.tobytes(), w, h), dirs_cam)
+        hit = leaf >= 0
     part = np.zeros(h * w, np.uint32)
     contact = np.zeros(h * w, np.uint32)
-    on_body = hit & (shape_idx == mscene.human_shape_index)
-    if on_body.any() and mscene.body_model is not None:
-        faces = mscene.body_model.faces[prim[on_body]]
+    body_model = scenes.assembler.body_model
+    on_body = hit & (leaf == scenes.body_leaf)
+    if on_body.any() and body_model is not None:
+        faces = body_model.faces[prim[on_body]]
         b = bary[on_body]
         weights = np.stack([1 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]], 1)
         corner = faces[np.arange(len(faces)), np.argmax(weights, axis=1)]  # the nearest vertex
@@ -78,76 +83,120 @@ def cast_ground_truth(mscene, camera, vertex_part=None, vertex_contact=None, bod
                        None if albedo_rgb is None else albedo_rgb.reshape(h, w, 3).astype(np.float32))
 
 
-def _cast_vectorised(mscene, origin, dirs, cos_z, R, albedo=False):
-    """One Dr.Jit kernel: intersection, ids by table lookup, planar depth, camera-space normals
-    turned towards the camera (rays also hit back faces of open meshes)."""
+def _id_tables(scenes):
+    """Leaf -> instance / class tables, indexed by leaf + 1 (entry 0: misses), on the device."""
+    if getattr(scenes, "_gt_tables", None) is None:
+        mi = scenes.mi
+        scenes._gt_tables = (mi.UInt32(np.concatenate([[0], scenes.leaf_instance]).astype(np.uint32)),
+                             mi.UInt32(np.concatenate([[0], scenes.leaf_class]).astype(np.uint32)))
+    return scenes._gt_tables
+
+
+def _camera_rays_on_device(scenes, key, dirs_cam, cos_z):
+    """Camera-space pixel directions and cos_z as Dr.Jit arrays, made once per intrinsics."""
+    cache = scenes.__dict__.setdefault("_gt_ray_cache", {})
+    if key not in cache:
+        import drjit as dr
+
+        mi = scenes.mi
+        arrays = [mi.Float(np.array(dirs_cam[:, k], np.float32)) for k in range(3)] + \
+                 [mi.Float(np.array(cos_z, np.float32))]
+        dr.eval(*arrays)
+        cache.clear()  # one camera at a time (the planner's intrinsics are fixed per sequence)
+        cache[key] = (arrays[:3], arrays[3])
+    return cache[key]
+
+
+def _cast_vectorised(scenes, origin, dirs, cos_z, R, albedo=False, camera_key=None, dirs_cam=None):
+    """One Dr.Jit kernel: nearest hit of the static and dynamic scenes, ids by table lookup,
+    planar depth, camera-space normals turned towards the camera (rays also hit back faces)."""
     import drjit as dr
 
-    mi = mscene.mi
+    mi = scenes.mi
     n = len(dirs)
-    d = mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3)))
-    # Camera values enter as opaque variables, not literals: one compiled kernel for every frame.
+    d_cam, cos_z_jit = _camera_rays_on_device(scenes, camera_key, dirs_cam, cos_z)
+    # Camera values enter as opaque variables, not literals, and the per-intrinsics direction
+    # buffers are created once: a literal or a freshly mapped numpy buffer (whose alignment
+    # varies) changes the kernel's IR, and each change recompiles it (~200 ms).
+    rows = [[dr.opaque(mi.Float, float(x)) for x in row] for row in R]  # world -> camera
+    d = mi.Vector3f(*(rows[0][k] * d_cam[0] + rows[1][k] * d_cam[1] + rows[2][k] * d_cam[2] for k in range(3)))
     ray = mi.Ray3f(mi.Point3f(*(dr.opaque(mi.Float, float(c), n) for c in origin)), d)
-    pi = mscene.scene.ray_intersect_preliminary(ray, coherent=True)
+    pi_s, pi_d, use_d, valid, t, leaf, prim, (bu, bv) = scenes.intersect(ray)
     # Minimal: position and geometric normal only; UVs, derivatives and shading frames cost more.
-    si = pi.compute_surface_interaction(ray, mi.RayFlags.Minimal)
-    valid = pi.is_valid()
-    shape_idx = mscene.shape_index(pi.shape)
-    lookup = dr.select(valid, shape_idx + 1, 0)
-    instance = dr.gather(mi.UInt32, mscene.instance_table, lookup)
-    semantic = dr.gather(mi.UInt32, mscene.semantic_table, lookup)
-    distance = dr.select(valid, pi.t, dr.inf)
-    depth = dr.select(valid, pi.t * mi.Float(np.ascontiguousarray(cos_z, np.float32)), dr.inf)
-    rows = [[dr.opaque(mi.Float, float(x)) for x in row] for row in R]
-    cam_n = [rows[i][0] * si.n.x + rows[i][1] * si.n.y + rows[i][2] * si.n.z for i in range(3)]
-    cam_d = [rows[i][0] * d.x + rows[i][1] * d.y + rows[i][2] * d.z for i in range(3)]
+    normal = None
+    for pi, mask in ((pi_s, ~use_d), (pi_d, use_d)):
+        if pi is None:
+            continue
+        si = pi.compute_surface_interaction(ray, mi.RayFlags.Minimal, valid & mask)
+        normal = si.n if normal is None else dr.select(mask, si.n, normal)
+    instance_table, semantic_table = _id_tables(scenes)
+    lookup = mi.UInt32(leaf + 1)
+    instance = dr.gather(mi.UInt32, instance_table, lookup)
+    semantic = dr.gather(mi.UInt32, semantic_table, lookup)
+    distance = dr.select(valid, t, dr.inf)
+    depth = dr.select(valid, t * cos_z_jit, dr.inf)
+    cam_n = [rows[i][0] * normal.x + rows[i][1] * normal.y + rows[i][2] * normal.z for i in range(3)]
+    cam_d = d_cam
     facing = cam_n[0] * cam_d[0] + cam_n[1] * cam_d[1] + cam_n[2] * cam_d[2]
     sign = dr.select(valid, dr.select(facing > 0, -1.0, 1.0), 0.0)
     cam_n = [c * sign for c in cam_n]
-    outputs = [depth, distance, *cam_n, instance, semantic, shape_idx, pi.prim_index, pi.prim_uv.x, pi.prim_uv.y]
+    outputs = [depth, distance, *cam_n, instance, semantic, leaf, prim, bu, bv]
     if albedo:  # the BSDF's diffuse reflectance at the hit (textures need the full interaction)
-        full = pi.compute_surface_interaction(ray, mi.RayFlags.All)
-        reflectance = full.bsdf(ray).eval_diffuse_reflectance(full, valid)
+        reflectance = None
+        for pi, mask in ((pi_s, ~use_d), (pi_d, use_d)):
+            if pi is None:
+                continue
+            full = pi.compute_surface_interaction(ray, mi.RayFlags.All, valid & mask)
+            r = full.bsdf(ray).eval_diffuse_reflectance(full, valid & mask)
+            reflectance = r if reflectance is None else dr.select(mask, r, reflectance)
         outputs += [dr.select(valid, reflectance[k], 0.0) for k in range(3)]
     dr.eval(*outputs)
     arrays = [np.asarray(o) for o in outputs]
-    depth, distance, nx, ny, nz, instance, semantic, shape_idx, prim, bu, bv = arrays[:11]
+    depth, distance, nx, ny, nz, instance, semantic, leaf, prim, bu, bv = arrays[:11]
     albedo_rgb = np.stack(arrays[11:14], axis=1) if albedo else None
     normals = np.stack([nx, ny, nz], axis=1)
-    return depth, distance, normals, instance, semantic, shape_idx, prim, np.stack([bu, bv], axis=1), albedo_rgb
+    return depth, distance, normals, instance, semantic, leaf, prim, np.stack([bu, bv], axis=1), albedo_rgb
 
 
-def _cast_scalar(mscene, origin, dirs, albedo=False):
+def _cast_scalar(scenes, origin, dirs, albedo=False):
     """The scalar variant has no vectorised rays: the same queries, one ray at a time."""
-    mi = mscene.mi
+    mi = scenes.mi
     n = len(dirs)
     t = np.full(n, np.inf, np.float32)
-    idx = np.full(n, -1, np.int64)
+    leaf = np.full(n, -1, np.int64)
     prim = np.zeros(n, np.int64)
     bary = np.zeros((n, 2), np.float32)
     normals = np.zeros((n, 3), np.float32)
     reflectance = np.zeros((n, 3), np.float32) if albedo else None
-    shapes = mscene.scene.shapes()
-    ids = {s.id(): k for k, s in enumerate(shapes)}
+    leaf_of = {lf.key: k for k, lf in enumerate(scenes.leaves)}
+    leaf_of.update({f"{lf.key}_inst": k for k, lf in enumerate(scenes.leaves)})  # instanced hits
     o = mi.Point3f(*origin)
     for i, d in enumerate(dirs):
         ray = mi.Ray3f(o, mi.Vector3f(*d))
-        pi = mscene.scene.ray_intersect_preliminary(ray)
-        if pi.is_valid():
-            si = pi.compute_surface_interaction(ray, mi.RayFlags.Minimal)
-            t[i], idx[i], prim[i] = pi.t, ids[si.shape.id()], pi.prim_index
-            bary[i] = (pi.prim_uv.x, pi.prim_uv.y)
-            normals[i] = (si.n.x, si.n.y, si.n.z)
-            if albedo:
-                full = pi.compute_surface_interaction(ray, mi.RayFlags.All)
-                reflectance[i] = np.asarray(full.bsdf(ray).eval_diffuse_reflectance(full)).reshape(3)
-    return t, idx, prim, bary, normals, reflectance
+        best = None
+        for scene in (scenes.static, scenes.dynamic):
+            if scene is None:
+                continue
+            pi = scene.ray_intersect_preliminary(ray)
+            if pi.is_valid() and (best is None or pi.t < best.t):
+                best = pi
+        if best is None:
+            continue
+        si = best.compute_surface_interaction(ray, mi.RayFlags.Minimal)
+        owner = best.instance if best.instance is not None else si.shape
+        t[i], leaf[i], prim[i] = best.t, leaf_of[owner.id()], best.prim_index
+        bary[i] = (best.prim_uv.x, best.prim_uv.y)
+        normals[i] = (si.n.x, si.n.y, si.n.z)
+        if albedo:
+            full = best.compute_surface_interaction(ray, mi.RayFlags.All)
+            reflectance[i] = np.asarray(full.bsdf(ray).eval_diffuse_reflectance(full)).reshape(3)
+    return t, leaf, prim, bary, normals, reflectance
 
 
-def render_rgb(mscene, spp, seed) -> np.ndarray:
+def render_rgb(rgb_scene, spp, seed) -> np.ndarray:
     """(H, W, 3) float32 linear Rec.709 radiance, path traced."""
-    mi = mscene.mi
-    image = mi.render(mscene.scene, sensor=mscene.sensor, spp=int(spp), seed=int(seed))
+    mi = rgb_scene.mi
+    image = mi.render(rgb_scene.scene, sensor=rgb_scene.sensor, spp=int(spp), seed=int(seed))
     return np.asarray(image, np.float32)[..., :3]
 
 

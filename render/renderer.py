@@ -31,13 +31,15 @@ class RenderSettings:
     fov_x: float = DEFAULT_FOV_X
     video: bool = True
     progress: bool = True
+    explicit_resolution: bool = True  # False: a --camera file's own size wins over width/height
 
 
 @dataclass
 class Timings:
     update: list = field(default_factory=list)
     ground_truth: list = field(default_factory=list)
-    rgb: list = field(default_factory=list)
+    rgb: list = field(default_factory=list)        # path-tracing scene update + render
+    rgb_update: list = field(default_factory=list)  # of which: the path-tracing scene's update
     write: list = field(default_factory=list)
 
     def summary(self):
@@ -71,7 +73,7 @@ def plan_cameras(assembler, settings, camera_file=None, frames=None):
     """One PinholeCamera per frame: from camera_file, else the adaptive planner (camera/)."""
     frames = list(range(assembler.frames)) if frames is None else list(frames)
     if camera_file is not None:
-        return cameras_for_frames(camera_file, frames), None
+        return cameras_for_frames(camera_file, frames, (settings.width, settings.height)), None
     if assembler.sequence.human is None:
         cam = fixed_camera(assembler, settings.width, settings.height, settings.fov_x)
         return {t: cam for t in frames}, None
@@ -85,14 +87,30 @@ def plan_cameras(assembler, settings, camera_file=None, frames=None):
 class FrameRenderer:
     """Builds the Mitsuba scene once; renders frames into files by parameter updates."""
 
-    def __init__(self, assembler, settings: RenderSettings):
-        from .mitsuba_scene import MitsubaScene
+    def __init__(self, assembler, settings: RenderSettings, camera=None):
+        """camera: the first frame's camera (its principal point configures the RGB sensor)."""
+        from scenes.ray_scenes import RayScenes
+
+        from .mitsuba_scene import MitsubaScene, bsdf_properties
 
         self.assembler = assembler
         self.settings = settings
-        self.mscene = MitsubaScene(assembler, settings.variant, settings.width, settings.height,
-                                   settings.spp, settings.max_depth, geometry_only=not {"rgb", "albedo"} & set(settings.passes),
-                                   threads=settings.threads, rfilter=settings.rfilter)
+        passes = set(settings.passes)
+        # Ground truth comes from the geometry scenes (static BVH built once); the path-tracing
+        # scene exists only when RGB is asked for, and is updated only for it.
+        self.rgb_scene = None
+        self._make_rgb_scene = None
+        if "rgb" in passes:
+            self._make_rgb_scene = lambda cam: MitsubaScene(
+                assembler, settings.variant, settings.width, settings.height, settings.spp, settings.max_depth,
+                threads=settings.threads, rfilter=settings.rfilter, camera=cam)
+            if camera is not None:
+                self.rgb_scene = self._make_rgb_scene(camera)
+        from scenes.mitsuba_runtime import init_mitsuba
+
+        mi = init_mitsuba(settings.variant, settings.threads)
+        self.ray_scenes = RayScenes(assembler, settings.variant,
+                                    bsdf=(lambda inst, part: bsdf_properties(mi, inst, part)) if "albedo" in passes else None)
         model = assembler.body_model
         self.vertex_part = None if model is None else model.vertex_part.astype(np.uint32)
         self.timings = Timings()
@@ -107,13 +125,20 @@ class FrameRenderer:
         s = self.settings
         t0 = time.perf_counter()
         state = self.assembler.frame(t)
-        self.mscene.set_frame(state, camera)
+        body = state.body
+        self.ray_scenes.set_frame(t, None if body is None else body.vertices, state.part_transforms)
         t1 = time.perf_counter()
-        gt = cast_ground_truth(self.mscene, camera, self.vertex_part, vertex_contact,
-                               None if state.body is None else state.body.normals, "albedo" in s.passes)
+        gt = cast_ground_truth(self.ray_scenes, camera, self.vertex_part, vertex_contact,
+                               None if body is None else body.normals, "albedo" in s.passes)
         t2 = time.perf_counter()
-        rgb = render_rgb(self.mscene, s.spp, frame_seed(self.assembler.sequence.name, t, s.seed)) \
-            if "rgb" in s.passes else None
+        rgb = None
+        if self._make_rgb_scene is not None:
+            if self.rgb_scene is None:  # built on the first camera: it fixes the principal point
+                self.rgb_scene = self._make_rgb_scene(camera)
+            self.rgb_scene.set_frame(state, camera)
+            t_rgb = time.perf_counter()
+            self.timings.rgb_update.append(t_rgb - t2)
+            rgb = render_rgb(self.rgb_scene, s.spp, frame_seed(self.assembler.sequence.name, t, s.seed))
         t3 = time.perf_counter()
         self.timings.update.append(t1 - t0)
         self.timings.ground_truth.append(t2 - t1)
@@ -164,12 +189,27 @@ def _versions():
     return out
 
 
+def settings_for_camera_file(settings, camera_file):
+    """Validate a camera file up front; unless a resolution was asked for, render at its size."""
+    if camera_file is None:
+        return settings
+    from dataclasses import replace
+
+    from scenes.pinhole import camera_file_resolution
+
+    width, height = camera_file_resolution(camera_file)
+    if settings.explicit_resolution:
+        return settings
+    return replace(settings, width=width, height=height)
+
+
 def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, camera_file=None,
                     assembler=None, annotate=True):
     """Render frames of a sequence into out_dir (layout in README). Returns meta dict."""
     from tqdm import tqdm
 
     out_dir = Path(out_dir)
+    settings = settings_for_camera_file(settings, camera_file)  # checks the file before any work
     assembler = assembler or SceneAssembler(load_sequence(seq_path))
     frames = list(range(assembler.frames)) if frames is None else list(frames)
     t_plan = time.perf_counter()
@@ -184,7 +224,7 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
 
         contacts = annotate_sequence(assembler, out_dir, cameras, frames, variant=settings.variant,
                                      progress=settings.progress)
-    renderer = FrameRenderer(assembler, settings)
+    renderer = FrameRenderer(assembler, settings, cameras[frames[0]] if frames else None)
     write_json(out_dir / "labels.json", assembler.sequence.labels())
     write_json(out_dir / "camera.json", cameras_json(cameras))
     video = []
@@ -210,6 +250,7 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
 
 def render_preview(seq_path, frame, out_png, settings: RenderSettings, camera_file=None):
     """One shot: RGB of one frame as a PNG (fixed look-at camera unless camera_file is given)."""
+    settings = settings_for_camera_file(settings, camera_file)
     assembler = SceneAssembler(load_sequence(seq_path))
     if not 0 <= frame < assembler.frames:
         from scenes.errors import InputError
@@ -221,7 +262,7 @@ def render_preview(seq_path, frame, out_png, settings: RenderSettings, camera_fi
         camera = fixed_camera(assembler, settings.width, settings.height, settings.fov_x)
     from dataclasses import replace
 
-    renderer = FrameRenderer(assembler, replace(settings, passes=("rgb",)))
+    renderer = FrameRenderer(assembler, replace(settings, passes=("rgb",)), camera)
     rgb, _ = renderer.render(frame, camera)
     writers.write_png(out_png, writers.encode_srgb8(rgb, settings.exposure), compress_level=6)
     return out_png

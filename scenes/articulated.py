@@ -1,4 +1,6 @@
 """Articulated objects from URDF (yourdfpy): link meshes and per-frame forward kinematics."""
+import contextlib
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -7,6 +9,33 @@ from .errors import InputError
 from .meshes import MeshPart, load_mesh_parts
 
 LIMIT_TOLERANCE = 1e-6
+
+
+def _check_xml(path):
+    """One clear line for a URDF that is not XML (yourdfpy's own message says nothing useful)."""
+    from xml.etree import ElementTree
+
+    try:
+        root = ElementTree.parse(path).getroot()
+    except ElementTree.ParseError as exc:
+        line, column = exc.position
+        raise InputError(f"URDF is not valid XML (line {line}, column {column + 1}: "
+                         f"{str(exc).split(':')[0]})", file=path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read URDF ({exc})", file=path) from None
+    if root.tag != "robot":
+        raise InputError(f"URDF's root element is <{root.tag}>, expected <robot>", file=path)
+
+
+@contextlib.contextmanager
+def _quiet(logger_name):
+    logger = logging.getLogger(logger_name)
+    previous = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(previous)
 
 
 class ArticulatedModel:
@@ -18,10 +47,12 @@ class ArticulatedModel:
         self.path = Path(urdf_path)
         if not self.path.is_file():
             raise InputError("URDF file not found", file=self.path)
+        _check_xml(self.path)
         try:
             # Meshes are loaded here, not by yourdfpy: its loader merges multi-material OBJs into
             # one mesh and drops their textures.
-            self.urdf = yourdfpy.URDF.load(str(self.path), build_scene_graph=True, load_meshes=False)
+            with _quiet("yourdfpy"):  # it logs its own parse errors before raising
+                self.urdf = yourdfpy.URDF.load(str(self.path), build_scene_graph=True, load_meshes=False)
         except Exception as exc:
             raise InputError(f"cannot parse URDF ({type(exc).__name__}: {exc})", file=self.path) from None
         self.joint_names = list(self.urdf.actuated_joint_names)

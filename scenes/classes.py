@@ -32,6 +32,7 @@ CLASS_TABLE = (
     (23, "wall", False),
     (24, "ceiling", False),
     (25, "other", False),
+    (26, "light", False),   # emitter geometry (area lights): hit by rays, so it gets an id
 )
 _BY_NAME = {name: cid for cid, name, _ in CLASS_TABLE}
 _BY_ID = {cid: name for cid, name, _ in CLASS_TABLE}

@@ -28,6 +28,7 @@ class Instance:
     parts: list[MeshPart]
     world_from_object: np.ndarray  # (4, 4) or (T, 4, 4)
     object_from_part: np.ndarray   # (P, 4, 4) or (T, P, 4, 4)
+    emission: tuple | None = None  # area-light radiance (linear RGB, W m^-2 sr^-1); None: not an emitter
 
     @property
     def class_id(self):
@@ -128,7 +129,7 @@ def load_sequence(path) -> Sequence:
     for i, spec in enumerate(manifest.static):
         where = f"static[{i}]"
         class_id(spec.class_, file=path, field=f"{where}.class")
-        parts = load_mesh_parts(root / spec.mesh, spec.up)
+        parts = load_mesh_parts(root / spec.mesh, spec.up, spec.exclude)
         world = np.eye(4) if spec.transform is None else _matrix(spec.transform, path, f"{where}.transform")
         for pattern_class in spec.node_classes.values():
             class_id(pattern_class, file=path, field=f"{where}.node_classes")
@@ -180,11 +181,19 @@ def load_sequence(path) -> Sequence:
         model_path = root / spec.model
         if not model_path.is_file():
             raise InputError("SMPL-X model file not found", file=model_path, field="human.model")
-        params = load_motion(root / spec.motion, spec.motion_format, spec.frame_start, frames)
+        params = load_motion(root / spec.motion, spec.motion_format, spec.frame_start, frames,
+                             fps=manifest.fps, resample_fps=spec.resample, use_pca=spec.use_pca)
+        if spec.betas is not None:
+            params["betas"] = check_finite(np.asarray(spec.betas, np.float64), file=path, field="human.betas")
         to_world = np.eye(4) if spec.model_to_world is None else _matrix(spec.model_to_world, path,
                                                                          "human.model_to_world")
         human = Human(next_id, spec.name, model_path, params, spec.use_pca, spec.flat_hand_mean, to_world)
         next_id += 1
+
+    for i, light in enumerate(manifest.lights):
+        if light.type == "area":
+            instances.append(_area_light_instance(next_id, i, light, path))
+            next_id += 1
 
     names, labels = [], None
     if manifest.actions is not None:
@@ -196,6 +205,26 @@ def load_sequence(path) -> Sequence:
         names = list(manifest.actions.names)
     _check_unique_names(instances, human, path)
     return Sequence(path, manifest, instances, human, names, labels)
+
+
+def _area_light_instance(inst_id, index, light, path):
+    """An area light as a static instance of class `light`: a downward-facing rectangle, so depth,
+    ids, export and contact see the same geometry the path tracer emits from."""
+    where = f"lights[{index}]"
+    if light.center is None:
+        raise InputError("an area light needs `center`", file=path, field=f"{where}.center")
+    w, d = light.size or (1.0, 1.0)
+    if not (w > 0 and d > 0):
+        raise InputError(f"area light size must be positive, got {light.size}", file=path, field=f"{where}.size")
+    vertices = np.array([[-w / 2, -d / 2, 0], [w / 2, -d / 2, 0], [w / 2, d / 2, 0], [-w / 2, d / 2, 0]])
+    faces = np.array([[0, 2, 1], [0, 3, 2]])  # wound so the geometric normal points down (-z)
+    world = np.eye(4)
+    world[:3, 3] = light.center
+    radiance = light.radiance if isinstance(light.radiance, (int, float)) else tuple(light.radiance)
+    rgb = (float(radiance),) * 3 if isinstance(radiance, (int, float)) else tuple(map(float, radiance))
+    part = MeshPart(f"light_{index}", vertices, faces)
+    part.material.base_color = (0.8, 0.8, 0.8)
+    return Instance(inst_id, f"light_{index}", "light", "static", [part], world, np.eye(4)[None], emission=rgb)
 
 
 def _apply_material(parts, spec, root):

@@ -30,6 +30,7 @@ class StaticSpec(_Strict):
     transform: Matrix4 | None = None
     expand: bool = False                 # one instance per glTF node (node names kept)
     node_classes: dict[str, str] = {}    # fnmatch pattern on node name -> class
+    exclude: list[str] = []              # fnmatch patterns on node names to leave out (e.g. skins)
     up: Literal["z", "y"] = "z"          # the mesh file's up axis; y-up files are converted
     material: MaterialSpec | None = None
     face_normals: bool = True            # flat shading: safe for hard edges on shared vertices
@@ -65,6 +66,8 @@ class HumanSpec(_Strict):
     use_pca: bool = False
     flat_hand_mean: bool = True
     model_to_world: Matrix4 | None = None   # applied after the body model (e.g. y-up -> z-up)
+    betas: list[float] | None = None     # SMPL-X shape; overrides the motion file's (e.g. for SMPL+H data)
+    resample: bool = True                # a motion file at another fps is resampled to the manifest's
 
 
 class ActionsSpec(_Strict):

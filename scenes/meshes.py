@@ -1,4 +1,5 @@
 """Mesh files (OBJ, PLY, GLB/glTF) -> plain mesh parts with PBR materials, via trimesh."""
+import logging
 from dataclasses import dataclass, field
 from fnmatch import fnmatch
 from pathlib import Path
@@ -8,6 +9,8 @@ import trimesh
 
 from .conventions import Y_UP_TO_Z_UP
 from .errors import InputError
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -68,23 +71,75 @@ def material_from_visual(visual) -> tuple[Material, np.ndarray | None]:
     return mat, uv
 
 
+# glTF extensions whose meaning we keep; a file that *requires* any other one is refused, since
+# ignoring it (what trimesh does) silently gives wrong geometry or materials.
+SUPPORTED_REQUIRED_GLTF_EXTENSIONS = {"KHR_draco_mesh_compression"}
+
+
+def gltf_json(path):
+    """The JSON part of a .glb or .gltf file (None if it cannot be read as one)."""
+    import json
+    import struct
+
+    try:
+        data = path.read_bytes()
+        if data[:4] == b"glTF":
+            length, kind = struct.unpack("<II", data[12:20])
+            if kind != 0x4E4F534A:  # 'JSON'
+                return None
+            return json.loads(data[20:20 + length])
+        return json.loads(data)
+    except (ValueError, struct.error, UnicodeDecodeError):
+        return None
+
+
+def _check_gltf(path, exclude=()):
+    """Refuse required extensions we cannot honour; warn about skinned nodes (bind pose)."""
+    doc = gltf_json(path)
+    if not isinstance(doc, dict):
+        return
+    for ext in doc.get("extensionsRequired", []) or []:
+        if ext not in SUPPORTED_REQUIRED_GLTF_EXTENSIONS:
+            raise InputError(f"glTF requires extension '{ext}', which hsi-render does not support; "
+                             f"export the file without it", file=path, field="extensionsRequired")
+        if ext == "KHR_draco_mesh_compression":
+            try:
+                import DracoPy  # noqa: F401  (trimesh decodes Draco only when it is installed)
+            except ImportError:
+                raise InputError("glTF is Draco-compressed and DracoPy is not installed: "
+                                 "`pip install DracoPy`", file=path, field="extensionsRequired") from None
+    skinned = [n.get("name", f"#{i}") for i, n in enumerate(doc.get("nodes", []))
+               if "skin" in n and not any(fnmatch(n.get("name", ""), pattern) for pattern in exclude)]
+    if skinned:
+        log.warning("%s: skinned node(s) %s are loaded in their bind pose (glTF skins are not posed); "
+                    "leave them out with `exclude: [%s]`", path, ", ".join(skinned), ", ".join(map(repr, skinned)))
+
+
 def _part_from_trimesh(name, mesh, path, node_transform=None):
     if not isinstance(mesh, trimesh.Trimesh):
         return None  # point clouds, paths: nothing to render
     if len(mesh.faces) == 0:
-        raise InputError(f"mesh '{name}' has zero faces", file=path)
+        raise InputError(f"mesh '{name}' has zero faces", file=path, field=f"node '{name}'")
     if not np.isfinite(mesh.vertices).all():
-        raise InputError(f"mesh '{name}' has NaN/inf vertices", file=path)
+        raise InputError(f"mesh '{name}' has NaN/inf vertices", file=path, field=f"node '{name}'")
+    if not (np.ptp(mesh.vertices, axis=0) > 0).any() or not mesh.area > 0:
+        # e.g. Draco-compressed glTF read without a decoder: every vertex at the origin
+        raise InputError(f"mesh '{name}' is degenerate (all {len(mesh.faces)} faces have zero area)",
+                         file=path, field=f"node '{name}'")
     material, uv = material_from_visual(mesh.visual)
     return MeshPart(name, np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
                     uv, material, np.eye(4) if node_transform is None else np.asarray(node_transform))
 
 
-def load_mesh_parts(path, up="z") -> list[MeshPart]:
-    """All mesh parts of a file, each with its node transform (scene-graph placement), z-up."""
+def load_mesh_parts(path, up="z", exclude=()) -> list[MeshPart]:
+    """All mesh parts of a file, each with its node transform (scene-graph placement), z-up.
+    exclude: fnmatch patterns on node names to leave out."""
     path = Path(path)
     if not path.is_file():
         raise InputError("mesh file not found", file=path)
+    is_gltf = path.suffix.lower() in (".glb", ".gltf")
+    if is_gltf:
+        _check_gltf(path, exclude)
     try:
         # PartNet-Mobility's materials point at ../images/: let texture paths leave the folder.
         resolver = trimesh.resolvers.FilePathResolver(path.parent, allow_anywhere=True)
@@ -95,6 +150,8 @@ def load_mesh_parts(path, up="z") -> list[MeshPart]:
     # glTF is y-up by definition; other files say so in the manifest (`up: y`).
     axis_fix = Y_UP_TO_Z_UP if (up == "y" or path.suffix.lower() in (".glb", ".gltf")) else np.eye(4)
     for node_name in scene.graph.nodes_geometry:
+        if any(fnmatch(node_name, pattern) for pattern in exclude):
+            continue
         transform, geometry_name = scene.graph[node_name]
         part = _part_from_trimesh(node_name, scene.geometry[geometry_name], path,
                                   axis_fix @ transform)

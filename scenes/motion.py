@@ -1,17 +1,21 @@
 """SMPL-X motion files -> one dict of per-frame parameter arrays.
 
 Formats:
-  * `amass`: npz with `poses (T, 165)` [root, body 63, jaw, leye, reye, lhand 45, rhand 45],
-    `trans (T, 3)`, `betas`, optional `expression`;
+  * `amass`: npz with `poses (T, 165)` (SMPL-X: root, body 63, jaw, leye, reye, lhand 45,
+    rhand 45) or `poses (T, 156)` (SMPL+H: root, body 63, lhand 45, rhand 45; jaw and eyes are
+    set to zero), `trans (T, 3)`, `betas`, optional `expression`, `mocap_framerate`;
   * `smplx`: npz with the SMPL-X parameter names (what hsi-render itself writes);
   * `trumans`: the per-segment pickle (numpy arrays only; see scenes/safe_pickle.py).
 """
+import logging
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InputError, check_finite
 from .safe_pickle import load_numpy_pickle
+
+log = logging.getLogger(__name__)
 
 PARAM_WIDTHS = {
     "global_orient": 3, "body_pose": 63, "left_hand_pose": None, "right_hand_pose": None,
@@ -20,10 +24,28 @@ PARAM_WIDTHS = {
 REQUIRED = ("global_orient", "body_pose", "transl")
 
 
-def _from_amass(data):
+SMPLH_WIDTH, SMPLX_WIDTH = 156, 165
+
+
+def _from_smplh(poses, data, path):
+    """SMPL+H's 21 body joints and 2x15 hand joints are SMPL-X's, in the same order."""
+    zeros = np.zeros((len(poses), 3))
+    out = {"global_orient": poses[:, 0:3], "body_pose": poses[:, 3:66], "jaw_pose": zeros,
+           "leye_pose": zeros, "reye_pose": zeros, "left_hand_pose": poses[:, 66:111],
+           "right_hand_pose": poses[:, 111:156], "transl": np.asarray(data["trans"])}
+    if "betas" in data and np.any(np.asarray(data["betas"]) != 0):
+        log.warning("%s: SMPL+H motion; its betas are SMPL+H shape coefficients, not SMPL-X's, so they "
+                    "are not used (mean shape). Give SMPL-X betas with `human.betas` in the manifest.", path)
+    return out
+
+
+def _from_amass(data, path=None):
     poses = np.asarray(data["poses"])
-    if poses.ndim != 2 or poses.shape[1] < 165:
-        raise InputError(f"'poses' has shape {poses.shape}, expected (T, 165)", field="poses")
+    if poses.ndim == 2 and poses.shape[1] == SMPLH_WIDTH:
+        return _from_smplh(poses, data, path)
+    if poses.ndim != 2 or poses.shape[1] < SMPLX_WIDTH:
+        raise InputError(f"'poses' has shape {poses.shape}, expected (T, 165) (SMPL-X) or (T, 156) (SMPL+H)",
+                         field="poses")
     out = {
         "global_orient": poses[:, 0:3], "body_pose": poses[:, 3:66], "jaw_pose": poses[:, 66:69],
         "leye_pose": poses[:, 69:72], "reye_pose": poses[:, 72:75],
@@ -36,9 +58,51 @@ def _from_amass(data):
     return out
 
 
-def load_motion(path, motion_format="auto", frame_start=0, frames=None) -> dict:
+def source_fps(data):
+    """The motion file's own frame rate, if it says (AMASS: `mocap_framerate`)."""
+    for key in ("mocap_framerate", "mocap_frame_rate", "fps"):
+        if key in data:
+            value = float(np.asarray(data[key]).reshape(-1)[0])
+            return value if np.isfinite(value) and value > 0 else None
+    return None
+
+
+ROTATION_KEYS = ("global_orient", "body_pose", "jaw_pose", "leye_pose", "reye_pose", "left_hand_pose",
+                 "right_hand_pose")
+
+
+def resample(params, src_fps, dst_fps, use_pca=False):
+    """Per-frame parameters at dst_fps: joint rotations by slerp, translation and blend-shape
+    coefficients linearly. Frame k of the result is at time k / dst_fps."""
+    from scipy.spatial.transform import Rotation
+
+    total = len(params["global_orient"])
+    count = int(np.floor((total - 1) * dst_fps / src_fps + 1e-9)) + 1
+    times = np.arange(count) * (src_fps / dst_fps)
+    lo = np.minimum(np.floor(times).astype(int), total - 1)
+    hi = np.minimum(lo + 1, total - 1)
+    alpha = (times - lo)[:, None]
+    out = {}
+    for key, value in params.items():
+        if key == "betas":
+            out[key] = value
+        elif key in ROTATION_KEYS and not (use_pca and key.endswith("hand_pose")):
+            joints = value.reshape(total, -1, 3)
+            a = Rotation.from_rotvec(joints[lo].reshape(-1, 3))
+            b = Rotation.from_rotvec(joints[hi].reshape(-1, 3))
+            step = (a.inv() * b).as_rotvec() * np.repeat(alpha, joints.shape[1], axis=0)
+            out[key] = (a * Rotation.from_rotvec(step)).as_rotvec().reshape(count, -1)
+        else:
+            out[key] = value[lo] * (1 - alpha) + value[hi] * alpha
+    return out
+
+
+def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None, resample_fps=True,
+                use_pca=False) -> dict:
     """Returns {name: array}: per-frame (T, D) arrays for frames [frame_start, frame_start+frames),
-    plus `betas (B,)` (zeros when absent or empty). Raises InputError naming file/field/frame."""
+    plus `betas (B,)` (zeros when absent or empty). fps: the sequence's frame rate; a file at
+    another rate is resampled to it (or refused if resample_fps is False). Raises InputError
+    naming file/field/frame."""
     path = Path(path)
     if not path.is_file():
         raise InputError("motion file not found", file=path)
@@ -55,7 +119,7 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None) -> dict:
     if motion_format == "auto":
         motion_format = "amass" if "poses" in data else "smplx"
     try:
-        params = _from_amass(data) if motion_format == "amass" else {
+        params = _from_amass(data, path) if motion_format == "amass" else {
             k: np.asarray(data[k]) for k in list(PARAM_WIDTHS) + ["betas"] if k in data
         }
     except InputError as exc:
@@ -81,6 +145,15 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None) -> dict:
     if betas.size == 0:  # TRUMANS stores an empty array: the mean shape
         betas = np.zeros(10)
     params["betas"] = betas[:300] if betas.ndim == 1 else betas
+    rate = source_fps(data)
+    if fps is not None and rate is not None and abs(rate - fps) > 1e-6 * fps:
+        if not resample_fps:
+            raise InputError(f"motion is at {rate:g} fps but the sequence is at {fps:g} fps; set "
+                             f"`human.resample: true` or the manifest's fps to {rate:g}", file=path,
+                             field="mocap_framerate")
+        params = resample(params, rate, fps, use_pca)
+        total = len(params["global_orient"])
+        log.info("%s: resampled from %g to %g fps (%d frames)", path, rate, fps, total)
     frames = total - frame_start if frames is None else frames
     if frame_start + frames > total:
         raise InputError(f"motion has {total} frames; the manifest needs frames "

@@ -77,25 +77,75 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)):
     return m
 
 
+def check_camera(K, world_to_camera, width, height, file=None, frame=None):
+    """Everything a renderer needs of a camera, checked before any work starts."""
+    from .errors import InputError
+
+    def fail(msg, field):
+        raise InputError(msg, file=file, field=field, frame=frame)
+
+    if not (isinstance(width, int) and isinstance(height, int)) or width <= 0 or height <= 0:
+        fail(f"image size must be positive integers, got {width}x{height}", "width")
+    if K.shape != (3, 3) or not np.isfinite(K).all():
+        fail("K must be a finite 3x3 matrix", "K")
+    if not (K[0, 0] > 0 and K[1, 1] > 0) or np.any(K[2] != [0, 0, 1]) or K[1, 0] != 0:
+        fail("K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0", "K")
+    if world_to_camera.shape != (4, 4) or not np.isfinite(world_to_camera).all():
+        fail("world_to_camera must be a finite 4x4 matrix", "world_to_camera")
+    R = world_to_camera[:3, :3]
+    if np.any(np.abs(world_to_camera[3] - [0, 0, 0, 1]) > 1e-9) or \
+            np.abs(R @ R.T - np.eye(3)).max() > 1e-4 or np.linalg.det(R) < 0:
+        fail("world_to_camera must be a rigid transform (rotation + translation, bottom row 0 0 0 1)",
+             "world_to_camera")
+
+
 def load_cameras(path):
-    """camera.json -> (list[PinholeCamera], frames list)."""
+    """camera.json -> (list[PinholeCamera], frames list), every camera checked."""
     import json
 
     from .errors import InputError
 
     try:
         data = json.loads(open(path).read())
-        w, h = int(data["width"]), int(data["height"])
+        if not isinstance(data, dict):
+            raise InputError("camera file must hold a JSON object", file=path)
+        w, h = data["width"], data["height"]
         if data.get("convention", "opencv") != "opencv":
             raise InputError("only the 'opencv' convention is accepted", file=path, field="convention")
-        cams = [PinholeCamera(np.asarray(f["K"], np.float64), np.asarray(f["world_to_camera"], np.float64), w, h)
-                for f in data["frames"]]
-        frames = [int(f["frame"]) for f in data["frames"]]
+        if not isinstance(data["frames"], list) or not data["frames"]:
+            raise InputError("camera file lists no frames", file=path, field="frames")
+        cams, frames = [], []
+        for i, f in enumerate(data["frames"]):
+            K = np.asarray(f["K"], np.float64)
+            m = np.asarray(f["world_to_camera"], np.float64)
+            frame = int(f.get("frame", i))
+            check_camera(K, m, w, h, file=path, frame=frame)
+            cams.append(PinholeCamera(K, m, w, h))
+            frames.append(frame)
     except FileNotFoundError:
         raise InputError("camera file not found", file=path) from None
-    except (KeyError, ValueError, TypeError) as exc:
-        raise InputError(f"malformed camera file ({exc})", file=path) from None
+    except (KeyError, ValueError, TypeError, UnicodeDecodeError, IsADirectoryError) as exc:
+        raise InputError(f"malformed camera file ({type(exc).__name__}: {exc})", file=path) from None
     return cams, frames
+
+
+def resized(camera: "PinholeCamera", width, height) -> "PinholeCamera":
+    """The same camera on another image size: same field of view, K scaled about pixel edges."""
+    if (width, height) == (camera.width, camera.height):
+        return camera
+    sx, sy = width / camera.width, height / camera.height
+    K = camera.K.copy()
+    K[0, 0] *= sx
+    K[0, 1] *= sx
+    K[1, 1] *= sy
+    K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
+    K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
+    return PinholeCamera(K, camera.world_to_camera, width, height)
+
+
+def camera_file_resolution(path):
+    cams, _ = load_cameras(path)
+    return cams[0].width, cams[0].height
 
 
 def cameras_json(cameras: dict) -> dict:
@@ -105,12 +155,14 @@ def cameras_json(cameras: dict) -> dict:
             "frames": [cam.to_json(t) for t, cam in sorted(cameras.items())]}
 
 
-def cameras_for_frames(path, frames) -> dict:
+def cameras_for_frames(path, frames, resolution=None) -> dict:
     """camera.json -> {frame: PinholeCamera} for `frames`: a file with one camera is a fixed
-    camera for all of them; otherwise every frame must be listed."""
+    camera for all of them; otherwise every frame must be listed. resolution (W, H): resize."""
     from .errors import InputError
 
     cams, cam_frames = load_cameras(path)
+    if resolution is not None:
+        cams = [resized(c, *resolution) for c in cams]
     if len(cams) == 1:
         return {t: cams[0] for t in frames}
     by_frame = dict(zip(cam_frames, cams))

@@ -163,11 +163,15 @@ def test_body_normals_equal_mitsubas_shading_normals(demo_assembler):
                                                             passes=("normal", "instance")))
     cam = fixed_camera(demo_assembler, W, H)
     _, gt = renderer.render(20, cam)
-    mi = renderer.mscene.mi
+    from render.mitsuba_scene import MitsubaScene
+
+    shading = MitsubaScene(demo_assembler, width=W, height=H, camera=cam)  # carries vertex normals
+    shading.set_frame(demo_assembler.frame(20), cam)
+    mi = shading.mi
     origin, dirs, _ = cam.pixel_rays()
     ray = mi.Ray3f(mi.Point3f(*(mi.Float(np.full(len(dirs), c, np.float32)) for c in origin)),
                    mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3))))
-    si = renderer.mscene.scene.ray_intersect(ray, mi.RayFlags.All, coherent=True)
+    si = shading.scene.ray_intersect(ray, mi.RayFlags.All, coherent=True)
     n = np.stack([np.asarray(si.sh_frame.n.x), np.asarray(si.sh_frame.n.y), np.asarray(si.sh_frame.n.z)], 1)
     n_cam = n @ cam.world_to_camera[:3, :3].T
     d_cam = dirs @ cam.world_to_camera[:3, :3].T
