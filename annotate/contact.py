@@ -51,7 +51,8 @@ class _Target:
 
 
 class ContactAnnotator:
-    def __init__(self, assembler, config: ContactConfig | None = None):
+    def __init__(self, assembler, config: ContactConfig | None = None, instance_ids=None):
+        """instance_ids: only these instances are contact targets (default: by config.classes)."""
         self.assembler = assembler
         self.config = config or ContactConfig()
         self.targets = []
@@ -60,6 +61,8 @@ class ContactAnnotator:
             if self.config.classes is not None and inst.class_name not in self.config.classes:
                 continue
             if self.config.classes is None and inst.class_name in NEVER_TOUCHED:
+                continue
+            if instance_ids is not None and inst.id not in instance_ids:
                 continue
             for p, part in enumerate(inst.parts):
                 if not is_watertight(part.vertices, part.faces):

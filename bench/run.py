@@ -16,6 +16,7 @@ BENCHMARKS = {
     "camera_plan": ("bench.bench_camera", "plan 18,000 frames: 600 keyframes x 20 proposals x 16 joints (<= 15 s)"),
     "batch": ("bench.bench_batch", "demo dataset with 1 and 2 workers: frames/s, scheduling + I/O overhead (< 5 %)"),
     "scene_scaling": ("bench.bench_scene_scaling", "update/GT/write per frame vs static size 20k-4M triangles, 640x480 (update <= 60 ms, flat within 2x; GT >= 8 frames/s at 1M)"),
+    "augment_contact": ("bench.bench_augment", "B.5 on the real TRUMANS chairs, scales 0.8-1.3: hand-contact vertices kept (>= 90 %)"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 

@@ -56,6 +56,33 @@ def test_ik_brings_the_wrist_within_a_centimetre(body_model):
     np.testing.assert_allclose(after[:, left], before[:, left], atol=1e-6)
 
 
+def test_ik_keeps_the_hands_world_orientation(body_model):
+    """Hand vertices skinned by the wrist and fingers alone move by one translation (the wrist's
+    offset) when the IK keeps the wrist's world rotation; without it they turn with the arm."""
+    from scenes.smplx_layout import HAND_JOINT_SETS
+
+    frames = 3
+    rng = np.random.default_rng(1)
+    params = {"global_orient": np.zeros((frames, 3)), "body_pose": rng.normal(size=(frames, 63)) * 0.1,
+              "left_hand_pose": np.zeros((frames, 45)), "right_hand_pose": rng.normal(size=(frames, 45)) * 0.1,
+              "transl": np.zeros((frames, 3)), "betas": np.zeros(10)}
+    wrist = JOINT_INDEX["right_wrist"]
+    goal = effector_positions(body_model, params)[:, wrist] + np.array([0.05, -0.07, 0.06])
+    rigid = body_model.weights[:, list(HAND_JOINT_SETS["right"])].sum(1) > 0.9999
+
+    def hand_motion(keep):
+        pose = solve_ccd(body_model, params, {"right_wrist": goal}, keep_orientation=keep)
+        kwargs = {k: params[k] for k in ("global_orient", "left_hand_pose", "right_hand_pose", "transl", "betas")}
+        before = body_model.forward(body_pose=params["body_pose"], **kwargs).vertices[:, rigid]
+        after = body_model.forward(body_pose=pose, **kwargs).vertices[:, rigid]
+        moved = after - before
+        return np.abs(moved - moved.mean(1, keepdims=True)).max()
+
+    assert rigid.sum() > 100
+    assert hand_motion(True) < 1e-3          # a translation (pose correctives bend it < 1 mm)
+    assert hand_motion(False) > 1e-2         # the chain alone turns the hand
+
+
 @pytest.fixture(scope="module")
 def augmented(demo_manifest, tmp_path_factory):
     from annotate.augment.pipeline import augment_sequence

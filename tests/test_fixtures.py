@@ -121,3 +121,20 @@ def test_partnet_cabinet_loads_and_articulates(tmp_path):
     np.savez(tmp_path / "joints.npz", joint_0=np.array([0.0, 2.0]), joint_1=np.array([0.0, 0.3]))
     with pytest.raises(InputError, match=r"joint_0.*frame 1"):
         load_sequence(tmp_path / "s.yaml")
+
+
+@pytest.mark.parametrize("chair", ["office_chair.obj", "kitchen_chair_1.obj"])
+def test_augmented_carried_chair_keeps_the_hand_contacts(demo_manifest, tmp_path, chair):
+    """B.5 on real chair geometry: the chair rides with the right hand resting on its seat; at
+    scales 0.8 and 1.3, >= 90 % of the original hand-contact vertices stay in contact in a
+    re-annotation of the augmented sequence, and every event frame keeps the 3-vertex rule."""
+    from annotate.augment.pipeline import augment_sequence
+    from tests.carried_chair import write_carried_chair
+
+    sequence = write_carried_chair(demo_manifest, TRUMANS / "objects" / chair, tmp_path / "seq", frames=8, start=30)
+    for scale in (0.8, 1.3):
+        _, report = augment_sequence(sequence, "chair", tmp_path / f"aug_{scale}", scale=scale)
+        kept = report["contact_kept"]
+        assert kept["events"] and kept["events"][0]["hand_contact_vertices_before"] > 8 * 50
+        assert kept["kept_fraction"] >= 0.9, (scale, kept)
+        assert all(e["frames_meeting_rule"] == e["event_frames"] for e in kept["events"])

@@ -40,15 +40,31 @@ def _rotation_between(a, b):
     return Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
 
 
-def solve_ccd(model, params, targets, weights=None, iterations=20, max_step=0.5):
+def solve_ccd(model, params, targets, weights=None, iterations=300, max_step=0.5, keep_orientation=True,
+              tolerance=5e-4):
     """params: SMPL-X parameters (model frame); targets {effector joint name: (T, 3) model-frame
     positions}; weights {name: (T,) in [0, 1]} blends each target with the current position.
-    Returns a new body_pose (T, 63). Joints off the targeted chains are untouched."""
+    keep_orientation: afterwards, re-solve each effector's local rotation so that its world
+    rotation is the original one (a hand keeps facing the surface it holds; rotating the chain
+    alone turned hands by 7-53 degrees and lost their contact). Sweeps stop once every
+    effector is within `tolerance` (m) of its (weighted) target, or after `iterations`: CCD
+    converges slowly on a bent arm, and a fixed 20 sweeps left 1.6 cm, enough to lose contact.
+    Returns a new body_pose (T, 63).
+    Joints off the targeted chains (and their effectors) are untouched."""
     rot = _full_rotations(model, params)
     frames = rot.shape[0]
     joints_rest = np.broadcast_to(model.rest_joints(params.get("betas")).astype(np.float64), (frames, NUM_JOINTS, 3)).copy()
     transl = np.asarray(params["transl"], np.float64)
+    original_world, start = _forward(model, rot, joints_rest, transl)
+    goals = {}
+    for effector, goal in targets.items():  # the weighted target each effector is driven to
+        w = np.ones(frames) if weights is None or effector not in weights else np.asarray(weights[effector], float)
+        e = JOINT_INDEX[effector]
+        goals[effector] = start[:, e] + w[:, None] * (np.asarray(goal, np.float64) - start[:, e])
     for _ in range(iterations):
+        _, pos = _forward(model, rot, joints_rest, transl)
+        if max(np.linalg.norm(pos[:, JOINT_INDEX[e]] - g, axis=1).max() for e, g in goals.items()) < tolerance:
+            break
         for effector, goal in targets.items():
             e = JOINT_INDEX[effector]
             for joint_name in CHAINS[effector]:
@@ -66,6 +82,12 @@ def solve_ccd(model, params, targets, weights=None, iterations=20, max_step=0.5)
                 parent = world_rot[:, PARENTS[j]]
                 # Local rotation so that the joint's world rotation becomes delta · G_j.
                 rot[:, j] = np.swapaxes(parent, 1, 2) @ delta @ world_rot[:, j]
+    if keep_orientation:
+        world_rot, _ = _forward(model, rot, joints_rest, transl)
+        for effector in targets:
+            e = JOINT_INDEX[effector]
+            parent = world_rot[:, PARENTS[e]]
+            rot[:, e] = np.swapaxes(parent, 1, 2) @ original_world[:, e]
     return Rotation.from_matrix(rot[:, 1:22].reshape(-1, 3, 3)).as_rotvec().reshape(frames, 63)
 
 

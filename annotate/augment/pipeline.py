@@ -1,12 +1,14 @@
 """`hsi-render augment`: vary one object of a sequence and re-target the motion (B.5).
 
 1. Contact events from annotate/: frames where a hand (or foot) part touches the object.
-2. For each contact frame, the object point v_m nearest the joint, in object space, and its
+2. For each contact frame, the contact point v_m (the touched surface point at the centre of
+   the part's contact vertices), in object space, and its
    counterpart v'_m on the varied object: the same point scaled (scale variation) or the
    nearest point of the replacement mesh; the world offset is R(t)(v'_m − v_m).
 3. Per contact interval, its offsets decay linearly over W frames around it (A3); intervals of
    the same joint whose windows overlap are blended by norm-weighted mean (A5/A6).
-4. CCD IK moves each effector to l'_t = l_t + offset_t (A2); chains of untargeted joints keep
+4. CCD IK moves each effector to l'_t = l_t + offset_t (A2) and then restores the effector's
+   world orientation, so the hand keeps its grip on the surface; chains of untargeted joints keep
    their pose, so one hand's fix never moves the other arm (the drift B.5's second blend
    corrects cannot arise between our separate chains).
 The output is a normal sequence (manifest + motion + the varied mesh) and a report.
@@ -52,33 +54,68 @@ def _intervals(frames):
     return out
 
 
-def contact_events(assembler, instance, varied_point, effectors=("left_wrist", "right_wrist"), min_vertices=3):
+def contact_events(assembler, instance, varied_point, effectors=("left_wrist", "right_wrist"), min_vertices=3,
+                   varied_mesh=None):
     """Contact events of each effector with `instance`; varied_point maps object-space points
-    (N, 3) on the original mesh to their counterparts on the varied object."""
+    (N, 3) on the original mesh to their counterparts on the varied object; varied_mesh (the
+    varied object in object space): refine each offset so the contact vertices sit on it as
+    they sat on the original (see _refine_offset)."""
     from annotate.contact import ContactAnnotator, ContactConfig
 
-    annotator = ContactAnnotator(assembler, ContactConfig(classes=(instance.class_name,)))
-    annotator.targets = [t for t in annotator.targets if t.instance_id == instance.id]
+    annotator = ContactAnnotator(assembler, ContactConfig(classes=(instance.class_name,)), instance_ids={instance.id})
     parts = assembler.body_model.vertex_part
-    mesh = trimesh.util.concatenate([trimesh.Trimesh(p.vertices, p.faces, process=False) for p in instance.parts])
+    mesh = object_space_mesh(instance.parts, instance.object_from_part)
     per_joint = {e: [] for e in effectors}
+    touched = {}  # (effector, frame) -> world positions of the effector part's contact vertices
     for t in range(assembler.frames):
         labels = annotator.frame(t)
         touching = labels.instance == instance.id
         for e in effectors:
-            if (touching & (parts == PART_NAMES.index(EFFECTOR_PARTS[e]) + 1)).sum() >= min_vertices:
+            mask = touching & (parts == PART_NAMES.index(EFFECTOR_PARTS[e]) + 1)
+            if mask.sum() >= min_vertices:
                 per_joint[e].append(t)
+                touched[e, t] = assembler.body(t).vertices[mask].astype(np.float64)
     events = []
     for e, frames in per_joint.items():
         for run in _intervals(frames):
             world = np.stack([instance.world_from_object[t] if instance.world_from_object.ndim == 3
                               else instance.world_from_object for t in run])
-            joints = np.stack([assembler.body(t).joints[JOINT_INDEX[e]] for t in run]).astype(np.float64)
-            local = np.einsum("tij,tj->ti", np.linalg.inv(world)[:, :3, :3], joints - world[:, :3, 3])
-            v_m, _, _ = trimesh.proximity.closest_point(mesh, local)
+            v_m = np.stack([_contact_point(mesh, world[i], touched[e, t]) for i, t in enumerate(run)])
             delta = varied_point(v_m) - v_m
+            if varied_mesh is not None:
+                delta = np.stack([_refine_offset(mesh, varied_mesh, world[i], touched[e, t], delta[i])
+                                  for i, t in enumerate(run)])
+            # One object-space offset per event, as B.5's single v_m at T_1 (per-frame contact
+            # centroids jitter, and A4's smoothness bound assumes a constant offset); it turns
+            # with the object, so a held object's rotation still carries the hand.
+            delta = np.broadcast_to(delta.mean(0), delta.shape)
             events.append(ContactEvent(e, run, np.einsum("tij,tj->ti", world[:, :3, :3], delta)))
     return events
+
+
+def _refine_offset(mesh, varied_mesh, world, vertices, offset, steps=4):
+    """B.5 moves the joint by v'_m - v_m, exact for a flat contact; on a curved surface the
+    varied surface bends away under the moved hand. A few fixed-point steps on the translation
+    make the contact vertices' mean vector to the varied surface equal their mean vector to the
+    original one (the grip kept): on the office chair scaled 1.3, 88.5 -> 91.7 % of contacts kept."""
+    local = (vertices - world[:3, 3]) @ np.linalg.inv(world[:3, :3]).T
+    closest, _, _ = trimesh.proximity.closest_point(mesh, local)
+    wanted = (closest - local).mean(0)
+    for _ in range(steps):
+        moved = local + offset
+        now, _, _ = trimesh.proximity.closest_point(varied_mesh, moved)
+        offset = offset + (now - moved).mean(0) - wanted
+    return offset
+
+
+def _contact_point(mesh, world, vertices):
+    """v_m of B.5 (object space): where the part touches the object, i.e. the surface point
+    nearest the centroid of the contact vertices' closest points (the point nearest the wrist
+    joint instead lies off the touched surface, so scaling moved the hand into or off it)."""
+    local = (vertices - world[:3, 3]) @ np.linalg.inv(world[:3, :3]).T
+    closest, _, _ = trimesh.proximity.closest_point(mesh, local)
+    point, _, _ = trimesh.proximity.closest_point(mesh, closest.mean(0, keepdims=True))
+    return point[0]
 
 
 def offset_tracks(events, frames, window=off.WINDOW):
@@ -94,17 +131,32 @@ def offset_tracks(events, frames, window=off.WINDOW):
     return {joint: off.blend(parts) if len(parts) > 1 else parts[0] for joint, parts in tracks.items()}
 
 
-def _varied_point_fn(instance, scale, replace_parts):
+def object_space_mesh(parts, object_from_part=None):
+    """One mesh of the parts in object space (node transforms applied: a y-up file's parts are
+    rotated into the z-up object frame, where poses, the wrist and the scale live)."""
+    from scenes.conventions import transform_points
+
+    mats = [p.node_transform for p in parts] if object_from_part is None else object_from_part
+    return trimesh.util.concatenate([trimesh.Trimesh(transform_points(m, p.vertices), p.faces, process=False)
+                                     for p, m in zip(parts, mats)])
+
+
+def _varied_object(instance, scale, replace_parts):
+    """(point map original -> varied, varied mesh), both in object space."""
     if replace_parts is not None:
-        target = trimesh.util.concatenate([trimesh.Trimesh(p.vertices, p.faces, process=False) for p in replace_parts])
-        return lambda pts: trimesh.proximity.closest_point(target, pts)[0]
+        target = object_space_mesh(replace_parts)
+        return (lambda pts: trimesh.proximity.closest_point(target, pts)[0]), target
     s = np.broadcast_to(np.asarray(scale, np.float64), 3)
-    return lambda pts: pts * s
+    varied = object_space_mesh(instance.parts, instance.object_from_part)
+    varied.vertices = np.asarray(varied.vertices) * s
+    return (lambda pts: pts * s), varied
 
 
 def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, window=off.WINDOW,
-                     effectors=("left_wrist", "right_wrist"), iterations=20):
-    """Write the augmented sequence under out_dir; returns (manifest path, report dict)."""
+                     effectors=("left_wrist", "right_wrist"), iterations=300, keep_orientation=True, refine=True):
+    """Write the augmented sequence under out_dir; returns (manifest path, report dict).
+    keep_orientation / refine: the hand-orientation and contact-refinement steps (on by
+    default; switches for measuring what each contributes)."""
     from scenes.meshes import load_mesh_parts
 
     seq_path, out_dir = Path(seq_path).resolve(), Path(out_dir)
@@ -121,7 +173,8 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
         raise InputError("augmentation varies rigid or static objects, not articulated ones", file=seq_path,
                          field=object_name)
     replace_parts = load_mesh_parts(replace) if replace is not None else None
-    events = contact_events(assembler, instance, _varied_point_fn(instance, scale, replace_parts), effectors)
+    varied_point, varied_mesh = _varied_object(instance, scale, replace_parts)
+    events = contact_events(assembler, instance, varied_point, effectors, varied_mesh=varied_mesh if refine else None)
     tracks = offset_tracks(events, assembler.frames, window)
     human = sequence.human
     params = {k: np.array(v, copy=True) for k, v in human.params.items()}
@@ -136,7 +189,8 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
             targets[joint] = original[:, JOINT_INDEX[joint]] + transform_vectors(to_model, track)
             weights[joint] = active.astype(float)
     if targets:
-        new_params["body_pose"] = solve_ccd(model, params, targets, weights, iterations=iterations)
+        new_params["body_pose"] = solve_ccd(model, params, targets, weights, iterations=iterations,
+                                            keep_orientation=keep_orientation)
     after = effector_positions(model, new_params)
     report = _report(events, tracks, targets, original, after, human.model_to_world, window)
     # The new sequence: the original manifest with absolute asset paths, the varied mesh and motion.
@@ -159,9 +213,47 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
     manifest["name"] = f"{manifest['name']}_aug_{object_name}"
     manifest_path = out_dir / "sequence.yaml"
     write_text(manifest_path, yaml.safe_dump(manifest, sort_keys=False))
+    report["contact_kept"] = contact_kept(assembler, instance, manifest_path, object_name, events)
     write_json(out_dir / "augment_report.json", report)
     _plot(report, out_dir / "augment_steps.png")
     return manifest_path, report
+
+
+def hand_contact_vertices(assembler, instance, frames, joint):
+    """{frame: set of effector-part vertex indices touching `instance`} (B.6, annotate/)."""
+    from annotate.contact import ContactAnnotator, ContactConfig
+
+    annotator = ContactAnnotator(assembler, ContactConfig(classes=(instance.class_name,)), instance_ids={instance.id})
+    part = assembler.body_model.vertex_part == PART_NAMES.index(EFFECTOR_PARTS[joint]) + 1
+    out = {}
+    for t in frames:
+        labels = annotator.frame(t)
+        out[t] = set(np.flatnonzero(part & (labels.instance == instance.id)).tolist())
+    return out
+
+
+def contact_kept(assembler, instance, augmented_manifest, object_name, events, min_vertices=3):
+    """Per event, from a re-annotation of the augmented sequence (not from wrist distances):
+    the fraction of the original hand-contact vertices still in contact with the varied object,
+    and how many event frames still meet the >= min_vertices contact rule."""
+    augmented = SceneAssembler(load_sequence(augmented_manifest))
+    varied = augmented.instance(object_name)
+    out = []
+    total_before = total_kept = 0
+    for event in events:
+        before = hand_contact_vertices(assembler, instance, event.frames, event.joint)
+        after = hand_contact_vertices(augmented, varied, event.frames, event.joint)
+        n_before = sum(len(v) for v in before.values())
+        n_kept = sum(len(before[t] & after[t]) for t in event.frames)
+        total_before += n_before
+        total_kept += n_kept
+        out.append({"joint": event.joint, "frames": [event.frames[0], event.frames[-1]],
+                    "hand_contact_vertices_before": n_before,
+                    "hand_contact_vertices_after": sum(len(v) for v in after.values()),
+                    "kept_fraction": n_kept / n_before if n_before else 1.0,
+                    "frames_meeting_rule": int(sum(len(after[t]) >= min_vertices for t in event.frames)),
+                    "event_frames": len(event.frames)})
+    return {"events": out, "kept_fraction": total_kept / total_before if total_before else 1.0}
 
 
 def _write_scaled(mesh_path, scale, up, out):
