@@ -91,7 +91,10 @@ def resample(params, src_fps, dst_fps, use_pca=False):
             a = Rotation.from_rotvec(joints[lo].reshape(-1, 3))
             b = Rotation.from_rotvec(joints[hi].reshape(-1, 3))
             step = (a.inv() * b).as_rotvec() * np.repeat(alpha, joints.shape[1], axis=0)
-            out[key] = (a * Rotation.from_rotvec(step)).as_rotvec().reshape(count, -1)
+            interpolated = (a * Rotation.from_rotvec(step)).as_rotvec().reshape(count, -1)
+            # On a recorded frame keep the file's own axis-angle (scipy returns the equivalent
+            # one with angle <= pi; AMASS stores some beyond pi).
+            out[key] = np.where(alpha < 1e-12, value[lo], interpolated)
         else:
             out[key] = value[lo] * (1 - alpha) + value[hi] * alpha
     return out

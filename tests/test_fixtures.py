@@ -138,3 +138,101 @@ def test_augmented_carried_chair_keeps_the_hand_contacts(demo_manifest, tmp_path
         assert kept["events"] and kept["events"][0]["hand_contact_vertices_before"] > 8 * 50
         assert kept["kept_fraction"] >= 0.9, (scale, kept)
         assert all(e["frames_meeting_rule"] == e["event_frames"] for e in kept["events"])
+
+
+def _draco_manifest(tmp_path, exclude=("CC_Base_Body",)):
+    return write_yaml(tmp_path / "kitchen.yaml", {"name": "kitchen", "frames": 1, "static": [
+        {"name": "scene", "class": "other", "mesh": str(TRUMANS / "test.glb"), "expand": True,
+         "exclude": list(exclude)}]})
+
+
+def test_draco_scene_loads_real_geometry_into_the_ground_truth(tmp_path):
+    """The Draco-compressed TRUMANS scene: every node decodes to real geometry (not zeros) and
+    a camera inside it sees the room in depth and ids."""
+    from render.passes import cast_ground_truth
+    from scenes.assembler import SceneAssembler
+    from scenes.manifest import load_sequence
+    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from scenes.ray_scenes import RayScenes
+
+    seq = load_sequence(_draco_manifest(tmp_path))
+    assert len(seq.instances) == 15  # 16 meshes, the skinned character excluded
+    for inst in seq.instances:
+        assert np.ptp(inst.parts[0].vertices, axis=0).max() > 0.01, inst.name
+    assembler = SceneAssembler(seq)
+    pts = np.vstack([v for _, _, v in assembler.world_parts(0)])
+    centre = (pts.min(0) + pts.max(0)) / 2
+    camera = PinholeCamera(intrinsics_from_fov(64, 48, 90), look_at(centre + [0, 0, 0.2], pts.min(0) * [1, 1, 0]), 64, 48)
+    scenes = RayScenes(assembler)
+    scenes.set_frame(0)
+    gt = cast_ground_truth(scenes, camera)
+    assert gt.alpha.mean() > 0.5 and len(np.unique(gt.instance[gt.instance > 0])) >= 2
+
+
+def test_draco_without_a_decoder_is_an_input_error(tmp_path, monkeypatch):
+    import sys
+
+    from scenes.errors import InputError
+    from scenes.manifest import load_sequence
+
+    monkeypatch.setitem(sys.modules, "DracoPy", None)  # import DracoPy now raises ImportError
+    with pytest.raises(InputError, match="DracoPy") as info:
+        load_sequence(_draco_manifest(tmp_path))
+    assert "test.glb" in str(info.value)
+
+
+def test_skinned_node_warns_unless_excluded(tmp_path, caplog):
+    import logging
+
+    from scenes.manifest import load_sequence
+
+    with caplog.at_level(logging.WARNING):
+        seq = load_sequence(_draco_manifest(tmp_path, exclude=()))
+    assert len(seq.instances) == 16 and "CC_Base_Body" in caplog.text and "bind pose" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        load_sequence(_draco_manifest(tmp_path))
+    assert "bind pose" not in caplog.text
+
+
+def _amass_manifest(tmp_path, standin_path, **human):
+    return write_yaml(tmp_path / "amass.yaml", {"name": "amass", "frames": 100, "fps": 30, "human": {
+        "model": str(standin_path), "motion": str(FIXTURES / "amass" / "amass_sample.npz"), **human}})
+
+
+def test_amass_smplh_motion_is_mapped_and_resampled_to_the_sequence_fps(tmp_path, standin_path, caplog):
+    """SMPL+H (156 values, 120 fps) on a 30-fps sequence: body and hands map onto SMPL-X, jaw
+    and eyes are zero, frame k is the file's frame 4k, its betas are refused with a warning."""
+    import logging
+
+    from scenes.assembler import SceneAssembler
+    from scenes.manifest import load_sequence
+
+    raw = np.load(FIXTURES / "amass" / "amass_sample.npz")
+    with caplog.at_level(logging.WARNING):
+        seq = load_sequence(_amass_manifest(tmp_path, standin_path))
+    assert "SMPL+H" in caplog.text and "human.betas" in caplog.text
+    p = seq.human.params
+    np.testing.assert_allclose(p["global_orient"], raw["poses"][0:400:4, 0:3], atol=1e-9)
+    np.testing.assert_allclose(p["body_pose"], raw["poses"][0:400:4, 3:66], atol=1e-9)
+    np.testing.assert_allclose(p["right_hand_pose"], raw["poses"][0:400:4, 111:156], atol=1e-9)
+    np.testing.assert_allclose(p["transl"], raw["trans"][0:400:4], atol=1e-12)
+    assert not p["jaw_pose"].any() and not p["betas"].any()
+    joints = SceneAssembler(seq).body_joints([0, 50, 99])
+    assert (joints[:, 15, 2] > joints[:, 0, 2]).all() and (joints[:, 0, 2] > joints[:, 7, 2]).all()  # z-up
+
+
+def test_amass_at_another_fps_without_resampling_is_refused(tmp_path, standin_path):
+    from scenes.errors import InputError
+    from scenes.manifest import load_sequence
+
+    with pytest.raises(InputError, match="120 fps") as info:
+        load_sequence(_amass_manifest(tmp_path, standin_path, resample=False))
+    assert "mocap_framerate" in str(info.value)
+
+
+def test_manifest_betas_replace_the_smplh_ones(tmp_path, standin_path):
+    from scenes.manifest import load_sequence
+
+    seq = load_sequence(_amass_manifest(tmp_path, standin_path, betas=[0.5] + [0.0] * 9))
+    assert seq.human.params["betas"][0] == 0.5
