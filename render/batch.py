@@ -10,11 +10,13 @@ name (stale temporaries are swept at start). A unit that fails is recorded in
 DIR/failures.json with its traceback and the batch goes on; a worker that dies is replaced and
 its units are retried once.
 """
+import contextlib
 import json
 import logging
 import multiprocessing
 import os
 import sys
+import threading
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -22,7 +24,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from scenes.io_utils import write_json
+from scenes.errors import InputError
+from scenes.io_utils import sweep_temporaries, write_json
 
 from .renderer import RenderSettings
 
@@ -71,22 +74,36 @@ def discover(dataset, split="all"):
         candidates = [(dataset.parent / e).resolve() for e in entries]
     else:
         raise InputError("dataset folder or index file not found", file=dataset)
-    manifests = []
+    manifests, invalid = [], []
+    from scenes.io_utils import safe_name
+
     for path in candidates:
         try:
-            data = json.loads(path.read_text()) if path.suffix == ".json" else yaml.safe_load(path.read_text())
-        except Exception:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            invalid.append((path, f"cannot read manifest ({type(exc).__name__}: {exc})"))
+            continue
+        try:
+            data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+        except (json.JSONDecodeError, yaml.YAMLError) as exc:
+            invalid.append((path, "manifest does not parse: " + " ".join(str(exc).split())))
             continue
         if not isinstance(data, dict) or data.get("format") != "hsi-render/sequence-1":
-            continue
+            continue  # another kind of file (a config, an index): not a sequence
         if split != "all" and data.get("split", "none") != split:
             continue
-        manifests.append((path.resolve(), str(data["name"]), int(data["frames"])))
+        try:
+            name = safe_name(data.get("name"), what="sequence name", file=path, field="name")
+            frames = int(data["frames"])
+        except (InputError, KeyError, TypeError, ValueError) as exc:
+            invalid.append((path, str(exc) if isinstance(exc, InputError) else f"bad 'name'/'frames' ({exc})"))
+            continue
+        manifests.append((path.resolve(), name, frames))
     names = [n for _, n, _ in manifests]
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
         raise InputError(f"two sequences are named '{dup}': output folders would collide", file=dataset)
-    return manifests
+    return manifests, invalid
 
 
 def _marker(out_dir, unit):
@@ -106,11 +123,35 @@ def plan_units(manifests, out_dir, options):
     return todo(prepare), todo(chunks)
 
 
-def sweep_temporaries(out_dir):
-    """Remove `.name.tmp-PID.ext` files left by killed processes."""
-    for path in Path(out_dir).rglob(".*.tmp-*"):
-        if path.is_file():
-            path.unlink()
+LOCK_NAME = ".hsi-batch.lock"
+
+
+@contextlib.contextmanager
+def output_lock(out_dir):
+    """One batch per output folder: a second run refuses at once instead of rendering the same
+    units and sweeping the first run's files. The lock dies with its process (flock)."""
+    import fcntl
+
+    from scenes.errors import InputError
+
+    path = Path(out_dir) / LOCK_NAME
+    fh = open(path, "a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.seek(0)
+        owner = fh.read().strip() or "?"
+        fh.close()
+        raise InputError(f"another hsi-render batch (pid {owner}) is writing to this folder; wait for it "
+                         f"to finish or use another --out", file=out_dir, field="--out") from None
+    fh.seek(0)
+    fh.truncate()
+    fh.write(str(os.getpid()))
+    fh.flush()
+    try:
+        yield
+    finally:
+        fh.close()
 
 
 # ---- worker side --------------------------------------------------------------------------
@@ -118,7 +159,31 @@ def sweep_temporaries(out_dir):
 _worker_state = {}
 
 
+def _die_with_parent():
+    """A worker must not outlive the batch: the kernel kills it when its parent dies (Linux
+    PR_SET_PDEATHSIG), and a watcher thread exits if it is re-parented (other systems, or a
+    parent that died before the signal was armed). Orphaned workers once ran for 14+ minutes."""
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="hsi-parent-watch", daemon=True).start()
+
+
 def _init_worker(options, threads):
+    _die_with_parent()
     _worker_state.clear()
     _worker_state["options"] = options
     _worker_state["threads"] = threads
@@ -345,9 +410,11 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
     log.setLevel(logging.INFO)
     log.propagate = False  # the log file and the progress bar report; no duplicate stderr lines
     t0 = time.perf_counter()
+    lock = output_lock(out_dir)
+    lock.__enter__()
     try:
         sweep_temporaries(out_dir)
-        manifests = discover(dataset, split)
+        manifests, invalid = discover(dataset, split)
         prepare, chunks = plan_units(manifests, out_dir, options)
         total = sum(u.stop - u.start for u in chunks)
         log.info("%d sequences, %d prepare + %d chunk units to run (%d frames)", len(manifests), len(prepare),
@@ -356,7 +423,10 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
         for u in chunks:
             per_sequence[u.name] = per_sequence.get(u.name, 0) + u.stop - u.start
         progress = Progress(total, options.progress, per_sequence)
-        results = []
+        results = [{"unit": {"kind": "prepare", "manifest": str(path), "name": path.stem, "start": 0, "stop": 0},
+                    "ok": False, "error": error, "traceback": "", "seconds": 0.0} for path, error in invalid]
+        for result in results:
+            log.error("%s: %s", result["unit"]["manifest"], result["error"])
         runner = (lambda units: _run_ray(units, out_dir, options, ray_address, progress, results)) if ray_address \
             else (lambda units: _run_local(units, out_dir, options, progress, results))
         t_prepare = time.perf_counter()
@@ -382,6 +452,7 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
         log.info("summary: %s", summary)
         return summary
     finally:
+        lock.__exit__(None, None, None)
         log.removeHandler(handler)
         handler.close()
 

@@ -11,13 +11,31 @@ CLASS_BASE_COLOR = {
 DEFAULT_COLOR = (0.6, 0.6, 0.6)
 
 
-def bsdf_for(mi, material, class_name, has_uv):
-    """A `principled` BSDF (or `diffuse` for plain matte colours); textures need UVs."""
+def _effective(material, class_name):
     from scenes.meshes import Material
 
     material = material or Material(base_color=CLASS_BASE_COLOR.get(class_name, DEFAULT_COLOR))
     is_default = material.texture is None and tuple(material.base_color) == (0.6, 0.6, 0.6) and not material.name
     color = CLASS_BASE_COLOR.get(class_name, DEFAULT_COLOR) if is_default else material.base_color
+    return material, color
+
+
+def material_key(material, class_name, has_uv):
+    """Equal keys give equal BSDFs (what bsdf_for builds from them): parts that share a key and a
+    transform can be one mesh with one BSDF. Textures compare by content (PartNet loads the same
+    image once per OBJ part)."""
+    import hashlib
+
+    material, color = _effective(material, class_name)
+    texture = None
+    if material.texture is not None and has_uv:
+        texture = hashlib.blake2b(np.ascontiguousarray(material.texture[..., :3]).tobytes(), digest_size=16).digest()
+    return (texture, tuple(float(c) for c in np.clip(color, 0, 1)), float(material.roughness), float(material.metallic))
+
+
+def bsdf_for(mi, material, class_name, has_uv):
+    """A `principled` BSDF (or `diffuse` for plain matte colours); textures need UVs."""
+    material, color = _effective(material, class_name)
     if material.texture is not None and has_uv:
         base = {"type": "bitmap", "bitmap": mi.Bitmap(np.array(material.texture[..., :3], np.uint8, order="C")),
                 "raw": False, "filter_type": "bilinear"}

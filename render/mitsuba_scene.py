@@ -14,7 +14,7 @@ from scenes.errors import InputError
 from scenes.mitsuba_runtime import init_mitsuba, make_mesh, set_mesh_vertices
 from scenes.ray_scenes import _mitsuba_uv, matrix_param, matrix_param_scalar
 
-from .materials import bsdf_for
+from .materials import bsdf_for, material_key
 
 SENSOR_KEY = "sensor"
 STATIC_GROUP = "static_group"
@@ -51,6 +51,46 @@ def sensor_parameters(camera):
     return fov_x, offset_x, offset_y
 
 
+def _merged_parts(instances):
+    """[(key, instance, part indices, uv wanted)]: parts of one instance merged when they share
+    a material and a transform at every frame (a PartNet cabinet's 97 OBJ parts sit on 3 links),
+    static parts of all instances merged by material. The path tracer dispatches over shapes and
+    BSDFs, so a hundred parts made a 30,000-op kernel that took 30 s per 160x120 frame."""
+    groups, order = {}, []
+    for inst in instances:
+        if inst.emission is not None:
+            for p in range(len(inst.parts)):
+                order.append((f"i{inst.id}_p{p}", inst, [p], False))
+            continue
+        ofp = inst.object_from_part
+        for p, part in enumerate(inst.parts):
+            uv = part.uv is not None and part.material.texture is not None
+            mat = material_key(part.material, inst.class_name, uv)
+            if inst.dynamic:
+                motion = np.ascontiguousarray(ofp[..., p, :, :] if ofp.ndim == 4 else ofp[p]).tobytes()
+                group = ("moving", inst.id, motion, mat)
+            else:
+                group = ("static", mat)
+            if group not in groups:
+                groups[group] = (f"i{inst.id}_p{p}", inst, [], uv)
+                order.append(groups[group])
+            groups[group][2].append(p)
+    return order
+
+
+def _concatenate(parts, world=None, uv_wanted=False):
+    """One mesh of several parts (world: per-part transforms to apply, None for part space)."""
+    vertices, faces, uvs, offset = [], [], [], 0
+    for i, part in enumerate(parts):
+        v = part.vertices if world is None else transform_points(world[i], part.vertices)
+        vertices.append(v)
+        faces.append(part.faces + offset)
+        offset += len(v)
+        if uv_wanted:
+            uvs.append(_mitsuba_uv(part))
+    return np.concatenate(vertices), np.concatenate(faces), (np.concatenate(uvs) if uv_wanted else None)
+
+
 class MitsubaScene:
     """Materials, emitters, sensor and integrator of a sequence in one mi.Scene (RGB only)."""
 
@@ -62,27 +102,34 @@ class MitsubaScene:
         self.width, self.height = width, height
         scene_dict = {"type": "scene"}
         static_group = {"type": "shapegroup"}
-        self._moving = []  # (key, instance, part index)
+        self._moving = []  # (key, instance, part index whose transform the merged group follows)
         frame0 = assembler.frame(0)
-        for inst in assembler.instances:
+        bsdfs = {}  # material key -> one loaded BSDF, shared
+        for key, inst, members, uv_wanted in _merged_parts(assembler.instances):
+            p0 = members[0]
             mats = frame0.part_transforms[inst.id]
-            for p, part in enumerate(inst.parts):
-                key = f"i{inst.id}_p{p}"
-                props = bsdf_properties(mi, inst, part)
-                if inst.emission is not None:  # emitters cannot be instanced: world-space mesh
-                    props["emitter"] = mi.load_dict({"type": "area", "radiance": {
-                        "type": "rgb", "value": list(inst.emission)}})
-                    scene_dict[key] = make_mesh(mi, key, transform_points(mats[p], part.vertices), part.faces,
-                                                props=props)
-                elif inst.dynamic:
-                    scene_dict[f"{key}_group"] = {"type": "shapegroup", key: make_mesh(
-                        mi, key, part.vertices, part.faces, uv=_mitsuba_uv(part), props=props)}
-                    scene_dict[f"{key}_inst"] = {"type": "instance", "to_world": matrix_param_scalar(mi, mats[p]),
-                                                 "shapegroup": {"type": "ref", "id": f"{key}_group"}}
-                    self._moving.append((key, inst, p))
-                else:
-                    static_group[key] = make_mesh(mi, key, transform_points(mats[p], part.vertices), part.faces,
-                                                  uv=_mitsuba_uv(part), props=props)
+            parts = [inst.parts[p] for p in members]
+            mat_key = material_key(parts[0].material, inst.class_name, uv_wanted)
+            if mat_key not in bsdfs:
+                bsdfs[mat_key] = mi.load_dict(bsdf_for(mi, parts[0].material, inst.class_name, uv_wanted))
+            props = mi.Properties()
+            props["bsdf"] = bsdfs[mat_key]
+            if inst.emission is not None:  # emitters cannot be instanced: world-space mesh
+                props["emitter"] = mi.load_dict({"type": "area", "radiance": {
+                    "type": "rgb", "value": list(inst.emission)}})
+                scene_dict[key] = make_mesh(mi, key, transform_points(mats[p0], parts[0].vertices), parts[0].faces,
+                                            props=props)
+            elif inst.dynamic:  # parts of one link move together: one mesh in that link's frame
+                vertices, faces, uv = _concatenate(parts, None, uv_wanted)
+                scene_dict[f"{key}_group"] = {"type": "shapegroup", key: make_mesh(
+                    mi, key, vertices, faces, uv=uv, props=props)}
+                scene_dict[f"{key}_inst"] = {"type": "instance", "to_world": matrix_param_scalar(mi, mats[p0]),
+                                             "shapegroup": {"type": "ref", "id": f"{key}_group"}}
+                self._moving.append((key, inst, p0))
+            else:
+                vertices, faces, uv = _concatenate(parts, [mats[p] for p in members], uv_wanted)
+                static_group[key] = make_mesh(mi, key, vertices, faces, uv=uv, props=props)
+        self.shape_count = len(static_group) - 1 + sum(1 for k in scene_dict if k.endswith("_group"))
         if len(static_group) > 1:
             scene_dict[STATIC_GROUP] = static_group
             scene_dict["static"] = {"type": "instance", "shapegroup": {"type": "ref", "id": STATIC_GROUP}}

@@ -30,34 +30,20 @@ class GroundTruth:
 
 
 def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, body_normals=None,
-                      albedo=False) -> GroundTruth:
+                      albedo_scene=None) -> GroundTruth:
     """scenes: a scenes.ray_scenes.RayScenes at this frame. vertex_part (V,) / vertex_contact
     (V,) per-body-vertex labels (uint32; 0 = none); body_normals (V, 3): the body's vertex
     normals this frame, interpolated at body hits (the other meshes are flat-shaded, so their
-    normal is the face normal)."""
-    mi = scenes.mi
-    h, w = camera.height, camera.width
-    origin, dirs, cos_z = camera.pixel_rays()
-    R = camera.world_to_camera[:3, :3]
-    if "scalar" in mi.variant():
-        t, leaf, prim, bary, normals, albedo_rgb = _cast_scalar(scenes, origin, dirs, albedo)
-        hit = leaf >= 0
-        safe = np.where(hit, leaf, 0)
-        instance = np.where(hit, scenes.leaf_instance[safe], 0).astype(np.uint32)
-        semantic = np.where(hit, scenes.leaf_class[safe], 0).astype(np.uint32)
-        distance = np.where(hit, t, np.inf).astype(np.float32)
-        depth = np.where(hit, t * cos_z, np.inf).astype(np.float32)
-        n_cam = (normals @ R.T).astype(np.float32)
-        d_cam = dirs @ R.T
-        n_cam[np.sum(n_cam * d_cam, axis=1) > 0] *= -1
-        n_cam[~hit] = 0
-    else:
-        from scenes.pinhole import _camera_directions
+    normal is the face normal). albedo_scene: the path-tracing scene at this frame (it holds
+    the BSDFs), for the albedo pass."""
+    from scenes.pinhole import _camera_directions
 
-        dirs_cam = _camera_directions(camera.K.tobytes(), w, h)
-        depth, distance, n_cam, instance, semantic, leaf, prim, bary, albedo_rgb = _cast_vectorised(
-            scenes, origin, dirs, cos_z, R, albedo, (camera.K.tobytes(), w, h), dirs_cam)
-        hit = leaf >= 0
+    h, w = camera.height, camera.width
+    R = camera.world_to_camera[:3, :3]
+    dirs_cam = _camera_directions(camera.K.tobytes(), w, h)  # cached per intrinsics
+    depth, distance, n_cam, instance, semantic, leaf, prim, bary, albedo_rgb = _cast_vectorised(
+        scenes, camera.center, R, (camera.K.tobytes(), w, h), dirs_cam, albedo_scene)
+    hit = leaf >= 0
     part = np.zeros(h * w, np.uint32)
     contact = np.zeros(h * w, np.uint32)
     body_model = scenes.assembler.body_model
@@ -74,7 +60,7 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
         if body_normals is not None:  # smooth shading normal, as Mitsuba interpolates it
             smooth = np.einsum("fk,fkc->fc", weights, body_normals[faces]) @ R.T
             smooth /= np.maximum(np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12)
-            d_cam = dirs[on_body] @ R.T
+            d_cam = dirs_cam[on_body]
             smooth[np.sum(smooth * d_cam, axis=1) > 0] *= -1
             n_cam[on_body] = smooth
     return GroundTruth(depth.reshape(h, w), distance.reshape(h, w), n_cam.reshape(h, w, 3),
@@ -92,105 +78,56 @@ def _id_tables(scenes):
     return scenes._gt_tables
 
 
-def _camera_rays_on_device(scenes, key, dirs_cam, cos_z):
+def _camera_rays_on_device(scenes, key, dirs_cam):
     """Camera-space pixel directions and cos_z as Dr.Jit arrays, made once per intrinsics."""
     cache = scenes.__dict__.setdefault("_gt_ray_cache", {})
     if key not in cache:
         import drjit as dr
 
         mi = scenes.mi
-        arrays = [mi.Float(np.array(dirs_cam[:, k], np.float32)) for k in range(3)] + \
-                 [mi.Float(np.array(cos_z, np.float32))]
+        arrays = [mi.Float(np.array(dirs_cam[:, k], np.float32)) for k in range(3)]
         dr.eval(*arrays)
         cache.clear()  # one camera at a time (the planner's intrinsics are fixed per sequence)
-        cache[key] = (arrays[:3], arrays[3])
+        cache[key] = (arrays, arrays[2])
     return cache[key]
 
 
-def _cast_vectorised(scenes, origin, dirs, cos_z, R, albedo=False, camera_key=None, dirs_cam=None):
+def _cast_vectorised(scenes, origin, R, camera_key, dirs_cam, albedo_scene=None):
     """One Dr.Jit kernel: nearest hit of the static and dynamic scenes, ids by table lookup,
     planar depth, camera-space normals turned towards the camera (rays also hit back faces)."""
     import drjit as dr
 
     mi = scenes.mi
-    n = len(dirs)
-    d_cam, cos_z_jit = _camera_rays_on_device(scenes, camera_key, dirs_cam, cos_z)
+    n = len(dirs_cam)
+    d_cam, cos_z = _camera_rays_on_device(scenes, camera_key, dirs_cam)
     # Camera values enter as opaque variables, not literals, and the per-intrinsics direction
     # buffers are created once: a literal or a freshly mapped numpy buffer (whose alignment
     # varies) changes the kernel's IR, and each change recompiles it (~200 ms).
     rows = [[dr.opaque(mi.Float, float(x)) for x in row] for row in R]  # world -> camera
     d = mi.Vector3f(*(rows[0][k] * d_cam[0] + rows[1][k] * d_cam[1] + rows[2][k] * d_cam[2] for k in range(3)))
     ray = mi.Ray3f(mi.Point3f(*(dr.opaque(mi.Float, float(c), n) for c in origin)), d)
-    pi_s, pi_d, use_d, valid, t, leaf, prim, (bu, bv) = scenes.intersect(ray)
-    # Minimal: position and geometric normal only; UVs, derivatives and shading frames cost more.
-    normal = None
-    for pi, mask in ((pi_s, ~use_d), (pi_d, use_d)):
-        if pi is None:
-            continue
-        si = pi.compute_surface_interaction(ray, mi.RayFlags.Minimal, valid & mask)
-        normal = si.n if normal is None else dr.select(mask, si.n, normal)
+    use_d, valid, t, leaf, prim, (bu, bv), normal = scenes.intersect(ray)
     instance_table, semantic_table = _id_tables(scenes)
     lookup = mi.UInt32(leaf + 1)
     instance = dr.gather(mi.UInt32, instance_table, lookup)
     semantic = dr.gather(mi.UInt32, semantic_table, lookup)
     distance = dr.select(valid, t, dr.inf)
-    depth = dr.select(valid, t * cos_z_jit, dr.inf)
+    depth = dr.select(valid, t * cos_z, dr.inf)
     cam_n = [rows[i][0] * normal.x + rows[i][1] * normal.y + rows[i][2] * normal.z for i in range(3)]
-    cam_d = d_cam
-    facing = cam_n[0] * cam_d[0] + cam_n[1] * cam_d[1] + cam_n[2] * cam_d[2]
+    facing = cam_n[0] * d_cam[0] + cam_n[1] * d_cam[1] + cam_n[2] * d_cam[2]
     sign = dr.select(valid, dr.select(facing > 0, -1.0, 1.0), 0.0)
     cam_n = [c * sign for c in cam_n]
     outputs = [depth, distance, *cam_n, instance, semantic, leaf, prim, bu, bv]
-    if albedo:  # the BSDF's diffuse reflectance at the hit (textures need the full interaction)
-        reflectance = None
-        for pi, mask in ((pi_s, ~use_d), (pi_d, use_d)):
-            if pi is None:
-                continue
-            full = pi.compute_surface_interaction(ray, mi.RayFlags.All, valid & mask)
-            r = full.bsdf(ray).eval_diffuse_reflectance(full, valid & mask)
-            reflectance = r if reflectance is None else dr.select(mask, r, reflectance)
+    if albedo_scene is not None:  # the BSDF's diffuse reflectance at the hit (textures: full interaction)
+        si = albedo_scene.scene.ray_intersect(ray, mi.RayFlags.All, coherent=True)
+        reflectance = si.bsdf(ray).eval_diffuse_reflectance(si, si.is_valid())
         outputs += [dr.select(valid, reflectance[k], 0.0) for k in range(3)]
     dr.eval(*outputs)
     arrays = [np.asarray(o) for o in outputs]
     depth, distance, nx, ny, nz, instance, semantic, leaf, prim, bu, bv = arrays[:11]
-    albedo_rgb = np.stack(arrays[11:14], axis=1) if albedo else None
+    albedo_rgb = np.stack(arrays[11:14], axis=1) if albedo_scene is not None else None
     normals = np.stack([nx, ny, nz], axis=1)
     return depth, distance, normals, instance, semantic, leaf, prim, np.stack([bu, bv], axis=1), albedo_rgb
-
-
-def _cast_scalar(scenes, origin, dirs, albedo=False):
-    """The scalar variant has no vectorised rays: the same queries, one ray at a time."""
-    mi = scenes.mi
-    n = len(dirs)
-    t = np.full(n, np.inf, np.float32)
-    leaf = np.full(n, -1, np.int64)
-    prim = np.zeros(n, np.int64)
-    bary = np.zeros((n, 2), np.float32)
-    normals = np.zeros((n, 3), np.float32)
-    reflectance = np.zeros((n, 3), np.float32) if albedo else None
-    leaf_of = {lf.key: k for k, lf in enumerate(scenes.leaves)}
-    leaf_of.update({f"{lf.key}_inst": k for k, lf in enumerate(scenes.leaves)})  # instanced hits
-    o = mi.Point3f(*origin)
-    for i, d in enumerate(dirs):
-        ray = mi.Ray3f(o, mi.Vector3f(*d))
-        best = None
-        for scene in (scenes.static, scenes.dynamic):
-            if scene is None:
-                continue
-            pi = scene.ray_intersect_preliminary(ray)
-            if pi.is_valid() and (best is None or pi.t < best.t):
-                best = pi
-        if best is None:
-            continue
-        si = best.compute_surface_interaction(ray, mi.RayFlags.Minimal)
-        owner = best.instance if best.instance is not None else si.shape
-        t[i], leaf[i], prim[i] = best.t, leaf_of[owner.id()], best.prim_index
-        bary[i] = (best.prim_uv.x, best.prim_uv.y)
-        normals[i] = (si.n.x, si.n.y, si.n.z)
-        if albedo:
-            full = best.compute_surface_interaction(ray, mi.RayFlags.All)
-            reflectance[i] = np.asarray(full.bsdf(ray).eval_diffuse_reflectance(full)).reshape(3)
-    return t, leaf, prim, bary, normals, reflectance
 
 
 def render_rgb(rgb_scene, spp, seed) -> np.ndarray:

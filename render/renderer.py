@@ -38,8 +38,8 @@ class RenderSettings:
 class Timings:
     update: list = field(default_factory=list)
     ground_truth: list = field(default_factory=list)
-    rgb: list = field(default_factory=list)        # path-tracing scene update + render
-    rgb_update: list = field(default_factory=list)  # of which: the path-tracing scene's update
+    rgb: list = field(default_factory=list)
+    rgb_update: list = field(default_factory=list)  # the path-tracing scene's update (in `update`)
     write: list = field(default_factory=list)
 
     def summary(self):
@@ -91,7 +91,7 @@ class FrameRenderer:
         """camera: the first frame's camera (its principal point configures the RGB sensor)."""
         from scenes.ray_scenes import RayScenes
 
-        from .mitsuba_scene import MitsubaScene, bsdf_properties
+        from .mitsuba_scene import MitsubaScene
 
         self.assembler = assembler
         self.settings = settings
@@ -100,7 +100,7 @@ class FrameRenderer:
         # scene exists only when RGB is asked for, and is updated only for it.
         self.rgb_scene = None
         self._make_rgb_scene = None
-        if "rgb" in passes:
+        if {"rgb", "albedo"} & passes:  # albedo needs the BSDFs, which only this scene holds
             self._make_rgb_scene = lambda cam: MitsubaScene(
                 assembler, settings.variant, settings.width, settings.height, settings.spp, settings.max_depth,
                 threads=settings.threads, rfilter=settings.rfilter, camera=cam)
@@ -108,9 +108,8 @@ class FrameRenderer:
                 self.rgb_scene = self._make_rgb_scene(camera)
         from scenes.mitsuba_runtime import init_mitsuba
 
-        mi = init_mitsuba(settings.variant, settings.threads)
-        self.ray_scenes = RayScenes(assembler, settings.variant,
-                                    bsdf=(lambda inst, part: bsdf_properties(mi, inst, part)) if "albedo" in passes else None)
+        init_mitsuba(settings.variant, settings.threads)
+        self.ray_scenes = RayScenes(assembler, settings.variant)
         model = assembler.body_model
         self.vertex_part = None if model is None else model.vertex_part.astype(np.uint32)
         self.timings = Timings()
@@ -127,22 +126,27 @@ class FrameRenderer:
         state = self.assembler.frame(t)
         body = state.body
         self.ray_scenes.set_frame(t, None if body is None else body.vertices, state.part_transforms)
-        t1 = time.perf_counter()
-        gt = cast_ground_truth(self.ray_scenes, camera, self.vertex_part, vertex_contact,
-                               None if body is None else body.normals, "albedo" in s.passes)
-        t2 = time.perf_counter()
-        rgb = None
         if self._make_rgb_scene is not None:
             if self.rgb_scene is None:  # built on the first camera: it fixes the principal point
                 self.rgb_scene = self._make_rgb_scene(camera)
+            t_scene = time.perf_counter()
             self.rgb_scene.set_frame(state, camera)
-            t_rgb = time.perf_counter()
-            self.timings.rgb_update.append(t_rgb - t2)
+            t_rgb_update = time.perf_counter() - t_scene
+        else:
+            t_rgb_update = 0.0
+        t1 = time.perf_counter()
+        gt = cast_ground_truth(self.ray_scenes, camera, self.vertex_part, vertex_contact,
+                               None if body is None else body.normals,
+                               self.rgb_scene if "albedo" in s.passes else None)
+        t2 = time.perf_counter()
+        rgb = None
+        if "rgb" in s.passes:
             rgb = render_rgb(self.rgb_scene, s.spp, frame_seed(self.assembler.sequence.name, t, s.seed))
         t3 = time.perf_counter()
         self.timings.update.append(t1 - t0)
         self.timings.ground_truth.append(t2 - t1)
         self.timings.rgb.append(t3 - t2)
+        self.timings.rgb_update.append(t_rgb_update)
         return rgb, gt
 
     MAX_PENDING = 3

@@ -1,8 +1,18 @@
-"""Atomic writes: a file appears under its final name only once it is complete."""
+"""Atomic writes, safe names and output-folder confinement: a file appears under its final name
+only once it is complete, only inside the folder it was meant for, under a name we vetted."""
 import contextlib
+import errno
 import json
 import os
+import re
+import threading
 from pathlib import Path
+
+from .errors import InputError
+
+_TMP_RE = re.compile(r"^\..+\.tmp-(\d+)(\.[^.]*)?$")
+_active = set()          # temporaries being written now (any thread), for clean-up on a signal
+_active_lock = threading.Lock()
 
 
 @contextlib.contextmanager
@@ -11,13 +21,54 @@ def atomic_path(path):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}{path.suffix}")
+    with _active_lock:
+        _active.add(tmp)
     try:
         yield tmp
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+        if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+            raise InputError("no space left on the device; nothing half-written was kept", file=path) from None
         raise
+    finally:
+        with _active_lock:
+            _active.discard(tmp)
+
+
+def remove_active_temporaries():
+    """Delete the temporaries still being written (a signal is ending the process)."""
+    with _active_lock:
+        pending = list(_active)
+    for tmp in pending:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+    return pending
+
+
+def pid_alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def sweep_temporaries(out_dir):
+    """Remove `.name.tmp-PID.ext` files whose writer process is dead (a live one, e.g. another
+    run's worker, is still writing them)."""
+    removed = []
+    for path in Path(out_dir).rglob(".*.tmp-*"):
+        match = _TMP_RE.match(path.name)
+        if match is None or pid_alive(int(match.group(1))):
+            continue
+        with contextlib.suppress(OSError):
+            path.unlink()
+            removed.append(path)
+    return removed
 
 
 def write_json(path, data):
@@ -28,3 +79,39 @@ def write_json(path, data):
 def write_text(path, text):
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+# One rule for every name that becomes part of a file name (sequence, segment, object names).
+SAFE_NAME = re.compile(r"^[A-Za-z0-9_@+=,-][A-Za-z0-9._@+=, -]{0,199}$")
+
+
+def safe_name(name, *, what="name", file=None, field=None):
+    """`name` if it can be one path component: letters, digits, `._@+=,- ` and spaces, no
+    separators, not `.`/`..`, at most 200 characters, not starting with a dot or space."""
+    text = str(name)
+    if not SAFE_NAME.match(text) or text.strip(". ") == "" or text.endswith(" "):
+        raise InputError(f"{what} {text!r} cannot be used as a file name (allowed: letters, digits, "
+                         f"'._@+=,-' and spaces; no '/', no leading '.')", file=file, field=field)
+    return text
+
+
+def inside(root, path, *, file=None, field=None):
+    """`path`, resolved, if it lies inside `root`; an error naming both otherwise."""
+    root_r, path_r = Path(root).resolve(), Path(path).resolve()
+    if path_r != root_r and root_r not in path_r.parents:
+        raise InputError(f"output path {path_r} would leave the output folder {root_r}", file=file, field=field)
+    return path_r
+
+
+def check_output_folder(path, field="--out"):
+    """The output folder can be created and written (checked before any work)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError("output folder is a file", file=path, field=field)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create the output folder ({exc.strerror})", file=path, field=field) from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise InputError("output folder is not writable", file=path, field=field)
+    return path

@@ -3,13 +3,19 @@
 Mitsuba 3.9.1 rebuilds the BVH of every shape and every shapegroup on any `params.update()`
 (measured: ~0.2 µs per static triangle even when only an instance transform changed), so one
 scene holding the room cannot follow what moves. Two scenes instead:
-  * static: every static part, built once and never updated;
-  * dynamic: the body (a mesh rewritten per frame) and each rigid/articulated part in its own
-    shapegroup, placed by its instance transform; an update rebuilds only these few BVHs.
+  * static: every static part merged into one mesh, built once and never updated;
+  * dynamic: the body, and per rigid/articulated instance one mesh for each set of parts that
+    move together, each in a shapegroup placed by its instance transform; an update rebuilds
+    only these few BVHs.
 A ray's answer is the nearer of its two hits, so it is exactly what one scene would give.
 
-Leaf index: every ray hit is reported as an index into `leaves` (static shapes first, then the
-moving parts, then the body), which carries the instance, part and class of that triangle set.
+Few shapes, on purpose: Dr.Jit traces a call on a shape pointer for every Shape registered in
+the process, not just the scene's, so a hundred part meshes here made the path tracer's kernel
+of another scene 20x slower (measured: 0.3 s -> 7 s per 160x120 frame). Which part a triangle
+belongs to is a table lookup (face -> leaf) instead.
+
+Leaf: what a hit reports (static leaves first, then moving parts, then the body), carrying the
+instance, part and class of that triangle set.
 """
 from dataclasses import dataclass
 
@@ -42,90 +48,131 @@ def matrix_param(mi, matrix):
     return transform
 
 
-class RayScenes:
-    """bsdf(inst, part) -> mi.Properties or None: attach materials (needed for the albedo pass)."""
+def matrix_param_scalar(mi, matrix):
+    """Scene-description transforms are always scalar."""
+    return mi.ScalarTransform4f(np.asarray(matrix, np.float64).tolist())
 
+
+def moving_groups(inst):
+    """Part indices of a dynamic instance that share their transform at every frame (one
+    articulated link, or all parts of a rigid object)."""
+    ofp = inst.object_from_part
+    groups = {}
+    for p in range(len(inst.parts)):
+        motion = np.ascontiguousarray(ofp[..., p, :, :] if ofp.ndim == 4 else ofp[p]).tobytes()
+        groups.setdefault(motion, []).append(p)
+    return list(groups.values())
+
+
+class RayScenes:
     BODY_KEY = "human"
 
-    def __init__(self, assembler, variant="llvm_ad_rgb", bsdf=None):
+    def __init__(self, assembler, variant="llvm_ad_rgb"):
+        from .classes import class_id
+        from .errors import InputError
+
         self.mi = mi = init_mitsuba(variant)
+        if "scalar" in mi.variant():
+            raise InputError("scalar variants cast one ray at a time (minutes per frame); use "
+                             "llvm_ad_rgb (CPU) or cuda_ad_rgb (GPU)", field="--variant")
         self.assembler = assembler
         frame0 = assembler.frame(0)
-        static, dynamic = {"type": "scene"}, {"type": "scene"}
         self.leaves: list[Leaf] = []
-        self._moving = []  # (leaf index, instance, part index)
-        static_leaves, moving_leaves = [], []
+        static_parts, static_leaf = [], []
+        self._groups = []  # (key, instance, [part indices]): moving meshes in the dynamic scene
         for inst in assembler.instances:
-            mats = frame0.part_transforms[inst.id]
-            for p, part in enumerate(inst.parts):
-                key = f"i{inst.id}_p{p}"
-                props = bsdf(inst, part) if bsdf is not None else None
-                if inst.dynamic:
-                    # Object-space mesh in a group of its own: moving it is an instance transform.
-                    mesh = make_mesh(mi, key, part.vertices, part.faces, uv=_mitsuba_uv(part), props=props)
-                    dynamic[f"{key}_group"] = {"type": "shapegroup", key: mesh}
-                    dynamic[f"{key}_inst"] = {"type": "instance", "to_world": matrix_param_scalar(mi, mats[p]),
-                                              "shapegroup": {"type": "ref", "id": f"{key}_group"}}
-                    moving_leaves.append((Leaf(key, inst.id, inst.class_id, p, True), inst, p))
-                else:
-                    static[key] = make_mesh(mi, key, transform_points(mats[p], part.vertices), part.faces,
-                                            uv=_mitsuba_uv(part), props=props)
-                    static_leaves.append(Leaf(key, inst.id, inst.class_id, p, False))
-        self.has_body = assembler.body_model is not None
-        if self.has_body:
-            from .classes import class_id
-
-            body = frame0.body
-            props = bsdf(None, None) if bsdf is not None else None
-            # In a group too: a group's BVH is rebuilt at Embree's medium quality, ~4x faster than
-            # the top level's high-quality build of a plain mesh (body: ~5 ms against ~17 ms).
-            dynamic[f"{self.BODY_KEY}_group"] = {"type": "shapegroup", self.BODY_KEY: make_mesh(
-                mi, self.BODY_KEY, body.vertices, assembler.body_model.faces, props=props)}
-            dynamic[f"{self.BODY_KEY}_inst"] = {"type": "instance",
-                                                "shapegroup": {"type": "ref", "id": f"{self.BODY_KEY}_group"}}
-        self.static = mi.load_dict(static) if len(static) > 1 else None
-        self.dynamic = mi.load_dict(dynamic) if len(dynamic) > 1 else None
-        self.dynamic_params = mi.traverse(self.dynamic) if self.dynamic is not None else None
-        # Static leaves in the order of static.shapes(), which is Embree's geometry id order.
-        by_key = {leaf.key: leaf for leaf in static_leaves}
-        self.leaves = [by_key[s.id()] for s in self.static.shapes()] if self.static is not None else []
+            if not inst.dynamic:
+                for p, part in enumerate(inst.parts):
+                    static_leaf.append(len(self.leaves))
+                    self.leaves.append(Leaf(f"i{inst.id}_p{p}", inst.id, inst.class_id, p, False))
+                    static_parts.append((transform_points(frame0.part_transforms[inst.id][p], part.vertices),
+                                         part.faces))
         self.static_count = len(self.leaves)
-        for leaf, inst, p in moving_leaves:
-            self._moving.append((len(self.leaves), inst, p))
-            self.leaves.append(leaf)
+        group_leaves = []
+        for inst in assembler.instances:
+            if inst.dynamic:
+                for members in moving_groups(inst):
+                    self._groups.append((f"i{inst.id}_g{members[0]}", inst, members))
+                    leaves = []
+                    for p in members:
+                        leaves.append(len(self.leaves))
+                        self.leaves.append(Leaf(f"i{inst.id}_p{p}", inst.id, inst.class_id, p, True))
+                    group_leaves.append(leaves)
+        self.has_body = assembler.body_model is not None
         self.body_leaf = -1
         if self.has_body:
             self.body_leaf = len(self.leaves)
-            self.leaves.append(Leaf(self.BODY_KEY, self.assembler.sequence.human.id, class_id("human"), -1, True))
-        self._instance_ptrs = []
-        if self.dynamic is not None:
-            shapes = {s.id(): s for s in self.dynamic.shapes()}
-            self._instance_ptrs = [(i, shapes[f"{self.leaves[i].key}_inst"]) for i, _, _ in self._moving]
-            if self.has_body:
-                self._instance_ptrs.append((self.body_leaf, shapes[f"{self.BODY_KEY}_inst"]))
-        self.dynamic_triangles = sum(len(inst.parts[p].faces) for _, inst, p in self._moving) + (
+            self.leaves.append(Leaf(self.BODY_KEY, assembler.sequence.human.id, class_id("human"), -1, True))
+
+        # Static: one mesh, face -> leaf.
+        self._static_tris = _triangle_buffers(static_parts)
+        self.static = None
+        if static_parts:
+            v, f, offsets = self._static_tris
+            self.static = mi.load_dict({"type": "scene", "static": make_mesh(mi, "static", v, f)})
+        self._static_face_leaf = np.repeat(np.array(static_leaf, np.int32),
+                                           [len(fc) for _, fc in static_parts]) if static_parts else np.zeros(0, np.int32)
+        # Dynamic: a group per set of parts moving together, in their (shared) part frame.
+        dynamic = {"type": "scene"}
+        dynamic_parts, dynamic_face_leaf = [], []
+        for (key, inst, members), leaves in zip(self._groups, group_leaves):
+            parts = [(inst.parts[p].vertices, inst.parts[p].faces) for p in members]
+            v, f, _ = _triangle_buffers(parts)
+            dynamic[f"{key}_group"] = {"type": "shapegroup", key: make_mesh(mi, key, v, f)}
+            dynamic[f"{key}_inst"] = {"type": "instance", "to_world": matrix_param_scalar(mi, frame0.part_transforms[inst.id][members[0]]),
+                                      "shapegroup": {"type": "ref", "id": f"{key}_group"}}
+            dynamic_parts.append((v, f))
+            dynamic_face_leaf.append(np.repeat(np.array(leaves, np.int32), [len(inst.parts[p].faces) for p in members]))
+        if self.has_body:
+            body = frame0.body
+            # In a group too: a group's BVH is rebuilt at Embree's medium quality, ~4x faster than
+            # the top level's high-quality build of a plain mesh (body: ~5 ms against ~17 ms).
+            dynamic[f"{self.BODY_KEY}_group"] = {"type": "shapegroup", self.BODY_KEY: make_mesh(
+                mi, self.BODY_KEY, body.vertices, assembler.body_model.faces)}
+            dynamic[f"{self.BODY_KEY}_inst"] = {"type": "instance",
+                                                "shapegroup": {"type": "ref", "id": f"{self.BODY_KEY}_group"}}
+        self.dynamic = mi.load_dict(dynamic) if len(dynamic) > 1 else None
+        self.dynamic_params = mi.traverse(self.dynamic) if self.dynamic is not None else None
+        self.dynamic_triangles = sum(len(f) for _, f in dynamic_parts) + (
             len(assembler.body_model.faces) if self.has_body else 0)
         self.leaf_instance = np.array([lf.instance_id for lf in self.leaves] or [0], np.uint32)
         self.leaf_class = np.array([lf.class_id for lf in self.leaves] or [0], np.uint32)
+        self._build_device_tables(dynamic_parts, dynamic_face_leaf)
         self.current_frame = None
+        self._frame_buffers = None
 
+    # -- per-frame state ------------------------------------------------------------------------
     def set_frame(self, t, body_vertices=None, part_transforms=None):
         """Move the dynamic scene to frame t. body_vertices / part_transforms ({instance id:
         (P, 4, 4)}): pass them when already computed."""
-        if self.dynamic is None:
-            self.current_frame = t
-            return
-        mi, params = self.mi, self.dynamic_params
+        mi = self.mi
         transforms = dict(part_transforms or {})
-        for leaf_index, inst, p in self._moving:
-            if inst.id not in transforms:  # per instance, not per part: one FK for all parts
-                transforms[inst.id] = inst.part_transforms(t)
-            params[f"{self.leaves[leaf_index].key}_inst.to_world"] = matrix_param(mi, transforms[inst.id][p])
-        if self.has_body:
-            vertices = self.assembler.body(t).vertices if body_vertices is None else body_vertices
-            set_mesh_vertices(mi, params, f"{self.BODY_KEY}_group.{self.BODY_KEY}", vertices)
-        params.update()
+        vertices = None
+        if self.dynamic is not None:
+            params = self.dynamic_params
+            for key, inst, members in self._groups:
+                if inst.id not in transforms:  # per instance, not per part: one FK for all parts
+                    transforms[inst.id] = inst.part_transforms(t)
+                params[f"{key}_inst.to_world"] = matrix_param(mi, transforms[inst.id][members[0]])
+            if self.has_body:
+                vertices = self.assembler.body(t).vertices if body_vertices is None else body_vertices
+                set_mesh_vertices(mi, params, f"{self.BODY_KEY}_group.{self.BODY_KEY}", vertices)
+            params.update()
+        self._set_frame_buffers(transforms, vertices)
         self.current_frame = t
+
+    def _set_frame_buffers(self, transforms, body_vertices):
+        """Per-frame inputs of the normal kernel, in Dr.Jit-owned memory (a mapped numpy buffer's
+        alignment varies per frame, and it is part of the kernel's IR: each change recompiles)."""
+        import drjit as dr
+
+        mi = self.mi
+        mats = [np.linalg.inv(transforms[inst.id][members[0]][:3, :3]).T for _, inst, members in self._groups]
+        normal_matrices = dr.copy(mi.Float(np.ascontiguousarray(np.array(mats or [np.eye(3)]), np.float32).ravel()))
+        body = dr.copy(mi.Float(np.ascontiguousarray(body_vertices, np.float32).ravel())) \
+            if body_vertices is not None else mi.Float(0.0)
+        dr.eval(normal_matrices, body)
+        self._frame_buffers = (normal_matrices, body)
 
     # -- queries used by camera/ and annotate/ (numpy in, numpy out) ---------------------------
     def _cast(self, scene, origins, dirs, max_t):
@@ -151,13 +198,42 @@ class RayScenes:
         return np.minimum(self.first_hit_static(origins, dirs, max_t), self.first_hit_dynamic(origins, dirs, max_t))
 
     # -- the vectorised nearest hit of both scenes (Dr.Jit values, for one fused kernel) -------
-    def intersect(self, ray, flags=None):
-        """-> (pi_static, pi_dynamic, use_dynamic, valid, t, leaf (Int32, -1 on misses),
-        prim_index, prim_uv); the caller evaluates what it needs in one kernel."""
+    def _build_device_tables(self, dynamic_parts, dynamic_face_leaf):
+        import drjit as dr
+
+        mi = self.mi
+        self._static_face_leaf_jit = mi.Int32(self._static_face_leaf if len(self._static_face_leaf) else [0])
+        self._static_v = mi.Float(self._static_tris[0].ravel()) if len(self._static_tris[0]) else mi.Float(0.0)
+        self._static_f = mi.UInt32(self._static_tris[1].ravel()) if len(self._static_tris[1]) else mi.UInt32(0)
+        v, f, group_offsets = _triangle_buffers(dynamic_parts)
+        self._dyn_v = mi.Float(v.ravel()) if len(v) else mi.Float(0.0)
+        self._dyn_f = mi.UInt32(f.ravel()) if len(f) else mi.UInt32(0)
+        self._dyn_face_offset = mi.UInt32(group_offsets if len(group_offsets) else [0])
+        self._dyn_face_leaf = mi.Int32(np.concatenate(dynamic_face_leaf) if dynamic_face_leaf else [0])
+        self._body_faces = mi.UInt32(np.ascontiguousarray(self.assembler.body_model.faces, np.uint32).ravel()) \
+            if self.has_body else mi.UInt32(0)
+        # Dr.Jit registry id of each instance shape -> its group (-1: the body), one gather.
+        table = {}
+        if self.dynamic is not None:
+            shapes = {s.id(): s for s in self.dynamic.shapes()}
+            for g, (key, _, _) in enumerate(self._groups):
+                table[int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shapes[f"{key}_inst"]))[0])] = g
+            if self.has_body:
+                table[int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shapes[f"{self.BODY_KEY}_inst"]))[0])] = -1
+        lookup = np.full(max(table, default=0) + 1, -2, np.int32)
+        for registry_id, g in table.items():
+            lookup[registry_id] = g
+        self._registry_group = mi.Int32(lookup)
+
+    def intersect(self, ray):
+        """-> (use_dynamic, valid, t, leaf (Int32, -1 on misses), prim_index (within the body
+        for body hits), barycentrics (u, v), geometric normal (world, unit)): Dr.Jit values, for
+        the caller to evaluate in one kernel. No call dispatches on shapes."""
         import drjit as dr
 
         mi = self.mi
         inf = mi.Float(np.inf)
+        normal_matrices, body_vertices = self._frame_buffers
         pi_s = self.static.ray_intersect_preliminary(ray, coherent=True) if self.static is not None else None
         pi_d = self.dynamic.ray_intersect_preliminary(ray, coherent=True) if self.dynamic is not None else None
         t_s = dr.select(pi_s.is_valid(), pi_s.t, inf) if pi_s is not None else inf
@@ -165,26 +241,58 @@ class RayScenes:
         use_d = t_d < t_s
         valid = (t_d < inf) | (t_s < inf)
         t = dr.minimum(t_s, t_d)
-        leaf = mi.Int32(-1)
-        prim = mi.UInt32(0)
+        leaf, prim = mi.Int32(-1), mi.UInt32(0)
         u, v = mi.Float(0), mi.Float(0)
+        normal = mi.Vector3f(0.0)
         if pi_s is not None:
             hit_s = valid & ~use_d
-            leaf = dr.select(hit_s, mi.Int32(pi_s.shape_index), leaf)
+            leaf = dr.select(hit_s, dr.gather(mi.Int32, self._static_face_leaf_jit, pi_s.prim_index, hit_s), leaf)
             prim = dr.select(hit_s, pi_s.prim_index, prim)
             u, v = dr.select(hit_s, pi_s.prim_uv.x, u), dr.select(hit_s, pi_s.prim_uv.y, v)
+            normal = dr.select(hit_s, _face_normal(mi, self._static_v, self._static_f, pi_s.prim_index, hit_s), normal)
         if pi_d is not None:
             hit_d = valid & use_d
-            for leaf_index, ptr in self._instance_ptrs:
-                leaf = dr.select(hit_d & (pi_d.instance == mi.ShapePtr(ptr)), leaf_index, leaf)
+            group = dr.gather(mi.Int32, self._registry_group, dr.reinterpret_array(mi.UInt32, pi_d.instance), hit_d)
+            on_body = hit_d & (group == -1)
+            on_part = hit_d & (group >= 0)
+            g = mi.UInt32(dr.maximum(group, 0))
+            face = dr.gather(mi.UInt32, self._dyn_face_offset, g, on_part) + pi_d.prim_index
+            leaf = dr.select(on_part, dr.gather(mi.Int32, self._dyn_face_leaf, face, on_part), leaf)
+            leaf = dr.select(on_body, self.body_leaf, leaf)
             prim = dr.select(hit_d, pi_d.prim_index, prim)
             u, v = dr.select(hit_d, pi_d.prim_uv.x, u), dr.select(hit_d, pi_d.prim_uv.y, v)
-        return pi_s, pi_d, use_d, valid, t, leaf, prim, (u, v)
+            if self._groups:
+                n_part = _face_normal(mi, self._dyn_v, self._dyn_f, face, on_part)
+                m = [dr.gather(mi.Float, normal_matrices, g * 9 + k, on_part) for k in range(9)]
+                n_world = mi.Vector3f(m[0] * n_part.x + m[1] * n_part.y + m[2] * n_part.z,
+                                      m[3] * n_part.x + m[4] * n_part.y + m[5] * n_part.z,
+                                      m[6] * n_part.x + m[7] * n_part.y + m[8] * n_part.z)
+                normal = dr.select(on_part, dr.normalize(n_world), normal)
+            if self.has_body:
+                normal = dr.select(on_body, _face_normal(mi, body_vertices, self._body_faces, pi_d.prim_index, on_body),
+                                   normal)
+        return use_d, valid, t, leaf, prim, (u, v), normal
 
 
-def matrix_param_scalar(mi, matrix):
-    """Scene-description transforms are always scalar."""
-    return mi.ScalarTransform4f(np.asarray(matrix, np.float64).tolist())
+def _triangle_buffers(parts):
+    """(vertices (V, 3) float32, faces (F, 3) uint32 with global vertex ids, first face per part)."""
+    if not parts:
+        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), np.zeros(0, np.uint32)
+    vertex_offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+    face_offsets = np.cumsum([0] + [len(f) for _, f in parts[:-1]]).astype(np.uint32)
+    vertices = np.concatenate([v for v, _ in parts]).astype(np.float32)
+    faces = np.concatenate([f + o for (_, f), o in zip(parts, vertex_offsets)]).astype(np.uint32)
+    return vertices, faces, face_offsets
+
+
+def _face_normal(mi, vertices, faces, face, active):
+    import drjit as dr
+
+    corners = []
+    for k in range(3):
+        index = dr.gather(mi.UInt32, faces, face * 3 + k, active)
+        corners.append(mi.Vector3f(*(dr.gather(mi.Float, vertices, index * 3 + c, active) for c in range(3))))
+    return dr.normalize(dr.cross(corners[1] - corners[0], corners[2] - corners[0]))
 
 
 def _mitsuba_uv(part):

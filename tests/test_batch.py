@@ -61,8 +61,8 @@ def reference(dataset, tmp_path_factory):
 
 
 def test_discover_filters_by_split(dataset):
-    assert [name for _, name, _ in discover(dataset, "train")] == ["seq_a"]
-    assert len(discover(dataset, "all")) == 2
+    assert [name for _, name, _ in discover(dataset, "train")[0]] == ["seq_a"]
+    assert len(discover(dataset, "all")[0]) == 2
 
 
 def test_reference_run_passes_check_and_writes_summary(reference):

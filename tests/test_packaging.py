@@ -24,9 +24,17 @@ def _run(cmd, **kwargs):
 
 @pytest.fixture(scope="module")
 def wheel_venv(tmp_path_factory):
+    import shutil
+
     tmp = tmp_path_factory.mktemp("wheel")
+    source = tmp / "source"  # a copy: building in place leaves build/ and *.egg-info in the checkout
+    tracked = _run(["git", "-C", str(ROOT), "ls-files"]).stdout.split()
+    for name in tracked:
+        if (ROOT / name).is_file():
+            (source / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, source / name)
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp / "dist"),
-          str(ROOT)])
+          str(source)])
     wheel = next((tmp / "dist").glob("hsi_render-*.whl"))
     venv = tmp / "venv"
     _run([sys.executable, "-m", "venv", "--without-pip", str(venv)])

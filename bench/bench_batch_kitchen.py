@@ -1,0 +1,90 @@
+"""`batch` at 160x120, 4 spp on a kitchen-like real scene: the Draco-compressed TRUMANS scene
+(333k triangles) + a carried 111k-triangle office chair + the PartNet-Mobility cabinet (door and
+drawer moving) + the body, 1 worker. Baseline in the same run: the same dataset rendered by the
+previous code (git revision BASELINE_REV, checked out in a temporary worktree).
+
+Render-phase frames/s is the figure (the camera plan and annotations are one-off per sequence
+and equal in both); overall frames/s is reported too."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from bench.common import demo_sequence, machine
+from bench.bench_scene_scaling import carried_chair_poses
+
+ROOT = Path(__file__).resolve().parents[1]
+FIXTURES = ROOT.parent / "shared" / "fixtures"
+BASELINE_REV = os.environ.get("HSI_BASELINE_REV", "afb3030")  # before the static/dynamic split
+
+RUNNER = """
+import json, sys
+from render.batch import BatchOptions, run_batch
+from render.renderer import RenderSettings
+summary = run_batch(sys.argv[1], sys.argv[2], BatchOptions(render=RenderSettings(width=160, height=120, spp=4),
+                    chunk=10, workers=1, progress=False))
+print("SUMMARY " + json.dumps(summary))
+"""
+
+
+def kitchen_dataset(root, frames):
+    manifest, _ = demo_sequence(frames)
+    data = yaml.safe_load(manifest.read_text())
+    assets = manifest.parent / "assets"
+    # The kitchen: the real scene instead of the demo's furniture (the demo room's floor/walls stay).
+    data["static"] = [s for s in data["static"] if s["class"] in ("floor", "wall", "ceiling")]
+    data["static"].append({"name": "kitchen", "class": "other", "mesh": str(FIXTURES / "trumans" / "test.glb"),
+                           "expand": True})
+    carried_chair_poses(frames, assets / "chair_poses.npy")
+    data["rigid"].append({"name": "carried_chair", "class": "rigid_chair", "up": "y",
+                          "mesh": str(FIXTURES / "trumans" / "objects" / "office_chair.obj"),
+                          "poses": "assets/chair_poses.npy"})
+    t = np.linspace(0, 1, frames)
+    np.savez(assets / "partnet_joints.npz", joint_0=1.2 * t, joint_1=0.4 * t)
+    base = np.eye(4)
+    base[:3, 3] = [1.2, -1.0, 0.45]
+    data["articulated"].append({"name": "partnet_cabinet", "class": "cabinet", "scale": 0.6, "up": "y",
+                                "urdf": str(FIXTURES / "partnet-mobility" / "40147" / "mobility.urdf"),
+                                "joints": "assets/partnet_joints.npz", "base_pose": base.tolist()})
+    data["name"] = "kitchen"
+    manifest.write_text(yaml.safe_dump(data))
+    target = root / "data" / "kitchen"
+    shutil.copytree(manifest.parent, target)
+    return root / "data"
+
+
+def _batch(tree, data, out):
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    result = subprocess.run([sys.executable, "-c", RUNNER, str(data), str(out)], cwd=tree, env=env,
+                            capture_output=True, text=True, timeout=3600)
+    line = next((l for l in result.stdout.splitlines() if l.startswith("SUMMARY ")), None)
+    if result.returncode not in (0, 1) or line is None:
+        raise RuntimeError(f"batch in {tree} failed:\n{result.stderr[-3000:]}")
+    summary = json.loads(line[len("SUMMARY "):])
+    return {"render_phase_fps": summary["frames_rendered"] / summary["render_phase_s"],
+            "overall_fps": summary["frames_per_s"], "frames": summary["frames_rendered"],
+            "failures": summary["failures"], "prepare_s": summary["prepare_s"]}
+
+
+def run(frames=30):
+    root = Path(tempfile.mkdtemp(prefix="hsi-bench-kitchen-"))
+    data = kitchen_dataset(root, frames)
+    baseline_tree = root / "baseline"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(baseline_tree), BASELINE_REV],
+                   check=True, capture_output=True)
+    try:
+        current = _batch(ROOT, data, root / "out_current")
+        baseline = _batch(baseline_tree, data, root / "out_baseline")
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(baseline_tree)], capture_output=True)
+    return {"benchmark": "batch_kitchen", "resolution": [160, 120], "spp": 4, "frames": frames,
+            "current": current, "baseline": {"rev": BASELINE_REV, **baseline},
+            "speedup_render_phase": current["render_phase_fps"] / baseline["render_phase_fps"],
+            "speedup_overall": current["overall_fps"] / baseline["overall_fps"], "target_speedup": 5.0,
+            **machine()}
