@@ -46,7 +46,10 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
         instance = np.full((count, verts), -1, np.int32)
         signed = np.zeros((count, verts), np.float32)
         t0 = time.perf_counter()
+        from scenes.io_utils import check_stop
+
         for i, t in enumerate(tqdm(frames, desc="contact", unit="frame", disable=not progress)):
+            check_stop()
             result = annotator.frame(t)
             contact[i], instance[i], signed[i] = result.contact, result.instance, result.signed_distance
             contact_labels[t] = np.where(result.instance >= 0, result.instance, 0).astype(np.uint32)

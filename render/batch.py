@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from scenes.errors import InputError
-from scenes.io_utils import sweep_temporaries, write_json
+from scenes.io_utils import check_stop, sweep_temporaries, write_json
 
 from .renderer import RenderSettings
 
@@ -345,7 +345,8 @@ def _run_local(units, out_dir, options, progress, results):
                     unit = queue.pop(0)
                     attempts[unit] += 1
                     futures[pool.submit(run_unit, unit, out_dir)] = unit
-                done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                done, _ = wait(futures, timeout=0.5, return_when=FIRST_COMPLETED)
+                check_stop()
                 for future in done:
                     unit = futures.pop(future)
                     result = future.result()
@@ -362,8 +363,18 @@ def _run_local(units, out_dir, options, progress, results):
                               "traceback": "", "seconds": 0.0}
                     results.append(result)
                     progress.update(result)
+        except BaseException:  # SIGTERM/SIGINT in the parent: stop now, not after the running units
+            _kill_workers(pool)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _kill_workers(pool):
+    for process in list(getattr(pool, "_processes", {}).values()):
+        with contextlib.suppress(Exception):
+            process.kill()
+            process.join(2)
 
 
 def _run_ray(units, out_dir, options, address, progress, results):
@@ -451,6 +462,9 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
         write_json(out_dir / "summary.json", summary)
         log.info("summary: %s", summary)
         return summary
+    except BaseException:
+        sweep_temporaries(out_dir)  # what the killed workers were writing
+        raise
     finally:
         lock.__exit__(None, None, None)
         log.removeHandler(handler)

@@ -31,11 +31,14 @@ def check_sequence(seq_dir):
             problems.append(f"{seq_dir.name}: missing {name}")
     if problems:
         return problems
-    cams = json.loads((seq_dir / "camera.json").read_text())
-    meta = json.loads((seq_dir / "meta.json").read_text())
-    width, height = cams["width"], cams["height"]
-    want = set(expected_channels(meta["passes"]))
-    frames = [f["frame"] for f in cams["frames"]]
+    try:
+        cams = json.loads((seq_dir / "camera.json").read_text())
+        meta = json.loads((seq_dir / "meta.json").read_text())
+        width, height = int(cams["width"]), int(cams["height"])
+        want = set(expected_channels(meta["passes"]))
+        frames = [int(f["frame"]) for f in cams["frames"]]
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        return [f"{seq_dir.name}: corrupt camera.json or meta.json ({type(exc).__name__}: {exc})"]
     if isinstance(meta.get("frames"), list) and len(meta["frames"]) == 2 and len(frames) > 1:
         lo, hi = meta["frames"]
         frames = [t for t in frames if lo <= t <= hi]
@@ -57,13 +60,38 @@ def check_sequence(seq_dir):
                         break
         except Exception as exc:
             problems.append(f"{seq_dir.name}: frame {t}: corrupt {path.name} ({exc})")
-        if "rgb" in meta["passes"] and not (seq_dir / "rgb" / f"{t:06d}.png").is_file():
-            problems.append(f"{seq_dir.name}: frame {t}: missing rgb/{t:06d}.png")
+        pngs = [seq_dir / "rgb" / f"{t:06d}.png"] if "rgb" in meta["passes"] else []
+        pngs += [p for p in (seq_dir / "preview" / kind / f"{t:06d}.png" for kind in ("depth", "instance", "contact"))
+                 if p.parent.is_dir()]
+        for png in pngs:
+            problem = _png_problem(png, width, height)
+            if problem:
+                problems.append(f"{seq_dir.name}: frame {t}: {png.relative_to(seq_dir)} {problem}")
     return problems
 
 
+def _png_problem(path, width, height):
+    """None if the PNG decodes completely at the frame's size (verify() alone misses truncation)."""
+    from PIL import Image
+
+    if not path.is_file():
+        return "missing"
+    try:
+        with Image.open(path) as image:
+            image.load()
+            if image.size != (width, height):
+                return f"is {image.size[0]}x{image.size[1]}, expected {width}x{height}"
+    except Exception as exc:  # PIL raises many kinds for damaged files
+        return f"corrupt ({type(exc).__name__})"
+    return None
+
+
 def check_output(out_dir):
+    from scenes.errors import InputError
+
     out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        raise InputError("output folder to check not found", file=out_dir)
     if (out_dir / "camera.json").is_file():
         seq_dirs = [out_dir]
     else:

@@ -5,39 +5,25 @@ import sys
 import time
 from pathlib import Path
 
+from . import cli_values as v
+
 EXIT_BAD_INPUT = 2
-
-
-def _resolution(text):
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-        assert w > 0 and h > 0
-        return w, h
-    except (ValueError, AssertionError):
-        raise argparse.ArgumentTypeError(f"resolution must look like 640x480, got '{text}'") from None
-
-
-def _frame_range(text):
-    try:
-        a, b = text.split(":")
-        return int(a), int(b)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"frames must look like A:B (B exclusive), got '{text}'") from None
+EXIT_SIGTERM, EXIT_SIGINT = 143, 130
 
 
 def _add_render_options(p, spp=64, res=(640, 480)):
     p.set_defaults(default_res=res)
-    p.add_argument("--res", type=_resolution, default=None,
+    p.add_argument("--res", type=v.resolution, default=None,
                    help=f"WxH (default: a --camera file's own size, else {res[0]}x{res[1]}); a camera "
                         "file of another size is rescaled to it")
-    p.add_argument("--spp", type=int, default=spp, help="samples per pixel for RGB")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-depth", type=int, default=8, help="path length limit")
-    p.add_argument("--variant", default="llvm_ad_rgb",
-                   help="Mitsuba variant: llvm_ad_rgb (CPU), scalar_rgb, cuda_ad_rgb, llvm_ad_spectral, …")
-    p.add_argument("--exposure", type=float, default=0.0, help="stops, for the PNGs")
-    p.add_argument("--threads", type=int, default=None, help="Dr.Jit threads (default: all cores)")
-    p.add_argument("--camera", type=Path, default=None, help="camera.json to use instead of the planner")
+    p.add_argument("--spp", type=v.int_at_least(1), default=spp, help="samples per pixel for RGB")
+    p.add_argument("--seed", type=v.int_at_least(0), default=0)
+    p.add_argument("--max-depth", type=v.int_at_least(1), default=8, help="path length limit")
+    p.add_argument("--variant", type=v.variant, default="llvm_ad_rgb",
+                   help="Mitsuba variant: " + ", ".join(v.SUPPORTED_VARIANTS) + " (cuda_*: NVIDIA GPU)")
+    p.add_argument("--exposure", type=v.finite_float(-30, 30), default=0.0, help="stops, for the PNGs")
+    p.add_argument("--threads", type=v.int_at_least(1), default=None, help="Dr.Jit threads (default: all cores)")
+    p.add_argument("--camera", type=v.existing_path, default=None, help="camera.json to use instead of the planner")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -101,14 +87,7 @@ def cmd_export(args):
 def cmd_import_trumans(args):
     from scenes.trumans import import_trumans
 
-    splits = None
-    if args.splits:
-        splits = {}
-        for item in args.splits.split(","):
-            name, span = item.split("=")
-            lo, hi = span.split("-")
-            splits[name] = (int(lo), int(hi))
-    paths = import_trumans(args.root, args.out, args.model, args.segment, args.scene, args.scene_id, splits)
+    paths = import_trumans(args.root, args.out, args.model, args.segment, args.scene, args.scene_id, args.splits)
     for p in paths:
         print(f"wrote {p}")
 
@@ -171,8 +150,7 @@ def cmd_check(args):
 def cmd_augment(args):
     from annotate.augment.pipeline import augment_sequence
 
-    scale = [float(x) for x in args.scale.split(",")]
-    manifest, report = augment_sequence(args.sequence, args.object, args.out, scale=scale if len(scale) == 3 else scale[0],
+    manifest, report = augment_sequence(args.sequence, args.object, args.out, scale=args.scale,
                                         replace=args.replace, window=args.window)
     for event in report["events"]:
         print(f"{event['joint']} frames {event['frames'][0]}-{event['frames'][1]}: "
@@ -182,45 +160,45 @@ def cmd_augment(args):
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(prog="hsi-render", description=__doc__)
+    parser = v.OneLineParser(prog="hsi-render", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("demo", help="generate and render the embedded demo")
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--frames", type=int, default=120)
+    p.add_argument("--frames", type=v.int_at_least(2), default=120)
     p.add_argument("--passes", default=None)
     _add_render_options(p, spp=16, res=(320, 240))
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("render", help="render a sequence: RGB + ground truth + annotations")
-    p.add_argument("sequence", type=Path)
+    p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--frames", type=_frame_range, default=None, help="A:B, B exclusive")
+    p.add_argument("--frames", type=v.frame_range, default=None, help="A:B, B exclusive")
     p.add_argument("--passes", default=None, help="comma list of rgb,depth,distance,normal,instance,"
                                                   "semantic,contact,part,alpha,albedo")
     _add_render_options(p)
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("batch", help="render a whole dataset: parallel, resumable")
-    p.add_argument("dataset", type=Path, help="folder (searched recursively) or index file of manifests")
+    p.add_argument("dataset", type=v.existing_path, help="folder (searched recursively) or index file of manifests")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--split", choices=("train", "val", "test", "all"), default="all")
-    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--workers", type=v.int_at_least(1), default=1)
     p.add_argument("--ray", default=None, metavar="ADDRESS", help="'auto', an address, or 'local' (start one)")
-    p.add_argument("--chunk", type=int, default=30, help="frames per work unit")
-    p.add_argument("--recycle", type=int, default=4, help="sequences per worker process before it is replaced")
+    p.add_argument("--chunk", type=v.int_at_least(1), default=30, help="frames per work unit")
+    p.add_argument("--recycle", type=v.int_at_least(1), default=4, help="sequences per worker process before it is replaced")
     p.add_argument("--force", action="store_true", help="re-render what is already complete")
     p.add_argument("--passes", default=None)
     _add_render_options(p)
     p.set_defaults(func=cmd_batch)
 
     p = sub.add_parser("augment", help="vary an object and re-target the motion (TRUMANS B.5)")
-    p.add_argument("sequence", type=Path)
+    p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
     p.add_argument("--object", required=True, help="instance name of a rigid or static object")
-    p.add_argument("--scale", default="1.0", help="uniform factor or sx,sy,sz")
-    p.add_argument("--replace", type=Path, default=None, help="replacement mesh of the same class")
-    p.add_argument("--window", type=int, default=30, help="W of A3, frames")
+    p.add_argument("--scale", type=v.scale, default=1.0, help="uniform factor or sx,sy,sz")
+    p.add_argument("--replace", type=v.existing_path, default=None, help="replacement mesh of the same class")
+    p.add_argument("--window", type=v.int_at_least(1), default=30, help="W of A3, frames")
     p.add_argument("--out", required=True, type=Path)
     p.set_defaults(func=cmd_augment)
 
@@ -229,63 +207,103 @@ def build_parser():
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("preview", help="one RGB frame as a PNG")
-    p.add_argument("sequence", type=Path)
-    p.add_argument("--frame", type=int, required=True)
+    p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
+    p.add_argument("--frame", type=v.int_at_least(0), required=True)
     p.add_argument("--out", required=True, type=Path)
     _add_render_options(p, spp=16)
     p.set_defaults(func=cmd_preview)
 
     p = sub.add_parser("export", help="one assembled frame as glTF (.glb)")
-    p.add_argument("sequence", type=Path)
-    p.add_argument("--frame", type=int, required=True)
+    p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
+    p.add_argument("--frame", type=v.int_at_least(0), required=True)
     p.add_argument("--out", required=True, type=Path)
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("import-trumans", help="TRUMANS data -> sequence manifests")
-    p.add_argument("root", type=Path)
+    p.add_argument("root", type=v.existing_path)
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--segment", default=None)
     p.add_argument("--model", default="standin", help="SMPL-X model file, or 'standin'")
-    p.add_argument("--scene", type=Path, default=None, help="scene mesh for segment pickles")
-    p.add_argument("--scene-id", type=int, default=None)
-    p.add_argument("--splits", default=None, help="e.g. train=1-70,val=71-80,test=91-100")
+    p.add_argument("--scene", type=v.existing_path, default=None, help="scene mesh for segment pickles")
+    p.add_argument("--scene-id", type=v.int_at_least(0), default=None)
+    p.add_argument("--splits", type=v.splits, default=None, help="e.g. train=1-70,val=71-80,test=91-100")
     p.set_defaults(func=cmd_import_trumans)
 
     p = sub.add_parser("camera", help="plan the adaptive camera (TRUMANS B.7)")
-    p.add_argument("sequence", type=Path)
+    p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--plot", action="store_true")
-    p.add_argument("--res", type=_resolution, default=(640, 480))
-    p.add_argument("--keyframe-interval", type=int, default=30)
-    p.add_argument("--proposals", type=int, default=20)
-    p.add_argument("--radius", type=float, default=2.0)
-    p.add_argument("--height", type=float, default=1.4)
-    p.add_argument("--variant", default="llvm_ad_rgb")
+    p.add_argument("--res", type=v.resolution, default=(640, 480))
+    p.add_argument("--keyframe-interval", type=v.int_at_least(1), default=30)
+    p.add_argument("--proposals", type=v.int_at_least(1), default=20)
+    p.add_argument("--radius", type=v.finite_float(0.0, inclusive=False), default=2.0)
+    p.add_argument("--height", type=v.finite_float(0.0, inclusive=False), default=1.4)
+    p.add_argument("--variant", type=v.variant, default="llvm_ad_rgb")
     p.set_defaults(func=cmd_camera)
 
     p = sub.add_parser("annotate", help="contact, penetration, keypoints, parameters, labels")
-    p.add_argument("sequence", type=Path)
+    p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--camera", type=Path, default=None)
-    p.add_argument("--distance", type=float, default=0.02, help="contact distance threshold (m)")
-    p.add_argument("--angle", type=float, default=60.0, help="contact angle threshold (deg)")
-    p.add_argument("--variant", default="llvm_ad_rgb")
+    p.add_argument("--camera", type=v.existing_path, default=None)
+    p.add_argument("--distance", type=v.finite_float(0.0, 1.0, inclusive=False), default=0.02,
+                   help="contact distance threshold (m)")
+    p.add_argument("--angle", type=v.finite_float(0.0, 180.0, inclusive=False), default=60.0,
+                   help="contact angle threshold (deg)")
+    p.add_argument("--variant", type=v.variant, default="llvm_ad_rgb")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_annotate)
     return parser
 
 
+def _on_stop_signal(signum, frame):
+    import signal
+
+    from scenes.io_utils import request_stop
+
+    request_stop(signal.Signals(signum).name)  # acted on between frames (scenes.io_utils.check_stop)
+
+
 def main(argv=None):
+    import errno
+    import signal
+
     from scenes.errors import InputError
+    from scenes.io_utils import check_output_folder, remove_active_temporaries
     from scenes.mitsuba_runtime import BackendError
 
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
+    from scenes.io_utils import Stopped
+
+    previous = {sig: signal.signal(sig, _on_stop_signal) for sig in (signal.SIGTERM, signal.SIGINT)} \
+        if _main_thread() else {}
     try:
+        if getattr(args, "out", None) is not None and args.command not in ("check", "preview", "export"):
+            check_output_folder(args.out)
         return args.func(args) or 0
     except (InputError, BackendError) as exc:
         print(f"hsi-render: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:  # full disk, permissions, a path that is a folder: one line, no traceback
+        where = f" ({exc.filename})" if exc.filename else ""
+        reason = "no space left on the device" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+        print(f"hsi-render: error: {reason}{where}; nothing half-written was kept", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (Stopped, KeyboardInterrupt) as exc:
+        removed = remove_active_temporaries()
+        name = exc.signal_name if isinstance(exc, Stopped) else "SIGINT"
+        print(f"hsi-render: stopped by {name}; {len(removed)} unfinished file(s) removed, finished frames kept",
+              file=sys.stderr)
+        return EXIT_SIGTERM if name == "SIGTERM" else EXIT_SIGINT
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _main_thread():
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 if __name__ == "__main__":

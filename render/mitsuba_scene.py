@@ -1,11 +1,11 @@
 """The path-tracing scene of a sequence: built once with `mi.load_dict`, then updated per frame.
 
-Static geometry sits in one shapegroup; rigid objects and articulated parts each sit in a group
-of their own and are moved by their instance transform; only the body's vertices are rewritten.
-Mitsuba 3.9.1 still re-commits every group's BVH on an update (Embree's medium quality, about
-0.2 µs per triangle against 0.8 µs for the flat scene's high-quality rebuild), so this scene is
-updated only when RGB is rendered; ground truth uses scenes.ray_scenes, which never rebuilds the
-static geometry. Reloading per frame instead leaks memory (Mitsuba issue 1890).
+Rigid objects and articulated links each sit in a shapegroup and are moved by their instance
+transform; only the body's vertices are rewritten. Static geometry is plain meshes, or one
+shapegroup above STATIC_FLAT_MAX_TRIANGLES. Mitsuba 3.9.1 re-commits every BVH of the scene on
+an update (a group's at Embree's medium quality, ~0.2 µs per triangle; the top level's at high
+quality, ~0.8 µs), so this scene is updated only when RGB (or albedo) is rendered; ground truth
+uses scenes.ray_scenes, which never rebuilds the static geometry. Reloading per frame instead leaks memory (Mitsuba issue 1890).
 """
 import numpy as np
 
@@ -18,6 +18,11 @@ from .materials import bsdf_for, material_key
 
 SENSOR_KEY = "sensor"
 STATIC_GROUP = "static_group"
+# Static geometry stays plain top-level meshes up to this size: their rebuild on each RGB frame
+# (Embree high quality, ~0.8 us per triangle: < 0.5 s) costs less than routing every static hit
+# through an instance (the demo's 64-spp frame: +17 % render time). Above it, one shapegroup
+# (rebuilt at ~0.2 us per triangle).
+STATIC_FLAT_MAX_TRIANGLES = 600_000
 
 
 def bsdf_properties(mi, inst, part):
@@ -105,6 +110,9 @@ class MitsubaScene:
         self._moving = []  # (key, instance, part index whose transform the merged group follows)
         frame0 = assembler.frame(0)
         bsdfs = {}  # material key -> one loaded BSDF, shared
+        static_triangles = sum(len(p.faces) for i in assembler.instances if not i.dynamic for p in i.parts)
+        self.static_instanced = static_triangles > STATIC_FLAT_MAX_TRIANGLES
+        static_target = static_group if self.static_instanced else scene_dict
         for key, inst, members, uv_wanted in _merged_parts(assembler.instances):
             p0 = members[0]
             mats = frame0.part_transforms[inst.id]
@@ -128,7 +136,7 @@ class MitsubaScene:
                 self._moving.append((key, inst, p0))
             else:
                 vertices, faces, uv = _concatenate(parts, [mats[p] for p in members], uv_wanted)
-                static_group[key] = make_mesh(mi, key, vertices, faces, uv=uv, props=props)
+                static_target[key] = make_mesh(mi, key, vertices, faces, uv=uv, props=props)
         self.shape_count = len(static_group) - 1 + sum(1 for k in scene_dict if k.endswith("_group"))
         if len(static_group) > 1:
             scene_dict[STATIC_GROUP] = static_group

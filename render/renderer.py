@@ -49,6 +49,9 @@ class Timings:
 
 def parse_passes(text):
     passes = tuple(p.strip() for p in text.split(",") if p.strip())
+    if not passes:
+        from scenes.errors import InputError
+        raise InputError(f"no pass named in '{text}'; choose from {', '.join(ALL_PASSES)}", field="--passes")
     unknown = [p for p in passes if p not in ALL_PASSES]
     if unknown:
         from scenes.errors import InputError
@@ -216,6 +219,11 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
     settings = settings_for_camera_file(settings, camera_file)  # checks the file before any work
     assembler = assembler or SceneAssembler(load_sequence(seq_path))
     frames = list(range(assembler.frames)) if frames is None else list(frames)
+    bad = [t for t in frames if not 0 <= t < assembler.frames]
+    if bad or not frames:
+        from scenes.errors import InputError
+        raise InputError(f"frames must lie in 0..{assembler.frames - 1}" if frames else "no frames to render",
+                         file=seq_path, field="--frames", frame=bad[0] if bad else None)
     t_plan = time.perf_counter()
     cameras, plan = plan_cameras(assembler, settings, camera_file, frames)
     plan_s = time.perf_counter() - t_plan
@@ -233,12 +241,16 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
     write_json(out_dir / "camera.json", cameras_json(cameras))
     video = []
     bar = tqdm(frames, desc=f"render {assembler.sequence.name}", unit="frame", disable=not settings.progress)
+    from scenes.io_utils import check_stop
+
     for t in bar:
+        check_stop()
         rgb, gt = renderer.render(t, cameras[t], None if contacts is None else contacts[t])
         rgb8 = renderer.write(out_dir, t, rgb, gt)
         if rgb8 is not None and settings.video:
             video.append(rgb8)
     renderer.flush()
+    check_stop()
     if video:
         writers.write_mp4(out_dir / "preview.mp4", video, assembler.sequence.fps)
     meta = {

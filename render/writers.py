@@ -115,8 +115,14 @@ def contact_overlay(rgb_u8, contact, part=None):
 
 
 def write_mp4(path, frames_u8, fps):
+    """H.264 in yuv420p needs even sizes: odd ones are padded by one edge row/column."""
     import imageio.v2 as imageio
 
+    def even(frame):
+        h, w = frame.shape[:2]
+        return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge") if (h % 2 or w % 2) else frame
+
+    frames_u8 = [even(f) for f in frames_u8]
     with atomic_path(path) as tmp:
         writer = imageio.get_writer(str(tmp), format="FFMPEG", fps=fps, codec="libx264",
                                     quality=8, macro_block_size=1, pixelformat="yuv420p")

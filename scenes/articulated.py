@@ -55,6 +55,12 @@ class ArticulatedModel:
                 self.urdf = yourdfpy.URDF.load(str(self.path), build_scene_graph=True, load_meshes=False)
         except Exception as exc:
             raise InputError(f"cannot parse URDF ({type(exc).__name__}: {exc})", file=self.path) from None
+        links = {link.name for link in self.urdf.robot.links}
+        for joint in self.urdf.robot.joints:  # yourdfpy defers these to a graph error at FK time
+            for role, link in (("parent", joint.parent), ("child", joint.child)):
+                if link not in links:
+                    raise InputError(f"joint '{joint.name}' names {role} link '{link}', which the URDF does not define",
+                                     file=self.path, field=joint.name)
         self.joint_names = list(self.urdf.actuated_joint_names)
         self.limits = {}
         for name in self.joint_names:

@@ -48,7 +48,26 @@ class SceneAssembler:
     def body_model(self) -> BodyModel | None:
         if self.sequence.human is None:
             return None
-        return self._body_model or BodyModel.load(self.sequence.human.model_path)
+        model = self._body_model or BodyModel.load(self.sequence.human.model_path)
+        self._check_motion_fits(model)
+        return model
+
+    def _check_motion_fits(self, model):
+        """Shape/expression coefficients beyond what the model file has would be dropped (or
+        crash the blend shapes): an error naming the motion file instead."""
+        from .errors import InputError
+
+        human = self.sequence.human
+        where = self.sequence.path.parent / self.sequence.manifest.human.motion
+        limits = {"betas": model.shape_dirs.shape[-1], "expression": model.expr_dirs.shape[-1]}
+        for key, limit in limits.items():
+            value = human.params.get(key)
+            if value is None:
+                continue
+            width = value.shape[-1]
+            if width > limit:
+                raise InputError(f"has {width} coefficients but the model {human.model_path.name} has {limit}",
+                                 file=where, field=key)
 
     def instance(self, name_or_id):
         for inst in self.instances:

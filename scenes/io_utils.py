@@ -37,6 +37,29 @@ def atomic_path(path):
             _active.discard(tmp)
 
 
+class Stopped(BaseException):
+    """A stop signal (SIGTERM/SIGINT) seen at a safe point: raised between frames, never from
+    the signal handler itself (which would land inside a Mitsuba call and come out garbled)."""
+
+    def __init__(self, signal_name):
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
+_stop_signal = []
+
+
+def request_stop(signal_name):
+    if not _stop_signal:
+        _stop_signal.append(signal_name)
+
+
+def check_stop():
+    """Raise Stopped if a stop signal arrived: long loops call this once per unit of work."""
+    if _stop_signal:
+        raise Stopped(_stop_signal[0])
+
+
 def remove_active_temporaries():
     """Delete the temporaries still being written (a signal is ending the process)."""
     with _active_lock:

@@ -89,20 +89,43 @@ class Sequence:
 
 def _read_manifest(path: Path) -> dict:
     if not path.is_file():
-        raise InputError("sequence manifest not found", file=path)
-    text = path.read_text()
+        raise InputError("sequence manifest not found" + (" (it is a folder)" if path.is_dir() else ""), file=path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"manifest is not UTF-8 text (byte {exc.start})", file=path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read manifest ({exc.strerror})", file=path) from None
     try:
         data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        raise InputError(f"cannot parse manifest ({exc})", file=path) from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not valid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}", file=path) from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise InputError(f"not valid YAML{where}: {problem}", file=path) from None
     if not isinstance(data, dict):
         raise InputError("manifest must be a mapping", file=path)
     return data
 
 
-def _matrix(value, file, field_name):
+def field_path(loc):
+    """pydantic's ('static', 0, 'mesh') -> 'static[0].mesh', as every other message writes it."""
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _matrix(value, file, field_name, invertible=True):
     m = check_shape(np.asarray(value, np.float64), (4, 4), file=file, field=field_name)
-    return check_finite(m, file=file, field=field_name)
+    m = check_finite(m, file=file, field=field_name)
+    if np.abs(m[3] - [0, 0, 0, 1]).max() > 1e-9:
+        raise InputError("bottom row must be [0, 0, 0, 1]", file=file, field=field_name)
+    if invertible and abs(np.linalg.det(m[:3, :3])) < 1e-12:
+        raise InputError("transform is singular (zero scale on some axis)", file=file, field=field_name)
+    return m
 
 
 def _frames_match(array, frames, file, field_name):
@@ -119,16 +142,18 @@ def load_sequence(path) -> Sequence:
         manifest = SequenceManifest.model_validate(raw)
     except ValidationError as exc:
         first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        raise InputError(first["msg"], file=path, field=loc) from None
+        raise InputError(first["msg"], file=path, field=field_path(first["loc"])) from None
     root = path.parent
     frames = manifest.frames
+    _check_lights(manifest, path)
     instances: list[Instance] = []
     next_id = 1
 
     for i, spec in enumerate(manifest.static):
         where = f"static[{i}]"
         class_id(spec.class_, file=path, field=f"{where}.class")
+        if (root / spec.mesh).is_dir():
+            raise InputError("is a folder, not a mesh file", file=root / spec.mesh, field=f"{where}.mesh")
         parts = load_mesh_parts(root / spec.mesh, spec.up, spec.exclude)
         world = np.eye(4) if spec.transform is None else _matrix(spec.transform, path, f"{where}.transform")
         for pattern_class in spec.node_classes.values():
@@ -158,8 +183,7 @@ def load_sequence(path) -> Sequence:
             jpath = root / spec.joints
             if not jpath.is_file():
                 raise InputError("joint-value file not found", file=jpath)
-            with np.load(jpath, allow_pickle=False) as npz:
-                joint_values = {k: np.asarray(npz[k], np.float64).reshape(-1) for k in npz.files}
+            joint_values = _joint_values(jpath)
             for name, values in joint_values.items():
                 _frames_match(values, frames, jpath, name)
                 check_finite(values, file=jpath, field=name)
@@ -200,11 +224,36 @@ def load_sequence(path) -> Sequence:
         lpath = root / manifest.actions.labels
         if not lpath.is_file():
             raise InputError("action-label file not found", file=lpath)
-        labels = np.load(lpath, allow_pickle=False).astype(bool)
+        try:
+            labels = np.load(lpath, allow_pickle=False)
+        except (ValueError, OSError, EOFError) as exc:
+            raise InputError(f"cannot read action labels as .npy ({' '.join(str(exc).split())[:160]})", file=lpath,
+                             field="actions.labels") from None
+        if not isinstance(labels, np.ndarray):
+            raise InputError("action labels must be one .npy array (T, A), not an .npz", file=lpath, field="actions.labels")
         check_shape(labels, (frames, len(manifest.actions.names)), file=lpath, field="actions.labels")
+        labels = labels.astype(bool)
         names = list(manifest.actions.names)
     _check_unique_names(instances, human, path)
     return Sequence(path, manifest, instances, human, names, labels)
+
+
+def _joint_values(jpath):
+    """{joint: (T,)} from an .npz with one 1-D array per actuated joint."""
+    try:
+        data = np.load(jpath, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise InputError(f"cannot read joint values ({' '.join(str(exc).split())[:160]})", file=jpath) from None
+    if isinstance(data, np.ndarray):
+        raise InputError("joint values must be an .npz with one (T,) array per joint, not a plain .npy", file=jpath)
+    out = {}
+    with data:
+        for k in data.files:
+            values = np.asarray(data[k])
+            if values.ndim != 1 or values.dtype.kind not in "fiu":
+                raise InputError(f"has shape {values.shape} ({values.dtype}), expected (T,) numbers", file=jpath, field=k)
+            out[k] = values.astype(np.float64)
+    return out
 
 
 def _area_light_instance(inst_id, index, light, path):
@@ -240,11 +289,33 @@ def _apply_material(parts, spec, root):
         if spec.metallic is not None:
             part.material.metallic = spec.metallic
         if spec.texture is not None:
-            tex = root / spec.texture
-            if not tex.is_file():
-                raise InputError("texture not found", file=tex)
-            part.material.texture = np.asarray(Image.open(tex).convert("RGB"))
+            part.material.texture = _read_texture(root / spec.texture)
             ensure_uv(part)
+
+
+def _read_texture(path):
+    from PIL import Image, UnidentifiedImageError
+
+    if not path.is_file():
+        raise InputError("texture not found", file=path)
+    try:
+        with Image.open(path) as image:
+            return np.asarray(image.convert("RGB"))
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+        raise InputError(f"cannot read texture image ({type(exc).__name__}: {exc})", file=path) from None
+
+
+def _check_lights(manifest, path):
+    for i, light in enumerate(manifest.lights):
+        where = f"lights[{i}]"
+        if light.type == "point" and light.center is None:
+            raise InputError("a point light needs `center`", file=path, field=f"{where}.center")
+        if light.type == "envmap":
+            if not light.filename:
+                raise InputError("an envmap light needs `filename`", file=path, field=f"{where}.filename")
+            env = path.parent / light.filename
+            if not env.is_file():
+                raise InputError("environment map not found", file=env, field=f"{where}.filename")
 
 
 def _check_unique_names(instances, human, path):

@@ -4,7 +4,7 @@ Paths are relative to the manifest's folder. Units: metres; world z-up; fps fram
 """
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 Matrix4 = list[list[float]]
 FORMAT = "hsi-render/sequence-1"
@@ -97,3 +97,11 @@ class SequenceManifest(_Strict):
     human: HumanSpec | None = None
     actions: ActionsSpec | None = None
     lights: list[LightSpec] = []
+
+    @field_validator("name")
+    @classmethod
+    def _name_is_a_file_name(cls, value):
+        # The name becomes output folder names (batch: DIR/<name>/): one safe-name rule.
+        from .io_utils import safe_name
+
+        return safe_name(value, what="sequence name")

@@ -135,6 +135,8 @@ def load_mesh_parts(path, up="z", exclude=()) -> list[MeshPart]:
     """All mesh parts of a file, each with its node transform (scene-graph placement), z-up.
     exclude: fnmatch patterns on node names to leave out."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError("is a folder, not a mesh file", file=path)
     if not path.is_file():
         raise InputError("mesh file not found", file=path)
     is_gltf = path.suffix.lower() in (".glb", ".gltf")

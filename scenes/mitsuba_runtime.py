@@ -65,7 +65,13 @@ def init_mitsuba(variant=DEFAULT_VARIANT, threads=None):
         dr.set_thread_count(int(threads))
     if variant not in mi.variants():
         raise BackendError(f"Mitsuba variant '{variant}' is not available; have {mi.variants()}")
-    mi.set_variant(variant)
+    try:
+        mi.set_variant(variant)
+    except (ImportError, RuntimeError) as exc:
+        if variant.startswith("cuda"):
+            raise BackendError(f"variant {variant} needs an NVIDIA GPU with its driver, and none is usable here "
+                               f"({type(exc).__name__}); use --variant llvm_ad_rgb (CPU)") from None
+        raise BackendError(f"cannot start Mitsuba variant {variant} ({type(exc).__name__}: {exc})") from None
     _initialised = variant
     return mi
 

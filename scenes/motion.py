@@ -58,6 +58,17 @@ def _from_amass(data, path=None):
     return out
 
 
+def check_hand_widths(params, use_pca, file=None):
+    """Full axis-angle hands are 45 values; PCA coefficients (use_pca) at most 45."""
+    for side in ("left_hand_pose", "right_hand_pose"):
+        width = params[side].shape[1]
+        if not use_pca and width != 45:
+            raise InputError(f"has {width} values per frame; full hand poses have 45 (15 joints x 3), or set "
+                             f"`human.use_pca: true` for PCA coefficients", file=file, field=side)
+        if use_pca and not 1 <= width <= 45:
+            raise InputError(f"has {width} PCA coefficients; 1..45 are possible", file=file, field=side)
+
+
 def source_fps(data):
     """The motion file's own frame rate, if it says (AMASS: `mocap_framerate`)."""
     for key in ("mocap_framerate", "mocap_frame_rate", "fps"):
@@ -144,7 +155,13 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
             raise InputError(f"has shape {arr.shape}, expected {want}", file=path, field=key)
         check_finite(arr, file=path, field=key)
         params[key] = arr
-    betas = np.asarray(params.get("betas", np.zeros(10)), np.float64).reshape(-1)
+    betas = np.asarray(params.get("betas", np.zeros(10)), np.float64)
+    if betas.ndim == 2 and betas.shape[0] == 1:
+        betas = betas[0]
+    if betas.ndim != 1:
+        raise InputError(f"has shape {betas.shape}; betas are one shape vector (B,) per sequence", file=path,
+                         field="betas")
+    check_finite(betas, file=path, field="betas")
     if betas.size == 0:  # TRUMANS stores an empty array: the mean shape
         betas = np.zeros(10)
     params["betas"] = betas[:300] if betas.ndim == 1 else betas
@@ -162,6 +179,7 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
         raise InputError(f"motion has {total} frames; the manifest needs frames "
                          f"{frame_start}..{frame_start + frames - 1}", file=path, field="frames",
                          frame=total)
+    check_hand_widths(params, use_pca, path)
     window = slice(frame_start, frame_start + frames)
     return {k: (v if k == "betas" else v[window]) for k, v in params.items()}
 

@@ -20,8 +20,8 @@ import numpy as np
 import yaml
 
 from .conventions import Y_UP_TO_Z_UP
-from .errors import InputError
-from .io_utils import atomic_path, write_text
+from .errors import InputError, check_finite
+from .io_utils import atomic_path, inside, safe_name, write_text
 from .motion import save_motion
 from .pose_tracks import save_pose_track
 from .safe_pickle import _NumpyOnlyUnpickler, load_numpy_pickle
@@ -52,14 +52,17 @@ def load_object_npy(path):
 
     fmt = np.lib.format
     with open(path, "rb") as fh:
-        version = fmt.read_magic(fh)
-        (fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0)(fh)
         try:
+            version = fmt.read_magic(fh)
+            (fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0)(fh)
             data = _NumpyOnlyUnpickler(io.BytesIO(fh.read()), encoding="latin1").load()
-        except (pickle.UnpicklingError, EOFError) as exc:
-            raise InputError(f"not a numpy-only pickle ({exc})", file=path) from None
+        except (pickle.UnpicklingError, EOFError, ValueError, KeyError, TypeError, IndexError,
+                AttributeError, ImportError) as exc:  # what corrupt pickles raise
+            raise InputError(f"not a numpy-only pickled .npy ({type(exc).__name__}: {exc})", file=path) from None
     if isinstance(data, np.ndarray) and data.dtype == object and data.shape == ():
         data = data.item()
+    if not isinstance(data, dict):
+        raise InputError(f"holds a {type(data).__name__}, expected a dict name -> {{location, rotation}}", file=path)
     return data
 
 
@@ -93,8 +96,8 @@ def import_segment_pickle(pkl, out_dir, model, scene_mesh=None, scene_id=None, s
     """One `*_smplx_results.pkl` segment -> OUT/<segment>/sequence.yaml."""
     pkl = Path(pkl)
     data = load_numpy_pickle(pkl)
-    name = pkl.name.replace("_smplx_results.pkl", "")
-    seq_dir = Path(out_dir) / re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+    name = safe_name(pkl.name.replace("_smplx_results.pkl", ""), what="segment name", file=pkl)
+    seq_dir = inside(out_dir, Path(out_dir) / name, file=pkl)
     frames = len(data["global_orient"])
     params = {k: np.asarray(data[k], np.float64) for k in
               ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression", "transl")
@@ -140,7 +143,8 @@ def import_release(root, out_dir, model, segment=None, splits=None):
         rows = rows[np.argsort(arrays["frame_id"][rows], kind="stable")]
         scene_name = str(arrays["scene_list"][int(arrays["scene_flag"][rows[0]])])
         scene_id = scene_number(scene_name)
-        seq_dir = out_dir / re.sub(r"[^A-Za-z0-9_.-]", "_", seg)
+        safe_name(seg, what="segment name", file=root / "seg_name.npy", field="seg_name")
+        seq_dir = inside(out_dir, out_dir / seg, file=root / "seg_name.npy", field="seg_name")
         params = {"global_orient": arrays["human_orient"][rows], "body_pose": arrays["human_pose"][rows],
                   "transl": arrays["human_transl"][rows], "left_hand_pose": arrays["left_hand_pose"][rows],
                   "right_hand_pose": arrays["right_hand_pose"][rows], "betas": np.zeros(10)}
@@ -155,12 +159,22 @@ def import_release(root, out_dir, model, segment=None, splits=None):
         pose_file = root / "Object_all" / "Object_pose" / f"{seg}.npy"
         if pose_file.is_file():
             for obj_name, track in load_object_npy(pose_file).items():
+                safe_name(obj_name, what="object name", file=pose_file)
+                if not isinstance(track, dict) or not {"location", "rotation"} <= set(track):
+                    raise InputError("needs a dict with 'location' (T, 3) and 'rotation' (T, 3)", file=pose_file,
+                                     field=obj_name)
                 mesh = root / "Object_all" / "Object_mesh" / f"{obj_name}.obj"
-                poses = _convert_pose(np.asarray(track["location"]), np.asarray(track["rotation"]))
+                location, rotation = (np.asarray(track[k]) for k in ("location", "rotation"))
+                for key, arr in (("location", location), ("rotation", rotation)):
+                    if arr.ndim != 2 or arr.shape[1] != 3 or arr.dtype.kind not in "fiu" or len(arr) != len(location):
+                        raise InputError(f"{key} has shape {arr.shape}, expected ({len(location)}, 3) numbers",
+                                         file=pose_file, field=f"{obj_name}.{key}")
+                    check_finite(arr.astype(np.float64), file=pose_file, field=f"{obj_name}.{key}")
+                poses = _convert_pose(location.astype(np.float64), rotation.astype(np.float64))
                 if len(poses) != frames:
                     raise InputError(f"object '{obj_name}' has {len(poses)} frames, the motion {frames}",
                                      file=pose_file, field=obj_name)
-                save_pose_track(seq_dir / f"pose_{obj_name}.npy", poses)
+                save_pose_track(inside(seq_dir, seq_dir / f"pose_{obj_name}.npy", file=pose_file, field=obj_name), poses)
                 manifest["rigid"].append({"name": obj_name, "class": _guess_class(obj_name),
                                           "mesh": str(mesh.resolve()), "poses": f"pose_{obj_name}.npy", "up": "y"})
         if "action_label" in arrays:

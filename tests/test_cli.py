@@ -3,6 +3,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 import numpy as np
 
 from render.cli import main
@@ -54,7 +56,9 @@ def test_camera_frame_params_reproduce_the_body_in_camera_coordinates(tmp_path, 
 
 
 def test_bad_input_exits_2_with_a_message(tmp_path, capsys):
-    assert main(["render", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o")]) == 2
+    with pytest.raises(SystemExit) as info:  # refused while parsing the arguments
+        main(["render", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o")])
+    assert info.value.code == 2
     err = capsys.readouterr().err
     assert "missing.yaml" in err and "not found" in err
     assert not (tmp_path / "o").exists()

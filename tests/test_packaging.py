@@ -28,7 +28,8 @@ def wheel_venv(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("wheel")
     source = tmp / "source"  # a copy: building in place leaves build/ and *.egg-info in the checkout
-    tracked = _run(["git", "-C", str(ROOT), "ls-files"]).stdout.split()
+    # what a commit would hold: tracked files and new ones git does not ignore
+    tracked = _run(["git", "-C", str(ROOT), "ls-files", "--cached", "--others", "--exclude-standard"]).stdout.split()
     for name in tracked:
         if (ROOT / name).is_file():
             (source / name).parent.mkdir(parents=True, exist_ok=True)

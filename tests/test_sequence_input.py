@@ -50,7 +50,7 @@ def test_json_manifest_is_accepted(seq_dir):
     ({"static": [{"name": "x", "class": "floor", "mesh": "nope.obj"}]}, "nope.obj.*not found"),
     ({"frames": 7, "rigid": []}, r"motion.npz.*has 5 frames.*6"),
     ({"rigid": [{"name": "cup", "class": "cup", "mesh": "box.obj", "poses": "poses.npy", "colour": 1}]},
-     "rigid.0.colour"),
+     r"rigid\[0\]\.colour"),
 ])
 def test_bad_manifest_names_what_and_where(seq_dir, change, message):
     with pytest.raises(InputError, match=message):

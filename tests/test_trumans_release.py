@@ -10,7 +10,13 @@ from scenes.trumans import import_trumans, split_for
 from tests.conftest import CodeInPickle
 
 
-def _write_release(root, frames=(4, 3)):
+def write_release(root, object_name="bottle_01", segment_name="seg_a"):
+    """A release in the documented layout with a chosen object and first-segment name."""
+    root.mkdir(parents=True, exist_ok=True)
+    return _write_release(root, object_name=object_name, segment_name=segment_name)
+
+
+def _write_release(root, frames=(4, 3), object_name="bottle_01", segment_name="seg_a"):
     total = sum(frames)
     rng = np.random.default_rng(0)
     np.save(root / "human_pose.npy", rng.normal(size=(total, 63)) * 0.1)
@@ -18,7 +24,7 @@ def _write_release(root, frames=(4, 3)):
     np.save(root / "human_transl.npy", rng.normal(size=(total, 3)))
     np.save(root / "left_hand_pose.npy", np.zeros((total, 45)))
     np.save(root / "right_hand_pose.npy", np.zeros((total, 45)))
-    names = np.array(["seg_a"] * frames[0] + ["seg_b"] * frames[1])
+    names = np.array([segment_name] * frames[0] + ["seg_b"] * frames[1])
     np.save(root / "seg_name.npy", names)
     np.save(root / "frame_id.npy", np.concatenate([np.arange(f)[::-1] for f in frames]))  # out of order
     np.save(root / "scene_flag.npy", np.array([0] * frames[0] + [1] * frames[1]))
@@ -27,11 +33,12 @@ def _write_release(root, frames=(4, 3)):
     (root / "Object_all" / "Object_pose").mkdir(parents=True)
     (root / "Object_all" / "Object_mesh").mkdir(parents=True)
     trimesh.creation.box(extents=[0.1, 0.2, 0.1]).export(root / "Object_all" / "Object_mesh" / "bottle_01.obj")
-    track = {"bottle_01": {"location": np.tile([1.0, 2.0, 3.0], (frames[0], 1)),
+    track = {object_name: {"location": np.tile([1.0, 2.0, 3.0], (frames[0], 1)),
                            "rotation": np.zeros((frames[0], 3))}}
     arr = np.empty((), dtype=object)
     arr[()] = track
-    np.save(root / "Object_all" / "Object_pose" / "seg_a.npy", arr, allow_pickle=True)
+    if "/" not in segment_name and segment_name not in (".", ".."):
+        np.save(root / "Object_all" / "Object_pose" / f"{segment_name}.npy", arr, allow_pickle=True)
     return names
 
 

@@ -1,0 +1,458 @@
+"""The catalogue of careless and hostile input: one case per class, each ending in exit status 2
+and ONE line on stderr that names the file / field / frame, with nothing written outside the
+output folder. Process cases (signals, kills, concurrent runs) run the CLI as a subprocess and
+check that no process is left behind."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from tests.conftest import write_yaml, zero_motion
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# ---- a small valid sequence, mutated per case --------------------------------------------------
+def _base(tmp_path, standin_path=None, frames=6):
+    d = tmp_path / "in"
+    d.mkdir(exist_ok=True)
+    trimesh.creation.box(extents=(4, 4, 0.1)).export(d / "floor.obj")
+    trimesh.creation.box(extents=(0.2, 0.2, 0.2)).export(d / "cube.obj")
+    np.save(d / "poses.npy", np.tile(np.eye(4), (frames, 1, 1)))
+    data = {"format": "hsi-render/sequence-1", "name": "seq", "frames": frames, "fps": 30,
+            "static": [{"name": "floor", "class": "floor", "mesh": "floor.obj"}],
+            "rigid": [{"name": "cube", "class": "cup", "mesh": "cube.obj", "poses": "poses.npy"}]}
+    if standin_path is not None:
+        np.savez(d / "motion.npz", **zero_motion(frames))
+        data["human"] = {"model": str(standin_path), "motion": "motion.npz", "motion_format": "smplx"}
+    return d, data
+
+
+def _cli(capsys, *args):
+    """Run the CLI in this process: (status, stderr lines)."""
+    from render.cli import main
+
+    try:
+        status = main([str(a) for a in args])
+    except SystemExit as exc:  # argparse
+        status = exc.code
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    return status, err
+
+
+def _files_outside(tmp_path, allowed):
+    return [p for p in tmp_path.rglob("*") if p.is_file() and not any(a in p.parents for a in allowed)]
+
+
+def _assert_one_line(status, err, *needles):
+    assert status == 2, (status, err)
+    assert len(err) == 1, err
+    assert "Traceback" not in err[0]
+    for needle in needles:
+        assert needle in err[0], (needle, err[0])
+
+
+# ---- manifests, meshes, textures, lights, tracks -------------------------------------------------
+def _mutate_random_bytes(d, data):
+    (d / "s.yaml").write_bytes(os.urandom(256) + b"\xff\xfe")
+    return "s.yaml", ("not UTF-8",)
+
+
+def _mutate_yaml_syntax(d, data):
+    (d / "s.yaml").write_text("name: seq\nframes: 6\nstatic: [\n  - {name: a\n")
+    return "s.yaml", ("not valid YAML at line", "column")
+
+
+def _mutate_field(key, value, needles):
+    def mutate(d, data):
+        node = data
+        for part in key[:-1]:
+            node = node[part]
+        if value is None:
+            del node[key[-1]]
+        else:
+            node[key[-1]] = value
+        return None, needles
+    return mutate
+
+
+def _mutate_file(name, content, needles):
+    def mutate(d, data):
+        path = d / name
+        if isinstance(content, bytes):
+            path.write_bytes(content)
+        elif callable(content):
+            content(path)
+        return None, needles
+    return mutate
+
+
+def _with_texture(d, data):
+    (d / "tex.png").write_bytes(os.urandom(300))
+    data["static"][0]["material"] = {"texture": "tex.png"}
+    return None, ("tex.png", "cannot read texture")
+
+
+def _mesh_is_folder(d, data):
+    (d / "assets").mkdir()
+    data["static"][0]["mesh"] = "assets"
+    return None, ("assets", "is a folder, not a mesh file", "static[0].mesh")
+
+
+def _light(spec, needles):
+    def mutate(d, data):
+        data["lights"] = [spec]
+        return None, needles
+    return mutate
+
+
+def _pose_npz(**arrays):
+    def write(path):
+        with open(path, "wb") as fh:
+            np.savez(fh, **arrays)
+    return write
+
+
+def _rigid_poses_npz(arrays, needles):
+    def mutate(d, data):
+        _pose_npz(**arrays)(d / "poses.npz")
+        data["rigid"][0]["poses"] = "poses.npz"
+        return None, needles
+    return mutate
+
+
+def _non_rigid(matrix_fn, needles):
+    def mutate(d, data):
+        poses = np.tile(np.eye(4), (6, 1, 1))
+        matrix_fn(poses)
+        np.save(d / "poses.npy", poses)
+        return None, needles
+    return mutate
+
+
+def _urdf(text, needles, joints=None):
+    def mutate(d, data):
+        (d / "obj.urdf").write_text(text)
+        entry = {"name": "art", "class": "cabinet", "urdf": "obj.urdf"}
+        if joints is not None:
+            joints(d / "joints.npz")
+            entry["joints"] = "joints.npz"
+        data["articulated"] = [entry]
+        return None, needles
+    return mutate
+
+
+BOX_URDF = """<robot name="r"><link name="base"><visual><geometry><mesh filename="cube.obj"/></geometry></visual></link>
+<link name="door"><visual><geometry><mesh filename="cube.obj"/></geometry></visual></link>
+<joint name="hinge" type="revolute"><parent link="{parent}"/><child link="door"/><axis xyz="0 0 1"/>
+<limit lower="0" upper="1.5" effort="1" velocity="1"/></joint></robot>"""
+
+MANIFEST_CASES = {
+    "random-bytes manifest": _mutate_random_bytes,
+    "YAML syntax error, one line": _mutate_yaml_syntax,
+    "missing required field, static[0] path": _mutate_field(("static", 0, "mesh"), None, ("static[0].mesh", "Field required")),
+    "unknown class": _mutate_field(("rigid", 0, "class"), "spaceship", ("spaceship",)),
+    "escaping sequence name": _mutate_field(("name",), "../../ESCAPED_SEQ", ("cannot be used as a file name",)),
+    "missing mesh": _mutate_field(("static", 0, "mesh"), "nope.obj", ("nope.obj", "not found")),
+    "mesh is a folder": _mesh_is_folder,
+    "corrupt mesh": _mutate_file("floor.obj", b"v 1 2\nf 9 9 9\n" + os.urandom(64), ("floor.obj",)),
+    "corrupt texture": _with_texture,
+    "area light without centre": _light({"type": "area", "size": [1, 1]}, ("lights[0].center",)),
+    "point light without centre": _light({"type": "point"}, ("lights[0].center",)),
+    "envmap file missing": _light({"type": "envmap", "filename": "sky.exr"}, ("sky.exr", "lights[0].filename")),
+    "zero quaternion": _rigid_poses_npz({"location": np.zeros((6, 3)), "quaternion_wxyz": np.zeros((6, 4))},
+                                        ("quaternion_wxyz", "frame 0")),
+    "NaN quaternion": _rigid_poses_npz({"location": np.zeros((6, 3)),
+                                        "quaternion_wxyz": np.array([[1.0, 0, 0, 0]] * 3 + [[np.nan, 0, 0, 0]] * 3)},
+                                       ("quaternion_wxyz", "frame 3")),
+    "rotation of the wrong shape": _rigid_poses_npz({"location": np.zeros((6, 3)), "rotation_euler_xyz": np.zeros((6, 2))},
+                                                    ("rotation_euler_xyz", "(6, 2)")),
+    "location/rotation length mismatch": _rigid_poses_npz({"location": np.zeros((6, 3)), "rotation_euler_xyz": np.zeros((5, 3))},
+                                                          ("rotation_euler_xyz", "5 frames")),
+    "scaled pose (non-rigid)": _non_rigid(lambda p: p.__setitem__((2, 0, 0), 2.0), ("poses", "frame 2", "rigid")),
+    "sheared pose": _non_rigid(lambda p: p.__setitem__((4, 0, 1), 0.3), ("frame 4", "orthonormal")),
+    "zero rotation": _non_rigid(lambda p: p.__setitem__((1, slice(0, 3), slice(0, 3)), 0.0), ("frame 1",)),
+    "bad bottom row": _non_rigid(lambda p: p.__setitem__((5, 3, 0), 1.0), ("frame 5", "bottom row")),
+    "singular static transform": _mutate_field(("static", 0, "transform"), [[0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
+                                               ("static[0].transform", "singular")),
+    "URDF not XML": _urdf("this is not xml", ("obj.urdf", "not valid XML")),
+    "URDF joint with undefined parent link": _urdf(BOX_URDF.format(parent="ghost"), ("obj.urdf",)),
+    "joints file of random bytes": _urdf(BOX_URDF.format(parent="base"), ("joints.npz", "cannot read joint values"),
+                                         joints=lambda p: p.write_bytes(os.urandom(200))),
+    "joints file that is a plain .npy": _urdf(BOX_URDF.format(parent="base"), ("joints.npz", "plain .npy"),
+                                              joints=lambda p: open(p, "wb").write(b"") or np.save(open(p, "wb"), np.zeros(6))),
+    "(T, 2) joint track": _urdf(BOX_URDF.format(parent="base"), ("hinge", "(6, 2)"),
+                                joints=_pose_npz(hinge=np.zeros((6, 2)))),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MANIFEST_CASES))
+def test_bad_sequence_input_is_one_line_naming_where(tmp_path, capsys, case):
+    d, data = _base(tmp_path)
+    written, needles = MANIFEST_CASES[case](d, data)
+    manifest = d / "s.yaml"
+    if written is None:
+        write_yaml(manifest, data)
+    status, err = _cli(capsys, "render", manifest, "--out", tmp_path / "out", "--res", "16x12", "--spp", "1",
+                       "--quiet", "--passes", "depth,instance")
+    _assert_one_line(status, err, *needles)
+    assert not _files_outside(tmp_path, [d, tmp_path / "out"])
+
+
+HUMAN_CASES = {
+    "NaN betas": ({"betas": np.array([np.nan] * 10)}, ("betas", "NaN")),
+    "2-D betas": ({"betas": np.zeros((6, 10))}, ("betas", "(6, 10)")),
+    "12-wide hand pose without use_pca": ({"left_hand_pose": np.zeros((6, 12))}, ("left_hand_pose", "use_pca")),
+    "expression beyond the model": ({"expression": np.zeros((6, 500))}, ("expression", "500 coefficients")),
+}
+
+
+@pytest.mark.parametrize("case", sorted(HUMAN_CASES))
+def test_bad_motion_is_one_line_naming_the_field(tmp_path, capsys, standin_path, case):
+    d, data = _base(tmp_path, standin_path)
+    overrides, needles = HUMAN_CASES[case]
+    np.savez(d / "motion.npz", **zero_motion(6, **overrides))
+    write_yaml(d / "s.yaml", data)
+    status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", "--res", "16x12", "--spp", "1",
+                       "--quiet", "--camera", _camera(tmp_path, 16, 12))
+    _assert_one_line(status, err, "motion.npz", *needles)
+
+
+def test_corrupt_actions_file(tmp_path, capsys):
+    d, data = _base(tmp_path)
+    (d / "actions.npy").write_bytes(os.urandom(128))
+    data["actions"] = {"names": ["walk"], "labels": "actions.npy"}
+    write_yaml(d / "s.yaml", data)
+    status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", "--quiet")
+    _assert_one_line(status, err, "actions.npy", "actions.labels")
+
+
+# ---- command-line values -----------------------------------------------------------------------
+CLI_CASES = {
+    "--spp 0": (["render", "{seq}", "--spp", "0"], "--spp"),
+    "negative --max-depth": (["render", "{seq}", "--max-depth", "-1"], "--max-depth"),
+    "--res 0x0": (["render", "{seq}", "--res", "0x0"], "--res"),
+    "absurd --res": (["render", "{seq}", "--res", "100000x100000"], "--res"),
+    "too big for memory": (["render", "{seq}", "--res", "16000x12000"], "GiB"),
+    "--frames reversed": (["render", "{seq}", "--frames", "5:2"], "--frames"),
+    "--frames outside the sequence": (["render", "{seq}", "--frames", "10:20"], "frame 10"),
+    "--passes ,": (["render", "{seq}", "--passes", ","], "--passes"),
+    "--exposure nan": (["render", "{seq}", "--exposure", "nan"], "--exposure"),
+    "scalar variant": (["render", "{seq}", "--variant", "scalar_rgb"], "--variant"),
+    "--chunk 0": (["batch", "{dir}", "--chunk", "0"], "--chunk"),
+    "--workers 0": (["batch", "{dir}", "--workers", "0"], "--workers"),
+    "--proposals 0": (["camera", "{seq}", "--proposals", "0"], "--proposals"),
+    "--keyframe-interval 0": (["camera", "{seq}", "--keyframe-interval", "0"], "--keyframe-interval"),
+    "augment --scale 0": (["augment", "{seq}", "--object", "cube", "--scale", "0"], "--scale"),
+    "augment --scale abc": (["augment", "{seq}", "--object", "cube", "--scale", "abc"], "--scale"),
+    "augment --scale 1,2": (["augment", "{seq}", "--object", "cube", "--scale", "1,2"], "--scale"),
+    "augment --window -5": (["augment", "{seq}", "--object", "cube", "--window", "-5"], "--window"),
+    "annotate --distance -1": (["annotate", "{seq}", "--distance", "-1"], "--distance"),
+    "malformed --splits": (["import-trumans", "{dir}", "--splits", "train=1-"], "--splits"),
+    "folder with two manifests": (["render", "{dir2}"], "2 sequence manifests"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CLI_CASES))
+def test_bad_command_line_values_are_refused_before_work(tmp_path, capsys, case):
+    d, data = _base(tmp_path)
+    write_yaml(d / "s.yaml", data)
+    two = tmp_path / "two"
+    two.mkdir()
+    write_yaml(two / "a.yaml", data)
+    write_yaml(two / "b.yaml", dict(data, name="other"))
+    args, needle = CLI_CASES[case]
+    args = [a.format(seq=d / "s.yaml", dir=d, dir2=two) for a in args] + ["--out", str(tmp_path / "out")]
+    t0 = time.perf_counter()
+    status, err = _cli(capsys, *args)
+    _assert_one_line(status, err, needle)
+    assert time.perf_counter() - t0 < 30  # refused up front, not after the set-up (a loose bound)
+
+
+# ---- camera files, output folders, check ---------------------------------------------------------
+def _camera(tmp_path, w, h, K=None, m=None, name="cam.json"):
+    from scenes.pinhole import intrinsics_from_fov, look_at
+
+    K = intrinsics_from_fov(max(w, 1), max(h, 1), 60) if K is None else K
+    m = look_at([3, 3, 2], [0, 0, 0]) if m is None else m
+    path = tmp_path / name
+    path.write_text(json.dumps({"width": w, "height": h, "frames": [{"frame": 0, "K": np.asarray(K).tolist(),
+                                                                     "world_to_camera": np.asarray(m).tolist()}]}))
+    return path
+
+
+@pytest.mark.parametrize("case, K, m, size, needle", [
+    ("NaN in K", np.full((3, 3), np.nan), None, (16, 12), "K"),
+    ("singular K", np.zeros((3, 3)), None, (16, 12), "K"),
+    ("width 0", None, None, (0, 12), "width"),
+    ("non-rigid world_to_camera", None, np.diag([2.0, 2, 2, 1]), (16, 12), "world_to_camera"),
+    ("singular world_to_camera", None, np.diag([0.0, 0, 0, 1]), (16, 12), "world_to_camera"),
+])
+def test_bad_camera_files(tmp_path, capsys, case, K, m, size, needle):
+    d, data = _base(tmp_path)
+    write_yaml(d / "s.yaml", data)
+    cam = _camera(tmp_path, *size, K=K, m=m)
+    status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", "--camera", cam, "--quiet")
+    _assert_one_line(status, err, "cam.json", needle)
+
+
+def test_output_folder_that_is_a_file(tmp_path, capsys):
+    d, data = _base(tmp_path)
+    write_yaml(d / "s.yaml", data)
+    (tmp_path / "out").write_text("a file")
+    status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out")
+    _assert_one_line(status, err, "output folder is a file")
+
+
+def test_output_folder_that_cannot_be_created(tmp_path, capsys):
+    d, data = _base(tmp_path)
+    write_yaml(d / "s.yaml", data)
+    status, err = _cli(capsys, "render", d / "s.yaml", "--out", "/proc/hsi-render-cannot-write-here")
+    _assert_one_line(status, err, "cannot create the output folder")
+
+
+def test_full_disk_is_one_line_and_leaves_no_temporary(tmp_path, monkeypatch):
+    import errno
+
+    from scenes.errors import InputError
+    from scenes.io_utils import write_json
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", full)
+    with pytest.raises(InputError, match="no space left") as info:
+        write_json(tmp_path / "a.json", {"x": 1})
+    assert "a.json" in str(info.value) and not list(tmp_path.iterdir())
+
+
+def test_check_refuses_a_missing_folder_and_reports_corrupt_files(tmp_path, capsys, demo_manifest):
+    status, err = _cli(capsys, "check", tmp_path / "nowhere")
+    _assert_one_line(status, err, "nowhere", "not found")
+    out = tmp_path / "r"
+    _cli(capsys, "render", demo_manifest, "--out", out, "--res", "24x18", "--spp", "1", "--frames", "0:2", "--quiet")
+    (out / "rgb" / "000000.png").write_bytes((out / "rgb" / "000000.png").read_bytes()[:60])  # truncated
+    (out / "preview" / "depth" / "000001.png").write_bytes(os.urandom(100))
+    from render.check import check_output
+
+    _, problems = check_output(out)
+    assert any("rgb/000000.png corrupt" in p for p in problems) and any("depth/000001.png corrupt" in p for p in problems)
+    (out / "camera.json").write_text("{ not json")
+    _, problems = check_output(out)
+    assert problems and "corrupt camera.json" in problems[0]
+
+
+def test_odd_resolution_writes_a_real_mp4(tmp_path, capsys, demo_manifest):
+    out = tmp_path / "r"
+    status, _ = _cli(capsys, "render", demo_manifest, "--out", out, "--res", "65x49", "--spp", "1",
+                     "--frames", "0:2", "--quiet")
+    assert status == 0 and (out / "preview.mp4").stat().st_size > 1000
+
+
+# ---- names from data never leave the output folder ------------------------------------------------
+def test_import_trumans_refuses_escaping_names(tmp_path, capsys):
+    """A release whose object name is '../../x/ESCAPED' and whose segment is '..': refused, and
+    nothing lands outside --out."""
+    from tests.test_trumans_release import write_release
+
+    root = tmp_path / "release"
+    write_release(root, object_name="../../x/ESCAPED")
+    status, err = _cli(capsys, "import-trumans", root, "--out", tmp_path / "out")
+    _assert_one_line(status, err, "ESCAPED", "cannot be used as a file name")
+    assert not _files_outside(tmp_path, [root, tmp_path / "out"])
+    root2 = tmp_path / "release2"
+    write_release(root2, segment_name="..")
+    status, err = _cli(capsys, "import-trumans", root2, "--out", tmp_path / "out2")
+    _assert_one_line(status, err, "segment name")
+    assert not _files_outside(tmp_path, [root, root2, tmp_path / "out", tmp_path / "out2"])
+
+
+def test_batch_reports_bad_manifests_and_never_writes_outside(tmp_path, capsys):
+    d, data = _base(tmp_path)
+    write_yaml(d / "good.yaml", data)
+    write_yaml(d / "escape.yaml", dict(data, name="../../ESCAPED_SEQ"))
+    (d / "broken.yaml").write_text("format: hsi-render/sequence-1\nname: [unclosed\n")
+    status, _ = _cli(capsys, "batch", d, "--out", tmp_path / "out", "--res", "16x12", "--spp", "1", "--quiet",
+                     "--passes", "depth,instance")
+    failures = json.loads((tmp_path / "out" / "failures.json").read_text())
+    failed = {f["unit"]["manifest"].split("/")[-1]: f["error"] for f in failures}
+    assert status == 1 and set(failed) == {"escape.yaml", "broken.yaml"}
+    assert "line" in failed["broken.yaml"] and "file name" in failed["escape.yaml"]
+    assert (tmp_path / "out" / "seq" / "exr" / "000005.exr").is_file()
+    assert not _files_outside(tmp_path, [d, tmp_path / "out"])
+
+
+# ---- processes: signals, kills, concurrent runs --------------------------------------------------
+def _hsi(*args, **kwargs):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "render.cli", *map(str, args)], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+def _children_alive(pid):
+    out = subprocess.run(["ps", "-eo", "pid,ppid,args"], capture_output=True, text=True).stdout
+    return [line for line in out.splitlines()[1:] if f"hsi-render-marker-{pid}" in line or
+            (line.split()[1] == str(pid) and "python" in line)]
+
+
+def _wait_for(predicate, timeout=120.0):
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < timeout:
+        if predicate():
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def test_sigterm_stops_render_cleanly(tmp_path, demo_manifest):
+    out = tmp_path / "r"
+    proc = _hsi("render", demo_manifest, "--out", out, "--res", "64x48", "--spp", "4", "--quiet")
+    assert _wait_for(lambda: len(list((out / "exr").glob("*.exr"))) >= 2), proc.communicate()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    lines = [line for line in err.splitlines() if line.strip() and "Warp" not in line and "Module " not in line]
+    assert proc.returncode == 143 and "Traceback" not in err
+    assert lines[-1].startswith("hsi-render: stopped by SIGTERM")
+    assert not list(out.rglob(".*.tmp-*"))
+
+
+def test_batch_workers_die_with_a_killed_parent_and_a_second_run_is_refused(tmp_path, demo_manifest):
+    import yaml
+
+    data_dir = tmp_path / "data"
+    data_dir.mkdir()
+    data = yaml.safe_load(demo_manifest.read_text())
+    for key in ("static", "rigid", "articulated"):
+        for entry in data.get(key, []):
+            for field in ("mesh", "poses", "urdf", "joints"):
+                if isinstance(entry.get(field), str):
+                    entry[field] = str((demo_manifest.parent / entry[field]).resolve())
+            if isinstance(entry.get("material"), dict) and entry["material"].get("texture"):
+                entry["material"]["texture"] = str((demo_manifest.parent / entry["material"]["texture"]).resolve())
+    for key in ("model", "motion"):
+        data["human"][key] = str((demo_manifest.parent / data["human"][key]).resolve())
+    data["actions"]["labels"] = str((demo_manifest.parent / data["actions"]["labels"]).resolve())
+    write_yaml(data_dir / "s.yaml", data)
+    out = tmp_path / "out"
+    proc = _hsi("batch", data_dir, "--out", out, "--res", "32x24", "--spp", "2", "--chunk", "2", "--quiet")
+    assert _wait_for(lambda: (out / "demo" / "camera.json").is_file()), proc.communicate()
+    # a second run on the same folder refuses at once
+    second = _hsi("batch", data_dir, "--out", out, "--quiet")
+    _, err2 = second.communicate(timeout=120)
+    assert second.returncode == 2 and "another hsi-render batch" in err2 and "Traceback" not in err2
+    workers = lambda: [l for l in subprocess.run(["ps", "-eo", "pid,ppid,args"], capture_output=True, text=True)
+                       .stdout.splitlines() if l.split()[1] == str(proc.pid)]  # noqa: E731
+    assert _wait_for(lambda: any("multiprocessing" in l for l in workers()))
+    worker_pids = [int(l.split()[0]) for l in workers() if "multiprocessing" in l]
+    proc.kill()
+    proc.communicate(timeout=30)
+    alive = lambda: [p for p in worker_pids if os.path.exists(f"/proc/{p}") and  # noqa: E731
+                     "Z" not in open(f"/proc/{p}/stat").read().split()[2]]
+    assert _wait_for(lambda: not alive(), timeout=10), f"workers {alive()} outlived their parent"
