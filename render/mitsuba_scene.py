@@ -1,8 +1,10 @@
 """The path-tracing scene of a sequence: built once with `mi.load_dict`, then updated per frame.
 
-Rigid objects and articulated links each sit in a shapegroup and are moved by their instance
-transform; only the body's vertices are rewritten. Static geometry is plain meshes, or one
-shapegroup above STATIC_FLAT_MAX_TRIANGLES. Mitsuba 3.9.1 re-commits every BVH of the scene on
+Up to STATIC_FLAT_MAX_TRIANGLES of static geometry the scene is flat: plain meshes, moving ones
+rewritten per frame (the old way; instancing would put a nested call on every ray's path for no
+saving, since the flat top level is rebuilt on any update). Above it, the static geometry is one
+shapegroup and each rigid object or articulated link a shapegroup moved by its instance
+transform; only the body's vertices are rewritten. Mitsuba 3.9.1 re-commits every BVH of the scene on
 an update (a group's at Embree's medium quality, ~0.2 µs per triangle; the top level's at high
 quality, ~0.8 µs), so this scene is updated only when RGB (or albedo) is rendered; ground truth
 uses scenes.ray_scenes, which never rebuilds the static geometry. Reloading per frame instead leaks memory (Mitsuba issue 1890).
@@ -107,7 +109,8 @@ class MitsubaScene:
         self.width, self.height = width, height
         scene_dict = {"type": "scene"}
         static_group = {"type": "shapegroup"}
-        self._moving = []  # (key, instance, part index whose transform the merged group follows)
+        self._moving = []     # (key, instance, part index whose transform the merged group follows)
+        self._rewritten = []  # (key, instance, part index, part-space vertices): flat moving meshes
         frame0 = assembler.frame(0)
         bsdfs = {}  # material key -> one loaded BSDF, shared
         static_triangles = sum(len(p.faces) for i in assembler.instances if not i.dynamic for p in i.parts)
@@ -122,11 +125,21 @@ class MitsubaScene:
                 bsdfs[mat_key] = mi.load_dict(bsdf_for(mi, parts[0].material, inst.class_name, uv_wanted))
             props = mi.Properties()
             props["bsdf"] = bsdfs[mat_key]
-            if inst.emission is not None:  # emitters cannot be instanced: world-space mesh
-                props["emitter"] = mi.load_dict({"type": "area", "radiance": {
-                    "type": "rgb", "value": list(inst.emission)}})
-                scene_dict[key] = make_mesh(mi, key, transform_points(mats[p0], parts[0].vertices), parts[0].faces,
-                                            props=props)
+            if inst.emission is not None:
+                # Mitsuba's rectangle over the same quad the ground truth casts against (centred,
+                # facing -z): its analytic sampling measured 5 % faster than a 2-triangle mesh.
+                v = parts[0].vertices
+                T = mi.ScalarTransform4f
+                to_world = T(np.asarray(mats[p0], np.float64).tolist()) @ T().rotate([1, 0, 0], 180.0) @ \
+                    T().scale([float(np.ptp(v[:, 0])) / 2, float(np.ptp(v[:, 1])) / 2, 1.0])
+                scene_dict[key] = {"type": "rectangle", "to_world": to_world, "bsdf": bsdfs[mat_key],
+                                   "emitter": {"type": "area", "radiance": {"type": "rgb", "value": list(inst.emission)}}}
+            elif inst.dynamic and not self.static_instanced:
+                # With flat static meshes every update rebuilds the top level anyway: moving parts
+                # as plain meshes too (world vertices rewritten), no instance on any ray's path.
+                vertices, faces, uv = _concatenate(parts, None, uv_wanted)
+                scene_dict[key] = make_mesh(mi, key, transform_points(mats[p0], vertices), faces, uv=uv, props=props)
+                self._rewritten.append((key, inst, p0, vertices))
             elif inst.dynamic:  # parts of one link move together: one mesh in that link's frame
                 vertices, faces, uv = _concatenate(parts, None, uv_wanted)
                 scene_dict[f"{key}_group"] = {"type": "shapegroup", key: make_mesh(
@@ -193,6 +206,8 @@ class MitsubaScene:
         mi = self.mi
         for key, inst, p in self._moving:
             self.params[f"{key}_inst.to_world"] = matrix_param(mi, frame_state.part_transforms[inst.id][p])
+        for key, inst, p, vertices in self._rewritten:
+            set_mesh_vertices(mi, self.params, key, transform_points(frame_state.part_transforms[inst.id][p], vertices))
         if frame_state.body is not None:
             set_mesh_vertices(mi, self.params, "human", frame_state.body.vertices, frame_state.body.normals)
         self._set_sensor(camera)

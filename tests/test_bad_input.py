@@ -456,3 +456,51 @@ def test_batch_workers_die_with_a_killed_parent_and_a_second_run_is_refused(tmp_
     alive = lambda: [p for p in worker_pids if os.path.exists(f"/proc/{p}") and  # noqa: E731
                      "Z" not in open(f"/proc/{p}/stat").read().split()[2]]
     assert _wait_for(lambda: not alive(), timeout=10), f"workers {alive()} outlived their parent"
+
+
+def test_sweep_removes_only_temporaries_of_dead_processes(tmp_path):
+    from scenes.io_utils import sweep_temporaries
+
+    live = tmp_path / f".a.exr.tmp-{os.getpid()}.exr"            # this process: alive
+    dead_pid = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                              text=True).stdout.strip()
+    dead = tmp_path / f".b.exr.tmp-{dead_pid}.exr"
+    live.write_text("x")
+    dead.write_text("x")
+    removed = sweep_temporaries(tmp_path)
+    assert removed == [dead] and live.exists() and not dead.exists()
+
+
+def test_corrupt_release_object_pose_is_an_input_error(tmp_path, capsys):
+    from tests.test_trumans_release import write_release
+
+    root = tmp_path / "release"
+    write_release(root)
+    (root / "Object_all" / "Object_pose" / "seg_a.npy").write_bytes(b"\x93NUMPY" + os.urandom(120))
+    status, err = _cli(capsys, "import-trumans", root, "--out", tmp_path / "out")
+    _assert_one_line(status, err, "seg_a.npy")
+
+
+def test_a_folder_with_one_manifest_is_the_sequence(tmp_path, capsys):
+    d, data = _base(tmp_path)
+    write_yaml(d / "s.yaml", data)
+    status, err = _cli(capsys, "render", d, "--out", tmp_path / "out", "--res", "16x12", "--spp", "1", "--quiet",
+                       "--passes", "depth,instance")
+    assert status == 0 and (tmp_path / "out" / "exr" / "000005.exr").is_file(), err
+
+
+def test_listed_variants_work_or_say_why_in_one_line(tmp_path, capsys):
+    """llvm_ad_spectral renders; cuda_* without a GPU is one line (on a GPU machine: renders)."""
+    from PIL import Image
+
+    d, data = _base(tmp_path)
+    data["lights"] = [{"type": "constant", "radiance": 1.0}]
+    write_yaml(d / "s.yaml", data)
+    status, err = _cli(capsys, "preview", d / "s.yaml", "--frame", "0", "--out", tmp_path / "spectral.png",
+                       "--res", "24x18", "--spp", "4", "--variant", "llvm_ad_spectral")
+    assert status == 0, err
+    assert np.asarray(Image.open(tmp_path / "spectral.png")).mean() > 20
+    status, err = _cli(capsys, "preview", d / "s.yaml", "--frame", "0", "--out", tmp_path / "cuda.png",
+                       "--res", "24x18", "--spp", "4", "--variant", "cuda_ad_rgb")
+    if status != 0:
+        _assert_one_line(status, err, "cuda_ad_rgb", "GPU")

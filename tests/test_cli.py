@@ -3,9 +3,8 @@ import json
 import subprocess
 import sys
 
-import pytest
-
 import numpy as np
+import pytest
 
 from render.cli import main
 
