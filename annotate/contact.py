@@ -16,7 +16,7 @@ import numpy as np
 
 from scenes.conventions import transform_points
 
-from scenes.geometry_queries import MeshQuery, is_watertight
+from scenes.engines.geometry_queries import MeshQuery, is_watertight
 
 log = logging.getLogger(__name__)
 

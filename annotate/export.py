@@ -64,7 +64,7 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
                                               "non_watertight": annotator.non_watertight})
         penetration.plot(summary, out / "plots" / "penetration")
         if cameras is not None:
-            from scenes.ray_scenes import RayScenes
+            from scenes.engines.ray_scenes import RayScenes
 
             t0 = time.perf_counter()
             kp = project_keypoints(RayScenes(assembler, variant), assembler, cameras, frames)

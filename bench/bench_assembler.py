@@ -12,7 +12,7 @@ def run():
     import yaml
 
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     if not ROOM.is_file():
         return {"benchmark": "assembler_room", "skipped": f"{ROOM} not found"}

@@ -9,8 +9,8 @@ def run(frames=1000):
     import tempfile
     from pathlib import Path
 
-    from scenes.body_model import BodyModel
-    from scenes.standin_model import write_standin
+    from scenes.body.body_model import BodyModel
+    from scenes.body.standin_model import write_standin
 
     model = BodyModel.load(write_standin(Path(tempfile.mkdtemp()) / "SMPLX_NEUTRAL.npz"))
     rng = np.random.default_rng(0)

@@ -8,8 +8,8 @@ from bench.common import demo_sequence, machine
 def run(frames=18000):
     from camera.planner import PlannerConfig, plan_sequence
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
-    from scenes.ray_scenes import RayScenes
+    from scenes.sequence.manifest import load_sequence
+    from scenes.engines.ray_scenes import RayScenes
 
     manifest, _ = demo_sequence(frames)
     assembler = SceneAssembler(load_sequence(manifest))

@@ -28,7 +28,7 @@ def run(frames=120):
     from annotate.contact import ContactAnnotator
     from scenes.assembler import SceneAssembler
     from scenes.conventions import transform_points
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     manifest, _ = demo_sequence(frames)
     assembler = SceneAssembler(load_sequence(manifest))

@@ -12,7 +12,7 @@ def run(frames=120):
     from annotate.contact import ContactAnnotator
     from render.renderer import FrameRenderer, RenderSettings, plan_cameras
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     manifest, _ = demo_sequence(120)
     assembler = SceneAssembler(load_sequence(manifest))

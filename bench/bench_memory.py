@@ -9,7 +9,7 @@ from bench.common import demo_sequence, machine, rss_mib
 def run(frames=300, res=(320, 240)):
     from render.renderer import FrameRenderer, RenderSettings, fixed_camera
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     manifest, _ = demo_sequence(frames)
     assembler = SceneAssembler(load_sequence(manifest))

@@ -51,7 +51,7 @@ def _plain_scene(mi, assembler, frame, camera, folder):
 def run(frames=(30, 60)):
     from render.renderer import FrameRenderer, RenderSettings, plan_cameras
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     manifest, folder = demo_sequence(120)
     _one_light(manifest)

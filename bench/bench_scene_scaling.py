@@ -58,7 +58,7 @@ def scaling_sequence(root, level, frames):
 def flat_baseline_update(assembler, frames):
     """The previous design: one flat scene, moving vertices rewritten, whole-BVH rebuild."""
     from scenes.conventions import transform_points
-    from scenes.mitsuba_runtime import init_mitsuba, make_mesh, set_mesh_vertices
+    from scenes.engines.mitsuba_runtime import init_mitsuba, make_mesh, set_mesh_vertices
 
     mi = init_mitsuba()
     scene_dict, moving = {"type": "scene"}, []
@@ -88,7 +88,7 @@ def flat_baseline_update(assembler, frames):
 def measure_level(level, frames=24):
     from render.renderer import FrameRenderer, RenderSettings, fixed_camera
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     root = Path(tempfile.mkdtemp(prefix=f"hsi-scaling-{level}-"))
     assembler = SceneAssembler(load_sequence(scaling_sequence(root, level, frames)))

@@ -8,7 +8,7 @@ the facing angle is unwrapped first so smoothing never averages across ±π.
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from scenes.smplx_layout import JOINT_INDEX
+from scenes.body.smplx_layout import JOINT_INDEX
 
 
 def human_frames(joints, sigma_frames=15.0):

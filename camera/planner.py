@@ -7,7 +7,7 @@ import numpy as np
 
 from scenes.conventions import transform_points
 from scenes.pinhole import intrinsics_from_fov
-from scenes.smplx_layout import HAND_JOINT_SETS
+from scenes.body.smplx_layout import HAND_JOINT_SETS
 
 from .dp import viterbi
 from .human_frame import human_frames, ring_positions
@@ -46,7 +46,7 @@ class PlanResult:
 
 def _dynamic_trees(assembler):
     """Per dynamic part: (instance, part index, BVH in part space) for closest points."""
-    from scenes.geometry_queries import MeshQuery
+    from scenes.engines.geometry_queries import MeshQuery
 
     return [(inst, p, MeshQuery(part.vertices, part.faces))
             for inst in assembler.instances if inst.dynamic for p, part in enumerate(inst.parts)]
@@ -148,7 +148,7 @@ def thresholds_for(counts, valid, joint_count, fraction):
 
 
 def plan_sequence(assembler, cfg: PlannerConfig | None = None, variant="llvm_ad_rgb", scenes=None) -> PlanResult:
-    from scenes.ray_scenes import RayScenes
+    from scenes.engines.ray_scenes import RayScenes
 
     cfg = cfg or PlannerConfig()
     timings = {}

@@ -188,7 +188,7 @@ def _init_worker(options, threads):
     _worker_state["options"] = options
     _worker_state["threads"] = threads
     # Dr.Jit's thread count must be set before the first scene of the process (cores / workers).
-    from scenes.mitsuba_runtime import init_mitsuba
+    from scenes.engines.mitsuba_runtime import init_mitsuba
 
     try:
         init_mitsuba(options.render.variant, threads)
@@ -203,7 +203,7 @@ def _settings(options, threads):
 def _prepare(unit, out_dir, settings):
     from annotate.export import annotate_sequence
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     from scenes.pinhole import cameras_json
 
@@ -238,7 +238,7 @@ def _chunk(unit, out_dir, settings):
     if cached is None or cached[0] != unit.manifest:
         t_setup = time.perf_counter()
         from scenes.assembler import SceneAssembler
-        from scenes.manifest import load_sequence
+        from scenes.sequence.manifest import load_sequence
 
         assembler = SceneAssembler(load_sequence(unit.manifest))
         renderer = FrameRenderer(assembler, settings)  # the scene is built once per sequence per worker

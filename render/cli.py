@@ -75,7 +75,7 @@ def cmd_preview(args):
 def cmd_export(args):
     from scenes.assembler import SceneAssembler
     from scenes.export_gltf import export_frame
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     assembler = SceneAssembler(load_sequence(args.sequence))
     if not 0 <= args.frame < assembler.frames:
@@ -85,7 +85,7 @@ def cmd_export(args):
 
 
 def cmd_import_trumans(args):
-    from scenes.trumans import import_trumans
+    from scenes.importers.trumans import import_trumans
 
     paths = import_trumans(args.root, args.out, args.model, args.segment, args.scene, args.scene_id, args.splits)
     for p in paths:
@@ -97,7 +97,7 @@ def cmd_camera(args):
     from camera.planner import PlannerConfig, plan_sequence
     from scenes.assembler import SceneAssembler
     from scenes.io_utils import write_json
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import cameras_json
 
     assembler = SceneAssembler(load_sequence(args.sequence))
@@ -114,7 +114,7 @@ def cmd_annotate(args):
     from annotate.contact import ContactConfig
     from annotate.export import annotate_sequence
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import cameras_for_frames
 
     assembler = SceneAssembler(load_sequence(args.sequence))
@@ -269,7 +269,7 @@ def main(argv=None):
 
     from scenes.errors import InputError
     from scenes.io_utils import check_output_folder, remove_active_temporaries
-    from scenes.mitsuba_runtime import BackendError
+    from scenes.engines.mitsuba_runtime import BackendError
 
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")

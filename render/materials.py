@@ -12,7 +12,7 @@ DEFAULT_COLOR = (0.6, 0.6, 0.6)
 
 
 def _effective(material, class_name):
-    from scenes.meshes import Material
+    from scenes.importers.meshes import Material
 
     material = material or Material(base_color=CLASS_BASE_COLOR.get(class_name, DEFAULT_COLOR))
     is_default = material.texture is None and tuple(material.base_color) == (0.6, 0.6, 0.6) and not material.name

@@ -7,14 +7,14 @@ shapegroup and each rigid object or articulated link a shapegroup moved by its i
 transform; only the body's vertices are rewritten. Mitsuba 3.9.1 re-commits every BVH of the scene on
 an update (a group's at Embree's medium quality, ~0.2 µs per triangle; the top level's at high
 quality, ~0.8 µs), so this scene is updated only when RGB (or albedo) is rendered; ground truth
-uses scenes.ray_scenes, which never rebuilds the static geometry. Reloading per frame instead leaks memory (Mitsuba issue 1890).
+uses scenes.engines.ray_scenes, which never rebuilds the static geometry. Reloading per frame instead leaks memory (Mitsuba issue 1890).
 """
 import numpy as np
 
 from scenes.conventions import OPENCV_TO_MITSUBA_CAMERA, transform_points
 from scenes.errors import InputError
-from scenes.mitsuba_runtime import init_mitsuba, make_mesh, set_mesh_vertices
-from scenes.ray_scenes import _mitsuba_uv, matrix_param, matrix_param_scalar
+from scenes.engines.mitsuba_runtime import init_mitsuba, make_mesh, set_mesh_vertices
+from scenes.engines.ray_scenes import _mitsuba_uv, matrix_param, matrix_param_scalar
 
 from .materials import bsdf_for, material_key
 
@@ -177,7 +177,7 @@ class MitsubaScene:
         self.current_frame = None
 
     def _emitters(self):
-        """Non-geometric lights (area lights are instances of class `light`, see scenes.manifest)."""
+        """Non-geometric lights (area lights are instances of class `light`, see scenes.sequence.manifest)."""
         lights = self.sequence.manifest.lights
         if not lights:
             return {"ambient": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}}}

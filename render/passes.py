@@ -31,7 +31,7 @@ class GroundTruth:
 
 def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, body_normals=None,
                       albedo_scene=None) -> GroundTruth:
-    """scenes: a scenes.ray_scenes.RayScenes at this frame. vertex_part (V,) / vertex_contact
+    """scenes: a scenes.engines.ray_scenes.RayScenes at this frame. vertex_part (V,) / vertex_contact
     (V,) per-body-vertex labels (uint32; 0 = none); body_normals (V, 3): the body's vertex
     normals this frame, interpolated at body hits (the other meshes are flat-shaded, so their
     normal is the face normal). albedo_scene: the path-tracing scene at this frame (it holds

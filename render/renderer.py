@@ -7,7 +7,7 @@ import numpy as np
 
 from scenes.assembler import SceneAssembler
 from scenes.io_utils import write_json
-from scenes.manifest import load_sequence
+from scenes.sequence.manifest import load_sequence
 from scenes.pinhole import PinholeCamera, cameras_for_frames, cameras_json, intrinsics_from_fov, look_at
 
 from . import writers
@@ -92,7 +92,7 @@ class FrameRenderer:
 
     def __init__(self, assembler, settings: RenderSettings, camera=None):
         """camera: the first frame's camera (its principal point configures the RGB sensor)."""
-        from scenes.ray_scenes import RayScenes
+        from scenes.engines.ray_scenes import RayScenes
 
         from .mitsuba_scene import MitsubaScene
 
@@ -109,7 +109,7 @@ class FrameRenderer:
                 threads=settings.threads, rfilter=settings.rfilter, camera=cam)
             if camera is not None:
                 self.rgb_scene = self._make_rgb_scene(camera)
-        from scenes.mitsuba_runtime import init_mitsuba
+        from scenes.engines.mitsuba_runtime import init_mitsuba
 
         init_mitsuba(settings.variant, settings.threads)
         self.ray_scenes = RayScenes(assembler, settings.variant)

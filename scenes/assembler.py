@@ -8,9 +8,9 @@ from functools import cached_property
 
 import numpy as np
 
-from .body_model import BodyModel
-from .conventions import transform_points, transform_vectors
-from .manifest import Instance, Sequence
+from scenes.body.body_model import BodyModel
+from scenes.conventions import transform_points, transform_vectors
+from scenes.sequence.manifest import Instance, Sequence
 
 BODY_BLOCK = 16  # frames evaluated together (and cached, two blocks) by the body model
 
@@ -55,7 +55,7 @@ class SceneAssembler:
     def _check_motion_fits(self, model):
         """Shape/expression coefficients beyond what the model file has would be dropped (or
         crash the blend shapes): an error naming the motion file instead."""
-        from .errors import InputError
+        from scenes.errors import InputError
 
         human = self.sequence.human
         where = self.sequence.path.parent / self.sequence.manifest.human.motion

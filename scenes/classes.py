@@ -2,7 +2,7 @@
 
 Ids are stable: append new classes at the end, never renumber. 0 is background.
 """
-from .errors import InputError
+from scenes.errors import InputError
 
 # (id, name, articulated) — articulated per B.3 ([a] vs [r]); scene classes are not objects.
 CLASS_TABLE = (

@@ -11,13 +11,13 @@ import trimesh
 import yaml
 from scipy.spatial.transform import Rotation
 
-from .body_model import BodyModel
-from .conventions import Y_UP_TO_Z_UP, transform_points
-from .io_utils import atomic_path, write_text
-from .motion import save_motion
-from .pose_tracks import save_pose_track
-from .smplx_layout import JOINT_INDEX
-from .standin_model import write_standin
+from scenes.body.body_model import BodyModel
+from scenes.conventions import Y_UP_TO_Z_UP, transform_points
+from scenes.io_utils import atomic_path, write_text
+from scenes.sequence.motion import save_motion
+from scenes.sequence.pose_tracks import save_pose_track
+from scenes.body.smplx_layout import JOINT_INDEX
+from scenes.body.standin_model import write_standin
 
 ROOM = 6.0          # square room side, metres
 WALL_HEIGHT = 2.6
@@ -225,7 +225,7 @@ def _hand_frames(joints):
 def _grip_offset(model, vertices, hand, radius=0.035, distance=0.05):
     """Horizontal offset from the hand joint to the bottle's axis: of 16 directions, the one whose
     cylinder holds the fewest right-hand vertices (the palm side, with the fingers around it)."""
-    from .smplx_layout import PART_NAMES
+    from scenes.body.smplx_layout import PART_NAMES
 
     hand_verts = vertices[model.vertex_part == PART_NAMES.index("right_hand") + 1]
     best, best_count = None, None

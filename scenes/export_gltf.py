@@ -3,8 +3,8 @@ labels.json, in glTF's own convention (+Y up: world (x, y, z) -> (x, z, −y)), 
 import numpy as np
 import trimesh
 
-from .conventions import Z_UP_TO_Y_UP, transform_points
-from .io_utils import atomic_path
+from scenes.conventions import Z_UP_TO_Y_UP, transform_points
+from scenes.io_utils import atomic_path
 
 
 def _material(part_material):

@@ -8,7 +8,7 @@ import re
 import threading
 from pathlib import Path
 
-from .errors import InputError
+from scenes.errors import InputError
 
 _TMP_RE = re.compile(r"^\..+\.tmp-(\d+)(\.[^.]*)?$")
 _active = set()          # temporaries being written now (any thread), for clean-up on a signal

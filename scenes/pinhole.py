@@ -79,7 +79,7 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)):
 
 def check_camera(K, world_to_camera, width, height, file=None, frame=None):
     """Everything a renderer needs of a camera, checked before any work starts."""
-    from .errors import InputError
+    from scenes.errors import InputError
 
     def fail(msg, field):
         raise InputError(msg, file=file, field=field, frame=frame)
@@ -103,7 +103,7 @@ def load_cameras(path):
     """camera.json -> (list[PinholeCamera], frames list), every camera checked."""
     import json
 
-    from .errors import InputError
+    from scenes.errors import InputError
 
     try:
         data = json.loads(open(path).read())
@@ -158,7 +158,7 @@ def cameras_json(cameras: dict) -> dict:
 def cameras_for_frames(path, frames, resolution=None) -> dict:
     """camera.json -> {frame: PinholeCamera} for `frames`: a file with one camera is a fixed
     camera for all of them; otherwise every frame must be listed. resolution (W, H): resize."""
-    from .errors import InputError
+    from scenes.errors import InputError
 
     cams, cam_frames = load_cameras(path)
     if resolution is not None:

@@ -27,8 +27,8 @@ def write_carried_chair(demo_manifest, chair_obj, out_dir, frames=24, start=40):
     """A copy of the demo sequence (its body model and motion) with `chair_obj` (y-up OBJ)
     carried in the right hand from frame `start` on; returns the manifest path."""
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
-    from scenes.smplx_layout import JOINT_INDEX, PART_NAMES
+    from scenes.sequence.manifest import load_sequence
+    from scenes.body.smplx_layout import JOINT_INDEX, PART_NAMES
 
     data = yaml.safe_load(demo_manifest.read_text())
     root = demo_manifest.parent

@@ -10,14 +10,14 @@ os.environ.setdefault("DRJIT_NUM_THREADS", "2")
 
 @pytest.fixture(scope="session")
 def standin_path(tmp_path_factory):
-    from scenes.standin_model import write_standin
+    from scenes.body.standin_model import write_standin
 
     return write_standin(tmp_path_factory.mktemp("model") / "SMPLX_NEUTRAL.npz")
 
 
 @pytest.fixture(scope="session")
 def body_model(standin_path):
-    from scenes.body_model import BodyModel
+    from scenes.body.body_model import BodyModel
 
     return BodyModel.load(standin_path)
 
@@ -32,7 +32,7 @@ def demo_manifest(tmp_path_factory):
 @pytest.fixture(scope="session")
 def demo_assembler(demo_manifest):
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     return SceneAssembler(load_sequence(demo_manifest))
 

@@ -6,7 +6,7 @@ import trimesh
 from annotate import penetration
 from annotate.contact import ContactAnnotator, ContactConfig
 from scenes.assembler import SceneAssembler
-from scenes.manifest import load_sequence
+from scenes.sequence.manifest import load_sequence
 from tests.conftest import write_yaml
 
 

@@ -7,7 +7,7 @@ from hypothesis.extra.numpy import arrays
 
 from annotate.augment import offsets as off
 from annotate.augment.ik import effector_positions, solve_ccd
-from scenes.smplx_layout import JOINT_INDEX
+from scenes.body.smplx_layout import JOINT_INDEX
 
 finite = st.floats(-1.0, 1.0, allow_nan=False, width=64)
 
@@ -59,7 +59,7 @@ def test_ik_brings_the_wrist_within_a_centimetre(body_model):
 def test_ik_keeps_the_hands_world_orientation(body_model):
     """Hand vertices skinned by the wrist and fingers alone move by one translation (the wrist's
     offset) when the IK keeps the wrist's world rotation; without it they turn with the arm."""
-    from scenes.smplx_layout import HAND_JOINT_SETS
+    from scenes.body.smplx_layout import HAND_JOINT_SETS
 
     frames = 3
     rng = np.random.default_rng(1)
@@ -104,7 +104,7 @@ def test_scale_one_returns_the_original_motion_exactly(demo_manifest, tmp_path):
 
 def test_scaled_bottle_moves_the_hand_and_renders(augmented, demo_assembler):
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     (manifest, report), out = augmented
     assert report["events"], "the demo's right hand holds the bottle"

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from scenes.body_model import BodyModel
+from scenes.body.body_model import BodyModel
 from scenes.errors import InputError
-from scenes.smplx_layout import JOINT_INDEX, NUM_JOINTS, PARENTS, PART_NAMES
+from scenes.body.smplx_layout import JOINT_INDEX, NUM_JOINTS, PARENTS, PART_NAMES
 from tests.conftest import CodeInPickle, zero_motion
 
 

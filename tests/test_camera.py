@@ -13,8 +13,8 @@ from camera.planner import (PlannerConfig, active_hand, hand_object_distances, p
 from camera.trajectory import interpolate_angles, keyframe_indices
 from scenes.assembler import SceneAssembler
 from scenes.conventions import transform_points
-from scenes.manifest import load_sequence
-from scenes.smplx_layout import HAND_JOINT_SETS
+from scenes.sequence.manifest import load_sequence
+from scenes.body.smplx_layout import HAND_JOINT_SETS
 
 
 @pytest.mark.parametrize("seed", range(12))

@@ -14,7 +14,7 @@ CABINET = FIXTURES / "partnet-mobility" / "40147" / "mobility.urdf"
 
 @pytest.fixture(scope="module")
 def imported(tmp_path_factory):
-    from scenes.trumans import import_trumans
+    from scenes.importers.trumans import import_trumans
 
     out = tmp_path_factory.mktemp("trumans")
     paths = import_trumans(SEGMENT, out, "standin", scene_mesh=TRUMANS / "room.glb", scene_id=75)
@@ -23,7 +23,7 @@ def imported(tmp_path_factory):
 
 def test_import_segment_converts_to_z_up_and_tags_split(imported):
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     seq = load_sequence(imported)
     assert seq.frames == 2660 and seq.manifest.split == "val" and seq.fps == 30
@@ -44,7 +44,7 @@ def test_import_refuses_code_in_pickles(tmp_path):
     import pickle
 
     from scenes.errors import InputError
-    from scenes.trumans import import_trumans
+    from scenes.importers.trumans import import_trumans
 
     bad = tmp_path / "x_smplx_results.pkl"
     bad.write_bytes(pickle.dumps({"global_orient": CodeInPickle()}))
@@ -55,7 +55,7 @@ def test_import_refuses_code_in_pickles(tmp_path):
 def test_room_glb_renders_textured(imported, tmp_path):
     from render.renderer import FrameRenderer, RenderSettings
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
 
     assembler = SceneAssembler(load_sequence(imported))
@@ -85,7 +85,7 @@ def _trimesh_contact(mesh, points, normals, threshold, angle_deg):
 def test_contact_agrees_with_trimesh_on_watertight_objects(name, tmp_path):
     from annotate.contact import ContactAnnotator, ContactConfig
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     mesh = trimesh.load(TRUMANS / "objects" / f"{name}.obj", force="mesh")
     path = write_yaml(tmp_path / "s.yaml", {"name": name, "frames": 1, "static": [
@@ -105,7 +105,7 @@ def test_contact_agrees_with_trimesh_on_watertight_objects(name, tmp_path):
 def test_partnet_cabinet_loads_and_articulates(tmp_path):
     from scenes.assembler import SceneAssembler
     from scenes.errors import InputError
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     np.savez(tmp_path / "joints.npz", joint_0=np.array([0.0, 1.2]), joint_1=np.array([0.0, 0.3]))
     spec = {"name": "cab", "frames": 2, "articulated": [
@@ -151,9 +151,9 @@ def test_draco_scene_loads_real_geometry_into_the_ground_truth(tmp_path):
     a camera inside it sees the room in depth and ids."""
     from render.passes import cast_ground_truth
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
-    from scenes.ray_scenes import RayScenes
+    from scenes.engines.ray_scenes import RayScenes
 
     seq = load_sequence(_draco_manifest(tmp_path))
     assert len(seq.instances) == 15  # 16 meshes, the skinned character excluded
@@ -173,7 +173,7 @@ def test_draco_without_a_decoder_is_an_input_error(tmp_path, monkeypatch):
     import sys
 
     from scenes.errors import InputError
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     monkeypatch.setitem(sys.modules, "DracoPy", None)  # import DracoPy now raises ImportError
     with pytest.raises(InputError, match="DracoPy") as info:
@@ -184,7 +184,7 @@ def test_draco_without_a_decoder_is_an_input_error(tmp_path, monkeypatch):
 def test_skinned_node_warns_unless_excluded(tmp_path, caplog):
     import logging
 
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     with caplog.at_level(logging.WARNING):
         seq = load_sequence(_draco_manifest(tmp_path, exclude=()))
@@ -206,7 +206,7 @@ def test_amass_smplh_motion_is_mapped_and_resampled_to_the_sequence_fps(tmp_path
     import logging
 
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     raw = np.load(FIXTURES / "amass" / "amass_sample.npz")
     with caplog.at_level(logging.WARNING):
@@ -224,7 +224,7 @@ def test_amass_smplh_motion_is_mapped_and_resampled_to_the_sequence_fps(tmp_path
 
 def test_amass_at_another_fps_without_resampling_is_refused(tmp_path, standin_path):
     from scenes.errors import InputError
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     with pytest.raises(InputError, match="120 fps") as info:
         load_sequence(_amass_manifest(tmp_path, standin_path, resample=False))
@@ -232,7 +232,7 @@ def test_amass_at_another_fps_without_resampling_is_refused(tmp_path, standin_pa
 
 
 def test_manifest_betas_replace_the_smplh_ones(tmp_path, standin_path):
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     seq = load_sequence(_amass_manifest(tmp_path, standin_path, betas=[0.5] + [0.0] * 9))
     assert seq.human.params["betas"][0] == 0.5

@@ -8,7 +8,7 @@ import trimesh
 from render.renderer import FrameRenderer, RenderSettings, fixed_camera, render_sequence
 from render.writers import read_exr
 from scenes.assembler import SceneAssembler
-from scenes.manifest import load_sequence
+from scenes.sequence.manifest import load_sequence
 from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
 from tests.conftest import write_yaml
 
@@ -144,7 +144,7 @@ def test_contact_channel_shows_touched_instances(rendered_demo):
 
 
 def test_libllvm_problems_stop_with_a_clear_message(monkeypatch):
-    from scenes import mitsuba_runtime
+    from scenes.engines import mitsuba_runtime
 
     monkeypatch.setenv("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM-15.so.1")
     with pytest.raises(mitsuba_runtime.BackendError, match="libllvm19"):

@@ -16,7 +16,7 @@ W, H = 64, 48
 def _flat_scene_hits(assembler, t, camera):
     """Second method: one flat Mitsuba scene of the frame's world-space triangles, per-pixel
     first hit and owning instance (what the split scenes must reproduce exactly)."""
-    from scenes.mitsuba_runtime import init_mitsuba, make_mesh
+    from scenes.engines.mitsuba_runtime import init_mitsuba, make_mesh
 
     mi = init_mitsuba()
     state = assembler.frame(t)
@@ -42,7 +42,7 @@ def test_split_scenes_equal_one_flat_scene_on_moving_frames(demo_assembler):
     rebuilt from world-space vertices, on frames where the bottle, door and body move."""
     from render.passes import cast_ground_truth
     from render.renderer import fixed_camera
-    from scenes.ray_scenes import RayScenes
+    from scenes.engines.ray_scenes import RayScenes
 
     scenes = RayScenes(demo_assembler)
     camera = fixed_camera(demo_assembler, 96, 72)
@@ -61,7 +61,7 @@ def test_area_lights_have_an_instance_a_class_and_depth(demo_assembler):
     from render.passes import cast_ground_truth
     from scenes.classes import class_id
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
-    from scenes.ray_scenes import RayScenes
+    from scenes.engines.ray_scenes import RayScenes
 
     lights = [i for i in demo_assembler.instances if i.class_name == "light"]
     assert len(lights) == 2 and all(i.emission == (12.0, 12.0, 12.0) for i in lights)
@@ -91,7 +91,7 @@ def test_off_centre_principal_point_renders_where_ground_truth_says(tmp_path):
     principal point 20 px right and 19 px up of centre (Mitsuba's offsets, signs measured)."""
     from render.renderer import FrameRenderer, RenderSettings
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import PinholeCamera, look_at
 
     box_obj(tmp_path / "box.obj", (0.3, 0.3, 0.3), (3, 0.5, 0.3))
@@ -187,7 +187,7 @@ def _gltf_with(tmp_path, mesh, extensions_required=()):
 
 def test_unsupported_required_gltf_extension_is_refused(tmp_path):
     from scenes.errors import InputError
-    from scenes.meshes import load_mesh_parts
+    from scenes.importers.meshes import load_mesh_parts
 
     path = _gltf_with(tmp_path, trimesh.creation.box(), ["EXT_meshopt_compression"])
     with pytest.raises(InputError, match="EXT_meshopt_compression") as info:
@@ -197,7 +197,7 @@ def test_unsupported_required_gltf_extension_is_refused(tmp_path):
 
 def test_degenerate_mesh_is_refused_naming_the_node(tmp_path):
     from scenes.errors import InputError
-    from scenes.meshes import load_mesh_parts
+    from scenes.importers.meshes import load_mesh_parts
 
     mesh = trimesh.Trimesh(np.zeros((8, 3)), trimesh.creation.box().faces, process=False)
     scene = trimesh.Scene()
@@ -208,7 +208,7 @@ def test_degenerate_mesh_is_refused_naming_the_node(tmp_path):
 
 
 def test_urdf_that_is_not_xml_is_one_clear_line(tmp_path):
-    from scenes.articulated import ArticulatedModel
+    from scenes.importers.articulated import ArticulatedModel
     from scenes.errors import InputError
 
     path = tmp_path / "bad.urdf"
@@ -223,7 +223,7 @@ def test_resampling_is_slerp_and_linear_against_analytic_motion():
     recorded at 120 fps: at 30 fps every 4th sample, and between samples the analytic pose."""
     from scipy.spatial.transform import Rotation
 
-    from scenes.motion import resample
+    from scenes.sequence.motion import resample
 
     t = np.arange(121) / 120.0
     axis = np.array([0.3, -0.5, 0.81])
@@ -260,7 +260,7 @@ def test_contact_is_decided_per_object_not_per_piece(tmp_path):
     including points that the leg piece alone would call touching."""
     from annotate.contact import ContactAnnotator
     from scenes.assembler import SceneAssembler
-    from scenes.manifest import load_sequence
+    from scenes.sequence.manifest import load_sequence
 
     path, top, leg, table = _contact_table(tmp_path)
     annotator = ContactAnnotator(SceneAssembler(load_sequence(path)))

@@ -4,8 +4,8 @@ import pytest
 
 from scenes.errors import InputError
 from scenes.io_utils import atomic_path
-from scenes.manifest import load_sequence
-from scenes.motion import save_motion
+from scenes.sequence.manifest import load_sequence
+from scenes.sequence.motion import save_motion
 from tests.conftest import box_obj, write_yaml, zero_motion
 
 FRAMES = 5
@@ -127,7 +127,7 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
 def test_pose_track_encodings_agree(tmp_path):
     from scipy.spatial.transform import Rotation
 
-    from scenes.pose_tracks import load_pose_track
+    from scenes.sequence.pose_tracks import load_pose_track
 
     rot = Rotation.from_euler("xyz", np.random.default_rng(0).normal(size=(4, 3)))
     loc = np.random.default_rng(1).normal(size=(4, 3))

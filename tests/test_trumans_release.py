@@ -4,9 +4,9 @@ import pytest
 import trimesh
 
 from scenes.errors import InputError
-from scenes.manifest import load_sequence
-from scenes.pose_tracks import load_pose_track
-from scenes.trumans import import_trumans, split_for
+from scenes.sequence.manifest import load_sequence
+from scenes.sequence.pose_tracks import load_pose_track
+from scenes.importers.trumans import import_trumans, split_for
 from tests.conftest import CodeInPickle
 
 

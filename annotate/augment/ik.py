@@ -3,7 +3,7 @@ over frames. Only the chains ending in targeted joints move; everything else kee
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenes.smplx_layout import JOINT_INDEX, NUM_JOINTS, PARENTS
+from scenes.body.smplx_layout import JOINT_INDEX, NUM_JOINTS, PARENTS
 
 # The joints CCD may rotate to move each end effector, nearest first.
 CHAINS = {

@@ -24,9 +24,9 @@ from scenes.assembler import SceneAssembler
 from scenes.conventions import transform_vectors
 from scenes.errors import InputError
 from scenes.io_utils import atomic_path, write_json, write_text
-from scenes.manifest import load_sequence
-from scenes.motion import save_motion
-from scenes.smplx_layout import JOINT_INDEX, PART_NAMES
+from scenes.sequence.manifest import load_sequence
+from scenes.sequence.motion import save_motion
+from scenes.body.smplx_layout import JOINT_INDEX, PART_NAMES
 
 from . import offsets as off
 from .ik import effector_positions, solve_ccd
@@ -157,7 +157,7 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
     """Write the augmented sequence under out_dir; returns (manifest path, report dict).
     keep_orientation / refine: the hand-orientation and contact-refinement steps (on by
     default; switches for measuring what each contributes)."""
-    from scenes.meshes import load_mesh_parts
+    from scenes.importers.meshes import load_mesh_parts
 
     seq_path, out_dir = Path(seq_path).resolve(), Path(out_dir)
     sequence = load_sequence(seq_path)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .errors import InputError, check_finite
+from scenes.errors import InputError, check_finite
 
 
 def _compose(location, rotation):
@@ -101,7 +101,7 @@ def load_pose_track(path) -> np.ndarray:
 
 
 def save_pose_track(path, poses):
-    from .io_utils import atomic_path
+    from scenes.io_utils import atomic_path
 
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .meshes import MeshPart, load_mesh_parts
+from scenes.errors import InputError
+from scenes.importers.meshes import MeshPart, load_mesh_parts
 
 LIMIT_TOLERANCE = 1e-6
 

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .conventions import transform_points
-from .mitsuba_runtime import init_mitsuba, make_mesh, set_mesh_vertices
+from scenes.conventions import transform_points
+from scenes.engines.mitsuba_runtime import init_mitsuba, make_mesh, set_mesh_vertices
 
 
 @dataclass
@@ -68,8 +68,8 @@ class RayScenes:
     BODY_KEY = "human"
 
     def __init__(self, assembler, variant="llvm_ad_rgb"):
-        from .classes import class_id
-        from .errors import InputError
+        from scenes.classes import class_id
+        from scenes.errors import InputError
 
         self.mi = mi = init_mitsuba(variant)
         if "scalar" in mi.variant():

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .smplx_layout import JOINT_INDEX, NUM_JOINTS, PARENTS
+from scenes.body.smplx_layout import JOINT_INDEX, NUM_JOINTS, PARENTS
 
 NUM_VERTICES = 10475
 NUM_SHAPE, NUM_EXPRESSION = 300, 100
@@ -227,7 +227,7 @@ def build_standin(seed: int = 0) -> dict:
 
 def write_standin(path, seed: int = 0) -> Path:
     """Write the stand-in model (npz) atomically; returns the path."""
-    from .io_utils import atomic_path
+    from scenes.io_utils import atomic_path
 
     path = Path(path)
     with atomic_path(path) as tmp:

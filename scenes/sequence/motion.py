@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, check_finite
-from .safe_pickle import load_numpy_pickle
+from scenes.errors import InputError, check_finite
+from scenes.importers.safe_pickle import load_numpy_pickle
 
 log = logging.getLogger(__name__)
 
@@ -186,7 +186,7 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
 
 def save_motion(path, params):
     """Write an `smplx`-format npz atomically."""
-    from .io_utils import atomic_path
+    from scenes.io_utils import atomic_path
 
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:

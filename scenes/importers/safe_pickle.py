@@ -5,7 +5,7 @@ come from the internet, so only the classes needed to rebuild numpy arrays are a
 """
 import pickle
 
-from .errors import InputError
+from scenes.errors import InputError
 
 _ALLOWED = {
     ("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "_reconstruct"),

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from .conventions import Y_UP_TO_Z_UP
-from .errors import InputError
+from scenes.conventions import Y_UP_TO_Z_UP
+from scenes.errors import InputError
 
 log = logging.getLogger(__name__)
 

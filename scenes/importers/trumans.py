@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .conventions import Y_UP_TO_Z_UP
-from .errors import InputError, check_finite
-from .io_utils import atomic_path, inside, safe_name, write_text
-from .motion import save_motion
-from .pose_tracks import save_pose_track
-from .safe_pickle import _NumpyOnlyUnpickler, load_numpy_pickle
+from scenes.conventions import Y_UP_TO_Z_UP
+from scenes.errors import InputError, check_finite
+from scenes.io_utils import atomic_path, inside, safe_name, write_text
+from scenes.sequence.motion import save_motion
+from scenes.sequence.pose_tracks import save_pose_track
+from scenes.importers.safe_pickle import _NumpyOnlyUnpickler, load_numpy_pickle
 
 DEFAULT_SPLITS = {"train": (1, 70), "val": (71, 80), "test": (91, 100)}
 TRUMANS_ACTIONS = ["lie down", "squat", "mouse", "keyboard", "laptop", "phone", "book", "bottle", "pen", "vase"]
@@ -77,7 +77,7 @@ def _convert_pose(location, rotation_xyz):
 
 def _model_entry(model, out_dir):
     if model == "standin":
-        from .standin_model import write_standin
+        from scenes.body.standin_model import write_standin
 
         path = write_standin(out_dir / "SMPLX_MALE.npz")
         return path.name
@@ -191,7 +191,7 @@ def import_release(root, out_dir, model, segment=None, splits=None):
 
 
 def _guess_class(name):
-    from .classes import OBJECT_CLASSES
+    from scenes.classes import OBJECT_CLASSES
 
     lowered = name.lower()
     for cls in OBJECT_CLASSES:

@@ -15,9 +15,9 @@ import numpy as np
 import scipy.sparse
 from scipy.spatial.transform import Rotation
 
-from .errors import InputError, check_finite
-from .safe_pickle import load_numpy_pickle
-from .smplx_layout import JOINT_TO_PART, NUM_BODY_JOINTS, NUM_JOINTS, PARENTS
+from scenes.errors import InputError, check_finite
+from scenes.importers.safe_pickle import load_numpy_pickle
+from scenes.body.smplx_layout import JOINT_TO_PART, NUM_BODY_JOINTS, NUM_JOINTS, PARENTS
 
 REQUIRED_KEYS = ("v_template", "f", "shapedirs", "posedirs", "J_regressor", "weights", "kintree_table")
 _CHUNK = 64  # frames per vectorised block: bounds memory at ~V·16·4·64 bytes

@@ -7,14 +7,14 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
-from .articulated import ArticulatedModel
-from .classes import class_id
-from .conventions import Y_UP_TO_Z_UP
-from .errors import InputError, check_finite, check_shape
-from .manifest_schema import SequenceManifest
-from .meshes import MeshPart, ensure_uv, group_parts, load_mesh_parts
-from .motion import load_motion
-from .pose_tracks import load_pose_track
+from scenes.importers.articulated import ArticulatedModel
+from scenes.classes import class_id
+from scenes.conventions import Y_UP_TO_Z_UP
+from scenes.errors import InputError, check_finite, check_shape
+from scenes.sequence.manifest_schema import SequenceManifest
+from scenes.importers.meshes import MeshPart, ensure_uv, group_parts, load_mesh_parts
+from scenes.sequence.motion import load_motion
+from scenes.sequence.pose_tracks import load_pose_track
 
 
 @dataclass
@@ -79,7 +79,7 @@ class Sequence:
 
     def labels(self) -> dict:
         """labels.json content: instance ids, names and classes, and the class table."""
-        from .classes import classes_json
+        from scenes.classes import classes_json
 
         instances = {str(i.id): {"name": i.name, "class": i.class_name} for i in self.instances}
         if self.human is not None:

@@ -102,6 +102,6 @@ class SequenceManifest(_Strict):
     @classmethod
     def _name_is_a_file_name(cls, value):
         # The name becomes output folder names (batch: DIR/<name>/): one safe-name rule.
-        from .io_utils import safe_name
+        from scenes.io_utils import safe_name
 
         return safe_name(value, what="sequence name")

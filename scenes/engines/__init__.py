@@ -1,0 +1,1 @@
+"""Adapters to the ray engines: Mitsuba start-up and meshes, the exact-ray scenes, Warp geometry queries."""

@@ -1,0 +1,1 @@
+"""The sequence format: manifest schema, loading and validation, pose tracks, motion files."""
