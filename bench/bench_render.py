@@ -56,7 +56,8 @@ def run(frames=(30, 60)):
     manifest, folder = demo_sequence(120)
     _one_light(manifest)
     assembler = SceneAssembler(load_sequence(manifest))
-    settings = RenderSettings(width=W, height=H, spp=SPP, max_depth=DEPTH, progress=False)
+    # The RGB call itself against plain Mitsuba: no denoiser (it is measured in equal_quality).
+    settings = RenderSettings(width=W, height=H, spp=SPP, max_depth=DEPTH, progress=False, denoise="none")
     cameras, _ = plan_cameras(assembler, settings, frames=frames)
     t0 = time.perf_counter()
     renderer = FrameRenderer(assembler, settings)

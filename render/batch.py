@@ -219,7 +219,11 @@ def _prepare(unit, out_dir, settings):
     write_json(seq_dir / "labels.json", assembler.sequence.labels())
     if assembler.sequence.human is not None:
         annotate_sequence(assembler, seq_dir, cameras, variant=settings.variant, progress=False)
+    from .denoise import Denoiser
+
+    denoise = Denoiser(settings.denoise if "rgb" in settings.passes else "none", settings.variant).describe()
     write_json(seq_dir / "meta.json", {"variant": settings.variant, "spp": settings.spp, "seed": settings.seed,
+                                       "denoise": denoise,
                                        "resolution": [settings.width, settings.height],
                                        "passes": list(settings.passes), "frames": assembler.frames})
     return assembler.frames

@@ -3,19 +3,24 @@ size. Works on one sequence's output folder or on a batch folder of them."""
 import json
 from pathlib import Path
 
-from .writers import EXR_CHANNELS
+from .writers import EXR_CHANNELS, PASS_OF
 
 _SOURCE = {name: src for name, (src, _) in EXR_CHANNELS.items()}
 
 
-def expected_channels(passes):
+DENOISER_CHANNELS = ("noisy", "guide_albedo", "guide_normal")
+
+
+def expected_channels(passes, denoised=False):
+    """EXR channel names for these passes (noisy/guides exist only where a denoiser ran)."""
     names = []
     for name, src in _SOURCE.items():
         if src == "rgb" and "rgb" in passes:
             names.append(name)
         elif src == "alpha" and ("rgb" in passes or "alpha" in passes):
             names.append(name)
-        elif src in passes and src not in ("rgb", "alpha"):
+        elif PASS_OF.get(src, src) in passes and src not in ("rgb", "alpha") and \
+                (src not in DENOISER_CHANNELS or denoised):
             names.append(name)
     return names
 
@@ -35,7 +40,8 @@ def check_sequence(seq_dir):
         cams = json.loads((seq_dir / "camera.json").read_text())
         meta = json.loads((seq_dir / "meta.json").read_text())
         width, height = int(cams["width"]), int(cams["height"])
-        want = set(expected_channels(meta["passes"]))
+        denoised = (meta.get("denoise") or {}).get("denoiser", "none") != "none"
+        want = set(expected_channels(meta["passes"], denoised))
         frames = [int(f["frame"]) for f in cams["frames"]]
     except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
         return [f"{seq_dir.name}: corrupt camera.json or meta.json ({type(exc).__name__}: {exc})"]

@@ -24,6 +24,8 @@ def _add_render_options(p, spp=64, res=(640, 480)):
     p.add_argument("--exposure", type=v.finite_float(-30, 30), default=0.0, help="stops, for the PNGs")
     p.add_argument("--threads", type=v.int_at_least(1), default=None, help="Dr.Jit threads (default: all cores)")
     p.add_argument("--camera", type=v.existing_path, default=None, help="camera.json to use instead of the planner")
+    p.add_argument("--denoise", choices=("oidn", "optix", "none"), default="none",
+                   help="denoise the RGB in linear HDR (oidn: CPU/CUDA; optix: cuda_* variants); opt-in for now")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -32,7 +34,7 @@ def _settings(args, passes=None):
     from .passes import DEFAULT_PASSES
 
     w, h = args.res or args.default_res
-    return RenderSettings(width=w, height=h, explicit_resolution=args.res is not None, spp=args.spp, max_depth=args.max_depth, seed=args.seed,
+    return RenderSettings(width=w, height=h, explicit_resolution=args.res is not None, denoise=args.denoise, spp=args.spp, max_depth=args.max_depth, seed=args.seed,
                           variant=args.variant, exposure=args.exposure, threads=args.threads,
                           passes=parse_passes(passes) if passes else DEFAULT_PASSES,
                           progress=not args.quiet)

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 GT_PASSES = ("depth", "distance", "normal", "instance", "semantic", "contact", "part", "alpha", "albedo")
-ALL_PASSES = ("rgb",) + GT_PASSES
+RGB_EXTRAS = ("noisy", "guides")  # the raw estimate and the denoiser's guides, on request
+ALL_PASSES = ("rgb",) + GT_PASSES + RGB_EXTRAS
 DEFAULT_PASSES = ("rgb", "depth", "normal", "instance", "semantic", "contact", "part", "alpha")
 
 
@@ -27,6 +28,9 @@ class GroundTruth:
     part: np.ndarray
     alpha: np.ndarray
     albedo: np.ndarray | None = None
+    noisy: np.ndarray | None = None         # (H, W, 3) the raw RGB estimate, when denoised
+    guide_albedo: np.ndarray | None = None  # (H, W, 3) the denoiser's guides (box-filtered aov)
+    guide_normal: np.ndarray | None = None
 
 
 def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, body_normals=None,

@@ -32,6 +32,7 @@ class RenderSettings:
     video: bool = True
     progress: bool = True
     explicit_resolution: bool = True  # False: a --camera file's own size wins over width/height
+    denoise: str = "none"             # oidn | optix (cuda_* variants) | none; see render/denoise.py (opt-in until #12 is done)
 
 
 @dataclass
@@ -41,6 +42,7 @@ class Timings:
     rgb: list = field(default_factory=list)
     rgb_update: list = field(default_factory=list)  # the path-tracing scene's update (in `update`)
     write: list = field(default_factory=list)
+    denoise: list = field(default_factory=list)     # guides + denoiser (in `rgb`)
 
     def summary(self):
         return {k: {"mean_s": float(np.mean(v)) if v else 0.0, "total_s": float(np.sum(v))}
@@ -103,10 +105,15 @@ class FrameRenderer:
         # scene exists only when RGB is asked for, and is updated only for it.
         self.rgb_scene = None
         self._make_rgb_scene = None
+        from .denoise import Denoiser
+
+        self.denoiser = Denoiser(settings.denoise if "rgb" in passes else "none", settings.variant)
+        # Denoising needs a box film: a gaussian one correlates the noise the network must see.
+        rfilter = "box" if self.denoiser.kind != "none" else settings.rfilter
         if {"rgb", "albedo"} & passes:  # albedo needs the BSDFs, which only this scene holds
             self._make_rgb_scene = lambda cam: MitsubaScene(
                 assembler, settings.variant, settings.width, settings.height, settings.spp, settings.max_depth,
-                threads=settings.threads, rfilter=settings.rfilter, camera=cam)
+                threads=settings.threads, rfilter=rfilter, camera=cam)
             if camera is not None:
                 self.rgb_scene = self._make_rgb_scene(camera)
         from scenes.engines.mitsuba_runtime import init_mitsuba
@@ -144,7 +151,17 @@ class FrameRenderer:
         t2 = time.perf_counter()
         rgb = None
         if "rgb" in s.passes:
-            rgb = render_rgb(self.rgb_scene, s.spp, frame_seed(self.assembler.sequence.name, t, s.seed))
+            seed = frame_seed(self.assembler.sequence.name, t, s.seed)
+            rgb = render_rgb(self.rgb_scene, s.spp, seed)
+            if self.denoiser.kind != "none":
+                t_denoise = time.perf_counter()
+                guides = self.denoiser.guides(self.rgb_scene, (seed * 0x9E3779B1 + 1) & 0x7FFFFFFF)
+                noisy, rgb = rgb, self.denoiser(rgb, guides, self.rgb_scene)
+                if "noisy" in s.passes:
+                    gt.noisy = noisy
+                if "guides" in s.passes:
+                    gt.guide_albedo, gt.guide_normal = guides.albedo, guides.normal
+                self.timings.denoise.append(time.perf_counter() - t_denoise)
         t3 = time.perf_counter()
         self.timings.update.append(t1 - t0)
         self.timings.ground_truth.append(t2 - t1)
@@ -258,6 +275,7 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
         "max_depth": settings.max_depth, "resolution": [settings.width, settings.height],
         "passes": list(settings.passes), "frames": [frames[0], frames[-1]] if frames else [],
         "timings": {"camera_plan_s": plan_s, **renderer.timings.summary()},
+        "denoise": renderer.denoiser.describe(),
         "rgb_reproducibility": "ids/depth/normal/contact bit-identical for a seed; RGB up to float-atomics noise",
     }
     write_json(out_dir / "meta.json", meta)

@@ -10,7 +10,11 @@ EXR_CHANNELS = {  # channel name -> (GroundTruth field or "rgb", component)
     "instance": ("instance", None), "semantic": ("semantic", None),
     "contact": ("contact", None), "part": ("part", None),
     "albedo.R": ("albedo", 0), "albedo.G": ("albedo", 1), "albedo.B": ("albedo", 2),
+    "noisy.R": ("noisy", 0), "noisy.G": ("noisy", 1), "noisy.B": ("noisy", 2),
+    "guide_albedo.R": ("guide_albedo", 0), "guide_albedo.G": ("guide_albedo", 1), "guide_albedo.B": ("guide_albedo", 2),
+    "guide_normal.X": ("guide_normal", 0), "guide_normal.Y": ("guide_normal", 1), "guide_normal.Z": ("guide_normal", 2),
 }
+PASS_OF = {"guide_albedo": "guides", "guide_normal": "guides"}  # EXR source -> the pass that asks for it
 ID_CHANNELS = ("instance", "semantic", "contact", "part")
 
 
@@ -18,7 +22,7 @@ def exr_channels(rgb, gt, passes):
     """{channel name: (H, W) array} for the requested passes; ids as uint32, the rest float32."""
     out = {}
     for name, (source, comp) in EXR_CHANNELS.items():
-        wanted = source in passes or (source == "alpha" and "rgb" in passes)
+        wanted = PASS_OF.get(source, source) in passes or (source == "alpha" and "rgb" in passes)
         if source == "rgb":
             if rgb is None or "rgb" not in passes:
                 continue
@@ -27,6 +31,8 @@ def exr_channels(rgb, gt, passes):
             if not wanted:
                 continue
             arr = getattr(gt, source)
+            if arr is None:  # e.g. noisy/guides without denoising: nothing to write
+                continue
             arr = arr if comp is None else arr[..., comp]
         dtype = np.uint32 if name in ID_CHANNELS else np.float32
         out[name] = np.ascontiguousarray(arr, dtype)

@@ -1,0 +1,111 @@
+"""Denoising (render/denoise.py): analytic radiance, untouched ground truth, guides against a
+high-spp aov render, reproducibility, and clear errors for a backend that cannot run."""
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from tests.conftest import write_yaml
+
+W, H = 48, 36
+
+
+def _plane_sequence(tmp_path, albedo=0.5):
+    """A diffuse plane filling the view under a constant environment of radiance 1: every
+    pixel's radiance is exactly `albedo` (the plane hides only the hemisphere behind it)."""
+    # wound to face the camera at the origin (-x): Mitsuba's diffuse BSDF is one-sided
+    plane = trimesh.Trimesh([[3, -20, -20], [3, 20, -20], [3, 20, 20], [3, -20, 20]], [[0, 2, 1], [0, 3, 2]])
+    plane.export(tmp_path / "wall.obj")
+    return write_yaml(tmp_path / "s.yaml", {"name": "plane", "frames": 2, "lights": [{"type": "constant", "radiance": 1.0}],
+                                            "static": [{"name": "wall", "class": "wall", "mesh": "wall.obj",
+                                                        "material": {"base_color": [albedo] * 3, "roughness": 1.0}}]})
+
+
+def _renderer(path, **kw):
+    from render.renderer import FrameRenderer, RenderSettings
+    from scenes.assembler import SceneAssembler
+    from scenes.sequence.manifest import load_sequence
+
+    return FrameRenderer(SceneAssembler(load_sequence(path)), RenderSettings(width=W, height=H, progress=False, **kw))
+
+
+def _camera():
+    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+
+    return PinholeCamera(intrinsics_from_fov(W, H, 60), look_at([0, 0, 0], [1, 0, 0]), W, H)
+
+
+def test_denoised_flat_lit_plane_approaches_the_analytic_radiance(tmp_path):
+    """Mean relative error under 1 % and at most a third of the raw 4-spp estimate's. (#12 asks
+    for 1 % at every pixel; a few pixels still miss it by 9-30 %: not met yet.)"""
+    renderer = _renderer(_plane_sequence(tmp_path), spp=4, passes=("rgb", "noisy"), denoise="oidn")
+    rgb, gt = renderer.render(0, _camera())
+    denoised, raw = np.abs(rgb / 0.5 - 1).mean(), np.abs(gt.noisy / 0.5 - 1).mean()
+    assert denoised < 0.01 and denoised < raw / 3
+
+
+def test_denoising_never_touches_ground_truth(demo_manifest):
+    from render.renderer import fixed_camera
+
+    plain, denoised = (_renderer(demo_manifest, spp=2, denoise=d) for d in ("none", "oidn"))
+    camera = fixed_camera(plain.assembler, W, H)
+    (rgb_a, gt_a), (rgb_b, gt_b) = plain.render(7, camera), denoised.render(7, camera)
+    for name in ("depth", "normal", "instance", "semantic", "contact", "part", "alpha"):
+        np.testing.assert_array_equal(getattr(gt_a, name), getattr(gt_b, name), err_msg=name)
+    assert not np.array_equal(rgb_a, rgb_b)
+
+
+def test_guides_equal_a_high_spp_aov_render(demo_manifest):
+    """The 4-spp guides against a 256-spp aov render through the same box film."""
+    from render.denoise import Denoiser
+    from render.renderer import fixed_camera
+
+    renderer = _renderer(demo_manifest, spp=2, passes=("rgb", "guides"), denoise="oidn")
+    camera = fixed_camera(renderer.assembler, W, H)
+    _, gt = renderer.render(11, camera)
+    mi = renderer.rgb_scene.mi
+    aov = mi.load_dict({"type": "aov", "aovs": "albedo:albedo"})
+    ref = np.asarray(mi.render(renderer.rgb_scene.scene, sensor=renderer.rgb_scene.sensor, integrator=aov, spp=256,
+                               seed=3))[..., :3]
+    assert np.abs(gt.guide_albedo - ref).mean() < 0.02
+    assert np.abs(gt.guide_albedo - ref).max() < 0.35  # edge pixels at 4 spp: partial coverage
+    length = np.linalg.norm(gt.guide_normal, axis=-1)
+    assert (np.abs(length[length > 0] - 1) < 1e-4).all()
+    assert Denoiser("oidn", "llvm_ad_rgb").describe()["guides"].startswith("aov")
+
+
+def test_same_input_same_output_in_one_process(tmp_path):
+    from render.denoise import Denoiser, Guides
+
+    rng = np.random.default_rng(0)
+    noisy = rng.gamma(2.0, 0.2, (H, W, 3)).astype(np.float32)
+    guides = Guides(np.full((H, W, 3), 0.5, np.float32), np.tile(np.float32([0, 0, 1]), (H, W, 1)))
+    denoiser = Denoiser("oidn", "llvm_ad_rgb")
+    np.testing.assert_array_equal(denoiser(noisy, guides), denoiser(noisy, guides))
+
+
+def test_exr_holds_the_denoised_image_and_the_raw_one_on_request(tmp_path, demo_manifest):
+    from render.renderer import RenderSettings, render_sequence
+    from render.writers import read_exr
+
+    settings = RenderSettings(width=W, height=H, spp=2, progress=False, video=False, denoise="oidn",
+                              passes=("rgb", "depth", "instance", "noisy", "guides"))
+    meta = render_sequence(demo_manifest, tmp_path / "out", settings, frames=[5], annotate=False)
+    exr = read_exr(tmp_path / "out" / "exr" / "000005.exr")
+    assert {"R", "noisy.R", "guide_albedo.G", "guide_normal.Z", "depth.Z"} <= set(exr)
+    assert not np.array_equal(exr["R"], exr["noisy.R"])
+    assert meta["denoise"]["denoiser"] == "oidn" and meta["denoise"]["device"] == "cpu"
+    assert json.loads((tmp_path / "out" / "meta.json").read_text())["denoise"]["version"]
+    from render.check import check_output
+
+    assert check_output(tmp_path / "out")[1] == []
+
+
+def test_optix_without_a_cuda_variant_is_one_clear_line(tmp_path, capsys, demo_manifest):
+    from render.cli import main
+
+    status = main(["preview", str(demo_manifest), "--frame", "0", "--out", str(tmp_path / "p.png"),
+                   "--denoise", "optix"])
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert status == 2 and len(err) == 1 and "cuda" in err[0] and "--denoise oidn" in err[0]
