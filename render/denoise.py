@@ -17,7 +17,8 @@ from scenes.errors import InputError
 DENOISERS = ("oidn", "optix", "none")
 GUIDE_SPP = 4                 # aov guides: cheap (~20 ms at 320x240) and averaged like the beauty
 QUALITY = "high"
-CLEAN_AUX = True
+CLEAN_AUX = True   # the guides are box-filtered aov renders: OIDN need not prefilter them
+BORDER = 32        # mirror padding for OIDN (pixels a side), cropped after
 
 
 @dataclass
@@ -77,8 +78,14 @@ class Denoiser:
         if self.kind == "oidn":
             import pyoidn
 
-            return pyoidn.denoise(np.ascontiguousarray(rgb, np.float32), albedo=np.ascontiguousarray(guides.albedo),
-                                  normal=np.ascontiguousarray(guides.normal), hdr=True, quality=QUALITY, clean_aux=CLEAN_AUX)
+            # Mirror-pad so the network sees context at the image border: unpadded, the outer
+            # rows of a flat-lit plane came out 9-45 % off at 4 spp (inside: < 1 %).
+            pad = ((BORDER, BORDER), (BORDER, BORDER), (0, 0))
+            padded = [np.ascontiguousarray(np.pad(a, pad, mode="reflect"), np.float32)
+                      for a in (rgb, guides.albedo, guides.normal)]
+            out = pyoidn.denoise(padded[0], albedo=padded[1], normal=padded[2], hdr=True, quality=QUALITY,
+                                 clean_aux=CLEAN_AUX)
+            return np.ascontiguousarray(out[BORDER:-BORDER, BORDER:-BORDER])
         return self._denoise_optix(rgb, guides, rgb_scene)
 
     def _denoise_optix(self, rgb, guides, rgb_scene):

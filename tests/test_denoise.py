@@ -37,12 +37,14 @@ def _camera():
 
 
 def test_denoised_flat_lit_plane_approaches_the_analytic_radiance(tmp_path):
-    """Mean relative error under 1 % and at most a third of the raw 4-spp estimate's. (#12 asks
-    for 1 % at every pixel; a few pixels still miss it by 9-30 %: not met yet.)"""
+    """At 4 spp the raw estimate is up to ~60 % off; denoised, every pixel is within 2 % and the
+    mean within 0.5 %. (#12 asks for 1 % at every pixel: measured 1.1-1.7 % at worst, so not met
+    yet. Mirror padding at the border took the worst pixel from 22-45 % to this.)"""
     renderer = _renderer(_plane_sequence(tmp_path), spp=4, passes=("rgb", "noisy"), denoise="oidn")
     rgb, gt = renderer.render(0, _camera())
-    denoised, raw = np.abs(rgb / 0.5 - 1).mean(), np.abs(gt.noisy / 0.5 - 1).mean()
-    assert denoised < 0.01 and denoised < raw / 3
+    error, raw = np.abs(rgb / 0.5 - 1), np.abs(gt.noisy / 0.5 - 1)
+    assert error.max() < 0.02 and error.mean() < 0.005
+    assert raw.max() > 0.2  # the input really is noisy (the test can fail)
 
 
 def test_denoising_never_touches_ground_truth(demo_manifest):
@@ -109,3 +111,24 @@ def test_optix_without_a_cuda_variant_is_one_clear_line(tmp_path, capsys, demo_m
                    "--denoise", "optix"])
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert status == 2 and len(err) == 1 and "cuda" in err[0] and "--denoise oidn" in err[0]
+
+
+def test_denoised_frames_are_bit_identical_across_processes(tmp_path, demo_manifest):
+    """Two processes render and denoise the same frame: the same bytes (box film, fixed seed)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys, numpy as np\n"
+            "from scenes.assembler import SceneAssembler\n"
+            "from scenes.sequence.manifest import load_sequence\n"
+            "from render.renderer import FrameRenderer, RenderSettings, fixed_camera\n"
+            "a = SceneAssembler(load_sequence(sys.argv[1]))\n"
+            "r = FrameRenderer(a, RenderSettings(width=48, height=36, spp=4, progress=False, denoise='oidn'))\n"
+            "rgb, _ = r.render(9, fixed_camera(a, 48, 36))\n"
+            "np.save(sys.argv[2], rgb)\n")
+    root = Path(__file__).resolve().parents[1]
+    for i in (1, 2):
+        subprocess.run([sys.executable, "-c", code, str(demo_manifest), str(tmp_path / f"{i}.npy")], cwd=root,
+                       check=True, capture_output=True, timeout=300)
+    np.testing.assert_array_equal(np.load(tmp_path / "1.npy"), np.load(tmp_path / "2.npy"))
