@@ -18,6 +18,7 @@ BENCHMARKS = {
     "scene_scaling": ("bench.bench_scene_scaling", "update/GT/write per frame vs static size 20k-4M triangles, 640x480 (update <= 60 ms, flat within 2x; GT >= 8 frames/s at 1M)"),
     "augment_contact": ("bench.bench_augment", "B.5 on the real TRUMANS chairs, scales 0.8-1.3: hand-contact vertices kept (>= 90 %)"),
     "batch_kitchen": ("bench.bench_batch_kitchen", "batch 160x120, 4 spp, TRUMANS scene + carried chair + PartNet cabinet + body vs the previous code (>= 5x)"),
+    "equal_quality": ("bench.bench_equal_quality", "#12: relative MSE / PSNR vs a 1024-spp reference per second, raw and denoised, demo + room.glb, 640x480"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 
