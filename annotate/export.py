@@ -64,10 +64,8 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
                                               "non_watertight": annotator.non_watertight})
         penetration.plot(summary, out / "plots" / "penetration")
         if cameras is not None:
-            from scenes.engines.ray_scenes import RayScenes
-
             t0 = time.perf_counter()
-            kp = project_keypoints(RayScenes(assembler, variant), assembler, cameras, frames)
+            kp = project_keypoints(assembler.ray_scenes(variant), assembler, cameras, frames)
             _save_npz(out / "keypoints.npz", **kp)
             world, camera = world_and_camera_params(assembler, cameras, frames)
             _save_npz(out / "smplx_world.npz", **world)

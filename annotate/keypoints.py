@@ -26,7 +26,7 @@ def project_keypoints(ray_scenes, assembler, cameras, frames, visible_distance=0
         d = vec / length[:, None]
         max_t = length + visible_distance
         ray_scenes.set_frame(t)
-        hit_t = np.minimum(ray_scenes.first_hit_static(origin, d, max_t), ray_scenes.first_hit_dynamic(origin, d, max_t))
+        hit_t = ray_scenes.first_hit(origin, d, max_t)
         hit_t = np.where(np.isfinite(hit_t), hit_t, length)
         seen = np.abs(hit_t - length) < visible_distance
         vis[i] = np.where(~inside, OUTSIDE, np.where(seen, VISIBLE, OCCLUDED))

@@ -50,7 +50,6 @@ def _scene_figures(name, manifest, frame, width, height, reference_spp):
     from render.passes import cast_ground_truth, render_rgb
     from render.renderer import fixed_camera
     from scenes.assembler import SceneAssembler
-    from scenes.engines.ray_scenes import RayScenes
     from scenes.sequence.manifest import load_sequence
 
     assembler = SceneAssembler(load_sequence(manifest))
@@ -65,7 +64,7 @@ def _scene_figures(name, manifest, frame, width, height, reference_spp):
     ref_noise = float(np.mean(_relative_se(ref_b, ref_a)) / 2)  # one 1024-spp estimate's own error
     textured = None
     if name == "demo":
-        rays = RayScenes(assembler)
+        rays = assembler.ray_scenes()
         rays.set_frame(frame)
         gt = cast_ground_truth(rays, camera)
         floor = assembler.instance("floor").id

@@ -148,8 +148,6 @@ def thresholds_for(counts, valid, joint_count, fraction):
 
 
 def plan_sequence(assembler, cfg: PlannerConfig | None = None, variant="llvm_ad_rgb", scenes=None) -> PlanResult:
-    from scenes.engines.ray_scenes import RayScenes
-
     cfg = cfg or PlannerConfig()
     timings = {}
     t0 = time.perf_counter()
@@ -166,7 +164,7 @@ def plan_sequence(assembler, cfg: PlannerConfig | None = None, variant="llvm_ad_
              for f in keyframes]
     timings["active_hand_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    scenes = scenes or RayScenes(assembler, variant)
+    scenes = scenes or assembler.ray_scenes(variant)
     timings["scene_build_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     counts, valid, radius_kn, ray_stats = visibility_counts(

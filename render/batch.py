@@ -425,54 +425,52 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
     log.setLevel(logging.INFO)
     log.propagate = False  # the log file and the progress bar report; no duplicate stderr lines
     t0 = time.perf_counter()
-    lock = output_lock(out_dir)
-    lock.__enter__()
-    try:
-        sweep_temporaries(out_dir)
-        manifests, invalid = discover(dataset, split)
-        prepare, chunks = plan_units(manifests, out_dir, options)
-        total = sum(u.stop - u.start for u in chunks)
-        log.info("%d sequences, %d prepare + %d chunk units to run (%d frames)", len(manifests), len(prepare),
-                 len(chunks), total)
-        per_sequence = {}
-        for u in chunks:
-            per_sequence[u.name] = per_sequence.get(u.name, 0) + u.stop - u.start
-        progress = Progress(total, options.progress, per_sequence)
-        results = [{"unit": {"kind": "prepare", "manifest": str(path), "name": path.stem, "start": 0, "stop": 0},
-                    "ok": False, "error": error, "traceback": "", "seconds": 0.0} for path, error in invalid]
-        for result in results:
-            log.error("%s: %s", result["unit"]["manifest"], result["error"])
-        runner = (lambda units: _run_ray(units, out_dir, options, ray_address, progress, results)) if ray_address \
-            else (lambda units: _run_local(units, out_dir, options, progress, results))
-        t_prepare = time.perf_counter()
-        runner(prepare)
-        t_chunks = time.perf_counter()
-        failed = {r["unit"]["name"] for r in results if not r["ok"]}
-        runner([u for u in chunks if u.name not in failed])  # no cameras/labels: nothing to render
-        chunk_wall = time.perf_counter() - t_chunks
-        progress.close()
-        _record_failures(out_dir, results)
-        elapsed = time.perf_counter() - t0
-        frames = sum(r.get("frames", 0) for r in results if r["ok"])
-        failures = [r for r in results if not r["ok"]]
-        summary = {"sequences": len(manifests), "frames_rendered": frames, "seconds": elapsed,
-                   "frames_per_s": frames / elapsed if elapsed else 0.0, "failures": len(failures),
-                   "failed_sequences": sorted({r["unit"]["name"] for r in failures}),
-                   "disk_bytes": disk_usage(out_dir), "workers": options.workers,
-                   "backend": "ray" if ray_address else "process-pool",
-                   "prepare_s": t_chunks - t_prepare, "render_phase_s": chunk_wall,
-                   "frame_render_s_total": sum(r.get("render_s") or 0.0 for r in results if r["ok"]),
-                   "scene_setup_s_total": sum(r.get("setup_s") or 0.0 for r in results if r["ok"])}
-        write_json(out_dir / "summary.json", summary)
-        log.info("summary: %s", summary)
-        return summary
-    except BaseException:
-        sweep_temporaries(out_dir)  # what the killed workers were writing
-        raise
-    finally:
-        lock.__exit__(None, None, None)
-        log.removeHandler(handler)
-        handler.close()
+    with output_lock(out_dir):
+        try:
+            sweep_temporaries(out_dir)
+            manifests, invalid = discover(dataset, split)
+            prepare, chunks = plan_units(manifests, out_dir, options)
+            total = sum(u.stop - u.start for u in chunks)
+            log.info("%d sequences, %d prepare + %d chunk units to run (%d frames)", len(manifests), len(prepare),
+                     len(chunks), total)
+            per_sequence = {}
+            for u in chunks:
+                per_sequence[u.name] = per_sequence.get(u.name, 0) + u.stop - u.start
+            progress = Progress(total, options.progress, per_sequence)
+            results = [{"unit": {"kind": "prepare", "manifest": str(path), "name": path.stem, "start": 0, "stop": 0},
+                        "ok": False, "error": error, "traceback": "", "seconds": 0.0} for path, error in invalid]
+            for result in results:
+                log.error("%s: %s", result["unit"]["manifest"], result["error"])
+            runner = (lambda units: _run_ray(units, out_dir, options, ray_address, progress, results)) if ray_address \
+                else (lambda units: _run_local(units, out_dir, options, progress, results))
+            t_prepare = time.perf_counter()
+            runner(prepare)
+            t_chunks = time.perf_counter()
+            failed = {r["unit"]["name"] for r in results if not r["ok"]}
+            runner([u for u in chunks if u.name not in failed])  # no cameras/labels: nothing to render
+            chunk_wall = time.perf_counter() - t_chunks
+            progress.close()
+            _record_failures(out_dir, results)
+            elapsed = time.perf_counter() - t0
+            frames = sum(r.get("frames", 0) for r in results if r["ok"])
+            failures = [r for r in results if not r["ok"]]
+            summary = {"sequences": len(manifests), "frames_rendered": frames, "seconds": elapsed,
+                       "frames_per_s": frames / elapsed if elapsed else 0.0, "failures": len(failures),
+                       "failed_sequences": sorted({r["unit"]["name"] for r in failures}),
+                       "disk_bytes": disk_usage(out_dir), "workers": options.workers,
+                       "backend": "ray" if ray_address else "process-pool",
+                       "prepare_s": t_chunks - t_prepare, "render_phase_s": chunk_wall,
+                       "frame_render_s_total": sum(r.get("render_s") or 0.0 for r in results if r["ok"]),
+                       "scene_setup_s_total": sum(r.get("setup_s") or 0.0 for r in results if r["ok"])}
+            write_json(out_dir / "summary.json", summary)
+            log.info("summary: %s", summary)
+            return summary
+        except BaseException:
+            sweep_temporaries(out_dir)  # what the killed workers were writing
+            raise
+        finally:
+            log.removeHandler(handler)
+            handler.close()
 
 
 def _record_failures(out_dir, results):

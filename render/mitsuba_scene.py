@@ -13,8 +13,8 @@ import numpy as np
 
 from scenes.conventions import OPENCV_TO_MITSUBA_CAMERA, transform_points
 from scenes.errors import InputError
-from scenes.engines.mitsuba_runtime import init_mitsuba, make_mesh, set_mesh_vertices
-from scenes.engines.ray_scenes import _mitsuba_uv, matrix_param, matrix_param_scalar
+from scenes.engines.mitsuba_runtime import (concatenate_meshes, init_mitsuba, make_mesh, mitsuba_uv,
+                                            scalar_transform, set_mesh_vertices, transform_param)
 
 from .materials import bsdf_for, material_key
 
@@ -27,22 +27,12 @@ STATIC_GROUP = "static_group"
 STATIC_FLAT_MAX_TRIANGLES = 600_000
 
 
-def bsdf_properties(mi, inst, part):
-    """Material of a part (inst None: the body) as shape Properties."""
-    props = mi.Properties()
-    if inst is None:
-        props["bsdf"] = mi.load_dict(bsdf_for(mi, None, "human", False))
-    else:
-        props["bsdf"] = mi.load_dict(bsdf_for(mi, part.material, inst.class_name, part.uv is not None))
-    return props
-
-
-def check_sensor_camera(camera, where=None):
+def check_sensor_camera(camera):
     """What the perspective sensor can represent: square pixels (fx == fy), no skew."""
     K = camera.K
     if abs(K[0, 0] - K[1, 1]) > 1e-6 * abs(K[0, 0]):
         raise InputError(f"RGB needs square pixels (fx == fy), got fx={K[0, 0]:g}, fy={K[1, 1]:g}",
-                         file=where, field="K")
+                         field="K")
     if abs(K[0, 1]) > 1e-9 * abs(K[0, 0]):
         raise InputError("RGB needs a K without skew (K[0][1] == 0)", file=where, field="K")
 
@@ -59,43 +49,36 @@ def sensor_parameters(camera):
 
 
 def _merged_parts(instances):
-    """[(key, instance, part indices, uv wanted)]: parts of one instance merged when they share
-    a material and a transform at every frame (a PartNet cabinet's 97 OBJ parts sit on 3 links),
-    static parts of all instances merged by material. The path tracer dispatches over shapes and
-    BSDFs, so a hundred parts made a 30,000-op kernel that took 30 s per 160x120 frame."""
+    """[(key, instance, part indices, uv wanted, material key)]: parts of one instance merged
+    when they share a material and a transform at every frame (a PartNet cabinet's 97 OBJ parts
+    sit on 3 links), static parts of all instances merged by material. The path tracer dispatches
+    over shapes and BSDFs, so a hundred parts made a 30,000-op kernel (30 s per 160x120 frame)."""
     groups, order = {}, []
     for inst in instances:
         if inst.emission is not None:
-            for p in range(len(inst.parts)):
-                order.append((f"i{inst.id}_p{p}", inst, [p], False))
+            for p, part in enumerate(inst.parts):
+                order.append((f"i{inst.id}_p{p}", inst, [p], False, material_key(part.material, inst.class_name, False)))
             continue
-        ofp = inst.object_from_part
-        for p, part in enumerate(inst.parts):
-            uv = part.uv is not None and part.material.texture is not None
-            mat = material_key(part.material, inst.class_name, uv)
-            if inst.dynamic:
-                motion = np.ascontiguousarray(ofp[..., p, :, :] if ofp.ndim == 4 else ofp[p]).tobytes()
-                group = ("moving", inst.id, motion, mat)
-            else:
-                group = ("static", mat)
-            if group not in groups:
-                groups[group] = (f"i{inst.id}_p{p}", inst, [], uv)
-                order.append(groups[group])
-            groups[group][2].append(p)
+        for motion, members in enumerate(inst.motion_groups()):
+            for p in members:
+                part = inst.parts[p]
+                uv = part.uv is not None and part.material.texture is not None
+                mat = material_key(part.material, inst.class_name, uv)
+                group = ("moving", inst.id, motion, mat) if inst.dynamic else ("static", mat)
+                if group not in groups:
+                    groups[group] = (f"i{inst.id}_p{p}", inst, [], uv, mat)
+                    order.append(groups[group])
+                groups[group][2].append(p)
     return order
 
 
 def _concatenate(parts, world=None, uv_wanted=False):
     """One mesh of several parts (world: per-part transforms to apply, None for part space)."""
-    vertices, faces, uvs, offset = [], [], [], 0
-    for i, part in enumerate(parts):
-        v = part.vertices if world is None else transform_points(world[i], part.vertices)
-        vertices.append(v)
-        faces.append(part.faces + offset)
-        offset += len(v)
-        if uv_wanted:
-            uvs.append(_mitsuba_uv(part))
-    return np.concatenate(vertices), np.concatenate(faces), (np.concatenate(uvs) if uv_wanted else None)
+    vertices, faces, _ = concatenate_meshes([
+        (part.vertices if world is None else transform_points(world[i], part.vertices), part.faces)
+        for i, part in enumerate(parts)])
+    uv = np.concatenate([mitsuba_uv(part) for part in parts]) if uv_wanted else None
+    return vertices, faces, uv
 
 
 class MitsubaScene:
@@ -116,11 +99,10 @@ class MitsubaScene:
         static_triangles = sum(len(p.faces) for i in assembler.instances if not i.dynamic for p in i.parts)
         self.static_instanced = static_triangles > STATIC_FLAT_MAX_TRIANGLES
         static_target = static_group if self.static_instanced else scene_dict
-        for key, inst, members, uv_wanted in _merged_parts(assembler.instances):
+        for key, inst, members, uv_wanted, mat_key in _merged_parts(assembler.instances):
             p0 = members[0]
             mats = frame0.part_transforms[inst.id]
             parts = [inst.parts[p] for p in members]
-            mat_key = material_key(parts[0].material, inst.class_name, uv_wanted)
             if mat_key not in bsdfs:
                 bsdfs[mat_key] = mi.load_dict(bsdf_for(mi, parts[0].material, inst.class_name, uv_wanted))
             props = mi.Properties()
@@ -144,21 +126,22 @@ class MitsubaScene:
                 vertices, faces, uv = _concatenate(parts, None, uv_wanted)
                 scene_dict[f"{key}_group"] = {"type": "shapegroup", key: make_mesh(
                     mi, key, vertices, faces, uv=uv, props=props)}
-                scene_dict[f"{key}_inst"] = {"type": "instance", "to_world": matrix_param_scalar(mi, mats[p0]),
+                scene_dict[f"{key}_inst"] = {"type": "instance", "to_world": scalar_transform(mi, mats[p0]),
                                              "shapegroup": {"type": "ref", "id": f"{key}_group"}}
                 self._moving.append((key, inst, p0))
             else:
                 vertices, faces, uv = _concatenate(parts, [mats[p] for p in members], uv_wanted)
                 static_target[key] = make_mesh(mi, key, vertices, faces, uv=uv, props=props)
-        self.shape_count = len(static_group) - 1 + sum(1 for k in scene_dict if k.endswith("_group"))
         if len(static_group) > 1:
             scene_dict[STATIC_GROUP] = static_group
             scene_dict["static"] = {"type": "instance", "shapegroup": {"type": "ref", "id": STATIC_GROUP}}
         self.body_model = assembler.body_model
         if self.body_model is not None:
             body = frame0.body
+            props = mi.Properties()
+            props["bsdf"] = mi.load_dict(bsdf_for(mi, None, "human", False))
             scene_dict["human"] = make_mesh(mi, "human", body.vertices, self.body_model.faces,
-                                            normals=body.normals, props=bsdf_properties(mi, None, None))
+                                            normals=body.normals, props=props)
         scene_dict.update(self._emitters())
         scene_dict["integrator"] = {"type": "path", "max_depth": int(max_depth)}
         fov_x, off_x, off_y = (60.0, 0.0, 0.0) if camera is None else sensor_parameters(camera)
@@ -174,10 +157,10 @@ class MitsubaScene:
         self._intrinsics = None
         self.scene = mi.load_dict(scene_dict)
         self.params = mi.traverse(self.scene)
-        self.current_frame = None
 
     def _emitters(self):
-        """Non-geometric lights (area lights are instances of class `light`, see scenes.sequence.manifest)."""
+        """Non-geometric lights (area lights are instances of class `light`; the manifest loader
+        has checked centres and environment-map files)."""
         lights = self.sequence.manifest.lights
         if not lights:
             return {"ambient": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}}}
@@ -187,17 +170,11 @@ class MitsubaScene:
             if light.type == "constant":
                 out[f"light_{i}"] = {"type": "constant", "radiance": {"type": "rgb", "value": radiance}}
             elif light.type == "point":
-                if light.center is None:
-                    raise InputError("a point light needs `center`", file=self.sequence.path,
-                                     field=f"lights[{i}].center")
                 intensity = light.intensity if isinstance(light.intensity, (int, float)) else list(light.intensity)
                 out[f"light_{i}"] = {"type": "point", "position": list(light.center),
                                      "intensity": {"type": "rgb", "value": intensity}}
             elif light.type == "envmap":
-                path = self.sequence.path.parent / (light.filename or "")
-                if not light.filename or not path.is_file():
-                    raise InputError("environment map not found", file=path, field=f"lights[{i}].filename")
-                out[f"light_{i}"] = {"type": "envmap", "filename": str(path),
+                out[f"light_{i}"] = {"type": "envmap", "filename": str(self.sequence.path.parent / light.filename),
                                      "scale": float(radiance if isinstance(radiance, (int, float)) else 1.0)}
         return out
 
@@ -205,14 +182,13 @@ class MitsubaScene:
         """Stage what moves at this frame (and the camera); one params.update()."""
         mi = self.mi
         for key, inst, p in self._moving:
-            self.params[f"{key}_inst.to_world"] = matrix_param(mi, frame_state.part_transforms[inst.id][p])
+            self.params[f"{key}_inst.to_world"] = transform_param(mi, frame_state.part_transforms[inst.id][p])
         for key, inst, p, vertices in self._rewritten:
             set_mesh_vertices(mi, self.params, key, transform_points(frame_state.part_transforms[inst.id][p], vertices))
         if frame_state.body is not None:
             set_mesh_vertices(mi, self.params, "human", frame_state.body.vertices, frame_state.body.normals)
         self._set_sensor(camera)
         self.params.update()
-        self.current_frame = frame_state.frame
 
     def _set_sensor(self, camera):
         if (camera.width, camera.height) != (self.width, self.height):
@@ -228,7 +204,7 @@ class MitsubaScene:
             self.params[f"{SENSOR_KEY}.x_fov"] = fov_x
             self._intrinsics = key
         to_world = camera.camera_to_world @ OPENCV_TO_MITSUBA_CAMERA
-        self.params[f"{SENSOR_KEY}.to_world"] = matrix_param(self.mi, to_world)
+        self.params[f"{SENSOR_KEY}.to_world"] = transform_param(self.mi, to_world)
 
     @property
     def sensor(self):

@@ -40,13 +40,11 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
     normals this frame, interpolated at body hits (the other meshes are flat-shaded, so their
     normal is the face normal). albedo_scene: the path-tracing scene at this frame (it holds
     the BSDFs), for the albedo pass."""
-    from scenes.pinhole import _camera_directions
-
     h, w = camera.height, camera.width
     R = camera.world_to_camera[:3, :3]
-    dirs_cam = _camera_directions(camera.K.tobytes(), w, h)  # cached per intrinsics
+    dirs_cam = camera.camera_directions()
     depth, distance, n_cam, instance, semantic, leaf, prim, bary, albedo_rgb = _cast_vectorised(
-        scenes, camera.center, R, (camera.K.tobytes(), w, h), dirs_cam, albedo_scene)
+        scenes, camera, R, albedo_scene)
     hit = leaf >= 0
     part = np.zeros(h * w, np.uint32)
     contact = np.zeros(h * w, np.uint32)
@@ -73,50 +71,23 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
                        None if albedo_rgb is None else albedo_rgb.reshape(h, w, 3).astype(np.float32))
 
 
-def _id_tables(scenes):
-    """Leaf -> instance / class tables, indexed by leaf + 1 (entry 0: misses), on the device."""
-    if getattr(scenes, "_gt_tables", None) is None:
-        mi = scenes.mi
-        scenes._gt_tables = (mi.UInt32(np.concatenate([[0], scenes.leaf_instance]).astype(np.uint32)),
-                             mi.UInt32(np.concatenate([[0], scenes.leaf_class]).astype(np.uint32)))
-    return scenes._gt_tables
-
-
-def _camera_rays_on_device(scenes, key, dirs_cam):
-    """Camera-space pixel directions and cos_z as Dr.Jit arrays, made once per intrinsics."""
-    cache = scenes.__dict__.setdefault("_gt_ray_cache", {})
-    if key not in cache:
-        import drjit as dr
-
-        mi = scenes.mi
-        arrays = [mi.Float(np.array(dirs_cam[:, k], np.float32)) for k in range(3)]
-        dr.eval(*arrays)
-        cache.clear()  # one camera at a time (the planner's intrinsics are fixed per sequence)
-        cache[key] = (arrays, arrays[2])
-    return cache[key]
-
-
-def _cast_vectorised(scenes, origin, R, camera_key, dirs_cam, albedo_scene=None):
+def _cast_vectorised(scenes, camera, R, albedo_scene=None):
     """One Dr.Jit kernel: nearest hit of the static and dynamic scenes, ids by table lookup,
     planar depth, camera-space normals turned towards the camera (rays also hit back faces)."""
     import drjit as dr
 
     mi = scenes.mi
-    n = len(dirs_cam)
-    d_cam, cos_z = _camera_rays_on_device(scenes, camera_key, dirs_cam)
-    # Camera values enter as opaque variables, not literals, and the per-intrinsics direction
-    # buffers are created once: a literal or a freshly mapped numpy buffer (whose alignment
-    # varies) changes the kernel's IR, and each change recompiles it (~200 ms).
+    d_cam = scenes.camera_directions(camera)
+    n = camera.width * camera.height
+    # Camera values enter as opaque variables, not literals: a literal changes the kernel's IR,
+    # and each change recompiles it (~200 ms).
     rows = [[dr.opaque(mi.Float, float(x)) for x in row] for row in R]  # world -> camera
     d = mi.Vector3f(*(rows[0][k] * d_cam[0] + rows[1][k] * d_cam[1] + rows[2][k] * d_cam[2] for k in range(3)))
-    ray = mi.Ray3f(mi.Point3f(*(dr.opaque(mi.Float, float(c), n) for c in origin)), d)
+    ray = mi.Ray3f(mi.Point3f(*(dr.opaque(mi.Float, float(c), n) for c in camera.center)), d)
     use_d, valid, t, leaf, prim, (bu, bv), normal = scenes.intersect(ray)
-    instance_table, semantic_table = _id_tables(scenes)
-    lookup = mi.UInt32(leaf + 1)
-    instance = dr.gather(mi.UInt32, instance_table, lookup)
-    semantic = dr.gather(mi.UInt32, semantic_table, lookup)
+    instance, semantic = scenes.ids(leaf)
     distance = dr.select(valid, t, dr.inf)
-    depth = dr.select(valid, t * cos_z, dr.inf)
+    depth = dr.select(valid, t * d_cam[2], dr.inf)  # planar depth: the ray's camera-z component
     cam_n = [rows[i][0] * normal.x + rows[i][1] * normal.y + rows[i][2] * normal.z for i in range(3)]
     facing = cam_n[0] * d_cam[0] + cam_n[1] * d_cam[1] + cam_n[2] * d_cam[2]
     sign = dr.select(valid, dr.select(facing > 0, -1.0, 1.0), 0.0)

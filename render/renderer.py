@@ -92,17 +92,15 @@ def plan_cameras(assembler, settings, camera_file=None, frames=None):
 class FrameRenderer:
     """Builds the Mitsuba scene once; renders frames into files by parameter updates."""
 
-    def __init__(self, assembler, settings: RenderSettings, camera=None):
-        """camera: the first frame's camera (its principal point configures the RGB sensor)."""
-        from scenes.engines.ray_scenes import RayScenes
-
+    def __init__(self, assembler, settings: RenderSettings):
         from .mitsuba_scene import MitsubaScene
 
         self.assembler = assembler
         self.settings = settings
         passes = set(settings.passes)
         # Ground truth comes from the geometry scenes (static BVH built once); the path-tracing
-        # scene exists only when RGB is asked for, and is updated only for it.
+        # scene exists only when RGB (or albedo) is asked for, and is updated only for it. It is
+        # built on the first frame's camera, whose principal point it fixes.
         self.rgb_scene = None
         self._make_rgb_scene = None
         from .denoise import Denoiser
@@ -114,12 +112,10 @@ class FrameRenderer:
             self._make_rgb_scene = lambda cam: MitsubaScene(
                 assembler, settings.variant, settings.width, settings.height, settings.spp, settings.max_depth,
                 threads=settings.threads, rfilter=rfilter, camera=cam)
-            if camera is not None:
-                self.rgb_scene = self._make_rgb_scene(camera)
         from scenes.engines.mitsuba_runtime import init_mitsuba
 
-        init_mitsuba(settings.variant, settings.threads)
-        self.ray_scenes = RayScenes(assembler, settings.variant)
+        init_mitsuba(settings.variant, settings.threads)  # threads take effect before the first scene only
+        self.ray_scenes = assembler.ray_scenes(settings.variant)
         model = assembler.body_model
         self.vertex_part = None if model is None else model.vertex_part.astype(np.uint32)
         self.timings = Timings()
@@ -137,7 +133,7 @@ class FrameRenderer:
         body = state.body
         self.ray_scenes.set_frame(t, None if body is None else body.vertices, state.part_transforms)
         if self._make_rgb_scene is not None:
-            if self.rgb_scene is None:  # built on the first camera: it fixes the principal point
+            if self.rgb_scene is None:
                 self.rgb_scene = self._make_rgb_scene(camera)
             t_scene = time.perf_counter()
             self.rgb_scene.set_frame(state, camera)
@@ -253,7 +249,7 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
 
         contacts = annotate_sequence(assembler, out_dir, cameras, frames, variant=settings.variant,
                                      progress=settings.progress)
-    renderer = FrameRenderer(assembler, settings, cameras[frames[0]] if frames else None)
+    renderer = FrameRenderer(assembler, settings)
     write_json(out_dir / "labels.json", assembler.sequence.labels())
     write_json(out_dir / "camera.json", cameras_json(cameras))
     video = []
@@ -296,7 +292,7 @@ def render_preview(seq_path, frame, out_png, settings: RenderSettings, camera_fi
         camera = fixed_camera(assembler, settings.width, settings.height, settings.fov_x)
     from dataclasses import replace
 
-    renderer = FrameRenderer(assembler, replace(settings, passes=("rgb",)), camera)
+    renderer = FrameRenderer(assembler, replace(settings, passes=("rgb",)))
     rgb, _ = renderer.render(frame, camera)
     writers.write_png(out_png, writers.encode_srgb8(rgb, settings.exposure), compress_level=6)
     return out_png

@@ -35,6 +35,7 @@ class SceneAssembler:
         self.sequence = sequence
         self._body_model = body_model
         self._cache = {}  # block index -> (vertices, joints, normals) world frame
+        self._ray_scenes = {}  # variant -> RayScenes
 
     @property
     def instances(self) -> list[Instance]:
@@ -68,6 +69,17 @@ class SceneAssembler:
             if width > limit:
                 raise InputError(f"has {width} coefficients but the model {human.model_path.name} has {limit}",
                                  file=where, field=key)
+
+    def ray_scenes(self, variant="llvm_ad_rgb"):
+        """The exact-ray scenes of this sequence (scenes.engines.ray_scenes), built once per
+        variant and shared by the camera planner, keypoints and renderer: every copy is another
+        static BVH build and, as Dr.Jit traces every registered shape into each call, a slower
+        path tracer. Each user moves it to its frame (set_frame) before casting."""
+        if variant not in self._ray_scenes:
+            from .engines.ray_scenes import RayScenes
+
+            self._ray_scenes[variant] = RayScenes(self, variant)
+        return self._ray_scenes[variant]
 
     def instance(self, name_or_id):
         for inst in self.instances:

@@ -24,10 +24,15 @@ class PinholeCamera:
     def center(self):
         return self.camera_to_world[:3, 3]
 
+    def camera_directions(self):
+        """(H*W, 3) float32 unit camera-space directions through the pixel centres, row-major;
+        read-only and cached per intrinsics."""
+        return _camera_directions(self.K.tobytes(), self.width, self.height)
+
     def pixel_rays(self):
         """Rays through every pixel centre, row-major: origin (3,), directions (H*W, 3) unit
         float32, and cos_z (H*W,) — the camera-z component of each direction (depth = t·cos_z)."""
-        d_cam = _camera_directions(self.K.tobytes(), self.width, self.height)
+        d_cam = self.camera_directions()
         d_world = d_cam @ self.camera_to_world[:3, :3].T.astype(np.float32)
         return self.center, d_world, d_cam[:, 2]
 

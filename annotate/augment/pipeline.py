@@ -40,6 +40,18 @@ class ContactEvent:
     joint: str
     frames: list            # contiguous contact frames
     offsets: np.ndarray     # (len(frames), 3) world offsets v'_m − v_m
+    contact_vertices: list  # per frame: indices of the effector part's vertices touching the object
+
+
+def _object_annotator(assembler, instance):
+    """B.6 contact against this one instance only."""
+    from annotate.contact import ContactAnnotator, ContactConfig
+
+    return ContactAnnotator(assembler, ContactConfig(classes=(instance.class_name,)), instance_ids={instance.id})
+
+
+def _effector_vertices(assembler, joint):
+    return assembler.body_model.vertex_part == PART_NAMES.index(EFFECTOR_PARTS[joint]) + 1
 
 
 def _intervals(frames):
@@ -60,36 +72,35 @@ def contact_events(assembler, instance, varied_point, effectors=("left_wrist", "
     (N, 3) on the original mesh to their counterparts on the varied object; varied_mesh (the
     varied object in object space): refine each offset so the contact vertices sit on it as
     they sat on the original (see _refine_offset)."""
-    from annotate.contact import ContactAnnotator, ContactConfig
-
-    annotator = ContactAnnotator(assembler, ContactConfig(classes=(instance.class_name,)), instance_ids={instance.id})
-    parts = assembler.body_model.vertex_part
+    annotator = _object_annotator(assembler, instance)
+    effector_parts = {e: _effector_vertices(assembler, e) for e in effectors}
     mesh = object_space_mesh(instance.parts, instance.object_from_part)
     per_joint = {e: [] for e in effectors}
-    touched = {}  # (effector, frame) -> world positions of the effector part's contact vertices
+    touched = {}  # (effector, frame) -> indices of the effector part's contact vertices
     for t in range(assembler.frames):
-        labels = annotator.frame(t)
-        touching = labels.instance == instance.id
+        touching = annotator.frame(t).instance == instance.id
         for e in effectors:
-            mask = touching & (parts == PART_NAMES.index(EFFECTOR_PARTS[e]) + 1)
-            if mask.sum() >= min_vertices:
+            index = np.flatnonzero(touching & effector_parts[e])
+            if len(index) >= min_vertices:
                 per_joint[e].append(t)
-                touched[e, t] = assembler.body(t).vertices[mask].astype(np.float64)
+                touched[e, t] = index
     events = []
     for e, frames in per_joint.items():
         for run in _intervals(frames):
             world = np.stack([instance.world_from_object[t] if instance.world_from_object.ndim == 3
                               else instance.world_from_object for t in run])
-            v_m = np.stack([_contact_point(mesh, world[i], touched[e, t]) for i, t in enumerate(run)])
+            points = [assembler.body(t).vertices[touched[e, t]].astype(np.float64) for t in run]
+            v_m = np.stack([_contact_point(mesh, world[i], points[i]) for i in range(len(run))])
             delta = varied_point(v_m) - v_m
             if varied_mesh is not None:
-                delta = np.stack([_refine_offset(mesh, varied_mesh, world[i], touched[e, t], delta[i])
-                                  for i, t in enumerate(run)])
+                delta = np.stack([_refine_offset(mesh, varied_mesh, world[i], points[i], delta[i])
+                                  for i in range(len(run))])
             # One object-space offset per event, as B.5's single v_m at T_1 (per-frame contact
             # centroids jitter, and A4's smoothness bound assumes a constant offset); it turns
             # with the object, so a held object's rotation still carries the hand.
             delta = np.broadcast_to(delta.mean(0), delta.shape)
-            events.append(ContactEvent(e, run, np.einsum("tij,tj->ti", world[:, :3, :3], delta)))
+            events.append(ContactEvent(e, run, np.einsum("tij,tj->ti", world[:, :3, :3], delta),
+                                       [touched[e, t] for t in run]))
     return events
 
 
@@ -213,36 +224,27 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
     manifest["name"] = f"{manifest['name']}_aug_{object_name}"
     manifest_path = out_dir / "sequence.yaml"
     write_text(manifest_path, yaml.safe_dump(manifest, sort_keys=False))
-    report["contact_kept"] = contact_kept(assembler, instance, manifest_path, object_name, events)
+    report["contact_kept"] = contact_kept(manifest_path, object_name, events)
     write_json(out_dir / "augment_report.json", report)
     _plot(report, out_dir / "augment_steps.png")
     return manifest_path, report
 
 
-def hand_contact_vertices(assembler, instance, frames, joint):
-    """{frame: set of effector-part vertex indices touching `instance`} (B.6, annotate/)."""
-    from annotate.contact import ContactAnnotator, ContactConfig
-
-    annotator = ContactAnnotator(assembler, ContactConfig(classes=(instance.class_name,)), instance_ids={instance.id})
-    part = assembler.body_model.vertex_part == PART_NAMES.index(EFFECTOR_PARTS[joint]) + 1
-    out = {}
-    for t in frames:
-        labels = annotator.frame(t)
-        out[t] = set(np.flatnonzero(part & (labels.instance == instance.id)).tolist())
-    return out
-
-
-def contact_kept(assembler, instance, augmented_manifest, object_name, events, min_vertices=3):
+def contact_kept(augmented_manifest, object_name, events, min_vertices=3):
     """Per event, from a re-annotation of the augmented sequence (not from wrist distances):
-    the fraction of the original hand-contact vertices still in contact with the varied object,
-    and how many event frames still meet the >= min_vertices contact rule."""
+    the fraction of the original hand-contact vertices (found by contact_events) still in
+    contact with the varied object, and how many event frames still meet the >= min_vertices
+    contact rule."""
     augmented = SceneAssembler(load_sequence(augmented_manifest))
     varied = augmented.instance(object_name)
+    annotator = _object_annotator(augmented, varied)
     out = []
     total_before = total_kept = 0
     for event in events:
-        before = hand_contact_vertices(assembler, instance, event.frames, event.joint)
-        after = hand_contact_vertices(augmented, varied, event.frames, event.joint)
+        part = _effector_vertices(augmented, event.joint)
+        before = {t: set(index.tolist()) for t, index in zip(event.frames, event.contact_vertices)}
+        after = {t: set(np.flatnonzero(part & (annotator.frame(t).instance == varied.id)).tolist())
+                 for t in event.frames}
         n_before = sum(len(v) for v in before.values())
         n_kept = sum(len(before[t] & after[t]) for t in event.frames)
         total_before += n_before

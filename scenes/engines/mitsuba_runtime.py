@@ -91,6 +91,42 @@ def make_mesh(mi, name, vertices, faces, uv=None, normals=None, props=None):
     return mesh
 
 
+def transform_param(mi, matrix):
+    """A 4x4 numpy matrix as the Transform4f type the active variant's parameters take. JIT
+    values are made opaque: a literal would be baked into every kernel that reads it, so each
+    new frame's transform would recompile the 307k-ray kernels (measured: 150-250 ms a frame)."""
+    m = np.asarray(matrix, np.float64).tolist()
+    if "scalar" in mi.variant():
+        return mi.ScalarTransform4f(m)
+    import drjit as dr
+
+    transform = mi.Transform4f(m)
+    dr.make_opaque(transform)
+    return transform
+
+
+def scalar_transform(mi, matrix):
+    """Scene-description transforms (load_dict) are always scalar."""
+    return mi.ScalarTransform4f(np.asarray(matrix, np.float64).tolist())
+
+
+def mitsuba_uv(part):
+    """Mitsuba's texture v runs down the image; OBJ/glTF-loaded UVs here run up."""
+    return None if part.uv is None else np.stack([part.uv[:, 0], 1.0 - part.uv[:, 1]], 1)
+
+
+def concatenate_meshes(meshes):
+    """[(vertices (V, 3), faces (F, 3))] -> one mesh: vertices float32, faces uint32 with global
+    vertex ids, and the first face of each input (uint32)."""
+    if not meshes:
+        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), np.zeros(0, np.uint32)
+    vertex_offsets = np.cumsum([0] + [len(v) for v, _ in meshes[:-1]])
+    first_face = np.cumsum([0] + [len(f) for _, f in meshes[:-1]]).astype(np.uint32)
+    vertices = np.concatenate([v for v, _ in meshes]).astype(np.float32)
+    faces = np.concatenate([f + o for (_, f), o in zip(meshes, vertex_offsets)]).astype(np.uint32)
+    return vertices, faces, first_face
+
+
 def set_mesh_vertices(mi, params, key, vertices, normals=None):
     """Stage new vertex positions (and normals) for `params.update()`."""
     params[f"{key}.vertex_positions"] = mi.Float(np.ascontiguousarray(vertices, np.float32).ravel())

@@ -14,54 +14,14 @@ the process, not just the scene's, so a hundred part meshes here made the path t
 of another scene 20x slower (measured: 0.3 s -> 7 s per 160x120 frame). Which part a triangle
 belongs to is a table lookup (face -> leaf) instead.
 
-Leaf: what a hit reports (static leaves first, then moving parts, then the body), carrying the
-instance, part and class of that triangle set.
+Leaf: what a hit reports, one per part (static parts first, then moving parts, then the body),
+with its instance and class id.
 """
-from dataclasses import dataclass
-
 import numpy as np
 
 from scenes.conventions import transform_points
-from scenes.engines.mitsuba_runtime import init_mitsuba, make_mesh, set_mesh_vertices
-
-
-@dataclass
-class Leaf:
-    key: str
-    instance_id: int
-    class_id: int
-    part_index: int      # -1 for the body
-    dynamic: bool
-
-
-def matrix_param(mi, matrix):
-    """A 4x4 numpy matrix as the Transform4f type the active variant's parameters take. JIT
-    values are made opaque: a literal would be baked into every kernel that reads it, so each
-    new frame's transform would recompile the 307k-ray kernels (measured: 150-250 ms a frame)."""
-    m = np.asarray(matrix, np.float64).tolist()
-    if "scalar" in mi.variant():
-        return mi.ScalarTransform4f(m)
-    import drjit as dr
-
-    transform = mi.Transform4f(m)
-    dr.make_opaque(transform)
-    return transform
-
-
-def matrix_param_scalar(mi, matrix):
-    """Scene-description transforms are always scalar."""
-    return mi.ScalarTransform4f(np.asarray(matrix, np.float64).tolist())
-
-
-def moving_groups(inst):
-    """Part indices of a dynamic instance that share their transform at every frame (one
-    articulated link, or all parts of a rigid object)."""
-    ofp = inst.object_from_part
-    groups = {}
-    for p in range(len(inst.parts)):
-        motion = np.ascontiguousarray(ofp[..., p, :, :] if ofp.ndim == 4 else ofp[p]).tobytes()
-        groups.setdefault(motion, []).append(p)
-    return list(groups.values())
+from scenes.engines.mitsuba_runtime import (concatenate_meshes, init_mitsuba, make_mesh, scalar_transform,
+                                            set_mesh_vertices, transform_param)
 
 
 class RayScenes:
@@ -77,52 +37,48 @@ class RayScenes:
                              "llvm_ad_rgb (CPU) or cuda_ad_rgb (GPU)", field="--variant")
         self.assembler = assembler
         frame0 = assembler.frame(0)
-        self.leaves: list[Leaf] = []
-        static_parts, static_leaf = [], []
-        self._groups = []  # (key, instance, [part indices]): moving meshes in the dynamic scene
+        leaf_instance, leaf_class = [], []  # per leaf
+        static_parts, static_face_leaf = [], []
         for inst in assembler.instances:
             if not inst.dynamic:
                 for p, part in enumerate(inst.parts):
-                    static_leaf.append(len(self.leaves))
-                    self.leaves.append(Leaf(f"i{inst.id}_p{p}", inst.id, inst.class_id, p, False))
+                    static_face_leaf.append(np.full(len(part.faces), len(leaf_instance), np.int32))
+                    leaf_instance.append(inst.id)
+                    leaf_class.append(inst.class_id)
                     static_parts.append((transform_points(frame0.part_transforms[inst.id][p], part.vertices),
                                          part.faces))
-        self.static_count = len(self.leaves)
-        group_leaves = []
+        self.static_count = len(leaf_instance)
+        self._groups = []  # (key, instance, [part indices]): moving meshes in the dynamic scene
+        dynamic, dynamic_parts, dynamic_face_leaf = {"type": "scene"}, [], []
         for inst in assembler.instances:
-            if inst.dynamic:
-                for members in moving_groups(inst):
-                    self._groups.append((f"i{inst.id}_g{members[0]}", inst, members))
-                    leaves = []
-                    for p in members:
-                        leaves.append(len(self.leaves))
-                        self.leaves.append(Leaf(f"i{inst.id}_p{p}", inst.id, inst.class_id, p, True))
-                    group_leaves.append(leaves)
+            if not inst.dynamic:
+                continue
+            for members in inst.motion_groups():  # one mesh per set of parts moving together
+                key = f"i{inst.id}_g{members[0]}"
+                self._groups.append((key, inst, members))
+                for p in members:
+                    dynamic_face_leaf.append(np.full(len(inst.parts[p].faces), len(leaf_instance), np.int32))
+                    leaf_instance.append(inst.id)
+                    leaf_class.append(inst.class_id)
+                v, f, _ = concatenate_meshes([(inst.parts[p].vertices, inst.parts[p].faces) for p in members])
+                dynamic[f"{key}_group"] = {"type": "shapegroup", key: make_mesh(mi, key, v, f)}  # in the link's frame
+                dynamic[f"{key}_inst"] = {"type": "instance", "shapegroup": {"type": "ref", "id": f"{key}_group"},
+                                          "to_world": scalar_transform(mi, frame0.part_transforms[inst.id][members[0]])}
+                dynamic_parts.append((v, f))
         self.has_body = assembler.body_model is not None
         self.body_leaf = -1
         if self.has_body:
-            self.body_leaf = len(self.leaves)
-            self.leaves.append(Leaf(self.BODY_KEY, assembler.sequence.human.id, class_id("human"), -1, True))
+            self.body_leaf = len(leaf_instance)
+            leaf_instance.append(assembler.sequence.human.id)
+            leaf_class.append(class_id("human"))
+        self.leaf_instance = np.array(leaf_instance or [0], np.uint32)
+        self.leaf_class = np.array(leaf_class or [0], np.uint32)
 
-        # Static: one mesh, face -> leaf.
-        self._static_tris = _triangle_buffers(static_parts)
+        # Static: one mesh; the face -> leaf table lives on the device only.
+        static_v, static_f, _ = concatenate_meshes(static_parts)
         self.static = None
         if static_parts:
-            v, f, offsets = self._static_tris
-            self.static = mi.load_dict({"type": "scene", "static": make_mesh(mi, "static", v, f)})
-        self._static_face_leaf = np.repeat(np.array(static_leaf, np.int32),
-                                           [len(fc) for _, fc in static_parts]) if static_parts else np.zeros(0, np.int32)
-        # Dynamic: a group per set of parts moving together, in their (shared) part frame.
-        dynamic = {"type": "scene"}
-        dynamic_parts, dynamic_face_leaf = [], []
-        for (key, inst, members), leaves in zip(self._groups, group_leaves):
-            parts = [(inst.parts[p].vertices, inst.parts[p].faces) for p in members]
-            v, f, _ = _triangle_buffers(parts)
-            dynamic[f"{key}_group"] = {"type": "shapegroup", key: make_mesh(mi, key, v, f)}
-            dynamic[f"{key}_inst"] = {"type": "instance", "to_world": matrix_param_scalar(mi, frame0.part_transforms[inst.id][members[0]]),
-                                      "shapegroup": {"type": "ref", "id": f"{key}_group"}}
-            dynamic_parts.append((v, f))
-            dynamic_face_leaf.append(np.repeat(np.array(leaves, np.int32), [len(inst.parts[p].faces) for p in members]))
+            self.static = mi.load_dict({"type": "scene", "static": make_mesh(mi, "static", static_v, static_f)})
         if self.has_body:
             body = frame0.body
             # In a group too: a group's BVH is rebuilt at Embree's medium quality, ~4x faster than
@@ -135,11 +91,9 @@ class RayScenes:
         self.dynamic_params = mi.traverse(self.dynamic) if self.dynamic is not None else None
         self.dynamic_triangles = sum(len(f) for _, f in dynamic_parts) + (
             len(assembler.body_model.faces) if self.has_body else 0)
-        self.leaf_instance = np.array([lf.instance_id for lf in self.leaves] or [0], np.uint32)
-        self.leaf_class = np.array([lf.class_id for lf in self.leaves] or [0], np.uint32)
-        self._build_device_tables(dynamic_parts, dynamic_face_leaf)
-        self.current_frame = None
+        self._build_device_tables(static_v, static_f, static_face_leaf, dynamic_parts, dynamic_face_leaf)
         self._frame_buffers = None
+        self._directions = {}  # intrinsics -> camera-space pixel directions on the device
 
     # -- per-frame state ------------------------------------------------------------------------
     def set_frame(self, t, body_vertices=None, part_transforms=None):
@@ -153,13 +107,12 @@ class RayScenes:
             for key, inst, members in self._groups:
                 if inst.id not in transforms:  # per instance, not per part: one FK for all parts
                     transforms[inst.id] = inst.part_transforms(t)
-                params[f"{key}_inst.to_world"] = matrix_param(mi, transforms[inst.id][members[0]])
+                params[f"{key}_inst.to_world"] = transform_param(mi, transforms[inst.id][members[0]])
             if self.has_body:
                 vertices = self.assembler.body(t).vertices if body_vertices is None else body_vertices
                 set_mesh_vertices(mi, params, f"{self.BODY_KEY}_group.{self.BODY_KEY}", vertices)
             params.update()
         self._set_frame_buffers(transforms, vertices)
-        self.current_frame = t
 
     def _set_frame_buffers(self, transforms, body_vertices):
         """Per-frame inputs of the normal kernel, in Dr.Jit-owned memory (a mapped numpy buffer's
@@ -198,14 +151,17 @@ class RayScenes:
         return np.minimum(self.first_hit_static(origins, dirs, max_t), self.first_hit_dynamic(origins, dirs, max_t))
 
     # -- the vectorised nearest hit of both scenes (Dr.Jit values, for one fused kernel) -------
-    def _build_device_tables(self, dynamic_parts, dynamic_face_leaf):
+    def _build_device_tables(self, static_v, static_f, static_face_leaf, dynamic_parts, dynamic_face_leaf):
         import drjit as dr
 
         mi = self.mi
-        self._static_face_leaf_jit = mi.Int32(self._static_face_leaf if len(self._static_face_leaf) else [0])
-        self._static_v = mi.Float(self._static_tris[0].ravel()) if len(self._static_tris[0]) else mi.Float(0.0)
-        self._static_f = mi.UInt32(self._static_tris[1].ravel()) if len(self._static_tris[1]) else mi.UInt32(0)
-        v, f, group_offsets = _triangle_buffers(dynamic_parts)
+        self._static_face_leaf = mi.Int32(np.concatenate(static_face_leaf) if static_face_leaf else [0])
+        self._static_v = mi.Float(static_v.ravel()) if len(static_v) else mi.Float(0.0)
+        self._static_f = mi.UInt32(static_f.ravel()) if len(static_f) else mi.UInt32(0)
+        # leaf + 1 -> instance / class (entry 0: misses), gathered inside the kernel
+        self._leaf_tables = (mi.UInt32(np.concatenate([[0], self.leaf_instance]).astype(np.uint32)),
+                             mi.UInt32(np.concatenate([[0], self.leaf_class]).astype(np.uint32)))
+        v, f, group_offsets = concatenate_meshes(dynamic_parts)
         self._dyn_v = mi.Float(v.ravel()) if len(v) else mi.Float(0.0)
         self._dyn_f = mi.UInt32(f.ravel()) if len(f) else mi.UInt32(0)
         self._dyn_face_offset = mi.UInt32(group_offsets if len(group_offsets) else [0])
@@ -224,6 +180,28 @@ class RayScenes:
         for registry_id, g in table.items():
             lookup[registry_id] = g
         self._registry_group = mi.Int32(lookup)
+
+    def ids(self, leaf):
+        """(instance, class) ids of hits (Dr.Jit UInt32; 0 on misses) from their leaves."""
+        import drjit as dr
+
+        mi = self.mi
+        lookup = mi.UInt32(leaf + 1)
+        return tuple(dr.gather(mi.UInt32, table, lookup) for table in self._leaf_tables)
+
+    def camera_directions(self, camera):
+        """Camera-space unit directions through each pixel centre, as three Dr.Jit arrays made
+        once per intrinsics: a freshly mapped numpy buffer changes the kernel's IR (its
+        alignment varies), and each change recompiles the kernel (~200 ms)."""
+        import drjit as dr
+
+        key = (camera.K.tobytes(), camera.width, camera.height)
+        if key not in self._directions:
+            dirs = camera.camera_directions()
+            arrays = [self.mi.Float(np.array(dirs[:, k], np.float32)) for k in range(3)]
+            dr.eval(*arrays)
+            self._directions = {key: arrays}  # one camera model at a time (fixed per sequence)
+        return self._directions[key]
 
     def intersect(self, ray):
         """-> (use_dynamic, valid, t, leaf (Int32, -1 on misses), prim_index (within the body
@@ -246,7 +224,7 @@ class RayScenes:
         normal = mi.Vector3f(0.0)
         if pi_s is not None:
             hit_s = valid & ~use_d
-            leaf = dr.select(hit_s, dr.gather(mi.Int32, self._static_face_leaf_jit, pi_s.prim_index, hit_s), leaf)
+            leaf = dr.select(hit_s, dr.gather(mi.Int32, self._static_face_leaf, pi_s.prim_index, hit_s), leaf)
             prim = dr.select(hit_s, pi_s.prim_index, prim)
             u, v = dr.select(hit_s, pi_s.prim_uv.x, u), dr.select(hit_s, pi_s.prim_uv.y, v)
             normal = dr.select(hit_s, _face_normal(mi, self._static_v, self._static_f, pi_s.prim_index, hit_s), normal)
@@ -274,17 +252,6 @@ class RayScenes:
         return use_d, valid, t, leaf, prim, (u, v), normal
 
 
-def _triangle_buffers(parts):
-    """(vertices (V, 3) float32, faces (F, 3) uint32 with global vertex ids, first face per part)."""
-    if not parts:
-        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), np.zeros(0, np.uint32)
-    vertex_offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
-    face_offsets = np.cumsum([0] + [len(f) for _, f in parts[:-1]]).astype(np.uint32)
-    vertices = np.concatenate([v for v, _ in parts]).astype(np.float32)
-    faces = np.concatenate([f + o for (_, f), o in zip(parts, vertex_offsets)]).astype(np.uint32)
-    return vertices, faces, face_offsets
-
-
 def _face_normal(mi, vertices, faces, face, active):
     import drjit as dr
 
@@ -293,8 +260,3 @@ def _face_normal(mi, vertices, faces, face, active):
         index = dr.gather(mi.UInt32, faces, face * 3 + k, active)
         corners.append(mi.Vector3f(*(dr.gather(mi.Float, vertices, index * 3 + c, active) for c in range(3))))
     return dr.normalize(dr.cross(corners[1] - corners[0], corners[2] - corners[0]))
-
-
-def _mitsuba_uv(part):
-    """Mitsuba's texture v runs down the image; OBJ/glTF-loaded UVs here run up."""
-    return None if part.uv is None else np.stack([part.uv[:, 0], 1.0 - part.uv[:, 1]], 1)

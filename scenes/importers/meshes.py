@@ -77,19 +77,19 @@ SUPPORTED_REQUIRED_GLTF_EXTENSIONS = {"KHR_draco_mesh_compression"}
 
 
 def gltf_json(path):
-    """The JSON part of a .glb or .gltf file (None if it cannot be read as one)."""
+    """The JSON part of a .glb or .gltf file (None if it cannot be read as one). Reads only the
+    header and the JSON chunk: trimesh reads the (possibly large) binary chunk itself."""
     import json
     import struct
 
     try:
-        data = path.read_bytes()
-        if data[:4] == b"glTF":
-            length, kind = struct.unpack("<II", data[12:20])
-            if kind != 0x4E4F534A:  # 'JSON'
-                return None
-            return json.loads(data[20:20 + length])
-        return json.loads(data)
-    except (ValueError, struct.error, UnicodeDecodeError):
+        with open(path, "rb") as fh:
+            head = fh.read(20)
+            if head[:4] != b"glTF":
+                return json.loads(head + fh.read())
+            length, kind = struct.unpack("<II", head[12:20])
+            return json.loads(fh.read(length)) if kind == 0x4E4F534A else None  # 'JSON'
+    except (ValueError, struct.error, UnicodeDecodeError, OSError):
         return None
 
 

@@ -38,6 +38,16 @@ class Instance:
     def dynamic(self):
         return self.kind != "static"
 
+    def motion_groups(self) -> list[list[int]]:
+        """Part indices that share their transform at every frame (an articulated link, or all
+        parts of a rigid or static object): what can be one mesh under one transform."""
+        ofp = self.object_from_part
+        groups = {}
+        for p in range(len(self.parts)):
+            motion = np.ascontiguousarray(ofp[..., p, :, :] if ofp.ndim == 4 else ofp[p]).tobytes()
+            groups.setdefault(motion, []).append(p)
+        return list(groups.values())
+
     def part_transforms(self, t: int) -> np.ndarray:
         """(P, 4, 4) world-from-part at frame t."""
         w = self.world_from_object if self.world_from_object.ndim == 2 else self.world_from_object[t]
@@ -269,8 +279,7 @@ def _area_light_instance(inst_id, index, light, path):
     faces = np.array([[0, 2, 1], [0, 3, 2]])  # wound so the geometric normal points down (-z)
     world = np.eye(4)
     world[:3, 3] = light.center
-    radiance = light.radiance if isinstance(light.radiance, (int, float)) else tuple(light.radiance)
-    rgb = (float(radiance),) * 3 if isinstance(radiance, (int, float)) else tuple(map(float, radiance))
+    rgb = tuple(float(c) for c in np.broadcast_to(np.asarray(light.radiance, np.float64), 3))
     part = MeshPart(f"light_{index}", vertices, faces)
     part.material.base_color = (0.8, 0.8, 0.8)
     return Instance(inst_id, f"light_{index}", "light", "static", [part], world, np.eye(4)[None], emission=rgb)
