@@ -4,7 +4,9 @@ drawer moving) + the body, 1 worker. Baseline in the same run: the same dataset 
 previous code (git revision BASELINE_REV, checked out in a temporary worktree).
 
 Render-phase frames/s is the figure (the camera plan and annotations are one-off per sequence
-and equal in both); overall frames/s is reported too."""
+and equal in both); overall frames/s is reported too. `floor`: the same frame's RGB call and
+ground-truth cast with nothing moving (no update, no rebuild), the most any update scheme could
+reach; both runs render raw (no denoising), as the baseline did."""
 import json
 import os
 import shutil
@@ -27,7 +29,8 @@ RUNNER = """
 import json, sys
 from render.batch import BatchOptions, run_batch
 from render.renderer import RenderSettings
-summary = run_batch(sys.argv[1], sys.argv[2], BatchOptions(render=RenderSettings(width=160, height=120, spp=4),
+raw = {"denoise": "none"} if "denoise" in RenderSettings.__dataclass_fields__ else {}  # as the baseline renders
+summary = run_batch(sys.argv[1], sys.argv[2], BatchOptions(render=RenderSettings(width=160, height=120, spp=4, **raw),
                     chunk=10, workers=1, progress=False))
 print("SUMMARY " + json.dumps(summary))
 """
@@ -60,6 +63,44 @@ def kitchen_dataset(root, frames):
     return root / "data"
 
 
+# The floor of a frame on this scene: the per-frame calls with nothing moving. No scene update
+# at all, so no BVH rebuild: what is left if updates were free.
+FLOOR_RUNNER = """
+import json, sys, time
+from render.passes import cast_ground_truth, render_rgb
+from render.renderer import FrameRenderer, RenderSettings, fixed_camera
+from scenes.assembler import SceneAssembler
+from scenes.sequence.manifest import load_sequence
+assembler = SceneAssembler(load_sequence(sys.argv[1]))
+renderer = FrameRenderer(assembler, RenderSettings(width=160, height=120, spp=4, denoise="none", progress=False))
+camera = fixed_camera(assembler, 160, 120)
+renderer.render(0, camera)
+rgb_s, gt_s = [], []
+for k in range(10):
+    t0 = time.perf_counter()
+    render_rgb(renderer.rgb_scene, 4, k)
+    t1 = time.perf_counter()
+    cast_ground_truth(renderer.ray_scenes, camera, renderer.vertex_part)
+    gt_s.append(time.perf_counter() - t1)
+    rgb_s.append(t1 - t0)
+rgb_s.sort(); gt_s.sort()
+print("FLOOR " + json.dumps({"rgb_call_s": rgb_s[5], "ground_truth_s": gt_s[5]}))
+"""
+
+
+def _floor(data):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    manifest = data / "kitchen" / "sequence.yaml"
+    result = subprocess.run([sys.executable, "-c", FLOOR_RUNNER, str(manifest)], cwd=ROOT, env=env,
+                            capture_output=True, text=True, timeout=1800)
+    line = next((l for l in result.stdout.splitlines() if l.startswith("FLOOR ")), None)
+    if line is None:
+        raise RuntimeError(f"floor run failed:\n{result.stderr[-3000:]}")
+    floor = json.loads(line[len("FLOOR "):])
+    floor["frame_s"] = floor["rgb_call_s"] + floor["ground_truth_s"]
+    return floor
+
+
 def _batch(tree, data, out):
     env = {**os.environ, "PYTHONPATH": str(tree)}
     result = subprocess.run([sys.executable, "-c", RUNNER, str(data), str(out)], cwd=tree, env=env,
@@ -87,7 +128,10 @@ def run(frames=60):
         baseline = _batch(baseline_tree, data, root / "out_baseline")
     finally:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(baseline_tree)], capture_output=True)
-    return {"benchmark": "batch_kitchen", "resolution": [160, 120], "spp": 4, "frames": frames,
+    floor = _floor(data)
+    floor["frame_loop_fps_ceiling"] = 1.0 / floor["frame_s"]
+    floor["ceiling_over_baseline"] = floor["frame_loop_fps_ceiling"] / baseline["frame_loop_fps"]
+    return {"benchmark": "batch_kitchen", "resolution": [160, 120], "spp": 4, "frames": frames, "floor": floor,
             "current": current, "baseline": {"rev": BASELINE_REV, **baseline},
             "speedup_render_phase": current["render_phase_fps"] / baseline["render_phase_fps"],
             "speedup_overall": current["overall_fps"] / baseline["overall_fps"],

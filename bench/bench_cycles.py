@@ -127,7 +127,7 @@ def _mitsuba(folder, paths):
     scene.set_frame(assembler.frame(0), camera)
     denoiser = Denoiser("oidn", "llvm_ad_rgb")
     render_rgb(scene, 4, 0)
-    denoiser(render_rgb(scene, 4, 0), denoiser.guides(scene, 0))  # warm-up: kernels compiled
+    denoiser.render(scene, 4, 0)  # warm-up: kernels compiled
     t0 = time.perf_counter()
     ref_a = render_rgb(scene, REFERENCE_SPP, 11)
     reference_s = time.perf_counter() - t0
@@ -135,7 +135,7 @@ def _mitsuba(folder, paths):
     rows = []
     for spp in SPPS:
         t0 = time.perf_counter()
-        image = denoiser(render_rgb(scene, spp, 100 + spp), denoiser.guides(scene, 200 + spp))
+        image = denoiser.render(scene, spp, 100 + spp).rgb
         rows.append({"spp": spp, "seconds": time.perf_counter() - t0, "relative_mse": _relative_mse(image, ref_a)})
     return {"reference_s": reference_s, "reference_own_error": _relative_mse(ref_b, ref_a) / 2, "rows": rows}
 

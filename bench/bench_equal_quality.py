@@ -70,20 +70,18 @@ def _scene_figures(name, manifest, frame, width, height, reference_spp):
         floor = assembler.instance("floor").id
         textured = gt.instance == floor
         ref_noise_textured = float(np.mean(_relative_se(ref_b, ref_a)[textured]) / 2)
-    render_rgb(scene, 1, 0)  # warm-up kernels
-    denoiser(render_rgb(scene, 1, 0), denoiser.guides(scene, 0))
+    for spp in SPPS:  # warm-up: every kernel compiled before anything is timed
+        render_rgb(scene, spp, 0)
+        denoiser.render(scene, spp, 0)
     rows = []
     for spp in SPPS:
         t0 = time.perf_counter()
         raw = render_rgb(scene, spp, 7 + spp)
         render_s = time.perf_counter() - t0
         t0 = time.perf_counter()
-        guides = denoiser.guides(scene, 9 + spp)
-        guides_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        denoised = denoiser(raw, guides)
-        denoise_s = time.perf_counter() - t0
-        for kind, image, seconds in (("raw", raw, render_s), ("denoised", denoised, render_s + guides_s + denoise_s)):
+        denoised = denoiser.render(scene, spp, 9 + spp).rgb  # beauty, guides, OIDN, emitter image
+        denoised_s = time.perf_counter() - t0
+        for kind, image, seconds in (("raw", raw, render_s), ("denoised", denoised, denoised_s)):
             se = _relative_se(image, ref_a)
             row = {"scene": name, "spp": spp, "kind": kind, "seconds": seconds,
                    "relative_mse": float(np.mean(se)) - ref_noise, "psnr_srgb": _psnr(image, ref_a)}

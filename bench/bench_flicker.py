@@ -54,9 +54,8 @@ def run(width=320, height=240):
         seed = frame_seed("flicker", t)
         images[("reference", REFERENCE_SPP)].append(render_rgb(scene, REFERENCE_SPP, seed))
         for spp in SPPS:
-            raw = render_rgb(scene, spp, seed + spp)
-            images[("raw", spp)].append(raw)
-            images[("denoised", spp)].append(denoiser(raw, denoiser.guides(scene, seed + 2 * spp)))
+            images[("raw", spp)].append(render_rgb(scene, spp, seed + spp))
+            images[("denoised", spp)].append(denoiser.render(scene, spp, seed + spp).rgb)
         print(f"frame {t} done, {time.perf_counter() - t0:.0f} s", flush=True)
     rows = []
     reference = images[("reference", REFERENCE_SPP)]

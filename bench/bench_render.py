@@ -45,7 +45,7 @@ def _plain_scene(mi, assembler, frame, camera, folder):
     scene["sensor"] = {"type": "perspective", "fov_axis": "x", "fov": fov, "near_clip": 0.01, "far_clip": 1000.0,
                        "to_world": T((camera.camera_to_world @ OPENCV_TO_MITSUBA_CAMERA).tolist()),
                        "film": {"type": "hdrfilm", "width": W, "height": H, "pixel_format": "rgb"},
-                       "sampler": {"type": "independent", "sample_count": SPP}}
+                       "sampler": {"type": "multijitter", "sample_count": SPP}}  # the sampler ours uses
     return mi.load_dict(scene)
 
 

@@ -11,13 +11,18 @@ EXIT_BAD_INPUT = 2
 EXIT_SIGTERM, EXIT_SIGINT = 143, 130
 
 
+DENOISED_SPP = 8  # denoised, 8 spp reaches about the error of 1024 raw spp on the demo (bench/RESULTS.md)
+
+
 def _add_render_options(p, spp=64, res=(640, 480)):
-    p.set_defaults(default_res=res)
+    """spp: the default without denoising (--denoise none); denoised frames default to DENOISED_SPP."""
+    p.set_defaults(default_res=res, raw_spp=spp)
     p.add_argument("--res", type=v.resolution, default=None,
                    help=f"WxH (default: a --camera file's own size, else {res[0]}x{res[1]}); a camera "
                         "file of another size is rescaled to it")
-    p.add_argument("--spp", type=v.spp_value, default=spp,
-                   help="samples per pixel for RGB, or 'auto' (with --target-error: a per-sequence pilot picks it)")
+    p.add_argument("--spp", type=v.spp_value, default=None,
+                   help=f"samples per pixel for RGB (default: {DENOISED_SPP} denoised, {spp} with --denoise none), or "
+                        "'auto' (with --target-error: a per-sequence pilot picks it)")
     p.add_argument("--target-error", type=v.finite_float(0.0, inclusive=False), default=None, metavar="E",
                    help="--spp auto: the relative MSE the (denoised) frame must reach")
     p.add_argument("--seed", type=v.int_at_least(0), default=0)
@@ -27,8 +32,9 @@ def _add_render_options(p, spp=64, res=(640, 480)):
     p.add_argument("--exposure", type=v.finite_float(-30, 30), default=0.0, help="stops, for the PNGs")
     p.add_argument("--threads", type=v.int_at_least(1), default=None, help="Dr.Jit threads (default: all cores)")
     p.add_argument("--camera", type=v.existing_path, default=None, help="camera.json to use instead of the planner")
-    p.add_argument("--denoise", choices=("oidn", "optix", "none"), default="none",
-                   help="denoise the RGB in linear HDR (oidn: CPU/CUDA; optix: cuda_* variants); opt-in for now")
+    p.add_argument("--denoise", choices=("oidn", "optix", "none"), default="oidn",
+                   help="denoise the RGB in linear HDR (oidn, the default: CPU/CUDA; optix: cuda_* variants; "
+                        "none: the raw estimate through a gaussian film)")
     p.add_argument("--half", action="store_true",
                    help="half floats in the EXR for RGB, normals, flow, scene flow (depth stays float32, ids uint32)")
     p.add_argument("--amodal", default="", metavar="NAMES",
@@ -48,7 +54,13 @@ def _settings(args, passes=None):
     if (args.spp == "auto") != (args.target_error is not None):
         from scenes.errors import InputError
         raise InputError("--spp auto and --target-error E go together", field="--spp")
-    return RenderSettings(target_error=args.target_error, width=w, height=h, explicit_resolution=args.res is not None, denoise=args.denoise, spp=16 if args.spp == 'auto' else args.spp, max_depth=args.max_depth, seed=args.seed,
+    spp = args.spp
+    if spp is None:
+        spp = DENOISED_SPP if args.denoise != "none" else args.raw_spp
+    elif spp == "auto":
+        spp = 16  # replaced by the pilot's choice
+    return RenderSettings(target_error=args.target_error, width=w, height=h, explicit_resolution=args.res is not None,
+                          denoise=args.denoise, spp=spp, max_depth=args.max_depth, seed=args.seed,
                           variant=args.variant, exposure=args.exposure, threads=args.threads,
                           passes=parse_passes(passes) if passes else DEFAULT_PASSES,
                           half=args.half, variation=None if args.variation is None else str(args.variation),

@@ -7,7 +7,16 @@ the *same film* as the beauty, so they are averaged over each pixel's samples wi
 filter. Pixel-centre ground truth would be aliased at edges, and the denoiser would keep the
 jaggies. The film must use a box filter when denoising: a gaussian one correlates the noise
 across pixels, and OIDN then barely denoises (measured: relative MSE 0.079 -> 0.073 at 8 spp).
+
+A denoised frame is rendered in two parts (`Denoiser.render`). Directly visible emitters (area
+lights, the environment behind windows) are left out of the image the network sees and rendered
+on their own: one ray per sample, EMISSION_SPP stratified samples. At a few spp the edge of a
+bright light is pure coverage noise (one sample of eight on a 12-unit emitter moves a pixel by
+1.5), which the network smears into a halo; on the demo it was half of the denoised frame's error.
+The guides use the beauty's own samples (same seed and spp, so the same pixel positions), so
+their edges match the beauty's partial coverage exactly.
 """
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,16 +24,24 @@ import numpy as np
 from scenes.errors import InputError
 
 DENOISERS = ("oidn", "optix", "none")
-GUIDE_SPP = 4                 # aov guides: cheap (~20 ms at 320x240) and averaged like the beauty
-QUALITY = "high"
-CLEAN_AUX = True   # the guides are box-filtered aov renders: OIDN need not prefilter them
-BORDER = 32        # mirror padding for OIDN (pixels a side), cropped after
+GUIDE_SPP_MAX = 16  # guides at the beauty's spp up to this (their own samples are cheap: ~5 ms/spp at 320x240)
+EMISSION_SPP = 36   # directly visible emitters: 6x6 strata per pixel, primary rays only (~3 ms/spp at 320x240)
+QUALITY = "high"    # measured: "balanced" is 2.4x faster on the CPU at +20 % error (bench/RESULTS.md)
+CLEAN_AUX = True    # the guides are box-filtered aov renders of the beauty's samples: no prefiltering
+BORDER = 16         # mirror padding for OIDN (pixels a side), cropped after
 
 
 @dataclass
 class Guides:
     albedo: np.ndarray        # (H, W, 3) float32, linear, in [0, 1]
     normal: np.ndarray        # (H, W, 3) float32, world-space shading normal, unit
+
+
+@dataclass
+class DenoisedFrame:
+    rgb: np.ndarray           # (H, W, 3) float32 linear: denoised image + directly visible emitters
+    noisy: np.ndarray         # the raw estimate of the same sum
+    guides: Guides
 
 
 def check_denoiser(kind, variant):
@@ -49,6 +66,8 @@ class Denoiser:
         self.variant = variant
         self._aov = None
         self._optix = None
+        self._integrators = {}
+        self.last_denoise_s = 0.0
 
     def describe(self):
         """What meta.json records: denoiser, version, device, quality, guides."""
@@ -59,14 +78,44 @@ class Denoiser:
         version = md.version("pyoidn") if self.kind == "oidn" else md.version("mitsuba")
         device = "cuda" if self.variant.startswith("cuda") else "cpu"
         return {"denoiser": self.kind, "version": version, "device": device, "quality": QUALITY,
-                "guides": f"aov albedo + sh_normal, {GUIDE_SPP} spp, same box-filtered film as the RGB"}
+                "guides": f"aov albedo + sh_normal on the beauty's samples (up to {GUIDE_SPP_MAX} spp), same "
+                          "box-filtered film as the RGB",
+                "emitters": f"directly visible emitters rendered apart, {EMISSION_SPP} spp, not denoised"}
 
-    def guides(self, rgb_scene, seed, view=0) -> Guides:
+    def _integrator(self, mi, name, max_depth):
+        """Loaded once each (load_dict in a loop leaks)."""
+        key = (name, max_depth)
+        if key not in self._integrators:
+            self._integrators[key] = mi.load_dict(
+                {"type": "path", "max_depth": int(max_depth), "hide_emitters": True} if name == "hidden" else
+                {"type": "path", "max_depth": 1})  # depth 1: what a camera ray sees emitted, nothing else
+        return self._integrators[key]
+
+    def render(self, rgb_scene, spp, seed, view=0, emitters_visible=True) -> DenoisedFrame:
+        """Beauty without directly visible emitters (denoised) + those emitters (stratified, not
+        denoised). emitters_visible=False (no pixel centre sees a light or the background) skips
+        the emitter image."""
+        mi = rgb_scene.mi
+        sensor = rgb_scene.sensor_of(view)
+        hidden = np.asarray(mi.render(rgb_scene.scene, sensor=sensor, spp=int(spp), seed=int(seed),
+                                      integrator=self._integrator(mi, "hidden", rgb_scene.max_depth)),
+                            np.float32)[..., :3]
+        t0 = time.perf_counter()
+        guides = self.guides(rgb_scene, seed, view, spp=min(int(spp), GUIDE_SPP_MAX))
+        denoised = self(hidden, guides, rgb_scene, view)
+        emitted = 0.0
+        if emitters_visible:
+            emitted = np.asarray(mi.render(rgb_scene.scene, sensor=sensor, spp=EMISSION_SPP, seed=int(seed) ^ 0x5A5A5A5,
+                                           integrator=self._integrator(mi, "emitted", 1)), np.float32)[..., :3]
+        self.last_denoise_s = time.perf_counter() - t0  # what denoising adds to a plain render
+        return DenoisedFrame(denoised + emitted, hidden + emitted, guides)
+
+    def guides(self, rgb_scene, seed, view=0, spp=GUIDE_SPP_MAX) -> Guides:
         mi = rgb_scene.mi
         if self._aov is None:
             self._aov = mi.load_dict({"type": "aov", "aovs": "albedo:albedo,nn:sh_normal"})
         image = np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view), integrator=self._aov,
-                                     spp=GUIDE_SPP, seed=int(seed)), np.float32)
+                                     spp=int(spp), seed=int(seed)), np.float32)
         normal = image[..., 3:6]
         length = np.linalg.norm(normal, axis=-1, keepdims=True)
         normal = np.where(length > 1e-6, normal / np.maximum(length, 1e-6), 0.0)  # averaged normals are short

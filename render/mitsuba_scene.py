@@ -208,6 +208,7 @@ class MitsubaScene:
                                                 normals=body.normals, props=props)
         scene_dict.update(self._emitters())
         scene_dict["integrator"] = {"type": "path", "max_depth": int(max_depth)}
+        self.max_depth = int(max_depth)
         # One sensor per view (multi-view: every view renders from this one scene and update).
         view_cameras = list(camera) if isinstance(camera, (list, tuple)) else [camera]
         self._principal, self._intrinsics = [], []
@@ -221,7 +222,9 @@ class MitsubaScene:
                 "to_world": mi.ScalarTransform4f(),
                 "film": {"type": "hdrfilm", "width": width, "height": height, "pixel_format": "rgb",
                          "rfilter": {"type": rfilter}},
-                "sampler": {"type": "independent", "sample_count": int(spp)},
+                # Stratified in pixel position: at 8 spp it halves the raw error against the
+                # independent sampler, same cost, and keeps emitter and object edges clean.
+                "sampler": {"type": "multijitter", "sample_count": int(spp)},
             })
             sensor.set_id(_sensor_key(view))
             scene_dict[_sensor_key(view)] = sensor

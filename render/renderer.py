@@ -11,7 +11,7 @@ from scenes.sequence.manifest import load_sequence
 from scenes.pinhole import PinholeCamera, cameras_for_frames, cameras_json, intrinsics_from_fov, look_at
 
 from . import writers
-from .passes import ALL_PASSES, DEFAULT_PASSES, cast_ground_truth, frame_seed, render_rgb
+from .passes import ALL_PASSES, DEFAULT_PASSES, cast_ground_truth, emitters_seen, frame_seed, render_rgb
 
 DEFAULT_FOV_X = 60.0
 
@@ -20,7 +20,7 @@ DEFAULT_FOV_X = 60.0
 class RenderSettings:
     width: int = 640
     height: int = 480
-    spp: int = 64
+    spp: int = 8                      # denoised (the default); raw frames need ~64 for the same look
     max_depth: int = 8
     seed: int = 0
     variant: str = "llvm_ad_rgb"
@@ -32,7 +32,7 @@ class RenderSettings:
     video: bool = True
     progress: bool = True
     explicit_resolution: bool = True  # False: a --camera file's own size wins over width/height
-    denoise: str = "none"             # oidn | optix (cuda_* variants) | none; see render/denoise.py (opt-in until #12 is done)
+    denoise: str = "oidn"             # oidn | optix (cuda_* variants) | none; see render/denoise.py
     half: bool = False                # half floats for RGB, normals, flow (depth float32, ids uint32)
     camera_height: float = 1.4        # B.7 ring height (m) and radius (m) for the planner
     camera_radius: float = 2.0
@@ -51,7 +51,7 @@ class Timings:
     rgb_update: list = field(default_factory=list)  # the path-tracing scene's update (in `update`)
     write: list = field(default_factory=list)
     motion: list = field(default_factory=list)      # flow, scene flow, correspondences, amodal, records (in `ground_truth`)
-    denoise: list = field(default_factory=list)     # guides + denoiser (in `rgb`)
+    denoise: list = field(default_factory=list)     # guides + denoiser + emitter image (in `rgb`)
 
     def summary(self):
         return {k: {"mean_s": float(np.mean(v)) if v else 0.0, "total_s": float(np.sum(v))}
@@ -203,16 +203,16 @@ class FrameRenderer:
         rgb = None
         if "rgb" in s.passes:
             seed = frame_seed(self.assembler.sequence.name, t, s.seed)
-            rgb = render_rgb(self.rgb_scene, s.spp, seed, view)
-            if self.denoiser.kind != "none":
-                t_denoise = time.perf_counter()
-                guides = self.denoiser.guides(self.rgb_scene, (seed * 0x9E3779B1 + 1) & 0x7FFFFFFF, view)
-                noisy, rgb = rgb, self.denoiser(rgb, guides, self.rgb_scene, view)
+            if self.denoiser.kind == "none":
+                rgb = render_rgb(self.rgb_scene, s.spp, seed, view)
+            else:
+                frame = self.denoiser.render(self.rgb_scene, s.spp, seed, view, emitters_seen(gt))
+                rgb = frame.rgb
                 if "noisy" in s.passes:
-                    gt.noisy = noisy
+                    gt.noisy = frame.noisy
                 if "guides" in s.passes:
-                    gt.guide_albedo, gt.guide_normal = guides.albedo, guides.normal
-                self.timings.denoise.append(time.perf_counter() - t_denoise)
+                    gt.guide_albedo, gt.guide_normal = frame.guides.albedo, frame.guides.normal
+                self.timings.denoise.append(self.denoiser.last_denoise_s)
         t3 = time.perf_counter()
         self.timings.update.append(t1 - t0)
         self.timings.ground_truth.append(t2 - t1)

@@ -41,9 +41,10 @@ def choose_spp(assembler, settings, camera, frame, target_error):
     reference_error = relative_mse(ref_b, ref_a) / 2
     tried, chosen = [], None
     for spp in CANDIDATE_SPPS:
-        image = render_rgb(scene, spp, 7100 + spp)
-        if denoiser.kind != "none":
-            image = denoiser(image, denoiser.guides(scene, 7200 + spp), scene)
+        if denoiser.kind == "none":
+            image = render_rgb(scene, spp, 7100 + spp)
+        else:
+            image = denoiser.render(scene, spp, 7100 + spp).rgb
         error = relative_mse(image, ref_a) - reference_error
         tried.append({"spp": spp, "relative_mse": error})
         if error <= target_error:

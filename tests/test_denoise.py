@@ -38,8 +38,9 @@ def _camera():
 
 def test_denoised_flat_lit_plane_approaches_the_analytic_radiance(tmp_path):
     """At 4 spp the raw estimate is up to ~60 % off; denoised, every pixel is within 2 % and the
-    mean within 0.5 %. (#12 asks for 1 % at every pixel: measured 1.1-1.7 % at worst, so not met
-    yet. Mirror padding at the border took the worst pixel from 22-45 % to this.)"""
+    mean within 0.5 %. (#12 asks for 1 % at every pixel: measured 1.0-1.8 % at worst, OIDN's
+    low-frequency residual, so not met. Mirror padding at the border took the worst pixel from
+    22-45 % to this.)"""
     renderer = _renderer(_plane_sequence(tmp_path), spp=4, passes=("rgb", "noisy"), denoise="oidn")
     rgb, gt = renderer.render(0, _camera())
     error, raw = np.abs(rgb / 0.5 - 1), np.abs(gt.noisy / 0.5 - 1)
@@ -170,3 +171,63 @@ def test_spp_auto_is_recorded_and_used_by_render(demo_manifest, tmp_path):
     bad = subprocess.run([sys.executable, "-m", "render.cli", "render", str(demo_manifest), "--out", str(tmp_path / "x"),
                           "--spp", "auto"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--target-error" in bad.stderr
+
+
+def _lit_ceiling(tmp_path):
+    """A floor lit by a downward area light under a dim ceiling; the camera looks up at the light,
+    so it sees a bright emitter edge on a dark, indirectly lit surface (the demo's worst region)."""
+    floor = trimesh.Trimesh([[-5, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0]], [[0, 1, 2], [0, 2, 3]])
+    ceiling = trimesh.Trimesh([[-5, -5, 2.05], [5, -5, 2.05], [5, 5, 2.05], [-5, 5, 2.05]], [[0, 2, 1], [0, 3, 2]])
+    floor.export(tmp_path / "floor.obj")
+    ceiling.export(tmp_path / "ceiling.obj")
+    static = [{"name": n, "class": n, "mesh": f"{n}.obj", "material": {"base_color": [0.6] * 3, "roughness": 1.0}}
+              for n in ("floor", "ceiling")]
+    return write_yaml(tmp_path / "lit.yaml", {"name": "lit", "frames": 2, "static": static, "lights": [
+        {"type": "area", "center": [0.6, 0.0, 2.0], "size": [0.5, 0.5], "radiance": 12.0}]})
+
+
+def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_path):
+    """Denoised at 4 spp, the light's edge against a 1024-spp reference: rendered apart (the
+    default) it is at least 10x closer than denoising the light with the rest; the raw sum of the
+    two parts estimates the same image as one plain render."""
+    from render.denoise import Denoiser
+    from render.passes import cast_ground_truth, emitters_seen, render_rgb
+    from scenes.classes import class_id
+    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from scipy.ndimage import binary_dilation
+
+    w, h = 96, 72
+    renderer = _renderer(_lit_ceiling(tmp_path), spp=4, denoise="oidn")
+    camera = PinholeCamera(intrinsics_from_fov(w, h, 70), look_at([-0.4, 0, 1.0], [0.6, 0, 2.0]), w, h)
+    renderer.settings.width, renderer.settings.height = w, h
+    from render.mitsuba_scene import MitsubaScene
+
+    scene = MitsubaScene(renderer.assembler, width=w, height=h, spp=4, rfilter="box", camera=camera)
+    scene.set_frame(renderer.assembler.frame(0), camera)
+    rays = renderer.assembler.ray_scenes()
+    rays.set_frame(0)
+    gt = cast_ground_truth(rays, camera)
+    light = gt.semantic == class_id("light")
+    assert emitters_seen(gt) and 50 < light.sum() < 0.3 * w * h
+    edge = binary_dilation(light, iterations=2) & binary_dilation(~light, iterations=2)  # 2 px either side
+    reference = render_rgb(scene, 1024, 1)
+    denoiser = Denoiser("oidn", "llvm_ad_rgb")
+    apart = denoiser.render(scene, 4, 5)
+    together = denoiser(render_rgb(scene, 4, 5), denoiser.guides(scene, 5, spp=4))
+
+    def edge_error(image):
+        return float(np.mean(((image - reference) ** 2 / (reference ** 2 + 0.01))[edge]))
+
+    assert edge_error(apart.rgb) < edge_error(together) / 10  # measured 0.010 against 0.42
+    np.testing.assert_allclose(apart.noisy.mean(), reference.mean(), rtol=0.03)
+    assert (apart.rgb[light & ~edge] > 11.9).all()  # inside the light: its radiance, not a denoised blur
+
+
+def test_denoising_is_the_default_with_fewer_samples():
+    from render.cli import _settings, build_parser
+
+    parser = build_parser()
+    default = _settings(parser.parse_args(["render", "seq.yaml", "--out", "o"]))
+    raw = _settings(parser.parse_args(["render", "seq.yaml", "--out", "o", "--denoise", "none"]))
+    assert (default.denoise, default.spp) == ("oidn", 8)
+    assert (raw.denoise, raw.spp) == ("none", 64)
