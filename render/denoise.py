@@ -96,8 +96,7 @@ class Denoiser:
         denoised). emitters_visible=False (no pixel centre sees a light or the background) skips
         the emitter image."""
         mi = rgb_scene.mi
-        sensor = rgb_scene.sensor_of(view)
-        hidden = np.asarray(mi.render(rgb_scene.scene, sensor=sensor, spp=int(spp), seed=int(seed),
+        hidden = np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, spp), spp=int(spp), seed=int(seed),
                                       integrator=self._integrator(mi, "hidden", rgb_scene.max_depth)),
                             np.float32)[..., :3]
         t0 = time.perf_counter()
@@ -105,7 +104,8 @@ class Denoiser:
         denoised = self(hidden, guides, rgb_scene, view)
         emitted = 0.0
         if emitters_visible:
-            emitted = np.asarray(mi.render(rgb_scene.scene, sensor=sensor, spp=EMISSION_SPP, seed=int(seed) ^ 0x5A5A5A5,
+            emitted = np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, EMISSION_SPP),
+                                           spp=EMISSION_SPP, seed=int(seed) ^ 0x5A5A5A5,
                                            integrator=self._integrator(mi, "emitted", 1)), np.float32)[..., :3]
         self.last_denoise_s = time.perf_counter() - t0  # what denoising adds to a plain render
         return DenoisedFrame(denoised + emitted, hidden + emitted, guides)
@@ -114,7 +114,7 @@ class Denoiser:
         mi = rgb_scene.mi
         if self._aov is None:
             self._aov = mi.load_dict({"type": "aov", "aovs": "albedo:albedo,nn:sh_normal"})
-        image = np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view), integrator=self._aov,
+        image = np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, spp), integrator=self._aov,
                                      spp=int(spp), seed=int(seed)), np.float32)
         normal = image[..., 3:6]
         length = np.linalg.norm(normal, axis=-1, keepdims=True)

@@ -9,6 +9,8 @@ an update (a group's at Embree's medium quality, ~0.2 µs per triangle; the top 
 quality, ~0.8 µs), so this scene is updated only when RGB (or albedo) is rendered; ground truth
 uses scenes.engines.ray_scenes, which never rebuilds the static geometry. Reloading per frame instead leaks memory (Mitsuba issue 1890).
 """
+import functools
+
 import numpy as np
 
 from scenes.conventions import OPENCV_TO_MITSUBA_CAMERA, transform_points
@@ -50,8 +52,30 @@ def sensor_parameters(camera):
     return fov_x, offset_x, offset_y
 
 
-def _sensor_key(view):
-    return SENSOR_KEY if view == 0 else f"view{view}"  # not "sensor_1": Mitsuba 3.9 names that one "sensor" too
+def _sensor_key(view, sampler="multijitter"):
+    key = SENSOR_KEY if view == 0 else f"view{view}"  # not "sensor_1": Mitsuba 3.9 names that one "sensor" too
+    return key if sampler == "multijitter" else f"{key}_{sampler}"
+
+
+@functools.lru_cache(maxsize=None)
+def stratifies_exactly(mi, spp):
+    """Whether Mitsuba's multijitter sampler takes `spp` as it is. It rounds the others up to a
+    grid it can stratify (32 -> 35, 128 -> 132, 512 -> 528); those render with the independent
+    sampler instead, so that a frame gets exactly the samples asked for."""
+    logger = mi.logger()
+    level = logger.log_level()
+    logger.set_log_level(mi.LogLevel.Error)  # the probe's rounding warning is expected
+    try:
+        probe = _multijitter_probe(mi)
+        probe.set_sample_count(int(spp))
+        return probe.sample_count() == int(spp)
+    finally:
+        logger.set_log_level(level)
+
+
+@functools.lru_cache(maxsize=None)
+def _multijitter_probe(mi):
+    return mi.load_dict({"type": "multijitter", "sample_count": 1})  # one, reused (load_dict in a loop leaks)
 
 
 def _envmap(mi, filename, scale, rotation_deg):
@@ -216,18 +240,20 @@ class MitsubaScene:
             fov_x, off_x, off_y = (60.0, 0.0, 0.0) if cam is None else sensor_parameters(cam)
             # Loaded one by one: load_dict instantiates equal dicts once, so two views with equal
             # intrinsics would share one sensor.
-            sensor = mi.load_dict({
-                "type": "perspective", "fov_axis": "x", "fov": fov_x, "near_clip": 0.01, "far_clip": 1000.0,
-                "principal_point_offset_x": off_x, "principal_point_offset_y": off_y,
-                "to_world": mi.ScalarTransform4f(),
-                "film": {"type": "hdrfilm", "width": width, "height": height, "pixel_format": "rgb",
-                         "rfilter": {"type": rfilter}},
-                # Stratified in pixel position: at 8 spp it halves the raw error against the
-                # independent sampler, same cost, and keeps emitter and object edges clean.
-                "sampler": {"type": "multijitter", "sample_count": int(spp)},
-            })
-            sensor.set_id(_sensor_key(view))
-            scene_dict[_sensor_key(view)] = sensor
+            # Stratified in pixel position (multijitter): at 8 spp it halves the raw error of the
+            # independent sampler for the same cost, and keeps emitter and object edges clean. A
+            # twin with the independent sampler renders the counts it would round.
+            for sampler in ("multijitter", "independent"):
+                sensor = mi.load_dict({
+                    "type": "perspective", "fov_axis": "x", "fov": fov_x, "near_clip": 0.01, "far_clip": 1000.0,
+                    "principal_point_offset_x": off_x, "principal_point_offset_y": off_y,
+                    "to_world": mi.ScalarTransform4f(),
+                    "film": {"type": "hdrfilm", "width": width, "height": height, "pixel_format": "rgb",
+                             "rfilter": {"type": rfilter}},
+                    "sampler": {"type": sampler, "sample_count": 1},
+                })
+                sensor.set_id(_sensor_key(view, sampler))
+                scene_dict[_sensor_key(view, sampler)] = sensor
             self._principal.append((off_x, off_y))
             self._intrinsics.append(None)
         self.scene = mi.load_dict(scene_dict)
@@ -294,13 +320,17 @@ class MitsubaScene:
             if max(abs(off_x - self._principal[view][0]), abs(off_y - self._principal[view][1])) > 1e-9:
                 raise InputError("the principal point must be the same for every frame", field="K")
             check_sensor_camera(camera)
-            self.params[f"{sensor}.x_fov"] = fov_x
+            for twin in (sensor, _sensor_key(view, "independent")):
+                self.params[f"{twin}.x_fov"] = fov_x
             self._intrinsics[view] = key
-        to_world = camera.camera_to_world @ OPENCV_TO_MITSUBA_CAMERA
-        self.params[f"{sensor}.to_world"] = transform_param(self.mi, to_world)
+        to_world = transform_param(self.mi, camera.camera_to_world @ OPENCV_TO_MITSUBA_CAMERA)
+        for twin in (sensor, _sensor_key(view, "independent")):
+            self.params[f"{twin}.to_world"] = to_world
 
-    def sensor_of(self, view):
-        return self._sensors[_sensor_key(view)]
+    def sensor_of(self, view, spp=None):
+        """The view's sensor for rendering `spp` samples: stratified wherever that count can be."""
+        exact = spp is None or stratifies_exactly(self.mi, spp)
+        return self._sensors[_sensor_key(view, "multijitter" if exact else "independent")]
 
     @property
     def sensor(self):

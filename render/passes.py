@@ -133,7 +133,7 @@ def emitters_seen(gt: GroundTruth) -> bool:
 def render_rgb(rgb_scene, spp, seed, view=0) -> np.ndarray:
     """(H, W, 3) float32 linear Rec.709 radiance, path traced (through the sensor of `view`)."""
     mi = rgb_scene.mi
-    image = mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view), spp=int(spp), seed=int(seed))
+    image = mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, spp), spp=int(spp), seed=int(seed))
     return np.asarray(image, np.float32)[..., :3]
 
 

@@ -223,11 +223,28 @@ def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_pat
     assert (apart.rgb[light & ~edge] > 11.9).all()  # inside the light: its radiance, not a denoised blur
 
 
-def test_denoising_is_the_default_with_fewer_samples():
+def test_denoising_is_the_default_with_fewer_samples(demo_manifest):
     from render.cli import _settings, build_parser
 
     parser = build_parser()
-    default = _settings(parser.parse_args(["render", "seq.yaml", "--out", "o"]))
-    raw = _settings(parser.parse_args(["render", "seq.yaml", "--out", "o", "--denoise", "none"]))
+    default = _settings(parser.parse_args(["render", str(demo_manifest), "--out", "o"]))
+    raw = _settings(parser.parse_args(["render", str(demo_manifest), "--out", "o", "--denoise", "none"]))
     assert (default.denoise, default.spp) == ("oidn", 8)
     assert (raw.denoise, raw.spp) == ("none", 64)
+
+
+def test_every_frame_gets_exactly_the_samples_asked_for(demo_manifest):
+    """Stratified (multijitter) where Mitsuba can take the count as it is; the counts it would
+    round up (32 -> 35, 128 -> 132) render with the independent sampler instead."""
+    from render.passes import render_rgb
+
+    renderer = _renderer(demo_manifest, spp=8, passes=("rgb",), denoise="none")
+    from render.renderer import fixed_camera
+
+    renderer.render(3, fixed_camera(renderer.assembler, W, H))
+    scene = renderer.rgb_scene
+    for spp, sampler in ((8, "MultijitterSampler"), (16, "MultijitterSampler"), (36, "MultijitterSampler"),
+                         (32, "IndependentSampler"), (128, "IndependentSampler")):
+        render_rgb(scene, spp, 1)
+        used = scene.sensor_of(0, spp).sampler()
+        assert used.sample_count() == spp and str(used).startswith(sampler + "["), spp
