@@ -9,10 +9,10 @@ jaggies. The film must use a box filter when denoising: a gaussian one correlate
 across pixels, and OIDN then barely denoises (measured: relative MSE 0.079 -> 0.073 at 8 spp).
 
 A denoised frame is rendered in two parts (`Denoiser.render`). Directly visible emitters (area
-lights, the environment behind windows) are left out of the image the network sees and rendered
-on their own: one ray per sample, EMISSION_SPP stratified samples. At a few spp the edge of a
-bright light is pure coverage noise (one sample of eight on a 12-unit emitter moves a pixel by
-1.5), which the network smears into a halo; on the demo it was half of the denoised frame's error.
+lights, the environment behind windows) are left out of the image the network sees and added
+after denoising from render/emission.py. At a few spp the edge of a bright light is pure
+coverage noise (one sample of eight on a 12-unit emitter moves a pixel by 1.5), which the network
+smears into a halo; on the demo it was half of the denoised frame's error.
 The guides use the beauty's own samples (same seed and spp, so the same pixel positions), so
 their edges match the beauty's partial coverage exactly.
 """
@@ -25,7 +25,7 @@ from scenes.errors import InputError
 
 DENOISERS = ("oidn", "optix", "none")
 GUIDE_SPP_MAX = 16  # guides at the beauty's spp up to this (their own samples are cheap: ~5 ms/spp at 320x240)
-EMISSION_SPP = 36   # directly visible emitters: 6x6 strata per pixel, primary rays only (~3 ms/spp at 320x240)
+SPECTRAL_EMISSION_SPP = 36  # spectral variants: directly visible emitters over the whole frame, 6x6 strata
 QUALITY = "high"    # measured: "balanced" is 2.4x faster on the CPU at +20 % error (bench/RESULTS.md)
 CLEAN_AUX = True    # the guides are box-filtered aov renders of the beauty's samples: no prefiltering
 BORDER = 16         # mirror padding for OIDN (pixels a side), cropped after
@@ -80,7 +80,7 @@ class Denoiser:
         return {"denoiser": self.kind, "version": version, "device": device, "quality": QUALITY,
                 "guides": f"aov albedo + sh_normal on the beauty's samples (up to {GUIDE_SPP_MAX} spp), same "
                           "box-filtered film as the RGB",
-                "emitters": f"directly visible emitters rendered apart, {EMISSION_SPP} spp, not denoised"}
+                "emitters": "directly visible emitters rendered apart and added after denoising (render/emission.py)"}
 
     def _integrator(self, mi, name, max_depth):
         """Loaded once each (load_dict in a loop leaks)."""
@@ -91,10 +91,9 @@ class Denoiser:
                 {"type": "path", "max_depth": 1})  # depth 1: what a camera ray sees emitted, nothing else
         return self._integrators[key]
 
-    def render(self, rgb_scene, spp, seed, view=0, emitters_visible=True) -> DenoisedFrame:
+    def render(self, rgb_scene, spp, seed, view=0) -> DenoisedFrame:
         """Beauty without directly visible emitters (denoised) + those emitters (stratified, not
-        denoised). emitters_visible=False (no pixel centre sees a light or the background) skips
-        the emitter image."""
+        denoised: render/emission.py)."""
         mi = rgb_scene.mi
         hidden = np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, spp), spp=int(spp), seed=int(seed),
                                       integrator=self._integrator(mi, "hidden", rgb_scene.max_depth)),
@@ -102,13 +101,22 @@ class Denoiser:
         t0 = time.perf_counter()
         guides = self.guides(rgb_scene, seed, view, spp=min(int(spp), GUIDE_SPP_MAX))
         denoised = self(hidden, guides, rgb_scene, view)
-        emitted = 0.0
-        if emitters_visible:
-            emitted = np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, EMISSION_SPP),
-                                           spp=EMISSION_SPP, seed=int(seed) ^ 0x5A5A5A5,
-                                           integrator=self._integrator(mi, "emitted", 1)), np.float32)[..., :3]
+        emitted = self.emitted(rgb_scene, seed, view)
         self.last_denoise_s = time.perf_counter() - t0  # what denoising adds to a plain render
         return DenoisedFrame(denoised + emitted, hidden + emitted, guides)
+
+    def emitted(self, rgb_scene, seed, view=0):
+        """The directly visible emitters alone: sampled where they are on RGB variants; spectral
+        ones (whose emitters return spectra) render them with a depth-1 path tracer."""
+        mi = rgb_scene.mi
+        seed = (int(seed) ^ 0x5A5A5A5) & 0x7FFFFFFF  # not the beauty's samples
+        if mi.variant().endswith("_rgb"):
+            from .emission import directly_visible_emission
+
+            return directly_visible_emission(rgb_scene, view, seed)
+        return np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, SPECTRAL_EMISSION_SPP),
+                                    spp=SPECTRAL_EMISSION_SPP, seed=seed,
+                                    integrator=self._integrator(mi, "emitted", 1)), np.float32)[..., :3]
 
     def guides(self, rgb_scene, seed, view=0, spp=GUIDE_SPP_MAX) -> Guides:
         mi = rgb_scene.mi

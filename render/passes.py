@@ -123,13 +123,6 @@ def _cast_vectorised(scenes, camera, R, albedo_scene=None, motion=False):
     return depth, distance, normals, instance, semantic, leaf, prim, np.stack([bu, bv], axis=1), albedo_rgb, device
 
 
-def emitters_seen(gt: GroundTruth) -> bool:
-    """Whether any pixel centre sees an emitter: an area light or the background (environment)."""
-    from scenes.classes import class_id
-
-    return bool((gt.instance == 0).any() or (gt.semantic == class_id("light")).any())
-
-
 def render_rgb(rgb_scene, spp, seed, view=0) -> np.ndarray:
     """(H, W, 3) float32 linear Rec.709 radiance, path traced (through the sensor of `view`)."""
     mi = rgb_scene.mi

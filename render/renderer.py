@@ -11,7 +11,7 @@ from scenes.sequence.manifest import load_sequence
 from scenes.pinhole import PinholeCamera, cameras_for_frames, cameras_json, intrinsics_from_fov, look_at
 
 from . import writers
-from .passes import ALL_PASSES, DEFAULT_PASSES, cast_ground_truth, emitters_seen, frame_seed, render_rgb
+from .passes import ALL_PASSES, DEFAULT_PASSES, cast_ground_truth, frame_seed, render_rgb
 
 DEFAULT_FOV_X = 60.0
 
@@ -20,7 +20,7 @@ DEFAULT_FOV_X = 60.0
 class RenderSettings:
     width: int = 640
     height: int = 480
-    spp: int = 8                      # denoised (the default); raw frames need ~64 for the same look
+    spp: int = 8                      # denoised (the default); with denoise="none" the CLI uses 64
     max_depth: int = 8
     seed: int = 0
     variant: str = "llvm_ad_rgb"
@@ -206,7 +206,7 @@ class FrameRenderer:
             if self.denoiser.kind == "none":
                 rgb = render_rgb(self.rgb_scene, s.spp, seed, view)
             else:
-                frame = self.denoiser.render(self.rgb_scene, s.spp, seed, view, emitters_seen(gt))
+                frame = self.denoiser.render(self.rgb_scene, s.spp, seed, view)
                 rgb = frame.rgb
                 if "noisy" in s.passes:
                     gt.noisy = frame.noisy

@@ -191,7 +191,7 @@ def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_pat
     default) it is at least 10x closer than denoising the light with the rest; the raw sum of the
     two parts estimates the same image as one plain render."""
     from render.denoise import Denoiser
-    from render.passes import cast_ground_truth, emitters_seen, render_rgb
+    from render.passes import cast_ground_truth, render_rgb
     from scenes.classes import class_id
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scipy.ndimage import binary_dilation
@@ -208,7 +208,7 @@ def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_pat
     rays.set_frame(0)
     gt = cast_ground_truth(rays, camera)
     light = gt.semantic == class_id("light")
-    assert emitters_seen(gt) and 50 < light.sum() < 0.3 * w * h
+    assert 50 < light.sum() < 0.3 * w * h
     edge = binary_dilation(light, iterations=2) & binary_dilation(~light, iterations=2)  # 2 px either side
     reference = render_rgb(scene, 1024, 1)
     denoiser = Denoiser("oidn", "llvm_ad_rgb")
@@ -218,7 +218,7 @@ def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_pat
     def edge_error(image):
         return float(np.mean(((image - reference) ** 2 / (reference ** 2 + 0.01))[edge]))
 
-    assert edge_error(apart.rgb) < edge_error(together) / 10  # measured 0.010 against 0.42
+    assert edge_error(apart.rgb) < edge_error(together) / 10  # measured 0.005 against 0.42
     np.testing.assert_allclose(apart.noisy.mean(), reference.mean(), rtol=0.03)
     assert (apart.rgb[light & ~edge] > 11.9).all()  # inside the light: its radiance, not a denoised blur
 
@@ -248,3 +248,28 @@ def test_every_frame_gets_exactly_the_samples_asked_for(demo_manifest):
         render_rgb(scene, spp, 1)
         used = scene.sensor_of(0, spp).sampler()
         assert used.sample_count() == spp and str(used).startswith(sampler + "["), spp
+
+
+def test_emitters_sampled_where_they_are_equal_a_full_frame_emission_render(tmp_path):
+    """render/emission.py against Mitsuba's own depth-1 path tracer at 1024 spp over the whole
+    frame: the same image (edges included), and nothing where no emitter is seen."""
+    from render.emission import directly_visible_emission
+    from render.mitsuba_scene import MitsubaScene
+    from scenes.assembler import SceneAssembler
+    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from scenes.sequence.manifest import load_sequence
+
+    w, h = 96, 72
+    assembler = SceneAssembler(load_sequence(_lit_ceiling(tmp_path)))
+    camera = PinholeCamera(intrinsics_from_fov(w, h, 70), look_at([-0.4, 0, 1.0], [0.6, 0, 2.0]), w, h)
+    scene = MitsubaScene(assembler, width=w, height=h, spp=4, rfilter="box", camera=camera)
+    scene.set_frame(assembler.frame(0), camera)
+    mi = scene.mi
+    depth_one = mi.load_dict({"type": "path", "max_depth": 1})
+    reference = np.asarray(mi.render(scene.scene, sensor=scene.sensor_of(0, 1024), integrator=depth_one, spp=1024,
+                                     seed=2), np.float32)[..., :3]
+    sampled = directly_visible_emission(scene, 0, seed=3)
+    assert reference.max() > 11.9 and ((reference > 0) & (reference < 11.9)).sum() > 40  # a light with edges
+    assert np.abs(sampled - reference).max() < 0.75  # measured 0.48, a corner: 8x8 jittered strata, 2.6 of 64 off
+    assert np.abs(sampled - reference).mean() < 0.01
+    assert (sampled[reference == 0] == 0).all()
