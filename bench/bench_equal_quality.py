@@ -6,8 +6,8 @@ Scenes: the demo (textured room, body, objects) and the real textured TRUMANS ro
 error, so that the figures measure the image, not the reference. Error: relative MSE, the mean
 over pixels and channels of (x - ref)^2 / (ref^2 + 0.01), and PSNR of the sRGB-encoded images;
 for the demo also on the textured checker floor alone. All renders use the box film that
-denoising needs. Cycles is not installed here (`bpy`); the issue's own measurement (Cycles + OIDN,
-4 spp: 9.7 s against Mitsuba's 0.44 s per 320x240 frame) is quoted for that comparison.
+denoising needs. Cycles is compared in its own benchmark (`cycles`), which needs a `bpy`
+interpreter.
 """
 import tempfile
 import time
@@ -128,6 +128,6 @@ def run(width=640, height=480, reference_spp=REFERENCE_SPP):
     best = summary["demo"]["smallest_denoised_spp_reaching_it"] or 8
     return {"benchmark": "equal_quality", "scenes": scenes, "summary": summary,
             "whole_frame_s_demo_640x480": _whole_frame_s(manifest, best),
-            "whole_frame_spp": best, "targets": {"denoised_spp_max": 8, "whole_frame_s_max": 2.0},
-            "cycles_note": "bpy not installed; the issue measured Cycles+OIDN 4 spp at 9.7 s vs Mitsuba 0.44 s (320x240)",
+            "whole_frame_spp": best,
+            "whole_frame_s_demo_640x480_at_8_spp": _whole_frame_s(manifest, 8),  # the denoised default "targets": {"denoised_spp_max": 8, "whole_frame_s_max": 2.0},
             **machine()}
