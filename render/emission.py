@@ -7,10 +7,11 @@ film's footprint), and the first hit is evaluated with Mitsuba's own emitter, as
 does at depth 0: area lights are one-sided, and a miss sees the environment.
 
 Which pixels get rays comes from one ray through each pixel centre first. A pixel whose 3×3
-neighbourhood mixes emitter and non-emitter centres gets EDGE_SPP samples. A pixel inside an emitter gets
-INTERIOR_SPP. Every other pixel gets none: no pixel centre within one pixel of it sees an emitter,
-so only an emitter thinner than a pixel could be missed there. On the demo at 640×480 that is
-about 0.1 M rays a frame, against 11 M for a full-frame render at 36 spp (0.5 s on 2 cores).
+neighbourhood mixes emitter and non-emitter centres gets EDGE_SPP samples, a pixel inside an
+emitter INTERIOR_SPP. Every other pixel gets none: no pixel centre within one pixel of it sees an
+emitter, so only an emitter thinner than a pixel could be missed there. On the demo at 640×480
+that is 0.31 M centre rays plus 41 k samples, ~0.1 s a frame, where a full-frame render at 36 spp
+casts 11 M rays in 0.5 s on 2 cores.
 
 RGB variants only; spectral ones render the emitters with Mitsuba's depth-1 path tracer instead
 (render/denoise.py).
