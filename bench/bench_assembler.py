@@ -1,14 +1,12 @@
 import time
 from pathlib import Path
 
-from bench.common import machine
+from bench.common import machine, scratch_dir
 
 ROOM = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "trumans" / "room.glb"
 
 
 def run():
-    import tempfile
-
     import yaml
 
     from scenes.assembler import SceneAssembler
@@ -16,7 +14,7 @@ def run():
 
     if not ROOM.is_file():
         return {"benchmark": "assembler_room", "skipped": f"{ROOM} not found"}
-    folder = Path(tempfile.mkdtemp())
+    folder = scratch_dir()
     manifest = folder / "s.yaml"
     manifest.write_text(yaml.safe_dump({"name": "room", "frames": 1, "static": [
         {"name": "room", "class": "other", "mesh": str(ROOM), "expand": True}]}))

@@ -1,11 +1,10 @@
 """B.5 augmentation on real chair geometry (the two TRUMANS chairs, carried with the right hand
 on the seat): fraction of the original hand-contact vertices still in contact after scaling,
 from a re-annotation, for scales 0.8-1.3 (target >= 90 %), with each fix switched off in turn."""
-import tempfile
 import time
 from pathlib import Path
 
-from bench.common import demo_sequence, machine
+from bench.common import demo_sequence, machine, scratch_dir
 
 FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "trumans" / "objects"
 SCALES = (0.8, 0.9, 1.1, 1.2, 1.3)
@@ -18,7 +17,7 @@ def run(frames=12):
     from tests.carried_chair import write_carried_chair
 
     manifest, _ = demo_sequence(80)
-    root = Path(tempfile.mkdtemp(prefix="hsi-bench-augment-"))
+    root = scratch_dir("hsi-bench-augment-")
     out = {}
     t0 = time.perf_counter()
     for chair in ("office_chair.obj", "kitchen_chair_1.obj"):

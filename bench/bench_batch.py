@@ -2,12 +2,11 @@
 I/O overhead per frame: the render phase's wall time × workers, less the workers' own
 update/ground-truth/RGB time, per frame, as a share of the mean frame time."""
 import shutil
-import tempfile
 from pathlib import Path
 
 import yaml
 
-from bench.common import machine
+from bench.common import machine, scratch_dir
 
 
 def _dataset(root, sequences=2, frames=60):
@@ -24,7 +23,7 @@ def run(frames=150):
     from render.batch import BatchOptions, run_batch
     from render.renderer import RenderSettings
 
-    root = Path(tempfile.mkdtemp())
+    root = scratch_dir()
     _dataset(root / "data", frames=frames)
     out = {}
     for workers in (1, 2):

@@ -12,13 +12,12 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from bench.common import demo_sequence, machine
+from bench.common import demo_sequence, machine, scratch_dir
 from bench.bench_scene_scaling import carried_chair_poses
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -118,7 +117,7 @@ def _batch(tree, data, out):
 
 
 def run(frames=60):
-    root = Path(tempfile.mkdtemp(prefix="hsi-bench-kitchen-"))
+    root = scratch_dir("hsi-bench-kitchen-")
     data = kitchen_dataset(root, frames)
     baseline_tree = root / "baseline"
     subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(baseline_tree), BASELINE_REV],

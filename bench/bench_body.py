@@ -2,17 +2,16 @@ import time
 
 import numpy as np
 
-from bench.common import machine
+from bench.common import machine, scratch_dir
 
 
 def run(frames=1000):
-    import tempfile
     from pathlib import Path
 
     from scenes.body.body_model import BodyModel
     from scenes.body.standin_model import write_standin
 
-    model = BodyModel.load(write_standin(Path(tempfile.mkdtemp()) / "SMPLX_NEUTRAL.npz"))
+    model = BodyModel.load(write_standin(scratch_dir() / "SMPLX_NEUTRAL.npz"))
     rng = np.random.default_rng(0)
     args = dict(global_orient=rng.normal(size=(frames, 3)) * 0.3, body_pose=rng.normal(size=(frames, 63)) * 0.3,
                 left_hand_pose=rng.normal(size=(frames, 45)) * 0.3, right_hand_pose=rng.normal(size=(frames, 45)) * 0.3,

@@ -10,13 +10,12 @@ benchmark says so and exits."""
 import json
 import os
 import subprocess
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from bench.common import machine
+from bench.common import machine, scratch_dir
 
 W, H, FOV = 160, 120, 60.0
 EYE, TARGET = (1.8, -1.7, 1.5), (0.0, 0.3, 0.6)
@@ -165,7 +164,7 @@ def run():
     python = os.environ.get("HSI_BPY_PYTHON", "/tmp/bpyenv/bin/python")
     if not Path(python).is_file():
         return {"benchmark": "cycles", "skipped": f"no interpreter with bpy at {python} (set HSI_BPY_PYTHON)"}
-    folder = Path(tempfile.mkdtemp(prefix="hsi-bench-cycles-"))
+    folder = scratch_dir("hsi-bench-cycles-")
     paths = _meshes(folder)
     ours = _mitsuba(folder, paths)
     cycles = _cycles(folder, paths, python)

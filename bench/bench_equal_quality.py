@@ -9,14 +9,13 @@ for the demo also on the textured checker floor alone. All renders use the box f
 denoising needs. Cycles is compared in its own benchmark (`cycles`), which needs a `bpy`
 interpreter.
 """
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from bench.common import demo_sequence, machine
+from bench.common import demo_sequence, machine, scratch_dir
 
 FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
 SPPS = (1, 2, 4, 8, 16, 32, 64, 128)
@@ -24,7 +23,7 @@ REFERENCE_SPP = 1024
 
 
 def _room_sequence():
-    folder = Path(tempfile.mkdtemp(prefix="hsi-bench-room-"))
+    folder = scratch_dir("hsi-bench-room-")
     path = folder / "room.yaml"
     path.write_text(yaml.safe_dump({"name": "room", "frames": 1, "lights": [
         {"type": "constant", "radiance": 0.6}, {"type": "point", "center": [0.0, 0.0, 2.2], "intensity": 6.0}],
@@ -103,7 +102,7 @@ def _whole_frame_s(manifest, spp, width=640, height=480, frames=4):
     settings = RenderSettings(width=width, height=height, spp=spp, progress=False, denoise="oidn")
     cameras, _ = plan_cameras(assembler, settings, frames=range(10, 10 + frames + 1))
     renderer = FrameRenderer(assembler, settings)
-    out = Path(tempfile.mkdtemp())
+    out = scratch_dir()
     renderer.render(10, cameras[10])  # warm-up
     times = []
     for t in range(11, 11 + frames):

@@ -1,11 +1,10 @@
 """Ground-truth passes alone (no RGB) on the demo at 640x480, per-frame update and writing included."""
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from bench.common import demo_sequence, machine
+from bench.common import demo_sequence, machine, scratch_dir
 
 
 def run(frames=120):
@@ -24,7 +23,7 @@ def run(frames=120):
     contacts = {t: np.maximum(annotator.frame(t).instance, 0).astype(np.uint32) for t in range(frames)}
     contact_s = time.perf_counter() - t0
     renderer = FrameRenderer(assembler, settings)
-    out = Path(tempfile.mkdtemp())
+    out = scratch_dir()
     renderer.render(0, cameras[0], contacts[0])  # warm-up
     renderer.timings.__init__()
     t0 = time.perf_counter()

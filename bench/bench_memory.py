@@ -1,9 +1,8 @@
 """Resident memory over 300 frames rendered in one process (scene built once)."""
-import tempfile
 import time
 from pathlib import Path
 
-from bench.common import demo_sequence, machine, rss_mib
+from bench.common import demo_sequence, machine, rss_mib, scratch_dir
 
 
 def run(frames=300, res=(320, 240)):
@@ -16,7 +15,7 @@ def run(frames=300, res=(320, 240)):
     settings = RenderSettings(width=res[0], height=res[1], spp=4, progress=False)
     renderer = FrameRenderer(assembler, settings)
     camera = fixed_camera(assembler, *res)
-    out = Path(tempfile.mkdtemp())
+    out = scratch_dir()
     samples = []
     t0 = time.perf_counter()
     for t in range(frames):

@@ -2,13 +2,12 @@
 writing included: flow both directions, scene flow, body correspondences, the human's and the
 dynamic objects' amodal masks and per-instance records. Also bytes per frame on disk for the
 default passes, with the new ones, and with --half."""
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from bench.common import demo_sequence, machine
+from bench.common import demo_sequence, machine, scratch_dir
 
 DEFAULT_GT = ("depth", "normal", "instance", "semantic", "contact", "part", "alpha")
 MOTION = ("flow", "scene_flow", "body_correspondence", "amodal")
@@ -25,7 +24,7 @@ def _run(assembler, cameras, contacts, passes, frames, half=False, start=1):
     settings = RenderSettings(width=640, height=480, progress=False, passes=passes, half=half)
     renderer = FrameRenderer(assembler, settings)
     renderer.set_cameras(cameras)
-    out = Path(tempfile.mkdtemp())
+    out = scratch_dir()
     renderer.render(start - 1, cameras[start - 1], contacts[start - 1])  # warm-up
     renderer.timings.__init__()
     t0 = time.perf_counter()

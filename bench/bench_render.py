@@ -1,13 +1,12 @@
 """Our whole frame (update, RGB, ground truth, EXR + PNG) vs plain Mitsuba on the same scene
 (loaded directly from PLY files with mi.load_dict), in the same process."""
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from bench.common import demo_sequence, machine
+from bench.common import demo_sequence, machine, scratch_dir
 
 W, H, SPP, DEPTH = 640, 480, 64, 8
 
@@ -66,7 +65,7 @@ def run(frames=(30, 60)):
     mi = renderer.ray_scenes.mi
     triangles = sum(len(p.faces) for i in assembler.instances for p in i.parts) + len(assembler.body_model.faces)
     vertex_part = renderer.vertex_part
-    out = Path(tempfile.mkdtemp())
+    out = scratch_dir()
     renderer.render(frames[0], cameras[frames[0]])  # JIT warm-up
     ours, plain, parts = [], [], {"update": [], "ground_truth": [], "rgb": [], "write": []}
     for t in frames:

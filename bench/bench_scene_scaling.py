@@ -7,14 +7,13 @@ Baseline in the same run: the previous design, one flat Mitsuba scene whose movi
 rewritten each frame (every update rebuilds the whole BVH). Also: the path-tracing scene's
 update (Mitsuba 3.9.1 re-commits every shapegroup, so it still grows with the static size).
 """
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from bench.common import demo_sequence, machine
+from bench.common import demo_sequence, machine, scratch_dir
 
 FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
 LEVELS = {  # name -> static fixture tiles added to the demo room: (mesh, count)
@@ -90,7 +89,7 @@ def measure_level(level, frames=24):
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 
-    root = Path(tempfile.mkdtemp(prefix=f"hsi-scaling-{level}-"))
+    root = scratch_dir(f"hsi-scaling-{level}-")
     assembler = SceneAssembler(load_sequence(scaling_sequence(root, level, frames)))
     triangles = sum(len(p.faces) for i in assembler.instances if not i.dynamic for p in i.parts)
     moving = sum(len(p.faces) for i in assembler.instances if i.dynamic for p in i.parts)

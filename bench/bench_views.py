@@ -1,13 +1,12 @@
 """Multi-view (#14): N views from one scene build and one update per frame. The demo at 320x240,
 16 spp, 12 frames: 1 view against 3 (adaptive, the planner's next-best distinct path, a stereo
 partner), same process. Per frame: wall time, the path-tracing scene's update, per-view RGB."""
-import tempfile
 import time
 from pathlib import Path
 
 import yaml
 
-from bench.common import demo_sequence, machine
+from bench.common import demo_sequence, machine, scratch_dir
 
 
 def _run(manifest, views, frames):
@@ -18,7 +17,7 @@ def _run(manifest, views, frames):
     path = manifest.parent / f"views_{len(views)}.yaml"
     path.write_text(yaml.safe_dump(data))
     settings = RenderSettings(width=320, height=240, spp=16, progress=False, video=False)
-    out = Path(tempfile.mkdtemp())
+    out = scratch_dir()
     render_sequence(path, out / "warm", settings, frames=[frames[0]], annotate=False)  # kernels compiled
     t0 = time.perf_counter()
     meta = render_sequence(path, out / "run", settings, frames=frames, annotate=False)  # rendering alone

@@ -1,14 +1,23 @@
-"""Shared set-up for benchmarks: the demo sequence in a temporary folder, machine facts."""
+"""Shared set-up for benchmarks: scratch folders, the demo sequence in one, machine facts."""
+import atexit
 import os
 import platform
+import shutil
 import tempfile
 from pathlib import Path
+
+
+def scratch_dir(prefix="hsi-bench-"):
+    """A temporary folder, removed when the benchmark's process exits: runs leave nothing behind."""
+    folder = Path(tempfile.mkdtemp(prefix=prefix))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
 
 
 def demo_sequence(frames=120):
     from scenes.demo import write_demo_sequence
 
-    folder = Path(tempfile.mkdtemp(prefix="hsi-bench-"))
+    folder = scratch_dir()
     return write_demo_sequence(folder / "sequence", frames=frames), folder
 
 
