@@ -233,7 +233,8 @@ def _prepare(unit, out_dir, settings):
         annotate_sequence(assembler, seq_dir, cameras, variant=settings.variant, progress=False)
     from .denoise import Denoiser
 
-    denoise = Denoiser(settings.denoise if "rgb" in settings.passes else "none", settings.variant).describe()
+    denoise = Denoiser(settings.denoise if "rgb" in settings.passes else "none", settings.variant,
+                       settings.denoise_quality).describe()
     write_json(seq_dir / "meta.json", {"variant": settings.variant, "spp": settings.spp, "seed": settings.seed,
                                        "denoise": denoise, "variation_drawn": drawn, "spp_auto": spp_auto,
                                        "resolution": [settings.width, settings.height],

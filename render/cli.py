@@ -35,6 +35,8 @@ def _add_render_options(p, spp=64, res=(640, 480)):
     p.add_argument("--denoise", choices=("oidn", "optix", "none"), default="oidn",
                    help="denoise the RGB in linear HDR (oidn, the default: CPU/CUDA; optix: cuda_* variants; "
                         "none: the raw estimate through a gaussian film)")
+    p.add_argument("--denoise-quality", choices=("high", "balanced", "fast"), default="high",
+                   help="OIDN's quality: balanced is 2.4x faster than high on the CPU at +20 %% error, fast 4.5x")
     p.add_argument("--half", action="store_true",
                    help="half floats in the EXR for RGB, normals, flow, scene flow (depth stays float32, ids uint32)")
     p.add_argument("--amodal", default="", metavar="NAMES",
@@ -60,7 +62,7 @@ def _settings(args, passes=None):
     elif spp == "auto":
         spp = 16  # replaced by the pilot's choice
     return RenderSettings(target_error=args.target_error, width=w, height=h, explicit_resolution=args.res is not None,
-                          denoise=args.denoise, spp=spp, max_depth=args.max_depth, seed=args.seed,
+                          denoise=args.denoise, denoise_quality=args.denoise_quality, spp=spp, max_depth=args.max_depth, seed=args.seed,
                           variant=args.variant, exposure=args.exposure, threads=args.threads,
                           passes=parse_passes(passes) if passes else DEFAULT_PASSES,
                           half=args.half, variation=None if args.variation is None else str(args.variation),

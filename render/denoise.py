@@ -26,7 +26,8 @@ from scenes.errors import InputError
 DENOISERS = ("oidn", "optix", "none")
 GUIDE_SPP_MAX = 16  # guides at the beauty's spp up to this (their own samples are cheap: ~5 ms/spp at 320x240)
 SPECTRAL_EMISSION_SPP = 36  # spectral variants: directly visible emitters over the whole frame, 6x6 strata
-QUALITY = "high"    # measured: "balanced" is 2.4x faster on the CPU at +20 % error (bench/RESULTS.md)
+QUALITIES = ("high", "balanced", "fast")  # OIDN's; measured at 8 spp: balanced 2.4x faster than high
+#                                       on the CPU at +20 % error, fast 4.5x at +40 % (bench/RESULTS.md)
 CLEAN_AUX = True    # the guides are box-filtered aov renders of the beauty's samples: no prefiltering
 BORDER = 16         # mirror padding for OIDN (pixels a side), cropped after
 
@@ -60,10 +61,14 @@ def check_denoiser(kind, variant):
 
 
 class Denoiser:
-    def __init__(self, kind, variant):
+    def __init__(self, kind, variant, quality="high"):
         check_denoiser(kind, variant)
+        if quality not in QUALITIES:
+            raise InputError(f"unknown denoiser quality '{quality}'; choose from {', '.join(QUALITIES)}",
+                             field="--denoise-quality")
         self.kind = kind
         self.variant = variant
+        self.quality = quality
         self._aov = None
         self._optix = None
         self._integrators = {}
@@ -77,7 +82,8 @@ class Denoiser:
             return {"denoiser": "none"}
         version = md.version("pyoidn") if self.kind == "oidn" else md.version("mitsuba")
         device = "cuda" if self.variant.startswith("cuda") else "cpu"
-        return {"denoiser": self.kind, "version": version, "device": device, "quality": QUALITY,
+        quality = self.quality if self.kind == "oidn" else "default"  # Mitsuba's OptiX denoiser has no setting
+        return {"denoiser": self.kind, "version": version, "device": device, "quality": quality,
                 "guides": f"aov albedo + sh_normal on the beauty's samples (up to {GUIDE_SPP_MAX} spp), same "
                           "box-filtered film as the RGB",
                 "emitters": "directly visible emitters rendered apart and added after denoising (render/emission.py)"}
@@ -140,7 +146,7 @@ class Denoiser:
             pad = ((BORDER, BORDER), (BORDER, BORDER), (0, 0))
             padded = [np.ascontiguousarray(np.pad(a, pad, mode="reflect"), np.float32)
                       for a in (rgb, guides.albedo, guides.normal)]
-            out = pyoidn.denoise(padded[0], albedo=padded[1], normal=padded[2], hdr=True, quality=QUALITY,
+            out = pyoidn.denoise(padded[0], albedo=padded[1], normal=padded[2], hdr=True, quality=self.quality,
                                  clean_aux=CLEAN_AUX)
             return np.ascontiguousarray(out[BORDER:-BORDER, BORDER:-BORDER])
         return self._denoise_optix(rgb, guides, rgb_scene, view)

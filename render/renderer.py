@@ -33,6 +33,7 @@ class RenderSettings:
     progress: bool = True
     explicit_resolution: bool = True  # False: a --camera file's own size wins over width/height
     denoise: str = "oidn"             # oidn | optix (cuda_* variants) | none; see render/denoise.py
+    denoise_quality: str = "high"     # OIDN's high | balanced | fast
     half: bool = False                # half floats for RGB, normals, flow (depth float32, ids uint32)
     camera_height: float = 1.4        # B.7 ring height (m) and radius (m) for the planner
     camera_radius: float = 2.0
@@ -125,7 +126,8 @@ class FrameRenderer:
         self._make_rgb_scene = None
         from .denoise import Denoiser
 
-        self.denoiser = Denoiser(settings.denoise if "rgb" in passes else "none", settings.variant)
+        self.denoiser = Denoiser(settings.denoise if "rgb" in passes else "none", settings.variant,
+                                 settings.denoise_quality)
         # Denoising needs a box film: a gaussian one correlates the noise the network must see.
         rfilter = "box" if self.denoiser.kind != "none" else settings.rfilter
         if {"rgb", "albedo"} & passes:  # albedo needs the BSDFs, which only this scene holds

@@ -31,7 +31,7 @@ def choose_spp(assembler, settings, camera, frame, target_error):
     t0 = time.perf_counter()
     w, h = max(camera.width // 2, 8), max(camera.height // 2, 8)
     pilot_camera = resized(camera, w, h)
-    denoiser = Denoiser(settings.denoise, settings.variant)
+    denoiser = Denoiser(settings.denoise, settings.variant, settings.denoise_quality)
     rfilter = "box" if denoiser.kind != "none" else settings.rfilter
     scene = MitsubaScene(assembler, settings.variant, w, h, 4, settings.max_depth, threads=settings.threads,
                          rfilter=rfilter, camera=pilot_camera)

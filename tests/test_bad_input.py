@@ -285,6 +285,8 @@ CLI_CASES = {
     "--target-error 0": (["render", "{seq}", "--spp", "auto", "--target-error", "0"], "--target-error"),
     "--amodal of an unknown instance": (["render", "{seq}", "--passes", "depth,amodal", "--amodal", "nope"], "'nope'"),
     "--variation file missing": (["render", "{seq}", "--variation", "{dir}/nope.yaml"], "--variation"),
+    "--denoise bogus": (["render", "{seq}", "--denoise", "bogus"], "--denoise"),
+    "--denoise-quality best": (["render", "{seq}", "--denoise-quality", "best"], "--denoise-quality"),
 }
 
 

@@ -273,3 +273,21 @@ def test_emitters_sampled_where_they_are_equal_a_full_frame_emission_render(tmp_
     assert np.abs(sampled - reference).max() < 0.75  # measured 0.48, a corner: 8x8 jittered strata, 2.6 of 64 off
     assert np.abs(sampled - reference).mean() < 0.01
     assert (sampled[reference == 0] == 0).all()
+
+
+def test_denoiser_quality_is_a_setting_and_recorded(demo_manifest):
+    from render.cli import _settings, build_parser
+    from render.denoise import Denoiser, Guides
+    from scenes.errors import InputError
+
+    settings = _settings(build_parser().parse_args(["render", str(demo_manifest), "--out", "o",
+                                                    "--denoise-quality", "fast"]))
+    assert settings.denoise_quality == "fast"
+    rng = np.random.default_rng(1)
+    noisy = rng.gamma(2.0, 0.2, (H, W, 3)).astype(np.float32)
+    guides = Guides(np.full((H, W, 3), 0.5, np.float32), np.tile(np.float32([0, 0, 1]), (H, W, 1)))
+    fast, high = Denoiser("oidn", "llvm_ad_rgb", "fast"), Denoiser("oidn", "llvm_ad_rgb", "high")
+    assert fast.describe()["quality"] == "fast"
+    assert not np.array_equal(fast(noisy, guides), high(noisy, guides))
+    with pytest.raises(InputError, match="quality"):
+        Denoiser("oidn", "llvm_ad_rgb", "best")
