@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.common import machine, scratch_dir
+from render.spp_pilot import relative_mse
 
 W, H, FOV = 160, 120, 60.0
 EYE, TARGET = (1.8, -1.7, 1.5), (0.0, 0.3, 0.6)
@@ -101,10 +102,6 @@ def _meshes(folder):
     return paths
 
 
-def _relative_mse(x, ref):
-    return float(np.mean((x - ref) ** 2 / (ref ** 2 + 0.01)))
-
-
 def _mitsuba(folder, paths):
     import yaml
 
@@ -122,7 +119,7 @@ def _mitsuba(folder, paths):
                                                    for n, p in paths.items()]}))
     assembler = SceneAssembler(load_sequence(manifest))
     camera = PinholeCamera(intrinsics_from_fov(W, H, FOV), look_at(EYE, TARGET), W, H)
-    scene = MitsubaScene(assembler, width=W, height=H, spp=4, rfilter="box", camera=camera, threads=2)
+    scene = MitsubaScene(assembler, width=W, height=H, rfilter="box", camera=camera, threads=2)
     scene.set_frame(assembler.frame(0), camera)
     denoiser = Denoiser("oidn", "llvm_ad_rgb")
     render_rgb(scene, 4, 0)
@@ -135,8 +132,8 @@ def _mitsuba(folder, paths):
     for spp in SPPS:
         t0 = time.perf_counter()
         image = denoiser.render(scene, spp, 100 + spp).rgb
-        rows.append({"spp": spp, "seconds": time.perf_counter() - t0, "relative_mse": _relative_mse(image, ref_a)})
-    return {"reference_s": reference_s, "reference_own_error": _relative_mse(ref_b, ref_a) / 2, "rows": rows}
+        rows.append({"spp": spp, "seconds": time.perf_counter() - t0, "relative_mse": relative_mse(image, ref_a)})
+    return {"reference_s": reference_s, "reference_own_error": relative_mse(ref_b, ref_a) / 2, "rows": rows}
 
 
 def _cycles(folder, paths, python):
@@ -155,9 +152,9 @@ def _cycles(folder, paths, python):
     times = json.loads((folder / "times.json").read_text())
     rgb = lambda p: np.stack([read_exr(p)[c] for c in ("R", "G", "B")], -1).astype(np.float64)  # noqa: E731
     ref_a, ref_b = rgb(jobs[0]["out"]), rgb(jobs[1]["out"])
-    rows = [{"spp": j["spp"], "seconds": times[j["out"]], "relative_mse": _relative_mse(rgb(j["out"]), ref_a)}
+    rows = [{"spp": j["spp"], "seconds": times[j["out"]], "relative_mse": relative_mse(rgb(j["out"]), ref_a)}
             for j in jobs[2:]]
-    return {"reference_s": times[jobs[0]["out"]], "reference_own_error": _relative_mse(ref_b, ref_a) / 2, "rows": rows}
+    return {"reference_s": times[jobs[0]["out"]], "reference_own_error": relative_mse(ref_b, ref_a) / 2, "rows": rows}
 
 
 def run():

@@ -16,6 +16,7 @@ import numpy as np
 import yaml
 
 from bench.common import demo_sequence, machine, scratch_dir
+from render.spp_pilot import relative_squared_error
 
 FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
 SPPS = (1, 2, 4, 8, 16, 32, 64, 128)
@@ -29,10 +30,6 @@ def _room_sequence():
         {"type": "constant", "radiance": 0.6}, {"type": "point", "center": [0.0, 0.0, 2.2], "intensity": 6.0}],
         "static": [{"name": "room", "class": "other", "mesh": str(FIXTURES / "trumans" / "room.glb"), "expand": True}]}))
     return path
-
-
-def _relative_se(x, ref):
-    return (x - ref) ** 2 / (ref ** 2 + 0.01)
 
 
 def _psnr(x, ref):
@@ -53,14 +50,14 @@ def _scene_figures(name, manifest, frame, width, height, reference_spp):
 
     assembler = SceneAssembler(load_sequence(manifest))
     camera = fixed_camera(assembler, width, height)
-    scene = MitsubaScene(assembler, width=width, height=height, spp=4, rfilter="box", camera=camera)
+    scene = MitsubaScene(assembler, width=width, height=height, rfilter="box", camera=camera)
     scene.set_frame(assembler.frame(frame), camera)
     denoiser = Denoiser("oidn", "llvm_ad_rgb")
     t0 = time.perf_counter()
     ref_a = render_rgb(scene, reference_spp, 101)
     reference_s = time.perf_counter() - t0
     ref_b = render_rgb(scene, reference_spp, 202)
-    ref_noise = float(np.mean(_relative_se(ref_b, ref_a)) / 2)  # one 1024-spp estimate's own error
+    ref_noise = float(np.mean(relative_squared_error(ref_b, ref_a)) / 2)  # one 1024-spp estimate's own error
     textured = None
     if name == "demo":
         rays = assembler.ray_scenes()
@@ -68,7 +65,7 @@ def _scene_figures(name, manifest, frame, width, height, reference_spp):
         gt = cast_ground_truth(rays, camera)
         floor = assembler.instance("floor").id
         textured = gt.instance == floor
-        ref_noise_textured = float(np.mean(_relative_se(ref_b, ref_a)[textured]) / 2)
+        ref_noise_textured = float(np.mean(relative_squared_error(ref_b, ref_a)[textured]) / 2)
     for spp in SPPS:  # warm-up: every kernel compiled before anything is timed
         render_rgb(scene, spp, 0)
         denoiser.render(scene, spp, 0)
@@ -81,7 +78,7 @@ def _scene_figures(name, manifest, frame, width, height, reference_spp):
         denoised = denoiser.render(scene, spp, 9 + spp).rgb  # beauty, guides, OIDN, emitter image
         denoised_s = time.perf_counter() - t0
         for kind, image, seconds in (("raw", raw, render_s), ("denoised", denoised, denoised_s)):
-            se = _relative_se(image, ref_a)
+            se = relative_squared_error(image, ref_a)
             row = {"scene": name, "spp": spp, "kind": kind, "seconds": seconds,
                    "relative_mse": float(np.mean(se)) - ref_noise, "psnr_srgb": _psnr(image, ref_a)}
             if textured is not None:

@@ -41,7 +41,7 @@ def run(width=320, height=240):
     manifest, _ = demo_sequence(60)
     assembler = SceneAssembler(load_sequence(manifest))
     camera = fixed_camera(assembler, width, height)
-    scene = MitsubaScene(assembler, width=width, height=height, spp=4, rfilter="box", camera=camera)
+    scene = MitsubaScene(assembler, width=width, height=height, rfilter="box", camera=camera)
     rays = assembler.ray_scenes()
     denoiser = Denoiser("oidn", "llvm_ad_rgb")
     images = {("reference", REFERENCE_SPP): []}

@@ -32,10 +32,12 @@ def _add_render_options(p, spp=64, res=(640, 480)):
     p.add_argument("--exposure", type=v.finite_float(-30, 30), default=0.0, help="stops, for the PNGs")
     p.add_argument("--threads", type=v.int_at_least(1), default=None, help="Dr.Jit threads (default: all cores)")
     p.add_argument("--camera", type=v.existing_path, default=None, help="camera.json to use instead of the planner")
-    p.add_argument("--denoise", choices=("oidn", "optix", "none"), default="oidn",
+    from .denoise import DENOISERS, QUALITIES
+
+    p.add_argument("--denoise", choices=DENOISERS, default="oidn",
                    help="denoise the RGB in linear HDR (oidn, the default: CPU/CUDA; optix: cuda_* variants; "
                         "none: the raw estimate through a gaussian film)")
-    p.add_argument("--denoise-quality", choices=("high", "balanced", "fast"), default="high",
+    p.add_argument("--denoise-quality", choices=QUALITIES, default="high",
                    help="OIDN's quality: balanced is 2.4x faster than high on the CPU at +20 %% error, fast 4.5x")
     p.add_argument("--half", action="store_true",
                    help="half floats in the EXR for RGB, normals, flow, scene flow (depth stays float32, ids uint32)")
@@ -61,12 +63,13 @@ def _settings(args, passes=None):
         spp = DENOISED_SPP if args.denoise != "none" else args.raw_spp
     elif spp == "auto":
         spp = 16  # replaced by the pilot's choice
-    return RenderSettings(target_error=args.target_error, width=w, height=h, explicit_resolution=args.res is not None,
-                          denoise=args.denoise, denoise_quality=args.denoise_quality, spp=spp, max_depth=args.max_depth, seed=args.seed,
-                          variant=args.variant, exposure=args.exposure, threads=args.threads,
-                          passes=parse_passes(passes) if passes else DEFAULT_PASSES,
+    return RenderSettings(width=w, height=h, explicit_resolution=args.res is not None, spp=spp,
+                          target_error=args.target_error, denoise=args.denoise, denoise_quality=args.denoise_quality,
+                          max_depth=args.max_depth, seed=args.seed, variant=args.variant, exposure=args.exposure,
+                          threads=args.threads, passes=parse_passes(passes) if passes else DEFAULT_PASSES,
                           half=args.half, variation=None if args.variation is None else str(args.variation),
-                          views=None if args.views is None else str(args.views), amodal_instances=tuple(n.strip() for n in args.amodal.split(",") if n.strip()),
+                          views=None if args.views is None else str(args.views),
+                          amodal_instances=tuple(n.strip() for n in args.amodal.split(",") if n.strip()),
                           progress=not args.quiet)
 
 

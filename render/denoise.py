@@ -45,10 +45,13 @@ class DenoisedFrame:
     guides: Guides
 
 
-def check_denoiser(kind, variant):
+def check_denoiser(kind, variant, quality="high"):
     """A denoiser that cannot run with this variant or installation is one clear error."""
     if kind not in DENOISERS:
         raise InputError(f"unknown denoiser '{kind}'; choose from {', '.join(DENOISERS)}", field="--denoise")
+    if quality not in QUALITIES:
+        raise InputError(f"unknown denoiser quality '{quality}'; choose from {', '.join(QUALITIES)}",
+                         field="--denoise-quality")
     if kind == "optix" and not variant.startswith("cuda"):
         raise InputError(f"the OptiX denoiser needs a cuda_* variant (have {variant}); use --denoise oidn, which runs "
                          "on the CPU", field="--denoise")
@@ -62,10 +65,7 @@ def check_denoiser(kind, variant):
 
 class Denoiser:
     def __init__(self, kind, variant, quality="high"):
-        check_denoiser(kind, variant)
-        if quality not in QUALITIES:
-            raise InputError(f"unknown denoiser quality '{quality}'; choose from {', '.join(QUALITIES)}",
-                             field="--denoise-quality")
+        check_denoiser(kind, variant, quality)
         self.kind = kind
         self.variant = variant
         self.quality = quality
@@ -88,30 +88,27 @@ class Denoiser:
                           "box-filtered film as the RGB",
                 "emitters": "directly visible emitters rendered apart and added after denoising (render/emission.py)"}
 
-    def _integrator(self, mi, name, max_depth):
-        """Loaded once each (load_dict in a loop leaks)."""
-        key = (name, max_depth)
+    def _path(self, mi, max_depth, hide_emitters):
+        """A path integrator, loaded once per setting (load_dict in a loop leaks)."""
+        key = (int(max_depth), bool(hide_emitters))
         if key not in self._integrators:
-            self._integrators[key] = mi.load_dict(
-                {"type": "path", "max_depth": int(max_depth), "hide_emitters": True} if name == "hidden" else
-                {"type": "path", "max_depth": 1})  # depth 1: what a camera ray sees emitted, nothing else
+            self._integrators[key] = mi.load_dict({"type": "path", "max_depth": key[0], "hide_emitters": key[1]})
         return self._integrators[key]
 
-    def render(self, rgb_scene, spp, seed, view=0) -> DenoisedFrame:
+    def render(self, rgb_scene, spp, seed, view=0, emitters=None) -> DenoisedFrame:
         """Beauty without directly visible emitters (denoised) + those emitters (stratified, not
-        denoised: render/emission.py)."""
-        mi = rgb_scene.mi
-        hidden = np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, spp), spp=int(spp), seed=int(seed),
-                                      integrator=self._integrator(mi, "hidden", rgb_scene.max_depth)),
-                            np.float32)[..., :3]
+        denoised: render/emission.py; `emitters`: its pixel-centre mask, when the caller has one)."""
+        from .passes import render_rgb
+
+        hidden = render_rgb(rgb_scene, spp, seed, view, self._path(rgb_scene.mi, rgb_scene.max_depth, True))
         t0 = time.perf_counter()
         guides = self.guides(rgb_scene, seed, view, spp=min(int(spp), GUIDE_SPP_MAX))
         denoised = self(hidden, guides, rgb_scene, view)
-        emitted = self.emitted(rgb_scene, seed, view)
+        emitted = self.emitted(rgb_scene, seed, view, emitters)
         self.last_denoise_s = time.perf_counter() - t0  # what denoising adds to a plain render
         return DenoisedFrame(denoised + emitted, hidden + emitted, guides)
 
-    def emitted(self, rgb_scene, seed, view=0):
+    def emitted(self, rgb_scene, seed, view=0, emitters=None):
         """The directly visible emitters alone: sampled where they are on RGB variants; spectral
         ones (whose emitters return spectra) render them with a depth-1 path tracer."""
         mi = rgb_scene.mi
@@ -119,10 +116,11 @@ class Denoiser:
         if mi.variant().endswith("_rgb"):
             from .emission import directly_visible_emission
 
-            return directly_visible_emission(rgb_scene, view, seed)
-        return np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, SPECTRAL_EMISSION_SPP),
-                                    spp=SPECTRAL_EMISSION_SPP, seed=seed,
-                                    integrator=self._integrator(mi, "emitted", 1)), np.float32)[..., :3]
+            return directly_visible_emission(rgb_scene, view, seed, emitters)
+        from .passes import render_rgb
+
+        # depth 1: what a camera ray sees emitted, nothing else
+        return render_rgb(rgb_scene, SPECTRAL_EMISSION_SPP, seed, view, self._path(mi, 1, False))
 
     def guides(self, rgb_scene, seed, view=0, spp=GUIDE_SPP_MAX) -> Guides:
         mi = rgb_scene.mi

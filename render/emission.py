@@ -6,12 +6,12 @@ pass adds them back. Camera rays go through stratified positions inside each pix
 film's footprint), and the first hit is evaluated with Mitsuba's own emitter, as the path tracer
 does at depth 0: area lights are one-sided, and a miss sees the environment.
 
-Which pixels get rays comes from one ray through each pixel centre first. A pixel whose 3×3
-neighbourhood mixes emitter and non-emitter centres gets EDGE_SPP samples, a pixel inside an
-emitter INTERIOR_SPP. Every other pixel gets none: no pixel centre within one pixel of it sees an
-emitter, so only an emitter thinner than a pixel could be missed there. On the demo at 640×480
-that is 0.31 M centre rays plus 41 k samples, ~0.1 s a frame, where a full-frame render at 36 spp
-casts 11 M rays in 0.5 s on 2 cores.
+Which pixels get rays comes from the pixel centres: the frame's ground truth, or one ray each
+(0.31 M rays, 0.055 s at 640×480). A pixel whose 3×3 neighbourhood mixes emitter and
+non-emitter centres gets EDGE_SPP samples, a pixel inside an emitter INTERIOR_SPP. Every other
+pixel gets none: no pixel centre within one pixel of it sees an emitter, so only an emitter
+thinner than a pixel could be missed there. On the demo at 640×480 that is 41 k samples, 0.03 s
+a frame, where a full-frame render at 36 spp casts 11 M rays in 0.5 s on 2 cores.
 
 RGB variants only; spectral ones render the emitters with Mitsuba's depth-1 path tracer instead
 (render/denoise.py).
@@ -34,15 +34,16 @@ def _stratified(xs, ys, strata, rng):
     return pixel, fx.ravel(), fy.ravel()
 
 
-def _emission_at(mi, rgb_scene, sensor, film_x, film_y, w, h):
+def _emission_at(rgb_scene, view, film_x, film_y):
     """Radiance emitted towards the camera at the first hit of the rays through film positions
     (pixels), and whether that hit is an emitter: (N, 3) float64, (N,) bool."""
     import drjit as dr
 
+    mi = rgb_scene.mi
     # Dr.Jit-owned copies: a mapped numpy buffer would put its address into the kernel's IR.
-    position = mi.Point2f(dr.copy(mi.Float(np.asarray(film_x, np.float32) / w)),
-                          dr.copy(mi.Float(np.asarray(film_y, np.float32) / h)))
-    ray, ray_weight = sensor.sample_ray(0.0, 0.5, position, mi.Point2f(0.5, 0.5))
+    position = mi.Point2f(dr.copy(mi.Float(np.asarray(film_x, np.float32) / rgb_scene.width)),
+                          dr.copy(mi.Float(np.asarray(film_y, np.float32) / rgb_scene.height)))
+    ray, ray_weight = rgb_scene.sensor_of(view).sample_ray(0.0, 0.5, position, mi.Point2f(0.5, 0.5))
     si = rgb_scene.scene.ray_intersect(ray)
     emitter = si.emitter(rgb_scene.scene)
     is_emitter = emitter != None  # noqa: E711  (a Dr.Jit pointer mask)
@@ -51,14 +52,23 @@ def _emission_at(mi, rgb_scene, sensor, film_x, film_y, w, h):
             np.asarray(is_emitter, bool))
 
 
-def directly_visible_emission(rgb_scene, view, seed) -> np.ndarray:
-    """(H, W, 3) float32 linear radiance of the emitters seen directly, box-filtered per pixel."""
-    mi = rgb_scene.mi
-    sensor = rgb_scene.sensor_of(view)
+def emitter_pixels(gt) -> np.ndarray:
+    """(H, W) bool from a frame's ground truth: pixel centres on an area light or the background
+    (which shows the environment, if there is one)."""
+    from scenes.classes import class_id
+
+    return (gt.instance == 0) | (gt.semantic == class_id("light"))
+
+
+def directly_visible_emission(rgb_scene, view, seed, emitters=None) -> np.ndarray:
+    """(H, W, 3) float32 linear radiance of the emitters seen directly, box-filtered per pixel.
+    emitters: the pixel centres that see one (emitter_pixels of the frame's ground truth, which
+    has cast those rays already); without it, one ray per pixel centre finds them."""
     w, h = rgb_scene.width, rgb_scene.height
-    ys, xs = np.mgrid[0:h, 0:w]
-    _, centre_is_emitter = _emission_at(mi, rgb_scene, sensor, xs.ravel() + 0.5, ys.ravel() + 0.5, w, h)
-    emitters = centre_is_emitter.reshape(h, w)
+    if emitters is None:
+        ys, xs = np.mgrid[0:h, 0:w]
+        _, centre_is_emitter = _emission_at(rgb_scene, view, xs.ravel() + 0.5, ys.ravel() + 0.5)
+        emitters = centre_is_emitter.reshape(h, w)
     out = np.zeros((h * w, 3), np.float64)
     if emitters.any():
         neighbourhood = np.ones((3, 3), bool)
@@ -74,7 +84,7 @@ def directly_visible_emission(rgb_scene, view, seed) -> np.ndarray:
                 film_y.append(fy)
                 weights.append(np.full(pixel.size, 1.0 / strata))
         flat, weights = np.concatenate(flat), np.concatenate(weights)
-        radiance, _ = _emission_at(mi, rgb_scene, sensor, np.concatenate(film_x), np.concatenate(film_y), w, h)
+        radiance, _ = _emission_at(rgb_scene, view, np.concatenate(film_x), np.concatenate(film_y))
         for c in range(3):
             out[:, c] = np.bincount(flat, weights=radiance[:, c] * weights, minlength=h * w)
     return out.reshape(h, w, 3).astype(np.float32)

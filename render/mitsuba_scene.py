@@ -38,7 +38,7 @@ def check_sensor_camera(camera):
         raise InputError(f"RGB needs square pixels (fx == fy), got fx={K[0, 0]:g}, fy={K[1, 1]:g}",
                          field="K")
     if abs(K[0, 1]) > 1e-9 * abs(K[0, 0]):
-        raise InputError("RGB needs a K without skew (K[0][1] == 0)", file=where, field="K")
+        raise InputError("RGB needs a K without skew (K[0][1] == 0)", field="K")
 
 
 def sensor_parameters(camera):
@@ -163,8 +163,9 @@ def _concatenate(parts, world=None, uv_wanted=False):
 class MitsubaScene:
     """Materials, emitters, sensor and integrator of a sequence in one mi.Scene (RGB only)."""
 
-    def __init__(self, assembler, variant="llvm_ad_rgb", width=640, height=480, spp=16,
+    def __init__(self, assembler, variant="llvm_ad_rgb", width=640, height=480,
                  max_depth=8, threads=None, rfilter="gaussian", camera=None, instanced=None):
+        """Samples per pixel are given per render call (render_rgb, Denoiser.render)."""
         self.mi = mi = init_mitsuba(variant, threads)
         self.assembler = assembler
         self.sequence = assembler.sequence

@@ -123,10 +123,12 @@ def _cast_vectorised(scenes, camera, R, albedo_scene=None, motion=False):
     return depth, distance, normals, instance, semantic, leaf, prim, np.stack([bu, bv], axis=1), albedo_rgb, device
 
 
-def render_rgb(rgb_scene, spp, seed, view=0) -> np.ndarray:
-    """(H, W, 3) float32 linear Rec.709 radiance, path traced (through the sensor of `view`)."""
+def render_rgb(rgb_scene, spp, seed, view=0, integrator=None) -> np.ndarray:
+    """(H, W, 3) float32 linear Rec.709 radiance, path traced (through the sensor of `view`;
+    integrator: another than the scene's own)."""
     mi = rgb_scene.mi
-    image = mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, spp), spp=int(spp), seed=int(seed))
+    image = mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, spp), spp=int(spp), seed=int(seed),
+                      integrator=integrator)
     return np.asarray(image, np.float32)[..., :3]
 
 

@@ -132,7 +132,7 @@ class FrameRenderer:
         rfilter = "box" if self.denoiser.kind != "none" else settings.rfilter
         if {"rgb", "albedo"} & passes:  # albedo needs the BSDFs, which only this scene holds
             self._make_rgb_scene = lambda cam: MitsubaScene(
-                assembler, settings.variant, settings.width, settings.height, settings.spp, settings.max_depth,
+                assembler, settings.variant, settings.width, settings.height, settings.max_depth,
                 threads=settings.threads, rfilter=rfilter, camera=cam)
         from scenes.engines.mitsuba_runtime import init_mitsuba
 
@@ -149,7 +149,8 @@ class FrameRenderer:
         self._pending = []
         self._view_cameras = {}  # view -> {frame: camera}: flow projects into the neighbours' (set_cameras)
         self._rgb_frame = None  # the frame the path-tracing scene was last updated to
-        self.motion = bool(passes & {"flow", "scene_flow", "amodal"})
+        self._flow = bool(passes & {"flow", "scene_flow"})  # the hits stay on the device for these
+        self.motion = self._flow or "amodal" in passes
         if self.motion:
             self.ray_scenes.keep_frames(3)  # t-1, t, t+1: one dynamic-scene update per frame in order
         self._amodal_static = {}
@@ -196,7 +197,7 @@ class FrameRenderer:
         gt = cast_ground_truth(self.ray_scenes, camera, self.vertex_part, vertex_contact,
                                None if body is None else body.normals,
                                self.rgb_scene if "albedo" in s.passes else None,
-                               motion=bool({"flow", "scene_flow"} & set(s.passes)))
+                               motion=self._flow)
         if self.motion or "body_correspondence" in s.passes:
             t_motion = time.perf_counter()
             self._motion_passes(t, camera, gt, vertex_contact, self._view_cameras.get(view, {}))
@@ -208,7 +209,9 @@ class FrameRenderer:
             if self.denoiser.kind == "none":
                 rgb = render_rgb(self.rgb_scene, s.spp, seed, view)
             else:
-                frame = self.denoiser.render(self.rgb_scene, s.spp, seed, view)
+                from .emission import emitter_pixels
+
+                frame = self.denoiser.render(self.rgb_scene, s.spp, seed, view, emitter_pixels(gt))
                 rgb = frame.rgb
                 if "noisy" in s.passes:
                     gt.noisy = frame.noisy
@@ -237,7 +240,7 @@ class FrameRenderer:
             gt.amodal = motion.amodal_masks(rays, camera, self._amodal_static, self._recorder.part_leaves)
             gt.amodal_parts = gt.amodal.pop("parts", {})
             gt.instance_record = self._recorder.frame(t, camera, gt, gt.amodal, vertex_contact, gt.amodal_parts)
-        if not ({"flow", "scene_flow"} & set(passes)):
+        if not self._flow:
             return
         prev = t - 1 if t > 0 else None
         nxt = t + 1 if t + 1 < self.assembler.frames else None

@@ -16,8 +16,13 @@ CANDIDATE_SPPS = (1, 2, 4, 8, 16, 32, 64, 128)
 REFERENCE_SPP = 256
 
 
+def relative_squared_error(x, ref):
+    """Per pixel and channel: (x - ref)^2 / (ref^2 + 0.01), the error every #12 figure averages."""
+    return (x - ref) ** 2 / (ref ** 2 + 0.01)
+
+
 def relative_mse(x, ref):
-    return float(np.mean((x - ref) ** 2 / (ref ** 2 + 0.01)))
+    return float(np.mean(relative_squared_error(x, ref)))
 
 
 def choose_spp(assembler, settings, camera, frame, target_error):
@@ -33,7 +38,7 @@ def choose_spp(assembler, settings, camera, frame, target_error):
     pilot_camera = resized(camera, w, h)
     denoiser = Denoiser(settings.denoise, settings.variant, settings.denoise_quality)
     rfilter = "box" if denoiser.kind != "none" else settings.rfilter
-    scene = MitsubaScene(assembler, settings.variant, w, h, 4, settings.max_depth, threads=settings.threads,
+    scene = MitsubaScene(assembler, settings.variant, w, h, settings.max_depth, threads=settings.threads,
                          rfilter=rfilter, camera=pilot_camera)
     scene.set_frame(assembler.frame(frame), pilot_camera)
     ref_a = render_rgb(scene, REFERENCE_SPP, 7001)

@@ -202,7 +202,7 @@ def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_pat
     renderer.settings.width, renderer.settings.height = w, h
     from render.mitsuba_scene import MitsubaScene
 
-    scene = MitsubaScene(renderer.assembler, width=w, height=h, spp=4, rfilter="box", camera=camera)
+    scene = MitsubaScene(renderer.assembler, width=w, height=h, rfilter="box", camera=camera)
     scene.set_frame(renderer.assembler.frame(0), camera)
     rays = renderer.assembler.ray_scenes()
     rays.set_frame(0)
@@ -262,13 +262,20 @@ def test_emitters_sampled_where_they_are_equal_a_full_frame_emission_render(tmp_
     w, h = 96, 72
     assembler = SceneAssembler(load_sequence(_lit_ceiling(tmp_path)))
     camera = PinholeCamera(intrinsics_from_fov(w, h, 70), look_at([-0.4, 0, 1.0], [0.6, 0, 2.0]), w, h)
-    scene = MitsubaScene(assembler, width=w, height=h, spp=4, rfilter="box", camera=camera)
+    scene = MitsubaScene(assembler, width=w, height=h, rfilter="box", camera=camera)
     scene.set_frame(assembler.frame(0), camera)
     mi = scene.mi
     depth_one = mi.load_dict({"type": "path", "max_depth": 1})
     reference = np.asarray(mi.render(scene.scene, sensor=scene.sensor_of(0, 1024), integrator=depth_one, spp=1024,
                                      seed=2), np.float32)[..., :3]
     sampled = directly_visible_emission(scene, 0, seed=3)
+    rays = assembler.ray_scenes()
+    rays.set_frame(0)
+    from render.emission import emitter_pixels
+    from render.passes import cast_ground_truth
+
+    np.testing.assert_array_equal(  # the ground truth's pixel centres find the same emitters
+        directly_visible_emission(scene, 0, seed=3, emitters=emitter_pixels(cast_ground_truth(rays, camera))), sampled)
     assert reference.max() > 11.9 and ((reference > 0) & (reference < 11.9)).sum() > 40  # a light with edges
     assert np.abs(sampled - reference).max() < 0.75  # measured 0.48, a corner: 8x8 jittered strata, 2.6 of 64 off
     assert np.abs(sampled - reference).mean() < 0.01

@@ -293,7 +293,7 @@ def test_instanced_and_flat_path_tracing_scenes_render_alike(demo_assembler):
     cam = fixed_camera(demo_assembler, 48, 36)
     images = []
     for instanced in (False, True):
-        scene = MitsubaScene(demo_assembler, width=48, height=36, spp=16, rfilter="box", camera=cam, instanced=instanced)
+        scene = MitsubaScene(demo_assembler, width=48, height=36, rfilter="box", camera=cam, instanced=instanced)
         assert scene.static_instanced is instanced
         for t in (5, 25):  # moved once: the update path of each layout
             scene.set_frame(demo_assembler.frame(t), cam)
