@@ -83,14 +83,21 @@ def _scene_figures(name, manifest, frame, width, height, reference_spp):
                    "relative_mse": float(np.mean(se)) - ref_noise, "psnr_srgb": _psnr(image, ref_a)}
             if textured is not None:
                 row["relative_mse_textured"] = float(np.mean(se[textured])) - ref_noise_textured
+            if kind == "denoised" and spp <= 16:  # near the target one seed is not enough to tell
+                row["relative_mse_other_seeds"] = [
+                    float(np.mean(relative_squared_error(denoiser.render(scene, spp, seed).rgb, ref_a))) - ref_noise
+                    for seed in (1009 + spp, 2009 + spp)]
             rows.append(row)
             print(row, flush=True)
     return {"rows": rows, "reference_spp": reference_spp, "reference_s": reference_s,
             "raw_reference_error": ref_noise, "resolution": [width, height]}
 
 
-def _whole_frame_s(manifest, spp, width=640, height=480, frames=4):
-    """A whole demo frame at `spp`, denoised, with all default ground-truth passes and writing."""
+def _whole_frame_s(manifest, spp, width=640, height=480, frames=6, overlap_writes=False):
+    """A whole demo frame at `spp`, denoised, with all default ground-truth passes and writing.
+    overlap_writes: the files of a frame are written on the writer threads while the next frame
+    renders, as in a dataset run (seconds per frame over the segment); else each frame's files
+    are waited for (the median frame)."""
     from render.renderer import FrameRenderer, RenderSettings, plan_cameras
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
@@ -102,13 +109,16 @@ def _whole_frame_s(manifest, spp, width=640, height=480, frames=4):
     out = scratch_dir()
     renderer.render(10, cameras[10])  # warm-up
     times = []
+    start = time.perf_counter()
     for t in range(11, 11 + frames):
         t0 = time.perf_counter()
         rgb, gt = renderer.render(t, cameras[t])
         renderer.write(out, t, rgb, gt)
-        renderer.flush()
+        if not overlap_writes:
+            renderer.flush()
         times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    renderer.flush()
+    return (time.perf_counter() - start) / frames if overlap_writes else float(np.median(times))
 
 
 def run(width=640, height=480, reference_spp=REFERENCE_SPP):
@@ -125,5 +135,7 @@ def run(width=640, height=480, reference_spp=REFERENCE_SPP):
     return {"benchmark": "equal_quality", "scenes": scenes, "summary": summary,
             "whole_frame_s_demo_640x480": _whole_frame_s(manifest, best),
             "whole_frame_spp": best,
-            "whole_frame_s_demo_640x480_at_8_spp": _whole_frame_s(manifest, 8),  # the denoised default "targets": {"denoised_spp_max": 8, "whole_frame_s_max": 2.0},
+            "whole_frame_s_demo_640x480_at_8_spp": _whole_frame_s(manifest, 8),  # the denoised default
+            "sequence_frame_s_demo_640x480_at_8_spp": _whole_frame_s(manifest, 8, overlap_writes=True),
+            "targets": {"denoised_spp_max": 8, "whole_frame_s_max": 2.0},
             **machine()}

@@ -14,7 +14,7 @@ after denoising from render/emission.py. At a few spp the edge of a bright light
 coverage noise (one sample of eight on a 12-unit emitter moves a pixel by 1.5), which the network
 smears into a halo; on the demo it was half of the denoised frame's error.
 The guides use the beauty's own samples (same seed and spp, so the same pixel positions), so
-their edges match the beauty's partial coverage exactly.
+their edges match the beauty's partial coverage exactly; the normals are left as averaged.
 """
 import time
 from dataclasses import dataclass
@@ -35,7 +35,8 @@ BORDER = 16         # mirror padding for OIDN (pixels a side), cropped after
 @dataclass
 class Guides:
     albedo: np.ndarray        # (H, W, 3) float32, linear, in [0, 1]
-    normal: np.ndarray        # (H, W, 3) float32, world-space shading normal, unit
+    normal: np.ndarray        # (H, W, 3) float32, world-space shading normals averaged per pixel (unit inside
+    #                           a surface, shorter where a pixel's samples disagree)
 
 
 @dataclass
@@ -128,10 +129,9 @@ class Denoiser:
             self._aov = mi.load_dict({"type": "aov", "aovs": "albedo:albedo,nn:sh_normal"})
         image = np.asarray(mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, spp), integrator=self._aov,
                                      spp=int(spp), seed=int(seed)), np.float32)
-        normal = image[..., 3:6]
-        length = np.linalg.norm(normal, axis=-1, keepdims=True)
-        normal = np.where(length > 1e-6, normal / np.maximum(length, 1e-6), 0.0)  # averaged normals are short
-        return Guides(np.clip(image[..., :3], 0.0, 1.0), normal.astype(np.float32))
+        # The normals stay as averaged (shorter where a pixel's samples disagree, OIDN's
+        # convention): renormalised, an edge pixel's partial coverage was lost (3 % more error).
+        return Guides(np.clip(image[..., :3], 0.0, 1.0), np.ascontiguousarray(image[..., 3:6]))
 
     def __call__(self, rgb, guides: Guides, rgb_scene=None, view=0):
         if self.kind == "none":

@@ -6,12 +6,15 @@ pass adds them back. Camera rays go through stratified positions inside each pix
 film's footprint), and the first hit is evaluated with Mitsuba's own emitter, as the path tracer
 does at depth 0: area lights are one-sided, and a miss sees the environment.
 
-Which pixels get rays comes from the pixel centres: the frame's ground truth, or one ray each
-(0.31 M rays, 0.055 s at 640×480). A pixel whose 3×3 neighbourhood mixes emitter and
-non-emitter centres gets EDGE_SPP samples, a pixel inside an emitter INTERIOR_SPP. Every other
-pixel gets none: no pixel centre within one pixel of it sees an emitter, so only an emitter
-thinner than a pixel could be missed there. On the demo at 640×480 that is 41 k samples, 0.03 s
-a frame, where a full-frame render at 36 spp casts 11 M rays in 0.5 s on 2 cores.
+Which pixels get rays starts from the pixel centres: the frame's ground truth, or one ray each
+(0.31 M rays, 0.055 s at 640x480). A pixel whose 3x3 neighbourhood mixes emitter and
+non-emitter centres gets EDGE_SPP samples, a pixel inside an emitter INTERIOR_SPP. Then the
+edge is followed: the neighbours of any pixel found partly covered get EDGE_SPP samples too,
+round after round, until no partly covered pixel has an unsampled neighbour. Pixel centres alone
+missed the thin wedge of a light's corner seen at a grazing angle, whose pixels are partly
+covered while every centre near them misses it (up to 3.6 of 12 units off; tested). Only an
+emitter that no pixel centre sees at all is missed. On the demo at 640x480 that is 0.21 M rays
+in 4 casts, 0.09 s a frame, where a full-frame render at 36 spp casts 11 M rays in 0.5 s.
 
 RGB variants only; spectral ones render the emitters with Mitsuba's depth-1 path tracer instead
 (render/denoise.py).
@@ -19,8 +22,9 @@ RGB variants only; spectral ones render the emitters with Mitsuba's depth-1 path
 import numpy as np
 from scipy.ndimage import binary_dilation
 
-EDGE_SPP = 64      # 8x8 jittered strata: coverage of an edge to ~1/64 of the emitter's radiance
+EDGE_SPP = 256     # 16x16 jittered strata: coverage of an edge to ~1/256 of the emitter's radiance
 INTERIOR_SPP = 4   # 2x2: inside a light one sample would do; the environment has texture
+MAX_EDGE_ROUNDS = 32  # each round follows an edge one pixel further (the demo's light takes 3)
 
 
 def _stratified(xs, ys, strata, rng):
@@ -69,22 +73,45 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None) -> np.ndarra
         ys, xs = np.mgrid[0:h, 0:w]
         _, centre_is_emitter = _emission_at(rgb_scene, view, xs.ravel() + 0.5, ys.ravel() + 0.5)
         emitters = centre_is_emitter.reshape(h, w)
-    out = np.zeros((h * w, 3), np.float64)
-    if emitters.any():
-        neighbourhood = np.ones((3, 3), bool)
-        edge = binary_dilation(emitters, neighbourhood) & binary_dilation(~emitters, neighbourhood)
-        rng = np.random.default_rng(int(seed))
-        flat, film_x, film_y, weights = [], [], [], []
-        for mask, strata in ((edge, EDGE_SPP), (emitters & ~edge, INTERIOR_SPP)):
-            ys, xs = np.nonzero(mask)
-            if xs.size:
-                pixel, fx, fy = _stratified(xs, ys, strata, rng)
-                flat.append((ys * w + xs)[pixel])
-                film_x.append(fx)
-                film_y.append(fy)
-                weights.append(np.full(pixel.size, 1.0 / strata))
-        flat, weights = np.concatenate(flat), np.concatenate(weights)
-        radiance, _ = _emission_at(rgb_scene, view, np.concatenate(film_x), np.concatenate(film_y))
-        for c in range(3):
-            out[:, c] = np.bincount(flat, weights=radiance[:, c] * weights, minlength=h * w)
-    return out.reshape(h, w, 3).astype(np.float32)
+    radiance = np.zeros((h * w, 3), np.float64)
+    if not emitters.any():
+        return radiance.reshape(h, w, 3).astype(np.float32)
+    rng = np.random.default_rng(int(seed))
+    neighbourhood = np.ones((3, 3), bool)
+    edge = binary_dilation(emitters, neighbourhood) & binary_dilation(~emitters, neighbourhood)
+    coverage = np.zeros(h * w)              # fraction of a pixel's samples that hit an emitter
+    strata_of = np.zeros(h * w, np.int32)   # samples behind each pixel's estimate (0: none)
+    batch = [(emitters & ~edge, INTERIOR_SPP), (edge, EDGE_SPP)]
+    for _ in range(MAX_EDGE_ROUNDS):
+        _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of)
+        # Follow the edge: a partly covered pixel's neighbours get the edge's strata too. A thin
+        # sliver of a light (a corner seen at a grazing angle) covers pixels whose centres, and
+        # whose neighbours' centres, all miss it; one round goes one pixel further.
+        partial = ((coverage > 0) & (coverage < 1)).reshape(h, w)
+        todo = binary_dilation(partial, neighbourhood) & (strata_of < EDGE_SPP).reshape(h, w)
+        if not todo.any():
+            break
+        batch = [(todo, EDGE_SPP)]
+    return radiance.reshape(h, w, 3).astype(np.float32)
+
+
+def _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of):
+    """Emission and emitter coverage of the pixels of each (mask, strata) in `batch`, in one ray
+    cast, written over what those pixels had (flat per-pixel arrays, updated in place)."""
+    w = rgb_scene.width
+    flat, film_x, film_y, strata = [], [], [], []
+    for mask, n in batch:
+        ys, xs = np.nonzero(mask)
+        pixel, fx, fy = _stratified(xs, ys, n, rng)
+        flat.append((ys * w + xs)[pixel])
+        film_x.append(fx)
+        film_y.append(fy)
+        strata.append(np.full(xs.size, n))
+        strata_of[ys * w + xs] = n
+    flat = np.concatenate(flat)
+    values, hit = _emission_at(rgb_scene, view, np.concatenate(film_x), np.concatenate(film_y))
+    pixels = np.unique(flat)
+    weight = 1.0 / strata_of[flat]
+    for c in range(3):
+        radiance[pixels, c] = np.bincount(flat, weights=values[:, c] * weight, minlength=radiance.shape[0])[pixels]
+    coverage[pixels] = np.bincount(flat, weights=hit * weight, minlength=coverage.size)[pixels]

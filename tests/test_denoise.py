@@ -68,13 +68,17 @@ def test_guides_equal_a_high_spp_aov_render(demo_manifest):
     camera = fixed_camera(renderer.assembler, W, H)
     _, gt = renderer.render(11, camera)
     mi = renderer.rgb_scene.mi
-    aov = mi.load_dict({"type": "aov", "aovs": "albedo:albedo"})
+    aov = mi.load_dict({"type": "aov", "aovs": "albedo:albedo,nn:sh_normal"})
     ref = np.asarray(mi.render(renderer.rgb_scene.scene, sensor=renderer.rgb_scene.sensor, integrator=aov, spp=256,
-                               seed=3))[..., :3]
-    assert np.abs(gt.guide_albedo - ref).mean() < 0.02
-    assert np.abs(gt.guide_albedo - ref).max() < 0.45  # edge pixels at 4 spp: partial coverage of contrasty edges
+                               seed=3))
+    assert np.abs(gt.guide_albedo - ref[..., :3]).mean() < 0.02
+    assert np.abs(gt.guide_albedo - ref[..., :3]).max() < 0.45  # edge pixels at 4 spp: partial coverage of contrasty edges
+    # normals as averaged over the pixel's samples (OIDN's convention), not renormalised
+    normal_error = np.abs(gt.guide_normal - ref[..., 3:6])
+    assert normal_error.mean() < 0.05 and np.median(normal_error) < 1e-3  # measured 0.029 and 6e-8 (2 spp)
     length = np.linalg.norm(gt.guide_normal, axis=-1)
-    assert (np.abs(length[length > 0] - 1) < 1e-4).all()
+    assert (length < 1 + 1e-4).all() and np.mean(np.abs(length - 1) < 1e-3) > 0.75  # measured 0.86
+    assert (length < 0.9).sum() > 10  # measured 190: edge pixels whose samples saw two surfaces
     assert Denoiser("oidn", "llvm_ad_rgb").describe()["guides"].startswith("aov")
 
 
@@ -277,7 +281,40 @@ def test_emitters_sampled_where_they_are_equal_a_full_frame_emission_render(tmp_
     np.testing.assert_array_equal(  # the ground truth's pixel centres find the same emitters
         directly_visible_emission(scene, 0, seed=3, emitters=emitter_pixels(cast_ground_truth(rays, camera))), sampled)
     assert reference.max() > 11.9 and ((reference > 0) & (reference < 11.9)).sum() > 40  # a light with edges
-    assert np.abs(sampled - reference).max() < 0.75  # measured 0.48, a corner: 8x8 jittered strata, 2.6 of 64 off
+    assert np.abs(sampled - reference).max() < 0.4  # measured 0.20: 16x16 jittered strata at the edge
+    assert np.abs(sampled - reference).mean() < 0.01
+    assert (sampled[reference == 0] == 0).all()
+
+
+def test_a_light_seen_at_a_grazing_angle_keeps_its_thin_corners(tmp_path):
+    """Seen edge-on from a diagonal, the square light is a thin diamond: its sharp corners cover
+    pixels whose centres, and whose neighbours' centres, all miss it. The edge is followed from
+    the pixel-centre estimate, so those pixels get their emission (with pixel centres alone, 3
+    pixels got none, up to 3.6 of the light's 12 off)."""
+    from render.emission import directly_visible_emission, emitter_pixels
+    from render.mitsuba_scene import MitsubaScene
+    from render.passes import cast_ground_truth
+    from scenes.assembler import SceneAssembler
+    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from scenes.sequence.manifest import load_sequence
+    from scipy.ndimage import binary_dilation
+
+    w, h = 96, 72
+    assembler = SceneAssembler(load_sequence(_lit_ceiling(tmp_path)))
+    camera = PinholeCamera(intrinsics_from_fov(w, h, 50), look_at([-2.5, -1.8, 1.55], [0.6, 0, 2.0]), w, h)
+    scene = MitsubaScene(assembler, width=w, height=h, rfilter="box", camera=camera)
+    scene.set_frame(assembler.frame(0), camera)
+    mi = scene.mi
+    reference = np.asarray(mi.render(scene.scene, sensor=scene.sensor_of(0, 1024), spp=1024, seed=2,
+                                     integrator=mi.load_dict({"type": "path", "max_depth": 1})), np.float32)[..., :3]
+    rays = assembler.ray_scenes()
+    rays.set_frame(0)
+    centres = emitter_pixels(cast_ground_truth(rays, camera))
+    sampled = directly_visible_emission(scene, 0, seed=3, emitters=centres)
+    seen = reference.mean(-1) > 0.3
+    near_a_centre = binary_dilation(centres, np.ones((3, 3), bool))
+    assert (seen & ~near_a_centre).sum() >= 2  # the case: lit pixels with no emitter centre in their 3x3
+    assert np.abs(sampled - reference).max() < 0.4  # measured 0.25
     assert np.abs(sampled - reference).mean() < 0.01
     assert (sampled[reference == 0] == 0).all()
 
