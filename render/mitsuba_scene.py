@@ -128,15 +128,18 @@ def _textured_body(mi, model, appearance):
 
 
 def _merged_parts(instances):
-    """[(key, instance, part indices, uv wanted, material key)]: parts of one instance merged
-    when they share a material and a transform at every frame (a PartNet cabinet's 97 OBJ parts
-    sit on 3 links), static parts of all instances merged by material. The path tracer dispatches
-    over shapes and BSDFs, so a hundred parts made a 30,000-op kernel (30 s per 160x120 frame)."""
+    """[(key, instance, members, uv wanted, material key)], members: (instance, part index)
+    pairs. Parts of one instance are merged when they share a material and a transform at every
+    frame (a PartNet cabinet's 97 OBJ parts sit on 3 links); static parts of all instances are
+    merged by material, so one group's members come from several instances (`instance` is the
+    first's). The path tracer dispatches over shapes and BSDFs, so a hundred parts made a
+    30,000-op kernel (30 s per 160x120 frame)."""
     groups, order = {}, []
     for inst in instances:
         if inst.emission is not None:
             for p, part in enumerate(inst.parts):
-                order.append((f"i{inst.id}_p{p}", inst, [p], False, material_key(part.material, inst.class_name, False)))
+                order.append((f"i{inst.id}_p{p}", inst, [(inst, p)], False,
+                              material_key(part.material, inst.class_name, False)))
             continue
         for motion, members in enumerate(inst.motion_groups()):
             for p in members:
@@ -147,7 +150,7 @@ def _merged_parts(instances):
                 if group not in groups:
                     groups[group] = (f"i{inst.id}_p{p}", inst, [], uv, mat)
                     order.append(groups[group])
-                groups[group][2].append(p)
+                groups[group][2].append((inst, p))
     return order
 
 
@@ -180,9 +183,9 @@ class MitsubaScene:
         self.static_instanced = static_triangles > STATIC_FLAT_MAX_TRIANGLES if instanced is None else bool(instanced)
         static_target = static_group if self.static_instanced else scene_dict
         for key, inst, members, uv_wanted, mat_key in _merged_parts(assembler.instances):
-            p0 = members[0]
+            p0 = members[0][1]  # the part whose transform a moving group follows
             mats = frame0.part_transforms[inst.id]
-            parts = [inst.parts[p] for p in members]
+            parts = [member.parts[p] for member, p in members]
             if mat_key not in bsdfs:
                 bsdfs[mat_key] = mi.load_dict(bsdf_for(mi, parts[0].material, inst.class_name, uv_wanted))
             props = mi.Properties()
@@ -210,7 +213,8 @@ class MitsubaScene:
                                              "shapegroup": {"type": "ref", "id": f"{key}_group"}}
                 self._moving.append((key, inst, p0))
             else:
-                vertices, faces, uv = _concatenate(parts, [mats[p] for p in members], uv_wanted)
+                world = [frame0.part_transforms[member.id][p] for member, p in members]
+                vertices, faces, uv = _concatenate(parts, world, uv_wanted)
                 static_target[key] = make_mesh(mi, key, vertices, faces, uv=uv, props=props)
         if len(static_group) > 1:
             scene_dict[STATIC_GROUP] = static_group

@@ -65,3 +65,18 @@ class CodeInPickle:
 
     def __reduce__(self):
         return (print, ("pwned",))
+
+
+def path_traced_distances(rgb_scene, camera):
+    """(H, W) distance along each pixel-centre ray to the first surface of the path-tracing
+    scene (+inf on a miss): what the RGB sees, to hold against the ground truth's geometry."""
+    import drjit as dr
+
+    mi = rgb_scene.mi
+    origin, dirs, _ = camera.pixel_rays()
+    ray = mi.Ray3f(mi.Point3f(*(mi.Float(np.full(len(dirs), c, np.float32)) for c in origin)),
+                   mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3))))
+    si = rgb_scene.scene.ray_intersect(ray)
+    t = np.where(np.asarray(si.is_valid(), bool), np.asarray(si.t, np.float32), np.inf)
+    dr.eval()
+    return t.reshape(camera.height, camera.width)

@@ -72,6 +72,30 @@ def test_room_glb_renders_textured(imported, tmp_path):
     assert rgb[gt.instance == biggest].std(axis=0).max() > 0.01
 
 
+def test_room_glb_path_traces_every_piece_the_ground_truth_has(imported):
+    """The room's pieces share textures, so its static parts are merged by material across
+    instances: every pixel-centre ray must meet the same surface at the same distance in the RGB
+    scene as in the ground truth (a merge that took them all from the first instance left most
+    of the room out of the RGB)."""
+    from render.renderer import FrameRenderer, RenderSettings
+    from scenes.assembler import SceneAssembler
+    from scenes.classes import class_id
+    from scenes.sequence.manifest import load_sequence
+    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from tests.conftest import path_traced_distances
+
+    assembler = SceneAssembler(load_sequence(imported))
+    renderer = FrameRenderer(assembler, RenderSettings(width=96, height=72, spp=1, progress=False, denoise="none",
+                                                       passes=("rgb", "distance", "instance", "semantic")))
+    cam = PinholeCamera(intrinsics_from_fov(96, 72, 80), look_at([0.0, -3.5, 1.6], [0.0, 0.5, 0.6]), 96, 72)
+    _, gt = renderer.render(0, cam)
+    rgb_distance = path_traced_distances(renderer.rgb_scene, cam)
+    assert len(np.unique(gt.instance)) >= 5
+    assert (np.isinf(rgb_distance) == np.isinf(gt.distance)).all()
+    hit = np.isfinite(gt.distance) & (gt.semantic != class_id("light"))
+    np.testing.assert_allclose(rgb_distance[hit], gt.distance[hit], rtol=1e-4, atol=1e-4)
+
+
 def _trimesh_contact(mesh, points, normals, threshold, angle_deg):
     """Independent reference: trimesh's exact closest points and signed distance."""
     closest, dist, _ = trimesh.proximity.closest_point(mesh, points)

@@ -8,6 +8,7 @@ import trimesh
 from render.renderer import FrameRenderer, RenderSettings, fixed_camera, render_sequence
 from render.writers import read_exr
 from scenes.assembler import SceneAssembler
+from scenes.classes import class_id
 from scenes.sequence.manifest import load_sequence
 from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
 from tests.conftest import write_yaml
@@ -180,6 +181,28 @@ def test_body_normals_equal_mitsubas_shading_normals(demo_assembler):
     assert body.sum() > 50
     np.testing.assert_allclose(gt.normal.reshape(-1, 3)[body], n_cam[body], atol=2e-4)
     dr.eval()
+
+
+def test_the_path_traced_scene_holds_the_ground_truths_geometry(demo_assembler):
+    """Every pixel-centre ray meets the same surface at the same distance in the RGB scene as in
+    the ground truth. The demo's two chairs share a material, so their static parts are merged
+    into one mesh (an earlier merge took both from the first chair: the second was missing from
+    the RGB and present in the ground truth)."""
+    from render.mitsuba_scene import _merged_parts
+    from tests.conftest import path_traced_distances
+
+    assert any(len({m.id for m, _ in members}) > 1 for _, _, members, _, _ in _merged_parts(demo_assembler.instances))
+    renderer = FrameRenderer(demo_assembler, RenderSettings(width=W, height=H, spp=1, progress=False,
+                                                            passes=("rgb", "distance", "instance"), denoise="none"))
+    cam = fixed_camera(demo_assembler, W, H)
+    for t in (0, demo_assembler.frames - 1):
+        _, gt = renderer.render(t, cam)
+        rgb_distance = path_traced_distances(renderer.rgb_scene, cam)
+        chair_2 = gt.instance == demo_assembler.instance("chair_2").id
+        assert chair_2.sum() > 20
+        assert (np.isinf(rgb_distance) == np.isinf(gt.distance)).all()
+        hit = np.isfinite(gt.distance) & (gt.semantic != class_id("light"))  # lights: Mitsuba's analytic rectangle
+        np.testing.assert_allclose(rgb_distance[hit], gt.distance[hit], rtol=1e-4, atol=1e-4)
 
 
 def test_albedo_is_the_diffuse_reflectance(tmp_path):
