@@ -105,11 +105,11 @@ class Denoiser:
         t0 = time.perf_counter()
         guides = self.guides(rgb_scene, seed, view, spp=min(int(spp), GUIDE_SPP_MAX))
         denoised = self(hidden, guides, rgb_scene, view)
-        emitted = self.emitted(rgb_scene, seed, view, emitters)
+        emitted = self.emitted(rgb_scene, seed, view, emitters, surroundings=hidden)
         self.last_denoise_s = time.perf_counter() - t0  # what denoising adds to a plain render
         return DenoisedFrame(denoised + emitted, hidden + emitted, guides)
 
-    def emitted(self, rgb_scene, seed, view=0, emitters=None):
+    def emitted(self, rgb_scene, seed, view=0, emitters=None, surroundings=None):
         """The directly visible emitters alone: sampled where they are on RGB variants; spectral
         ones (whose emitters return spectra) render them with a depth-1 path tracer."""
         mi = rgb_scene.mi
@@ -117,7 +117,7 @@ class Denoiser:
         if mi.variant().endswith("_rgb"):
             from .emission import directly_visible_emission
 
-            return directly_visible_emission(rgb_scene, view, seed, emitters)
+            return directly_visible_emission(rgb_scene, view, seed, emitters, surroundings)
         from .passes import render_rgb
 
         # depth 1: what a camera ray sees emitted, nothing else

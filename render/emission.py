@@ -8,22 +8,29 @@ does at depth 0: area lights are one-sided, and a miss sees the environment.
 
 Which pixels get rays starts from the pixel centres: the frame's ground truth, or one ray each
 (0.31 M rays, 0.055 s at 640x480). A pixel whose 3x3 neighbourhood mixes emitter and
-non-emitter centres gets EDGE_SPP samples, a pixel inside an emitter INTERIOR_SPP. Then the
-edge is followed: the neighbours of any pixel found partly covered get EDGE_SPP samples too,
-round after round, until no partly covered pixel has an unsampled neighbour. Pixel centres alone
-missed the thin wedge of a light's corner seen at a grazing angle, whose pixels are partly
-covered while every centre near them misses it (up to 3.6 of 12 units off; tested). Only an
-emitter that no pixel centre sees at all is missed. On the demo at 640x480 that is 0.21 M rays
-in 4 casts, 0.09 s a frame, where a full-frame render at 36 spp casts 11 M rays in 0.5 s.
+non-emitter centres gets EDGE_SPP samples, a pixel inside an emitter INTERIOR_SPP (one inside a
+uniform light or environment). Then the edge is followed: the neighbours of any pixel found
+partly covered get EDGE_SPP samples too, round after round, until no partly covered pixel has
+an unsampled neighbour. Pixel centres alone missed the thin wedge of a light's corner seen at a
+grazing angle, whose pixels are partly covered while every centre near them misses it (up to
+3.6 of 12 units off; tested). Only an emitter that no pixel centre sees at all is missed. Edge
+pixels where the emitter is so much brighter than what lies behind it (the denoiser's raw
+beauty) that EDGE_SPP's coverage error would exceed REFINE_TOLERANCE of the pixel get
+BRIGHT_EDGE_SPP instead: the demo's 12-unit light, not a dim sky. On the demo at 640x480 that
+is 4 casts, 0.10 s a frame; on the TRUMANS room, two thirds sky, 0.25 s (a full-frame render at
+36 spp casts 11 M rays in 0.5 s).
 
 RGB variants only; spectral ones render the emitters with Mitsuba's depth-1 path tracer instead
 (render/denoise.py).
 """
 import numpy as np
-from scipy.ndimage import binary_dilation
+from scipy.ndimage import binary_dilation, uniform_filter
 
-EDGE_SPP = 256     # 16x16 jittered strata: coverage of an edge to ~1/256 of the emitter's radiance
-INTERIOR_SPP = 4   # 2x2: inside a light one sample would do; the environment has texture
+EDGE_SPP = 64      # 8x8 jittered strata on an edge pixel: its coverage to about 1/16 (EDGE_COVERAGE_ERROR)
+BRIGHT_EDGE_SPP = 256  # 16x16 where that error would exceed REFINE_TOLERANCE of the pixel (a lamp, the sun)
+EDGE_COVERAGE_ERROR = 1 / 16  # a straight edge crosses ~8-16 of 8x8 strata, each off by up to 1/64
+REFINE_TOLERANCE = 0.05
+INTERIOR_SPP = 4   # 2x2 inside an environment map or textured light (one sample inside uniform ones)
 MAX_EDGE_ROUNDS = 32  # each round follows an edge one pixel further (the demo's light takes 3)
 
 
@@ -64,10 +71,12 @@ def emitter_pixels(gt) -> np.ndarray:
     return (gt.instance == 0) | (gt.semantic == class_id("light"))
 
 
-def directly_visible_emission(rgb_scene, view, seed, emitters=None) -> np.ndarray:
+def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings=None) -> np.ndarray:
     """(H, W, 3) float32 linear radiance of the emitters seen directly, box-filtered per pixel.
     emitters: the pixel centres that see one (emitter_pixels of the frame's ground truth, which
-    has cast those rays already); without it, one ray per pixel centre finds them."""
+    has cast those rays already); without it, one ray per pixel centre finds them.
+    surroundings: the frame without its visible emitters (the denoiser's raw beauty), which
+    tells where an edge needs BRIGHT_EDGE_SPP; without it every edge gets them."""
     w, h = rgb_scene.width, rgb_scene.height
     if emitters is None:
         ys, xs = np.mgrid[0:h, 0:w]
@@ -81,36 +90,50 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None) -> np.ndarra
     edge = binary_dilation(emitters, neighbourhood) & binary_dilation(~emitters, neighbourhood)
     coverage = np.zeros(h * w)              # fraction of a pixel's samples that hit an emitter
     strata_of = np.zeros(h * w, np.int32)   # samples behind each pixel's estimate (0: none)
-    batch = [(emitters & ~edge, INTERIOR_SPP), (edge, EDGE_SPP)]
+    behind = None if surroundings is None else uniform_filter(np.asarray(surroundings, np.float64).mean(-1), 3).ravel()
+    batch = [(emitters & ~edge, INTERIOR_SPP if _textured_emitters(rgb_scene) else 1), (edge, EDGE_SPP)]
     for _ in range(MAX_EDGE_ROUNDS):
         _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of)
+        partial = (coverage > 0) & (coverage < 1)
         # Follow the edge: a partly covered pixel's neighbours get the edge's strata too. A thin
         # sliver of a light (a corner seen at a grazing angle) covers pixels whose centres, and
         # whose neighbours' centres, all miss it; one round goes one pixel further.
-        partial = ((coverage > 0) & (coverage < 1)).reshape(h, w)
-        todo = binary_dilation(partial, neighbourhood) & (strata_of < EDGE_SPP).reshape(h, w)
-        if not todo.any():
+        follow = binary_dilation(partial.reshape(h, w), neighbourhood).ravel() & (strata_of < EDGE_SPP)
+        # Refine edge pixels that saw an emitter, partly or (a corner's sliver missed) wholly.
+        bright = (strata_of == EDGE_SPP) & (coverage > 0)
+        if behind is not None:  # only where the coverage noise is a visible part of the pixel
+            light = radiance.mean(1) / np.maximum(coverage, 1e-12)  # the emitter's own radiance there
+            pixel = radiance.mean(1) + (1 - coverage) * behind
+            bright &= np.abs(light - behind) * EDGE_COVERAGE_ERROR > REFINE_TOLERANCE * (pixel + 0.1)
+        if not (follow.any() or bright.any()):
             break
-        batch = [(todo, EDGE_SPP)]
+        batch = [(follow.reshape(h, w) & ~bright.reshape(h, w), EDGE_SPP), (bright.reshape(h, w), BRIGHT_EDGE_SPP)]
     return radiance.reshape(h, w, 3).astype(np.float32)
+
+
+def _textured_emitters(rgb_scene):
+    """Whether an emitter's radiance varies over it (an environment map, a textured light): then
+    a pixel inside one gets INTERIOR_SPP samples, else one does."""
+    mi = rgb_scene.mi
+    varying = int(mi.EmitterFlags.SpatiallyVarying)
+    return any(int(e.flags()) & varying for e in rgb_scene.scene.emitters())
 
 
 def _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of):
     """Emission and emitter coverage of the pixels of each (mask, strata) in `batch`, in one ray
     cast, written over what those pixels had (flat per-pixel arrays, updated in place)."""
     w = rgb_scene.width
-    flat, film_x, film_y, strata = [], [], [], []
-    for mask, n in batch:
+    flat, film_x, film_y, pixels = [], [], [], []
+    for mask, n in batch:  # the masks are disjoint
         ys, xs = np.nonzero(mask)
         pixel, fx, fy = _stratified(xs, ys, n, rng)
-        flat.append((ys * w + xs)[pixel])
+        pixels.append(ys * w + xs)
+        flat.append(pixels[-1][pixel])
         film_x.append(fx)
         film_y.append(fy)
-        strata.append(np.full(xs.size, n))
-        strata_of[ys * w + xs] = n
-    flat = np.concatenate(flat)
+        strata_of[pixels[-1]] = n
+    flat, pixels = np.concatenate(flat), np.concatenate(pixels)
     values, hit = _emission_at(rgb_scene, view, np.concatenate(film_x), np.concatenate(film_y))
-    pixels = np.unique(flat)
     weight = 1.0 / strata_of[flat]
     for c in range(3):
         radiance[pixels, c] = np.bincount(flat, weights=values[:, c] * weight, minlength=radiance.shape[0])[pixels]
