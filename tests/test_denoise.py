@@ -38,7 +38,7 @@ def _camera():
 
 def test_denoised_flat_lit_plane_approaches_the_analytic_radiance(tmp_path):
     """At 4 spp the raw estimate is up to ~60 % off; denoised, every pixel is within 2 % and the
-    mean within 0.5 %. (#12 asks for 1 % at every pixel: measured 1.0-1.8 % at worst, OIDN's
+    mean within 0.5 %. (#12 asks for 1 % at every pixel: measured 0.9-1.9 % at worst, OIDN's
     low-frequency residual, so not met. Mirror padding at the border took the worst pixel from
     22-45 % to this.)"""
     renderer = _renderer(_plane_sequence(tmp_path), spp=4, passes=("rgb", "noisy"), denoise="oidn")
@@ -254,34 +254,42 @@ def test_every_frame_gets_exactly_the_samples_asked_for(demo_manifest):
         assert used.sample_count() == spp and str(used).startswith(sampler + "["), spp
 
 
-def test_emitters_sampled_where_they_are_equal_a_full_frame_emission_render(tmp_path):
-    """render/emission.py against Mitsuba's own depth-1 path tracer at 1024 spp over the whole
-    frame: the same image (edges included), and nothing where no emitter is seen."""
-    from render.emission import directly_visible_emission
+def _lit_ceiling_view(tmp_path, eye, fov):
+    """The lit ceiling seen from `eye` towards the light (96x72): the path-tracing scene, the
+    ground truth's emitter pixel centres, and Mitsuba's own depth-1 render at 1024 spp (what a
+    camera ray sees emitted, box-filtered), the reference for render/emission.py."""
+    from render.emission import emitter_pixels
     from render.mitsuba_scene import MitsubaScene
+    from render.passes import cast_ground_truth
     from scenes.assembler import SceneAssembler
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scenes.sequence.manifest import load_sequence
 
     w, h = 96, 72
     assembler = SceneAssembler(load_sequence(_lit_ceiling(tmp_path)))
-    camera = PinholeCamera(intrinsics_from_fov(w, h, 70), look_at([-0.4, 0, 1.0], [0.6, 0, 2.0]), w, h)
+    camera = PinholeCamera(intrinsics_from_fov(w, h, fov), look_at(eye, [0.6, 0, 2.0]), w, h)
     scene = MitsubaScene(assembler, width=w, height=h, rfilter="box", camera=camera)
     scene.set_frame(assembler.frame(0), camera)
     mi = scene.mi
     depth_one = mi.load_dict({"type": "path", "max_depth": 1})
     reference = np.asarray(mi.render(scene.scene, sensor=scene.sensor_of(0, 1024), integrator=depth_one, spp=1024,
                                      seed=2), np.float32)[..., :3]
-    sampled = directly_visible_emission(scene, 0, seed=3)
     rays = assembler.ray_scenes()
     rays.set_frame(0)
-    from render.emission import emitter_pixels
-    from render.passes import cast_ground_truth
+    return scene, emitter_pixels(cast_ground_truth(rays, camera)), reference
 
-    np.testing.assert_array_equal(  # the ground truth's pixel centres find the same emitters
-        directly_visible_emission(scene, 0, seed=3, emitters=emitter_pixels(cast_ground_truth(rays, camera))), sampled)
+
+def test_emitters_sampled_where_they_are_equal_a_full_frame_emission_render(tmp_path):
+    """render/emission.py against Mitsuba's own depth-1 path tracer at 1024 spp over the whole
+    frame: the same image (edges included), and nothing where no emitter is seen."""
+    from render.emission import directly_visible_emission
+
+    scene, centres, reference = _lit_ceiling_view(tmp_path, [-0.4, 0, 1.0], 70)
+    sampled = directly_visible_emission(scene, 0, seed=3)
+    # the ground truth's pixel centres find the same emitters as Mitsuba's own rays
+    np.testing.assert_array_equal(directly_visible_emission(scene, 0, seed=3, emitters=centres), sampled)
     assert reference.max() > 11.9 and ((reference > 0) & (reference < 11.9)).sum() > 40  # a light with edges
-    assert np.abs(sampled - reference).max() < 0.4  # measured 0.20: 16x16 jittered strata at the edge
+    assert np.abs(sampled - reference).max() < 0.4  # measured 0.25: 16x16 jittered strata at the edge
     assert np.abs(sampled - reference).mean() < 0.01
     assert (sampled[reference == 0] == 0).all()
 
@@ -291,30 +299,15 @@ def test_a_light_seen_at_a_grazing_angle_keeps_its_thin_corners(tmp_path):
     pixels whose centres, and whose neighbours' centres, all miss it. The edge is followed from
     the pixel-centre estimate, so those pixels get their emission (with pixel centres alone, 3
     pixels got none, up to 3.6 of the light's 12 off)."""
-    from render.emission import directly_visible_emission, emitter_pixels
-    from render.mitsuba_scene import MitsubaScene
-    from render.passes import cast_ground_truth
-    from scenes.assembler import SceneAssembler
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
-    from scenes.sequence.manifest import load_sequence
+    from render.emission import directly_visible_emission
     from scipy.ndimage import binary_dilation
 
-    w, h = 96, 72
-    assembler = SceneAssembler(load_sequence(_lit_ceiling(tmp_path)))
-    camera = PinholeCamera(intrinsics_from_fov(w, h, 50), look_at([-2.5, -1.8, 1.55], [0.6, 0, 2.0]), w, h)
-    scene = MitsubaScene(assembler, width=w, height=h, rfilter="box", camera=camera)
-    scene.set_frame(assembler.frame(0), camera)
-    mi = scene.mi
-    reference = np.asarray(mi.render(scene.scene, sensor=scene.sensor_of(0, 1024), spp=1024, seed=2,
-                                     integrator=mi.load_dict({"type": "path", "max_depth": 1})), np.float32)[..., :3]
-    rays = assembler.ray_scenes()
-    rays.set_frame(0)
-    centres = emitter_pixels(cast_ground_truth(rays, camera))
+    scene, centres, reference = _lit_ceiling_view(tmp_path, [-2.5, -1.8, 1.55], 50)
     sampled = directly_visible_emission(scene, 0, seed=3, emitters=centres)
     seen = reference.mean(-1) > 0.3
     near_a_centre = binary_dilation(centres, np.ones((3, 3), bool))
     assert (seen & ~near_a_centre).sum() >= 2  # the case: lit pixels with no emitter centre in their 3x3
-    assert np.abs(sampled - reference).max() < 0.4  # measured 0.25
+    assert np.abs(sampled - reference).max() < 0.4  # measured 0.20
     assert np.abs(sampled - reference).mean() < 0.01
     assert (sampled[reference == 0] == 0).all()
 
