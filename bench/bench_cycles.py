@@ -123,7 +123,8 @@ def _mitsuba(folder, paths):
     scene.set_frame(assembler.frame(0), camera)
     denoiser = Denoiser("oidn", "llvm_ad_rgb")
     render_rgb(scene, 4, 0)
-    denoiser.render(scene, 4, 0)  # warm-up: kernels compiled
+    for spp in SPPS:  # warm-up: every spp's kernels compiled before anything is timed (Cycles renders
+        denoiser.render(scene, spp, 0)  # its references first, so it is warm too)
     t0 = time.perf_counter()
     ref_a = render_rgb(scene, REFERENCE_SPP, 11)
     reference_s = time.perf_counter() - t0
