@@ -91,7 +91,8 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
     coverage = np.zeros(h * w)              # fraction of a pixel's samples that hit an emitter
     strata_of = np.zeros(h * w, np.int32)   # samples behind each pixel's estimate (0: none)
     behind = None if surroundings is None else uniform_filter(np.asarray(surroundings, np.float64).mean(-1), 3).ravel()
-    batch = [(emitters & ~edge, INTERIOR_SPP if _textured_emitters(rgb_scene) else 1), (edge, EDGE_SPP)]
+    batch = [((emitters & ~edge).ravel(), INTERIOR_SPP if _textured_emitters(rgb_scene) else 1),
+             (edge.ravel(), EDGE_SPP)]  # flat masks, disjoint
     for _ in range(MAX_EDGE_ROUNDS):
         _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of)
         partial = (coverage > 0) & (coverage < 1)
@@ -102,12 +103,13 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
         # Refine edge pixels that saw an emitter, partly or (a corner's sliver missed) wholly.
         bright = (strata_of == EDGE_SPP) & (coverage > 0)
         if behind is not None:  # only where the coverage noise is a visible part of the pixel
-            light = radiance.mean(1) / np.maximum(coverage, 1e-12)  # the emitter's own radiance there
-            pixel = radiance.mean(1) + (1 - coverage) * behind
+            emitted = radiance.mean(1)
+            light = emitted / np.maximum(coverage, 1e-12)  # the emitter's own radiance there
+            pixel = emitted + (1 - coverage) * behind
             bright &= np.abs(light - behind) * EDGE_COVERAGE_ERROR > REFINE_TOLERANCE * (pixel + 0.1)
         if not (follow.any() or bright.any()):
             break
-        batch = [(follow.reshape(h, w) & ~bright.reshape(h, w), EDGE_SPP), (bright.reshape(h, w), BRIGHT_EDGE_SPP)]
+        batch = [(follow & ~bright, EDGE_SPP), (bright, BRIGHT_EDGE_SPP)]
     return radiance.reshape(h, w, 3).astype(np.float32)
 
 
@@ -120,18 +122,18 @@ def _textured_emitters(rgb_scene):
 
 
 def _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of):
-    """Emission and emitter coverage of the pixels of each (mask, strata) in `batch`, in one ray
-    cast, written over what those pixels had (flat per-pixel arrays, updated in place)."""
-    w = rgb_scene.width
+    """Emission and emitter coverage of the pixels of each (flat mask, strata) in `batch`, in one
+    ray cast, written over what those pixels had (flat per-pixel arrays, updated in place)."""
     flat, film_x, film_y, pixels = [], [], [], []
-    for mask, n in batch:  # the masks are disjoint
-        ys, xs = np.nonzero(mask)
+    for mask, n in batch:
+        index = np.flatnonzero(mask)
+        ys, xs = np.divmod(index, rgb_scene.width)
         pixel, fx, fy = _stratified(xs, ys, n, rng)
-        pixels.append(ys * w + xs)
-        flat.append(pixels[-1][pixel])
+        pixels.append(index)
+        flat.append(index[pixel])
         film_x.append(fx)
         film_y.append(fy)
-        strata_of[pixels[-1]] = n
+        strata_of[index] = n
     flat, pixels = np.concatenate(flat), np.concatenate(pixels)
     values, hit = _emission_at(rgb_scene, view, np.concatenate(film_x), np.concatenate(film_y))
     weight = 1.0 / strata_of[flat]

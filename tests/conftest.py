@@ -67,16 +67,23 @@ class CodeInPickle:
         return (print, ("pwned",))
 
 
-def path_traced_distances(rgb_scene, camera):
-    """(H, W) distance along each pixel-centre ray to the first surface of the path-tracing
-    scene (+inf on a miss): what the RGB sees, to hold against the ground truth's geometry."""
-    import drjit as dr
-
-    mi = rgb_scene.mi
+def pixel_centre_rays(mi, camera):
+    """A Mitsuba ray through every pixel centre of `camera`, row-major."""
     origin, dirs, _ = camera.pixel_rays()
-    ray = mi.Ray3f(mi.Point3f(*(mi.Float(np.full(len(dirs), c, np.float32)) for c in origin)),
-                   mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3))))
-    si = rgb_scene.scene.ray_intersect(ray)
+    return mi.Ray3f(mi.Point3f(*(mi.Float(np.full(len(dirs), c, np.float32)) for c in origin)),
+                    mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3))))
+
+
+def assert_path_traced_geometry_is_the_ground_truths(rgb_scene, camera, gt):
+    """Every pixel-centre ray meets the path-tracing scene where the ground truth's geometry
+    says (+inf both on a miss); lights are Mitsuba's analytic rectangles, so left out."""
+    import drjit as dr
+    from scenes.classes import class_id
+
+    si = rgb_scene.scene.ray_intersect(pixel_centre_rays(rgb_scene.mi, camera))
     t = np.where(np.asarray(si.is_valid(), bool), np.asarray(si.t, np.float32), np.inf)
     dr.eval()
-    return t.reshape(camera.height, camera.width)
+    rgb_distance = t.reshape(camera.height, camera.width)
+    assert (np.isinf(rgb_distance) == np.isinf(gt.distance)).all()
+    hit = np.isfinite(gt.distance) & (gt.semantic != class_id("light"))
+    np.testing.assert_allclose(rgb_distance[hit], gt.distance[hit], rtol=1e-4, atol=1e-4)

@@ -79,21 +79,17 @@ def test_room_glb_path_traces_every_piece_the_ground_truth_has(imported):
     of the room out of the RGB)."""
     from render.renderer import FrameRenderer, RenderSettings
     from scenes.assembler import SceneAssembler
-    from scenes.classes import class_id
     from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
-    from tests.conftest import path_traced_distances
+    from tests.conftest import assert_path_traced_geometry_is_the_ground_truths
 
     assembler = SceneAssembler(load_sequence(imported))
     renderer = FrameRenderer(assembler, RenderSettings(width=96, height=72, spp=1, progress=False, denoise="none",
                                                        passes=("rgb", "distance", "instance", "semantic")))
     cam = PinholeCamera(intrinsics_from_fov(96, 72, 80), look_at([0.0, -3.5, 1.6], [0.0, 0.5, 0.6]), 96, 72)
     _, gt = renderer.render(0, cam)
-    rgb_distance = path_traced_distances(renderer.rgb_scene, cam)
     assert len(np.unique(gt.instance)) >= 5
-    assert (np.isinf(rgb_distance) == np.isinf(gt.distance)).all()
-    hit = np.isfinite(gt.distance) & (gt.semantic != class_id("light"))
-    np.testing.assert_allclose(rgb_distance[hit], gt.distance[hit], rtol=1e-4, atol=1e-4)
+    assert_path_traced_geometry_is_the_ground_truths(renderer.rgb_scene, cam, gt)
 
 
 def _trimesh_contact(mesh, points, normals, threshold, angle_deg):

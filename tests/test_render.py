@@ -8,10 +8,9 @@ import trimesh
 from render.renderer import FrameRenderer, RenderSettings, fixed_camera, render_sequence
 from render.writers import read_exr
 from scenes.assembler import SceneAssembler
-from scenes.classes import class_id
 from scenes.sequence.manifest import load_sequence
 from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
-from tests.conftest import write_yaml
+from tests.conftest import pixel_centre_rays, write_yaml
 
 W, H = 96, 72
 
@@ -169,10 +168,8 @@ def test_body_normals_equal_mitsubas_shading_normals(demo_assembler):
     shading = MitsubaScene(demo_assembler, width=W, height=H, camera=cam)  # carries vertex normals
     shading.set_frame(demo_assembler.frame(20), cam)
     mi = shading.mi
-    origin, dirs, _ = cam.pixel_rays()
-    ray = mi.Ray3f(mi.Point3f(*(mi.Float(np.full(len(dirs), c, np.float32)) for c in origin)),
-                   mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3))))
-    si = shading.scene.ray_intersect(ray, mi.RayFlags.All, coherent=True)
+    _, dirs, _ = cam.pixel_rays()
+    si = shading.scene.ray_intersect(pixel_centre_rays(mi, cam), mi.RayFlags.All, coherent=True)
     n = np.stack([np.asarray(si.sh_frame.n.x), np.asarray(si.sh_frame.n.y), np.asarray(si.sh_frame.n.z)], 1)
     n_cam = n @ cam.world_to_camera[:3, :3].T
     d_cam = dirs @ cam.world_to_camera[:3, :3].T
@@ -189,7 +186,7 @@ def test_the_path_traced_scene_holds_the_ground_truths_geometry(demo_assembler):
     into one mesh (an earlier merge took both from the first chair: the second was missing from
     the RGB and present in the ground truth)."""
     from render.mitsuba_scene import _merged_parts
-    from tests.conftest import path_traced_distances
+    from tests.conftest import assert_path_traced_geometry_is_the_ground_truths
 
     assert any(len({m.id for m, _ in members}) > 1 for _, _, members, _, _ in _merged_parts(demo_assembler.instances))
     renderer = FrameRenderer(demo_assembler, RenderSettings(width=W, height=H, spp=1, progress=False,
@@ -197,12 +194,9 @@ def test_the_path_traced_scene_holds_the_ground_truths_geometry(demo_assembler):
     cam = fixed_camera(demo_assembler, W, H)
     for t in (0, demo_assembler.frames - 1):
         _, gt = renderer.render(t, cam)
-        rgb_distance = path_traced_distances(renderer.rgb_scene, cam)
         chair_2 = gt.instance == demo_assembler.instance("chair_2").id
         assert chair_2.sum() > 20
-        assert (np.isinf(rgb_distance) == np.isinf(gt.distance)).all()
-        hit = np.isfinite(gt.distance) & (gt.semantic != class_id("light"))  # lights: Mitsuba's analytic rectangle
-        np.testing.assert_allclose(rgb_distance[hit], gt.distance[hit], rtol=1e-4, atol=1e-4)
+        assert_path_traced_geometry_is_the_ground_truths(renderer.rgb_scene, cam, gt)
 
 
 def test_albedo_is_the_diffuse_reflectance(tmp_path):

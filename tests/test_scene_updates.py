@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from tests.conftest import box_obj, write_yaml
+from tests.conftest import box_obj, pixel_centre_rays, write_yaml
 
 W, H = 64, 48
 
@@ -28,10 +28,8 @@ def _flat_scene_hits(assembler, t, camera):
     scene["human"] = make_mesh(mi, "human", state.body.vertices, assembler.body_model.faces)
     owners["human"] = assembler.sequence.human.id
     scene = mi.load_dict(scene)
-    origin, dirs, cos_z = camera.pixel_rays()
-    ray = mi.Ray3f(mi.Point3f(*(mi.Float(np.full(len(dirs), c, np.float32)) for c in origin)),
-                   mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k])) for k in range(3))))
-    si = scene.ray_intersect(ray)
+    _, _, cos_z = camera.pixel_rays()
+    si = scene.ray_intersect(pixel_centre_rays(mi, camera))
     ids = np.array([owners.get(s.id(), 0) if s is not None else 0 for s in si.shape], np.uint32)
     depth = np.where(np.asarray(si.is_valid()), np.asarray(si.t) * cos_z, np.inf)
     return ids.reshape(camera.height, camera.width), depth.reshape(camera.height, camera.width)
