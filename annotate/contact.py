@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scenes import exact_math
 from scenes.conventions import transform_points
 
 from scenes.engines.geometry_queries import MeshQuery, is_watertight
@@ -141,8 +142,8 @@ class ContactAnnotator:
     @staticmethod
     def _query_piece(target, world, vertices, idx, dist, closest, inside, band, max_dist):
         """Merge one piece's closest points into the instance's running minimum (world units)."""
-        scale = np.cbrt(abs(np.linalg.det(world[:3, :3])))
-        local = transform_points(np.linalg.inv(world), vertices[idx])
+        scale = np.cbrt(abs(exact_math.determinant_3x3(world[:3, :3])))
+        local = transform_points(exact_math.inverse_affine(world), vertices[idx])
         lo, hi = target.query.bounds
         if max_dist is None:  # any point in the grown box has its closest point within its diagonal
             limit = float(np.linalg.norm(hi - lo + 2 * band / scale)) + 1e-6

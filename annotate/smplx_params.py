@@ -7,14 +7,16 @@ transl' = A (J0 + transl) + b − J0, which is what mesh-estimation training exp
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from scenes import exact_math
+
 
 def rigid_reparameterise(global_orient, transl, pelvis_rest, A, b):
     """global_orient (T, 3) axis-angle, transl (T, 3), A (T, 3, 3) or (3, 3), b (T, 3) or (3,)."""
     R = Rotation.from_rotvec(global_orient).as_matrix()
     A = np.broadcast_to(A, R.shape)
     b = np.broadcast_to(b, transl.shape)
-    new_R = A @ R
-    new_t = np.einsum("tij,tj->ti", A, pelvis_rest + transl) + b - pelvis_rest
+    new_R = exact_math.matmul(A, R)
+    new_t = exact_math.matrix_vector(A, pelvis_rest + transl) + b - pelvis_rest
     return Rotation.from_matrix(new_R).as_rotvec(), new_t
 
 

@@ -5,6 +5,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from scenes import exact_math
 from scenes.conventions import transform_points
 from scenes.pinhole import intrinsics_from_fov
 from scenes.body.smplx_layout import HAND_JOINT_SETS
@@ -62,8 +63,8 @@ def hand_object_distances(assembler, frame, joints, trees=None):
         best = np.inf
         for inst, p, mesh in trees:
             world = inst.part_transforms(frame)[p]
-            scale = np.cbrt(abs(np.linalg.det(world[:3, :3])))
-            local = transform_points(np.linalg.inv(world), pts)
+            scale = np.cbrt(abs(exact_math.determinant_3x3(world[:3, :3])))
+            local = transform_points(exact_math.inverse_affine(world), pts)
             lo, hi = mesh.bounds
             gap = np.linalg.norm(np.maximum(0, np.maximum(lo - local, local - hi)), axis=1).min() * scale
             if gap >= min(best, 1e3):

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes import exact_math
+
 from .motion import OCCLUSION_SLACK_ABS, OCCLUSION_SLACK_REL
 
 BOX_CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], np.float64)
@@ -24,7 +26,7 @@ def _box(mask):
 def _corners(lo, hi, to_camera):
     """8 corners of the box [lo, hi] (object space) in the camera frame."""
     pts = lo + BOX_CORNERS * (hi - lo)
-    return (pts @ to_camera[:3, :3].T + to_camera[:3, 3]).astype(np.float32)
+    return exact_math.transform_points(to_camera, pts).astype(np.float32)
 
 
 class InstanceRecorder:
@@ -60,7 +62,7 @@ class InstanceRecorder:
         if inst.kind != "articulated" and inst.id in self._extents:
             return self._extents[inst.id]
         ofp = inst.object_from_part if inst.object_from_part.ndim == 3 else inst.object_from_part[t]
-        pts = np.vstack([part.vertices @ ofp[p][:3, :3].T + ofp[p][:3, 3] for p, part in enumerate(inst.parts)])
+        pts = np.vstack([exact_math.transform_points(ofp[p], part.vertices) for p, part in enumerate(inst.parts)])
         extent = (pts.min(0), pts.max(0))
         if inst.kind != "articulated":
             self._extents[inst.id] = extent
@@ -86,7 +88,7 @@ class InstanceRecorder:
                 amodal_px[k] = 0
         for k, inst in enumerate(self.instances):
             wfo = inst.world_from_object if inst.world_from_object.ndim == 2 else inst.world_from_object[t]
-            to_camera[k] = w2c @ wfo
+            to_camera[k] = exact_math.matmul(w2c, wfo)
             lo, hi = self._object_extent(inst, t)
             extent[k] = (lo, hi)
             corners[k] = _corners(lo, hi, to_camera[k])
@@ -94,7 +96,7 @@ class InstanceRecorder:
             body = self.assembler.body(t)
             pelvis = np.eye(4)
             pelvis[:3, 3] = body.joints[0]
-            to_camera[-1] = w2c @ pelvis
+            to_camera[-1] = exact_math.matmul(w2c, pelvis)
             lo, hi = body.vertices.min(0) - body.joints[0], body.vertices.max(0) - body.joints[0]
             extent[-1] = (lo, hi)
             corners[-1] = _corners(lo, hi, to_camera[-1])
@@ -109,7 +111,7 @@ class InstanceRecorder:
         if self.part_rows:
             part_to_camera, part_corners = [], []
             for (inst, p), (lo, hi) in zip(self.part_rows, self._part_extents):
-                m = w2c @ inst.part_transforms(t)[p]
+                m = exact_math.matmul(w2c, inst.part_transforms(t)[p])
                 part_to_camera.append(m)
                 part_corners.append(_corners(lo, hi, m))
             record["part_instance"] = np.array([inst.id for inst, _ in self.part_rows], np.int32)

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenes import exact_math
+
 BACKGROUND, VISIBLE, OCCLUDED, OUTSIDE = 0, 1, 2, 3  # flow_*_valid codes ("0: no flow here")
 # A carried point counts as occluded when something lies nearer than this along the ray from the
 # camera (relative + absolute, metres): float32 hits are good to ~1e-6 relative, and a hand
@@ -49,7 +51,7 @@ def _leaf_motion(rays, t, t_other):
             transforms[inst.id] = (inst.part_transforms(t), inst.part_transforms(t_other))
         now, other = transforms[inst.id]
         p = rays.leaf_part[lf]
-        table[lf] = (other[p] @ np.linalg.inv(now[p]))[:3].ravel()
+        table[lf] = exact_math.matmul(other[p], exact_math.inverse_affine(now[p]))[:3].ravel()
     return table.astype(np.float32)
 
 

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenes import exact_math
+
 GT_PASSES = ("depth", "distance", "normal", "instance", "semantic", "contact", "part", "alpha", "albedo")
 MOTION_PASSES = ("flow", "scene_flow", "body_correspondence", "amodal")  # render/motion.py
 RGB_EXTRAS = ("noisy", "guides")  # the raw estimate and the denoiser's guides, on request
@@ -73,8 +75,9 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
         if vertex_contact is not None:
             contact[on_body] = vertex_contact[corner]
         if body_normals is not None:  # smooth shading normal, as Mitsuba interpolates it
-            smooth = np.einsum("fk,fkc->fc", weights, body_normals[faces]) @ R.T
-            smooth /= np.maximum(np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12)
+            smooth = exact_math.rows_times_batched(np.einsum("fk,fkc->fc", weights, body_normals[faces])[:, None],
+                                                   R.T)[:, 0]
+            smooth /= np.maximum(exact_math.norm(smooth), 1e-12)[:, None]
             d_cam = dirs_cam[on_body]
             smooth[np.sum(smooth * d_cam, axis=1) > 0] *= -1
             n_cam[on_body] = smooth

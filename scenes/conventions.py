@@ -7,6 +7,8 @@ Depth: planar, the camera-space z of the visible point, metres; +inf where nothi
 """
 import numpy as np
 
+from scenes import exact_math
+
 UP_AXIS = np.array([0.0, 0.0, 1.0])
 
 # (x, y, z)_y-up -> (x, -z, y)_z-up: the inverse of TRUMANS' z-up -> y-up map (x, y, z) -> (x, z, -y).
@@ -16,18 +18,17 @@ Y_UP_TO_Z_UP = np.array(
      [0.0, 1.0, 0.0, 0.0],
      [0.0, 0.0, 0.0, 1.0]]
 )
-Z_UP_TO_Y_UP = np.linalg.inv(Y_UP_TO_Z_UP)  # glTF's +Y up: (x, y, z) -> (x, z, -y)
+Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T.copy()  # glTF's +Y up: (x, y, z) -> (x, z, -y)
 
 # Mitsuba's camera space is x left, y up, z forward; OpenCV's is x right, y down, z forward.
 OPENCV_TO_MITSUBA_CAMERA = np.diag([-1.0, -1.0, 1.0, 1.0])
 
 
 def transform_points(matrix, points):
-    """matrix (4, 4) or (..., 4, 4); points (..., N, 3) -> (..., N, 3)."""
-    matrix = np.asarray(matrix)
-    return points @ np.swapaxes(matrix[..., :3, :3], -1, -2) + matrix[..., None, :3, 3]
+    """matrix (4, 4) or (..., 4, 4); points (..., N, 3) -> (..., N, 3), machine-independent bits
+    (scenes/exact_math.py)."""
+    return exact_math.transform_points(matrix, points)
 
 
 def transform_vectors(matrix, vectors):
-    matrix = np.asarray(matrix)
-    return vectors @ np.swapaxes(matrix[..., :3, :3], -1, -2)
+    return exact_math.transform_vectors(matrix, vectors)

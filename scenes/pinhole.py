@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenes import exact_math
+
 
 @dataclass
 class PinholeCamera:
@@ -18,7 +20,7 @@ class PinholeCamera:
 
     @property
     def camera_to_world(self):
-        return np.linalg.inv(self.world_to_camera)
+        return exact_math.inverse_rigid(self.world_to_camera)  # checked rigid (check_camera)
 
     @property
     def center(self):
@@ -33,13 +35,13 @@ class PinholeCamera:
         """Rays through every pixel centre, row-major: origin (3,), directions (H*W, 3) unit
         float32, and cos_z (H*W,) — the camera-z component of each direction (depth = t·cos_z)."""
         d_cam = self.camera_directions()
-        d_world = d_cam @ self.camera_to_world[:3, :3].T.astype(np.float32)
+        d_world = exact_math.transform_vectors(self.camera_to_world.astype(np.float32), d_cam)
         return self.center, d_world, d_cam[:, 2]
 
     def project(self, points):
         """points (N, 3) world -> pixel coordinates (N, 2) and camera depth z (N,)."""
-        cam = points @ self.world_to_camera[:3, :3].T + self.world_to_camera[:3, 3]
-        uvw = cam @ self.K.T
+        cam = exact_math.transform_points(self.world_to_camera, points)
+        uvw = exact_math.rows_times(cam, self.K.T)
         return uvw[:, :2] / uvw[:, 2:3], cam[:, 2]
 
     def to_json(self, frame):
@@ -52,8 +54,8 @@ def _camera_directions(k_bytes, width, height):
     K = np.frombuffer(k_bytes, np.float64).reshape(3, 3)
     u, v = np.meshgrid(np.arange(width), np.arange(height))
     pix = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], axis=1)
-    d_cam = pix @ np.linalg.inv(K).T
-    d_cam /= np.linalg.norm(d_cam, axis=1, keepdims=True)
+    d_cam = exact_math.rows_times(pix, exact_math.inverse_3x3(K).T)
+    d_cam /= exact_math.norm(d_cam)[:, None]
     d_cam = d_cam.astype(np.float32)  # what the ray caster takes; halves the per-frame rotation
     d_cam.setflags(write=False)
     return d_cam
@@ -69,16 +71,16 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)):
     """world_to_camera (4, 4) in OpenCV axes for a camera at eye looking at target."""
     eye, target, up = (np.asarray(a, np.float64) for a in (eye, target, up))
     z = target - eye
-    z /= np.linalg.norm(z)
+    z /= exact_math.norm(z)
     x = np.cross(z, up)
-    if np.linalg.norm(x) < 1e-9:
+    if exact_math.norm(x) < 1e-9:
         x = np.cross(z, [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
+    x /= exact_math.norm(x)
     y = np.cross(z, x)
     r = np.stack([x, y, z])
     m = np.eye(4)
     m[:3, :3] = r
-    m[:3, 3] = -r @ eye
+    m[:3, 3] = -exact_math.matrix_vector(r, eye)
     return m
 
 

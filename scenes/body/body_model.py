@@ -15,12 +15,85 @@ import numpy as np
 import scipy.sparse
 from scipy.spatial.transform import Rotation
 
+from scenes import exact_math
 from scenes.errors import InputError, check_finite
 from scenes.importers.safe_pickle import load_numpy_pickle
 from scenes.body.smplx_layout import JOINT_TO_PART, NUM_BODY_JOINTS, NUM_JOINTS, PARENTS
 
 REQUIRED_KEYS = ("v_template", "f", "shapedirs", "posedirs", "J_regressor", "weights", "kintree_table")
 _CHUNK = 64  # frames per vectorised block: bounds memory at ~V·16·4·64 bytes
+
+
+POSE_FEATURE_BOUND = 2.0      # entries of R − I for rotation matrices R lie in [−2, 2]
+EXPRESSION_BOUND = 64.0       # expression coefficients (in standard deviations) beyond this are refused
+EXPRESSION_SCALE = EXPRESSION_BOUND / POSE_FEATURE_BOUND  # a power of two
+NUM_POSE_FEATURES = (NUM_JOINTS - 1) * 9
+
+
+def _read_npz_numeric(path):
+    """Every numeric array of a model npz. The released SMPL-X files also hold `joint2num` and
+    `part2num` as object arrays (pickled dicts the model does not need): those are skipped, not
+    unpickled; a required key stored as an object array is an error naming it."""
+    data = {}
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            for key in npz.files:
+                try:
+                    data[key] = npz[key]
+                except ValueError as exc:
+                    if "Object arrays" not in str(exc):
+                        raise
+                    if key in REQUIRED_KEYS:
+                        raise InputError("is stored as a pickled object array, which is not read "
+                                         "(resave it as a numeric array)", file=path, field=key) from None
+    except (ValueError, OSError, EOFError) as exc:  # not a zip, truncated, bad member
+        raise InputError(f"cannot read model npz ({exc})", file=path) from None
+    return data
+
+
+def _numeric(data, key, path, dtype=None):
+    try:
+        array = np.asarray(data[key], dtype)
+    except (TypeError, ValueError) as exc:
+        kind = type(data[key]).__module__.split(".")[0]
+        hint = " (a chumpy object: convert the file with smplx's tools/clean_ch.py)" if kind == "chumpy" else ""
+        raise InputError(f"is not a numeric array ({exc}){hint}", file=path, field=key) from None
+    if array.dtype == object:
+        raise InputError("is not a numeric array", file=path, field=key)
+    return array
+
+
+def _shape_and_expression_dirs(shapedirs, num_verts, path):
+    """Split shapedirs (V, 3, N) as smplx does: v1.1 files (N = 400) hold 300 shape + 100
+    expression components; older files (N = 20) 10 + 10."""
+    if shapedirs.ndim != 3 or shapedirs.shape[:2] != (num_verts, 3) or shapedirs.shape[2] < 10:
+        raise InputError(f"shapedirs has shape {shapedirs.shape}, expected ({num_verts}, 3, 20 or 400)",
+                         file=path, field="shapedirs")
+    num_shape = 300 if shapedirs.shape[2] >= 400 else 10
+    return (np.ascontiguousarray(shapedirs[:, :, :num_shape]),
+            np.ascontiguousarray(shapedirs[:, :, num_shape:]))
+
+
+def _pose_dirs(posedirs, num_verts, path):
+    """posedirs as released, (V, 3, 486), or as smplx keeps it, (486, V·3) -> (486, V·3)."""
+    if posedirs.shape == (num_verts, 3, NUM_POSE_FEATURES):
+        return np.ascontiguousarray(posedirs.reshape(num_verts * 3, NUM_POSE_FEATURES).T)
+    if posedirs.shape == (NUM_POSE_FEATURES, num_verts * 3):
+        return np.ascontiguousarray(posedirs)
+    if posedirs.shape == (num_verts * 3, NUM_POSE_FEATURES):
+        return np.ascontiguousarray(posedirs.T)
+    raise InputError(f"posedirs has shape {posedirs.shape}, expected ({num_verts}, 3, {NUM_POSE_FEATURES}) "
+                     f"or ({NUM_POSE_FEATURES}, {num_verts * 3})", file=path, field="posedirs")
+
+
+def _hand_array(data, key, default, path):
+    if key not in data:
+        return np.asarray(default, np.float32)
+    array = _numeric(data, key, path, np.float32)
+    if array.shape[-1] != 45 or array.ndim not in (1, 2):
+        raise InputError(f"has shape {array.shape}, expected (45,) or (K, 45)", file=path, field=key)
+    return array
+
 
 
 @dataclass
@@ -37,40 +110,41 @@ class BodyModel:
             if key not in data:
                 raise InputError(f"missing key '{key}' (not an SMPL-X model file?)", file=path, field=key)
         self.path = str(path)
-        self.v_template = np.asarray(data["v_template"], np.float32)
-        self.faces = np.asarray(data["f"], np.int64).astype(np.int32)
+        self.v_template = _numeric(data, "v_template", path, np.float32)
         num_verts = self.v_template.shape[0]
-        shapedirs = np.asarray(data["shapedirs"], np.float32)
-        if shapedirs.ndim != 3 or shapedirs.shape[:2] != (num_verts, 3):
-            raise InputError(f"shapedirs has shape {shapedirs.shape}", file=path, field="shapedirs")
-        # v1.1 files hold 300 shape + 100 expression components; v1.0 files 10 + 10.
-        num_shape = 300 if shapedirs.shape[2] > 300 else 10
-        self.shape_dirs = shapedirs[:, :, :num_shape]
-        self.expr_dirs = shapedirs[:, :, num_shape:]
-        posedirs = np.asarray(data["posedirs"], np.float32)
-        self.pose_dirs = posedirs.reshape(num_verts * 3, -1).T.copy()  # (486, V*3)
+        if self.v_template.shape != (num_verts, 3):
+            raise InputError(f"v_template has shape {self.v_template.shape}, expected (V, 3)", file=path,
+                             field="v_template")
+        self.faces = _numeric(data, "f", path, np.int64).astype(np.int32)
+        self.shape_dirs, self.expr_dirs = _shape_and_expression_dirs(_numeric(data, "shapedirs", path, np.float32),
+                                                                      num_verts, path)
+        self.pose_dirs = _pose_dirs(_numeric(data, "posedirs", path, np.float32), num_verts, path)  # (486, V*3)
         regressor = data["J_regressor"]
-        if scipy.sparse.issparse(regressor):
-            regressor = regressor.toarray()
+        regressor = regressor.toarray() if scipy.sparse.issparse(regressor) else _numeric(data, "J_regressor", path)
         self.joint_regressor = np.asarray(regressor, np.float32)
-        self.weights = np.asarray(data["weights"], np.float32)
-        kintree = np.asarray(data["kintree_table"], np.int64)
+        self.weights = _numeric(data, "weights", path, np.float32)
+        kintree = _numeric(data, "kintree_table", path, np.int64)
         parents = kintree[0].copy()
         parents[0] = -1
         if self.joint_regressor.shape != (NUM_JOINTS, num_verts) or not np.array_equal(parents, PARENTS):
             raise InputError("joint layout is not SMPL-X's 55 joints", file=path, field="kintree_table")
-        self.hand_components = {
-            side: np.asarray(data.get(f"hands_components{side[0]}", np.eye(45)), np.float32)
-            for side in ("left", "right")
-        }
-        self.hand_mean = {
-            side: np.asarray(data.get(f"hands_mean{side[0]}", np.zeros(45)), np.float32)
-            for side in ("left", "right")
-        }
-        self.texcoords = np.asarray(data["vt"], np.float32) if "vt" in data else None
-        self.texcoord_faces = np.asarray(data["ft"], np.int32) if "ft" in data else None
+        if self.weights.shape != (num_verts, NUM_JOINTS):
+            raise InputError(f"weights has shape {self.weights.shape}, expected ({num_verts}, {NUM_JOINTS})",
+                             file=path, field="weights")
+        self.hand_components = {side: _hand_array(data, f"hands_components{side[0]}", np.eye(45), path)
+                                for side in ("left", "right")}
+        self.hand_mean = {side: _hand_array(data, f"hands_mean{side[0]}", np.zeros(45), path)
+                          for side in ("left", "right")}
+        self.texcoords = _numeric(data, "vt", path, np.float32) if "vt" in data else None
+        self.texcoord_faces = _numeric(data, "ft", path, np.int32) if "ft" in data else None
         self.vertex_part = JOINT_TO_PART[np.argmax(self.weights, axis=1)]
-        # Vertex × face incidence: per-vertex normals as one sparse product per block.
+        # Every product below is machine-independent (scenes/exact_math.py): sparse rows for the
+        # regressor, the skinning weights and the normals' incidence, fixed point for the dense
+        # blend shapes.
+        self._regressor = exact_math.sparse_rows(self.joint_regressor)
+        self._skinning = exact_math.sparse_rows(self.weights)
+        self._blend_products = {}  # number of expression components -> FixedPointProduct
+        self._expression_joint_dirs = {}
         rows = self.faces.reshape(-1)
         cols = np.repeat(np.arange(len(self.faces)), 3)
         self._incidence = scipy.sparse.csr_matrix(
@@ -83,13 +157,11 @@ class BodyModel:
         if not path.is_file():
             raise InputError("SMPL-X model file not found (point `human.model` at SMPLX_*.npz/.pkl)", file=path)
         if path.suffix == ".npz":
-            try:
-                with np.load(path, allow_pickle=False) as npz:
-                    data = {k: npz[k] for k in npz.files}
-            except ValueError as exc:
-                raise InputError(f"cannot read model npz ({exc})", file=path) from None
+            data = _read_npz_numeric(path)
         elif path.suffix == ".pkl":
             data = load_numpy_pickle(path)
+            if not isinstance(data, dict):
+                raise InputError(f"holds a {type(data).__name__}, not a dict of model arrays", file=path)
         else:
             raise InputError("model file must be .npz or .pkl", file=path)
         return cls(data, path)
@@ -102,20 +174,45 @@ class BodyModel:
         """(T, K) PCA coefficients or (T, 45) axis-angle -> (T, 45) axis-angle."""
         hand_pose = np.asarray(hand_pose, np.float32)
         if use_pca:
-            hand_pose = hand_pose @ self.hand_components[side][: hand_pose.shape[1]]
+            hand_pose = exact_math.rows_times(hand_pose, self.hand_components[side][: hand_pose.shape[1]])
         if not flat_hand_mean:
             hand_pose = hand_pose + self.hand_mean[side]
         return hand_pose
 
     def rest_joints(self, betas=None):
-        v_shaped = self.v_template + self._shape_offsets(betas)
-        return self.joint_regressor @ v_shaped
+        return self._regressor @ (self.v_template + self._shape_offsets(betas))
 
     def _shape_offsets(self, betas):
         if betas is None or len(betas) == 0:
             return 0.0
         betas = np.asarray(betas, np.float32)
-        return np.einsum("vck,k->vc", self.shape_dirs[:, :, : len(betas)], betas)
+        return exact_math.rows_times(betas, np.moveaxis(self.shape_dirs[:, :, : len(betas)], 2, 0))
+
+    def _blend_product(self, num_expr):
+        """Pose correctives and expression blend shapes as one exact product: rows are
+        [R − I features, expression / EXPRESSION_SCALE], the basis [posedirs; exprdirs ·
+        EXPRESSION_SCALE] (a power of two: the rescaling itself is exact)."""
+        if num_expr not in self._blend_products:
+            expr_dirs = self.expr_dirs[:, :, :num_expr].reshape(self.num_vertices * 3, num_expr).T * EXPRESSION_SCALE
+            self._blend_products[num_expr] = exact_math.FixedPointProduct(
+                np.concatenate([self.pose_dirs, expr_dirs]), POSE_FEATURE_BOUND)
+        return self._blend_products[num_expr]
+
+    def _expression_rows(self, expression):
+        num_expr = min(expression.shape[1], self.expr_dirs.shape[2])
+        coefficients = expression[:, :num_expr]
+        if np.abs(coefficients).max(initial=0.0) > EXPRESSION_BOUND:
+            raise InputError(f"expression coefficients beyond ±{EXPRESSION_BOUND:g}", field="expression")
+        return coefficients
+
+    def _expression_joints(self, coefficients):
+        """(T, E) expression coefficients -> (T, J, 3) rest-joint offsets, exact."""
+        num_expr = coefficients.shape[1]
+        if num_expr not in self._expression_joint_dirs:
+            dirs = self.expr_dirs[:, :, :num_expr].reshape(self.num_vertices, -1)
+            self._expression_joint_dirs[num_expr] = np.moveaxis(
+                (self._regressor @ dirs).reshape(NUM_JOINTS, 3, num_expr), 2, 0)
+        return exact_math.rows_times(coefficients, self._expression_joint_dirs[num_expr])
 
     def _full_pose(self, global_orient, body_pose, left_hand_pose, right_hand_pose, jaw_pose, leye_pose,
                    reye_pose, use_pca, flat_hand_mean):
@@ -136,6 +233,12 @@ class BodyModel:
         )
         return check_finite(full_pose, field="pose")
 
+    @staticmethod
+    def _rotations(full_pose):
+        frames = len(full_pose)
+        rot = Rotation.from_rotvec(full_pose.reshape(-1, 3).astype(np.float64)).as_matrix()
+        return rot.reshape(frames, NUM_JOINTS, 3, 3).astype(np.float32)
+
     def joints(self, global_orient, body_pose, left_hand_pose, right_hand_pose, transl, betas=None,
                jaw_pose=None, leye_pose=None, reye_pose=None, expression=None, use_pca=False,
                flat_hand_mean=True):
@@ -143,16 +246,10 @@ class BodyModel:
         full_pose = self._full_pose(global_orient, body_pose, left_hand_pose, right_hand_pose, jaw_pose,
                                     leye_pose, reye_pose, use_pca, flat_hand_mean)
         frames = len(full_pose)
-        rot = Rotation.from_rotvec(full_pose.reshape(-1, 3).astype(np.float64)).as_matrix()
-        rot = rot.reshape(frames, NUM_JOINTS, 3, 3).astype(np.float32)
-        v_shaped = self.v_template + self._shape_offsets(betas)
-        joints_rest = np.broadcast_to(self.joint_regressor @ v_shaped, (frames, NUM_JOINTS, 3))
+        joints_rest = np.broadcast_to(self.rest_joints(betas), (frames, NUM_JOINTS, 3))
         if expression is not None and np.asarray(expression).shape[1] > 0:
-            expression = np.asarray(expression, np.float32)
-            num_expr = min(expression.shape[1], self.expr_dirs.shape[2])
-            regressed = np.einsum("jv,vck->jck", self.joint_regressor, self.expr_dirs[:, :, :num_expr])
-            joints_rest = joints_rest + np.einsum("jck,tk->tjc", regressed, expression[:, :num_expr])
-        _, posed = self.chain_transforms(rot, np.ascontiguousarray(joints_rest))
+            joints_rest = joints_rest + self._expression_joints(self._expression_rows(np.asarray(expression, np.float32)))
+        _, posed = self.chain_transforms(self._rotations(full_pose), np.ascontiguousarray(joints_rest))
         return posed + np.asarray(transl, np.float32).reshape(frames, 1, 3)
 
     def forward(self, global_orient, body_pose, left_hand_pose, right_hand_pose, transl,
@@ -160,11 +257,13 @@ class BodyModel:
                 use_pca=False, flat_hand_mean=True, with_normals=True):
         """Pose arrays per frame (axis-angle, radians): global_orient (T,3), body_pose (T,63),
         hand poses (T,45) or (T,K) PCA, jaw/leye/reye (T,3), expression (T,E), transl (T,3) metres;
-        betas (B,) for the whole sequence. Returns BodyOutput in the model's frame."""
+        betas (B,) for the whole sequence. Returns BodyOutput in the model's frame. Each frame's
+        bits depend on its own parameters only: not on the block it is evaluated in, the
+        math libraries' threads or the CPU's BLAS kernel (scenes/exact_math.py)."""
         full_pose = self._full_pose(global_orient, body_pose, left_hand_pose, right_hand_pose, jaw_pose,
                                     leye_pose, reye_pose, use_pca, flat_hand_mean)
         frames = len(full_pose)
-        v_shaped = self.v_template + self._shape_offsets(betas)
+        v_shaped = (self.v_template + self._shape_offsets(betas)).astype(np.float32)
         transl = np.asarray(transl, np.float32).reshape(frames, 3)
         expression = None if expression is None else np.asarray(expression, np.float32)
         out_v = np.empty((frames, self.num_vertices, 3), np.float32)
@@ -181,33 +280,28 @@ class BodyModel:
         return BodyOutput(out_v, out_j, out_n)
 
     def _forward_block(self, full_pose, v_shaped, expression):
+        """Vertex-major throughout: (V, 3, T) vertices against (V, 3, 4, T) blended transforms."""
         frames = len(full_pose)
-        rot = Rotation.from_rotvec(full_pose.reshape(-1, 3).astype(np.float64)).as_matrix()
-        rot = rot.reshape(frames, NUM_JOINTS, 3, 3).astype(np.float32)
+        rot = self._rotations(full_pose)
         num_verts = self.num_vertices
-        joints_shaped = self.joint_regressor @ v_shaped                      # (J, 3)
-        v = np.broadcast_to(v_shaped.reshape(1, -1), (frames, num_verts * 3))
-        joints_rest = np.broadcast_to(joints_shaped, (frames, NUM_JOINTS, 3))
+        joints_rest = np.broadcast_to(self._regressor @ v_shaped, (frames, NUM_JOINTS, 3))
+        rows = (rot[:, 1:] - np.eye(3, dtype=np.float32)).reshape(frames, -1)
+        num_expr = 0
         if expression is not None and expression.shape[1] > 0:
-            num_expr = min(expression.shape[1], self.expr_dirs.shape[2])
-            dirs = self.expr_dirs[:, :, :num_expr].reshape(-1, num_expr)     # (V*3, E)
-            v = v + expression[:, :num_expr] @ dirs.T
-            joints_rest = joints_rest + (expression[:, :num_expr] @ (
-                self.joint_regressor @ self.expr_dirs[:, :, :num_expr].reshape(num_verts, -1)
-            ).reshape(NUM_JOINTS * 3, num_expr).T).reshape(frames, NUM_JOINTS, 3)
-        pose_feature = (rot[:, 1:] - np.eye(3, dtype=np.float32)).reshape(frames, -1)
-        v_posed = (v + pose_feature @ self.pose_dirs).reshape(frames, num_verts, 3)
+            coefficients = self._expression_rows(expression)
+            num_expr = coefficients.shape[1]
+            joints_rest = joints_rest + self._expression_joints(coefficients)
+            rows = np.concatenate([rows, coefficients / EXPRESSION_SCALE], axis=1)
+        offsets = self._blend_product(num_expr)(rows).reshape(num_verts, 3, frames)
+        v_posed = v_shaped[:, :, None] + offsets                                  # (V, 3, T)
         transforms, posed_joints = self.chain_transforms(rot, np.ascontiguousarray(joints_rest))
-        # Per-vertex blended transforms: (V, J) @ (J, T*12) as one BLAS product, kept in its
-        # (V, T, 3, 4) layout; the (smaller) posed vertices are moved to (V, T, 3) instead.
-        blended = (self.weights @ transforms.transpose(1, 0, 2, 3).reshape(NUM_JOINTS, -1))
-        blended = blended.reshape(num_verts, frames, 3, 4)
-        v_posed = np.ascontiguousarray(v_posed.transpose(1, 0, 2))
-        verts = blended[..., 3].copy()
+        # Per-vertex blended transforms: sparse (V, J) @ (J, 3·4·T), no BLAS.
+        blended = self._skinning @ transforms.transpose(1, 2, 3, 0).reshape(NUM_JOINTS, -1)
+        blended = np.asarray(blended, np.float32).reshape(num_verts, 3, 4, frames)
+        verts = blended[:, :, 3].copy()
         for k in range(3):
-            verts += blended[..., k] * v_posed[:, :, k, None]
-        verts = verts.transpose(1, 0, 2)
-        return verts, posed_joints
+            verts += blended[:, :, k] * v_posed[:, k, None]
+        return verts.transpose(2, 0, 1), posed_joints
 
     def chain_transforms(self, rot, joints_rest):
         """World transforms G_j along the tree minus the rest joint offset (T, J, 3, 4), and the
@@ -220,9 +314,9 @@ class BodyModel:
         world_rot[:, 0], world_pos[:, 0] = rot[:, 0], rel[:, 0]
         for j in range(1, NUM_JOINTS):
             p = PARENTS[j]
-            world_rot[:, j] = world_rot[:, p] @ rot[:, j]
-            world_pos[:, j] = world_pos[:, p] + np.einsum("tck,tk->tc", world_rot[:, p], rel[:, j])
-        offset = world_pos - np.einsum("tjck,tjk->tjc", world_rot, joints_rest)
+            world_rot[:, j] = exact_math.matmul(world_rot[:, p], rot[:, j])
+            world_pos[:, j] = world_pos[:, p] + exact_math.matrix_vector(world_rot[:, p], rel[:, j])
+        offset = world_pos - exact_math.matrix_vector(world_rot, joints_rest)
         out = np.empty((frames, NUM_JOINTS, 3, 4), rot.dtype)
         out[..., :3] = world_rot
         out[..., 3] = offset

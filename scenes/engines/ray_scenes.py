@@ -23,6 +23,7 @@ with its instance and class id.
 """
 import numpy as np
 
+from scenes import exact_math
 from scenes.conventions import transform_points
 from scenes.engines.mitsuba_runtime import (concatenate_meshes, init_mitsuba, make_mesh, scalar_transform,
                                             set_mesh_vertices, transform_param)
@@ -318,7 +319,7 @@ class _DynamicSlot:
         import drjit as dr
 
         mi = rays.mi
-        mats = [np.linalg.inv(transforms[inst.id][members[0]][:3, :3]).T for _, inst, members in rays._groups]
+        mats = [exact_math.inverse_3x3(transforms[inst.id][members[0]][:3, :3]).T for _, inst, members in rays._groups]
         normal_matrices = dr.copy(mi.Float(np.ascontiguousarray(np.array(mats or [np.eye(3)]), np.float32).ravel()))
         body = dr.copy(mi.Float(np.ascontiguousarray(body_vertices, np.float32).ravel())) \
             if body_vertices is not None else mi.Float(0.0)

@@ -4,7 +4,9 @@ import logging
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
+from scenes import exact_math
 from scenes.errors import InputError
 from scenes.importers.meshes import MeshPart, load_mesh_parts
 
@@ -84,10 +86,22 @@ class ArticulatedModel:
                     part.name = f"{link.name}/{part.name}"
                     self.parts.append(part)
                     self._part_links.append(link.name)
-                    self._part_offsets.append(origin @ scale @ part.node_transform)
+                    self._part_offsets.append(exact_math.matmul(exact_math.matmul(origin, scale), part.node_transform))
                     part.node_transform = np.eye(4)
         if not self.parts:
             raise InputError("URDF has no visual meshes", file=self.path)
+        self._joint_order = self._joints_parent_first()
+
+    def _joints_parent_first(self):
+        children = {}
+        for joint in self.urdf.robot.joints:
+            children.setdefault(joint.parent, []).append(joint)
+        order, stack = [], [self.urdf.base_link]
+        while stack:
+            for joint in children.get(stack.pop(), []):
+                order.append(joint)
+                stack.append(joint.child)
+        return order
 
     def _resolve(self, filename):
         name = filename.replace("package://", "").replace("file://", "")
@@ -107,6 +121,34 @@ class ArticulatedModel:
                 raise InputError(f"joint value {values[bad[0]]:.4f} outside the URDF limits [{lo}, {hi}]",
                                  file=file, field=name, frame=int(bad[0]))
 
+    def link_transforms(self, cfg: dict) -> dict:
+        """base-from-link (4, 4) of every link for joint values `cfg` (name -> value): yourdfpy's
+        joints composed parent first, as its forward kinematics does (origin · motion), but
+        with fixed-order products (scenes/exact_math.py): its own go through BLAS, whose bits
+        depend on the CPU kernel."""
+        out = {self.urdf.base_link: np.eye(4)}
+        for joint in self._joint_order:
+            origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, np.float64)
+            q = self._joint_value(joint, cfg)
+            motion = np.eye(4)
+            if joint.type in ("revolute", "continuous", "prismatic"):
+                axis = np.asarray(joint.axis, np.float64)
+                axis = axis / exact_math.norm(axis)
+                if joint.type == "prismatic":
+                    motion[:3, 3] = q * axis
+                else:
+                    motion[:3, :3] = Rotation.from_rotvec(q * axis).as_matrix()
+            out[joint.child] = exact_math.matmul(out[joint.parent], exact_math.matmul(origin, motion))
+        return out
+
+    def _joint_value(self, joint, cfg):
+        if joint.mimic is not None:  # as yourdfpy: a mimic of a non-actuated joint sits at its offset
+            source = cfg.get(joint.mimic.joint, 0.0) if joint.mimic.joint in self.joint_names else 0.0
+            multiplier = 1.0 if joint.mimic.multiplier is None else joint.mimic.multiplier
+            offset = 0.0 if joint.mimic.offset is None else joint.mimic.offset
+            return float(source) * multiplier + offset
+        return float(cfg.get(joint.name, 0.0))
+
     def part_transforms(self, joint_values: dict, frames: int) -> np.ndarray:
         """(frames, P, 4, 4): object-from-part transform of each visual part per frame."""
         out = np.empty((frames, len(self.parts), 4, 4))
@@ -115,9 +157,7 @@ class ArticulatedModel:
         # Frames with equal joint values share FK: most objects rest most of the time.
         unique, inverse = np.unique(keys, axis=0, return_inverse=True)
         offsets = np.stack(self._part_offsets)
-        base = self.urdf.base_link
         for row, cfg in enumerate(unique):
-            self.urdf.update_cfg(dict(zip(self.joint_names, cfg)))
-            links = {name: self.urdf.get_transform(frame_to=name, frame_from=base) for name in set(self._part_links)}
-            out[inverse.reshape(-1) == row] = np.stack([links[n] for n in self._part_links]) @ offsets
+            links = self.link_transforms(dict(zip(self.joint_names, cfg)))
+            out[inverse.reshape(-1) == row] = exact_math.matmul(np.stack([links[n] for n in self._part_links]), offsets)
         return out

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from scenes import exact_math
 from scenes.conventions import Y_UP_TO_Z_UP
 from scenes.errors import InputError
 
@@ -131,6 +132,21 @@ def _part_from_trimesh(name, mesh, path, node_transform=None):
                     uv, material, np.eye(4) if node_transform is None else np.asarray(node_transform))
 
 
+def _node_transform(graph, node):
+    """base-from-node along the scene graph's edges, composed in a fixed order (trimesh's own
+    `graph[node]` multiplies through BLAS, whose bits depend on the CPU kernel)."""
+    edges = graph.transforms.edge_data
+    path = graph.transforms.shortest_path(graph.base_frame, node)
+    matrix = np.eye(4)
+    for parent, child in zip(path[:-1], path[1:]):
+        if (parent, child) in edges:
+            step = edges[(parent, child)].get("matrix", np.eye(4))
+        else:  # an edge stored the other way round
+            step = exact_math.inverse_affine(edges[(child, parent)].get("matrix", np.eye(4)))
+        matrix = exact_math.matmul(matrix, np.asarray(step, np.float64))
+    return matrix
+
+
 def load_mesh_parts(path, up="z", exclude=()) -> list[MeshPart]:
     """All mesh parts of a file, each with its node transform (scene-graph placement), z-up.
     exclude: fnmatch patterns on node names to leave out."""
@@ -154,9 +170,9 @@ def load_mesh_parts(path, up="z", exclude=()) -> list[MeshPart]:
     for node_name in scene.graph.nodes_geometry:
         if any(fnmatch(node_name, pattern) for pattern in exclude):
             continue
-        transform, geometry_name = scene.graph[node_name]
+        geometry_name = scene.graph.transforms.node_data[node_name]["geometry"]
         part = _part_from_trimesh(node_name, scene.geometry[geometry_name], path,
-                                  axis_fix @ transform)
+                                  exact_math.matmul(axis_fix, _node_transform(scene.graph, node_name)))
         if part is not None:
             parts.append(part)
     if not parts:

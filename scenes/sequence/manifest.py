@@ -7,6 +7,7 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
+from scenes import exact_math
 from scenes.importers.articulated import ArticulatedModel
 from scenes.classes import class_id
 from scenes.conventions import Y_UP_TO_Z_UP
@@ -52,7 +53,7 @@ class Instance:
         """(P, 4, 4) world-from-part at frame t."""
         w = self.world_from_object if self.world_from_object.ndim == 2 else self.world_from_object[t]
         o = self.object_from_part if self.object_from_part.ndim == 3 else self.object_from_part[t]
-        return w @ o
+        return exact_math.matmul(w, o)
 
 
 @dataclass
@@ -205,8 +206,8 @@ def load_sequence(path) -> Sequence:
                                  f"{where}.base_pose")
         else:
             base = np.eye(4) if spec.base_pose is None else _matrix(spec.base_pose, path, f"{where}.base_pose")
-        fix = (Y_UP_TO_Z_UP if spec.up == "y" else np.eye(4)) @ np.diag([spec.scale] * 3 + [1.0])
-        base = base @ fix
+        fix = exact_math.matmul(Y_UP_TO_Z_UP if spec.up == "y" else np.eye(4), np.diag([spec.scale] * 3 + [1.0]))
+        base = exact_math.matmul(base, fix)
         instances.append(Instance(next_id, spec.name, spec.class_, "articulated", model.parts, base,
                                   model.part_transforms(joint_values, frames)))
         next_id += 1
