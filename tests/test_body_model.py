@@ -161,3 +161,119 @@ def test_joints_only_path_equals_full_forward(body_model):
                 left_hand_pose=rng.normal(size=(3, 45)) * 0.3, right_hand_pose=rng.normal(size=(3, 45)) * 0.3,
                 transl=rng.normal(size=(3, 3)), betas=rng.normal(size=10), expression=rng.normal(size=(3, 10)))
     np.testing.assert_allclose(body_model.joints(**args), body_model.forward(**args).joints, atol=1e-5)
+
+
+# --- The layouts of the official downloads, built to their real layout from the stand-in ---
+
+def _official_npz(path, raw):
+    """As SMPLX_*.npz (and the _2020 locked-head files) are released: joint2num and part2num
+    are pickled dicts in object arrays, beside landmark arrays the model does not need."""
+    extra = {"joint2num": np.array({"pelvis": 0, "left_hip": 1}, dtype=object),
+             "part2num": np.array({"global": 0, "head": 1}, dtype=object),
+             "lmk_faces_idx": np.arange(51, dtype=np.int64), "lmk_bary_coords": np.full((51, 3), 1 / 3),
+             "dynamic_lmk_faces_idx": np.zeros((79, 17), np.int64),
+             "dynamic_lmk_bary_coords": np.zeros((79, 17, 3)),
+             "hands_coeffsl": np.zeros((1554, 45)), "hands_coeffsr": np.zeros((1554, 45))}
+    np.savez(path, **raw, **extra)  # object arrays are pickled into the npz, as in the release
+    return path
+
+
+def _posed(model, frames=2, seed=6, **kw):
+    rng = np.random.default_rng(seed)
+    args = dict(global_orient=rng.normal(size=(frames, 3)) * 0.3, body_pose=rng.normal(size=(frames, 63)) * 0.3,
+                left_hand_pose=rng.normal(size=(frames, 45)) * 0.3, right_hand_pose=rng.normal(size=(frames, 45)) * 0.3,
+                transl=rng.normal(size=(frames, 3)), betas=rng.normal(size=10), expression=rng.normal(size=(frames, 10)))
+    args.update(kw)
+    return model.forward(**args)
+
+
+def test_released_npz_with_object_arrays_loads_without_unpickling(body_model, tmp_path, monkeypatch):
+    path = _official_npz(tmp_path / "SMPLX_NEUTRAL_2020.npz", _raw(body_model))
+    import pickle as pickle_module
+
+    def no_unpickling(*args, **kwargs):
+        raise AssertionError("an npz member was unpickled")
+
+    monkeypatch.setattr(pickle_module, "loads", no_unpickling)
+    monkeypatch.setattr(pickle_module, "load", no_unpickling)
+    loaded = BodyModel.load(path)
+    np.testing.assert_array_equal(_posed(loaded).vertices, _posed(body_model).vertices)
+
+
+def test_required_key_as_an_object_array_is_one_line_naming_it(body_model, tmp_path):
+    raw = _raw(body_model)
+    raw["weights"] = np.array({"not": "numbers"}, dtype=object)
+    path = _official_npz(tmp_path / "SMPLX_MALE.npz", raw)
+    with pytest.raises(InputError, match="weights") as info:
+        BodyModel.load(path)
+    assert "SMPLX_MALE.npz" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_python2_pkl_with_sparse_regressor_loads_like_the_npz(body_model, tmp_path):
+    """SMPLX_*.pkl as released: a Python 2 protocol-2 pickle (latin-1 strings, numpy.core paths)
+    whose J_regressor is a scipy.sparse.csc matrix with an old scipy's state."""
+    import scipy.sparse
+
+    from tests.py2_pickle import dumps_python2
+
+    raw = _raw(body_model)
+    raw["J_regressor"] = scipy.sparse.csc_matrix(raw["J_regressor"])
+    raw["bs_style"], raw["bs_type"] = "lbs", "lrotmin"
+    path = tmp_path / "SMPLX_FEMALE.pkl"
+    path.write_bytes(dumps_python2(raw))
+    assert b"numpy.core.multiarray" in path.read_bytes() and b"scipy.sparse.csc\ncsc_matrix" in path.read_bytes()
+    loaded = BodyModel.load(path)
+    np.testing.assert_array_equal(_posed(loaded).vertices, _posed(body_model).vertices)
+
+
+def test_chumpy_pkl_is_refused_with_the_fix(tmp_path):
+    """SMPL's original .pkl files hold chumpy objects: refused (never imported), with the fix."""
+    from tests.py2_pickle import dumps_python2
+
+    class Ch:
+        pass
+
+    Ch.__module__, Ch.__qualname__ = "chumpy.ch", "Ch"
+    path = tmp_path / "basicModel_f_lbs.pkl"
+    path.write_bytes(dumps_python2({"shapedirs": Ch()}))
+    with pytest.raises(InputError, match="chumpy.*clean_ch") as info:
+        BodyModel.load(path)
+    assert "basicModel_f_lbs.pkl" in str(info.value)
+
+
+def test_ten_plus_ten_shapedirs_are_shape_then_expression(body_model, tmp_path):
+    """SMPL-X v1.0 files hold 20 columns, 10 shape + 10 expression (smplx reads them so); the
+    v1.1 files 400, 300 + 100. The same first coefficients give the same body."""
+    raw = _raw(body_model)
+    raw["shapedirs"] = np.concatenate([raw["shapedirs"][:, :, :10], raw["shapedirs"][:, :, 300:310]], axis=2)
+    old = BodyModel(raw, "SMPLX_NEUTRAL_v1.0.npz")
+    assert old.shape_dirs.shape[2] == 10 and old.expr_dirs.shape[2] == 10
+    np.testing.assert_allclose(_posed(old).vertices, _posed(body_model).vertices, atol=1e-6)
+    raw["shapedirs"] = raw["shapedirs"][:, :, :5]
+    with pytest.raises(InputError, match="shapedirs.*20 or 400"):
+        BodyModel(raw, "x.npz")
+
+
+def test_posedirs_in_either_released_layout(body_model):
+    raw = _raw(body_model)
+    flat = raw["posedirs"].reshape(-1, 486).T.copy()  # (486, V*3), as smplx holds it
+    np.testing.assert_array_equal(_posed(BodyModel({**raw, "posedirs": flat})).vertices, _posed(body_model).vertices)
+    with pytest.raises(InputError, match="posedirs"):
+        BodyModel({**raw, "posedirs": flat[:, :-3]}, "broken.npz")
+
+
+@pytest.mark.parametrize("use_pca, flat_hand_mean", [(False, True), (True, False), (True, True), (False, False)])
+def test_hand_pose_conventions_as_smplx_applies_them(body_model, use_pca, flat_hand_mean):
+    """AMASS SMPL-X and TRUMANS pass 45-d axis-angle with flat_hand_mean=True; PCA fits pass K
+    coefficients: full pose = coeffs · components[:K] (+ hands_mean unless flat_hand_mean), as
+    smplx's SMPLX.forward computes it, checked on the posed vertices."""
+    rng = np.random.default_rng(7)
+    width = 12 if use_pca else 45
+    left, right = rng.normal(size=(2, width)) * 0.4, rng.normal(size=(2, width)) * 0.4
+    full = {}
+    for side, pose in (("left", left), ("right", right)):
+        expected = pose @ body_model.hand_components[side][:width] if use_pca else pose
+        full[side] = expected + (0 if flat_hand_mean else body_model.hand_mean[side])
+    a = _posed(body_model, left_hand_pose=left, right_hand_pose=right, use_pca=use_pca, flat_hand_mean=flat_hand_mean)
+    b = _posed(body_model, left_hand_pose=full["left"], right_hand_pose=full["right"])
+    np.testing.assert_allclose(a.vertices, b.vertices, atol=2e-5)

@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from scenes import exact_math
 from scenes.errors import InputError, check_finite
-from scenes.importers.safe_pickle import load_numpy_pickle
+from scenes.importers.safe_pickle import load_numpy_pickle, sparse_to_dense
 from scenes.body.smplx_layout import JOINT_TO_PART, NUM_BODY_JOINTS, NUM_JOINTS, PARENTS
 
 REQUIRED_KEYS = ("v_template", "f", "shapedirs", "posedirs", "J_regressor", "weights", "kintree_table")
@@ -120,7 +120,7 @@ class BodyModel:
                                                                       num_verts, path)
         self.pose_dirs = _pose_dirs(_numeric(data, "posedirs", path, np.float32), num_verts, path)  # (486, V*3)
         regressor = data["J_regressor"]
-        regressor = regressor.toarray() if scipy.sparse.issparse(regressor) else _numeric(data, "J_regressor", path)
+        regressor = sparse_to_dense(regressor) if scipy.sparse.issparse(regressor) else _numeric(data, "J_regressor", path)
         self.joint_regressor = np.asarray(regressor, np.float32)
         self.weights = _numeric(data, "weights", path, np.float32)
         kintree = _numeric(data, "kintree_table", path, np.int64)
