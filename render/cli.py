@@ -36,9 +36,14 @@ def _add_render_options(p, spp=64, res=(640, 480)):
 
     p.add_argument("--denoise", choices=DENOISERS, default="oidn",
                    help="denoise the RGB in linear HDR (oidn, the default: CPU/CUDA; optix: cuda_* variants; "
-                        "none: the raw estimate through a gaussian film)")
+                        "none: the raw estimate)")
     p.add_argument("--denoise-quality", choices=QUALITIES, default="high",
                    help="OIDN's quality: balanced is 2.4x faster than high on the CPU at +20 %% error, fast 4.5x")
+    from .renderer import FILMS
+
+    p.add_argument("--film", choices=FILMS, default="box",
+                   help="the film's reconstruction filter, the same with and without --denoise (default box: each "
+                        "pixel averages its own samples; gaussian: softer, noise correlated across pixels)")
     p.add_argument("--half", action="store_true",
                    help="half floats in the EXR for RGB, normals, flow, scene flow (depth stays float32, ids uint32)")
     p.add_argument("--amodal", default="", metavar="NAMES",
@@ -65,6 +70,7 @@ def _settings(args, passes=None):
         spp = 16  # replaced by the pilot's choice
     return RenderSettings(width=w, height=h, explicit_resolution=args.res is not None, spp=spp,
                           target_error=args.target_error, denoise=args.denoise, denoise_quality=args.denoise_quality,
+                          rfilter=args.film,
                           max_depth=args.max_depth, seed=args.seed, variant=args.variant, exposure=args.exposure,
                           threads=args.threads, passes=parse_passes(passes) if passes else DEFAULT_PASSES,
                           half=args.half, variation=None if args.variation is None else str(args.variation),

@@ -5,8 +5,8 @@ the maintained binding with numpy in/out and no build step), or Mitsuba's OptiX 
 `cuda_*` variants. Guides (albedo, shading normal) come from Mitsuba's `aov` integrator through
 the *same film* as the beauty, so they are averaged over each pixel's samples with the same box
 filter. Pixel-centre ground truth would be aliased at edges, and the denoiser would keep the
-jaggies. The film must use a box filter when denoising: a gaussian one correlates the noise
-across pixels, and OIDN then barely denoises (measured: relative MSE 0.079 -> 0.073 at 8 spp).
+jaggies. The film is a box filter by default (--film): a gaussian one correlates the noise across
+pixels, and OIDN then barely denoises (measured: relative MSE 0.079 -> 0.073 at 8 spp).
 
 A denoised frame is rendered in two parts (`Denoiser.render`). Directly visible emitters (area
 lights, the environment behind windows) are left out of the image the network sees and added
@@ -85,8 +85,8 @@ class Denoiser:
         device = "cuda" if self.variant.startswith("cuda") else "cpu"
         quality = self.quality if self.kind == "oidn" else "default"  # Mitsuba's OptiX denoiser has no setting
         return {"denoiser": self.kind, "version": version, "device": device, "quality": quality,
-                "guides": f"aov albedo + sh_normal on the beauty's samples (up to {GUIDE_SPP_MAX} spp), same "
-                          "box-filtered film as the RGB",
+                "guides": f"aov albedo + sh_normal on the beauty's samples (up to {GUIDE_SPP_MAX} spp), through "
+                          "the RGB's own film",
                 "emitters": "directly visible emitters rendered apart and added after denoising (render/emission.py)"}
 
     def _path(self, mi, max_depth, hide_emitters):
@@ -110,11 +110,14 @@ class Denoiser:
         return DenoisedFrame(denoised + emitted, hidden + emitted, guides)
 
     def emitted(self, rgb_scene, seed, view=0, emitters=None, surroundings=None):
-        """The directly visible emitters alone: sampled where they are on RGB variants; spectral
-        ones (whose emitters return spectra) render them with a depth-1 path tracer."""
+        """The directly visible emitters alone: sampled where they are on RGB variants with a box
+        film; spectral variants (whose emitters return spectra) and other films render them with
+        a depth-1 path tracer."""
         mi = rgb_scene.mi
         seed = (int(seed) ^ 0x5A5A5A5) & 0x7FFFFFFF  # not the beauty's samples
-        if mi.variant().endswith("_rgb"):
+        # The stratified emitter image is box-filtered per pixel: under another film it would not
+        # line up with the beauty's edges, so those render the emitters through the film itself.
+        if mi.variant().endswith("_rgb") and getattr(rgb_scene, "rfilter", "box") == "box":
             from .emission import directly_visible_emission
 
             return directly_visible_emission(rgb_scene, view, seed, emitters, surroundings)

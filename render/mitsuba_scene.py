@@ -167,12 +167,13 @@ class MitsubaScene:
     """Materials, emitters, sensor and integrator of a sequence in one mi.Scene (RGB only)."""
 
     def __init__(self, assembler, variant="llvm_ad_rgb", width=640, height=480,
-                 max_depth=8, threads=None, rfilter="gaussian", camera=None, instanced=None):
+                 max_depth=8, threads=None, rfilter="box", camera=None, instanced=None):
         """Samples per pixel are given per render call (render_rgb, Denoiser.render)."""
         self.mi = mi = init_mitsuba(variant, threads)
         self.assembler = assembler
         self.sequence = assembler.sequence
         self.width, self.height = width, height
+        self.rfilter = rfilter
         scene_dict = {"type": "scene"}
         static_group = {"type": "shapegroup"}
         self._moving = []     # (key, instance, part index whose transform the merged group follows)

@@ -14,6 +14,17 @@ from . import writers
 from .passes import ALL_PASSES, DEFAULT_PASSES, cast_ground_truth, frame_seed, render_rgb
 
 DEFAULT_FOV_X = 60.0
+# The film's reconstruction filter (Mitsuba's `rfilter`), the same for raw and denoised frames.
+# box: each pixel averages the samples inside it, the footprint the pixel-centre ground truth and
+# the emitter image use, and uncorrelated noise for the denoiser; gaussian: Mitsuba's default
+# (stddev 0.5 px, radius 2 px), softer edges, noise correlated across pixels (OIDN then barely
+# denoises: relative MSE 0.079 -> 0.073 at 8 spp, bench/RESULTS.md).
+FILMS = ("box", "gaussian")
+
+
+def film_meta(rfilter):
+    return {"rfilter": rfilter, "pixel_format": "rgb", "sample_border": False,
+            **({"stddev_px": 0.5, "radius_px": 2.0} if rfilter == "gaussian" else {"radius_px": 0.5})}
 
 
 @dataclass
@@ -27,7 +38,7 @@ class RenderSettings:
     passes: tuple = DEFAULT_PASSES
     exposure: float = 0.0
     threads: int | None = None
-    rfilter: str = "gaussian"
+    rfilter: str = "box"              # the film's reconstruction filter, both modes (--film); see FILMS
     fov_x: float = DEFAULT_FOV_X
     video: bool = True
     progress: bool = True
@@ -128,8 +139,7 @@ class FrameRenderer:
 
         self.denoiser = Denoiser(settings.denoise if "rgb" in passes else "none", settings.variant,
                                  settings.denoise_quality)
-        # Denoising needs a box film: a gaussian one correlates the noise the network must see.
-        rfilter = "box" if self.denoiser.kind != "none" else settings.rfilter
+        rfilter = settings.rfilter  # one film for raw and denoised frames: --denoise never moves an edge
         if {"rgb", "albedo"} & passes:  # albedo needs the BSDFs, which only this scene holds
             self._make_rgb_scene = lambda cam: MitsubaScene(
                 assembler, settings.variant, settings.width, settings.height, settings.max_depth,
@@ -342,6 +352,7 @@ def render_meta(settings, frames, renderer, timings, drawn, spp_auto, **extra):
     return {
         "versions": _versions(), "variant": settings.variant, "spp": settings.spp, "seed": settings.seed,
         "max_depth": settings.max_depth, "resolution": [settings.width, settings.height],
+        "film": film_meta(settings.rfilter),
         "passes": list(settings.passes), "frames": [frames[0], frames[-1]] if frames else [],
         **extra, "timings": timings, "denoise": renderer.denoiser.describe(),
         "variation_drawn": drawn, "spp_auto": spp_auto,

@@ -37,7 +37,7 @@ def choose_spp(assembler, settings, camera, frame, target_error):
     w, h = max(camera.width // 2, 8), max(camera.height // 2, 8)
     pilot_camera = resized(camera, w, h)
     denoiser = Denoiser(settings.denoise, settings.variant, settings.denoise_quality)
-    rfilter = "box" if denoiser.kind != "none" else settings.rfilter
+    rfilter = settings.rfilter
     scene = MitsubaScene(assembler, settings.variant, w, h, settings.max_depth, threads=settings.threads,
                          rfilter=rfilter, camera=pilot_camera)
     scene.set_frame(assembler.frame(frame), pilot_camera)

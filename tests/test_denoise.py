@@ -328,3 +328,39 @@ def test_denoiser_quality_is_a_setting_and_recorded(demo_manifest):
     assert not np.array_equal(fast(noisy, guides), high(noisy, guides))
     with pytest.raises(InputError, match="quality"):
         Denoiser("oidn", "llvm_ad_rgb", "best")
+
+
+def test_one_film_for_raw_and_denoised_frames_recorded_in_meta(demo_manifest, tmp_path):
+    """--denoise no longer switches the film: both modes use the film asked for (box by
+    default), meta.json says which, and a gaussian film changes edges, not flat regions."""
+    from render.renderer import RenderSettings, render_sequence
+
+    metas = {}
+    for denoise in ("none", "oidn"):
+        for film in ("box", "gaussian"):
+            out = tmp_path / f"{denoise}_{film}"
+            metas[denoise, film] = render_sequence(demo_manifest, out, RenderSettings(
+                width=W, height=H, spp=2, denoise=denoise, rfilter=film, passes=("rgb",), progress=False,
+                video=False), frames=[3], annotate=False)
+            assert json.loads((out / "meta.json").read_text())["film"]["rfilter"] == film
+    assert metas["none", "box"]["film"] == metas["oidn", "box"]["film"] == {
+        "rfilter": "box", "pixel_format": "rgb", "sample_border": False, "radius_px": 0.5}
+    assert RenderSettings().rfilter == "box"
+
+
+def test_gaussian_film_keeps_the_plane_and_its_emitters_exact(tmp_path):
+    """Under a gaussian film the emitter image is rendered through that film (the stratified
+    box image would not line up), and a flat-lit plane is still its analytic radiance (within
+    2 %: the correlated noise is denoised less than a box film's)."""
+    from render import emission
+
+    renderer = _renderer(_plane_sequence(tmp_path), spp=16, passes=("rgb",), denoise="oidn", rfilter="gaussian")
+    called = []
+    original = emission.directly_visible_emission
+    emission.directly_visible_emission = lambda *a, **k: called.append(1) or original(*a, **k)
+    try:
+        rgb, _ = renderer.render(0, _camera())
+    finally:
+        emission.directly_visible_emission = original
+    assert renderer.rgb_scene.rfilter == "gaussian" and not called
+    assert np.abs(rgb / 0.5 - 1).mean() < 0.02
