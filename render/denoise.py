@@ -74,6 +74,7 @@ class Denoiser:
         self._optix = None
         self._integrators = {}
         self.last_denoise_s = 0.0
+        self.last_emission = None  # the last emitter image's seconds, casts, rays, emitter pixels
 
     def describe(self):
         """What meta.json records: denoiser, version, device, quality, guides."""
@@ -120,7 +121,11 @@ class Denoiser:
         if mi.variant().endswith("_rgb") and getattr(rgb_scene, "rfilter", "box") == "box":
             from .emission import directly_visible_emission
 
-            return directly_visible_emission(rgb_scene, view, seed, emitters, surroundings)
+            t0 = time.perf_counter()
+            stats = {}
+            image = directly_visible_emission(rgb_scene, view, seed, emitters, surroundings, stats)
+            self.last_emission = {"seconds": time.perf_counter() - t0, **stats}
+            return image
         from .passes import render_rgb
 
         # depth 1: what a camera ray sees emitted, nothing else

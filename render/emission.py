@@ -45,20 +45,80 @@ def _stratified(xs, ys, strata, rng):
     return pixel, fx.ravel(), fy.ravel()
 
 
+class _Emitters:
+    """What a camera ray can see emitted in a path-tracing scene, read once per scene: each area
+    light's shape, front normal and (uniform) radiance, and the environment. Evaluating these
+    directly keeps every cast one small kernel: `si.emitter(scene)` and a full surface
+    interaction are calls dispatched over every shape of the scene, which Dr.Jit traces anew on
+    each cast (on the 0.45 M-triangle TRUMANS kitchen, ~0.8 s a cast whatever its ray count)."""
+
+    def __init__(self, rgb_scene):
+        import drjit as dr
+
+        mi = rgb_scene.mi
+        self.environment = rgb_scene.scene.environment()
+        self.lights = []  # (shape pointer, world front normal, radiance rgb)
+        self.uniform = True
+        varying = int(mi.EmitterFlags.SpatiallyVarying)
+        front = dr.zeros(mi.SurfaceInteraction3f)
+        front.wi = mi.Vector3f(0.0, 0.0, 1.0)  # straight into the light's front face (local frame)
+        for shape in rgb_scene.scene.shapes():
+            if not shape.is_emitter():
+                continue
+            emitter = shape.emitter()
+            if int(emitter.flags()) & varying:
+                self.uniform = False  # a textured light: only a full interaction evaluates it
+                return
+            matrix = np.array(mi.traverse(shape)["to_world"].matrix, np.float64).reshape(4, 4)
+            normal = np.linalg.inv(matrix[:3, :3]).T @ np.array([0.0, 0.0, 1.0])
+            radiance = np.asarray(emitter.eval(front), np.float64).reshape(-1)[:3]
+            self.lights.append((mi.ShapePtr(shape), normal / np.sqrt(normal @ normal), radiance))
+
+
+def _emitters_of(rgb_scene):
+    table = getattr(rgb_scene, "_emission_table", None)
+    if table is None:
+        table = rgb_scene._emission_table = _Emitters(rgb_scene)
+    return table
+
+
 def _emission_at(rgb_scene, view, film_x, film_y):
     """Radiance emitted towards the camera at the first hit of the rays through film positions
-    (pixels), and whether that hit is an emitter: (N, 3) float64, (N,) bool."""
+    (pixels), and whether that hit is an emitter: (N, 3) float64, (N,) bool. One kernel, evaluated
+    once (every output together), whose inputs are Dr.Jit-owned arrays and opaque values: the
+    same compiled kernel serves every cast of every frame."""
     import drjit as dr
 
     mi = rgb_scene.mi
+    table = _emitters_of(rgb_scene)
     # Dr.Jit-owned copies: a mapped numpy buffer would put its address into the kernel's IR.
     position = mi.Point2f(dr.copy(mi.Float(np.asarray(film_x, np.float32) / rgb_scene.width)),
                           dr.copy(mi.Float(np.asarray(film_y, np.float32) / rgb_scene.height)))
     ray, ray_weight = rgb_scene.sensor_of(view).sample_ray(0.0, 0.5, position, mi.Point2f(0.5, 0.5))
-    si = rgb_scene.scene.ray_intersect(ray)
-    emitter = si.emitter(rgb_scene.scene)
-    is_emitter = emitter != None  # noqa: E711  (a Dr.Jit pointer mask)
-    radiance = emitter.eval(si, is_emitter) * ray_weight
+    if not table.uniform:
+        si = rgb_scene.scene.ray_intersect(ray)
+        emitter = si.emitter(rgb_scene.scene)
+        is_emitter = emitter != None  # noqa: E711  (a Dr.Jit pointer mask)
+        radiance = emitter.eval(si, is_emitter) * ray_weight
+    else:
+        pi = rgb_scene.scene.ray_intersect_preliminary(ray, coherent=True)
+        hit = pi.is_valid()
+        radiance = mi.Color3f(0.0)
+        is_emitter = mi.Bool(False)
+        if table.environment is not None:
+            si = dr.zeros(mi.SurfaceInteraction3f, dr.width(position))
+            si.wi = -ray.d
+            radiance = dr.select(hit, radiance, table.environment.eval(si, ~hit))
+            is_emitter = ~hit
+        for shape, normal, value in table.lights:
+            on = hit & (pi.shape == shape)
+            facing = ray.d.x * dr.opaque(mi.Float, normal[0]) + ray.d.y * dr.opaque(mi.Float, normal[1]) + \
+                ray.d.z * dr.opaque(mi.Float, normal[2])
+            emitted = mi.Color3f(*(dr.opaque(mi.Float, float(c)) for c in value))
+            radiance = dr.select(on & (facing < 0), emitted, radiance)  # area lights are one-sided
+            is_emitter |= on
+        radiance = radiance * ray_weight
+    dr.eval(radiance, is_emitter)
     return (np.stack([np.asarray(radiance[c], np.float64) for c in range(3)], axis=1),
             np.asarray(is_emitter, bool))
 
@@ -71,17 +131,22 @@ def emitter_pixels(gt) -> np.ndarray:
     return (gt.instance == 0) | (gt.semantic == class_id("light"))
 
 
-def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings=None) -> np.ndarray:
+def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings=None, stats=None) -> np.ndarray:
     """(H, W, 3) float32 linear radiance of the emitters seen directly, box-filtered per pixel.
     emitters: the pixel centres that see one (emitter_pixels of the frame's ground truth, which
     has cast those rays already); without it, one ray per pixel centre finds them.
     surroundings: the frame without its visible emitters (the denoiser's raw beauty), which
-    tells where an edge needs BRIGHT_EDGE_SPP; without it every edge gets them."""
+    tells where an edge needs BRIGHT_EDGE_SPP; without it every edge gets them. stats: a dict
+    that gets the casts and rays spent."""
     w, h = rgb_scene.width, rgb_scene.height
+    stats = {} if stats is None else stats
+    stats.update(casts=0, rays=0)
     if emitters is None:
         ys, xs = np.mgrid[0:h, 0:w]
         _, centre_is_emitter = _emission_at(rgb_scene, view, xs.ravel() + 0.5, ys.ravel() + 0.5)
         emitters = centre_is_emitter.reshape(h, w)
+        stats.update(casts=1, rays=w * h)
+    stats["emitter_pixel_fraction"] = float(emitters.mean())
     radiance = np.zeros((h * w, 3), np.float64)
     if not emitters.any():
         return radiance.reshape(h, w, 3).astype(np.float32)
@@ -94,7 +159,9 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
     batch = [((emitters & ~edge).ravel(), INTERIOR_SPP if _textured_emitters(rgb_scene) else 1),
              (edge.ravel(), EDGE_SPP)]  # flat masks, disjoint
     for _ in range(MAX_EDGE_ROUNDS):
-        _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of)
+        rays = _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of)
+        stats["casts"] += 1
+        stats["rays"] += rays
         partial = (coverage > 0) & (coverage < 1)
         # Follow the edge: a partly covered pixel's neighbours get the edge's strata too. A thin
         # sliver of a light (a corner seen at a grazing angle) covers pixels whose centres, and
@@ -140,3 +207,4 @@ def _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of):
     for c in range(3):
         radiance[pixels, c] = np.bincount(flat, weights=values[:, c] * weight, minlength=radiance.shape[0])[pixels]
     coverage[pixels] = np.bincount(flat, weights=hit * weight, minlength=coverage.size)[pixels]
+    return len(flat)
