@@ -19,7 +19,7 @@ FIXTURES = ROOT.parent / "shared" / "fixtures" / "trumans"
 
 
 def _scene_manifest(kind):
-    manifest, _ = demo_sequence(72)
+    manifest, _ = demo_sequence(120)
     if kind == "demo":
         return manifest
     data = yaml.safe_load(manifest.read_text())

@@ -265,12 +265,13 @@ def _chunk(unit, out_dir, settings):
 
         assembler = SceneAssembler(load_sequence(unit.manifest))
         settings, _ = prepare_variation(assembler, settings, settings.variation)  # the same draw as _prepare's
-        if settings.target_error is not None:  # --spp auto: the spp the sequence's pilot chose
+        if settings.target_error is not None:  # --spp auto: what the sequence's pilot chose
             import json
 
             from dataclasses import replace as _replace
 
-            settings = _replace(settings, spp=json.loads((seq_dir / "meta.json").read_text())["spp"])
+            chosen = json.loads((seq_dir / "meta.json").read_text())["spp_auto"]
+            settings = _replace(settings, spp=chosen["chosen_spp"], denoise_quality=chosen["chosen_quality"])
         renderer = FrameRenderer(assembler, settings)  # the scene is built once per sequence per worker
         cameras = cameras_for_frames(seq_dir / "camera.json", range(assembler.frames))
         renderer.set_cameras(cameras)  # flow projects into the neighbouring frames' cameras

@@ -24,11 +24,11 @@ RGB variants only; spectral ones render the emitters with Mitsuba's depth-1 path
 (render/denoise.py).
 """
 import numpy as np
-from scipy.ndimage import binary_dilation, uniform_filter
+from scipy.ndimage import binary_dilation, maximum_filter, minimum_filter, uniform_filter
 
-EDGE_SPP = 64      # 8x8 jittered strata on an edge pixel: its coverage to about 1/16 (EDGE_COVERAGE_ERROR)
-BRIGHT_EDGE_SPP = 256  # 16x16 where that error would exceed REFINE_TOLERANCE of the pixel (a lamp, the sun)
-EDGE_COVERAGE_ERROR = 1 / 16  # a straight edge crosses ~8-16 of 8x8 strata, each off by up to 1/64
+EDGE_SPP = 64      # 8x8 jittered strata: an edge pixel without a contrast estimate (coverage to ~1/16)
+BRIGHT_EDGE_SPP = 256  # 16x16 where 8x8's error would exceed REFINE_TOLERANCE of the pixel (a lamp, the sun)
+EDGE_STRATA = (16, EDGE_SPP, BRIGHT_EDGE_SPP)  # the first probes an edge pixel; its contrast picks (strata_needed)
 REFINE_TOLERANCE = 0.05
 INTERIOR_SPP = 4   # 2x2 inside an environment map or textured light (one sample inside uniform ones)
 MAX_EDGE_ROUNDS = 32  # each round follows an edge one pixel further (the demo's light takes 3)
@@ -131,13 +131,31 @@ def emitter_pixels(gt) -> np.ndarray:
     return (gt.instance == 0) | (gt.semantic == class_id("light"))
 
 
+def coverage_error(strata):
+    """About how far an n-strata estimate of a straight edge's coverage is off: the edge crosses
+    ~sqrt(n) strata, each off by up to 1/n."""
+    return 0.5 / np.sqrt(strata)
+
+
+def strata_needed(contrast, pixel, options=None):
+    """The fewest of `options` (EDGE_STRATA) whose coverage error leaves |light − behind| · error
+    within REFINE_TOLERANCE of the pixel (+0.1, so black pixels need no exactness beyond the
+    eye's); the most of them where none does."""
+    options = EDGE_STRATA if options is None else options
+    needed = np.full(np.shape(contrast), options[-1], np.int32)
+    for n in options[::-1]:
+        needed = np.where(contrast * coverage_error(n) <= REFINE_TOLERANCE * (pixel + 0.1), n, needed)
+    return needed
+
+
 def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings=None, stats=None) -> np.ndarray:
     """(H, W, 3) float32 linear radiance of the emitters seen directly, box-filtered per pixel.
     emitters: the pixel centres that see one (emitter_pixels of the frame's ground truth, which
     has cast those rays already); without it, one ray per pixel centre finds them.
-    surroundings: the frame without its visible emitters (the denoiser's raw beauty), which
-    tells where an edge needs BRIGHT_EDGE_SPP; without it every edge gets them. stats: a dict
-    that gets the casts and rays spent."""
+    surroundings: the frame without its visible emitters (the denoiser's raw beauty): with it,
+    each edge pixel gets the strata its contrast needs (strata_needed); without it, EDGE_SPP and
+    then BRIGHT_EDGE_SPP wherever an emitter was seen. stats: a dict that gets the casts and rays
+    spent."""
     w, h = rgb_scene.width, rgb_scene.height
     stats = {} if stats is None else stats
     stats.update(casts=0, rays=0)
@@ -152,31 +170,51 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
         return radiance.reshape(h, w, 3).astype(np.float32)
     rng = np.random.default_rng(int(seed))
     neighbourhood = np.ones((3, 3), bool)
-    edge = binary_dilation(emitters, neighbourhood) & binary_dilation(~emitters, neighbourhood)
+    edge = (binary_dilation(emitters, neighbourhood) & binary_dilation(~emitters, neighbourhood)).ravel()
+    interior = emitters.ravel() & ~edge
     coverage = np.zeros(h * w)              # fraction of a pixel's samples that hit an emitter
     strata_of = np.zeros(h * w, np.int32)   # samples behind each pixel's estimate (0: none)
     behind = None if surroundings is None else uniform_filter(np.asarray(surroundings, np.float64).mean(-1), 3).ravel()
-    batch = [((emitters & ~edge).ravel(), INTERIOR_SPP if _textured_emitters(rgb_scene) else 1),
-             (edge.ravel(), EDGE_SPP)]  # flat masks, disjoint
-    for _ in range(MAX_EDGE_ROUNDS):
-        rays = _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of)
+
+    def cast(batch):
+        stats["rays"] += _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of)
         stats["casts"] += 1
-        stats["rays"] += rays
+        stats.setdefault("pixels_per_cast", []).append({int(n): int(mask.sum()) for mask, n in batch if mask.any()})
+
+    # Inside: one sample a pixel, then INTERIOR_SPP where the emitter varies across neighbours
+    # (a textured light, the sun's disc in an environment map).
+    cast([(interior, 1)])
+    luminance = np.where(interior, radiance.mean(1), np.nan).reshape(h, w)
+    if _textured_emitters(rgb_scene):
+        lo, hi = (f(np.nan_to_num(luminance, nan=v), size=3) for f, v in
+                  ((minimum_filter, np.inf), (maximum_filter, -np.inf)))
+        # a pixel whose neighbours see other radiance may hold an edge of it (the sun's disc)
+        needed = np.where(interior, strata_needed((hi - lo).ravel(), np.nan_to_num(luminance).ravel(),
+                                                  (1, INTERIOR_SPP) + EDGE_STRATA), 1)
+        if (needed > 1).any():
+            cast([(needed == n, n) for n in (INTERIOR_SPP,) + EDGE_STRATA if (needed == n).any()])
+    # Edges: every pixel of the band is probed with EDGE_STRATA[0]; those found partly covered
+    # get the strata their measured contrast needs, and their unprobed neighbours are probed in
+    # turn (the edge is followed), until no partly covered pixel is left unrefined.
+    probe = EDGE_STRATA[0]
+    batch = [(edge, probe)]
+    for _ in range(MAX_EDGE_ROUNDS):
+        cast([(mask, n) for mask, n in batch if mask.any()])
         partial = (coverage > 0) & (coverage < 1)
-        # Follow the edge: a partly covered pixel's neighbours get the edge's strata too. A thin
-        # sliver of a light (a corner seen at a grazing angle) covers pixels whose centres, and
-        # whose neighbours' centres, all miss it; one round goes one pixel further.
-        follow = binary_dilation(partial.reshape(h, w), neighbourhood).ravel() & (strata_of < EDGE_SPP)
-        # Refine edge pixels that saw an emitter, partly or (a corner's sliver missed) wholly.
-        bright = (strata_of == EDGE_SPP) & (coverage > 0)
-        if behind is not None:  # only where the coverage noise is a visible part of the pixel
+        # A thin sliver of a light (a corner seen at a grazing angle) covers pixels whose
+        # centres, and whose neighbours' centres, all miss it; one round goes one pixel further.
+        follow = binary_dilation(partial.reshape(h, w), neighbourhood).ravel() & (strata_of < probe)
+        if behind is not None:
             emitted = radiance.mean(1)
             light = emitted / np.maximum(coverage, 1e-12)  # the emitter's own radiance there
             pixel = emitted + (1 - coverage) * behind
-            bright &= np.abs(light - behind) * EDGE_COVERAGE_ERROR > REFINE_TOLERANCE * (pixel + 0.1)
-        if not (follow.any() or bright.any()):
+            needed = np.where(partial, strata_needed(np.abs(light - behind), pixel), 0)
+        else:
+            needed = np.where(partial, BRIGHT_EDGE_SPP, 0)
+        refine = needed > strata_of
+        if not (follow.any() or refine.any()):
             break
-        batch = [(follow & ~bright, EDGE_SPP), (bright, BRIGHT_EDGE_SPP)]
+        batch = [(follow, probe)] + [(refine & (needed == n), n) for n in EDGE_STRATA]
     return radiance.reshape(h, w, 3).astype(np.float32)
 
 

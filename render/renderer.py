@@ -361,7 +361,8 @@ def render_meta(settings, frames, renderer, timings, drawn, spp_auto, **extra):
 
 
 def auto_spp(assembler, settings, cameras, frames):
-    """--spp auto: one pilot on the middle frame picks spp for the whole sequence."""
+    """--spp auto: one pilot on the middle frame picks spp (and the OIDN quality) for the whole
+    sequence."""
     if settings.target_error is None or "rgb" not in settings.passes:
         return settings, None
     from dataclasses import replace
@@ -369,8 +370,8 @@ def auto_spp(assembler, settings, cameras, frames):
     from .spp_pilot import choose_spp
 
     middle = frames[len(frames) // 2]
-    spp, report = choose_spp(assembler, settings, cameras[middle], middle, settings.target_error)
-    return replace(settings, spp=spp), report
+    spp, quality, report = choose_spp(assembler, settings, cameras[middle], middle, settings.target_error)
+    return replace(settings, spp=spp, denoise_quality=quality), report
 
 
 def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, camera_file=None,

@@ -151,13 +151,21 @@ def test_spp_auto_picks_the_smallest_spp_reaching_the_target(demo_manifest):
     for denoise in ("none", "oidn"):
         settings = RenderSettings(width=96, height=72, denoise=denoise, progress=False)
         for target in (0.3, 0.03):
-            spp, report = choose_spp(assembler, settings, camera, 10, target)
-            tried = report["tried"]
-            assert report["reached"] and tried[-1]["spp"] == spp and tried[-1]["relative_mse"] <= target
-            assert all(t["relative_mse"] > target for t in tried[:-1])  # nothing smaller reached it
-            chosen[denoise, target] = spp
-    assert chosen["none", 0.3] < chosen["none", 0.03]
-    assert chosen["oidn", 0.03] < chosen["none", 0.03]  # denoising reaches the target sooner
+            spp, quality, report = choose_spp(assembler, settings, camera, 10, target)
+            assert report["reached"] and report["chosen_relative_mse"] <= target
+            for q in {t["quality"] for t in report["tried"]}:  # per quality: the first spp that reached it
+                runs = [t for t in report["tried"] if t["quality"] == q]
+                assert all(t["relative_mse"] > target for t in runs[:-1])
+            reached = [t for t in report["tried"] if t["relative_mse"] <= target]
+            fastest = min(reached, key=lambda t: t["seconds"])
+            assert (spp, quality) == (fastest["spp"], fastest["quality"] or settings.denoise_quality)
+            if denoise == "oidn":
+                assert {t["quality"] for t in report["tried"]} == {"high", "balanced", "fast"}
+            chosen[denoise, target] = report
+    assert chosen["none", 0.3]["chosen_spp"] < chosen["none", 0.03]["chosen_spp"]
+    # denoising reaches the target sooner (at some quality)
+    assert min(t["spp"] for t in chosen["oidn", 0.03]["tried"] if t["relative_mse"] <= 0.03) < \
+        chosen["none", 0.03]["chosen_spp"]
 
 
 def test_spp_auto_is_recorded_and_used_by_render(demo_manifest, tmp_path):
@@ -172,6 +180,8 @@ def test_spp_auto_is_recorded_and_used_by_render(demo_manifest, tmp_path):
     assert result.returncode == 0, result.stderr
     meta = json.loads((out / "meta.json").read_text())
     assert meta["spp"] == meta["spp_auto"]["chosen_spp"] and meta["spp_auto"]["target_relative_mse"] == 0.1
+    assert meta["denoise"]["quality"] == meta["spp_auto"]["chosen_quality"]
+    assert meta["spp_auto"]["chosen_relative_mse"] <= 0.1
     bad = subprocess.run([sys.executable, "-m", "render.cli", "render", str(demo_manifest), "--out", str(tmp_path / "x"),
                           "--spp", "auto"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--target-error" in bad.stderr
@@ -309,6 +319,79 @@ def test_a_light_seen_at_a_grazing_angle_keeps_its_thin_corners(tmp_path):
     assert (seen & ~near_a_centre).sum() >= 2  # the case: lit pixels with no emitter centre in their 3x3
     assert np.abs(sampled - reference).max() < 0.4  # measured 0.20
     assert np.abs(sampled - reference).mean() < 0.01
+    assert (sampled[reference == 0] == 0).all()
+
+
+def _hidden_beauty(scene, spp=16):
+    """What the denoiser passes as `surroundings`: the frame with visible emitters hidden."""
+    from render.passes import render_rgb
+
+    mi = scene.mi
+    return render_rgb(scene, spp, 5, 0, mi.load_dict({"type": "path", "max_depth": 8, "hide_emitters": True}))
+
+
+def test_edge_strata_follow_the_contrast_and_stay_exact(tmp_path):
+    """With the raw beauty at hand (the default path), each edge pixel gets the strata its
+    contrast needs: the bright light's edge (12 against ~0.2) stays as exact as with 8x8 and then
+    16x16 wherever the light was seen, for about the same rays (low-contrast edges are where it
+    saves: the sky window below)."""
+    from render.emission import directly_visible_emission
+
+    scene, centres, reference = _lit_ceiling_view(tmp_path, [-0.4, 0, 1.0], 70)
+    fixed, adaptive = {}, {}
+    blind = directly_visible_emission(scene, 0, seed=3, emitters=centres, stats=fixed)
+    sampled = directly_visible_emission(scene, 0, seed=3, emitters=centres, surroundings=_hidden_beauty(scene),
+                                        stats=adaptive)
+    for image in (blind, sampled):
+        assert np.abs(image - reference).max() < 0.4 and np.abs(image - reference).mean() < 0.01
+        assert (image[reference == 0] == 0).all()
+    assert adaptive["rays"] <= 1.1 * fixed["rays"]
+
+
+def _sky_window(tmp_path):
+    """A dark room wall with a window onto the generated sky (its sun in view): the environment
+    fills part of the frame, as the TRUMANS kitchen's openings do."""
+    from scenes.sky import write_sky_exr
+
+    write_sky_exr(tmp_path / "sky.exr", sun_azimuth_deg=0.0, sun_elevation_deg=8.0, sun_radius_deg=3.0)
+    # a wall at x = 3 with a 2 x 1.2 m hole around (0, 1.5): four quads around the window
+    quads = [((-10, -10), (10, 1.0)), ((-10, 2.2), (10, 10)), ((-10, 1.0), (-1.0, 2.2)), ((1.0, 1.0), (10, 2.2))]
+    vertices, faces = [], []
+    for (y0, z0), (y1, z1) in quads:
+        k = len(vertices)
+        vertices += [[3, y0, z0], [3, y1, z0], [3, y1, z1], [3, y0, z1]]
+        faces += [[k, k + 2, k + 1], [k, k + 3, k + 2]]
+    trimesh.Trimesh(vertices, faces).export(tmp_path / "wall.obj")
+    return write_yaml(tmp_path / "window.yaml", {"name": "window", "frames": 1, "lights": [
+        {"type": "envmap", "filename": "sky.exr"}], "static": [{"name": "wall", "class": "wall", "mesh": "wall.obj",
+                                                                "material": {"base_color": [0.5] * 3}}]})
+
+
+def test_environment_through_a_window_equals_a_full_frame_emission_render(tmp_path):
+    """Sky and sun seen through an opening: the sampled emitter image against Mitsuba's own
+    depth-1 render at 1024 spp, sun disc and window edges included."""
+    from render.emission import directly_visible_emission, emitter_pixels
+    from render.mitsuba_scene import MitsubaScene
+    from render.passes import cast_ground_truth
+    from scenes.assembler import SceneAssembler
+    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from scenes.sequence.manifest import load_sequence
+
+    w, h = 96, 72
+    assembler = SceneAssembler(load_sequence(_sky_window(tmp_path)))
+    camera = PinholeCamera(intrinsics_from_fov(w, h, 60), look_at([0, 0, 1.5], [3, 0, 1.5]), w, h)
+    scene = MitsubaScene(assembler, width=w, height=h, camera=camera)
+    scene.set_frame(assembler.frame(0), camera)
+    mi = scene.mi
+    reference = np.asarray(mi.render(scene.scene, sensor=scene.sensor_of(0, 1024), spp=1024, seed=2,
+                                     integrator=mi.load_dict({"type": "path", "max_depth": 1})), np.float32)[..., :3]
+    rays = assembler.ray_scenes()
+    rays.set_frame(0)
+    centres = emitter_pixels(cast_ground_truth(rays, camera))
+    sampled = directly_visible_emission(scene, 0, seed=3, emitters=centres, surroundings=_hidden_beauty(scene))
+    assert 0.1 < centres.mean() < 0.6 and reference.max() > 100  # sky through the window, the sun in it
+    error = np.abs(sampled - reference) / (reference + 0.1)
+    assert np.median(error[reference > 0]) < 0.01 and np.abs(sampled - reference).mean() < 0.05
     assert (sampled[reference == 0] == 0).all()
 
 
