@@ -91,10 +91,18 @@ class Denoiser:
                 "emitters": "directly visible emitters rendered apart and added after denoising (render/emission.py)"}
 
     def _path(self, mi, max_depth, hide_emitters):
-        """A path integrator, loaded once per setting (load_dict in a loop leaks)."""
+        """A path integrator, loaded once per setting (load_dict in a loop leaks). hide_emitters:
+        without what camera rays see emitted, but with everything else, the light surfaces'
+        own reflections included (render/direct_emission_hidden.py; Mitsuba's `hide_emitters`
+        drops those)."""
         key = (int(max_depth), bool(hide_emitters))
         if key not in self._integrators:
-            self._integrators[key] = mi.load_dict({"type": "path", "max_depth": key[0], "hide_emitters": key[1]})
+            if hide_emitters:
+                from .direct_emission_hidden import hidden_direct_emission_integrator
+
+                self._integrators[key] = hidden_direct_emission_integrator(mi, key[0])
+            else:
+                self._integrators[key] = mi.load_dict({"type": "path", "max_depth": key[0]})
         return self._integrators[key]
 
     def render(self, rgb_scene, spp, seed, view=0, emitters=None) -> DenoisedFrame:

@@ -322,12 +322,32 @@ def test_a_light_seen_at_a_grazing_angle_keeps_its_thin_corners(tmp_path):
     assert (sampled[reference == 0] == 0).all()
 
 
+def test_a_visible_light_keeps_what_its_surface_reflects(tmp_path):
+    """The light's surface reflects the lit floor below it: the denoised frame keeps that
+    (Mitsuba's hide_emitters dropped it, leaving exactly the emitted 12.0), checked against a
+    plain 1024-spp render on the light's interior."""
+    from render.denoise import Denoiser
+    from scipy.ndimage import binary_erosion
+
+    scene, centres, reference = _lit_ceiling_view(tmp_path, [-0.4, 0, 1.0], 70)
+    mi = scene.mi
+    plain = np.asarray(mi.render(scene.scene, sensor=scene.sensor_of(0, 1024), spp=1024, seed=4,
+                                 integrator=mi.load_dict({"type": "path", "max_depth": 8})), np.float32)[..., :3]
+    inside = binary_erosion(reference.mean(-1) > 11.99, np.ones((5, 5), bool))
+    reflected = plain[inside].mean() - 12.0
+    assert inside.sum() > 20 and reflected > 0.02  # the floor lights the light's surface
+    frame = Denoiser("oidn", "llvm_ad_rgb").render(scene, 16, 3, emitters=centres)
+    assert abs(frame.rgb[inside].mean() - plain[inside].mean()) < 0.1 * reflected
+
+
 def _hidden_beauty(scene, spp=16):
     """What the denoiser passes as `surroundings`: the frame with visible emitters hidden."""
     from render.passes import render_rgb
 
     mi = scene.mi
-    return render_rgb(scene, spp, 5, 0, mi.load_dict({"type": "path", "max_depth": 8, "hide_emitters": True}))
+    from render.direct_emission_hidden import hidden_direct_emission_integrator
+
+    return render_rgb(scene, spp, 5, 0, hidden_direct_emission_integrator(mi, 8))
 
 
 def test_edge_strata_follow_the_contrast_and_stay_exact(tmp_path):
