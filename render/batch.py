@@ -25,6 +25,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
+
 from scenes.errors import InputError
 from scenes.io_utils import check_stop, sweep_temporaries, write_json
 
@@ -286,13 +288,14 @@ def _chunk(unit, out_dir, settings):
         setup_s = time.perf_counter() - t_setup
     _, renderer, cameras, contact = cached
     timings = renderer.timings
-    before = len(timings.rgb)
+    before = {k: len(v) for k, v in vars(timings).items()}
     for t in range(unit.start, unit.stop):
         rgb, gt = renderer.render(t, cameras[t], None if contact is None else contact[t])
         renderer.write(seq_dir, t, rgb, gt)
     renderer.flush()
-    render_s = sum(sum(getattr(timings, k)[before:]) for k in ("update", "ground_truth", "rgb"))
-    return unit.stop - unit.start, render_s, setup_s
+    per_pass = {k: [float(x) for x in v[before[k]:]] for k, v in vars(timings).items()}  # this chunk's frames
+    render_s = sum(sum(per_pass[k]) for k in ("update", "ground_truth", "rgb"))
+    return unit.stop - unit.start, render_s, setup_s, per_pass
 
 
 def run_unit(unit, out_dir, options=None, threads=None):
@@ -304,15 +307,16 @@ def run_unit(unit, out_dir, options=None, threads=None):
         if "init_error" in _worker_state:
             raise _worker_state["init_error"]
         settings = _settings(options, threads)
-        frames, render_s, setup_s = 0, 0.0, 0.0
+        frames, render_s, setup_s, per_pass = 0, 0.0, 0.0, None
         if unit.kind == "prepare":
             _prepare(unit, out_dir, settings)
             # Its scenes must be gone before this worker path-traces: Dr.Jit traces every live
             # Shape into each call (measured: RGB 0.21 s -> 0.12 s per frame on the kitchen).
             gc.collect()
         else:
-            frames, render_s, setup_s = _chunk(unit, out_dir, settings)
-        write_json(_marker(out_dir, unit), {"unit": asdict(unit), "seconds": time.perf_counter() - t0})
+            frames, render_s, setup_s, per_pass = _chunk(unit, out_dir, settings)
+        write_json(_marker(out_dir, unit), {"unit": asdict(unit), "seconds": time.perf_counter() - t0,
+                                            "timings": per_pass})
         return {"unit": asdict(unit), "ok": True, "frames": frames, "render_s": render_s, "setup_s": setup_s,
                 "seconds": time.perf_counter() - t0}
     except Exception as exc:
@@ -487,6 +491,9 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
                 for name in {u.name for u in chunks} - {r["unit"]["name"] for r in results if not r["ok"]}:
                     merge_instance_records(out_dir / name)
             _record_failures(out_dir, results)
+            # every sequence, resumed ones included: their earlier chunks' timings are on disk
+            rendered = {name for _, name, _ in manifests} - {r["unit"]["name"] for r in results if not r["ok"]}
+            timings = merge_timings([sequence_timings(out_dir / name) for name in sorted(rendered)])
             elapsed = time.perf_counter() - t0
             frames = sum(r.get("frames", 0) for r in results if r["ok"])
             failures = [r for r in results if not r["ok"]]
@@ -497,7 +504,8 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
                        "backend": "ray" if ray_address else "process-pool",
                        "prepare_s": t_chunks - t_prepare, "render_phase_s": chunk_wall,
                        "frame_render_s_total": sum(r.get("render_s") or 0.0 for r in results if r["ok"]),
-                       "scene_setup_s_total": sum(r.get("setup_s") or 0.0 for r in results if r["ok"])}
+                       "scene_setup_s_total": sum(r.get("setup_s") or 0.0 for r in results if r["ok"]),
+                       "timings": timings}
             write_json(out_dir / "summary.json", summary)
             log.info("summary: %s", summary)
             return summary
@@ -507,6 +515,36 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
         finally:
             log.removeHandler(handler)
             handler.close()
+
+
+def sequence_timings(seq_dir):
+    """Per-pass timings of a batch-rendered sequence, merged over its chunks' markers (earlier
+    runs' too, after a resume) and written into its meta.json as `render` writes them."""
+    per_pass = {}
+    for marker in sorted((Path(seq_dir) / DONE_DIR).glob("chunk_*.json")):
+        for key, values in (json.loads(marker.read_text()).get("timings") or {}).items():
+            per_pass.setdefault(key, []).extend(values)
+    merged = {k: {"mean_s": float(np.mean(v)) if v else 0.0, "total_s": float(np.sum(v)), "frames": len(v)}
+              for k, v in per_pass.items()}
+    meta_path = Path(seq_dir) / "meta.json"
+    if meta_path.is_file():
+        meta = json.loads(meta_path.read_text())
+        meta["timings"] = merged
+        write_json(meta_path, meta)
+    return merged
+
+
+def merge_timings(parts):
+    """Per-pass {mean_s, total_s, frames} of several sequences as one."""
+    out = {}
+    for part in parts:
+        for key, value in part.items():
+            entry = out.setdefault(key, {"total_s": 0.0, "frames": 0})
+            entry["total_s"] += value["total_s"]
+            entry["frames"] += value["frames"]
+    for entry in out.values():
+        entry["mean_s"] = entry["total_s"] / entry["frames"] if entry["frames"] else 0.0
+    return out
 
 
 def _record_failures(out_dir, results):

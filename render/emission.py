@@ -177,6 +177,9 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
     behind = None if surroundings is None else uniform_filter(np.asarray(surroundings, np.float64).mean(-1), 3).ravel()
 
     def cast(batch):
+        batch = [(mask, n) for mask, n in batch if mask.any()]
+        if not batch:  # nothing to sample (e.g. no pixel inside an emitter): no cast
+            return
         stats["rays"] += _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of)
         stats["casts"] += 1
         stats.setdefault("pixels_per_cast", []).append({int(n): int(mask.sum()) for mask, n in batch if mask.any()})
@@ -192,14 +195,14 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
         needed = np.where(interior, strata_needed((hi - lo).ravel(), np.nan_to_num(luminance).ravel(),
                                                   (1, INTERIOR_SPP) + EDGE_STRATA), 1)
         if (needed > 1).any():
-            cast([(needed == n, n) for n in (INTERIOR_SPP,) + EDGE_STRATA if (needed == n).any()])
+            cast([(needed == n, n) for n in (INTERIOR_SPP,) + EDGE_STRATA])
     # Edges: every pixel of the band is probed with EDGE_STRATA[0]; those found partly covered
     # get the strata their measured contrast needs, and their unprobed neighbours are probed in
     # turn (the edge is followed), until no partly covered pixel is left unrefined.
     probe = EDGE_STRATA[0]
     batch = [(edge, probe)]
     for _ in range(MAX_EDGE_ROUNDS):
-        cast([(mask, n) for mask, n in batch if mask.any()])
+        cast(batch)
         partial = (coverage > 0) & (coverage < 1)
         # A thin sliver of a light (a corner seen at a grazing angle) covers pixels whose
         # centres, and whose neighbours' centres, all miss it; one round goes one pixel further.

@@ -71,6 +71,18 @@ def test_reference_run_passes_check_and_writes_summary(reference):
     summary = json.loads((reference / "summary.json").read_text())
     assert summary["frames_rendered"] == 2 * FRAMES and summary["disk_bytes"] > 0
     assert (reference / "batch.log").is_file()
+    _assert_timings_cover_every_frame(reference, summary)
+
+
+def _assert_timings_cover_every_frame(out, summary=None):
+    """Per-pass timings merged over chunks, as render's meta.json has them (#20)."""
+    for name in ("seq_a", "seq_b"):
+        timings = json.loads((out / name / "meta.json").read_text())["timings"]
+        assert {"update", "ground_truth", "rgb", "write"} <= timings.keys()
+        assert all(t["frames"] == FRAMES for k, t in timings.items() if k in ("update", "ground_truth", "rgb"))
+        assert timings["rgb"]["total_s"] > 0 and timings["rgb"]["mean_s"] > 0
+    if summary is not None:
+        assert summary["timings"]["rgb"]["frames"] == 2 * FRAMES
 
 
 def test_rerun_skips_finished_work(dataset, reference):
@@ -151,6 +163,7 @@ def test_sigkill_of_the_parent_then_rerun_is_bit_identical(dataset, reference, t
     summary = run_batch(dataset, tmp_path, _options())
     assert summary["failures"] == 0 and 0 < summary["frames_rendered"] < 2 * FRAMES
     assert check_output(tmp_path)[1] == []
+    _assert_timings_cover_every_frame(tmp_path)  # the killed run's chunks count too
     _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
 
 

@@ -467,3 +467,18 @@ def test_gaussian_film_keeps_the_plane_and_its_emitters_exact(tmp_path):
         emission.directly_visible_emission = original
     assert renderer.rgb_scene.rfilter == "gaussian" and not called
     assert np.abs(rgb / 0.5 - 1).mean() < 0.02
+
+
+def test_emitter_image_with_no_pixel_inside_an_emitter(tmp_path):
+    """Emitter centres one pixel wide (a light's outline alone, as a far or thin light gives):
+    no pixel lies inside an emitter, the interior cast is empty and skipped, and the outline's
+    pixels still get their emission."""
+    from render.emission import directly_visible_emission
+    from scipy.ndimage import binary_erosion
+
+    scene, centres, reference = _lit_ceiling_view(tmp_path, [-0.4, 0, 1.0], 70)
+    light = reference.mean(-1) > 11.9
+    outline = light & ~binary_erosion(light, np.ones((3, 3), bool))
+    assert outline.any() and not binary_erosion(outline, np.ones((3, 3), bool)).any()
+    sampled = directly_visible_emission(scene, 0, seed=3, emitters=outline)
+    assert np.abs(sampled[outline] - reference[outline]).max() < 0.5
