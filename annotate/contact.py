@@ -42,6 +42,9 @@ class ContactFrame:
     signed_distance: np.ndarray
 
 
+_WARNED_NON_WATERTIGHT = set()  # (sequence, instance) already warned about in this process
+
+
 @dataclass
 class _Target:
     instance_id: int
@@ -57,7 +60,7 @@ class ContactAnnotator:
         self.assembler = assembler
         self.config = config or ContactConfig()
         self.targets = []
-        self.non_watertight = []
+        self.non_watertight = []  # "instance[part]" of every part that is not watertight
         for inst in assembler.instances:
             if self.config.classes is not None and inst.class_name not in self.config.classes:
                 continue
@@ -77,9 +80,23 @@ class ContactAnnotator:
         self._by_instance = {}
         for target in self.targets:
             self._by_instance.setdefault(target.instance_id, []).append(target)
-        if self.non_watertight:
-            log.warning("non-watertight meshes (inside tests use winding numbers, robust to holes): %s",
-                        ", ".join(self.non_watertight))
+        self._warn_non_watertight()
+
+    def _warn_non_watertight(self):
+        """One line per instance with a count (a PartNet cabinet has 220 open parts), once per
+        process and sequence."""
+        counts = {}
+        for inst in self.assembler.instances:
+            bad = sum(1 for name in self.non_watertight if name.rsplit("[", 1)[0] == inst.name)
+            if bad:
+                counts[inst.name] = (bad, len(inst.parts))
+        sequence = str(getattr(self.assembler.sequence, "path", ""))
+        for name, (bad, total) in counts.items():
+            if (sequence, name) in _WARNED_NON_WATERTIGHT:
+                continue
+            _WARNED_NON_WATERTIGHT.add((sequence, name))
+            log.warning("%s: %d of %d part(s) not watertight (inside tests use winding numbers, robust to holes)",
+                        name, bad, total)
 
     def frame(self, t) -> ContactFrame:
         body = self.assembler.body(t)

@@ -251,8 +251,51 @@ def test_amass_at_another_fps_without_resampling_is_refused(tmp_path, standin_pa
     assert "mocap_framerate" in str(info.value)
 
 
-def test_manifest_betas_replace_the_smplh_ones(tmp_path, standin_path):
+def test_manifest_betas_replace_the_smplh_ones(tmp_path, standin_path, caplog):
+    """... and the log says so, not that they are unused; the 120 -> 30 fps resampling is
+    reported at the default level (warnings)."""
+    import logging
+
     from scenes.sequence.manifest import load_sequence
 
-    seq = load_sequence(_amass_manifest(tmp_path, standin_path, betas=[0.5] + [0.0] * 9))
+    with caplog.at_level(logging.WARNING):
+        seq = load_sequence(_amass_manifest(tmp_path, standin_path, betas=[0.5] + [0.0] * 9))
     assert seq.human.params["betas"][0] == 0.5
+    assert "not used" not in caplog.text and "resampled from 120 to 30 fps" in caplog.text
+
+
+@pytest.mark.parametrize("frame_start, frames, field", [(90, 100, "human.frame_start"), (0, 200, "frames")])
+def test_too_short_motion_blames_what_overruns_it(tmp_path, standin_path, frame_start, frames, field):
+    """AMASS at 120 fps holds 125 frames at 30 fps: a start too late is the start's fault."""
+    from scenes.errors import InputError
+    from scenes.sequence.manifest import load_sequence
+
+    manifest = _amass_manifest(tmp_path, standin_path, frame_start=frame_start)
+    data = __import__("yaml").safe_load(manifest.read_text())
+    data["frames"] = frames
+    write_yaml(manifest, data)
+    with pytest.raises(InputError) as info:
+        load_sequence(manifest)
+    message = str(info.value)
+    assert field in message and "amass.yaml" in message and "125 frames" in message and "\n" not in message
+
+
+def test_open_partnet_parts_are_one_warning_line_per_instance(tmp_path, caplog):
+    """The PartNet cabinet's many open parts: one line naming the instance with a count, once
+    per process and sequence (not every part's name on one line)."""
+    import logging
+
+    from annotate.contact import ContactAnnotator
+    from scenes.assembler import SceneAssembler
+    from scenes.sequence.manifest import load_sequence
+
+    np.savez(tmp_path / "joints.npz", joint_0=np.zeros(1), joint_1=np.zeros(1))
+    spec = {"name": "cab", "frames": 1, "articulated": [
+        {"name": "cabinet", "class": "cabinet", "urdf": str(CABINET), "joints": "joints.npz", "scale": 0.6, "up": "y"}]}
+    assembler = SceneAssembler(load_sequence(write_yaml(tmp_path / "s.yaml", spec)))
+    with caplog.at_level(logging.WARNING, logger="annotate.contact"):
+        first = ContactAnnotator(assembler)
+        ContactAnnotator(assembler)
+    lines = [r.getMessage() for r in caplog.records if "watertight" in r.getMessage()]
+    assert len(first.non_watertight) > 20 and len(lines) == 1
+    assert lines[0].startswith(f"cabinet: {len(first.non_watertight)} of {len(assembler.instance('cabinet').parts)} part(s)")

@@ -219,7 +219,8 @@ def load_sequence(path) -> Sequence:
         if not model_path.is_file():
             raise InputError("SMPL-X model file not found", file=model_path, field="human.model")
         params = load_motion(root / spec.motion, spec.motion_format, spec.frame_start, frames,
-                             fps=manifest.fps, resample_fps=spec.resample, use_pca=spec.use_pca)
+                             fps=manifest.fps, resample_fps=spec.resample, use_pca=spec.use_pca,
+                             betas_given=spec.betas is not None, manifest=path)
         if spec.betas is not None:
             params["betas"] = check_finite(np.asarray(spec.betas, np.float64), file=path, field="human.betas")
         to_world = np.eye(4) if spec.model_to_world is None else _matrix(spec.model_to_world, path,

@@ -27,22 +27,25 @@ REQUIRED = ("global_orient", "body_pose", "transl")
 SMPLH_WIDTH, SMPLX_WIDTH = 156, 165
 
 
-def _from_smplh(poses, data, path):
+def _from_smplh(poses, data, path, betas_given=False):
     """SMPL+H's 21 body joints and 2x15 hand joints are SMPL-X's, in the same order."""
     zeros = np.zeros((len(poses), 3))
     out = {"global_orient": poses[:, 0:3], "body_pose": poses[:, 3:66], "jaw_pose": zeros,
            "leye_pose": zeros, "reye_pose": zeros, "left_hand_pose": poses[:, 66:111],
            "right_hand_pose": poses[:, 111:156], "transl": np.asarray(data["trans"])}
     if "betas" in data and np.any(np.asarray(data["betas"]) != 0):
-        log.warning("%s: SMPL+H motion; its betas are SMPL+H shape coefficients, not SMPL-X's, so they "
-                    "are not used (mean shape). Give SMPL-X betas with `human.betas` in the manifest.", path)
+        if betas_given:
+            log.info("%s: SMPL+H motion; its SMPL+H betas are replaced by the manifest's `human.betas`", path)
+        else:
+            log.warning("%s: SMPL+H motion; its betas are SMPL+H shape coefficients, not SMPL-X's, so they "
+                        "are not used (mean shape). Give SMPL-X betas with `human.betas` in the manifest.", path)
     return out
 
 
-def _from_amass(data, path=None):
+def _from_amass(data, path=None, betas_given=False):
     poses = np.asarray(data["poses"])
     if poses.ndim == 2 and poses.shape[1] == SMPLH_WIDTH:
-        return _from_smplh(poses, data, path)
+        return _from_smplh(poses, data, path, betas_given)
     if poses.ndim != 2 or poses.shape[1] < SMPLX_WIDTH:
         raise InputError(f"'poses' has shape {poses.shape}, expected (T, 165) (SMPL-X) or (T, 156) (SMPL+H)",
                          field="poses")
@@ -112,11 +115,12 @@ def resample(params, src_fps, dst_fps, use_pca=False):
 
 
 def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None, resample_fps=True,
-                use_pca=False) -> dict:
+                use_pca=False, betas_given=False, manifest=None) -> dict:
     """Returns {name: array}: per-frame (T, D) arrays for frames [frame_start, frame_start+frames),
     plus `betas (B,)` (zeros when absent or empty). fps: the sequence's frame rate; a file at
     another rate is resampled to it (or refused if resample_fps is False). Raises InputError
-    naming file/field/frame."""
+    naming file/field/frame. betas_given: the manifest gives `human.betas` (they replace the
+    file's). manifest: the manifest's path, named when its frame_start/frames do not fit."""
     path = Path(path)
     if not path.is_file():
         raise InputError("motion file not found", file=path)
@@ -133,7 +137,7 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
     if motion_format == "auto":
         motion_format = "amass" if "poses" in data else "smplx"
     try:
-        params = _from_amass(data, path) if motion_format == "amass" else {
+        params = _from_amass(data, path, betas_given) if motion_format == "amass" else {
             k: np.asarray(data[k]) for k in list(PARAM_WIDTHS) + ["betas"] if k in data
         }
     except InputError as exc:
@@ -173,12 +177,15 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
                              field="mocap_framerate")
         params = resample(params, rate, fps, use_pca)
         total = len(params["global_orient"])
-        log.info("%s: resampled from %g to %g fps (%d frames)", path, rate, fps, total)
+        log.warning("%s: resampled from %g to %g fps (%d frames; slerp for rotations, linear for translation)",
+                    path, rate, fps, total)
     frames = total - frame_start if frames is None else frames
     if frame_start + frames > total:
-        raise InputError(f"motion has {total} frames; the manifest needs frames "
-                         f"{frame_start}..{frame_start + frames - 1}", file=path, field="frames",
-                         frame=total)
+        # A start beyond what the motion leaves is the start's fault, not the frame count's.
+        field = "human.frame_start" if frame_start > 0 else "frames"
+        raise InputError(f"motion {path.name} has {total} frames (at {fps or rate or 0:g} fps); human.frame_start "
+                         f"{frame_start} + frames {frames} needs frames {frame_start}..{frame_start + frames - 1}",
+                         file=manifest or path, field=field, frame=total)
     check_hand_widths(params, use_pca, path)
     window = slice(frame_start, frame_start + frames)
     return {k: (v if k == "betas" else v[window]) for k, v in params.items()}
