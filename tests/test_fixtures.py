@@ -277,7 +277,7 @@ def test_too_short_motion_blames_what_overruns_it(tmp_path, standin_path, frame_
     with pytest.raises(InputError) as info:
         load_sequence(manifest)
     message = str(info.value)
-    assert field in message and "amass.yaml" in message and "125 frames" in message and "\n" not in message
+    assert info.value.field == field and "amass.yaml" in message and "125 frames" in message and "\n" not in message
 
 
 def test_open_partnet_parts_are_one_warning_line_per_instance(tmp_path, caplog):
