@@ -22,7 +22,7 @@ from scenes.io_utils import save_npz, write_json
 from . import penetration
 from .contact import ContactAnnotator, ContactConfig
 from .keypoints import project_keypoints
-from .smplx_params import world_and_camera_params
+from .smplx_params import world_and_camera_params, world_params
 
 
 def annotate_view(assembler, out_dir, cameras, frames, variant="llvm_ad_rgb"):
@@ -68,13 +68,11 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
         write_json(out / "penetration.json", {"per_frame": per_frame, "summary": summary,
                                               "non_watertight": annotator.non_watertight})
         penetration.plot(summary, out / "plots" / "penetration")
-        if cameras is not None:
-            t0 = time.perf_counter()
-            if camera_level:  # multi-view renders write these per view (annotate_view)
-                annotate_view(assembler, out_dir, cameras, frames, variant)
-            world, _ = world_and_camera_params(assembler, cameras, frames)
-            save_npz(out / "smplx_world.npz", **world)
-            timings["keypoints_params_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        save_npz(out / "smplx_world.npz", **world_params(assembler, frames))  # needs no camera
+        if cameras is not None and camera_level:  # multi-view renders write these per view (annotate_view)
+            annotate_view(assembler, out_dir, cameras, frames, variant)
+        timings["keypoints_params_s"] = time.perf_counter() - t0
     if seq.action_labels is not None:
         save_npz(out / "actions.npz", names=np.array(seq.action_names), labels=seq.action_labels[frames])
     poses = {}

@@ -20,16 +20,27 @@ def rigid_reparameterise(global_orient, transl, pelvis_rest, A, b):
     return Rotation.from_matrix(new_R).as_rotvec(), new_t
 
 
-def world_and_camera_params(assembler, cameras, frames):
+def world_params(assembler, frames):
+    """The SMPL-X parameters in the z-up world frame: what smplx_world.npz holds (no camera)."""
+    return _world(assembler, frames)[0]
+
+
+def _world(assembler, frames):
     human = assembler.sequence.human
     p = {k: (v if k == "betas" else v[frames]) for k, v in human.params.items()}
     pelvis = assembler.body_model.rest_joints(p["betas"])[0].astype(np.float64)
     M = human.model_to_world
     go_w, tr_w = rigid_reparameterise(p["global_orient"], p["transl"], pelvis, M[:3, :3], M[:3, 3])
-    W = np.stack([cameras[t].world_to_camera for t in frames])
-    go_c, tr_c = rigid_reparameterise(go_w, tr_w, pelvis, W[:, :3, :3], W[:, :3, 3])
     shared = {k: v for k, v in p.items() if k not in ("global_orient", "transl")}
     world = {**shared, "global_orient": go_w, "transl": tr_w, "frames": np.asarray(frames)}
+    return world, pelvis, shared
+
+
+def world_and_camera_params(assembler, cameras, frames):
+    world, pelvis, shared = _world(assembler, frames)
+    go_w, tr_w = world["global_orient"], world["transl"]
+    W = np.stack([cameras[t].world_to_camera for t in frames])
+    go_c, tr_c = rigid_reparameterise(go_w, tr_w, pelvis, W[:, :3, :3], W[:, :3, 3])
     camera = {**shared, "global_orient": go_c, "transl": tr_c, "frames": np.asarray(frames),
               "K": np.stack([cameras[t].K for t in frames]), "world_to_camera": W}
     return world, camera

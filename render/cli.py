@@ -172,7 +172,8 @@ def cmd_annotate(args):
         cameras = cameras_for_frames(camera_file, range(assembler.frames))
     config = ContactConfig(distance_threshold=args.distance, angle_threshold_deg=args.angle)
     annotate_sequence(assembler, args.out, cameras, config=config, variant=args.variant, progress=not args.quiet)
-    print(f"wrote {args.out}/annotations/" + ("" if cameras else " (no camera.json: no keypoints/camera params)"))
+    print(f"wrote {args.out}/annotations/" + ("" if cameras else " (no camera.json: no keypoints.npz or "
+                                                                 "smplx_camera.npz)"))
 
 
 def cmd_batch(args):

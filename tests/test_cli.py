@@ -66,3 +66,17 @@ def test_bad_input_exits_2_with_a_message(tmp_path, capsys):
 def test_console_script_help():
     result = subprocess.run([sys.executable, "-m", "render.cli", "--help"], capture_output=True, text=True)
     assert result.returncode == 0 and "import-trumans" in result.stdout
+
+
+def test_annotate_without_a_camera_writes_the_world_parameters(tmp_path, demo_manifest, demo_assembler):
+    """smplx_world.npz needs no camera: written without --camera, and it reproduces the world
+    body through the model (model_to_world folded into global_orient/transl)."""
+    assert main(["annotate", str(demo_manifest), "--out", str(tmp_path), "--quiet"]) == 0
+    annotations = tmp_path / "annotations"
+    assert not (annotations / "keypoints.npz").exists() and not (annotations / "smplx_camera.npz").exists()
+    world = np.load(annotations / "smplx_world.npz")
+    t = 9
+    out = demo_assembler.body_model.forward(world["global_orient"][t:t + 1], world["body_pose"][t:t + 1],
+                                            world["left_hand_pose"][t:t + 1], world["right_hand_pose"][t:t + 1],
+                                            world["transl"][t:t + 1], betas=world["betas"], with_normals=False)
+    np.testing.assert_allclose(out.vertices[0], demo_assembler.body(t).vertices, atol=1e-4)
