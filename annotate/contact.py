@@ -52,6 +52,10 @@ class _Target:
     part_index: int
     query: MeshQuery
     instance: object = field(repr=False)
+    # The inside test's mesh: the piece's welded component where welding joins it to others (a
+    # box whose faces share no vertices, as OBJ exports split them at seams, is six open pieces
+    # that enclose nothing alone); None: the piece itself.
+    inside_query: MeshQuery | None = None
 
 
 class ContactAnnotator:
@@ -74,9 +78,15 @@ class ContactAnnotator:
                 # One BVH per connected piece: tight boxes cull far pieces (a room's four walls,
                 # a table's legs), and the inside test of a piece never spans the empty space
                 # between pieces.
-                for verts, faces in _components(part.vertices, part.faces):
+                welded_queries = {}
+                for (verts, faces), (welded_key, welded) in _components(part.vertices, part.faces):
+                    inside_query = None
+                    if welded is not None:
+                        if welded_key not in welded_queries:
+                            welded_queries[welded_key] = MeshQuery(*welded, self.config.device)
+                        inside_query = welded_queries[welded_key]
                     self.targets.append(_Target(inst.id, inst.name, p, MeshQuery(verts, faces, self.config.device),
-                                                inst))
+                                                inst, inside_query))
         self._by_instance = {}
         for target in self.targets:
             self._by_instance.setdefault(target.instance_id, []).append(target)
@@ -126,7 +136,8 @@ class ContactAnnotator:
                 if idx is None:
                     continue
                 self._query_piece(target, world, vertices, idx, dist, closest, inside, band, None)
-            hit = np.flatnonzero(np.isfinite(dist))
+            self._inside_welded(pieces, transforms, vertices, body_lo, body_hi, inside)
+            hit = np.flatnonzero(np.isfinite(dist) | inside)
             if len(hit) == 0:
                 continue
             deep = hit[inside[hit] & (dist[hit] > band)]
@@ -157,6 +168,29 @@ class ContactAnnotator:
         return idx if len(idx) else None
 
     @staticmethod
+    def _inside_welded(pieces, transforms, vertices, body_lo, body_hi, inside):
+        """The inside test of pieces that welding joins into one component, over that component
+        (generalised winding number), for every vertex in its box: also those deeper than the
+        band from each open piece, whose exact depth the caller then finds."""
+        done = set()
+        for target in pieces:
+            query = target.inside_query
+            if query is None or id(query) in done:
+                continue
+            done.add(id(query))
+            world = transforms[target.part_index]
+            lo, hi = query.bounds
+            world_lo, world_hi = _world_box(world, lo, hi)
+            if np.any(world_lo > body_hi) or np.any(world_hi < body_lo):
+                continue
+            idx = np.flatnonzero(np.all((vertices >= world_lo) & (vertices <= world_hi), axis=1))
+            if len(idx) == 0:
+                continue
+            local = transform_points(exact_math.inverse_affine(world), vertices[idx])
+            _, _, sign, face = query.query(local, float(np.linalg.norm(hi - lo)) + 1e-6)
+            inside[idx] |= (face >= 0) & (sign < 0)
+
+    @staticmethod
     def _query_piece(target, world, vertices, idx, dist, closest, inside, band, max_dist):
         """Merge one piece's closest points into the instance's running minimum (world units)."""
         scale = np.cbrt(abs(exact_math.determinant_3x3(world[:3, :3])))
@@ -166,10 +200,13 @@ class ContactAnnotator:
             limit = float(np.linalg.norm(hi - lo + 2 * band / scale)) + 1e-6
         else:
             limit = float(np.max(max_dist)) / scale + 1e-6
+            if not np.isfinite(limit):  # found inside with no piece within the band: the piece's size bounds it
+                limit = float(np.linalg.norm(hi - lo) + np.max(np.abs(local - (lo + hi) / 2))) * 2 + 1e-6
         c, d, sign, face = target.query.query(local, limit)
         found = face >= 0
         d_world = np.where(found, d * scale, np.inf)
-        inside[idx] |= found & (sign < 0)
+        if target.inside_query is None:  # else the welded component's test (_inside_welded)
+            inside[idx] |= found & (sign < 0)
         better = d_world < dist[idx]
         dist[idx[better]] = d_world[better]
         closest[idx[better]] = transform_points(world, c[better])
@@ -181,9 +218,26 @@ def _world_box(world, lo, hi):
 
 
 def _components(vertices, faces):
-    """(vertices, faces) of each connected piece of a mesh."""
+    """Each connected piece of a mesh as ((vertices, faces), (key, welded)): `welded` is the
+    (vertices, faces) of the component it belongs to once coincident vertices are welded, when
+    that joins it to other pieces (else None); pieces of one welded component share its key."""
     import trimesh
 
     mesh = trimesh.Trimesh(vertices, faces, process=False)
-    pieces = mesh.split(only_watertight=False) if len(faces) > 1 else [mesh]
-    return [(np.asarray(m.vertices), np.asarray(m.faces)) for m in pieces] or [(vertices, faces)]
+    if len(faces) <= 1:
+        return [((np.asarray(vertices), np.asarray(faces)), (0, None))]
+    labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(faces))
+    welded = mesh.copy()
+    welded.merge_vertices(merge_tex=True, merge_norm=True)  # keeps the face order
+    welded_labels = trimesh.graph.connected_component_labels(welded.face_adjacency, node_count=len(faces))
+    pieces_per_weld = {w: len(set(labels[welded_labels == w])) for w in np.unique(welded_labels)}
+    out = []
+    for label in np.unique(labels):
+        piece = mesh.submesh([np.flatnonzero(labels == label)], append=True)
+        w = welded_labels[np.flatnonzero(labels == label)[0]]
+        joined = None
+        if pieces_per_weld[w] > 1:
+            component = welded.submesh([np.flatnonzero(welded_labels == w)], append=True)
+            joined = (np.asarray(component.vertices), np.asarray(component.faces))
+        out.append(((np.asarray(piece.vertices), np.asarray(piece.faces)), (int(w), joined)))
+    return out

@@ -108,3 +108,21 @@ def test_demo_contacts_are_plausible(demo_assembler):
     body = demo_assembler.body(0)
     touching = body.vertices[result.instance == floor]
     assert touching[:, 2].max() < 0.03
+
+
+def test_inside_a_box_of_unwelded_faces_is_contact(tmp_path):
+    """B.6 (i): a vertex inside an object's mesh is in contact. The demo's floor is a closed
+    6 x 6 x 0.1 m box; here its faces share no vertices (as OBJ exports may split them), so
+    unwelded it is open pieces, none enclosing anything alone. Feet 0.7-4.3 mm into it were not in contact; a vertex
+    deeper than the band gets its exact depth too."""
+    box = trimesh.creation.box(extents=[6, 6, 0.1])
+    box.apply_translation([0, 0, -0.05])
+    unwelded = trimesh.Trimesh(box.vertices[box.faces].reshape(-1, 3), np.arange(36).reshape(12, 3), process=False)
+    annotator = ContactAnnotator(_assembler(tmp_path, {"floor": unwelded}), ContactConfig(distance_threshold=0.02))
+    assert len(annotator.targets) == 12 and annotator.targets[0].inside_query is not None  # open pieces, one welded box
+    points = np.array([[0.3, 0.2, -0.0007], [0.3, 0.2, -0.0043], [1.0, -2.0, -0.05], [0.3, 0.2, 0.01],
+                       [0.3, 0.2, 0.05]])
+    normals = np.tile([0, 0, 1.0], (len(points), 1))  # pointing away from the floor, as a sole's do
+    result = annotator.label(points, normals, 0)
+    assert result.contact.tolist() == [True, True, True, False, False]
+    np.testing.assert_allclose(result.signed_distance[:3], [-0.0007, -0.0043, -0.05], atol=1e-5)
