@@ -323,7 +323,7 @@ def main(argv=None):
     import signal
 
     from scenes.errors import InputError
-    from scenes.io_utils import check_output_folder, remove_active_temporaries
+    from scenes.io_utils import check_output_folder, remove_active_temporaries, remove_if_holds_no_files
     from scenes.engines.mitsuba_runtime import BackendError
 
     args = build_parser().parse_args(argv)
@@ -332,12 +332,16 @@ def main(argv=None):
 
     previous = {sig: signal.signal(sig, _on_stop_signal) for sig in (signal.SIGTERM, signal.SIGINT)} \
         if _main_thread() else {}
+    out = getattr(args, "out", None)
+    created = out is not None and not Path(out).exists()  # a folder this command makes, and may remove
     try:
-        if getattr(args, "out", None) is not None and args.command not in ("check", "preview", "export", "export-coco"):
-            check_output_folder(args.out)
+        if out is not None and args.command not in ("check", "preview", "export", "export-coco"):
+            check_output_folder(out)
         return args.func(args) or 0
     except (InputError, BackendError) as exc:
         print(f"hsi-render: error: {exc}", file=sys.stderr)
+        if created:
+            remove_if_holds_no_files(out)
         return EXIT_BAD_INPUT
     except OSError as exc:  # full disk, permissions, a path that is a folder: one line, no traceback
         where = f" ({exc.filename})" if exc.filename else ""

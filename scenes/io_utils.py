@@ -134,6 +134,16 @@ def inside(root, path, *, file=None, field=None):
     return path_r
 
 
+def remove_if_holds_no_files(path):
+    """Remove a folder this command created if bad input stopped it before any file was written
+    (empty sub-folders aside): a failed command leaves nothing behind."""
+    import shutil
+
+    path = Path(path)
+    if path.is_dir() and not any(p.is_file() or p.is_symlink() for p in path.rglob("*")):
+        shutil.rmtree(path, ignore_errors=True)
+
+
 def check_output_folder(path, field="--out"):
     """The output folder can be created and written (checked before any work)."""
     path = Path(path)

@@ -330,6 +330,17 @@ def test_bad_camera_files(tmp_path, capsys, case, K, m, size, needle):
     cam = _camera(tmp_path, *size, K=K, m=m)
     status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", "--camera", cam, "--quiet")
     _assert_one_line(status, err, "cam.json", needle)
+    assert not (tmp_path / "out").exists()  # the folder the command made for nothing is gone
+
+
+def test_failed_command_keeps_a_folder_it_did_not_make(tmp_path, capsys):
+    d, data = _base(tmp_path)
+    write_yaml(d / "s.yaml", data)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "mine.txt").write_text("the user's")
+    cam = _camera(tmp_path, 16, 12, K=np.zeros((3, 3)))
+    status, _ = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", "--camera", cam, "--quiet")
+    assert status == 2 and (tmp_path / "out" / "mine.txt").read_text() == "the user's"
 
 
 def test_output_folder_that_is_a_file(tmp_path, capsys):

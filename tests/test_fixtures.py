@@ -299,3 +299,20 @@ def test_open_partnet_parts_are_one_warning_line_per_instance(tmp_path, caplog):
     lines = [r.getMessage() for r in caplog.records if "watertight" in r.getMessage()]
     assert len(first.non_watertight) > 20 and len(lines) == 1
     assert lines[0].startswith(f"cabinet: {len(first.non_watertight)} of {len(assembler.instance('cabinet').parts)} part(s)")
+
+
+def test_exclude_patterns_that_match_nothing_or_everything(tmp_path, caplog):
+    """On the Draco kitchen: a pattern matching no node is a warning naming it (a typo would
+    otherwise silently keep the character); one leaving no node is an error saying so."""
+    import logging
+
+    from scenes.errors import InputError
+    from scenes.sequence.manifest import load_sequence
+
+    with caplog.at_level(logging.WARNING):
+        seq = load_sequence(_draco_manifest(tmp_path, exclude=("CC_Base_Body", "CC_Base_Bdoy*")))
+    assert len(seq.instances) == 15 and "'CC_Base_Bdoy*' matches none" in caplog.text
+    assert "'CC_Base_Body' matches" not in caplog.text
+    with pytest.raises(InputError, match="leaves none of its 16 node") as info:
+        load_sequence(_draco_manifest(tmp_path, exclude=("*",)))
+    assert "test.glb" in str(info.value) and "no triangles" not in str(info.value)

@@ -147,6 +147,18 @@ def _node_transform(graph, node):
     return matrix
 
 
+def _check_exclude(nodes, exclude, path):
+    """A pattern that matches no node is most likely a typo (a warning naming it); one list that
+    leaves no node is an error saying so, not that the file is empty."""
+    for pattern in exclude:
+        if not any(fnmatch(node, pattern) for node in nodes):
+            log.warning("%s: exclude pattern '%s' matches none of its %d node(s) (e.g. %s)", path, pattern,
+                        len(nodes), ", ".join(sorted(nodes)[:3]))
+    if exclude and nodes and all(any(fnmatch(node, p) for p in exclude) for node in nodes):
+        raise InputError(f"exclude {list(exclude)} leaves none of its {len(nodes)} node(s)", file=path,
+                         field="exclude")
+
+
 def load_mesh_parts(path, up="z", exclude=()) -> list[MeshPart]:
     """All mesh parts of a file, each with its node transform (scene-graph placement), z-up.
     exclude: fnmatch patterns on node names to leave out."""
@@ -167,7 +179,9 @@ def load_mesh_parts(path, up="z", exclude=()) -> list[MeshPart]:
     parts = []
     # glTF is y-up by definition; other files say so in the manifest (`up: y`).
     axis_fix = Y_UP_TO_Z_UP if (up == "y" or path.suffix.lower() in (".glb", ".gltf")) else np.eye(4)
-    for node_name in scene.graph.nodes_geometry:
+    nodes = list(scene.graph.nodes_geometry)
+    _check_exclude(nodes, exclude, path)
+    for node_name in nodes:
         if any(fnmatch(node_name, pattern) for pattern in exclude):
             continue
         geometry_name = scene.graph.transforms.node_data[node_name]["geometry"]
