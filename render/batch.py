@@ -231,6 +231,13 @@ def _prepare(unit, out_dir, settings):
         write_plan(seq_dir, plan, assembler, plot=True)
     write_json(seq_dir / "camera.json", cameras_json(cameras))
     write_json(seq_dir / "labels.json", assembler.sequence.labels())
+    depth_range = None
+    if "depth" in settings.passes:  # the chunks' renderers find the same range (a function of the cameras)
+        from . import writers
+        from .renderer import sequence_depth_range
+
+        depth_range = sequence_depth_range(assembler.ray_scenes(settings.variant), cameras)
+        writers.write_depth_legend(seq_dir / "preview" / "depth_legend.png", depth_range)
     if assembler.sequence.human is not None:
         annotate_sequence(assembler, seq_dir, cameras, variant=settings.variant, progress=False)
     from .denoise import Denoiser
@@ -240,6 +247,7 @@ def _prepare(unit, out_dir, settings):
     write_json(seq_dir / "meta.json", {"variant": settings.variant, "spp": settings.spp, "seed": settings.seed,
                                        "denoise": denoise, "variation_drawn": drawn, "spp_auto": spp_auto,
                                        "resolution": [settings.width, settings.height],
+                                       "depth_preview_range_m": None if depth_range is None else list(depth_range),
                                        "passes": list(settings.passes), "frames": assembler.frames})
     return assembler.frames
 

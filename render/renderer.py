@@ -121,6 +121,31 @@ def _offset_principal(camera, settings):
     return PinholeCamera(K, camera.world_to_camera, camera.width, camera.height)
 
 
+DEPTH_RANGE_CAMERAS = 8     # cameras of a sequence sampled for its depth previews' scale
+DEPTH_RANGE_RAYS = (32, 24)  # rays per sampled camera
+
+
+def sequence_depth_range(ray_scenes, cameras):
+    """(0, far) metres for a sequence's depth previews: far is the largest 99th percentile of
+    planar depth over a few of its cameras, cast at low resolution against the static scene (a
+    room's far walls). A function of the sequence and its cameras only, so every process and
+    chunk colours a distance alike."""
+    from scenes.pinhole import resized
+
+    frames = sorted(cameras)
+    picked = frames[:: max(1, len(frames) // DEPTH_RANGE_CAMERAS)][:DEPTH_RANGE_CAMERAS]
+    far = 0.0
+    for t in picked:
+        camera = resized(cameras[t], *DEPTH_RANGE_RAYS)
+        origin, dirs, cos_z = camera.pixel_rays()
+        hit = ray_scenes.first_hit_static(np.broadcast_to(origin, dirs.shape), dirs, 1e4)
+        depth = hit[np.isfinite(hit)] * cos_z[np.isfinite(hit)]
+        if len(depth):
+            far = max(far, float(np.percentile(depth, 99)))
+    far = float(np.ceil(far * 10) / 10) if far > 0 else 10.0  # tenths of a metre: a readable legend
+    return (0.0, far)
+
+
 class FrameRenderer:
     """Builds the Mitsuba scene once; renders frames into files by parameter updates."""
 
@@ -158,6 +183,7 @@ class FrameRenderer:
         self._writer = ThreadPoolExecutor(max_workers=2, thread_name_prefix="hsi-writer")
         self._pending = []
         self._view_cameras = {}  # view -> {frame: camera}: flow projects into the neighbours' (set_cameras)
+        self.depth_range = {}    # view -> (near, far) metres of its depth previews (set_cameras)
         self._rgb_frame = None  # the frame the path-tracing scene was last updated to
         self._flow = bool(passes & {"flow", "scene_flow"})  # the hits stay on the device for these
         self.motion = self._flow or "amodal" in passes
@@ -182,8 +208,11 @@ class FrameRenderer:
             self._recorder = InstanceRecorder(assembler, self.ray_scenes, self._amodal_static)
 
     def set_cameras(self, cameras, view=0):
-        """{frame: camera} of a view: flow projects into the cameras of t-1 and t+1."""
+        """{frame: camera} of a view: flow projects into the cameras of t-1 and t+1; the depth
+        previews take one colour scale from all of them."""
         self._view_cameras[view] = cameras
+        if "depth" in self.settings.passes:
+            self.depth_range[view] = sequence_depth_range(self.ray_scenes, cameras)
 
     def render(self, t, camera, vertex_contact=None, view=0, view_cameras=None):
         """One frame of one view. Multi-view: `view_cameras` lists every view's camera at t; the
@@ -277,12 +306,12 @@ class FrameRenderer:
 
     MAX_PENDING = 3
 
-    def write(self, out_dir, t, rgb, gt):
+    def write(self, out_dir, t, rgb, gt, view=0):
         """Queue the frame's files; returns the sRGB 8-bit image (or None without RGB)."""
         rgb8 = writers.encode_srgb8(rgb, self.settings.exposure) if rgb is not None else None
         while len(self._pending) >= self.MAX_PENDING:
             self._pending.pop(0).result()
-        self._pending.append(self._writer.submit(self._write_files, Path(out_dir), t, rgb, rgb8, gt))
+        self._pending.append(self._writer.submit(self._write_files, Path(out_dir), t, rgb, rgb8, gt, view))
         return rgb8
 
     def flush(self):
@@ -290,7 +319,7 @@ class FrameRenderer:
         while self._pending:
             self._pending.pop(0).result()
 
-    def _write_files(self, out_dir, t, rgb, rgb8, gt):
+    def _write_files(self, out_dir, t, rgb, rgb8, gt, view=0):
         t0 = time.perf_counter()
         s = self.settings
         name = f"{t:06d}"
@@ -305,7 +334,8 @@ class FrameRenderer:
         if rgb8 is not None:
             writers.write_png(out_dir / "rgb" / f"{name}.png", rgb8)
         if "depth" in s.passes:
-            writers.write_png(out_dir / "preview" / "depth" / f"{name}.png", writers.depth_preview(gt.depth))
+            writers.write_png(out_dir / "preview" / "depth" / f"{name}.png",
+                              writers.depth_preview(gt.depth, self.depth_range.get(view)))
         if "instance" in s.passes:
             writers.write_png(out_dir / "preview" / "instance" / f"{name}.png", writers.id_palette(gt.instance))
         if "contact" in s.passes:
@@ -353,6 +383,7 @@ def render_meta(settings, frames, renderer, timings, drawn, spp_auto, **extra):
         "versions": _versions(), "variant": settings.variant, "spp": settings.spp, "seed": settings.seed,
         "max_depth": settings.max_depth, "resolution": [settings.width, settings.height],
         "film": film_meta(settings.rfilter),
+        "depth_preview_range_m": list(renderer.depth_range[0]) if 0 in renderer.depth_range else None,
         "passes": list(settings.passes), "frames": [frames[0], frames[-1]] if frames else [],
         **extra, "timings": timings, "denoise": renderer.denoiser.describe(),
         "variation_drawn": drawn, "spp_auto": spp_auto,
@@ -411,6 +442,8 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
                                      progress=settings.progress)
     renderer = FrameRenderer(assembler, settings)
     renderer.set_cameras(cameras)
+    if "depth" in settings.passes:
+        writers.write_depth_legend(out_dir / "preview" / "depth_legend.png", renderer.depth_range[0])
     write_json(out_dir / "labels.json", assembler.sequence.labels())
     write_json(out_dir / "camera.json", cameras_json({t: cameras[t] for t in frames}))
     video = []

@@ -125,6 +125,9 @@ def render_views(assembler, out_dir, settings, views, frames, drawn=None, annota
     write_json(out_dir / "labels.json", labels)
     for view, name in enumerate(names):
         renderer.set_cameras(cameras[name], view)
+        if "depth" in settings.passes:
+            writers.write_depth_legend(out_dir / "views" / name / "preview" / "depth_legend.png",
+                                       renderer.depth_range[view])
         write_json(out_dir / "views" / name / "labels.json", labels)
         write_json(out_dir / "views" / name / "camera.json", cameras_json({t: cameras[name][t] for t in frames}))
     video = {name: [] for name in names}
@@ -139,7 +142,7 @@ def render_views(assembler, out_dir, settings, views, frames, drawn=None, annota
             rgb, gt = renderer.render(t, frame_cameras[view], None if contacts is None else contacts[t], view=view,
                                       view_cameras=frame_cameras)
             per_view_rgb[name].append(renderer.timings.rgb[before])
-            rgb8 = renderer.write(out_dir / "views" / name, t, rgb, gt)
+            rgb8 = renderer.write(out_dir / "views" / name, t, rgb, gt, view)
             if rgb8 is not None and settings.video:
                 video[name].append(rgb8)
     renderer.flush()
@@ -155,7 +158,9 @@ def render_views(assembler, out_dir, settings, views, frames, drawn=None, annota
     timings = {"camera_plan_s": plan_s, **renderer.timings.summary(),
                "rgb_per_view_mean_s": {n: float(np.mean(v)) if v else 0.0 for n, v in per_view_rgb.items()},
                "scene_update_per_frame_mean_s": float(np.sum(renderer.timings.rgb_update) / max(len(frames), 1))}
-    meta = render_meta(settings, frames, renderer, timings, drawn, spp_auto, views=[v.model_dump() for v in views])
+    meta = render_meta(settings, frames, renderer, timings, drawn, spp_auto, views=[v.model_dump() for v in views],
+                       depth_preview_range_m_per_view={name: list(renderer.depth_range[v])
+                                                       for v, name in enumerate(names) if v in renderer.depth_range})
     write_json(out_dir / "meta.json", meta)
     for name in names:  # each view folder stands alone (check, export-coco)
         write_json(out_dir / "views" / name / "meta.json", {**meta, "view": name})

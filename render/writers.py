@@ -84,41 +84,87 @@ def write_png(path, image_u8, compress_level=1):
         Image.fromarray(image_u8).save(tmp, format="PNG", compress_level=compress_level)
 
 
-def _palette_colours(count):
-    """Stable distinct colours for ids 0..count-1 (0 = black), from a multiplicative hash."""
-    ids = np.arange(count, dtype=np.uint64)
-    h = (ids * np.uint64(2654435761)) & np.uint64(0xFFFFFF)
-    rgb = np.stack([(h >> np.uint64(16)) & np.uint64(255), (h >> np.uint64(8)) & np.uint64(255),
-                    h & np.uint64(255)], -1).astype(np.uint8)
-    rgb = (rgb // 2 + 96).astype(np.uint8)
-    rgb[0] = 0
+PALETTE_WINDOW = 8  # ids this close (numbered together: parts of a room, objects side by side) stay apart
+_PALETTE = None
+
+
+def palette_colours(count):
+    """Stable colours for ids 0..count-1 (0 = black). Each id's colour is the candidate (an HSV
+    grid of 216 vivid and muted colours) farthest, in CIE Lab (colour-science), from the colours
+    of the PALETTE_WINDOW ids before it: ids of neighbouring objects never look alike (the old
+    hash palette put ids within 8 of each other at ΔE2000 4.5). The same table serves the
+    instance previews and the viewer."""
+    global _PALETTE
+    if _PALETTE is None or len(_PALETTE) < count:
+        _PALETTE = _greedy_palette(max(count, 1024))
+    return _PALETTE[:count]
+
+
+def _greedy_palette(count):
+    import colour
+    from matplotlib.colors import hsv_to_rgb
+
+    h, s_, v = np.meshgrid(np.arange(24) / 24, (1.0, 0.7, 0.45), (1.0, 0.8, 0.6), indexing="ij")
+    candidates = hsv_to_rgb(np.stack([h.ravel(), s_.ravel(), v.ravel()], -1))
+    lab = colour.XYZ_to_Lab(colour.sRGB_to_XYZ(candidates))
+    chosen = [0]
+    for _ in range(count - 2):
+        recent = lab[chosen[-PALETTE_WINDOW:]]
+        distance = np.linalg.norm(lab[:, None] - recent[None], axis=2).min(axis=1)
+        chosen.append(int(np.argmax(distance)))
+    rgb = np.zeros((count, 3), np.uint8)
+    rgb[1:] = (candidates[chosen] * 255 + 0.5).astype(np.uint8)
     return rgb
 
 
 def id_palette(ids):
     """(H, W) ids -> (H, W, 3) uint8 colours, via a lookup table."""
     ids = np.asarray(ids)
-    return _palette_colours(int(ids.max()) + 1 if ids.size else 1)[ids]
+    return palette_colours(int(ids.max()) + 1 if ids.size else 1)[ids]
 
 
 _TURBO_LUT = None
 
 
-def depth_preview(depth):
-    """Turbo colour map (near = red), 1st–99th percentile range; black where nothing is hit."""
+def depth_preview(depth, depth_range=None):
+    """Turbo colour map (near = red) over depth_range (near, far) metres, the same for a whole
+    sequence (sequence_depth_range) so a distance keeps its colour; without one, the frame's
+    1st–99th percentiles. Black where nothing is hit."""
+    lut = _turbo_lut()
+    finite = np.isfinite(depth)
+    out = np.zeros(depth.shape + (3,), np.uint8)
+    if finite.any():
+        values = depth[finite]
+        lo, hi = depth_range if depth_range is not None else np.percentile(values[::7], [1, 99])
+        index = np.clip((values - lo) * (255.0 / max(hi - lo, 1e-6)), 0, 255).astype(np.uint8)
+        out[finite] = lut[index]
+    return out
+
+
+def _turbo_lut():
     global _TURBO_LUT
     if _TURBO_LUT is None:
         from matplotlib import colormaps
 
         _TURBO_LUT = (colormaps["turbo"](np.linspace(1, 0, 256))[:, :3] * 255).astype(np.uint8)
-    finite = np.isfinite(depth)
-    out = np.zeros(depth.shape + (3,), np.uint8)
-    if finite.any():
-        values = depth[finite]
-        lo, hi = np.percentile(values[::7], [1, 99])  # a preview: a subsample sets the range
-        index = np.clip((values - lo) * (255.0 / max(hi - lo, 1e-6)), 0, 255).astype(np.uint8)
-        out[finite] = _TURBO_LUT[index]
-    return out
+    return _TURBO_LUT
+
+
+def write_depth_legend(path, depth_range):
+    """The depth previews' colour scale with its metres, as a PNG beside them."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap, Normalize
+
+    fig, ax = plt.subplots(figsize=(4.0, 0.8), dpi=100)
+    fig.subplots_adjust(bottom=0.55, top=0.9, left=0.05, right=0.95)
+    mappable = plt.cm.ScalarMappable(Normalize(*depth_range), ListedColormap(_turbo_lut() / 255.0))
+    fig.colorbar(mappable, cax=ax, orientation="horizontal").set_label("depth (m)")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
 
 
 _HUE_LUT = None

@@ -210,3 +210,43 @@ def test_albedo_is_the_diffuse_reflectance(tmp_path):
     cam = PinholeCamera(intrinsics_from_fov(W, H, 70), look_at([0, 0, 0], [1, 0, 0]), W, H)
     _, gt = _renderer(assembler, passes=("albedo", "instance")).render(0, cam)
     np.testing.assert_allclose(gt.albedo.reshape(-1, 3), np.tile([0.2, 0.4, 0.6], (W * H, 1)), atol=1e-6)
+
+
+def test_depth_previews_share_one_scale_with_a_legend(rendered_demo):
+    """A distance keeps its colour across the sequence: every frame's preview is the depth
+    channel through the one range meta.json records (not each frame's own percentiles)."""
+    from PIL import Image
+
+    from render.writers import depth_preview
+
+    meta = json.loads((rendered_demo / "meta.json").read_text())
+    near, far = meta["depth_preview_range_m"]
+    assert near == 0.0 and 2.0 < far < 12.0  # the demo room seen from inside
+    assert (rendered_demo / "preview" / "depth_legend.png").is_file()
+    own = []
+    for frame in ("000000", "000026"):
+        depth = read_exr(rendered_demo / "exr" / f"{frame}.exr")["depth.Z"]
+        png = np.asarray(Image.open(rendered_demo / "preview" / "depth" / f"{frame}.png"))
+        np.testing.assert_array_equal(png, depth_preview(depth, (near, far)))
+        own.append(depth_preview(depth))
+    assert not np.array_equal(own[0], depth_preview(read_exr(rendered_demo / "exr" / "000000.exr")["depth.Z"],
+                                                    (near, far)))  # per-frame scaling would differ
+
+
+def test_instance_palette_tells_neighbouring_ids_apart():
+    """Ids numbered together (the parts of a room, objects side by side) get colours far apart:
+    any two ids within 8 of each other differ by at least ΔE2000 15 (the old hash palette: 4.5,
+    near-identical); 0 stays black; the table is stable."""
+    import warnings
+
+    import colour
+
+    from render.writers import palette_colours
+
+    colours = palette_colours(257)
+    assert (colours[0] == 0).all() and np.array_equal(palette_colours(20), colours[:20])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lab = colour.XYZ_to_Lab(colour.sRGB_to_XYZ(colours[1:] / 255.0))
+        near = min(colour.delta_E(lab[i], lab[i + k], method="CIE 2000") for k in range(1, 9) for i in range(256 - k))
+    assert near >= 15
