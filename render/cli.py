@@ -11,17 +11,21 @@ EXIT_BAD_INPUT = 2
 EXIT_SIGTERM, EXIT_SIGINT = 143, 130
 
 
-DENOISED_SPP = 8  # denoised, 8 spp reaches about the error of 1024 raw spp on the demo (bench/RESULTS.md)
+# Denoised defaults, each the smallest spp whose frame reaches the error of a raw 1024-spp one at
+# that command's own resolution (bench default_spp, bench/RESULTS.md): the demo's frame 60 at
+# 320x240 needs 8 (0.89x; 4 spp: 1.59x), a 640x480 preview 4 (0.96x).
+DENOISED_SPP = 8
+PREVIEW_DENOISED_SPP = 4
 
 
-def _add_render_options(p, spp=64, res=(640, 480)):
-    """spp: the default without denoising (--denoise none); denoised frames default to DENOISED_SPP."""
-    p.set_defaults(default_res=res, raw_spp=spp)
+def _add_render_options(p, spp=64, res=(640, 480), denoised_spp=DENOISED_SPP):
+    """spp: the default without denoising (--denoise none); denoised frames default to denoised_spp."""
+    p.set_defaults(default_res=res, raw_spp=spp, denoised_spp=denoised_spp)
     p.add_argument("--res", type=v.resolution, default=None,
                    help=f"WxH (default: a --camera file's own size, else {res[0]}x{res[1]}); a camera "
                         "file of another size is rescaled to it")
     p.add_argument("--spp", type=v.spp_value, default=None,
-                   help=f"samples per pixel for RGB (default: {DENOISED_SPP} denoised, {spp} with --denoise none), or "
+                   help=f"samples per pixel for RGB (default: {denoised_spp} denoised, {spp} with --denoise none), or "
                         "'auto' (with --target-error: a per-sequence pilot picks it)")
     p.add_argument("--target-error", type=v.finite_float(0.0, inclusive=False), default=None, metavar="E",
                    help="--spp auto: the relative MSE the (denoised) frame must reach")
@@ -65,7 +69,7 @@ def _settings(args, passes=None):
         raise InputError("--spp auto and --target-error E go together", field="--spp")
     spp = args.spp
     if spp is None:
-        spp = DENOISED_SPP if args.denoise != "none" else args.raw_spp
+        spp = args.denoised_spp if args.denoise != "none" else args.raw_spp
     elif spp == "auto":
         spp = 16  # replaced by the pilot's choice
     return RenderSettings(width=w, height=h, explicit_resolution=args.res is not None, spp=spp,
@@ -260,7 +264,7 @@ def build_parser():
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
     p.add_argument("--frame", type=v.int_at_least(0), required=True)
     p.add_argument("--out", required=True, type=Path)
-    _add_render_options(p, spp=16)
+    _add_render_options(p, spp=16, denoised_spp=PREVIEW_DENOISED_SPP)
     p.set_defaults(func=cmd_preview)
 
     p = sub.add_parser("export-coco", help="a render/batch output as COCO instances (RLE masks, boxes, keypoints)")

@@ -245,6 +245,12 @@ def test_denoising_is_the_default_with_fewer_samples(demo_manifest):
     raw = _settings(parser.parse_args(["render", str(demo_manifest), "--out", "o", "--denoise", "none"]))
     assert (default.denoise, default.spp) == ("oidn", 8)
     assert (raw.denoise, raw.spp) == ("none", 64)
+    # demo and preview: the spp bench default_spp measured at their own resolution
+    demo = _settings(parser.parse_args(["demo", "--out", "o"]))
+    preview = _settings(parser.parse_args(["preview", str(demo_manifest), "--frame", "0", "--out", "p.png"]))
+    assert (demo.spp, demo.width, preview.spp, preview.width) == (8, 320, 4, 640)
+    film = _settings(parser.parse_args(["render", str(demo_manifest), "--out", "o", "--film", "gaussian"]))
+    assert film.rfilter == "gaussian" and default.rfilter == raw.rfilter == "box"
 
 
 def test_every_frame_gets_exactly_the_samples_asked_for(demo_manifest):
