@@ -209,7 +209,19 @@ def cmd_augment(args):
         print(f"{event['joint']} frames {event['frames'][0]}-{event['frames'][1]}: "
               f"{event['distance_before_ik_m']['max'] * 100:.1f} cm -> {event['distance_after_ik_m']['max'] * 100:.1f} cm "
               f"from target")
+    kept = report["contact_kept"]
+    rule = sum(e["frames_meeting_rule"] for e in kept["events"])
+    frames = sum(e["event_frames"] for e in kept["events"])
+    print(f"contact kept: {kept['kept_fraction'] * 100:.0f} % of the original hand-contact vertices; "
+          f"{rule}/{frames} event frames meet the 3-vertex rule")
+    for miss in report["unreached"]:
+        print(f"{miss['joint']} ({miss['role']}): up to {miss['max_distance_m'] * 100:.1f} cm off in "
+              f"{len(miss['frames'])} frame(s)")
     print(f"wrote {manifest} (+ augment_report.json, augment_steps.png); {len(report['events'])} contact event(s)")
+    if args.strict and report["unreached"]:
+        print("hsi-render: augment --strict: IK left joints off their targets (see augment_report.json, "
+              "`unreached`)", file=sys.stderr)
+        return 1
 
 
 def build_parser():
@@ -253,6 +265,8 @@ def build_parser():
     p.add_argument("--scale", type=v.scale, default=1.0, help="uniform factor or sx,sy,sz")
     p.add_argument("--replace", type=v.existing_path, default=None, help="replacement mesh of the same class")
     p.add_argument("--window", type=v.int_at_least(1), default=30, help="W of A3, frames")
+    p.add_argument("--strict", action="store_true",
+                   help="exit 1 when IK leaves a wrist more than 5 mm off its target (or the other wrist off its place)")
     p.add_argument("--out", required=True, type=Path)
     p.set_defaults(func=cmd_augment)
 

@@ -48,12 +48,40 @@ def test_ik_brings_the_wrist_within_a_centimetre(body_model):
     wrist = JOINT_INDEX["right_wrist"]
     before = effector_positions(body_model, params)
     goal = before[:, wrist] + np.array([0.06, 0.08, -0.05])
-    body_pose = solve_ccd(body_model, params, {"right_wrist": goal}, iterations=30)
+    body_pose = solve_ccd(body_model, params, {"right_wrist": goal}, iterations=30, use_spine=False)
     after = effector_positions(body_model, params, body_pose)
     assert np.linalg.norm(after[:, wrist] - goal, axis=1).max() < 0.01
     # Joints off the right arm's chain stay where they were.
     left = JOINT_INDEX["left_wrist"]
     np.testing.assert_allclose(after[:, left], before[:, left], atol=1e-6)
+
+
+def test_a_target_beyond_the_arm_is_reached_with_the_spine(body_model):
+    """A wrist target past the arm's reach: the arm alone stops centimetres short; with the
+    spine in the chain for those frames it gets there, the other hand held where it was."""
+    frames = 3
+    rng = np.random.default_rng(1)
+    params = {"global_orient": np.zeros((frames, 3)), "body_pose": rng.normal(size=(frames, 63)) * 0.05,
+              "left_hand_pose": np.zeros((frames, 45)), "right_hand_pose": np.zeros((frames, 45)),
+              "transl": np.zeros((frames, 3)), "betas": np.zeros(10)}
+    wrist, shoulder, left = (JOINT_INDEX[n] for n in ("right_wrist", "right_shoulder", "left_wrist"))
+    before = effector_positions(body_model, params)
+    reach = np.linalg.norm(before[:, wrist] - before[:, shoulder], axis=1).max()
+    outward = before[:, wrist] - before[:, shoulder]
+    goal = before[:, shoulder] + outward / np.linalg.norm(outward, axis=1, keepdims=True) * (reach + 0.12)
+    arm_only = effector_positions(body_model, params, solve_ccd(body_model, params, {"right_wrist": goal},
+                                                                use_spine=False))
+    assert np.linalg.norm(arm_only[:, wrist] - goal, axis=1).min() > 0.05  # out of the arm's reach
+    spine = effector_positions(body_model, params, solve_ccd(body_model, params, {"right_wrist": goal}))
+    assert np.linalg.norm(spine[:, wrist] - goal, axis=1).max() < 0.002
+    # Both arms stretched sideways: the left one cannot stay where it was; that is reported.
+    from annotate.augment.pipeline import unreached_joints
+
+    missed = unreached_joints({"right_wrist": goal}, before, spine)
+    assert [(m["joint"], m["role"]) for m in missed] == [("left_wrist", "held")]
+    arm_missed = unreached_joints({"right_wrist": goal}, before, arm_only)
+    assert [(m["joint"], m["role"], m["frames"]) for m in arm_missed] == [("right_wrist", "target", [0, 1, 2])]
+    assert arm_missed[0]["max_distance_m"] > 0.05
 
 
 def test_ik_keeps_the_hands_world_orientation(body_model):

@@ -316,3 +316,31 @@ def test_exclude_patterns_that_match_nothing_or_everything(tmp_path, caplog):
     with pytest.raises(InputError, match="leaves none of its 16 node") as info:
         load_sequence(_draco_manifest(tmp_path, exclude=("*",)))
     assert "test.glb" in str(info.value) and "no triangles" not in str(info.value)
+
+
+def test_augment_reports_what_ik_could_not_do_and_strict_fails_on_it(demo_manifest, tmp_path, capsys, caplog):
+    """The real kitchen chair carried in the right hand. At 0.8 the wrist reaches its target
+    (where the arm alone cannot, the spine joins the chain). At 0.4 the other hand cannot stay where it was: a warning names the joint and the
+    frames, the report lists it, and --strict exits 1. The kept contact is the fraction of the
+    original contact vertices, printed beside the 3-vertex rule."""
+    import json
+    import logging
+
+    from render.cli import main
+    from tests.carried_chair import write_carried_chair
+
+    sequence = write_carried_chair(demo_manifest, TRUMANS / "objects" / "kitchen_chair_1.obj", tmp_path / "seq",
+                                   frames=8, start=30)
+    assert main(["augment", str(sequence), "--object", "chair", "--scale", "0.8", "--strict",
+                 "--out", str(tmp_path / "reach")]) == 0
+    report = json.loads((tmp_path / "reach" / "augment_report.json").read_text())
+    assert report["unreached"] == [] and report["contact_kept"]["kept_fraction"] >= 0.95
+    assert "% of the original hand-contact vertices" in capsys.readouterr().out
+    with caplog.at_level(logging.WARNING):
+        status = main(["augment", str(sequence), "--object", "chair", "--scale", "0.4", "--strict",
+                       "--out", str(tmp_path / "far")])
+    assert status == 1 and "--strict" in capsys.readouterr().err
+    report = json.loads((tmp_path / "far" / "augment_report.json").read_text())
+    assert [(m["joint"], m["role"]) for m in report["unreached"]] == [("left_wrist", "held")]
+    assert report["unreached"][0]["frames"] == list(range(8)) and report["unreached"][0]["max_distance_m"] > 0.01
+    assert "left_wrist moved off its original position" in caplog.text and "(0-7)" in caplog.text

@@ -13,6 +13,7 @@
    corrects cannot arise between our separate chains).
 The output is a normal sequence (manifest + motion + the varied mesh) and a report.
 """
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +31,10 @@ from scenes.body.smplx_layout import JOINT_INDEX, PART_NAMES
 
 from . import offsets as off
 from .ik import effector_positions, solve_ccd
+
+REACH_TOLERANCE = 0.005  # m: an effector farther than this from where it should be is reported
+KEPT_WARNING = 0.9       # a kept-contact fraction below this is a warning
+log = logging.getLogger(__name__)
 
 EFFECTOR_PARTS = {"left_wrist": "left_hand", "right_wrist": "right_hand",
                   "left_ankle": "left_foot", "right_ankle": "right_foot"}
@@ -204,6 +209,11 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
                                             keep_orientation=keep_orientation)
     after = effector_positions(model, new_params)
     report = _report(events, tracks, targets, original, after, human.model_to_world, window)
+    report["unreached"] = unreached_joints(targets, original, after)
+    for miss in report["unreached"]:
+        log.warning("augment %s: %s %s by up to %.1f cm in %d frame(s) (%s)", object_name, miss["joint"],
+                    "misses its target" if miss["role"] == "target" else "moved off its original position",
+                    miss["max_distance_m"] * 100, len(miss["frames"]), _frame_ranges(miss["frames"]))
     # The new sequence: the original manifest with absolute asset paths, the varied mesh and motion.
     manifest = yaml.safe_load(seq_path.read_text())
     absolute_paths(manifest, seq_path.parent)
@@ -225,9 +235,34 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
     manifest_path = out_dir / "sequence.yaml"
     write_text(manifest_path, yaml.safe_dump(manifest, sort_keys=False))
     report["contact_kept"] = contact_kept(manifest_path, object_name, events)
+    kept = report["contact_kept"]["kept_fraction"]
+    if kept < KEPT_WARNING:
+        log.warning("augment %s: %.0f %% of the original hand-contact vertices are still in contact", object_name,
+                    kept * 100)
     write_json(out_dir / "augment_report.json", report)
     _plot(report, out_dir / "augment_steps.png")
     return manifest_path, report
+
+
+def unreached_joints(targets, original, after, tolerance=REACH_TOLERANCE):
+    """Where IK could not do what was asked, per joint: a targeted wrist farther than
+    `tolerance` from its target (role "target"), or the other wrist, which the spine's help
+    should leave in place, moved farther than that (role "held"). Distances in the model frame
+    (model_to_world is rigid). [{joint, role, frames, max_distance_m}]"""
+    out = []
+    for joint in sorted(set(targets) | {"left_wrist", "right_wrist"}):
+        j = JOINT_INDEX[joint]
+        wanted = targets[joint] if joint in targets else original[:, j]
+        distance = np.linalg.norm(after[:, j] - wanted, axis=1)
+        frames = np.flatnonzero(distance > tolerance)
+        if len(frames):
+            out.append({"joint": joint, "role": "target" if joint in targets else "held",
+                        "frames": frames.tolist(), "max_distance_m": float(distance[frames].max())})
+    return out
+
+
+def _frame_ranges(frames):
+    return ", ".join(f"{r[0]}" if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in _intervals(frames))
 
 
 def contact_kept(augmented_manifest, object_name, events, min_vertices=3):
