@@ -5,7 +5,8 @@ the demo's body walking through it, 320x240, denoised 8 spp (the default).
 
 Per scene: the emitter image's time and share of the RGB time (target <= 10 %), its casts and
 rays, the whole denoised RGB time, and raw 16 spp's RGB time in the same process (target: the
-default never slower). Times are medians over FRAMES frames after one warm-up frame."""
+default never slower), and OIDN `high` alone on the frame, the floor of any denoised default.
+Times are medians over FRAMES frames after one warm-up frame."""
 import time
 
 import numpy as np
@@ -64,7 +65,26 @@ def _measure(kind, width=320, height=240):
                               rays=rays[1:], emitter_pixel_fraction=float(np.mean(coverage)),
                               first_frame_emission_s=emission_s[0])
     out["default_over_raw16"] = out["default"]["rgb_s"] / out["raw16"]["rgb_s"]
+    # The floor: OIDN at `high` alone on this frame size (padded as the denoiser pads it); where it
+    # exceeds raw 16 spp's whole RGB time, no denoised default at `high` can be faster.
+    out["oidn_high_alone_s"] = _oidn_seconds(width, height)
+    out["oidn_high_alone_over_raw16"] = out["oidn_high_alone_s"] / out["raw16"]["rgb_s"]
     return out
+
+
+def _oidn_seconds(width, height):
+    import pyoidn
+
+    from render.denoise import BORDER
+
+    image = np.random.default_rng(0).random((height + 2 * BORDER, width + 2 * BORDER, 3)).astype(np.float32)
+    pyoidn.denoise(image, albedo=image, normal=image, hdr=True, quality="high", clean_aux=True)  # warm
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        pyoidn.denoise(image, albedo=image, normal=image, hdr=True, quality="high", clean_aux=True)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
 
 
 def run():
