@@ -35,14 +35,13 @@ MAX_EDGE_ROUNDS = 32  # each round follows an edge one pixel further (the demo's
 
 
 def _stratified(xs, ys, strata, rng):
-    """Jittered n x n positions inside each pixel (x, y) -> (pixel index, film x, film y)."""
+    """Jittered n x n positions inside each pixel (x, y) -> film x, film y, pixel by pixel."""
     n = int(round(np.sqrt(strata)))
     cells = (np.arange(n * n) % n, np.arange(n * n) // n)
-    jitter = rng.random((2, xs.size, n * n))
+    jitter = rng.random((2, xs.size, n * n), np.float32)
     fx = xs[:, None] + (cells[0][None, :] + jitter[0]) / n
     fy = ys[:, None] + (cells[1][None, :] + jitter[1]) / n
-    pixel = np.repeat(np.arange(xs.size), n * n)
-    return pixel, fx.ravel(), fy.ravel()
+    return fx.ravel(), fy.ravel()
 
 
 class _Emitters:
@@ -84,7 +83,7 @@ def _emitters_of(rgb_scene):
 
 def _emission_at(rgb_scene, view, film_x, film_y):
     """Radiance emitted towards the camera at the first hit of the rays through film positions
-    (pixels), and whether that hit is an emitter: (N, 3) float64, (N,) bool. One kernel, evaluated
+    (pixels), and whether that hit is an emitter: R, G, B (N,) float32 each, (N,) bool. One kernel, evaluated
     once (every output together), whose inputs are Dr.Jit-owned arrays and opaque values: the
     same compiled kernel serves every cast of every frame."""
     import drjit as dr
@@ -119,8 +118,7 @@ def _emission_at(rgb_scene, view, film_x, film_y):
             is_emitter |= on
         radiance = radiance * ray_weight
     dr.eval(radiance, is_emitter)
-    return (np.stack([np.asarray(radiance[c], np.float64) for c in range(3)], axis=1),
-            np.asarray(is_emitter, bool))
+    return [np.asarray(radiance[c]) for c in range(3)], np.asarray(is_emitter, bool)
 
 
 def emitter_pixels(gt) -> np.ndarray:
@@ -196,9 +194,11 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
                                                   (1, INTERIOR_SPP) + EDGE_STRATA), 1)
         if (needed > 1).any():
             cast([(needed == n, n) for n in (INTERIOR_SPP,) + EDGE_STRATA])
-    # Edges: every pixel of the band is probed with EDGE_STRATA[0]; those found partly covered
-    # get the strata their measured contrast needs, and their unprobed neighbours are probed in
-    # turn (the edge is followed), until no partly covered pixel is left unrefined.
+    # Edges: every pixel of the band is probed with EDGE_STRATA[0]. A probe can miss a sliver
+    # of an emitter (or of what is behind it) thinner than its strata, so every probed pixel
+    # next to an emitter, partly covered or not, then gets the strata its contrast needs; and
+    # the unprobed neighbours of partly covered pixels are probed in turn (the edge is followed),
+    # until nothing is left to refine.
     probe = EDGE_STRATA[0]
     batch = [(edge, probe)]
     for _ in range(MAX_EDGE_ROUNDS):
@@ -207,17 +207,20 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
         # A thin sliver of a light (a corner seen at a grazing angle) covers pixels whose
         # centres, and whose neighbours' centres, all miss it; one round goes one pixel further.
         follow = binary_dilation(partial.reshape(h, w), neighbourhood).ravel() & (strata_of < probe)
+        probed = strata_of >= probe
+        emitted = radiance.mean(1)
+        own_light = np.where(coverage > 0, emitted / np.maximum(coverage, 1e-12), 0.0)  # the emitter's radiance
+        light = np.where(coverage > 0, own_light, maximum_filter(own_light.reshape(h, w), size=3).ravel())
         if behind is not None:
-            emitted = radiance.mean(1)
-            light = emitted / np.maximum(coverage, 1e-12)  # the emitter's own radiance there
             pixel = emitted + (1 - coverage) * behind
-            needed = np.where(partial, strata_needed(np.abs(light - behind), pixel), 0)
+            needed = np.where(probed & (light > 0), strata_needed(np.abs(light - behind), pixel), 0)
         else:
-            needed = np.where(partial, BRIGHT_EDGE_SPP, 0)
+            needed = np.where(probed & (light > 0), BRIGHT_EDGE_SPP, 0)
         refine = needed > strata_of
+        follow &= ~refine
         if not (follow.any() or refine.any()):
             break
-        batch = [(follow, probe)] + [(refine & (needed == n), n) for n in EDGE_STRATA]
+        batch = [((follow & (n == probe)) | (refine & (needed == n)), n) for n in EDGE_STRATA]
     return radiance.reshape(h, w, 3).astype(np.float32)
 
 
@@ -231,21 +234,23 @@ def _textured_emitters(rgb_scene):
 
 def _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of):
     """Emission and emitter coverage of the pixels of each (flat mask, strata) in `batch`, in one
-    ray cast, written over what those pixels had (flat per-pixel arrays, updated in place)."""
-    flat, film_x, film_y, pixels = [], [], [], []
+    ray cast, written over what those pixels had (flat per-pixel arrays, updated in place).
+    Samples are laid out pixel by pixel, so each pixel's mean is a reshape and a sum."""
+    film_x, film_y, groups = [], [], []
     for mask, n in batch:
         index = np.flatnonzero(mask)
         ys, xs = np.divmod(index, rgb_scene.width)
-        pixel, fx, fy = _stratified(xs, ys, n, rng)
-        pixels.append(index)
-        flat.append(index[pixel])
+        fx, fy = _stratified(xs, ys, n, rng)
         film_x.append(fx)
         film_y.append(fy)
+        groups.append((index, n))
         strata_of[index] = n
-    flat, pixels = np.concatenate(flat), np.concatenate(pixels)
     values, hit = _emission_at(rgb_scene, view, np.concatenate(film_x), np.concatenate(film_y))
-    weight = 1.0 / strata_of[flat]
-    for c in range(3):
-        radiance[pixels, c] = np.bincount(flat, weights=values[:, c] * weight, minlength=radiance.shape[0])[pixels]
-    coverage[pixels] = np.bincount(flat, weights=hit * weight, minlength=coverage.size)[pixels]
-    return len(flat)
+    start = 0
+    for index, n in groups:
+        stop = start + len(index) * n
+        for c in range(3):
+            radiance[index, c] = values[c][start:stop].reshape(len(index), n).mean(axis=1, dtype=np.float64)
+        coverage[index] = hit[start:stop].reshape(len(index), n).mean(axis=1)
+        start = stop
+    return start

@@ -75,8 +75,7 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
         if vertex_contact is not None:
             contact[on_body] = vertex_contact[corner]
         if body_normals is not None:  # smooth shading normal, as Mitsuba interpolates it
-            smooth = exact_math.rows_times_batched(np.einsum("fk,fkc->fc", weights, body_normals[faces])[:, None],
-                                                   R.T)[:, 0]
+            smooth = exact_math.matmul(np.einsum("fk,fkc->fc", weights, body_normals[faces]), R.T)
             smooth /= np.maximum(exact_math.norm(smooth), 1e-12)[:, None]
             d_cam = dirs_cam[on_body]
             smooth[np.sum(smooth * d_cam, axis=1) > 0] *= -1

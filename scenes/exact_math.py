@@ -50,22 +50,12 @@ def transform_points(matrix, points):
     """Apply (..., 4, 4) transforms to (..., N, 3) points: R·p + t, in a fixed order."""
     matrix = np.asarray(matrix)
     rotation = np.swapaxes(matrix[..., :3, :3], -1, -2)
-    return rows_times_batched(points, rotation) + matrix[..., None, :3, 3]
+    return matmul(points, rotation) + matrix[..., None, :3, 3]
 
 
 def transform_vectors(matrix, vectors):
     """Apply the linear part of (..., 4, 4) transforms to (..., N, 3) vectors."""
-    return rows_times_batched(vectors, np.swapaxes(np.asarray(matrix)[..., :3, :3], -1, -2))
-
-
-def rows_times_batched(rows, matrices):
-    """(..., N, K) rows times (..., K, M) matrices (one matrix per leading index)."""
-    rows = np.asarray(rows)
-    matrices = np.asarray(matrices)
-    out = rows[..., :, 0, None] * matrices[..., None, 0, :]
-    for k in range(1, rows.shape[-1]):
-        out = out + rows[..., :, k, None] * matrices[..., None, k, :]
-    return out
+    return matmul(vectors, np.swapaxes(np.asarray(matrix)[..., :3, :3], -1, -2))
 
 
 def inverse_rigid(matrix):
