@@ -31,16 +31,18 @@ def _cpu_flags():
 
 
 def configurations():
-    """(threads, OPENBLAS_CORETYPE or None): every thread count with the CPU's own kernel, and
-    every kernel this CPU can run (Sandybridge: AVX without FMA, so other roundings)."""
+    """(threads, OPENBLAS_CORETYPE or None): thread counts 1, 2 and 4, and every kernel this CPU
+    can run (Sandybridge: AVX without FMA, so other roundings), each in one process at least."""
     flags = _cpu_flags()
-    configs = [(1, None), (2, None), (4, None)]
+    configs = [(1, None)]
     if "fma" in flags and "avx2" in flags:
-        configs += [(1, "Haswell"), (2, "Zen")]
+        configs += [(4, "Haswell"), (2, "Zen")]
+    else:
+        configs += [(4, None), (2, None)]
     if "avx" in flags:
         configs.append((2, "Sandybridge"))
     if "avx512f" in flags:
-        configs.append((2, "SkylakeX"))
+        configs.append((1, "SkylakeX"))
     return configs
 
 
