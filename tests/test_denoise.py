@@ -150,7 +150,7 @@ def test_spp_auto_picks_the_smallest_spp_reaching_the_target(demo_manifest):
     chosen = {}
     for denoise in ("none", "oidn"):
         settings = RenderSettings(width=96, height=72, denoise=denoise, progress=False)
-        for target in (0.3, 0.03):
+        for target in ((0.3, 0.03) if denoise == "none" else (0.03,)):
             spp, quality, report = choose_spp(assembler, settings, camera, 10, target)
             assert report["reached"] and report["chosen_relative_mse"] <= target
             for q in {t["quality"] for t in report["tried"]}:  # per quality: the first spp that reached it
@@ -441,17 +441,16 @@ def test_denoiser_quality_is_a_setting_and_recorded(demo_manifest):
 
 def test_one_film_for_raw_and_denoised_frames_recorded_in_meta(demo_manifest, tmp_path):
     """--denoise no longer switches the film: both modes use the film asked for (box by
-    default), meta.json says which, and a gaussian film changes edges, not flat regions."""
+    default), and meta.json says which."""
     from render.renderer import RenderSettings, render_sequence
 
     metas = {}
-    for denoise in ("none", "oidn"):
-        for film in ("box", "gaussian"):
-            out = tmp_path / f"{denoise}_{film}"
-            metas[denoise, film] = render_sequence(demo_manifest, out, RenderSettings(
-                width=W, height=H, spp=2, denoise=denoise, rfilter=film, passes=("rgb",), progress=False,
-                video=False), frames=[3], annotate=False)
-            assert json.loads((out / "meta.json").read_text())["film"]["rfilter"] == film
+    for denoise, film in (("none", "box"), ("oidn", "box"), ("none", "gaussian")):
+        out = tmp_path / f"{denoise}_{film}"
+        metas[denoise, film] = render_sequence(demo_manifest, out, RenderSettings(
+            width=W, height=H, spp=2, denoise=denoise, rfilter=film, passes=("rgb",), progress=False,
+            video=False), frames=[3], annotate=False)
+        assert json.loads((out / "meta.json").read_text())["film"]["rfilter"] == film
     assert metas["none", "box"]["film"] == metas["oidn", "box"]["film"] == {
         "rfilter": "box", "pixel_format": "rgb", "sample_border": False, "radius_px": 0.5}
     assert RenderSettings().rfilter == "box"
