@@ -6,19 +6,16 @@ pass adds them back. Camera rays go through stratified positions inside each pix
 film's footprint), and the first hit is evaluated with Mitsuba's own emitter, as the path tracer
 does at depth 0: area lights are one-sided, and a miss sees the environment.
 
-Which pixels get rays starts from the pixel centres: the frame's ground truth, or one ray each
-(0.31 M rays, 0.055 s at 640x480). A pixel whose 3x3 neighbourhood mixes emitter and
-non-emitter centres gets EDGE_SPP samples, a pixel inside an emitter INTERIOR_SPP (one inside a
-uniform light or environment). Then the edge is followed: the neighbours of any pixel found
-partly covered get EDGE_SPP samples too, round after round, until no partly covered pixel has
-an unsampled neighbour. Pixel centres alone missed the thin wedge of a light's corner seen at a
-grazing angle, whose pixels are partly covered while every centre near them misses it (up to
-3.6 of 12 units off; tested). Only an emitter that no pixel centre sees at all is missed. Edge
-pixels where the emitter is so much brighter than what lies behind it (the denoiser's raw
-beauty) that EDGE_SPP's coverage error would exceed REFINE_TOLERANCE of the pixel get
-BRIGHT_EDGE_SPP instead: the demo's 12-unit light, not a dim sky. On the demo at 640x480 that
-is 4 casts, 0.10 s a frame; on the TRUMANS room, two thirds sky, 0.25 s (a full-frame render at
-36 spp casts 11 M rays in 0.5 s).
+Which pixels get rays starts from the pixel centres: the frame's ground truth, or one ray each.
+Pixels inside an emitter get one ray, and INTERIOR_SPP or more where the emitter's radiance
+varies across their neighbours (the sun's disc in an environment map). Pixels whose 3x3
+neighbourhood mixes emitter and non-emitter centres are probed with EDGE_STRATA[0] jittered
+strata; every probed pixel next to an emitter then gets the strata its contrast needs
+(strata_needed: the fewest whose coverage error stays within REFINE_TOLERANCE of the pixel,
+against the denoiser's raw beauty behind it), and the unprobed neighbours of partly covered
+pixels are probed in turn, round after round: pixel centres alone missed the thin wedge of a
+light's corner seen at a grazing angle (up to 3.6 of 12 units off; tested). Only an emitter
+that no pixel centre sees at all is missed. Figures per scene: bench `emission`.
 
 RGB variants only; spectral ones render the emitters with Mitsuba's depth-1 path tracer instead
 (render/denoise.py).
@@ -27,11 +24,12 @@ import numpy as np
 from scipy.ndimage import binary_dilation, maximum_filter, minimum_filter, uniform_filter
 
 EDGE_SPP = 64      # 8x8 jittered strata: an edge pixel without a contrast estimate (coverage to ~1/16)
-BRIGHT_EDGE_SPP = 256  # 16x16 where 8x8's error would exceed REFINE_TOLERANCE of the pixel (a lamp, the sun)
+BRIGHT_EDGE_SPP = 256  # 16x16 where 8x8's error would exceed REFINE_TOLERANCE of the pixel (a lamp, the sky)
 EDGE_STRATA = (16, EDGE_SPP, BRIGHT_EDGE_SPP)  # the first probes an edge pixel; its contrast picks (strata_needed)
-REFINE_TOLERANCE = 0.05
+REFINE_TOLERANCE = 0.08  # of the pixel, for coverage_error's ~2-sigma bound: ~4 % RMS on an edge pixel
 INTERIOR_SPP = 4   # 2x2 inside an environment map or textured light (one sample inside uniform ones)
 MAX_EDGE_ROUNDS = 32  # each round follows an edge one pixel further (the demo's light takes 3)
+LAST_ROUND_PIXELS = 32  # after the second round, so few left: one last cast for them and two rings around
 
 
 def _stratified(xs, ys, strata, rng):
@@ -201,7 +199,7 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
     # until nothing is left to refine.
     probe = EDGE_STRATA[0]
     batch = [(edge, probe)]
-    for _ in range(MAX_EDGE_ROUNDS):
+    for round_index in range(MAX_EDGE_ROUNDS):
         cast(batch)
         partial = (coverage > 0) & (coverage < 1)
         # A thin sliver of a light (a corner seen at a grazing angle) covers pixels whose
@@ -219,6 +217,14 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
         refine = needed > strata_of
         follow &= ~refine
         if not (follow.any() or refine.any()):
+            break
+        if round_index >= 1 and (follow | refine).sum() <= LAST_ROUND_PIXELS:
+            # Stop early: a few pixels are left (a corner's tail). One last cast gives them, and
+            # the ring of neighbours the next rounds would reach, the most strata, instead of a
+            # round (and a cast's fixed cost) per pixel of the tail.
+            tail = follow | refine
+            ring = binary_dilation(binary_dilation(tail.reshape(h, w), neighbourhood), neighbourhood).ravel()
+            cast([(tail | (ring & (strata_of < probe)), BRIGHT_EDGE_SPP)])
             break
         batch = [((follow & (n == probe)) | (refine & (needed == n)), n) for n in EDGE_STRATA]
     return radiance.reshape(h, w, 3).astype(np.float32)
