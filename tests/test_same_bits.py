@@ -32,7 +32,11 @@ def _cpu_flags():
 
 def configurations():
     """(threads, OPENBLAS_CORETYPE or None): thread counts 1, 2 and 4, and every kernel this CPU
-    can run (Sandybridge: AVX without FMA, so other roundings), each in one process at least."""
+    can run (Sandybridge: AVX without FMA, so other roundings), each in one process at least.
+    Where the machine's environment pins OPENBLAS_CORETYPE (done on processors whose other
+    kernels crash or compute wrong), it is left as it is and only the thread counts vary."""
+    if os.environ.get("OPENBLAS_CORETYPE"):
+        return [(1, None), (4, None), (2, None)]
     flags = _cpu_flags()
     configs = [(1, None)]
     if "fma" in flags and "avx2" in flags:
@@ -79,7 +83,7 @@ def _real_kitchen(folder, standin_path):
 
 
 def _probe(sequences, out, threads, coretype):
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OPENBLAS_", "OMP_", "MKL_"))}
+    env = dict(os.environ)  # OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE set by the machine stay as they are
     env.update(OPENBLAS_NUM_THREADS=str(threads), OMP_NUM_THREADS=str(threads), PYTHONPATH=str(ROOT))
     if coretype:
         env["OPENBLAS_CORETYPE"] = coretype
