@@ -179,9 +179,40 @@ def test_sigkill_of_a_worker_is_survived(dataset, reference, tmp_path):
     _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
 
 
+RAY_RUNNER = """
+import json, sys
+from render.batch import BatchOptions, run_batch
+from render.renderer import RenderSettings
+summary = run_batch(sys.argv[1], sys.argv[2], BatchOptions(render=RenderSettings(width=32, height=24, spp=1),
+                    chunk=2, workers=1, progress=False), ray_address="local")
+print("SUMMARY " + json.dumps(summary))
+"""
+
+
+def _in_loopback_namespace(argv):
+    """argv inside a network namespace of its own with only loopback up (Ray then binds to
+    127.0.0.1 and can send nothing elsewhere, not even to this machine's own address); None
+    where such a namespace cannot be made."""
+    import shutil
+
+    if not (shutil.which("unshare") and shutil.which("ip")):
+        return None
+    probe = subprocess.run(["unshare", "-n", "ip", "link", "set", "lo", "up"], capture_output=True)
+    if probe.returncode != 0:
+        return None
+    import shlex
+
+    return ["unshare", "-n", "sh", "-c", "ip link set lo up && exec " + " ".join(shlex.quote(a) for a in argv)]
+
+
 def test_ray_cluster_renders_the_same_dataset(dataset, reference, tmp_path):
     pytest.importorskip("ray", reason="the Ray extra is not installed (pip install hsi-render[ray])")
-    summary = run_batch(dataset, tmp_path, _options(), ray_address="local")
+    command = _in_loopback_namespace([sys.executable, "-c", RAY_RUNNER, str(dataset), str(tmp_path)])
+    if command is None:
+        pytest.skip("cannot make a network namespace with only loopback (needs unshare -n, as root)")
+    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    summary = json.loads(next(l for l in run.stdout.splitlines() if l.startswith("SUMMARY "))[8:])
     assert summary["backend"] == "ray" and summary["failures"] == 0
     _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
 
