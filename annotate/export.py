@@ -20,6 +20,7 @@ from tqdm import tqdm
 from scenes.io_utils import save_npz, write_json
 
 from . import penetration
+from .files import ANNOTATIONS_DIR, CONTACT_FILE, KEYPOINTS_FILE, touched_ids
 from .contact import ContactAnnotator, ContactConfig
 from .keypoints import project_keypoints
 from .smplx_params import world_and_camera_params, world_params
@@ -27,9 +28,9 @@ from .smplx_params import world_and_camera_params, world_params
 
 def annotate_view(assembler, out_dir, cameras, frames, variant="llvm_ad_rgb"):
     """What depends on the camera: keypoints.npz and smplx_camera.npz under out_dir/annotations."""
-    out = Path(out_dir) / "annotations"
+    out = Path(out_dir) / ANNOTATIONS_DIR
     kp = project_keypoints(assembler.ray_scenes(variant), assembler, cameras, frames)
-    save_npz(out / "keypoints.npz", **kp)
+    save_npz(out / KEYPOINTS_FILE, **kp)
     _, camera = world_and_camera_params(assembler, cameras, frames)
     save_npz(out / "smplx_camera.npz", **camera)
 
@@ -38,7 +39,7 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
                       variant="llvm_ad_rgb", progress=True, camera_level=True):
     """Write all annotations; returns {frame: (V,) uint32 touched instance id (0 none)} for render.
     camera_level=False: only the scene-level ones (cameras are then used for nothing else)."""
-    out = Path(out_dir) / "annotations"
+    out = Path(out_dir) / ANNOTATIONS_DIR
     frames = list(range(assembler.frames)) if frames is None else list(frames)
     seq = assembler.sequence
     timings = {}
@@ -57,9 +58,9 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
             check_stop()
             result = annotator.frame(t)
             contact[i], instance[i], signed[i] = result.contact, result.instance, result.signed_distance
-            contact_labels[t] = np.where(result.instance >= 0, result.instance, 0).astype(np.uint32)
+            contact_labels[t] = touched_ids(result.instance)
         timings["contact_s"] = time.perf_counter() - t0
-        save_npz(out / "contact.npz", frames=np.asarray(frames, np.int32), contact=contact,
+        save_npz(out / CONTACT_FILE, frames=np.asarray(frames, np.int32), contact=contact,
                   contact_instance=instance, signed_distance=signed,
                   distance_threshold=np.float32(cfg.distance_threshold),
                   angle_threshold_deg=np.float32(cfg.angle_threshold_deg))
@@ -88,3 +89,4 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
     write_json(Path(out_dir) / "labels.json", seq.labels())
     write_json(out / "annotate_meta.json", {"frames": [frames[0], frames[-1]] if frames else [], "timings": timings})
     return contact_labels
+

@@ -1,7 +1,7 @@
 """A small generated sky-like HDR environment map (equirectangular EXR) for the demo and tests:
 a horizon-to-zenith blue gradient, a grey ground, and a sun disc. No licensed assets.
 
-Direction convention (what render/mitsuba_scene.py's envmap transform gives in the z-up world):
+Direction convention (what render/pathtrace/lights.py's envmap transform gives in the z-up world):
 column u in [0, 1) looks towards azimuth phi = 90° - 360°·u (phi from +x towards +y), row v in
 [0, 1] from the zenith (v = 0) to the nadir."""
 from pathlib import Path

@@ -16,12 +16,15 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class Material:
-    """PBR parameters: base_color linear RGB; texture uint8 (H, W, 3|4) sRGB-encoded."""
+    """PBR parameters: base_color linear RGB; texture uint8 (H, W, 3|4) sRGB-encoded. `given`:
+    a file or the manifest gave its colour, texture or name; else the class's default colour is
+    rendered (scenes/default_materials.py)."""
     base_color: tuple = (0.6, 0.6, 0.6)
     texture: np.ndarray | None = None
     roughness: float = 0.6
     metallic: float = 0.0
     name: str = ""
+    given: bool = False
 
 
 @dataclass
@@ -58,6 +61,7 @@ def material_from_visual(visual) -> tuple[Material, np.ndarray | None]:
             if src.metallicFactor is not None:
                 mat.metallic = float(src.metallicFactor)
             mat.name = src.name or ""
+            mat.given = src.baseColorFactor is not None or src.baseColorTexture is not None or bool(mat.name)
         elif isinstance(src, trimesh.visual.material.SimpleMaterial):
             if src.diffuse is not None:
                 mat.base_color = tuple(_srgb_to_linear(np.asarray(src.diffuse[:3]) / 255.0))
@@ -65,8 +69,10 @@ def material_from_visual(visual) -> tuple[Material, np.ndarray | None]:
                 mat.texture = np.asarray(src.image.convert("RGB"))
                 mat.base_color = (1.0, 1.0, 1.0)
             mat.name = src.name or ""
+            mat.given = src.diffuse is not None or src.image is not None or bool(mat.name)
     elif isinstance(visual, trimesh.visual.color.ColorVisuals) and visual.defined:
         mat.base_color = tuple(_srgb_to_linear(np.asarray(visual.main_color[:3]) / 255.0))
+        mat.given = True
     if mat.texture is None:
         uv = None
     return mat, uv

@@ -76,7 +76,7 @@ class Sequence:
     human: Human | None
     action_names: list[str] = field(default_factory=list)
     action_labels: np.ndarray | None = None   # (T, A) bool
-    variation_drawn: dict | None = None       # render/variation.py: what was drawn and applied
+    variation_drawn: dict | None = None       # scenes/sequence/variation.py: what was drawn and applied
 
     @property
     def frames(self):
@@ -296,6 +296,7 @@ def _area_light_instance(inst_id, index, light, path):
     rgb = tuple(float(c) for c in np.broadcast_to(np.asarray(light.radiance, np.float64), 3))
     part = MeshPart(f"light_{index}", vertices, faces)
     part.material.base_color = (0.8, 0.8, 0.8)
+    part.material.given = True
     return Instance(inst_id, f"light_{index}", "light", "static", [part], world, np.eye(4)[None], emission=rgb)
 
 
@@ -307,12 +308,14 @@ def _apply_material(parts, spec, root):
     for part in parts:
         if spec.base_color is not None:
             part.material.base_color = tuple(spec.base_color)
+            part.material.given = True
         if spec.roughness is not None:
             part.material.roughness = spec.roughness
         if spec.metallic is not None:
             part.material.metallic = spec.metallic
         if spec.texture is not None:
             part.material.texture = _read_texture(root / spec.texture)
+            part.material.given = True
             ensure_uv(part)
 
 

@@ -86,6 +86,7 @@ class LightSpec(_Strict):
     radiance: float | tuple[float, float, float] = 1.0   # W m^-2 sr^-1 (area, constant)
     intensity: float | tuple[float, float, float] = 1.0  # W sr^-1 (point)
     filename: str | None = None                  # envmap
+    rotation_deg: float = 0.0                    # envmap: about the world's up axis
 
 
 Range = tuple[float, float]
@@ -145,7 +146,7 @@ class LightingVariation(_Strict):
 
 class VariationSpec(_Strict):
     """Seeded appearance, lighting and camera variation: drawn from (sequence name, --seed)
-    only and recorded in meta.json (render/variation.py)."""
+    only and recorded in meta.json (scenes/sequence/variation.py)."""
     lighting: LightingVariation | None = None
     materials: list[MaterialVariation] = []
     camera: CameraVariation | None = None

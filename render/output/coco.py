@@ -15,7 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes.body.smplx_layout import JOINT_INDEX
+from scenes.classes import CLASS_TABLE, class_id
 from scenes.errors import InputError
+from scenes.io_utils import write_json
+
+from .layout import SequenceFiles, sequence_folders
+from .writers import read_exr, rle_json
 
 COCO_KEYPOINTS = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
                   "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip", "left_knee",
@@ -28,22 +34,18 @@ COCO_SKELETON = [[16, 14], [14, 12], [17, 15], [15, 13], [12, 13], [6, 12], [7, 
                  [8, 10], [9, 11], [2, 3], [1, 2], [1, 3], [2, 4], [3, 5], [4, 6], [5, 7]]
 
 
-def _sequence_dirs(root):
-    root = Path(root)
-    if (root / "labels.json").is_file():
-        return [root]
-    found = sorted(p.parent for p in root.rglob("labels.json") if (p.parent / "exr").is_dir())
+def _sequences(root):
+    found = [SequenceFiles(p) for p in sequence_folders(root)]
+    found = [f for f in found if f.labels_json.is_file() and f.exr_dir.is_dir()]
     if not found:
         raise InputError("no rendered sequence here (a folder with labels.json and exr/)", file=root)
     return found
 
 
-def _keypoints(seq_dir):
-    path = seq_dir / "annotations" / "keypoints.npz"
+def _keypoints(files):
+    path = files.keypoints
     if not path.is_file():
         return {}
-    from scenes.body.smplx_layout import JOINT_INDEX
-
     with np.load(path) as data:
         frames, uv, vis = data["frames"], data["joints_2d"], data["visibility"]
     out = {}
@@ -63,11 +65,6 @@ def export_coco(root, out_json):
     """Write the COCO file; returns (images, annotations) counts."""
     from pycocotools import mask as mask_utils
 
-    from scenes.classes import CLASS_TABLE, class_id
-    from scenes.io_utils import write_json
-
-    from .writers import read_exr, rle_json
-
     images, annotations = [], []
     categories = []
     for cid, name, _ in CLASS_TABLE[1:]:
@@ -75,28 +72,27 @@ def export_coco(root, out_json):
         if name == "human":
             category.update(keypoints=list(COCO_KEYPOINTS), skeleton=COCO_SKELETON)
         categories.append(category)
-    for seq_dir in _sequence_dirs(root):
+    for files in _sequences(root):
         try:
-            labels = json.loads((seq_dir / "labels.json").read_text())
+            labels = json.loads(files.labels_json.read_text())
         except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(f"cannot read labels.json ({exc})", file=seq_dir / "labels.json") from None
+            raise InputError(f"cannot read labels.json ({exc})", file=files.labels_json) from None
         class_of = {int(k): v["class"] for k, v in labels["instances"].items()}
 
-        keypoints = _keypoints(seq_dir)
-        for exr in sorted((seq_dir / "exr").glob("[0-9]*.exr")):
-            t = int(exr.stem)
+        keypoints = _keypoints(files)
+        for t, exr in files.exr_frames():
             try:
                 ids = read_exr(exr)["instance"]
             except Exception as exc:  # noqa: BLE001  (any decoder failure is a corrupt file)
                 raise InputError(f"cannot read the instance channel ({exc})", file=exr) from None
             h, w = ids.shape
             image_id = len(images) + 1
-            rgb = seq_dir / "rgb" / f"{exr.stem}.png"
+            rgb = files.rgb(t)
             images.append({"id": image_id, "width": int(w), "height": int(h), "frame": t,
-                           "sequence": seq_dir.name,
+                           "sequence": files.root.name,
                            "file_name": str((rgb if rgb.is_file() else exr).relative_to(Path(root)))})
             amodal = {}
-            amodal_file = seq_dir / "amodal" / f"{exr.stem}.json"
+            amodal_file = files.amodal(t)
             if amodal_file.is_file():
                 amodal = {int(k): {"size": v["size"], "counts": v["counts"].encode("ascii")}
                           for k, v in json.loads(amodal_file.read_text())["masks"].items()}

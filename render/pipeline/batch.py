@@ -27,14 +27,18 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes.engines.mitsuba_runtime import init_mitsuba
 from scenes.errors import InputError
-from scenes.io_utils import check_stop, sweep_temporaries, write_json
+from scenes.io_utils import check_stop, safe_name, sweep_temporaries, write_json
 
-from .renderer import RenderSettings
+from ..output.frame_writer import FrameWriter
+from ..output.layout import SequenceFiles
+from ..output.records import merge_instance_records
+from .frame import FrameRenderer
+from .sequence import prepare_sequence, reopen_prepared, sequence_meta
+from .settings import RenderSettings
 
 log = logging.getLogger("hsi-render.batch")
-
-DONE_DIR = ".done"
 
 
 @dataclass(frozen=True)
@@ -66,8 +70,6 @@ def discover(dataset, split="all"):
     a JSON list), filtered by their split tag."""
     import yaml
 
-    from scenes.errors import InputError
-
     dataset = Path(dataset)
     if dataset.is_dir():
         candidates = sorted(p for p in dataset.rglob("*") if p.suffix in (".yaml", ".yml", ".json") and p.is_file())
@@ -78,8 +80,6 @@ def discover(dataset, split="all"):
     else:
         raise InputError("dataset folder or index file not found", file=dataset)
     manifests, invalid = [], []
-    from scenes.io_utils import safe_name
-
     for path in candidates:
         try:
             text = path.read_text()
@@ -110,8 +110,8 @@ def discover(dataset, split="all"):
 
 
 def _marker(out_dir, unit):
-    return Path(out_dir) / unit.name / DONE_DIR / (f"chunk_{unit.start:06d}_{unit.stop:06d}.json"
-                                                   if unit.kind == "chunk" else "prepare.json")
+    files = SequenceFiles(Path(out_dir) / unit.name)
+    return files.chunk_marker(unit.start, unit.stop) if unit.kind == "chunk" else files.prepare_marker
 
 
 def plan_units(manifests, out_dir, options):
@@ -134,8 +134,6 @@ def output_lock(out_dir):
     """One batch per output folder: a second run refuses at once instead of rendering the same
     units and sweeping the first run's files. The lock dies with its process (flock)."""
     import fcntl
-
-    from scenes.errors import InputError
 
     path = Path(out_dir) / LOCK_NAME
     fh = open(path, "a+")
@@ -191,8 +189,6 @@ def _init_worker(options, threads):
     _worker_state["options"] = options
     _worker_state["threads"] = threads
     # Dr.Jit's thread count must be set before the first scene of the process (cores / workers).
-    from scenes.engines.mitsuba_runtime import init_mitsuba
-
     try:
         init_mitsuba(options.render.variant, threads)
     except Exception as exc:  # reported by each unit, not as a broken pool
@@ -204,103 +200,43 @@ def _settings(options, threads):
 
 
 def _prepare(unit, out_dir, settings):
-    from annotate.export import annotate_sequence
-    from scenes.assembler import SceneAssembler
-    from scenes.sequence.manifest import load_sequence
-
-    from scenes.pinhole import cameras_json
-
-    from .renderer import plan_cameras
-
-    from .variation import prepare as prepare_variation
-
+    """The sequence-wide step of prepare_sequence (cameras, labels, annotations, depth scale)
+    and its meta.json, which the chunks reopen; batch renders one view per sequence."""
     seq_dir = Path(out_dir) / unit.name
-    assembler = SceneAssembler(load_sequence(unit.manifest))
-    settings, drawn = prepare_variation(assembler, settings, settings.variation)
-    from .views import load_views
-
-    if load_views(assembler, settings):
-        raise InputError("multi-view sequences are rendered with `render` (batch renders one view per sequence)",
-                         file=unit.manifest, field="views")
-    cameras, plan = plan_cameras(assembler, settings)
-    from .renderer import auto_spp
-
-    settings, spp_auto = auto_spp(assembler, settings, cameras, list(range(assembler.frames)))
-    if plan is not None:
-        from camera.outputs import write_plan
-        write_plan(seq_dir, plan, assembler, plot=True)
-    write_json(seq_dir / "camera.json", cameras_json(cameras))
-    write_json(seq_dir / "labels.json", assembler.sequence.labels())
-    depth_range = None
-    if "depth" in settings.passes:  # the chunks' renderers find the same range (a function of the cameras)
-        from . import writers
-        from .renderer import sequence_depth_range
-
-        depth_range = sequence_depth_range(assembler.ray_scenes(settings.variant), cameras)
-        writers.write_depth_legend(seq_dir / "preview" / "depth_legend.png", depth_range)
-    if assembler.sequence.human is not None:
-        annotate_sequence(assembler, seq_dir, cameras, variant=settings.variant, progress=False)
-    from .denoise import Denoiser
-
-    denoise = Denoiser(settings.denoise if "rgb" in settings.passes else "none", settings.variant,
-                       settings.denoise_quality).describe()
-    write_json(seq_dir / "meta.json", {"variant": settings.variant, "spp": settings.spp, "seed": settings.seed,
-                                       "denoise": denoise, "variation_drawn": drawn, "spp_auto": spp_auto,
-                                       "resolution": [settings.width, settings.height],
-                                       "depth_preview_range_m": None if depth_range is None else list(depth_range),
-                                       "passes": list(settings.passes), "frames": assembler.frames})
-    return assembler.frames
+    prepared, _ = prepare_sequence(unit.manifest, seq_dir, settings, views_allowed=False)
+    write_json(SequenceFiles(seq_dir).meta_json, sequence_meta(prepared))  # timings: merged from the chunks
+    return prepared.assembler.frames
 
 
 def _chunk(unit, out_dir, settings):
-    import numpy as np
-
-    from scenes.pinhole import cameras_for_frames
-
-    from .renderer import FrameRenderer
-
+    """Frames [start, stop) of a prepared sequence, by a renderer built once per sequence and
+    worker; -> (frames, render seconds, set-up seconds, per-pass timings of these frames)."""
     seq_dir = Path(out_dir) / unit.name
     cached = _worker_state.get("sequence")
     setup_s = 0.0
     if cached is None or cached[0] != unit.manifest:
         if cached is not None:  # the previous sequence's scenes, before this one's are built
             _worker_state.pop("sequence")
+            cached[2].close()
             cached = None
             gc.collect()
         t_setup = time.perf_counter()
-        from scenes.assembler import SceneAssembler
-        from scenes.sequence.manifest import load_sequence
-
-        from .variation import prepare as prepare_variation
-
-        assembler = SceneAssembler(load_sequence(unit.manifest))
-        settings, _ = prepare_variation(assembler, settings, settings.variation)  # the same draw as _prepare's
-        if settings.target_error is not None:  # --spp auto: what the sequence's pilot chose
-            import json
-
-            from dataclasses import replace as _replace
-
-            chosen = json.loads((seq_dir / "meta.json").read_text())["spp_auto"]
-            settings = _replace(settings, spp=chosen["chosen_spp"], denoise_quality=chosen["chosen_quality"])
-        renderer = FrameRenderer(assembler, settings)  # the scene is built once per sequence per worker
-        cameras = cameras_for_frames(seq_dir / "camera.json", range(assembler.frames))
-        renderer.set_cameras(cameras)  # flow projects into the neighbouring frames' cameras
-        contact = None
-        contact_file = seq_dir / "annotations" / "contact.npz"
-        if "contact" in settings.passes and contact_file.is_file():
-            with np.load(contact_file) as data:
-                contact = {int(t): np.maximum(row, 0).astype(np.uint32)
-                           for t, row in zip(data["frames"], data["contact_instance"])}
-        cached = (unit.manifest, renderer, cameras, contact)
+        prepared, contacts = reopen_prepared(unit.manifest, seq_dir, settings)
+        renderer = FrameRenderer(prepared.assembler, prepared.settings)  # the scene is built once per sequence
+        view = prepared.views[0].name
+        renderer.set_cameras(prepared.cameras[view])  # flow projects into the neighbouring frames' cameras
+        writer = FrameWriter(prepared.settings.output, {seq_dir: (prepared.depth_range or {}).get(view)},
+                             renderer.timings.write)
+        cached = (unit.manifest, renderer, writer, prepared.cameras[view], contacts)
         _worker_state["sequence"] = cached
         setup_s = time.perf_counter() - t_setup
-    _, renderer, cameras, contact = cached
+    _, renderer, writer, cameras, contact = cached
     timings = renderer.timings
     before = {k: len(v) for k, v in vars(timings).items()}
     for t in range(unit.start, unit.stop):
         rgb, gt = renderer.render(t, cameras[t], None if contact is None else contact[t])
-        renderer.write(seq_dir, t, rgb, gt)
-    renderer.flush()
+        writer.write(seq_dir, t, rgb, gt)
+    writer.flush()
     per_pass = {k: [float(x) for x in v[before[k]:]] for k, v in vars(timings).items()}  # this chunk's frames
     render_s = sum(sum(per_pass[k]) for k in ("update", "ground_truth", "rgb"))
     return unit.stop - unit.start, render_s, setup_s, per_pass
@@ -494,8 +430,6 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
             chunk_wall = time.perf_counter() - t_chunks
             progress.close()
             if "amodal" in options.render.passes:  # per-frame records -> annotations/instances.npz
-                from .instances import merge_instance_records
-
                 for name in {u.name for u in chunks} - {r["unit"]["name"] for r in results if not r["ok"]}:
                     merge_instance_records(out_dir / name)
             _record_failures(out_dir, results)
@@ -528,13 +462,14 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
 def sequence_timings(seq_dir):
     """Per-pass timings of a batch-rendered sequence, merged over its chunks' markers (earlier
     runs' too, after a resume) and written into its meta.json as `render` writes them."""
+    files = SequenceFiles(seq_dir)
     per_pass = {}
-    for marker in sorted((Path(seq_dir) / DONE_DIR).glob("chunk_*.json")):
+    for marker in files.chunk_markers():
         for key, values in (json.loads(marker.read_text()).get("timings") or {}).items():
             per_pass.setdefault(key, []).extend(values)
     merged = {k: {"mean_s": float(np.mean(v)) if v else 0.0, "total_s": float(np.sum(v)), "frames": len(v)}
               for k, v in per_pass.items()}
-    meta_path = Path(seq_dir) / "meta.json"
+    meta_path = files.meta_json
     if meta_path.is_file():
         meta = json.loads(meta_path.read_text())
         meta["timings"] = merged

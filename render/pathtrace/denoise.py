@@ -6,13 +6,13 @@ the maintained binding with numpy in/out and no build step), or Mitsuba's OptiX 
 the *same film* as the beauty, so they are averaged over each pixel's samples with the same box
 filter. Pixel-centre ground truth would be aliased at edges, and the denoiser would keep the
 jaggies. The film is a box filter by default (--film): a gaussian one correlates the noise across
-pixels, and OIDN then barely denoises (measured: relative MSE 0.079 -> 0.073 at 8 spp).
+pixels, and OIDN then barely denoises (bench/RESULTS.md).
 
 A denoised frame is rendered in two parts (`Denoiser.render`). Directly visible emitters (area
 lights, the environment behind windows) are left out of the image the network sees and added
-after denoising from render/emission.py. At a few spp the edge of a bright light is pure
+after denoising from render/pathtrace/emission.py. At a few spp the edge of a bright light is pure
 coverage noise (one sample of eight on a 12-unit emitter moves a pixel by 1.5), which the network
-smears into a halo; on the demo it was half of the denoised frame's error.
+smears into a halo (its share of the error: bench/RESULTS.md).
 The guides use the beauty's own samples (same seed and spp, so the same pixel positions), so
 their edges match the beauty's partial coverage exactly; the normals are left as averaged.
 """
@@ -23,11 +23,14 @@ import numpy as np
 
 from scenes.errors import InputError
 
+from .emission import directly_visible_emission
+from .hidden_emission import hidden_direct_emission_integrator
+from .rgb import emitter_seed, render_rgb
+
 DENOISERS = ("oidn", "optix", "none")
-GUIDE_SPP_MAX = 16  # guides at the beauty's spp up to this (their own samples are cheap: ~5 ms/spp at 320x240)
+GUIDE_SPP_MAX = 16  # guides at the beauty's spp up to this (their own samples are cheap next to the beauty's)
 SPECTRAL_EMISSION_SPP = 36  # spectral variants: directly visible emitters over the whole frame, 6x6 strata
-QUALITIES = ("high", "balanced", "fast")  # OIDN's; measured at 8 spp: balanced 2.4x faster than high
-#                                       on the CPU at +20 % error, fast 4.5x at +40 % (bench/RESULTS.md)
+QUALITIES = ("high", "balanced", "fast")  # OIDN's: faster, more error (figures: bench/RESULTS.md)
 CLEAN_AUX = True    # the guides are box-filtered aov renders of the beauty's samples: no prefiltering
 BORDER = 16         # mirror padding for OIDN (pixels a side), cropped after
 
@@ -88,18 +91,16 @@ class Denoiser:
         return {"denoiser": self.kind, "version": version, "device": device, "quality": quality,
                 "guides": f"aov albedo + sh_normal on the beauty's samples (up to {GUIDE_SPP_MAX} spp), through "
                           "the RGB's own film",
-                "emitters": "directly visible emitters rendered apart and added after denoising (render/emission.py)"}
+                "emitters": "directly visible emitters rendered apart (stratified, not denoised) and added after denoising"}
 
     def _path(self, mi, max_depth, hide_emitters):
         """A path integrator, loaded once per setting (load_dict in a loop leaks). hide_emitters:
         without what camera rays see emitted, but with everything else, the light surfaces'
-        own reflections included (render/direct_emission_hidden.py; Mitsuba's `hide_emitters`
+        own reflections included (render/pathtrace/hidden_emission.py; Mitsuba's `hide_emitters`
         drops those)."""
         key = (int(max_depth), bool(hide_emitters))
         if key not in self._integrators:
             if hide_emitters:
-                from .direct_emission_hidden import hidden_direct_emission_integrator
-
                 self._integrators[key] = hidden_direct_emission_integrator(mi, key[0])
             else:
                 self._integrators[key] = mi.load_dict({"type": "path", "max_depth": key[0]})
@@ -107,9 +108,7 @@ class Denoiser:
 
     def render(self, rgb_scene, spp, seed, view=0, emitters=None) -> DenoisedFrame:
         """Beauty without directly visible emitters (denoised) + those emitters (stratified, not
-        denoised: render/emission.py; `emitters`: its pixel-centre mask, when the caller has one)."""
-        from .passes import render_rgb
-
+        denoised: render/pathtrace/emission.py; `emitters`: its pixel-centre mask, when the caller has one)."""
         hidden = render_rgb(rgb_scene, spp, seed, view, self._path(rgb_scene.mi, rgb_scene.max_depth, True))
         t0 = time.perf_counter()
         guides = self.guides(rgb_scene, seed, view, spp=min(int(spp), GUIDE_SPP_MAX))
@@ -123,19 +122,15 @@ class Denoiser:
         film; spectral variants (whose emitters return spectra) and other films render them with
         a depth-1 path tracer."""
         mi = rgb_scene.mi
-        seed = (int(seed) ^ 0x5A5A5A5) & 0x7FFFFFFF  # not the beauty's samples
+        seed = emitter_seed(seed)
         # The stratified emitter image is box-filtered per pixel: under another film it would not
         # line up with the beauty's edges, so those render the emitters through the film itself.
         if mi.variant().endswith("_rgb") and getattr(rgb_scene, "rfilter", "box") == "box":
-            from .emission import directly_visible_emission
-
             t0 = time.perf_counter()
             stats = {}
             image = directly_visible_emission(rgb_scene, view, seed, emitters, surroundings, stats)
             self.last_emission = {"seconds": time.perf_counter() - t0, **stats}
             return image
-        from .passes import render_rgb
-
         # depth 1: what a camera ray sees emitted, nothing else
         return render_rgb(rgb_scene, SPECTRAL_EMISSION_SPP, seed, view, self._path(mi, 1, False))
 

@@ -1,4 +1,4 @@
-"""Per-frame passes: path-traced RGB and exact ground truth from one pixel-centre ray per pixel.
+"""Exact per-frame ground truth from one pixel-centre ray per pixel.
 
 Ground truth is never filtered: each pixel's ids/depth/normal come from the single ray through
 its centre (Mitsuba's `aov` integrator blends ids across edges and measures depth from the near
@@ -10,11 +10,7 @@ import numpy as np
 
 from scenes import exact_math
 
-GT_PASSES = ("depth", "distance", "normal", "instance", "semantic", "contact", "part", "alpha", "albedo")
-MOTION_PASSES = ("flow", "scene_flow", "body_correspondence", "amodal")  # render/motion.py
-RGB_EXTRAS = ("noisy", "guides")  # the raw estimate and the denoiser's guides, on request
-ALL_PASSES = ("rgb",) + GT_PASSES + MOTION_PASSES + RGB_EXTRAS
-DEFAULT_PASSES = ("rgb", "depth", "normal", "instance", "semantic", "contact", "part", "alpha")
+from .motion import Hits
 
 
 @dataclass
@@ -36,15 +32,15 @@ class GroundTruth:
     guide_normal: np.ndarray | None = None
     flow_fw: np.ndarray | None = None       # (H, W, 2) pixels t -> t+1; NaN where invalid
     flow_bw: np.ndarray | None = None       # (H, W, 2) pixels t -> t-1
-    flow_fw_valid: np.ndarray | None = None  # (H, W) uint32, render/motion.py's codes
+    flow_fw_valid: np.ndarray | None = None  # (H, W) uint32, render/truth/motion.py's codes
     flow_bw_valid: np.ndarray | None = None
     scene_flow: np.ndarray | None = None    # (H, W, 3) metres, camera frame of t
     body_vertex: np.ndarray | None = None   # (H, W) uint32, SMPL-X vertex index + 1
     body_uv: np.ndarray | None = None       # (H, W, 2)
-    hits: object = None                     # render.motion.Hits: what the motion passes start from
+    hits: object = None                     # truth.motion.Hits: what the motion passes start from
     amodal: dict | None = None              # {instance id: (H, W) bool}
     amodal_parts: dict | None = None        # {leaf: flat pixel indices}: articulated parts' silhouettes
-    instance_record: dict | None = None     # render/instances.py, one frame
+    instance_record: dict | None = None     # render/truth/instances.py, one frame
 
 
 def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, body_normals=None,
@@ -53,7 +49,7 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
     (V,) per-body-vertex labels (uint32; 0 = none); body_normals (V, 3): the body's vertex
     normals this frame, interpolated at body hits (the other meshes are flat-shaded, so their
     normal is the face normal). albedo_scene: the path-tracing scene at this frame (it holds
-    the BSDFs), for the albedo pass. motion: keep the hits on the device for flow (render/motion.py)."""
+    the BSDFs), for the albedo pass. motion: keep the hits on the device for flow (render/truth/motion.py)."""
     h, w = camera.height, camera.width
     R = camera.world_to_camera[:3, :3]
     dirs_cam = camera.camera_directions()
@@ -80,8 +76,6 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
             d_cam = dirs_cam[on_body]
             smooth[np.sum(smooth * d_cam, axis=1) > 0] *= -1
             n_cam[on_body] = smooth
-    from .motion import Hits
-
     return GroundTruth(depth.reshape(h, w), distance.reshape(h, w), n_cam.reshape(h, w, 3),
                        instance.reshape(h, w), semantic.reshape(h, w), contact.reshape(h, w),
                        part.reshape(h, w), hit.reshape(h, w).astype(np.float32),
@@ -123,19 +117,3 @@ def _cast_vectorised(scenes, camera, R, albedo_scene=None, motion=False):
     albedo_rgb = np.stack(arrays[11:14], axis=1) if albedo_scene is not None else None
     normals = np.stack([nx, ny, nz], axis=1)
     return depth, distance, normals, instance, semantic, leaf, prim, np.stack([bu, bv], axis=1), albedo_rgb, device
-
-
-def render_rgb(rgb_scene, spp, seed, view=0, integrator=None) -> np.ndarray:
-    """(H, W, 3) float32 linear Rec.709 radiance, path traced (through the sensor of `view`;
-    integrator: another than the scene's own)."""
-    mi = rgb_scene.mi
-    image = mi.render(rgb_scene.scene, sensor=rgb_scene.sensor_of(view, spp), spp=int(spp), seed=int(seed),
-                      integrator=integrator)
-    return np.asarray(image, np.float32)[..., :3]
-
-
-def frame_seed(sequence_name: str, frame: int, base_seed: int = 0) -> int:
-    """Sampler seed from (sequence, frame) only, so any schedule renders the same frame alike."""
-    import zlib
-
-    return (zlib.crc32(f"{sequence_name}:{frame}".encode()) + base_seed * 0x9E3779B1) & 0x7FFFFFFF

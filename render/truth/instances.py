@@ -1,12 +1,7 @@
-"""Per-frame, per-instance annotations measured on the rendered frame (annotations/instances.npz).
-
-Every frame writes instances/<frame>.npz (so `batch` chunks and resumed runs need no shared
-state); `merge_instance_records` stacks them into annotations/instances.npz, schema in the
-README. Boxes are xyxy in OpenCV pixel coordinates (pixel centres at integers, so a box spans
+"""Per-frame, per-instance annotations measured on the rendered frame (annotations/instances.npz,
+schema in the README; written per frame and merged by render/output/records.py). Boxes are xyxy in OpenCV pixel coordinates (pixel centres at integers, so a box spans
 [x_min - 0.5, x_max + 0.5]); NaN when the instance has no pixel. Amodal figures are -1 / NaN for
 instances without an amodal mask (static ones not asked for)."""
-from pathlib import Path
-
 import numpy as np
 
 from scenes import exact_math
@@ -69,15 +64,23 @@ class InstanceRecorder:
         return extent
 
     def frame(self, t, camera, gt, amodal, vertex_contact=None, amodal_parts=None):
-        w2c = camera.world_to_camera
+        """The record of frame t: per instance (and the human, last) pixels, boxes and poses;
+        per articulated part the same; per hand its visibility and contact."""
+        record = {"frame": np.int32(t), "instance_ids": self.ids, "instance_names": self.names,
+                  **self._pixels(gt, amodal), **self._poses(t, camera.world_to_camera)}
+        if self.part_rows:
+            record.update(self._parts(t, camera.world_to_camera, gt, amodal_parts))
+        if self.hand_vertices:
+            record.update(self._hands(t, camera, vertex_contact))
+        return record
+
+    def _pixels(self, gt, amodal):
+        """Visible and amodal pixel counts, their fraction and 2D boxes."""
         n = len(self.ids)
         visible = np.bincount(gt.instance.ravel(), minlength=int(self.ids.max(initial=0)) + 1)[self.ids]
         amodal_px = np.full(n, -1, np.int64)
         box_vis = np.full((n, 4), np.nan, np.float32)
         box_amodal = np.full((n, 4), np.nan, np.float32)
-        to_camera = np.tile(np.eye(4), (n, 1, 1))
-        extent = np.zeros((n, 2, 3))
-        corners = np.full((n, 8, 3), np.nan, np.float32)
         for k, iid in enumerate(self.ids):
             if visible[k]:
                 box_vis[k] = _box(gt.instance == iid)
@@ -86,6 +89,17 @@ class InstanceRecorder:
                 box_amodal[k] = _box(amodal[int(iid)])
             elif amodal is not None and int(iid) in self.amodal_ids:  # computed, nowhere in view
                 amodal_px[k] = 0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            fraction = np.where(amodal_px > 0, visible / np.maximum(amodal_px, 1), np.nan).astype(np.float32)
+        return {"visible_pixels": visible.astype(np.int32), "amodal_pixels": amodal_px.astype(np.int32),
+                "visible_fraction": fraction, "bbox_visible": box_vis, "bbox_amodal": box_amodal}
+
+    def _poses(self, t, w2c):
+        """Object-to-camera transforms and 3D boxes (object space) with their camera corners."""
+        n = len(self.ids)
+        to_camera = np.tile(np.eye(4), (n, 1, 1))
+        extent = np.zeros((n, 2, 3))
+        corners = np.full((n, 8, 3), np.nan, np.float32)
         for k, inst in enumerate(self.instances):
             wfo = inst.world_from_object if inst.world_from_object.ndim == 2 else inst.world_from_object[t]
             to_camera[k] = exact_math.matmul(w2c, wfo)
@@ -100,47 +114,40 @@ class InstanceRecorder:
             lo, hi = body.vertices.min(0) - body.joints[0], body.vertices.max(0) - body.joints[0]
             extent[-1] = (lo, hi)
             corners[-1] = _corners(lo, hi, to_camera[-1])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            fraction = np.where(amodal_px > 0, visible / np.maximum(amodal_px, 1), np.nan).astype(np.float32)
-        record = {"frame": np.int32(t), "instance_ids": self.ids, "instance_names": self.names,
-                  "visible_pixels": visible.astype(np.int32),
-                  "amodal_pixels": amodal_px.astype(np.int32), "visible_fraction": fraction,
-                  "bbox_visible": box_vis, "bbox_amodal": box_amodal,
-                  "object_to_camera": to_camera.astype(np.float32), "box3d_extent": extent.astype(np.float32),
-                  "box3d_corners_camera": corners}
-        if self.part_rows:
-            part_to_camera, part_corners = [], []
-            for (inst, p), (lo, hi) in zip(self.part_rows, self._part_extents):
-                m = exact_math.matmul(w2c, inst.part_transforms(t)[p])
-                part_to_camera.append(m)
-                part_corners.append(_corners(lo, hi, m))
-            record["part_instance"] = np.array([inst.id for inst, _ in self.part_rows], np.int32)
-            record["part_index"] = np.array([p for _, p in self.part_rows], np.int32)
-            record["part_to_camera"] = np.array(part_to_camera, np.float32)
-            record["part_box3d_corners_camera"] = np.array(part_corners, np.float32)
-            # per part: visible pixels from the pixel-centre hits' leaves, amodal from the peeling
-            h, w = gt.instance.shape
-            leaves = gt.hits.leaf
-            part_visible, part_amodal = [], []
-            part_box_vis = np.full((len(self.part_rows), 4), np.nan, np.float32)
-            part_box_amodal = np.full((len(self.part_rows), 4), np.nan, np.float32)
-            for k, lf in enumerate(self.part_leaf):
-                seen = (leaves == lf).reshape(h, w)
-                part_visible.append(int(seen.sum()))
-                if seen.any():
-                    part_box_vis[k] = _box(seen)
-                pixels = (amodal_parts or {}).get(lf)
-                part_amodal.append(0 if pixels is None else len(pixels))
-                if pixels is not None and len(pixels):
-                    full = np.zeros(h * w, bool)
-                    full[pixels] = True
-                    part_box_amodal[k] = _box(full.reshape(h, w))
-            record["part_visible_pixels"] = np.array(part_visible, np.int32)
-            record["part_amodal_pixels"] = np.array(part_amodal, np.int32)
-            record["part_bbox_visible"], record["part_bbox_amodal"] = part_box_vis, part_box_amodal
-        if self.hand_vertices:
-            record.update(self._hands(t, camera, vertex_contact))
-        return record
+        return {"object_to_camera": to_camera.astype(np.float32), "box3d_extent": extent.astype(np.float32),
+                "box3d_corners_camera": corners}
+
+    def _parts(self, t, w2c, gt, amodal_parts):
+        """Per articulated part: pose, 3D box corners, visible pixels from the pixel-centre
+        hits' leaves, amodal pixels from the peeling, and both 2D boxes."""
+        part_to_camera, part_corners = [], []
+        for (inst, p), (lo, hi) in zip(self.part_rows, self._part_extents):
+            m = exact_math.matmul(w2c, inst.part_transforms(t)[p])
+            part_to_camera.append(m)
+            part_corners.append(_corners(lo, hi, m))
+        h, w = gt.instance.shape
+        leaves = gt.hits.leaf
+        part_visible, part_amodal = [], []
+        part_box_vis = np.full((len(self.part_rows), 4), np.nan, np.float32)
+        part_box_amodal = np.full((len(self.part_rows), 4), np.nan, np.float32)
+        for k, lf in enumerate(self.part_leaf):
+            seen = (leaves == lf).reshape(h, w)
+            part_visible.append(int(seen.sum()))
+            if seen.any():
+                part_box_vis[k] = _box(seen)
+            pixels = (amodal_parts or {}).get(lf)
+            part_amodal.append(0 if pixels is None else len(pixels))
+            if pixels is not None and len(pixels):
+                full = np.zeros(h * w, bool)
+                full[pixels] = True
+                part_box_amodal[k] = _box(full.reshape(h, w))
+        return {"part_instance": np.array([inst.id for inst, _ in self.part_rows], np.int32),
+                "part_index": np.array([p for _, p in self.part_rows], np.int32),
+                "part_to_camera": np.array(part_to_camera, np.float32),
+                "part_box3d_corners_camera": np.array(part_corners, np.float32),
+                "part_visible_pixels": np.array(part_visible, np.int32),
+                "part_amodal_pixels": np.array(part_amodal, np.int32),
+                "part_bbox_visible": part_box_vis, "part_bbox_amodal": part_box_amodal}
 
     def _hands(self, t, camera, vertex_contact):
         """Per hand (left, right): fraction of its vertices seen (inside the image, nothing
@@ -169,42 +176,3 @@ class InstanceRecorder:
                 if len(c):
                     touched[side] = int(np.bincount(c).argmax())
         return {"hand_visible_fraction": fraction, "hand_contact_instance": touched}
-
-
-def write_record(path, record):
-    from scenes.io_utils import save_npz
-
-    save_npz(path, compressed=False, **record)
-
-
-def merge_instance_records(out_dir):
-    """instances/*.npz -> annotations/instances.npz (+ a per-sequence hand-visibility summary
-    beside camera_plan.json). Returns the summary, or None when no frame recorded any."""
-    from scenes.io_utils import write_json
-
-    out_dir = Path(out_dir)
-    files = sorted((out_dir / "instances").glob("[0-9]*.npz"))
-    if not files:
-        return None
-    records = []
-    for f in files:
-        with np.load(f) as data:
-            records.append({k: data[k] for k in data.files})
-    keys = records[0].keys()
-    constant = ("instance_ids", "instance_names", "part_instance", "part_index")  # the same in every record
-    stacked = {k: (records[0][k] if k in constant else np.stack([r[k] for r in records])) for k in keys}
-    stacked["frames"] = stacked.pop("frame")
-    from scenes.io_utils import save_npz
-
-    save_npz(out_dir / "annotations" / "instances.npz", **stacked)
-    summary = None
-    if "hand_visible_fraction" in stacked:
-        hv = stacked["hand_visible_fraction"]
-        summary = {"frames": int(len(files)),
-                   "hand_visible_fraction_mean": {"left": float(hv[:, 0].mean()), "right": float(hv[:, 1].mean())},
-                   "frames_with_hand_half_visible": {"left": float((hv[:, 0] >= 0.5).mean()),
-                                                     "right": float((hv[:, 1] >= 0.5).mean())},
-                   "note": "measured on the rendered frames: fraction of each hand's vertices with nothing "
-                           "nearer along the camera ray (what the B.7 camera optimises)"}
-        write_json(out_dir / "camera_plan_visibility.json", summary)
-    return summary

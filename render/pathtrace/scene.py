@@ -4,10 +4,11 @@ Up to STATIC_FLAT_MAX_TRIANGLES of static geometry the scene is flat: plain mesh
 rewritten per frame (instancing would put a nested call on every ray's path for little saving,
 since the flat top level is rebuilt on any update). Above it, the static geometry is one
 shapegroup and each rigid object or articulated link a shapegroup moved by its instance
-transform; only the body's vertices are rewritten. Mitsuba 3.9.1 re-commits every BVH of the scene on
-an update (a group's at Embree's medium quality, ~0.2 µs per triangle; the top level's at high
-quality, ~0.8 µs), so this scene is updated only when RGB (or albedo) is rendered; ground truth
-uses scenes.engines.ray_scenes, which never rebuilds the static geometry. Reloading per frame instead leaks memory (Mitsuba issue 1890).
+transform; only the body's vertices are rewritten. Mitsuba 3.9.1 re-commits every BVH of the
+scene on an update (a group's at Embree's medium quality, the top level's at high quality; costs
+in bench/RESULTS.md), so this scene is updated only when RGB (or albedo) is rendered; ground
+truth uses scenes.engines.ray_scenes, which never rebuilds the static geometry. Reloading per
+frame instead leaks memory (Mitsuba issue 1890).
 """
 import functools
 
@@ -18,7 +19,8 @@ from scenes.errors import InputError
 from scenes.engines.mitsuba_runtime import (concatenate_meshes, init_mitsuba, make_mesh, mitsuba_uv,
                                             scalar_transform, set_mesh_vertices, transform_param)
 
-from .materials import bsdf_for, material_key
+from .lights import emitter_dicts
+from .materials import bsdf_for, material_key, textured_body_bsdf
 
 SENSOR_KEY = "sensor"
 STATIC_GROUP = "static_group"
@@ -78,56 +80,7 @@ def _multijitter_probe(mi):
     return mi.load_dict({"type": "multijitter", "sample_count": 1})  # one, reused (load_dict in a loop leaks)
 
 
-def _envmap(mi, filename, scale, rotation_deg):
-    """Mitsuba's envmap is latitude-longitude with +Y up: turned so that its up is the world's
-    +z, then rotated about +z by `rotation_deg`."""
-    T = mi.ScalarTransform4f
-    return {"type": "envmap", "filename": str(filename), "scale": float(scale),
-            "to_world": T().rotate([0, 0, 1], float(rotation_deg)) @ T().rotate([1, 0, 0], 90.0)}
-
-
-BODY_ROUGHNESS = 0.55  # skin-like: neither matte nor glossy
-
-
-def _textured_body(mi, model, appearance):
-    """(BSDF dict, render vertex -> model vertex, faces, uv) for a body with a texture: one
-    render vertex per (vertex, texcoord) pair, so the layout's seams survive."""
-    from PIL import Image
-
-    from scenes.body.appearance import read_uv_obj, split_at_seams
-
-    if appearance.get("uv") is not None:
-        texcoords, texcoord_faces = read_uv_obj(appearance["uv"], model.faces)
-    elif model.texcoords is not None:
-        texcoords, texcoord_faces = model.texcoords, model.texcoord_faces
-    else:
-        raise InputError("human.texture needs a UV layout: give human.uv (e.g. SMPL-X's smplx_uv.obj); this "
-                         "model file has no vt/ft", file=appearance["texture"], field="human.uv")
-    vertex_index, texcoord_index, faces = split_at_seams(model.faces, texcoord_faces)
-    uv = texcoords[texcoord_index]
-    uv = np.stack([uv[:, 0], 1.0 - uv[:, 1]], 1)  # Mitsuba's v runs down the image
-
-    def image(key, mode):
-        try:
-            return np.array(Image.open(appearance[key]).convert(mode))  # writable: mi.Bitmap refuses read-only arrays
-        except OSError as exc:
-            raise InputError(f"cannot read the image ({exc})", file=appearance[key], field=f"human.{key}") from None
-
-    albedo = np.ascontiguousarray(image("texture", "RGB"), np.uint8)
-    bsdf = {"type": "principled", "base_color": {"type": "bitmap", "bitmap": mi.Bitmap(albedo), "raw": False,
-                                                 "filter_type": "bilinear"},
-            "roughness": BODY_ROUGHNESS, "specular": 0.35}
-    if appearance.get("roughness_map") is not None:
-        rough = np.ascontiguousarray(image("roughness_map", "L"), np.float32)[..., None] / 255.0
-        bsdf["roughness"] = {"type": "bitmap", "bitmap": mi.Bitmap(rough), "raw": True}
-    if appearance.get("normal_map") is not None:
-        normal = np.ascontiguousarray(image("normal_map", "RGB"), np.float32) / 255.0
-        bsdf = {"type": "normalmap", "normalmap": {"type": "bitmap", "bitmap": mi.Bitmap(normal), "raw": True},
-                "bsdf": bsdf}
-    return bsdf, vertex_index, faces, uv.astype(np.float32)
-
-
-def _merged_parts(instances):
+def merged_parts(instances):
     """[(key, instance, members, uv wanted, material key)], members: (instance, part index)
     pairs. Parts of one instance are merged when they share a material and a transform at every
     frame (a PartNet cabinet's 97 OBJ parts sit on 3 links); static parts of all instances are
@@ -168,133 +121,124 @@ class MitsubaScene:
 
     def __init__(self, assembler, variant="llvm_ad_rgb", width=640, height=480,
                  max_depth=8, threads=None, rfilter="box", camera=None, instanced=None):
-        """Samples per pixel are given per render call (render_rgb, Denoiser.render)."""
+        """Samples per pixel are given per render call (render_rgb, Denoiser.render). camera:
+        the first frame's camera, or one per view (its principal point is fixed here)."""
         self.mi = mi = init_mitsuba(variant, threads)
         self.assembler = assembler
         self.sequence = assembler.sequence
         self.width, self.height = width, height
         self.rfilter = rfilter
-        scene_dict = {"type": "scene"}
-        static_group = {"type": "shapegroup"}
+        self.max_depth = int(max_depth)
         self._moving = []     # (key, instance, part index whose transform the merged group follows)
         self._rewritten = []  # (key, instance, part index, part-space vertices): flat moving meshes
-        frame0 = assembler.frame(0)
-        bsdfs = {}  # material key -> one loaded BSDF, shared
+        self._bsdfs = {}      # material key -> one loaded BSDF, shared
+        self._body_vertex_index = None  # render vertex -> model vertex, when a texture splits seams
         static_triangles = sum(len(p.faces) for i in assembler.instances if not i.dynamic for p in i.parts)
         self.static_instanced = static_triangles > STATIC_FLAT_MAX_TRIANGLES if instanced is None else bool(instanced)
-        static_target = static_group if self.static_instanced else scene_dict
-        for key, inst, members, uv_wanted, mat_key in _merged_parts(assembler.instances):
+        frame0 = assembler.frame(0)
+        scene_dict = {"type": "scene", **self._object_shapes(frame0), **self._body_shape(frame0),
+                      **emitter_dicts(mi, self.sequence),
+                      "integrator": {"type": "path", "max_depth": self.max_depth}}
+        # One sensor per view (multi-view: every view renders from this one scene and update).
+        scene_dict.update(self._sensor_dicts(list(camera) if isinstance(camera, (list, tuple)) else [camera]))
+        self.scene = mi.load_dict(scene_dict)
+        self.params = mi.traverse(self.scene)
+        self._sensors = {s.id(): s for s in self.scene.sensors()}
+
+    def _bsdf(self, material, class_name, uv_wanted, key):
+        if key not in self._bsdfs:
+            self._bsdfs[key] = self.mi.load_dict(bsdf_for(self.mi, material, class_name, uv_wanted))
+        return self._bsdfs[key]
+
+    def _object_shapes(self, frame0):
+        """{key: shape} of every instance's merged parts (merged_parts), laid out flat or
+        instanced (the module docstring): area lights, moving parts, static geometry."""
+        mi = self.mi
+        shapes, static_group = {}, {"type": "shapegroup"}
+        for key, inst, members, uv_wanted, mat_key in merged_parts(self.assembler.instances):
             p0 = members[0][1]  # the part whose transform a moving group follows
-            mats = frame0.part_transforms[inst.id]
+            transform = frame0.part_transforms[inst.id][p0]
             parts = [member.parts[p] for member, p in members]
-            if mat_key not in bsdfs:
-                bsdfs[mat_key] = mi.load_dict(bsdf_for(mi, parts[0].material, inst.class_name, uv_wanted))
+            bsdf = self._bsdf(parts[0].material, inst.class_name, uv_wanted, mat_key)
             props = mi.Properties()
-            props["bsdf"] = bsdfs[mat_key]
+            props["bsdf"] = bsdf
             if inst.emission is not None:
-                # Mitsuba's rectangle over the same quad the ground truth casts against (centred,
-                # facing -z): its analytic sampling measured 5 % faster than a 2-triangle mesh.
-                v = parts[0].vertices
-                T = mi.ScalarTransform4f
-                to_world = T(np.asarray(mats[p0], np.float64).tolist()) @ T().rotate([1, 0, 0], 180.0) @ \
-                    T().scale([float(np.ptp(v[:, 0])) / 2, float(np.ptp(v[:, 1])) / 2, 1.0])
-                scene_dict[key] = {"type": "rectangle", "to_world": to_world, "bsdf": bsdfs[mat_key],
-                                   "emitter": {"type": "area", "radiance": {"type": "rgb", "value": list(inst.emission)}}}
+                shapes[key] = self._area_light(parts[0], transform, bsdf, inst.emission)
             elif inst.dynamic and not self.static_instanced:
                 # With flat static meshes every update rebuilds the top level anyway: moving parts
                 # as plain meshes too (world vertices rewritten), no instance on any ray's path.
                 vertices, faces, uv = _concatenate(parts, None, uv_wanted)
-                scene_dict[key] = make_mesh(mi, key, transform_points(mats[p0], vertices), faces, uv=uv, props=props)
+                shapes[key] = make_mesh(mi, key, transform_points(transform, vertices), faces, uv=uv, props=props)
                 self._rewritten.append((key, inst, p0, vertices))
             elif inst.dynamic:  # parts of one link move together: one mesh in that link's frame
                 vertices, faces, uv = _concatenate(parts, None, uv_wanted)
-                scene_dict[f"{key}_group"] = {"type": "shapegroup", key: make_mesh(
-                    mi, key, vertices, faces, uv=uv, props=props)}
-                scene_dict[f"{key}_inst"] = {"type": "instance", "to_world": scalar_transform(mi, mats[p0]),
-                                             "shapegroup": {"type": "ref", "id": f"{key}_group"}}
+                shapes[f"{key}_group"] = {"type": "shapegroup", key: make_mesh(mi, key, vertices, faces, uv=uv,
+                                                                               props=props)}
+                shapes[f"{key}_inst"] = {"type": "instance", "to_world": scalar_transform(mi, transform),
+                                         "shapegroup": {"type": "ref", "id": f"{key}_group"}}
                 self._moving.append((key, inst, p0))
             else:
                 world = [frame0.part_transforms[member.id][p] for member, p in members]
                 vertices, faces, uv = _concatenate(parts, world, uv_wanted)
-                static_target[key] = make_mesh(mi, key, vertices, faces, uv=uv, props=props)
+                (static_group if self.static_instanced else shapes)[key] = make_mesh(
+                    mi, key, vertices, faces, uv=uv, props=props)
         if len(static_group) > 1:
-            scene_dict[STATIC_GROUP] = static_group
-            scene_dict["static"] = {"type": "instance", "shapegroup": {"type": "ref", "id": STATIC_GROUP}}
-        self.body_model = assembler.body_model
-        self._body_vertex_index = None  # render vertex -> model vertex, when a texture splits seams
-        if self.body_model is not None:
-            body = frame0.body
-            props = mi.Properties()
-            appearance = self.sequence.human.appearance
-            if appearance.get("texture") is not None:
-                bsdf, self._body_vertex_index, faces, uv = _textured_body(mi, self.body_model, appearance)
-                props["bsdf"] = mi.load_dict(bsdf)
-                index = self._body_vertex_index
-                scene_dict["human"] = make_mesh(mi, "human", body.vertices[index], faces,
-                                                normals=body.normals[index], uv=uv, props=props)
-            else:
-                props["bsdf"] = mi.load_dict(bsdf_for(mi, None, "human", False))
-                scene_dict["human"] = make_mesh(mi, "human", body.vertices, self.body_model.faces,
-                                                normals=body.normals, props=props)
-        scene_dict.update(self._emitters())
-        scene_dict["integrator"] = {"type": "path", "max_depth": int(max_depth)}
-        self.max_depth = int(max_depth)
-        # One sensor per view (multi-view: every view renders from this one scene and update).
-        view_cameras = list(camera) if isinstance(camera, (list, tuple)) else [camera]
+            shapes[STATIC_GROUP] = static_group
+            shapes["static"] = {"type": "instance", "shapegroup": {"type": "ref", "id": STATIC_GROUP}}
+        return shapes
+
+    def _area_light(self, part, transform, bsdf, emission):
+        """Mitsuba's rectangle over the same quad the ground truth casts against (centred,
+        facing -z): its analytic sampling beats a 2-triangle mesh (bench/RESULTS.md)."""
+        T = self.mi.ScalarTransform4f
+        v = part.vertices
+        to_world = T(np.asarray(transform, np.float64).tolist()) @ T().rotate([1, 0, 0], 180.0) @ \
+            T().scale([float(np.ptp(v[:, 0])) / 2, float(np.ptp(v[:, 1])) / 2, 1.0])
+        return {"type": "rectangle", "to_world": to_world, "bsdf": bsdf,
+                "emitter": {"type": "area", "radiance": {"type": "rgb", "value": list(emission)}}}
+
+    def _body_shape(self, frame0):
+        """{"human": mesh} with its BSDF (textured: one render vertex per seam side), or {}."""
+        model = self.body_model = self.assembler.body_model
+        if model is None:
+            return {}
+        mi, body = self.mi, frame0.body
+        props = mi.Properties()
+        appearance = self.sequence.human.appearance
+        if appearance.get("texture") is not None:
+            bsdf, self._body_vertex_index, faces, uv = textured_body_bsdf(mi, model, appearance)
+            props["bsdf"] = mi.load_dict(bsdf)
+            index = self._body_vertex_index
+            return {"human": make_mesh(mi, "human", body.vertices[index], faces, normals=body.normals[index], uv=uv,
+                                       props=props)}
+        props["bsdf"] = mi.load_dict(bsdf_for(mi, None, "human", False))
+        return {"human": make_mesh(mi, "human", body.vertices, model.faces, normals=body.normals, props=props)}
+
+    def _sensor_dicts(self, view_cameras):
+        """Two sensors per view: stratified in pixel position (multijitter: at 8 spp it halves
+        the independent sampler's raw error for the same cost, and keeps emitter and object
+        edges clean), and an independent-sampler twin for the counts multijitter would round.
+        Loaded one by one: load_dict instantiates equal dicts once, so two views with equal
+        intrinsics would share one sensor."""
+        mi = self.mi
+        sensors = {}
         self._principal, self._intrinsics = [], []
         for view, cam in enumerate(view_cameras):
             fov_x, off_x, off_y = (60.0, 0.0, 0.0) if cam is None else sensor_parameters(cam)
-            # Loaded one by one: load_dict instantiates equal dicts once, so two views with equal
-            # intrinsics would share one sensor.
-            # Stratified in pixel position (multijitter): at 8 spp it halves the raw error of the
-            # independent sampler for the same cost, and keeps emitter and object edges clean. A
-            # twin with the independent sampler renders the counts it would round.
             for sampler in ("multijitter", "independent"):
                 sensor = mi.load_dict({
                     "type": "perspective", "fov_axis": "x", "fov": fov_x, "near_clip": 0.01, "far_clip": 1000.0,
                     "principal_point_offset_x": off_x, "principal_point_offset_y": off_y,
                     "to_world": mi.ScalarTransform4f(),
-                    "film": {"type": "hdrfilm", "width": width, "height": height, "pixel_format": "rgb",
-                             "rfilter": {"type": rfilter}},
+                    "film": {"type": "hdrfilm", "width": self.width, "height": self.height, "pixel_format": "rgb",
+                             "rfilter": {"type": self.rfilter}},
                     "sampler": {"type": sampler, "sample_count": 1},
                 })
                 sensor.set_id(_sensor_key(view, sampler))
-                scene_dict[_sensor_key(view, sampler)] = sensor
+                sensors[_sensor_key(view, sampler)] = sensor
             self._principal.append((off_x, off_y))
             self._intrinsics.append(None)
-        self.scene = mi.load_dict(scene_dict)
-        self.params = mi.traverse(self.scene)
-        self._sensors = {s.id(): s for s in self.scene.sensors()}
-
-    def _emitters(self):
-        """Non-geometric lights (area lights are instances of class `light`; the manifest loader
-        has checked centres and environment-map files), with the variation's draw applied: an
-        environment map drawn for the sequence replaces the manifest's constant/envmap lights."""
-        lights = self.sequence.manifest.lights
-        drawn = (self.sequence.variation_drawn or {}).get("lighting", {})
-        varied = {d["light"]: d for d in drawn.get("lights", [])}
-        envmap = drawn.get("envmap")
-        out = {}
-        if envmap is not None:
-            out["environment"] = _envmap(self.mi, envmap["file"], envmap["strength"], envmap["rotation_deg"])
-        elif not lights:
-            return {"ambient": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}}}
-        for i, light in enumerate(lights):
-            gain = np.ones(3)
-            if f"lights[{i}]" in varied:
-                d = varied[f"lights[{i}]"]
-                gain = d["scale"] * np.asarray(d["tint"]) if d["on"] else np.zeros(3)
-            radiance = (np.asarray(light.radiance, float) * np.ones(3) * gain).tolist()
-            if light.type == "constant" and envmap is None:
-                out[f"light_{i}"] = {"type": "constant", "radiance": {"type": "rgb", "value": radiance}}
-            elif light.type == "point":
-                intensity = (np.asarray(light.intensity, float) * np.ones(3) * gain).tolist()
-                out[f"light_{i}"] = {"type": "point", "position": list(light.center),
-                                     "intensity": {"type": "rgb", "value": intensity}}
-            elif light.type == "envmap" and envmap is None:
-                scale = float(light.radiance if isinstance(light.radiance, (int, float)) else 1.0) * float(gain.mean())
-                out[f"light_{i}"] = _envmap(self.mi, str(self.sequence.path.parent / light.filename), scale, 0.0)
-        return out
+        return sensors
 
     def set_frame(self, frame_state, camera):
         """Stage what moves at this frame (and the camera, or one camera per view); one

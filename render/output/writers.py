@@ -1,50 +1,21 @@
-"""All file output of render/: multi-channel EXR, PNG previews, MP4, JSON. Atomic writes only."""
+"""File formats of render/'s outputs: multi-channel EXR, PNG previews, MP4, COCO RLE JSON.
+Atomic writes only; which file goes where is render/output/layout.py's."""
 import numpy as np
 
-from scenes.io_utils import atomic_path
+from scenes.io_utils import atomic_path, write_json
 
-EXR_CHANNELS = {  # channel name -> (GroundTruth field or "rgb", component)
-    "R": ("rgb", 0), "G": ("rgb", 1), "B": ("rgb", 2), "A": ("alpha", None),
-    "depth.Z": ("depth", None), "distance.Z": ("distance", None),
-    "normal.X": ("normal", 0), "normal.Y": ("normal", 1), "normal.Z": ("normal", 2),
-    "instance": ("instance", None), "semantic": ("semantic", None),
-    "contact": ("contact", None), "part": ("part", None),
-    "albedo.R": ("albedo", 0), "albedo.G": ("albedo", 1), "albedo.B": ("albedo", 2),
-    "noisy.R": ("noisy", 0), "noisy.G": ("noisy", 1), "noisy.B": ("noisy", 2),
-    "guide_albedo.R": ("guide_albedo", 0), "guide_albedo.G": ("guide_albedo", 1), "guide_albedo.B": ("guide_albedo", 2),
-    "guide_normal.X": ("guide_normal", 0), "guide_normal.Y": ("guide_normal", 1), "guide_normal.Z": ("guide_normal", 2),
-    "flow_fw.X": ("flow_fw", 0), "flow_fw.Y": ("flow_fw", 1), "flow_bw.X": ("flow_bw", 0), "flow_bw.Y": ("flow_bw", 1),
-    "flow_fw_valid": ("flow_fw_valid", None), "flow_bw_valid": ("flow_bw_valid", None),
-    "scene_flow.X": ("scene_flow", 0), "scene_flow.Y": ("scene_flow", 1), "scene_flow.Z": ("scene_flow", 2),
-    "body_vertex": ("body_vertex", None), "body_uv.U": ("body_uv", 0), "body_uv.V": ("body_uv", 1),
-}
-PASS_OF = {"guide_albedo": "guides", "guide_normal": "guides",  # EXR source -> the pass that asks for it
-           "flow_fw": "flow", "flow_bw": "flow", "flow_fw_valid": "flow", "flow_bw_valid": "flow",
-           "body_vertex": "body_correspondence", "body_uv": "body_correspondence"}
-ID_CHANNELS = ("instance", "semantic", "contact", "part", "flow_fw_valid", "flow_bw_valid", "body_vertex")
-# --half: these become half floats (depth/distance stay float32: metres at 1e-3 relative would
-# be millimetres at 5 m; ids stay uint32)
-HALF_SOURCES = ("rgb", "normal", "flow_fw", "flow_bw", "scene_flow", "albedo", "noisy", "guide_albedo",
-                "guide_normal", "body_uv")
-
+from .layout import HALF_SOURCES, ID_CHANNELS, channels_for
 
 def exr_channels(rgb, gt, passes, half=False):
-    """{channel name: (H, W) array} for the requested passes; ids as uint32, the rest float32
-    (float16 for HALF_SOURCES when `half`)."""
+    """{channel name: (H, W) array} for the requested passes (layout.channels_for); ids as
+    uint32, the rest float32 (float16 for HALF_SOURCES when `half`). A source the frame lacks
+    (noisy/guides without denoising) is left out."""
     out = {}
-    for name, (source, comp) in EXR_CHANNELS.items():
-        wanted = PASS_OF.get(source, source) in passes or (source == "alpha" and "rgb" in passes)
-        if source == "rgb":
-            if rgb is None or "rgb" not in passes:
-                continue
-            arr = rgb[..., comp]
-        else:
-            if not wanted:
-                continue
-            arr = getattr(gt, source)
-            if arr is None:  # e.g. noisy/guides without denoising: nothing to write
-                continue
-            arr = arr if comp is None else arr[..., comp]
+    for name, (source, comp) in channels_for(passes).items():
+        arr = rgb if source == "rgb" else getattr(gt, source)
+        if arr is None:
+            continue
+        arr = arr if comp is None else arr[..., comp]
         dtype = np.uint32 if name in ID_CHANNELS else (np.float16 if half and source in HALF_SOURCES else np.float32)
         out[name] = np.ascontiguousarray(arr, dtype)
     return out
@@ -202,8 +173,6 @@ def rle_json(mask):
 def write_amodal(path, frame, masks, shape):
     """Amodal masks of one frame as COCO RLE (pycocotools), one JSON file:
     {"frame", "height", "width", "masks": {instance id: {"size": [h, w], "counts": str}}}."""
-    from scenes.io_utils import write_json
-
     encoded = {str(iid): rle_json(m) for iid, m in sorted(masks.items())}
     write_json(path, {"frame": int(frame), "height": int(shape[0]), "width": int(shape[1]), "masks": encoded})
 

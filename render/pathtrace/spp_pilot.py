@@ -13,10 +13,14 @@ import time
 
 import numpy as np
 
+from scenes.pinhole import resized
+
+from .denoise import QUALITIES, Denoiser
+from .rgb import PILOT_CANDIDATE_SEED, PILOT_REFERENCE_SEEDS, pilot_seed, render_rgb
+from .scene import MitsubaScene
+
 CANDIDATE_SPPS = (1, 2, 4, 8, 16, 32, 64, 128)
 REFERENCE_SPP = 256
-REFERENCE_SEEDS = (7001, 7002)  # added to the run's --seed (scaled): two independent references
-CANDIDATE_SEED = 7100           # + spp: each candidate its own samples
 
 
 def relative_squared_error(x, ref):
@@ -29,25 +33,21 @@ def relative_mse(x, ref):
 
 
 def choose_spp(assembler, settings, camera, frame, target_error):
-    """-> (spp, denoiser quality, report dict). Raw frames: the smallest spp reaching the target.
-    Denoised ones: for each OIDN quality the smallest spp reaching it, each timed once warm at
-    the pilot's resolution on the machine at hand; the pair that took the least time wins (the
-    pilot's timings scale with the pixel count, as both path tracing and OIDN do)."""
-    from scenes.pinhole import resized
-
-    from .denoise import QUALITIES, Denoiser
-    from .mitsuba_scene import MitsubaScene
-    from .passes import render_rgb
-
+    """-> (spp, denoiser quality, report dict). settings: the path tracing's (PathTracing:
+    variant, max_depth, threads, rfilter, seed, denoise, denoise_quality). Raw frames: the
+    smallest spp reaching the target. Denoised ones: for each OIDN quality the smallest spp
+    reaching it, each timed once warm at the pilot's resolution on the machine at hand; the pair
+    that took the least time wins (the pilot's timings scale with the pixel count, as both path
+    tracing and OIDN do)."""
     t0 = time.perf_counter()
     w, h = max(camera.width // 2, 8), max(camera.height // 2, 8)
     pilot_camera = resized(camera, w, h)
     scene = MitsubaScene(assembler, settings.variant, w, h, settings.max_depth, threads=settings.threads,
                          rfilter=settings.rfilter, camera=pilot_camera)
     scene.set_frame(assembler.frame(frame), pilot_camera)
-    seed = int(settings.seed) * 1_000_003  # the pilot follows --seed, never the frames' own seeds
-    ref_a = render_rgb(scene, REFERENCE_SPP, seed + REFERENCE_SEEDS[0])
-    ref_b = render_rgb(scene, REFERENCE_SPP, seed + REFERENCE_SEEDS[1])
+    seed = pilot_seed(settings.seed)
+    ref_a = render_rgb(scene, REFERENCE_SPP, seed + PILOT_REFERENCE_SEEDS[0])
+    ref_b = render_rgb(scene, REFERENCE_SPP, seed + PILOT_REFERENCE_SEEDS[1])
     reference_error = relative_mse(ref_b, ref_a) / 2
     qualities = (None,) if settings.denoise == "none" else (QUALITIES if settings.denoise == "oidn" else ("high",))
     tried, reached = [], []
@@ -56,8 +56,8 @@ def choose_spp(assembler, settings, camera, frame, target_error):
         for spp in CANDIDATE_SPPS:
             def render():
                 if denoiser.kind == "none":
-                    return render_rgb(scene, spp, seed + CANDIDATE_SEED + spp)
-                return denoiser.render(scene, spp, seed + CANDIDATE_SEED + spp).rgb
+                    return render_rgb(scene, spp, seed + PILOT_CANDIDATE_SEED + spp)
+                return denoiser.render(scene, spp, seed + PILOT_CANDIDATE_SEED + spp).rgb
             render()  # warm: the first call of a setting compiles its kernels
             t_render = time.perf_counter()
             image = render()

@@ -1,10 +1,9 @@
 """A path tracer that leaves out only what a camera ray sees emitted, keeping everything else.
 
 Mitsuba's `path` integrator with `hide_emitters` ends a camera path at a directly visible
-emitter: the light's surface loses what it reflects (the demo's 12-unit light came out 12.00
-where the converged image has 12.18, and a light surface that reflects a lamp beside it lost it
-all). The denoiser needs the directly visible emission out of its input (render/emission.py adds
-it back) but the rest of the path in. This integrator runs Mitsuba's own `path` unchanged and
+emitter: the light's surface loses what it reflects (a light surface that reflects a lamp
+beside it lost all of it; tests/test_denoise.py). The denoiser needs the directly visible
+emission out of its input (emission.py adds it back) but the rest of the path in. This integrator runs Mitsuba's own `path` unchanged and
 subtracts the depth-0 emission of each camera ray: the first hit's emitted radiance, or the
 environment's for a miss. That is exactly the term `path` adds at depth 0 (MIS weight 1: no
 emitter sample precedes a camera ray), and it draws no random numbers, so the path's samples are

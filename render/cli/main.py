@@ -1,11 +1,16 @@
-"""hsi-render's command line. Each subcommand is a thin layer over the stages' public functions."""
-import argparse
+"""hsi-render's command line. Each subcommand is a thin layer over the stages' public functions;
+every value is checked when it is parsed (values.py)."""
 import logging
 import sys
 import time
 from pathlib import Path
 
-from . import cli_values as v
+from scenes.errors import InputError
+
+from ..output.layout import DEFAULT_PASSES
+from ..pathtrace.denoise import DENOISERS, QUALITIES
+from ..pipeline.settings import FILMS, RenderSettings, parse_passes
+from . import values as v
 
 EXIT_BAD_INPUT = 2
 EXIT_SIGTERM, EXIT_SIGINT = 143, 130
@@ -36,15 +41,11 @@ def _add_render_options(p, spp=64, res=(640, 480), denoised_spp=DENOISED_SPP):
     p.add_argument("--exposure", type=v.finite_float(-30, 30), default=0.0, help="stops, for the PNGs")
     p.add_argument("--threads", type=v.int_at_least(1), default=None, help="Dr.Jit threads (default: all cores)")
     p.add_argument("--camera", type=v.existing_path, default=None, help="camera.json to use instead of the planner")
-    from .denoise import DENOISERS, QUALITIES
-
     p.add_argument("--denoise", choices=DENOISERS, default="oidn",
                    help="denoise the RGB in linear HDR (oidn, the default: CPU/CUDA; optix: cuda_* variants; "
                         "none: the raw estimate)")
     p.add_argument("--denoise-quality", choices=QUALITIES, default="high",
-                   help="OIDN's quality: balanced is 2.4x faster than high on the CPU at +20 %% error, fast 4.5x")
-    from .renderer import FILMS
-
+                   help="OIDN's quality: balanced and fast are faster than high, at more error (bench/RESULTS.md)")
     p.add_argument("--film", choices=FILMS, default="box",
                    help="the film's reconstruction filter, the same with and without --denoise (default box: each "
                         "pixel averages its own samples; gaussian: softer, noise correlated across pixels)")
@@ -59,13 +60,10 @@ def _add_render_options(p, spp=64, res=(640, 480), denoised_spp=DENOISED_SPP):
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def _settings(args, passes=None):
-    from .renderer import RenderSettings, parse_passes
-    from .passes import DEFAULT_PASSES
-
+def settings_from_args(args, passes=None):
+    """RenderSettings of a parsed render/demo/batch/preview command line."""
     w, h = args.res or args.default_res
     if (args.spp == "auto") != (args.target_error is not None):
-        from scenes.errors import InputError
         raise InputError("--spp auto and --target-error E go together", field="--spp")
     spp = args.spp
     if spp is None:
@@ -86,13 +84,13 @@ def _settings(args, passes=None):
 def cmd_demo(args):
     from scenes.demo import write_demo_sequence
 
-    from .renderer import render_sequence
+    from ..pipeline.sequence import render_sequence
 
     out = Path(args.out)
     t0 = time.perf_counter()
     manifest = write_demo_sequence(out / "sequence", frames=args.frames)
     print(f"demo sequence: {manifest}")
-    settings = _settings(args, args.passes)
+    settings = settings_from_args(args, args.passes)
     render_sequence(manifest, out / "render", settings)
     print(f"rendered {args.frames} frames in {time.perf_counter() - t0:.1f} s")
     render = out / "render"
@@ -102,18 +100,18 @@ def cmd_demo(args):
 
 
 def cmd_render(args):
-    from .renderer import render_sequence
+    from ..pipeline.sequence import render_sequence
 
     frames = range(*args.frames) if args.frames else None
-    meta = render_sequence(args.sequence, args.out, _settings(args, args.passes), frames=frames,
+    meta = render_sequence(args.sequence, args.out, settings_from_args(args, args.passes), frames=frames,
                            camera_file=args.camera)
     print(f"wrote {args.out} ({meta['timings']})")
 
 
 def cmd_preview(args):
-    from .renderer import render_preview
+    from ..pipeline.sequence import render_preview
 
-    path = render_preview(args.sequence, args.frame, args.out, _settings(args), camera_file=args.camera)
+    path = render_preview(args.sequence, args.frame, args.out, settings_from_args(args), camera_file=args.camera)
     print(f"wrote {path}")
 
 
@@ -124,13 +122,12 @@ def cmd_export(args):
 
     assembler = SceneAssembler(load_sequence(args.sequence))
     if not 0 <= args.frame < assembler.frames:
-        from scenes.errors import InputError
         raise InputError(f"frame {args.frame} outside 0..{assembler.frames - 1}", file=args.sequence, frame=args.frame)
     print(f"wrote {export_frame(assembler, args.frame, args.out)}")
 
 
 def cmd_export_coco(args):
-    from .coco import export_coco
+    from ..output.coco import export_coco
 
     images, annotations = export_coco(args.dir, args.out)
     print(f"wrote {args.out}: {images} image(s), {annotations} annotation(s)")
@@ -181,9 +178,9 @@ def cmd_annotate(args):
 
 
 def cmd_batch(args):
-    from .batch import BatchOptions, print_summary, run_batch
+    from ..pipeline.batch import BatchOptions, print_summary, run_batch
 
-    options = BatchOptions(render=_settings(args, args.passes), chunk=args.chunk, workers=args.workers,
+    options = BatchOptions(render=settings_from_args(args, args.passes), chunk=args.chunk, workers=args.workers,
                            recycle=args.recycle, force=args.force, progress=not args.quiet)
     summary = run_batch(args.dataset, args.out, options, args.split, args.ray)
     print_summary(summary)
@@ -191,7 +188,7 @@ def cmd_batch(args):
 
 
 def cmd_check(args):
-    from .check import check_output
+    from ..output.check import check_output
 
     seq_dirs, problems = check_output(args.out)
     for problem in problems:
@@ -340,7 +337,6 @@ def main(argv=None):
     import errno
     import signal
 
-    from scenes.errors import InputError
     from scenes.io_utils import check_output_folder, remove_active_temporaries, remove_if_holds_no_files
     from scenes.engines.mitsuba_runtime import BackendError
 

@@ -14,21 +14,23 @@ strata; every probed pixel next to an emitter then gets the strata its contrast 
 (strata_needed: the fewest whose coverage error stays within REFINE_TOLERANCE of the pixel,
 against the denoiser's raw beauty behind it), and the unprobed neighbours of partly covered
 pixels are probed in turn, round after round: pixel centres alone missed the thin wedge of a
-light's corner seen at a grazing angle (up to 3.6 of 12 units off; tested). Only an emitter
+light's corner seen at a grazing angle (tested). Only an emitter
 that no pixel centre sees at all is missed. Figures per scene: bench `emission`.
 
 RGB variants only; spectral ones render the emitters with Mitsuba's depth-1 path tracer instead
-(render/denoise.py).
+(render/pathtrace/denoise.py).
 """
 import numpy as np
 from scipy.ndimage import binary_dilation, maximum_filter, minimum_filter, uniform_filter
+
+from scenes.classes import class_id
 
 EDGE_SPP = 64      # 8x8 jittered strata: an edge pixel without a contrast estimate (coverage to ~1/16)
 BRIGHT_EDGE_SPP = 256  # 16x16 where 8x8's error would exceed REFINE_TOLERANCE of the pixel (a lamp, the sky)
 EDGE_STRATA = (16, EDGE_SPP, BRIGHT_EDGE_SPP)  # the first probes an edge pixel; its contrast picks (strata_needed)
 REFINE_TOLERANCE = 0.08  # of the pixel, for coverage_error's ~2-sigma bound: ~4 % RMS on an edge pixel
 INTERIOR_SPP = 4   # 2x2 inside an environment map or textured light (one sample inside uniform ones)
-MAX_EDGE_ROUNDS = 32  # each round follows an edge one pixel further (the demo's light takes 3)
+MAX_EDGE_ROUNDS = 32  # each round follows an edge one pixel further (a light takes a few)
 LAST_ROUND_PIXELS = 32  # after the second round, so few left: one last cast for them and two rings around
 
 
@@ -122,8 +124,6 @@ def _emission_at(rgb_scene, view, film_x, film_y):
 def emitter_pixels(gt) -> np.ndarray:
     """(H, W) bool from a frame's ground truth: pixel centres on an area light or the background
     (which shows the environment, if there is one)."""
-    from scenes.classes import class_id
-
     return (gt.instance == 0) | (gt.semantic == class_id("light"))
 
 

@@ -71,21 +71,8 @@ def flow_to(rays, hits: Hits, camera, t, t_other, camera_other, occlusion=True, 
     assert rays.frame_index in (None, t_other), "flow_to needs the ray scenes at t_other"
     mi = rays.mi
     dev = hits.device
-    op = lambda x: dr.opaque(mi.Float, float(x))  # noqa: E731  (per-frame values: no recompiles)
-    table = dr.copy(mi.Float(_leaf_motion(rays, t, t_other).ravel()))
-    leaf = mi.UInt32(dr.maximum(dev["leaf"], 0))
-    m = [dr.gather(mi.Float, table, leaf * 12 + k, dev["valid"]) for k in range(12)]
-    c = [op(x) for x in camera.center]
-    p = [c[k] + dev["d"][k] * dev["t"] for k in range(3)]  # the hit at t, world
-    moved = [m[4 * r] * p[0] + m[4 * r + 1] * p[1] + m[4 * r + 2] * p[2] + m[4 * r + 3] for r in range(3)]
-    if rays.has_body:  # same triangle, same barycentrics, on the body of t_other
-        on_body = dev["valid"] & (dev["leaf"] == rays.body_leaf)
-        body_vertices = rays.body_buffer()
-        corners = [dr.gather(mi.UInt32, rays.body_faces_device, dev["prim"] * 3 + k, on_body) for k in range(3)]
-        weights = [1.0 - dev["u"] - dev["v"], dev["u"], dev["v"]]
-        for axis in range(3):
-            value = sum(weights[k] * dr.gather(mi.Float, body_vertices, corners[k] * 3 + axis, on_body) for k in range(3))
-            moved[axis] = dr.select(on_body, value, moved[axis])
+    op = _opaque(mi)
+    p, moved = _carried(rays, hits, camera, t, t_other)
     E = camera_other.world_to_camera
     xc = [op(E[r, 0]) * moved[0] + op(E[r, 1]) * moved[1] + op(E[r, 2]) * moved[2] + op(E[r, 3]) for r in range(3)]
     K = camera_other.K
@@ -99,16 +86,8 @@ def flow_to(rays, hits: Hits, camera, t, t_other, camera_other, occlusion=True, 
     outputs = [dr.select(hit, px - x0, dr.nan), dr.select(hit, py - y0, dr.nan)]
     code = dr.select(hit, mi.UInt32(OUTSIDE), mi.UInt32(BACKGROUND))
     if occlusion:
-        co = [op(x) for x in camera_other.center]
-        to = mi.Vector3f(moved[0] - co[0], moved[1] - co[1], moved[2] - co[2])
-        length = dr.norm(to)
-        ray = mi.Ray3f(mi.Ray3f(mi.Point3f(*co), to / length),
-                       dr.maximum(length - (OCCLUSION_SLACK_REL * length + OCCLUSION_SLACK_ABS), 0.0))
-        blocked = mi.Bool(False)
-        for scene in (rays.static, rays.dynamic):
-            if scene is not None:
-                blocked |= scene.ray_intersect_preliminary(ray, coherent=True, active=inside).is_valid()
-        code = dr.select(inside, dr.select(blocked, mi.UInt32(OCCLUDED), mi.UInt32(VISIBLE)), code)
+        code = dr.select(inside, dr.select(_blocked(rays, camera_other, moved, inside), mi.UInt32(OCCLUDED),
+                                           mi.UInt32(VISIBLE)), code)
         outputs.append(code)
     if scene_flow:
         R = camera.world_to_camera
@@ -123,6 +102,56 @@ def flow_to(rays, hits: Hits, camera, t, t_other, camera_other, occlusion=True, 
     if scene_flow:
         sflow = np.stack(arrays[-3:], -1).reshape(h, w, 3).astype(np.float32)
     return flow, valid, sflow
+
+
+def _opaque(mi):
+    """Per-frame values as opaque variables: a literal would change the kernel and recompile it."""
+    import drjit as dr
+
+    return lambda x: dr.opaque(mi.Float, float(x))
+
+
+def _carried(rays, hits, camera, t, t_other):
+    """(hit points at t, the same points carried to t_other), world, as Dr.Jit vectors: each by
+    its leaf's motion; body points keep their triangle and barycentrics on the body of t_other."""
+    import drjit as dr
+
+    mi = rays.mi
+    dev = hits.device
+    op = _opaque(mi)
+    table = dr.copy(mi.Float(_leaf_motion(rays, t, t_other).ravel()))
+    leaf = mi.UInt32(dr.maximum(dev["leaf"], 0))
+    m = [dr.gather(mi.Float, table, leaf * 12 + k, dev["valid"]) for k in range(12)]
+    c = [op(x) for x in camera.center]
+    p = [c[k] + dev["d"][k] * dev["t"] for k in range(3)]  # the hit at t, world
+    moved = [m[4 * r] * p[0] + m[4 * r + 1] * p[1] + m[4 * r + 2] * p[2] + m[4 * r + 3] for r in range(3)]
+    if rays.has_body:
+        on_body = dev["valid"] & (dev["leaf"] == rays.body_leaf)
+        body_vertices = rays.body_buffer()
+        corners = [dr.gather(mi.UInt32, rays.body_faces_device, dev["prim"] * 3 + k, on_body) for k in range(3)]
+        weights = [1.0 - dev["u"] - dev["v"], dev["u"], dev["v"]]
+        for axis in range(3):
+            value = sum(weights[k] * dr.gather(mi.Float, body_vertices, corners[k] * 3 + axis, on_body) for k in range(3))
+            moved[axis] = dr.select(on_body, value, moved[axis])
+    return p, moved
+
+
+def _blocked(rays, camera_other, moved, inside):
+    """Whether something lies nearer than the carried point along the ray from t_other's camera
+    (OCCLUSION_SLACK_* short of it), in the scenes at t_other."""
+    import drjit as dr
+
+    mi = rays.mi
+    co = [_opaque(mi)(x) for x in camera_other.center]
+    to = mi.Vector3f(moved[0] - co[0], moved[1] - co[1], moved[2] - co[2])
+    length = dr.norm(to)
+    ray = mi.Ray3f(mi.Ray3f(mi.Point3f(*co), to / length),
+                   dr.maximum(length - (OCCLUSION_SLACK_REL * length + OCCLUSION_SLACK_ABS), 0.0))
+    blocked = mi.Bool(False)
+    for scene in (rays.static, rays.dynamic):
+        if scene is not None:
+            blocked |= scene.ray_intersect_preliminary(ray, coherent=True, active=inside).is_valid()
+    return blocked
 
 
 def body_correspondence(rays, hits: Hits, camera):

@@ -1,0 +1,159 @@
+"""The one owner of hsi-render's output layout: pass names, EXR channel sets, folder and file
+names, for writing and reading alike (the frame writer, check, export-coco, record merging,
+batch markers, and loaders). Nothing else spells a folder or file name of the outputs.
+
+A rendered sequence folder (single-view render, one batch sequence, or one view of a
+multi-view render: DIR/views/<view>/):
+
+    camera.json labels.json meta.json preview.mp4
+    exr/<frame>.exr            every channel of the frame (CHANNELS)
+    rgb/<frame>.png            sRGB 8-bit
+    preview/<kind>/<frame>.png depth, instance, contact, flow (PREVIEWS); preview/depth_legend.png
+    amodal/<frame>.json        COCO RLE amodal masks (amodal pass)
+    instances/<frame>.npz      per-frame instance records, merged into annotations/instances.npz
+    annotations/               annotate's files (annotate/export.py) and instances.npz
+    camera_plan_visibility.json
+    .done/                     batch: one marker per finished unit
+"""
+from pathlib import Path
+
+from annotate.files import ANNOTATIONS_DIR, CONTACT_FILE, KEYPOINTS_FILE
+
+# ---- passes ------------------------------------------------------------------------------
+
+GT_PASSES = ("depth", "distance", "normal", "instance", "semantic", "contact", "part", "alpha", "albedo")
+MOTION_PASSES = ("flow", "scene_flow", "body_correspondence", "amodal")  # render/truth/motion.py
+RGB_EXTRAS = ("noisy", "guides")  # the raw estimate and the denoiser's guides, on request
+ALL_PASSES = ("rgb",) + GT_PASSES + MOTION_PASSES + RGB_EXTRAS
+DEFAULT_PASSES = ("rgb", "depth", "normal", "instance", "semantic", "contact", "part", "alpha")
+
+# ---- EXR channels ------------------------------------------------------------------------
+
+CHANNELS = {  # channel name -> (GroundTruth field or "rgb", component)
+    "R": ("rgb", 0), "G": ("rgb", 1), "B": ("rgb", 2), "A": ("alpha", None),
+    "depth.Z": ("depth", None), "distance.Z": ("distance", None),
+    "normal.X": ("normal", 0), "normal.Y": ("normal", 1), "normal.Z": ("normal", 2),
+    "instance": ("instance", None), "semantic": ("semantic", None),
+    "contact": ("contact", None), "part": ("part", None),
+    "albedo.R": ("albedo", 0), "albedo.G": ("albedo", 1), "albedo.B": ("albedo", 2),
+    "noisy.R": ("noisy", 0), "noisy.G": ("noisy", 1), "noisy.B": ("noisy", 2),
+    "guide_albedo.R": ("guide_albedo", 0), "guide_albedo.G": ("guide_albedo", 1), "guide_albedo.B": ("guide_albedo", 2),
+    "guide_normal.X": ("guide_normal", 0), "guide_normal.Y": ("guide_normal", 1), "guide_normal.Z": ("guide_normal", 2),
+    "flow_fw.X": ("flow_fw", 0), "flow_fw.Y": ("flow_fw", 1), "flow_bw.X": ("flow_bw", 0), "flow_bw.Y": ("flow_bw", 1),
+    "flow_fw_valid": ("flow_fw_valid", None), "flow_bw_valid": ("flow_bw_valid", None),
+    "scene_flow.X": ("scene_flow", 0), "scene_flow.Y": ("scene_flow", 1), "scene_flow.Z": ("scene_flow", 2),
+    "body_vertex": ("body_vertex", None), "body_uv.U": ("body_uv", 0), "body_uv.V": ("body_uv", 1),
+}
+PASS_OF = {"guide_albedo": "guides", "guide_normal": "guides",  # channel source -> the pass that asks for it
+           "flow_fw": "flow", "flow_bw": "flow", "flow_fw_valid": "flow", "flow_bw_valid": "flow",
+           "body_vertex": "body_correspondence", "body_uv": "body_correspondence"}
+ID_CHANNELS = ("instance", "semantic", "contact", "part", "flow_fw_valid", "flow_bw_valid", "body_vertex")
+# --half: these become half floats (depth/distance stay float32: metres at 1e-3 relative would
+# be millimetres at 5 m; ids stay uint32)
+HALF_SOURCES = ("rgb", "normal", "flow_fw", "flow_bw", "scene_flow", "albedo", "noisy", "guide_albedo",
+                "guide_normal", "body_uv")
+DENOISER_SOURCES = ("noisy", "guide_albedo", "guide_normal")  # exist only where a denoiser ran
+
+
+def channels_for(passes, denoised=True):
+    """{channel name: (source, component)} a frame of these passes holds, in file order. The
+    alpha channel comes with RGB too; the denoiser's channels only where one ran."""
+    out = {}
+    for name, (source, comp) in CHANNELS.items():
+        wanted = PASS_OF.get(source, source) in passes or (source == "alpha" and "rgb" in passes)
+        if wanted and (denoised or source not in DENOISER_SOURCES):
+            out[name] = (source, comp)
+    return out
+
+
+# ---- previews ----------------------------------------------------------------------------
+
+PREVIEWS = ("depth", "instance", "contact", "flow")  # each the pass of the same name: preview/<pass>/
+
+
+def previews_for(passes):
+    return [kind for kind in PREVIEWS if kind in passes]
+
+
+# ---- folders and files -------------------------------------------------------------------
+
+VIEWS_DIR = "views"
+DONE_DIR = ".done"
+
+
+def frame_stem(t):
+    return f"{int(t):06d}"
+
+
+class SequenceFiles:
+    """The files of one rendered sequence folder (see the module docstring)."""
+
+    def __init__(self, root):
+        self.root = Path(root)
+
+    camera_json = property(lambda self: self.root / "camera.json")
+    labels_json = property(lambda self: self.root / "labels.json")
+    meta_json = property(lambda self: self.root / "meta.json")
+    video = property(lambda self: self.root / "preview.mp4")
+    depth_legend = property(lambda self: self.root / "preview" / "depth_legend.png")
+    exr_dir = property(lambda self: self.root / "exr")
+    annotations = property(lambda self: self.root / ANNOTATIONS_DIR)
+    contact = property(lambda self: self.root / ANNOTATIONS_DIR / CONTACT_FILE)
+    keypoints = property(lambda self: self.root / ANNOTATIONS_DIR / KEYPOINTS_FILE)
+    instances = property(lambda self: self.root / ANNOTATIONS_DIR / "instances.npz")
+    visibility = property(lambda self: self.root / "camera_plan_visibility.json")
+    done = property(lambda self: self.root / DONE_DIR)
+
+    def exr(self, t):
+        return self.exr_dir / f"{frame_stem(t)}.exr"
+
+    def rgb(self, t):
+        return self.root / "rgb" / f"{frame_stem(t)}.png"
+
+    def preview(self, kind, t):
+        return self.root / "preview" / kind / f"{frame_stem(t)}.png"
+
+    def amodal(self, t):
+        return self.root / "amodal" / f"{frame_stem(t)}.json"
+
+    def record(self, t):
+        return self.root / "instances" / f"{frame_stem(t)}.npz"
+
+    def records(self):
+        """The per-frame instance records on disk, in frame order."""
+        return sorted((self.root / "instances").glob("[0-9]*.npz"))
+
+    def exr_frames(self):
+        """[(frame, EXR path)] of the frames on disk, in order."""
+        return [(int(p.stem), p) for p in sorted(self.exr_dir.glob("[0-9]*.exr"))]
+
+    def pngs(self, passes, t):
+        """The PNGs frame t of these passes has."""
+        return ([self.rgb(t)] if "rgb" in passes else []) + [self.preview(kind, t) for kind in previews_for(passes)]
+
+    def chunk_marker(self, start, stop):
+        return self.done / f"chunk_{start:06d}_{stop:06d}.json"
+
+    def chunk_markers(self):
+        return sorted(self.done.glob("chunk_*.json"))
+
+    @property
+    def prepare_marker(self):
+        return self.done / "prepare.json"
+
+
+def view_root(out_dir, view, multi_view):
+    """The sequence folder of a view: the render's own folder, or DIR/views/<view>/."""
+    return Path(out_dir) / VIEWS_DIR / view if multi_view else Path(out_dir)
+
+
+def sequence_folders(out_dir):
+    """The rendered sequence folders under an output: the views of a multi-view render, the
+    folder itself, or a batch's sequences (those with a camera.json or batch markers)."""
+    out_dir = Path(out_dir)
+    if (out_dir / VIEWS_DIR).is_dir():
+        return sorted(p for p in (out_dir / VIEWS_DIR).iterdir() if SequenceFiles(p).camera_json.is_file())
+    if SequenceFiles(out_dir).camera_json.is_file():
+        return [out_dir]
+    return sorted(p for p in out_dir.iterdir()
+                  if p.is_dir() and (SequenceFiles(p).done.is_dir() or SequenceFiles(p).camera_json.is_file()))

@@ -1,0 +1,73 @@
+"""Materials -> Mitsuba BSDF dicts (per-class defaults where nothing was given:
+scenes/default_materials.py)."""
+import hashlib
+
+import numpy as np
+
+from scenes.body.appearance import read_uv_obj, split_at_seams
+from scenes.default_materials import effective_material
+from scenes.errors import InputError
+
+
+def material_key(material, class_name, has_uv):
+    """Equal keys give equal BSDFs (what bsdf_for builds from them): parts that share a key and a
+    transform can be one mesh with one BSDF. Textures compare by content (PartNet loads the same
+    image once per OBJ part)."""
+    material, color = effective_material(material, class_name)
+    texture = None
+    if material.texture is not None and has_uv:
+        texture = hashlib.blake2b(np.ascontiguousarray(material.texture[..., :3]).tobytes(), digest_size=16).digest()
+    return (texture, tuple(float(c) for c in np.clip(color, 0, 1)), float(material.roughness), float(material.metallic))
+
+
+def bsdf_for(mi, material, class_name, has_uv):
+    """A `principled` BSDF (or `diffuse` for plain matte colours); textures need UVs."""
+    material, color = effective_material(material, class_name)
+    if material.texture is not None and has_uv:
+        base = {"type": "bitmap", "bitmap": mi.Bitmap(np.array(material.texture[..., :3], np.uint8, order="C")),
+                "raw": False, "filter_type": "bilinear"}
+    else:
+        base = {"type": "rgb", "value": [float(c) for c in np.clip(color, 0, 1)]}
+    if material.metallic == 0.0 and material.roughness >= 0.95 and base["type"] == "rgb":
+        return {"type": "diffuse", "reflectance": base}
+    return {"type": "principled", "base_color": base, "roughness": float(material.roughness),
+            "metallic": float(material.metallic)}
+
+
+BODY_ROUGHNESS = 0.55  # skin-like: neither matte nor glossy
+
+
+def textured_body_bsdf(mi, model, appearance):
+    """(BSDF dict, render vertex -> model vertex, faces, uv) for a body with a texture: one
+    render vertex per (vertex, texcoord) pair, so the layout's seams survive."""
+    from PIL import Image
+
+    if appearance.get("uv") is not None:
+        texcoords, texcoord_faces = read_uv_obj(appearance["uv"], model.faces)
+    elif model.texcoords is not None:
+        texcoords, texcoord_faces = model.texcoords, model.texcoord_faces
+    else:
+        raise InputError("human.texture needs a UV layout: give human.uv (e.g. SMPL-X's smplx_uv.obj); this "
+                         "model file has no vt/ft", file=appearance["texture"], field="human.uv")
+    vertex_index, texcoord_index, faces = split_at_seams(model.faces, texcoord_faces)
+    uv = texcoords[texcoord_index]
+    uv = np.stack([uv[:, 0], 1.0 - uv[:, 1]], 1)  # Mitsuba's v runs down the image
+
+    def image(key, mode):
+        try:
+            return np.array(Image.open(appearance[key]).convert(mode))  # writable: mi.Bitmap refuses read-only arrays
+        except OSError as exc:
+            raise InputError(f"cannot read the image ({exc})", file=appearance[key], field=f"human.{key}") from None
+
+    albedo = np.ascontiguousarray(image("texture", "RGB"), np.uint8)
+    bsdf = {"type": "principled", "base_color": {"type": "bitmap", "bitmap": mi.Bitmap(albedo), "raw": False,
+                                                 "filter_type": "bilinear"},
+            "roughness": BODY_ROUGHNESS, "specular": 0.35}
+    if appearance.get("roughness_map") is not None:
+        rough = np.ascontiguousarray(image("roughness_map", "L"), np.float32)[..., None] / 255.0
+        bsdf["roughness"] = {"type": "bitmap", "bitmap": mi.Bitmap(rough), "raw": True}
+    if appearance.get("normal_map") is not None:
+        normal = np.ascontiguousarray(image("normal_map", "RGB"), np.float32) / 255.0
+        bsdf = {"type": "normalmap", "normalmap": {"type": "bitmap", "bitmap": mi.Bitmap(normal), "raw": True},
+                "bsdf": bsdf}
+    return bsdf, vertex_index, faces, uv.astype(np.float32)

@@ -1,0 +1,179 @@
+"""One frame of one view, in memory: the scenes moved to frame t, exact ground truth, motion
+passes, path-traced (and denoised) RGB. Files are render/output/'s."""
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scenes.engines.mitsuba_runtime import init_mitsuba
+from scenes.errors import InputError
+
+from ..pathtrace.denoise import Denoiser
+from ..pathtrace.emission import emitter_pixels
+from ..pathtrace.rgb import frame_seed, render_rgb
+from ..pathtrace.scene import MitsubaScene
+from ..truth import motion
+from ..truth.instances import InstanceRecorder
+from ..truth.passes import cast_ground_truth
+
+
+@dataclass
+class Timings:
+    update: list = field(default_factory=list)
+    ground_truth: list = field(default_factory=list)
+    rgb: list = field(default_factory=list)
+    rgb_update: list = field(default_factory=list)  # the path-tracing scene's update (in `update`)
+    write: list = field(default_factory=list)
+    motion: list = field(default_factory=list)      # flow, scene flow, correspondences, amodal, records (in `ground_truth`)
+    denoise: list = field(default_factory=list)     # guides + denoiser + emitter image (in `rgb`)
+
+    def summary(self):
+        return {k: {"mean_s": float(np.mean(v)) if v else 0.0, "total_s": float(np.sum(v))}
+                for k, v in self.__dict__.items()}
+
+
+class FrameRenderer:
+    """Builds the scenes of a sequence once; renders frames by parameter updates."""
+
+    def __init__(self, assembler, settings):
+        self.assembler = assembler
+        self.settings = settings
+        passes = set(settings.passes)
+        pt = settings.path_tracing
+        # Ground truth comes from the geometry scenes (static BVH built once); the path-tracing
+        # scene exists only when RGB (or albedo) is asked for, and is updated only for it. It is
+        # built on the first frame's camera, whose principal point it fixes.
+        self.rgb_scene = None
+        self._wants_rgb_scene = bool({"rgb", "albedo"} & passes)  # albedo needs the BSDFs this scene holds
+        self.denoiser = Denoiser(pt.denoise, pt.variant, pt.denoise_quality)
+        init_mitsuba(pt.variant, pt.threads)  # threads take effect before the first scene only
+        self.ray_scenes = assembler.ray_scenes(pt.variant)
+        model = assembler.body_model
+        self.vertex_part = None if model is None else model.vertex_part.astype(np.uint32)
+        self.timings = Timings()
+        self._view_cameras = {}  # view -> {frame: camera}: flow projects into the neighbours' (set_cameras)
+        self._rgb_frame = None  # the frame the path-tracing scene was last updated to
+        self._flow = bool(passes & {"flow", "scene_flow"})  # the hits stay on the device for these
+        self.motion = self._flow or "amodal" in passes
+        if self.motion:
+            self.ray_scenes.keep_frames(3)  # t-1, t, t+1: one dynamic-scene update per frame in order
+        self._amodal_static = {}
+        self._recorder = None
+        if "amodal" in passes:
+            self._amodal_static = self._static_amodal_scenes(settings.amodal_instances)
+            self._recorder = InstanceRecorder(assembler, self.ray_scenes, self._amodal_static)
+
+    def _static_amodal_scenes(self, names):
+        """{instance id: a scene of it alone} for the static instances asked for by name."""
+        scenes = {}
+        for name in names:
+            try:
+                inst = self.assembler.instance(name)
+            except KeyError:
+                known = ", ".join(i.name for i in self.assembler.instances)
+                raise InputError(f"no instance named '{name}' (instances: {known})", field="--amodal") from None
+            if not inst.dynamic:  # dynamic instances always get theirs
+                scenes[inst.id] = motion.instance_scene(self.ray_scenes.mi, self.assembler, inst.id)
+        return scenes
+
+    def set_cameras(self, cameras, view=0):
+        """{frame: camera} of a view: flow projects into the cameras of t-1 and t+1."""
+        self._view_cameras[view] = cameras
+
+    def render(self, t, camera, vertex_contact=None, view=0, view_cameras=None):
+        """(RGB or None, GroundTruth) of frame t seen by `camera`. Multi-view: `view_cameras`
+        lists every view's camera at t; the scenes are updated once per frame (at its first
+        view), each view renders its sensor."""
+        s = self.settings
+        t0 = time.perf_counter()
+        state = self.assembler.frame(t)
+        body = state.body
+        self.ray_scenes.set_frame(t, None if body is None else body.vertices, state.part_transforms)
+        t_rgb_update = self._update_rgb_scene(t, state, camera, view_cameras)
+        t1 = time.perf_counter()
+        gt = cast_ground_truth(self.ray_scenes, camera, self.vertex_part, vertex_contact,
+                               None if body is None else body.normals,
+                               self.rgb_scene if "albedo" in s.passes else None,
+                               motion=self._flow)
+        if self.motion or "body_correspondence" in s.passes:
+            t_motion = time.perf_counter()
+            self._motion_passes(t, camera, gt, vertex_contact, self._view_cameras.get(view, {}))
+            self.timings.motion.append(time.perf_counter() - t_motion)
+        t2 = time.perf_counter()
+        rgb = self._rgb(t, view, gt) if "rgb" in s.passes else None
+        t3 = time.perf_counter()
+        self.timings.update.append(t1 - t0)
+        self.timings.ground_truth.append(t2 - t1)
+        self.timings.rgb.append(t3 - t2)
+        self.timings.rgb_update.append(t_rgb_update)
+        return rgb, gt
+
+    def _update_rgb_scene(self, t, state, camera, view_cameras):
+        """Build (first frame) or update the path-tracing scene to frame t; its seconds."""
+        if not self._wants_rgb_scene:
+            return 0.0
+        sensors = list(view_cameras) if view_cameras is not None and len(view_cameras) > 1 else camera
+        if self.rgb_scene is None:
+            pt = self.settings.path_tracing
+            self.rgb_scene = MitsubaScene(self.assembler, pt.variant, pt.width, pt.height, pt.max_depth,
+                                          threads=pt.threads, rfilter=pt.rfilter, camera=sensors)
+        if self._rgb_frame == t and view_cameras is not None:
+            return 0.0
+        t_scene = time.perf_counter()
+        self.rgb_scene.set_frame(state, sensors)
+        self._rgb_frame = t
+        return time.perf_counter() - t_scene
+
+    def _rgb(self, t, view, gt):
+        """The frame's RGB (denoised unless --denoise none); noisy and guides into gt on request."""
+        s = self.settings
+        seed = frame_seed(self.assembler.sequence.name, t, s.seed)
+        if self.denoiser.kind == "none":
+            return render_rgb(self.rgb_scene, s.spp, seed, view)
+        frame = self.denoiser.render(self.rgb_scene, s.spp, seed, view, emitter_pixels(gt))
+        if "noisy" in s.passes:
+            gt.noisy = frame.noisy
+        if "guides" in s.passes:
+            gt.guide_albedo, gt.guide_normal = frame.guides.albedo, frame.guides.normal
+        self.timings.denoise.append(self.denoiser.last_denoise_s)
+        return frame.rgb
+
+    def _motion_passes(self, t, camera, gt, vertex_contact, cameras):
+        """Flow (both directions), scene flow, body correspondences, amodal masks and the
+        instance record of frame t. Order matters: amodal and records use the scenes at t, then
+        the scenes move to t-1 (held) and t+1 (the one update; the next frame reuses it)."""
+        passes, rays = self.settings.passes, self.ray_scenes
+        hits = gt.hits
+        if "body_correspondence" in passes:
+            gt.body_vertex, gt.body_uv = motion.body_correspondence(rays, hits, camera)
+        gt.amodal = None
+        if "amodal" in passes:
+            gt.amodal = motion.amodal_masks(rays, camera, self._amodal_static, self._recorder.part_leaves)
+            gt.amodal_parts = gt.amodal.pop("parts", {})
+            gt.instance_record = self._recorder.frame(t, camera, gt, gt.amodal, vertex_contact, gt.amodal_parts)
+        if self._flow:
+            self._flow_passes(t, camera, gt, cameras)
+
+    def _flow_passes(self, t, camera, gt, cameras):
+        passes, rays, hits = self.settings.passes, self.ray_scenes, gt.hits
+        prev = t - 1 if t > 0 else None
+        nxt = t + 1 if t + 1 < self.assembler.frames else None
+        for other in (prev, nxt):
+            if other is not None and other not in cameras:
+                raise InputError(f"flow needs the camera of frame {other}", field="--passes", frame=t)
+        # t-1 first (its scene is held from the previous frame), then t+1 (the one update, which
+        # the next frame reuses)
+        flow = "flow" in passes
+        if flow and prev is not None:
+            rays.set_frame(prev)
+            gt.flow_bw, gt.flow_bw_valid, _ = motion.flow_to(rays, hits, camera, t, prev, cameras[prev])
+        elif flow:
+            gt.flow_bw, gt.flow_bw_valid, _ = motion.flow_to(rays, hits, camera, t, None, None)
+        if nxt is not None:
+            rays.set_frame(nxt)
+        fw, fw_valid, sflow = motion.flow_to(rays, hits, camera, t, nxt, cameras.get(nxt), occlusion=flow,
+                                             scene_flow="scene_flow" in passes)
+        if flow:
+            gt.flow_fw, gt.flow_fw_valid = fw, fw_valid
+        if "scene_flow" in passes:
+            gt.scene_flow = sflow

@@ -1,0 +1,242 @@
+"""Seeded appearance, lighting and camera variation (the manifest's `variation:` block, or
+`--variation FILE.yaml` for a whole batch; schema: manifest_schema.VariationSpec).
+
+Everything is drawn from a generator seeded by (sequence name, --seed) only, in a fixed order,
+so a frame can be re-rendered exactly and a batch gets a different, reproducible draw per
+sequence. `vary` returns a new Sequence with the draw applied (materials, area-light emission,
+lights; the loaded one is left as it was) and the draw itself, JSON-able: the renderer applies
+its `camera` part to its settings and records it in meta.json as `variation_drawn`.
+"""
+import dataclasses
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from scenes.classes import class_id
+from scenes.default_materials import effective_material
+from scenes.errors import InputError
+from scenes.sequence.manifest_schema import LightSpec, VariationSpec
+
+HDR_SUFFIXES = (".exr", ".hdr")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # Rec.709 / sRGB primaries
+
+
+def load_variation_file(path):
+    """--variation FILE.yaml -> VariationSpec (errors name the file and field)."""
+    import yaml
+    from pydantic import ValidationError
+
+    from scenes.sequence.manifest import field_path
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise InputError(f"cannot read the variation file ({type(exc).__name__})", file=path) from None
+    try:
+        return VariationSpec.model_validate(data or {})
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise InputError(first["msg"], file=path, field=field_path(first["loc"])) from None
+
+
+def _rng(sequence_name, seed):
+    return np.random.default_rng([zlib.crc32(sequence_name.encode()), int(seed)])
+
+
+def _uniform(rng, bounds):
+    lo, hi = bounds
+    return float(lo) if lo == hi else float(rng.uniform(lo, hi))
+
+
+def kelvin_to_rgb(kelvin):
+    """Linear sRGB of a black-body-like source (Kang 2002 CCT -> xy), luminance 1."""
+    import colour
+
+    xy = colour.temperature.CCT_to_xy_Kang2002(float(kelvin))
+    rgb = np.clip(colour.XYZ_to_sRGB(colour.xy_to_XYZ(xy), apply_cctf_encoding=False), 0, None)
+    return rgb / float(rgb @ LUMINANCE)
+
+
+def jitter_color(rgb, hue_deg, chroma_scale, lightness_scale):
+    """Linear sRGB -> CIE LCh(ab), shifted/scaled, -> linear sRGB clipped to [0, 1]."""
+    import colour
+
+    lch = colour.Lab_to_LCHab(colour.XYZ_to_Lab(colour.sRGB_to_XYZ(np.asarray(rgb, float), apply_cctf_decoding=False)))
+    lch = np.array([lch[0] * lightness_scale, lch[1] * chroma_scale, (lch[2] + hue_deg) % 360.0])
+    out = colour.XYZ_to_sRGB(colour.Lab_to_XYZ(colour.LCHab_to_Lab(lch)), apply_cctf_encoding=False)
+    return tuple(float(c) for c in np.clip(out, 0.0, 1.0))
+
+
+def _files(entries, suffixes, root, field):
+    found = []
+    for entry in entries:
+        path = (root / entry) if not Path(entry).is_absolute() else Path(entry)
+        if path.is_dir():
+            found += sorted(p for p in path.iterdir() if p.suffix.lower() in suffixes)
+        elif path.is_file():
+            found.append(path)
+        else:
+            raise InputError("not found", file=path, field=field)
+    if not found:
+        raise InputError(f"no {'/'.join(suffixes)} file found", field=field)
+    return found
+
+
+def manifest_light_name(index):
+    """How a draw names the manifest's lights[index] (area lights go by their instance name)."""
+    return f"lights[{index}]"
+
+
+def draw(spec, sequence, seed, root):
+    """The drawn values (JSON-able), in a fixed order: camera, lighting, materials."""
+    rng = _rng(sequence.manifest.name, seed)
+    drawn = {"seed": int(seed), "sequence": sequence.manifest.name}
+    if spec.camera is not None:
+        drawn["camera"] = _draw_camera(spec.camera, rng)
+    if spec.lighting is not None:
+        drawn["lighting"] = _draw_lighting(spec.lighting, sequence, rng, root)
+    materials = {}
+    for k, m in enumerate(spec.materials):
+        materials.update(_draw_materials(m, k, sequence, rng, root))
+    if materials:
+        drawn["materials"] = materials
+    return drawn
+
+
+def _draw_camera(c, rng):
+    cam = {}
+    if c.resolutions:
+        cam["resolution"] = [int(x) for x in c.resolutions[int(rng.integers(len(c.resolutions)))]]
+    if c.focal_mm is not None:
+        focal = _uniform(rng, c.focal_mm)
+        cam.update(focal_mm=focal, sensor_width_mm=c.sensor_width_mm,
+                   fov_x_deg=float(np.degrees(2 * np.arctan(c.sensor_width_mm / (2 * focal)))))
+    elif c.fov_deg is not None:
+        cam["fov_x_deg"] = _uniform(rng, c.fov_deg)
+    if c.principal_jitter_px > 0:
+        cam["principal_offset_px"] = [float(v) for v in rng.uniform(-c.principal_jitter_px, c.principal_jitter_px, 2)]
+    if c.height is not None:
+        cam["height_m"] = _uniform(rng, c.height)
+    if c.radius is not None:
+        cam["radius_m"] = _uniform(rng, c.radius)
+    return cam
+
+
+def _draw_lighting(lighting, sequence, rng, root):
+    out = {}
+    if lighting.envmaps is not None:
+        e = lighting.envmaps
+        files = _files(e.files, HDR_SUFFIXES, root, "variation.lighting.envmaps.files")
+        use = bool(rng.random() < e.probability)
+        pick = files[int(rng.integers(len(files)))]
+        rotation, strength = _uniform(rng, e.rotation_deg), _uniform(rng, e.strength)
+        out["envmap"] = {"file": str(pick), "rotation_deg": rotation, "strength": strength} if use else None
+    if lighting.lights is not None:
+        lv = lighting.lights
+        lights = []
+        emitters = [i.name for i in sequence.instances if i.emission is not None] + \
+            [manifest_light_name(k) for k, light in enumerate(sequence.manifest.lights) if light.type != "area"]
+        for name in emitters:
+            on = bool(rng.random() < lv.on_probability)
+            scale = _uniform(rng, lv.intensity_scale)
+            kelvin = _uniform(rng, lv.kelvin) if lv.kelvin is not None else None
+            tint = kelvin_to_rgb(kelvin).tolist() if kelvin is not None else [1.0, 1.0, 1.0]
+            lights.append({"light": name, "on": on, "scale": scale, "kelvin": kelvin, "tint": tint})
+        out["lights"] = lights
+    return out
+
+
+def _draw_materials(m, k, sequence, rng, root):
+    """{instance name: drawn material changes} of the spec's k-th materials entry."""
+    for cls in m.classes:
+        class_id(cls, field=f"variation.materials[{k}].classes")
+    known = {i.name for i in sequence.instances}
+    for name in m.instances:
+        if name not in known:
+            raise InputError(f"no instance named '{name}'", field=f"variation.materials[{k}].instances")
+    textures = _files([m.textures], IMAGE_SUFFIXES, root, f"variation.materials[{k}].textures") if m.textures else []
+    out = {}
+    for inst in sequence.instances:
+        if inst.emission is not None or (m.classes or m.instances) and not (
+                inst.class_name in m.classes or inst.name in m.instances):
+            continue
+        hue, chroma, light = (_uniform(rng, m.hue_deg), _uniform(rng, m.chroma_scale),
+                              _uniform(rng, m.lightness_scale))
+        entry = {"hue_deg": hue, "chroma_scale": chroma, "lightness_scale": light}
+        if m.roughness is not None:
+            entry["roughness"] = _uniform(rng, m.roughness)
+        if m.metallic is not None:
+            entry["metallic"] = _uniform(rng, m.metallic)
+        if textures:
+            entry["texture"] = str(textures[int(rng.integers(len(textures)))])
+        out[inst.name] = entry
+    return out
+
+
+def vary(sequence, spec, seed):
+    """-> (a new Sequence with the draw applied, the draw); (sequence, None) without a spec.
+    Files the spec names are found beside the sequence's manifest."""
+    if spec is None:
+        return sequence, None
+    drawn = draw(spec, sequence, seed, sequence.path.parent)
+    return apply(sequence, drawn), drawn
+
+
+def apply(sequence, drawn):
+    """A new Sequence: materials, area-light emission and lights as drawn (the given one is
+    left unchanged; its parts' geometry is shared)."""
+    gains = {d["light"]: (d["scale"] * np.asarray(d["tint"]) if d["on"] else np.zeros(3))
+             for d in drawn.get("lighting", {}).get("lights", [])}
+    instances = [_varied_instance(inst, drawn.get("materials", {}).get(inst.name), gains.get(inst.name))
+                 for inst in sequence.instances]
+    manifest = sequence.manifest.model_copy(update={"lights": _varied_lights(sequence, drawn, gains)})
+    return dataclasses.replace(sequence, instances=instances, manifest=manifest, variation_drawn=drawn)
+
+
+def _varied_instance(inst, entry, gain):
+    changes = {}
+    if entry is not None:
+        from PIL import Image
+
+        texture = np.asarray(Image.open(entry["texture"]).convert("RGB")) if "texture" in entry else None
+        parts = []
+        for part in inst.parts:
+            base, color = effective_material(part.material, inst.class_name)
+            material = dataclasses.replace(
+                base, base_color=jitter_color(color, entry["hue_deg"], entry["chroma_scale"], entry["lightness_scale"]),
+                given=True, roughness=entry.get("roughness", base.roughness),
+                metallic=entry.get("metallic", base.metallic),
+                texture=texture if texture is not None and part.uv is not None else base.texture)
+            parts.append(dataclasses.replace(part, material=material))
+        changes["parts"] = parts
+    if gain is not None and inst.emission is not None:
+        changes["emission"] = tuple(float(c) for c in np.asarray(inst.emission) * gain)
+    return dataclasses.replace(inst, **changes) if changes else inst
+
+
+def _varied_lights(sequence, drawn, gains):
+    """The manifest's lights with their drawn gains; a drawn environment map replaces its
+    constant and envmap lights (first, as the emitter the scene lists first)."""
+    envmap = drawn.get("lighting", {}).get("envmap")
+    lights = []
+    if envmap is not None:
+        lights.append(LightSpec(type="envmap", filename=str(Path(envmap["file"]).resolve()),
+                                radiance=float(envmap["strength"]),
+                                rotation_deg=float(envmap["rotation_deg"])))
+    for i, light in enumerate(sequence.manifest.lights):
+        if envmap is not None and light.type in ("constant", "envmap"):
+            continue
+        gain = gains.get(manifest_light_name(i))
+        if gain is None or light.type == "area":  # area lights are varied as instances
+            lights.append(light)
+            continue
+        update = {"radiance": (np.asarray(light.radiance, float) * np.ones(3) * gain).tolist(),
+                  "intensity": (np.asarray(light.intensity, float) * np.ones(3) * gain).tolist()}
+        if light.type == "envmap":
+            update["radiance"] = float(light.radiance if isinstance(light.radiance, (int, float)) else 1.0) * \
+                float(gain.mean())
+        lights.append(light.model_copy(update=update))
+    return lights
