@@ -20,8 +20,8 @@ def _dataset(root, sequences=2, frames=60):
 
 
 def run(frames=150):
-    from render.batch import BatchOptions, run_batch
-    from render.renderer import RenderSettings
+    from render import BatchOptions, run_batch
+    from render import RenderSettings
 
     root = scratch_dir()
     _dataset(root / "data", frames=frames)

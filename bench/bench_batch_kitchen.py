@@ -26,8 +26,8 @@ BASELINE_REV = os.environ.get("HSI_BASELINE_REV", "afb3030")  # before the stati
 
 RUNNER = """
 import json, sys
-from render.batch import BatchOptions, run_batch
-from render.renderer import RenderSettings
+from render import BatchOptions, run_batch
+from render import RenderSettings
 raw = {"denoise": "none"} if "denoise" in RenderSettings.__dataclass_fields__ else {}  # as the baseline renders
 summary = run_batch(sys.argv[1], sys.argv[2], BatchOptions(render=RenderSettings(width=160, height=120, spp=4, **raw),
                     chunk=10, workers=1, progress=False))
@@ -66,8 +66,8 @@ def kitchen_dataset(root, frames):
 # at all, so no BVH rebuild: what is left if updates were free.
 FLOOR_RUNNER = """
 import json, sys, time
-from render.passes import cast_ground_truth, render_rgb
-from render.renderer import FrameRenderer, RenderSettings, fixed_camera
+from render import cast_ground_truth, render_rgb
+from render import FrameRenderer, RenderSettings, fixed_camera
 from scenes.assembler import SceneAssembler
 from scenes.sequence.manifest import load_sequence
 assembler = SceneAssembler(load_sequence(sys.argv[1]))

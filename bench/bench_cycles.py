@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.common import machine, scratch_dir
-from render.spp_pilot import relative_mse
+from render import relative_mse
 
 W, H, FOV = 160, 120, 60.0
 EYE, TARGET = (1.8, -1.7, 1.5), (0.0, 0.3, 0.6)
@@ -105,9 +105,9 @@ def _meshes(folder):
 def _mitsuba(folder, paths):
     import yaml
 
-    from render.denoise import Denoiser
-    from render.mitsuba_scene import MitsubaScene
-    from render.passes import render_rgb
+    from render import Denoiser
+    from render import MitsubaScene
+    from render import render_rgb
     from scenes.assembler import SceneAssembler
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scenes.sequence.manifest import load_sequence
@@ -138,7 +138,7 @@ def _mitsuba(folder, paths):
 
 
 def _cycles(folder, paths, python):
-    from render.writers import read_exr
+    from render import read_exr
 
     jobs = [{"spp": REFERENCE_SPP, "seed": 1, "denoise": False, "out": str(folder / "c_ref_a.exr")},
             {"spp": REFERENCE_SPP, "seed": 2, "denoise": False, "out": str(folder / "c_ref_b.exr")}]

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from bench.common import demo_sequence, machine
-from render.spp_pilot import relative_squared_error
+from render import relative_squared_error
 
 SPPS = (4, 8, 12, 16)
 SEEDS = (11, 23, 37)
@@ -20,9 +20,9 @@ REFERENCE_SPP = 1024
 
 
 def _figures(assembler, camera, frame):
-    from render.denoise import Denoiser
-    from render.mitsuba_scene import MitsubaScene
-    from render.passes import render_rgb
+    from render import Denoiser
+    from render import MitsubaScene
+    from render import render_rgb
 
     scene = MitsubaScene(assembler, width=camera.width, height=camera.height, camera=camera)
     scene.set_frame(assembler.frame(frame), camera)
@@ -46,7 +46,7 @@ def _figures(assembler, camera, frame):
 
 
 def run():
-    from render.renderer import RenderSettings, fixed_camera, plan_cameras
+    from render import RenderSettings, fixed_camera, plan_cameras
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 

@@ -35,7 +35,7 @@ def _scene_manifest(kind):
 
 
 def _measure(kind, width=320, height=240):
-    from render.renderer import FrameRenderer, RenderSettings, plan_cameras
+    from render import FrameRenderer, RenderSettings, plan_cameras
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 
@@ -75,7 +75,7 @@ def _measure(kind, width=320, height=240):
 def _oidn_seconds(width, height):
     import pyoidn
 
-    from render.denoise import BORDER
+    from render import BORDER
 
     image = np.random.default_rng(0).random((height + 2 * BORDER, width + 2 * BORDER, 3)).astype(np.float32)
     pyoidn.denoise(image, albedo=image, normal=image, hdr=True, quality="high", clean_aux=True)  # warm

@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 
 from bench.common import demo_sequence, machine, scratch_dir
-from render.spp_pilot import relative_squared_error
+from render import relative_squared_error
 
 FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
 SPPS = (1, 2, 4, 8, 16, 32, 64, 128)
@@ -33,7 +33,7 @@ def _room_sequence():
 
 
 def _psnr(x, ref):
-    from render.writers import encode_srgb8
+    from render import encode_srgb8
 
     a, b = encode_srgb8(x).astype(np.float64), encode_srgb8(ref).astype(np.float64)
     mse = np.mean((a - b) ** 2)
@@ -41,10 +41,10 @@ def _psnr(x, ref):
 
 
 def _scene_figures(name, manifest, frame, width, height, reference_spp):
-    from render.denoise import Denoiser
-    from render.mitsuba_scene import MitsubaScene
-    from render.passes import cast_ground_truth, render_rgb
-    from render.renderer import fixed_camera
+    from render import Denoiser
+    from render import MitsubaScene
+    from render import cast_ground_truth, render_rgb
+    from render import fixed_camera
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 
@@ -98,7 +98,7 @@ def _whole_frame_s(manifest, spp, width=640, height=480, frames=6, overlap_write
     overlap_writes: the files of a frame are written on the writer threads while the next frame
     renders, as in a dataset run (seconds per frame over the segment); else each frame's files
     are waited for (the median frame)."""
-    from render.renderer import FrameRenderer, RenderSettings, plan_cameras
+    from render import FrameRenderer, FrameWriter, RenderSettings, plan_cameras
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 
@@ -106,6 +106,7 @@ def _whole_frame_s(manifest, spp, width=640, height=480, frames=6, overlap_write
     settings = RenderSettings(width=width, height=height, spp=spp, progress=False, denoise="oidn")
     cameras, _ = plan_cameras(assembler, settings, frames=range(10, 10 + frames + 1))
     renderer = FrameRenderer(assembler, settings)
+    writer = FrameWriter(settings.output, timings=renderer.timings.write)
     out = scratch_dir()
     renderer.render(10, cameras[10])  # warm-up
     times = []
@@ -113,11 +114,11 @@ def _whole_frame_s(manifest, spp, width=640, height=480, frames=6, overlap_write
     for t in range(11, 11 + frames):
         t0 = time.perf_counter()
         rgb, gt = renderer.render(t, cameras[t])
-        renderer.write(out, t, rgb, gt)
+        writer.write(out, t, rgb, gt)
         if not overlap_writes:
-            renderer.flush()
+            writer.flush()
         times.append(time.perf_counter() - t0)
-    renderer.flush()
+    writer.flush()
     return (time.perf_counter() - start) / frames if overlap_writes else float(np.median(times))
 
 

@@ -20,7 +20,7 @@ MARGIN_PX = 8
 
 
 def _static_mask(assembler, rays, camera, t):
-    from render.passes import cast_ground_truth
+    from render import cast_ground_truth
     from scipy.ndimage import binary_dilation
 
     rays.set_frame(t)
@@ -31,10 +31,10 @@ def _static_mask(assembler, rays, camera, t):
 
 
 def run(width=320, height=240):
-    from render.denoise import Denoiser
-    from render.mitsuba_scene import MitsubaScene
-    from render.passes import frame_seed, render_rgb
-    from render.renderer import fixed_camera
+    from render import Denoiser
+    from render import MitsubaScene
+    from render import frame_seed, render_rgb
+    from render import fixed_camera
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 

@@ -19,10 +19,11 @@ def _bytes_per_frame(folder, frames):
 
 
 def _run(assembler, cameras, contacts, passes, frames, half=False, start=1):
-    from render.renderer import FrameRenderer, RenderSettings
+    from render import FrameRenderer, FrameWriter, RenderSettings
 
     settings = RenderSettings(width=640, height=480, progress=False, passes=passes, half=half)
     renderer = FrameRenderer(assembler, settings)
+    writer = FrameWriter(settings.output, timings=renderer.timings.write)
     renderer.set_cameras(cameras)
     out = scratch_dir()
     renderer.render(start - 1, cameras[start - 1], contacts[start - 1])  # warm-up
@@ -30,8 +31,8 @@ def _run(assembler, cameras, contacts, passes, frames, half=False, start=1):
     t0 = time.perf_counter()
     for t in range(start, start + frames):
         _, gt = renderer.render(t, cameras[t], contacts[t])
-        renderer.write(out, t, None, gt)
-    renderer.flush()
+        writer.write(out, t, None, gt)
+    writer.flush()
     total = time.perf_counter() - t0
     split = {k: v["mean_s"] for k, v in renderer.timings.summary().items() if k not in ("rgb", "rgb_update", "denoise")}
     return {"fps": frames / total, "split_mean_s": split, "bytes_per_frame": _bytes_per_frame(out, frames)}
@@ -39,7 +40,7 @@ def _run(assembler, cameras, contacts, passes, frames, half=False, start=1):
 
 def run(frames=60):
     from annotate.contact import ContactAnnotator
-    from render.renderer import RenderSettings, plan_cameras
+    from render import RenderSettings, plan_cameras
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 

@@ -21,7 +21,7 @@ def _one_light(manifest_path):
 def _plain_scene(mi, assembler, frame, camera, folder):
     import trimesh
 
-    from render.materials import bsdf_for
+    from render import bsdf_for
     from scenes.conventions import OPENCV_TO_MITSUBA_CAMERA
 
     scene = {"type": "scene", "integrator": {"type": "path", "max_depth": DEPTH}}
@@ -49,7 +49,7 @@ def _plain_scene(mi, assembler, frame, camera, folder):
 
 
 def run(frames=(30, 60)):
-    from render.renderer import FrameRenderer, RenderSettings, plan_cameras
+    from render import FrameRenderer, FrameWriter, RenderSettings, plan_cameras
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 
@@ -61,6 +61,7 @@ def run(frames=(30, 60)):
     cameras, _ = plan_cameras(assembler, settings, frames=frames)
     t0 = time.perf_counter()
     renderer = FrameRenderer(assembler, settings)
+    writer = FrameWriter(settings.output, timings=renderer.timings.write)
     build_s = time.perf_counter() - t0
     mi = renderer.ray_scenes.mi
     triangles = sum(len(p.faces) for i in assembler.instances for p in i.parts) + len(assembler.body_model.faces)
@@ -71,8 +72,8 @@ def run(frames=(30, 60)):
     for t in frames:
         t0 = time.perf_counter()
         rgb, gt = renderer.render(t, cameras[t], vertex_part)
-        renderer.write(out, t, rgb, gt)
-        renderer.flush()  # the whole frame, files on disk
+        writer.write(out, t, rgb, gt)
+        writer.flush()  # the whole frame, files on disk
         ours.append(time.perf_counter() - t0)
         for key in parts:
             parts[key].append(getattr(renderer.timings, key)[-1])

@@ -85,7 +85,7 @@ def flat_baseline_update(assembler, frames):
 
 
 def measure_level(level, frames=24):
-    from render.renderer import FrameRenderer, RenderSettings, fixed_camera
+    from render import FrameRenderer, FrameWriter, RenderSettings, fixed_camera
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 
@@ -98,6 +98,7 @@ def measure_level(level, frames=24):
                               passes=("depth", "normal", "instance", "semantic", "contact"))
     t0 = time.perf_counter()
     renderer = FrameRenderer(assembler, settings)
+    writer = FrameWriter(settings.output, timings=renderer.timings.write)
     build_s = time.perf_counter() - t0
     out = root / "out"
     renderer.render(0, camera)  # warm-up: kernel compilation
@@ -105,8 +106,8 @@ def measure_level(level, frames=24):
     t0 = time.perf_counter()
     for t in range(1, frames):
         _, gt = renderer.render(t, camera)
-        renderer.write(out, t, None, gt)
-    renderer.flush()
+        writer.write(out, t, None, gt)
+    writer.flush()
     wall = time.perf_counter() - t0
     tm = renderer.timings
     # The path-tracing scene's per-frame update (RGB only), few frames at a tiny film.

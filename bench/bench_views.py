@@ -10,7 +10,7 @@ from bench.common import demo_sequence, machine, scratch_dir
 
 
 def _run(manifest, views, frames):
-    from render.renderer import RenderSettings, render_sequence
+    from render import RenderSettings, render_sequence
 
     data = yaml.safe_load(manifest.read_text())
     data["views"] = views

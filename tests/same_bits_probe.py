@@ -13,8 +13,8 @@ def _digest(array):
 
 
 def world_and_truth(manifest, out_dir):
-    from render.renderer import RenderSettings, render_sequence
-    from render.writers import read_exr
+    from render import RenderSettings, render_sequence
+    from render import read_exr
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 

@@ -380,7 +380,7 @@ def test_check_refuses_a_missing_folder_and_reports_corrupt_files(tmp_path, caps
     _cli(capsys, "render", demo_manifest, "--out", out, "--res", "24x18", "--spp", "1", "--frames", "0:2", "--quiet")
     (out / "rgb" / "000000.png").write_bytes((out / "rgb" / "000000.png").read_bytes()[:60])  # truncated
     (out / "preview" / "depth" / "000001.png").write_bytes(os.urandom(100))
-    from render.check import check_output
+    from render import check_output
 
     _, problems = check_output(out)
     assert any("rgb/000000.png corrupt" in p for p in problems) and any("depth/000001.png corrupt" in p for p in problems)

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import yaml
 
-from render.batch import BatchOptions, discover, run_batch
-from render.check import check_output
-from render.renderer import RenderSettings
-from render.writers import read_exr
+from render import BatchOptions, discover, run_batch
+from render import check_output
+from render import RenderSettings
+from render import read_exr
 
 FRAMES = 8
 GT = ("depth.Z", "normal.X", "normal.Y", "normal.Z", "instance", "semantic", "contact", "part")
@@ -181,8 +181,8 @@ def test_sigkill_of_a_worker_is_survived(dataset, reference, tmp_path):
 
 RAY_RUNNER = """
 import json, sys
-from render.batch import BatchOptions, run_batch
-from render.renderer import RenderSettings
+from render import BatchOptions, run_batch
+from render import RenderSettings
 summary = run_batch(sys.argv[1], sys.argv[2], BatchOptions(render=RenderSettings(width=32, height=24, spp=1),
                     chunk=2, workers=1, progress=False), ray_address="local")
 print("SUMMARY " + json.dumps(summary))
@@ -220,7 +220,7 @@ def test_ray_cluster_renders_the_same_dataset(dataset, reference, tmp_path):
 def test_motion_passes_across_chunks_equal_one_render(dataset, tmp_path):
     """Flow at a chunk's first and last frames needs the neighbouring chunk's frames: batch
     (chunks of 3) must give exactly what one render of the whole sequence gives."""
-    from render.renderer import render_sequence
+    from render import render_sequence
 
     passes = ("depth", "instance", "flow", "scene_flow", "amodal")
     settings = RenderSettings(width=32, height=24, spp=1, passes=passes, progress=False, video=False)

@@ -1,4 +1,4 @@
-"""Denoising (render/denoise.py): analytic radiance, untouched ground truth, guides against a
+"""Denoising (render/pathtrace/denoise.py): analytic radiance, untouched ground truth, guides against a
 high-spp aov render, reproducibility, and clear errors for a backend that cannot run."""
 import json
 
@@ -23,7 +23,7 @@ def _plane_sequence(tmp_path, albedo=0.5):
 
 
 def _renderer(path, **kw):
-    from render.renderer import FrameRenderer, RenderSettings
+    from render import FrameRenderer, RenderSettings
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 
@@ -49,7 +49,7 @@ def test_denoised_flat_lit_plane_approaches_the_analytic_radiance(tmp_path):
 
 
 def test_denoising_never_touches_ground_truth(demo_manifest):
-    from render.renderer import fixed_camera
+    from render import fixed_camera
 
     plain, denoised = (_renderer(demo_manifest, spp=2, denoise=d) for d in ("none", "oidn"))
     camera = fixed_camera(plain.assembler, W, H)
@@ -61,8 +61,8 @@ def test_denoising_never_touches_ground_truth(demo_manifest):
 
 def test_guides_equal_a_high_spp_aov_render(demo_manifest):
     """The 4-spp guides against a 256-spp aov render through the same box film."""
-    from render.denoise import Denoiser
-    from render.renderer import fixed_camera
+    from render import Denoiser
+    from render import fixed_camera
 
     renderer = _renderer(demo_manifest, spp=2, passes=("rgb", "guides"), denoise="oidn")
     camera = fixed_camera(renderer.assembler, W, H)
@@ -83,7 +83,7 @@ def test_guides_equal_a_high_spp_aov_render(demo_manifest):
 
 
 def test_same_input_same_output_in_one_process(tmp_path):
-    from render.denoise import Denoiser, Guides
+    from render import Denoiser, Guides
 
     rng = np.random.default_rng(0)
     noisy = rng.gamma(2.0, 0.2, (H, W, 3)).astype(np.float32)
@@ -93,8 +93,8 @@ def test_same_input_same_output_in_one_process(tmp_path):
 
 
 def test_exr_holds_the_denoised_image_and_the_raw_one_on_request(tmp_path, demo_manifest):
-    from render.renderer import RenderSettings, render_sequence
-    from render.writers import read_exr
+    from render import RenderSettings, render_sequence
+    from render import read_exr
 
     settings = RenderSettings(width=W, height=H, spp=2, progress=False, video=False, denoise="oidn",
                               passes=("rgb", "depth", "instance", "noisy", "guides"))
@@ -104,7 +104,7 @@ def test_exr_holds_the_denoised_image_and_the_raw_one_on_request(tmp_path, demo_
     assert not np.array_equal(exr["R"], exr["noisy.R"])
     assert meta["denoise"]["denoiser"] == "oidn" and meta["denoise"]["device"] == "cpu"
     assert json.loads((tmp_path / "out" / "meta.json").read_text())["denoise"]["version"]
-    from render.check import check_output
+    from render import check_output
 
     assert check_output(tmp_path / "out")[1] == []
 
@@ -127,7 +127,7 @@ def test_denoised_frames_are_bit_identical_across_processes(tmp_path, demo_manif
     code = ("import sys, numpy as np\n"
             "from scenes.assembler import SceneAssembler\n"
             "from scenes.sequence.manifest import load_sequence\n"
-            "from render.renderer import FrameRenderer, RenderSettings, fixed_camera\n"
+            "from render import FrameRenderer, RenderSettings, fixed_camera\n"
             "a = SceneAssembler(load_sequence(sys.argv[1]))\n"
             "r = FrameRenderer(a, RenderSettings(width=48, height=36, spp=4, progress=False, denoise='oidn'))\n"
             "rgb, _ = r.render(9, fixed_camera(a, 48, 36))\n"
@@ -140,8 +140,8 @@ def test_denoised_frames_are_bit_identical_across_processes(tmp_path, demo_manif
 
 
 def test_spp_auto_picks_the_smallest_spp_reaching_the_target(demo_manifest):
-    from render.renderer import RenderSettings, fixed_camera
-    from render.spp_pilot import choose_spp
+    from render import RenderSettings, fixed_camera
+    from render import choose_spp
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
 
@@ -204,8 +204,8 @@ def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_pat
     """Denoised at 4 spp, the light's edge against a 1024-spp reference: rendered apart (the
     default) it is at least 10x closer than denoising the light with the rest; the raw sum of the
     two parts estimates the same image as one plain render."""
-    from render.denoise import Denoiser
-    from render.passes import cast_ground_truth, render_rgb
+    from render import Denoiser
+    from render import cast_ground_truth, render_rgb
     from scenes.classes import class_id
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scipy.ndimage import binary_dilation
@@ -214,7 +214,7 @@ def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_pat
     renderer = _renderer(_lit_ceiling(tmp_path), spp=4, denoise="oidn")
     camera = PinholeCamera(intrinsics_from_fov(w, h, 70), look_at([-0.4, 0, 1.0], [0.6, 0, 2.0]), w, h)
     renderer.settings.width, renderer.settings.height = w, h
-    from render.mitsuba_scene import MitsubaScene
+    from render import MitsubaScene
 
     scene = MitsubaScene(renderer.assembler, width=w, height=h, rfilter="box", camera=camera)
     scene.set_frame(renderer.assembler.frame(0), camera)
@@ -238,28 +238,28 @@ def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_pat
 
 
 def test_denoising_is_the_default_with_fewer_samples(demo_manifest):
-    from render.cli import _settings, build_parser
+    from render.cli import build_parser, settings_from_args
 
     parser = build_parser()
-    default = _settings(parser.parse_args(["render", str(demo_manifest), "--out", "o"]))
-    raw = _settings(parser.parse_args(["render", str(demo_manifest), "--out", "o", "--denoise", "none"]))
+    default = settings_from_args(parser.parse_args(["render", str(demo_manifest), "--out", "o"]))
+    raw = settings_from_args(parser.parse_args(["render", str(demo_manifest), "--out", "o", "--denoise", "none"]))
     assert (default.denoise, default.spp) == ("oidn", 8)
     assert (raw.denoise, raw.spp) == ("none", 64)
     # demo and preview: the spp bench default_spp measured at their own resolution
-    demo = _settings(parser.parse_args(["demo", "--out", "o"]))
-    preview = _settings(parser.parse_args(["preview", str(demo_manifest), "--frame", "0", "--out", "p.png"]))
+    demo = settings_from_args(parser.parse_args(["demo", "--out", "o"]))
+    preview = settings_from_args(parser.parse_args(["preview", str(demo_manifest), "--frame", "0", "--out", "p.png"]))
     assert (demo.spp, demo.width, preview.spp, preview.width) == (8, 320, 4, 640)
-    film = _settings(parser.parse_args(["render", str(demo_manifest), "--out", "o", "--film", "gaussian"]))
+    film = settings_from_args(parser.parse_args(["render", str(demo_manifest), "--out", "o", "--film", "gaussian"]))
     assert film.rfilter == "gaussian" and default.rfilter == raw.rfilter == "box"
 
 
 def test_every_frame_gets_exactly_the_samples_asked_for(demo_manifest):
     """Stratified (multijitter) where Mitsuba can take the count as it is; the counts it would
     round up (32 -> 35, 128 -> 132) render with the independent sampler instead."""
-    from render.passes import render_rgb
+    from render import render_rgb
 
     renderer = _renderer(demo_manifest, spp=8, passes=("rgb",), denoise="none")
-    from render.renderer import fixed_camera
+    from render import fixed_camera
 
     renderer.render(3, fixed_camera(renderer.assembler, W, H))
     scene = renderer.rgb_scene
@@ -273,10 +273,10 @@ def test_every_frame_gets_exactly_the_samples_asked_for(demo_manifest):
 def _lit_ceiling_view(tmp_path, eye, fov):
     """The lit ceiling seen from `eye` towards the light (96x72): the path-tracing scene, the
     ground truth's emitter pixel centres, and Mitsuba's own depth-1 render at 1024 spp (what a
-    camera ray sees emitted, box-filtered), the reference for render/emission.py."""
-    from render.emission import emitter_pixels
-    from render.mitsuba_scene import MitsubaScene
-    from render.passes import cast_ground_truth
+    camera ray sees emitted, box-filtered), the reference for render/pathtrace/emission.py."""
+    from render import emitter_pixels
+    from render import MitsubaScene
+    from render import cast_ground_truth
     from scenes.assembler import SceneAssembler
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scenes.sequence.manifest import load_sequence
@@ -296,9 +296,9 @@ def _lit_ceiling_view(tmp_path, eye, fov):
 
 
 def test_emitters_sampled_where_they_are_equal_a_full_frame_emission_render(tmp_path):
-    """render/emission.py against Mitsuba's own depth-1 path tracer at 1024 spp over the whole
+    """render/pathtrace/emission.py against Mitsuba's own depth-1 path tracer at 1024 spp over the whole
     frame: the same image (edges included), and nothing where no emitter is seen."""
-    from render.emission import directly_visible_emission
+    from render import directly_visible_emission
 
     scene, centres, reference = _lit_ceiling_view(tmp_path, [-0.4, 0, 1.0], 70)
     sampled = directly_visible_emission(scene, 0, seed=3)
@@ -315,7 +315,7 @@ def test_a_light_seen_at_a_grazing_angle_keeps_its_thin_corners(tmp_path):
     pixels whose centres, and whose neighbours' centres, all miss it. The edge is followed from
     the pixel-centre estimate, so those pixels get their emission (with pixel centres alone, 3
     pixels got none, up to 3.6 of the light's 12 off)."""
-    from render.emission import directly_visible_emission
+    from render import directly_visible_emission
     from scipy.ndimage import binary_dilation
 
     scene, centres, reference = _lit_ceiling_view(tmp_path, [-2.5, -1.8, 1.55], 50)
@@ -332,7 +332,7 @@ def test_a_visible_light_keeps_what_its_surface_reflects(tmp_path):
     """The light's surface reflects the lit floor below it: the denoised frame keeps that
     (Mitsuba's hide_emitters dropped it, leaving exactly the emitted 12.0), checked against a
     plain 1024-spp render on the light's interior."""
-    from render.denoise import Denoiser
+    from render import Denoiser
     from scipy.ndimage import binary_erosion
 
     scene, centres, reference = _lit_ceiling_view(tmp_path, [-0.4, 0, 1.0], 70)
@@ -348,10 +348,10 @@ def test_a_visible_light_keeps_what_its_surface_reflects(tmp_path):
 
 def _hidden_beauty(scene, spp=16):
     """What the denoiser passes as `surroundings`: the frame with visible emitters hidden."""
-    from render.passes import render_rgb
+    from render import render_rgb
 
     mi = scene.mi
-    from render.direct_emission_hidden import hidden_direct_emission_integrator
+    from render import hidden_direct_emission_integrator
 
     return render_rgb(scene, spp, 5, 0, hidden_direct_emission_integrator(mi, 8))
 
@@ -361,7 +361,7 @@ def test_edge_strata_follow_the_contrast_and_stay_exact(tmp_path):
     contrast needs: the bright light's edge (12 against ~0.2) stays as exact as with 8x8 and then
     16x16 wherever the light was seen, for about the same rays (low-contrast edges are where it
     saves: the sky window below)."""
-    from render.emission import directly_visible_emission
+    from render import directly_visible_emission
 
     scene, centres, reference = _lit_ceiling_view(tmp_path, [-0.4, 0, 1.0], 70)
     fixed, adaptive = {}, {}
@@ -396,9 +396,9 @@ def _sky_window(tmp_path):
 def test_environment_through_a_window_equals_a_full_frame_emission_render(tmp_path):
     """Sky and sun seen through an opening: the sampled emitter image against Mitsuba's own
     depth-1 render at 1024 spp, sun disc and window edges included."""
-    from render.emission import directly_visible_emission, emitter_pixels
-    from render.mitsuba_scene import MitsubaScene
-    from render.passes import cast_ground_truth
+    from render import directly_visible_emission, emitter_pixels
+    from render import MitsubaScene
+    from render import cast_ground_truth
     from scenes.assembler import SceneAssembler
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scenes.sequence.manifest import load_sequence
@@ -422,11 +422,11 @@ def test_environment_through_a_window_equals_a_full_frame_emission_render(tmp_pa
 
 
 def test_denoiser_quality_is_a_setting_and_recorded(demo_manifest):
-    from render.cli import _settings, build_parser
-    from render.denoise import Denoiser, Guides
+    from render.cli import build_parser, settings_from_args
+    from render import Denoiser, Guides
     from scenes.errors import InputError
 
-    settings = _settings(build_parser().parse_args(["render", str(demo_manifest), "--out", "o",
+    settings = settings_from_args(build_parser().parse_args(["render", str(demo_manifest), "--out", "o",
                                                     "--denoise-quality", "fast"]))
     assert settings.denoise_quality == "fast"
     rng = np.random.default_rng(1)
@@ -442,7 +442,7 @@ def test_denoiser_quality_is_a_setting_and_recorded(demo_manifest):
 def test_one_film_for_raw_and_denoised_frames_recorded_in_meta(demo_manifest, tmp_path):
     """--denoise no longer switches the film: both modes use the film asked for (box by
     default), and meta.json says which."""
-    from render.renderer import RenderSettings, render_sequence
+    from render import RenderSettings, render_sequence
 
     metas = {}
     for denoise, film in (("none", "box"), ("oidn", "box"), ("none", "gaussian")):
@@ -456,20 +456,17 @@ def test_one_film_for_raw_and_denoised_frames_recorded_in_meta(demo_manifest, tm
     assert RenderSettings().rfilter == "box"
 
 
-def test_gaussian_film_keeps_the_plane_and_its_emitters_exact(tmp_path):
+def test_gaussian_film_keeps_the_plane_and_its_emitters_exact(tmp_path, monkeypatch):
     """Under a gaussian film the emitter image is rendered through that film (the stratified
     box image would not line up), and a flat-lit plane is still its analytic radiance (within
     2 %: the correlated noise is denoised less than a box film's)."""
-    from render import emission
+    from render import directly_visible_emission
 
     renderer = _renderer(_plane_sequence(tmp_path), spp=16, passes=("rgb",), denoise="oidn", rfilter="gaussian")
     called = []
-    original = emission.directly_visible_emission
-    emission.directly_visible_emission = lambda *a, **k: called.append(1) or original(*a, **k)
-    try:
-        rgb, _ = renderer.render(0, _camera())
-    finally:
-        emission.directly_visible_emission = original
+    monkeypatch.setattr("render.pathtrace.denoise.directly_visible_emission",
+                        lambda *a, **k: called.append(1) or directly_visible_emission(*a, **k))
+    rgb, _ = renderer.render(0, _camera())
     assert renderer.rgb_scene.rfilter == "gaussian" and not called
     assert np.abs(rgb / 0.5 - 1).mean() < 0.02
 
@@ -478,7 +475,7 @@ def test_emitter_image_with_no_pixel_inside_an_emitter(tmp_path):
     """Emitter centres one pixel wide (a light's outline alone, as a far or thin light gives):
     no pixel lies inside an emitter, the interior cast is empty and skipped, and the outline's
     pixels still get their emission."""
-    from render.emission import directly_visible_emission
+    from render import directly_visible_emission
     from scipy.ndimage import binary_erosion
 
     scene, centres, reference = _lit_ceiling_view(tmp_path, [-0.4, 0, 1.0], 70)

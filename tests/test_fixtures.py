@@ -53,7 +53,7 @@ def test_import_refuses_code_in_pickles(tmp_path):
 
 
 def test_room_glb_renders_textured(imported, tmp_path):
-    from render.renderer import FrameRenderer, RenderSettings
+    from render import FrameRenderer, RenderSettings
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
@@ -77,7 +77,7 @@ def test_room_glb_path_traces_every_piece_the_ground_truth_has(imported):
     instances: every pixel-centre ray must meet the same surface at the same distance in the RGB
     scene as in the ground truth (a merge that took them all from the first instance left most
     of the room out of the RGB)."""
-    from render.renderer import FrameRenderer, RenderSettings
+    from render import FrameRenderer, RenderSettings
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
@@ -169,7 +169,7 @@ def _draco_manifest(tmp_path, exclude=("CC_Base_Body",)):
 def test_draco_scene_loads_real_geometry_into_the_ground_truth(tmp_path):
     """The Draco-compressed TRUMANS scene: every node decodes to real geometry (not zeros) and
     a camera inside it sees the room in depth and ids."""
-    from render.passes import cast_ground_truth
+    from render import cast_ground_truth
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at

@@ -1,12 +1,12 @@
-"""Motion and occlusion ground truth (render/motion.py) against independent truth: analytic
+"""Motion and occlusion ground truth (render/truth/motion.py) against independent truth: analytic
 plane intersections, reprojection of depth by the camera motion, a second ray caster (trimesh)
 for the body, and pycocotools for the amodal masks."""
 import numpy as np
 import pytest
 import trimesh
 
-from render.motion import BACKGROUND, OCCLUDED, OUTSIDE, VISIBLE
-from render.renderer import FrameRenderer, RenderSettings, fixed_camera
+from render import BACKGROUND, OCCLUDED, OUTSIDE, VISIBLE
+from render import FrameRenderer, RenderSettings, fixed_camera
 from scenes.assembler import SceneAssembler
 from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
 from scenes.sequence.manifest import load_sequence
@@ -186,7 +186,7 @@ def test_amodal_masks_contain_the_visible_ones_and_measure_a_half_covered_plane(
     # the RLE written for it decodes to the same mask (pycocotools)
     from pycocotools import mask as mask_utils
 
-    from render.writers import write_amodal
+    from render import write_amodal
     import json
 
     write_amodal(tmp_path / "a.json", 0, gt.amodal, (H, W))
@@ -227,7 +227,7 @@ def test_forward_then_backward_flow_returns_to_the_start(tmp_path):
 
 
 def test_half_floats_keep_depth_and_ids_exact(tmp_path):
-    from render.writers import exr_channels
+    from render import exr_channels
 
     poses = [_pose(3, 0, 0)] * 2
     assembler = _rigid_scene(tmp_path, {"mover": poses}, 2)
@@ -267,7 +267,7 @@ def rendered_motion(demo_manifest, tmp_path_factory):
 
 
 def test_render_writes_motion_channels_masks_and_instance_records(rendered_motion, demo_assembler):
-    from render.writers import read_exr
+    from render import read_exr
 
     exr = read_exr(rendered_motion / "exr" / "000020.exr")
     for name in ("flow_fw.X", "flow_fw.Y", "flow_bw.X", "flow_bw_valid", "scene_flow.Z", "body_vertex", "body_uv.U"):
@@ -308,7 +308,7 @@ def test_export_coco_opens_with_pycocotools(rendered_motion, tmp_path, demo_asse
 
     from pycocotools.coco import COCO
 
-    from render.writers import read_exr
+    from render import read_exr
 
     out = tmp_path / "coco.json"
     result = subprocess.run([sys.executable, "-m", "render.cli", "export-coco", str(rendered_motion), "--out", str(out)],

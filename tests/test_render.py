@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from render.renderer import FrameRenderer, RenderSettings, fixed_camera, render_sequence
-from render.writers import read_exr
+from render import FrameRenderer, RenderSettings, fixed_camera, render_sequence
+from render import read_exr
 from scenes.assembler import SceneAssembler
 from scenes.sequence.manifest import load_sequence
 from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
@@ -163,7 +163,7 @@ def test_body_normals_equal_mitsubas_shading_normals(demo_assembler):
                                                             passes=("normal", "instance")))
     cam = fixed_camera(demo_assembler, W, H)
     _, gt = renderer.render(20, cam)
-    from render.mitsuba_scene import MitsubaScene
+    from render import MitsubaScene
 
     shading = MitsubaScene(demo_assembler, width=W, height=H, camera=cam)  # carries vertex normals
     shading.set_frame(demo_assembler.frame(20), cam)
@@ -185,10 +185,10 @@ def test_the_path_traced_scene_holds_the_ground_truths_geometry(demo_assembler):
     the ground truth. The demo's two chairs share a material, so their static parts are merged
     into one mesh (an earlier merge took both from the first chair: the second was missing from
     the RGB and present in the ground truth)."""
-    from render.mitsuba_scene import _merged_parts
+    from render import merged_parts
     from tests.conftest import assert_path_traced_geometry_is_the_ground_truths
 
-    assert any(len({m.id for m, _ in members}) > 1 for _, _, members, _, _ in _merged_parts(demo_assembler.instances))
+    assert any(len({m.id for m, _ in members}) > 1 for _, _, members, _, _ in merged_parts(demo_assembler.instances))
     renderer = FrameRenderer(demo_assembler, RenderSettings(width=W, height=H, spp=1, progress=False,
                                                             passes=("rgb", "distance", "instance"), denoise="none"))
     cam = fixed_camera(demo_assembler, W, H)
@@ -217,7 +217,7 @@ def test_depth_previews_share_one_scale_with_a_legend(rendered_demo):
     channel through the one range meta.json records (not each frame's own percentiles)."""
     from PIL import Image
 
-    from render.writers import depth_preview
+    from render import depth_preview
 
     meta = json.loads((rendered_demo / "meta.json").read_text())
     near, far = meta["depth_preview_range_m"]
@@ -241,7 +241,7 @@ def test_instance_palette_tells_neighbouring_ids_apart():
 
     import colour
 
-    from render.writers import palette_colours
+    from render import palette_colours
 
     colours = palette_colours(257)
     assert (colours[0] == 0).all() and np.array_equal(palette_colours(20), colours[:20])

@@ -38,8 +38,8 @@ def _flat_scene_hits(assembler, t, camera):
 def test_split_scenes_equal_one_flat_scene_on_moving_frames(demo_assembler):
     """Static scene built once + dynamic scene moved by instance transforms == a flat scene
     rebuilt from world-space vertices, on frames where the bottle, door and body move."""
-    from render.passes import cast_ground_truth
-    from render.renderer import fixed_camera
+    from render import cast_ground_truth
+    from render import fixed_camera
     from scenes.engines.ray_scenes import RayScenes
 
     scenes = RayScenes(demo_assembler)
@@ -56,7 +56,7 @@ def test_split_scenes_equal_one_flat_scene_on_moving_frames(demo_assembler):
 
 
 def test_area_lights_have_an_instance_a_class_and_depth(demo_assembler):
-    from render.passes import cast_ground_truth
+    from render import cast_ground_truth
     from scenes.classes import class_id
     from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scenes.engines.ray_scenes import RayScenes
@@ -87,7 +87,7 @@ def test_export_includes_the_lights(demo_assembler, tmp_path):
 def test_off_centre_principal_point_renders_where_ground_truth_says(tmp_path):
     """RGB silhouette of a dark box under a bright constant light == the GT mask, with a
     principal point 20 px right and 19 px up of centre (Mitsuba's offsets, signs measured)."""
-    from render.renderer import FrameRenderer, RenderSettings
+    from render import FrameRenderer, RenderSettings
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import PinholeCamera, look_at
@@ -120,8 +120,8 @@ def _camera_file(path, w, h, K=None, world_to_camera=None):
 
 
 def test_camera_file_size_wins_unless_a_resolution_is_given(demo_manifest, tmp_path):
-    from render.renderer import RenderSettings, render_sequence
-    from render.writers import read_exr
+    from render import RenderSettings, render_sequence
+    from render import read_exr
 
     cam = _camera_file(tmp_path / "cam.json", 40, 30)
     settings = RenderSettings(width=640, height=480, spp=1, progress=False, passes=("depth", "instance"),
@@ -144,7 +144,7 @@ def test_camera_file_size_wins_unless_a_resolution_is_given(demo_manifest, tmp_p
     (lambda K, m: (K, np.vstack([m[:3], [0, 0, 1, 1]])), "world_to_camera"),
 ])
 def test_bad_camera_files_fail_before_any_work(demo_manifest, tmp_path, mutate, field):
-    from render.renderer import RenderSettings, render_sequence
+    from render import RenderSettings, render_sequence
     from scenes.errors import InputError
     from scenes.pinhole import intrinsics_from_fov, look_at
 
@@ -282,11 +282,11 @@ def test_contact_is_decided_per_object_not_per_piece(tmp_path):
 
 
 def test_instanced_and_flat_path_tracing_scenes_render_alike(demo_assembler):
-    """The two layouts of the RGB scene (render/mitsuba_scene.py) see the same geometry: same
+    """The two layouts of the RGB scene (render/pathtrace/scene.py) see the same geometry: same
     seed, same paths, so the images agree up to float noise in the instance transforms."""
-    from render.mitsuba_scene import MitsubaScene
-    from render.passes import render_rgb
-    from render.renderer import fixed_camera
+    from render import MitsubaScene
+    from render import render_rgb
+    from render import fixed_camera
 
     cam = fixed_camera(demo_assembler, 48, 36)
     images = []

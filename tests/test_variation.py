@@ -7,8 +7,8 @@ import pytest
 import trimesh
 import yaml
 
-from render.renderer import FrameRenderer, RenderSettings, render_sequence
-from render.writers import read_exr
+from render import FrameRenderer, RenderSettings, render_sequence
+from render import read_exr
 from scenes.assembler import SceneAssembler
 from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
 from scenes.sequence.manifest import load_sequence
@@ -71,7 +71,7 @@ def test_same_seed_same_draw_and_ground_truth_other_seed_differs(varied_manifest
 
 
 def test_kelvin_and_colour_jitter_follow_colour_science():
-    from render.variation import jitter_color, kelvin_to_rgb
+    from scenes.sequence.variation import jitter_color, kelvin_to_rgb
 
     warm, cool = kelvin_to_rgb(2700), kelvin_to_rgb(9000)
     assert warm[0] > warm[2] and cool[2] > cool[0]  # warm light is red-heavy, cool light blue-heavy
@@ -94,15 +94,14 @@ def _cube_scene(tmp_path, sky_kwargs, rotation):
 def test_rotating_the_environment_map_by_90_degrees_rotates_the_lighting(tmp_path):
     """A sun at azimuth 0° (towards +x) lights the cube's +x face; rotated by 90° about the
     up axis it lights the +y face as brightly."""
-    from render.variation import prepare
+    from render import load_varied
 
     sky = {"sun_azimuth_deg": 0.0, "sun_elevation_deg": 20.0, "sun_radiance": 2000.0, "sun_radius_deg": 5.0}
     cam = PinholeCamera(intrinsics_from_fov(W, H, 50), look_at([3.0, 3.0, 2.5], [0, 0, 0]), W, H)
     faces = {}
     for rotation in (0.0, 90.0):
-        assembler = SceneAssembler(load_sequence(_cube_scene(tmp_path, sky, rotation)))
-        settings, _ = prepare(assembler, RenderSettings(width=W, height=H, spp=64, passes=("rgb", "normal"),
-                                                        progress=False))
+        assembler, settings, _ = load_varied(_cube_scene(tmp_path, sky, rotation), RenderSettings(
+            width=W, height=H, spp=64, passes=("rgb", "normal"), progress=False))
         rgb, gt = FrameRenderer(assembler, settings).render(0, cam)
         world_n = gt.normal.reshape(-1, 3) @ cam.world_to_camera[:3, :3]
         lum = rgb.reshape(-1, 3).mean(1)
@@ -144,7 +143,7 @@ def test_textured_plane_shows_its_texels_where_expected(tmp_path):
 def test_body_texture_lands_on_the_right_parts(demo_assembler):
     """The demo's generated clothes: the shirt's colour on torso pixels, the trousers' on the
     thighs (albedo pass, exact per pixel; parts from the `part` channel)."""
-    from render.renderer import fixed_camera
+    from render import fixed_camera
     from scenes.body.appearance import palette_draw
     from scenes.body.smplx_layout import PART_NAMES
 
@@ -168,7 +167,7 @@ def test_a_uv_layout_of_another_model_is_refused(tmp_path, demo_manifest):
     data["human"]["uv"] = str(obj)
     path = demo_manifest.parent / "wrong_uv.yaml"
     path.write_text(yaml.safe_dump(data))
-    from render.renderer import fixed_camera
+    from render import fixed_camera
 
     assembler = SceneAssembler(load_sequence(path))
     with pytest.raises(InputError, match="UV layout has 1 faces"):
@@ -190,8 +189,7 @@ def _write_camera_file(path, cam):
 def multiview(demo_manifest, tmp_path_factory):
     """The demo, frames 14-16: the adaptive view, the planner's next-best distinct path, a
     fixed rig camera and a stereo partner of the adaptive view; the scene update counted."""
-    from render import mitsuba_scene
-    from render.renderer import fixed_camera
+    from render import MitsubaScene, fixed_camera
 
     root = tmp_path_factory.mktemp("views")
     data = yaml.safe_load(demo_manifest.read_text())
@@ -203,14 +201,14 @@ def multiview(demo_manifest, tmp_path_factory):
     path = demo_manifest.parent / "views.yaml"
     path.write_text(yaml.safe_dump(data))
     calls = []
-    original = mitsuba_scene.MitsubaScene.set_frame
-    mitsuba_scene.MitsubaScene.set_frame = lambda self, *a, **k: (calls.append(1), original(self, *a, **k))[1]
+    original = MitsubaScene.set_frame
+    MitsubaScene.set_frame = lambda self, *a, **k: (calls.append(1), original(self, *a, **k))[1]
     try:
         meta = render_sequence(path, root / "out", RenderSettings(width=W, height=H, spp=2, progress=False,
                                                                   video=False, passes=("rgb", "depth", "instance")),
                                frames=[14, 15, 16])
     finally:
-        mitsuba_scene.MitsubaScene.set_frame = original
+        MitsubaScene.set_frame = original
     return root / "out", meta, len(calls)
 
 
@@ -235,7 +233,7 @@ def test_views_render_from_one_update_per_frame(multiview):
         assert (out / "views" / name / "annotations" / "keypoints.npz").is_file(), name
     assert (out / "annotations" / "contact.npz").is_file() and not (out / "annotations" / "keypoints.npz").exists()
     assert set(meta["timings"]["rgb_per_view_mean_s"]) == {"main", "alt", "rig", "main_right"}
-    from render.check import check_output
+    from render import check_output
 
     seq_dirs, problems = check_output(out)
     assert len(seq_dirs) == 4 and problems == []
@@ -314,8 +312,7 @@ def test_distinct_paths_are_the_best_separated_ones():
 def test_texture_swap_draws_from_the_folder_and_shows_in_the_albedo(demo_manifest, tmp_path):
     from PIL import Image
 
-    from render.renderer import fixed_camera
-    from render.variation import prepare
+    from render import fixed_camera, load_varied
 
     folder = demo_manifest.parent / "swap_textures"
     folder.mkdir(exist_ok=True)
@@ -325,9 +322,8 @@ def test_texture_swap_draws_from_the_folder_and_shows_in_the_albedo(demo_manifes
     data["variation"] = {"materials": [{"instances": ["floor"], "textures": "swap_textures"}]}
     path = demo_manifest.parent / "swap.yaml"
     path.write_text(yaml.safe_dump(data))
-    assembler = SceneAssembler(load_sequence(path))
-    settings, drawn = prepare(assembler, RenderSettings(width=W, height=H, spp=1, seed=5, progress=False,
-                                                        passes=("albedo", "instance")))
+    assembler, settings, drawn = load_varied(path, RenderSettings(width=W, height=H, spp=1, seed=5, progress=False,
+                                                                  passes=("albedo", "instance")))
     picked = Path(drawn["materials"]["floor"]["texture"])
     assert picked.parent == folder and picked.name in ("blue.png", "yellow.png")
     cam = fixed_camera(assembler, W, H)
