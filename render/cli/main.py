@@ -1,5 +1,6 @@
 """hsi-render's command line. Each subcommand is a thin layer over the stages' public functions;
-every value is checked when it is parsed (values.py)."""
+every value is checked when it is parsed (values.py). A command imports the stages it runs, so
+`--help` and a usage error answer before any renderer is loaded."""
 import logging
 import sys
 import time
@@ -7,7 +8,7 @@ from pathlib import Path
 
 from scenes.errors import InputError
 
-from ..output.layout import DEFAULT_PASSES
+from ..output.layout import DEFAULT_PASSES, SequenceFiles
 from ..pathtrace.denoise import DENOISERS, QUALITIES
 from ..pipeline.settings import FILMS, RenderSettings, parse_passes
 from . import values as v
@@ -134,7 +135,7 @@ def cmd_export_coco(args):
 
 
 def cmd_import_trumans(args):
-    from scenes.importers.trumans import import_trumans
+    from scenes.converters.trumans import import_trumans
 
     paths = import_trumans(args.root, args.out, args.model, args.segment, args.scene, args.scene_id, args.splits)
     for p in paths:
@@ -155,7 +156,7 @@ def cmd_camera(args):
                                                     proposals=args.proposals, radius=args.radius,
                                                     camera_height=args.height), variant=args.variant)
     write_plan(args.out, result, assembler, plot=args.plot)
-    write_json(Path(args.out) / "camera.json", cameras_json(dict(enumerate(result.cameras))))
+    write_json(SequenceFiles(args.out).camera_json, cameras_json(dict(enumerate(result.cameras))))
     print(f"wrote {args.out}/camera.json, camera_plan.json" + (", plots/" if args.plot else ""))
 
 
@@ -168,7 +169,7 @@ def cmd_annotate(args):
 
     assembler = SceneAssembler(load_sequence(args.sequence))
     cameras = None
-    camera_file = args.camera or (Path(args.out) / "camera.json")
+    camera_file = args.camera or SequenceFiles(args.out).camera_json
     if Path(camera_file).is_file():
         cameras = cameras_for_frames(camera_file, range(assembler.frames))
     config = ContactConfig(distance_threshold=args.distance, angle_threshold_deg=args.angle)
@@ -222,10 +223,18 @@ def cmd_augment(args):
 
 
 def build_parser():
-    parser = v.OneLineParser(prog="hsi-render", description=__doc__)
+    parser = v.OneLineParser(prog="hsi-render", description="Physically based renders of human-scene interaction "
+                             "sequences with exact ground truth: render, batch, check and export datasets.")
     parser.add_argument("-v", "--verbose", action="store_true")
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_render_commands(sub)
+    _add_dataset_commands(sub)
+    _add_stage_commands(sub)
+    return parser
 
+
+def _add_render_commands(sub):
+    """demo, render, batch, preview: the commands that path-trace."""
     p = sub.add_parser("demo", help="generate and render the embedded demo")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--frames", type=v.int_at_least(2), default=120)
@@ -256,6 +265,16 @@ def build_parser():
     _add_render_options(p)
     p.set_defaults(func=cmd_batch)
 
+    p = sub.add_parser("preview", help="one RGB frame as a PNG")
+    p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
+    p.add_argument("--frame", type=v.int_at_least(0), required=True)
+    p.add_argument("--out", required=True, type=Path)
+    _add_render_options(p, spp=16, denoised_spp=PREVIEW_DENOISED_SPP)
+    p.set_defaults(func=cmd_preview)
+
+
+def _add_dataset_commands(sub):
+    """augment, check, export-coco, export, import-trumans: datasets in and out."""
     p = sub.add_parser("augment", help="vary an object and re-target the motion (TRUMANS B.5)")
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
     p.add_argument("--object", required=True, help="instance name of a rigid or static object")
@@ -270,13 +289,6 @@ def build_parser():
     p = sub.add_parser("check", help="verify a render/batch output folder")
     p.add_argument("out", type=Path)
     p.set_defaults(func=cmd_check)
-
-    p = sub.add_parser("preview", help="one RGB frame as a PNG")
-    p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
-    p.add_argument("--frame", type=v.int_at_least(0), required=True)
-    p.add_argument("--out", required=True, type=Path)
-    _add_render_options(p, spp=16, denoised_spp=PREVIEW_DENOISED_SPP)
-    p.set_defaults(func=cmd_preview)
 
     p = sub.add_parser("export-coco", help="a render/batch output as COCO instances (RLE masks, boxes, keypoints)")
     p.add_argument("dir", type=v.existing_path, help="a rendered sequence folder, or a batch output")
@@ -299,6 +311,9 @@ def build_parser():
     p.add_argument("--splits", type=v.splits, default=None, help="e.g. train=1-70,val=71-80,test=91-100")
     p.set_defaults(func=cmd_import_trumans)
 
+
+def _add_stage_commands(sub):
+    """camera, annotate: one stage of the pipeline on its own."""
     p = sub.add_parser("camera", help="plan the adaptive camera (TRUMANS B.7)")
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
     p.add_argument("--out", required=True, type=Path)
@@ -322,7 +337,6 @@ def build_parser():
     p.add_argument("--variant", type=v.variant, default="llvm_ad_rgb")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_annotate)
-    return parser
 
 
 def _on_stop_signal(signum, frame):

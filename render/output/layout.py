@@ -14,6 +14,8 @@ multi-view render: DIR/views/<view>/):
     annotations/               annotate's files (annotate/export.py) and instances.npz
     camera_plan_visibility.json
     .done/                     batch: one marker per finished unit
+
+A batch output holds one such folder per sequence, and batch.log, summary.json, failures.json.
 """
 from pathlib import Path
 
@@ -140,6 +142,18 @@ class SequenceFiles:
     @property
     def prepare_marker(self):
         return self.done / "prepare.json"
+
+
+class BatchFiles:
+    """A batch output's own files, beside its sequence folders."""
+
+    def __init__(self, root):
+        self.root = Path(root)
+
+    log = property(lambda self: self.root / "batch.log")
+    summary = property(lambda self: self.root / "summary.json")
+    failures = property(lambda self: self.root / "failures.json")
+    lock = property(lambda self: self.root / ".hsi-batch.lock")  # one batch per folder (flock)
 
 
 def view_root(out_dir, view, multi_view):

@@ -161,73 +161,98 @@ def directly_visible_emission(rgb_scene, view, seed, emitters=None, surroundings
         emitters = centre_is_emitter.reshape(h, w)
         stats.update(casts=1, rays=w * h)
     stats["emitter_pixel_fraction"] = float(emitters.mean())
-    radiance = np.zeros((h * w, 3), np.float64)
-    if not emitters.any():
-        return radiance.reshape(h, w, 3).astype(np.float32)
-    rng = np.random.default_rng(int(seed))
-    neighbourhood = np.ones((3, 3), bool)
-    edge = (binary_dilation(emitters, neighbourhood) & binary_dilation(~emitters, neighbourhood)).ravel()
-    interior = emitters.ravel() & ~edge
-    coverage = np.zeros(h * w)              # fraction of a pixel's samples that hit an emitter
-    strata_of = np.zeros(h * w, np.int32)   # samples behind each pixel's estimate (0: none)
-    behind = None if surroundings is None else uniform_filter(np.asarray(surroundings, np.float64).mean(-1), 3).ravel()
+    image = _EmitterImage(rgb_scene, view, seed, stats)
+    if emitters.any():
+        edge = (binary_dilation(emitters, NEIGHBOURHOOD) & binary_dilation(~emitters, NEIGHBOURHOOD)).ravel()
+        image.interior(emitters.ravel() & ~edge)
+        image.edges(edge, None if surroundings is None else
+                    uniform_filter(np.asarray(surroundings, np.float64).mean(-1), 3).ravel())
+    return image.radiance.reshape(h, w, 3).astype(np.float32)
 
-    def cast(batch):
+
+NEIGHBOURHOOD = np.ones((3, 3), bool)
+
+
+class _EmitterImage:
+    """The emitter image being sampled: per pixel its radiance so far, the fraction of its
+    samples that hit an emitter, and how many samples are behind that estimate."""
+
+    def __init__(self, rgb_scene, view, seed, stats):
+        self.rgb_scene, self.view, self.stats = rgb_scene, view, stats
+        self.h, self.w = rgb_scene.height, rgb_scene.width
+        n = self.h * self.w
+        self.rng = np.random.default_rng(int(seed))
+        self.radiance = np.zeros((n, 3), np.float64)
+        self.coverage = np.zeros(n)              # fraction of a pixel's samples that hit an emitter
+        self.strata_of = np.zeros(n, np.int32)   # samples behind each pixel's estimate (0: none)
+
+    def cast(self, batch):
+        """One kernel for every (pixel mask, strata) of the batch."""
         batch = [(mask, n) for mask, n in batch if mask.any()]
         if not batch:  # nothing to sample (e.g. no pixel inside an emitter): no cast
             return
-        stats["rays"] += _sample_pixels(rgb_scene, view, batch, rng, radiance, coverage, strata_of)
-        stats["casts"] += 1
-        stats.setdefault("pixels_per_cast", []).append({int(n): int(mask.sum()) for mask, n in batch if mask.any()})
+        self.stats["rays"] += _sample_pixels(self.rgb_scene, self.view, batch, self.rng, self.radiance,
+                                             self.coverage, self.strata_of)
+        self.stats["casts"] += 1
+        self.stats.setdefault("pixels_per_cast", []).append({int(n): int(mask.sum()) for mask, n in batch})
 
-    # Inside: one sample a pixel, then INTERIOR_SPP where the emitter varies across neighbours
-    # (a textured light, the sun's disc in an environment map).
-    cast([(interior, 1)])
-    luminance = np.where(interior, radiance.mean(1), np.nan).reshape(h, w)
-    if _textured_emitters(rgb_scene):
+    def interior(self, interior):
+        """One sample a pixel inside an emitter, then INTERIOR_SPP or more where the emitter
+        varies across neighbours (a textured light, the sun's disc in an environment map)."""
+        self.cast([(interior, 1)])
+        if not _textured_emitters(self.rgb_scene):
+            return
+        luminance = np.where(interior, self.radiance.mean(1), np.nan).reshape(self.h, self.w)
         lo, hi = (f(np.nan_to_num(luminance, nan=v), size=3) for f, v in
                   ((minimum_filter, np.inf), (maximum_filter, -np.inf)))
         # a pixel whose neighbours see other radiance may hold an edge of it (the sun's disc)
         needed = np.where(interior, strata_needed((hi - lo).ravel(), np.nan_to_num(luminance).ravel(),
                                                   (1, INTERIOR_SPP) + EDGE_STRATA), 1)
         if (needed > 1).any():
-            cast([(needed == n, n) for n in (INTERIOR_SPP,) + EDGE_STRATA])
-    # Edges: every pixel of the band is probed with EDGE_STRATA[0]. A probe can miss a sliver
-    # of an emitter (or of what is behind it) thinner than its strata, so every probed pixel
-    # next to an emitter, partly covered or not, then gets the strata its contrast needs; and
-    # the unprobed neighbours of partly covered pixels are probed in turn (the edge is followed),
-    # until nothing is left to refine.
-    probe = EDGE_STRATA[0]
-    batch = [(edge, probe)]
-    for round_index in range(MAX_EDGE_ROUNDS):
-        cast(batch)
+            self.cast([(needed == n, n) for n in (INTERIOR_SPP,) + EDGE_STRATA])
+
+    def edges(self, edge, behind):
+        """Every pixel of the band is probed with EDGE_STRATA[0]. A probe can miss a sliver of
+        an emitter (or of what is behind it) thinner than its strata, so every probed pixel next
+        to an emitter, partly covered or not, then gets the strata its contrast needs against
+        `behind` (the surroundings' luminance; None: the most strata); and the unprobed
+        neighbours of partly covered pixels are probed in turn (the edge is followed), until
+        nothing is left to refine."""
+        probe = EDGE_STRATA[0]
+        batch = [(edge, probe)]
+        for round_index in range(MAX_EDGE_ROUNDS):
+            self.cast(batch)
+            follow, refine, needed = self._next_round(behind)
+            if not (follow.any() or refine.any()):
+                break
+            if round_index >= 1 and (follow | refine).sum() <= LAST_ROUND_PIXELS:
+                # Stop early: a few pixels are left (a corner's tail). One last cast gives them, and
+                # the ring of neighbours the next rounds would reach, the most strata, instead of a
+                # round (and a cast's fixed cost) per pixel of the tail.
+                tail = (follow | refine).reshape(self.h, self.w)
+                ring = binary_dilation(binary_dilation(tail, NEIGHBOURHOOD), NEIGHBOURHOOD).ravel()
+                self.cast([(tail.ravel() | (ring & (self.strata_of < probe)), BRIGHT_EDGE_SPP)])
+                break
+            batch = [((follow & (n == probe)) | (refine & (needed == n)), n) for n in EDGE_STRATA]
+
+    def _next_round(self, behind):
+        """(pixels to probe next, pixels to refine, the strata each needs)."""
+        coverage, strata_of, probe = self.coverage, self.strata_of, EDGE_STRATA[0]
         partial = (coverage > 0) & (coverage < 1)
         # A thin sliver of a light (a corner seen at a grazing angle) covers pixels whose
         # centres, and whose neighbours' centres, all miss it; one round goes one pixel further.
-        follow = binary_dilation(partial.reshape(h, w), neighbourhood).ravel() & (strata_of < probe)
+        follow = binary_dilation(partial.reshape(self.h, self.w), NEIGHBOURHOOD).ravel() & (strata_of < probe)
         probed = strata_of >= probe
-        emitted = radiance.mean(1)
+        emitted = self.radiance.mean(1)
         own_light = np.where(coverage > 0, emitted / np.maximum(coverage, 1e-12), 0.0)  # the emitter's radiance
-        light = np.where(coverage > 0, own_light, maximum_filter(own_light.reshape(h, w), size=3).ravel())
+        light = np.where(coverage > 0, own_light, maximum_filter(own_light.reshape(self.h, self.w), size=3).ravel())
         if behind is not None:
             pixel = emitted + (1 - coverage) * behind
             needed = np.where(probed & (light > 0), strata_needed(np.abs(light - behind), pixel), 0)
         else:
             needed = np.where(probed & (light > 0), BRIGHT_EDGE_SPP, 0)
         refine = needed > strata_of
-        follow &= ~refine
-        if not (follow.any() or refine.any()):
-            break
-        if round_index >= 1 and (follow | refine).sum() <= LAST_ROUND_PIXELS:
-            # Stop early: a few pixels are left (a corner's tail). One last cast gives them, and
-            # the ring of neighbours the next rounds would reach, the most strata, instead of a
-            # round (and a cast's fixed cost) per pixel of the tail.
-            tail = follow | refine
-            ring = binary_dilation(binary_dilation(tail.reshape(h, w), neighbourhood), neighbourhood).ravel()
-            cast([(tail | (ring & (strata_of < probe)), BRIGHT_EDGE_SPP)])
-            break
-        batch = [((follow & (n == probe)) | (refine & (needed == n)), n) for n in EDGE_STRATA]
-    return radiance.reshape(h, w, 3).astype(np.float32)
+        return follow & ~refine, refine, needed
 
 
 def _textured_emitters(rgb_scene):

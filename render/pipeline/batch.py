@@ -32,7 +32,7 @@ from scenes.errors import InputError
 from scenes.io_utils import check_stop, safe_name, sweep_temporaries, write_json
 
 from ..output.frame_writer import FrameWriter
-from ..output.layout import SequenceFiles
+from ..output.layout import BatchFiles, SequenceFiles
 from ..output.records import merge_instance_records
 from .frame import FrameRenderer
 from .sequence import prepare_sequence, reopen_prepared, sequence_meta
@@ -126,17 +126,13 @@ def plan_units(manifests, out_dir, options):
     return todo(prepare), todo(chunks)
 
 
-LOCK_NAME = ".hsi-batch.lock"
-
-
 @contextlib.contextmanager
 def output_lock(out_dir):
     """One batch per output folder: a second run refuses at once instead of rendering the same
     units and sweeping the first run's files. The lock dies with its process (flock)."""
     import fcntl
 
-    path = Path(out_dir) / LOCK_NAME
-    fh = open(path, "a+")
+    fh = open(BatchFiles(out_dir).lock, "a+")
     try:
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -396,67 +392,73 @@ def disk_usage(path):
 
 def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=None):
     """Render every sequence of a dataset. Returns the summary dict (summary['failures'] > 0 on failure)."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    handler = logging.FileHandler(out_dir / "batch.log")
+    files = BatchFiles(out_dir)
+    files.root.mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(files.log)
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     log.addHandler(handler)
     log.setLevel(logging.INFO)
     log.propagate = False  # the log file and the progress bar report; no duplicate stderr lines
-    t0 = time.perf_counter()
-    with output_lock(out_dir):
+    with output_lock(files.root):
         try:
-            sweep_temporaries(out_dir)
-            manifests, invalid = discover(dataset, split)
-            prepare, chunks = plan_units(manifests, out_dir, options)
-            total = sum(u.stop - u.start for u in chunks)
-            log.info("%d sequences, %d prepare + %d chunk units to run (%d frames)", len(manifests), len(prepare),
-                     len(chunks), total)
-            per_sequence = {}
-            for u in chunks:
-                per_sequence[u.name] = per_sequence.get(u.name, 0) + u.stop - u.start
-            progress = Progress(total, options.progress, per_sequence)
-            results = [{"unit": {"kind": "prepare", "manifest": str(path), "name": path.stem, "start": 0, "stop": 0},
-                        "ok": False, "error": error, "traceback": "", "seconds": 0.0} for path, error in invalid]
-            for result in results:
-                log.error("%s: %s", result["unit"]["manifest"], result["error"])
-            runner = (lambda units: _run_ray(units, out_dir, options, ray_address, progress, results)) if ray_address \
-                else (lambda units: _run_local(units, out_dir, options, progress, results))
-            t_prepare = time.perf_counter()
-            runner(prepare)
-            t_chunks = time.perf_counter()
-            failed = {r["unit"]["name"] for r in results if not r["ok"]}
-            runner([u for u in chunks if u.name not in failed])  # no cameras/labels: nothing to render
-            chunk_wall = time.perf_counter() - t_chunks
-            progress.close()
-            if "amodal" in options.render.passes:  # per-frame records -> annotations/instances.npz
-                for name in {u.name for u in chunks} - {r["unit"]["name"] for r in results if not r["ok"]}:
-                    merge_instance_records(out_dir / name)
-            _record_failures(out_dir, results)
-            # every sequence, resumed ones included: their earlier chunks' timings are on disk
-            rendered = {name for _, name, _ in manifests} - {r["unit"]["name"] for r in results if not r["ok"]}
-            timings = merge_timings([sequence_timings(out_dir / name) for name in sorted(rendered)])
-            elapsed = time.perf_counter() - t0
-            frames = sum(r.get("frames", 0) for r in results if r["ok"])
-            failures = [r for r in results if not r["ok"]]
-            summary = {"sequences": len(manifests), "frames_rendered": frames, "seconds": elapsed,
-                       "frames_per_s": frames / elapsed if elapsed else 0.0, "failures": len(failures),
-                       "failed_sequences": sorted({r["unit"]["name"] for r in failures}),
-                       "disk_bytes": disk_usage(out_dir), "workers": options.workers,
-                       "backend": "ray" if ray_address else "process-pool",
-                       "prepare_s": t_chunks - t_prepare, "render_phase_s": chunk_wall,
-                       "frame_render_s_total": sum(r.get("render_s") or 0.0 for r in results if r["ok"]),
-                       "scene_setup_s_total": sum(r.get("setup_s") or 0.0 for r in results if r["ok"]),
-                       "timings": timings}
-            write_json(out_dir / "summary.json", summary)
+            sweep_temporaries(files.root)
+            summary = _run_phases(dataset, files, options, split, ray_address)
+            write_json(files.summary, summary)
             log.info("summary: %s", summary)
             return summary
         except BaseException:
-            sweep_temporaries(out_dir)  # what the killed workers were writing
+            sweep_temporaries(files.root)  # what the killed workers were writing
             raise
         finally:
             log.removeHandler(handler)
             handler.close()
+
+
+def _run_phases(dataset, files, options, split, ray_address):
+    """Prepare units, then chunks (of the sequences whose prepare succeeded), then merges."""
+    t0 = time.perf_counter()
+    out_dir = files.root
+    manifests, invalid = discover(dataset, split)
+    prepare, chunks = plan_units(manifests, out_dir, options)
+    total = sum(u.stop - u.start for u in chunks)
+    log.info("%d sequences, %d prepare + %d chunk units to run (%d frames)", len(manifests), len(prepare),
+             len(chunks), total)
+    per_sequence = {}
+    for u in chunks:
+        per_sequence[u.name] = per_sequence.get(u.name, 0) + u.stop - u.start
+    progress = Progress(total, options.progress, per_sequence)
+    results = [{"unit": {"kind": "prepare", "manifest": str(path), "name": path.stem, "start": 0, "stop": 0},
+                "ok": False, "error": error, "traceback": "", "seconds": 0.0} for path, error in invalid]
+    for result in results:
+        log.error("%s: %s", result["unit"]["manifest"], result["error"])
+    runner = (lambda units: _run_ray(units, out_dir, options, ray_address, progress, results)) if ray_address \
+        else (lambda units: _run_local(units, out_dir, options, progress, results))
+    t_prepare = time.perf_counter()
+    runner(prepare)
+    t_chunks = time.perf_counter()
+    failed = {r["unit"]["name"] for r in results if not r["ok"]}
+    runner([u for u in chunks if u.name not in failed])  # no cameras/labels: nothing to render
+    phases = {"prepare_s": t_chunks - t_prepare, "render_phase_s": time.perf_counter() - t_chunks}
+    progress.close()
+    failed = {r["unit"]["name"] for r in results if not r["ok"]}
+    if "amodal" in options.render.passes:  # per-frame records -> annotations/instances.npz
+        for name in {u.name for u in chunks} - failed:
+            merge_instance_records(out_dir / name)
+    _record_failures(files, results)
+    # every sequence, resumed ones included: their earlier chunks' timings are on disk
+    rendered = {name for _, name, _ in manifests} - failed
+    timings = merge_timings([sequence_timings(out_dir / name) for name in sorted(rendered)])
+    elapsed = time.perf_counter() - t0
+    frames = sum(r.get("frames", 0) for r in results if r["ok"])
+    failures = [r for r in results if not r["ok"]]
+    return {"sequences": len(manifests), "frames_rendered": frames, "seconds": elapsed,
+            "frames_per_s": frames / elapsed if elapsed else 0.0, "failures": len(failures),
+            "failed_sequences": sorted({r["unit"]["name"] for r in failures}),
+            "disk_bytes": disk_usage(out_dir), "workers": options.workers,
+            "backend": "ray" if ray_address else "process-pool", **phases,
+            "frame_render_s_total": sum(r.get("render_s") or 0.0 for r in results if r["ok"]),
+            "scene_setup_s_total": sum(r.get("setup_s") or 0.0 for r in results if r["ok"]),
+            "timings": timings}
 
 
 def sequence_timings(seq_dir):
@@ -490,9 +492,9 @@ def merge_timings(parts):
     return out
 
 
-def _record_failures(out_dir, results):
+def _record_failures(files, results):
     """failures.json keeps earlier failures of sequences that did not succeed since."""
-    path = Path(out_dir) / "failures.json"
+    path = files.failures
     previous = json.loads(path.read_text()) if path.is_file() else []
     fixed = {(r["unit"]["name"], r["unit"]["kind"], r["unit"]["start"]) for r in results if r["ok"]}
     keep = [f for f in previous if (f["unit"]["name"], f["unit"]["kind"], f["unit"]["start"]) not in fixed]

@@ -1,1 +1,1 @@
-"""Reading other people's files: meshes (OBJ/PLY/glTF), URDF, TRUMANS data, numpy-only pickles."""
+"""Reading other people's files: meshes (OBJ/PLY/glTF), URDF, numpy-only pickles."""

@@ -37,7 +37,7 @@ _MODULES = {
 }
 
 
-class _NumpyOnlyUnpickler(pickle.Unpickler):
+class NumpyOnlyUnpickler(pickle.Unpickler):
     def find_class(self, module, name):
         if name in _MODULES.get(module, ()):
             return _ALLOWED[name]
@@ -48,7 +48,7 @@ class _NumpyOnlyUnpickler(pickle.Unpickler):
 def load_numpy_pickle(path):
     try:
         with open(path, "rb") as fh:
-            return _NumpyOnlyUnpickler(fh, encoding="latin1").load()
+            return NumpyOnlyUnpickler(fh, encoding="latin1").load()
     except FileNotFoundError:
         raise InputError("file not found", file=path) from None
     except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, TypeError, IndexError) as exc:

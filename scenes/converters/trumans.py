@@ -24,7 +24,7 @@ from scenes.errors import InputError, check_finite
 from scenes.io_utils import atomic_path, inside, safe_name, write_text
 from scenes.sequence.motion import save_motion
 from scenes.sequence.pose_tracks import save_pose_track
-from scenes.importers.safe_pickle import _NumpyOnlyUnpickler, load_numpy_pickle
+from scenes.importers.safe_pickle import NumpyOnlyUnpickler, load_numpy_pickle
 
 DEFAULT_SPLITS = {"train": (1, 70), "val": (71, 80), "test": (91, 100)}
 TRUMANS_ACTIONS = ["lie down", "squat", "mouse", "keyboard", "laptop", "phone", "book", "bottle", "pen", "vase"]
@@ -55,7 +55,7 @@ def load_object_npy(path):
         try:
             version = fmt.read_magic(fh)
             (fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0)(fh)
-            data = _NumpyOnlyUnpickler(io.BytesIO(fh.read()), encoding="latin1").load()
+            data = NumpyOnlyUnpickler(io.BytesIO(fh.read()), encoding="latin1").load()
         except (pickle.UnpicklingError, EOFError, ValueError, KeyError, TypeError, IndexError,
                 AttributeError, ImportError) as exc:  # what corrupt pickles raise
             raise InputError(f"not a numpy-only pickled .npy ({type(exc).__name__}: {exc})", file=path) from None

@@ -1,0 +1,2 @@
+"""Other datasets' releases -> hsi-render sequences (manifest + motion + pose tracks). They sit
+above sequence/ and body/, whose formats they write."""
