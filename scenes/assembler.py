@@ -70,6 +70,10 @@ class SceneAssembler:
                 raise InputError(f"has {width} coefficients but the model {human.model_path.name} has {limit}",
                                  file=where, field=key)
 
+    def forget_bodies(self):
+        """Drop the cached body blocks; the next access evaluates them again."""
+        self._cache.clear()
+
     def ray_scenes(self, variant="llvm_ad_rgb"):
         """The exact-ray scenes of this sequence (scenes.engines.ray_scenes), built once per
         variant and shared by the camera planner, keypoints and renderer: every copy is another

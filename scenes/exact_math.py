@@ -155,11 +155,13 @@ class FixedPointProduct:
         basis_bits = budget // 2
         row_bits = budget - basis_bits
         largest = float(np.abs(basis).max()) if basis.size else 0.0
-        self._basis_shift = self._shift_for(largest, basis_bits)
-        self._row_shift = self._shift_for(float(row_bound), row_bits)
+        # the operands are integers in units of 2**-basis_shift and 2**-row_shift; a product's
+        # integer sum is in units of `unit`
+        self.basis_shift = self._shift_for(largest, basis_bits)
+        self.row_shift = self._shift_for(float(row_bound), row_bits)
         self.row_bound = float(row_bound)
-        self._basis_t = np.ascontiguousarray(np.rint(np.ldexp(basis, self._basis_shift)).T)  # (N, K)
-        self._unit = np.float32(np.ldexp(1.0, -(self._basis_shift + self._row_shift)))
+        self._basis_t = np.ascontiguousarray(np.rint(np.ldexp(basis, self.basis_shift)).T)  # (N, K)
+        self.unit = np.float32(np.ldexp(1.0, -(self.basis_shift + self.row_shift)))
 
     @staticmethod
     def _shift_for(largest, bits):
@@ -173,7 +175,7 @@ class FixedPointProduct:
         rows = np.asarray(rows, np.float64)
         if np.abs(rows).max(initial=0.0) > self.row_bound:
             raise ValueError(f"row entry beyond the bound {self.row_bound} fixed at construction")
-        quantised = np.rint(np.ldexp(rows, self._row_shift))
+        quantised = np.rint(np.ldexp(rows, self.row_shift))
         exact = self._basis_t @ quantised.T  # integers below 2**53: every order gives these bits
         # One rounding (integer -> float32), then an exact power-of-two scale.
-        return exact.astype(np.float32) * self._unit
+        return exact.astype(np.float32) * self.unit

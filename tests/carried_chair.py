@@ -72,15 +72,15 @@ def write_carried_chair(demo_manifest, chair_obj, out_dir, frames=24, start=40):
 
 def _wrist_frames(assembler, frames, wrist):
     """World rotation and position of the wrist joint per frame (from the body model's chain)."""
-    from annotate.augment.ik import _forward, _full_rotations
+    from annotate.augment.ik import forward_kinematics, full_rotations
 
     human = assembler.sequence.human
     frames = list(frames)
     params = {k: (v if k == "betas" else v[frames]) for k, v in human.params.items()}
     params.update(use_pca=human.use_pca, flat_hand_mean=human.flat_hand_mean)
     model = assembler.body_model
-    rot = _full_rotations(model, params)
+    rot = full_rotations(model, params)
     rest = np.broadcast_to(model.rest_joints(params.get("betas")), (len(frames),) + model.rest_joints(params.get("betas")).shape).copy()
-    world_rot, pos = _forward(model, rot, rest, np.asarray(params["transl"], np.float64))
+    world_rot, pos = forward_kinematics(model, rot, rest, np.asarray(params["transl"], np.float64))
     m = human.model_to_world
     return m[:3, :3] @ world_rot[:, wrist], pos[:, wrist] @ m[:3, :3].T + m[:3, 3]

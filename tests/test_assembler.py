@@ -42,7 +42,7 @@ def test_body_stands_on_the_floor_upright(demo_assembler):
 
 def test_body_cache_is_consistent(demo_assembler):
     a = demo_assembler.body(33).vertices.copy()
-    demo_assembler._cache.clear()
+    demo_assembler.forget_bodies()
     np.testing.assert_array_equal(demo_assembler.body(33).vertices, a)
 
 

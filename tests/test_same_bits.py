@@ -124,11 +124,11 @@ def test_fixed_point_product_equals_exact_integer_arithmetic():
     rows = rng.uniform(-2, 2, size=(5, 486))
     product = FixedPointProduct(basis, 2.0)
     got = product(rows)
-    basis_q = np.rint(np.ldexp(basis, product._basis_shift)).astype(np.int64)
-    rows_q = np.rint(np.ldexp(rows, product._row_shift)).astype(np.int64)
+    basis_q = np.rint(np.ldexp(basis, product.basis_shift)).astype(np.int64)
+    rows_q = np.rint(np.ldexp(rows, product.row_shift)).astype(np.int64)
     exact = [[sum(int(a) * int(b) for a, b in zip(basis_q[:, n], rows_q[t])) for t in range(5)] for n in range(40)]
     # float(v) is exact below 2**53; one rounding to float32, then the exact power-of-two unit.
-    expected = np.array([[np.float32(float(v)) * product._unit for v in row] for row in exact])
+    expected = np.array([[np.float32(float(v)) * product.unit for v in row] for row in exact])
     np.testing.assert_array_equal(got, expected)
     np.testing.assert_allclose(got, (rows @ basis).T, atol=2e-6)  # and close to the float product
     with pytest.raises(ValueError, match="bound"):

@@ -70,6 +70,46 @@ def test_same_seed_same_draw_and_ground_truth_other_seed_differs(varied_manifest
     np.testing.assert_allclose(K[:2, 2], [cams["width"] / 2 - 0.5 + dx, cams["height"] / 2 - 0.5 + dy], atol=1e-9)
 
 
+def test_vary_returns_a_new_sequence_and_leaves_the_loaded_one(varied_manifest):
+    """Variation works on the scene side: vary() gives a new Sequence with the draw applied
+    (materials jittered from the class colour, area-light emission and the lights scaled, the
+    drawn environment map first), the loaded one is unchanged, and varying it again gives the
+    same result (nothing was edited in place)."""
+    from scenes.default_materials import effective_material
+    from scenes.sequence.variation import jitter_color, vary
+
+    loaded = load_sequence(varied_manifest)
+    before = {i.name: ([p.material for p in i.parts], i.emission) for i in loaded.instances}
+    lights_before = [light.model_copy() for light in loaded.manifest.lights]
+    varied, drawn = vary(loaded, loaded.manifest.variation, seed=1)
+    again, drawn_again = vary(loaded, loaded.manifest.variation, seed=1)
+    assert varied is not loaded and drawn == drawn_again and varied.variation_drawn == drawn
+    assert loaded.variation_drawn is None and loaded.manifest.lights == lights_before
+    for inst in loaded.instances:
+        assert [p.material for p in inst.parts] == before[inst.name][0] and inst.emission == before[inst.name][1]
+    by_name = {i.name: i for i in varied.instances}
+    for name, entry in drawn["materials"].items():
+        original = next(i for i in loaded.instances if i.name == name)
+        _, colour = effective_material(original.parts[0].material, original.class_name)
+        expected = jitter_color(colour, entry["hue_deg"], entry["chroma_scale"], entry["lightness_scale"])
+        material = by_name[name].parts[0].material
+        assert material.given and tuple(material.base_color) == expected
+        assert material.roughness == entry["roughness"]
+        assert tuple(again.instances[varied.instances.index(by_name[name])].parts[0].material.base_color) == expected
+    gains = {d["light"]: d for d in drawn["lighting"]["lights"]}
+    for inst in loaded.instances:
+        if inst.emission is not None:
+            d = gains[inst.name]
+            gain = d["scale"] * np.asarray(d["tint"]) if d["on"] else np.zeros(3)
+            np.testing.assert_array_equal(by_name[inst.name].emission, np.asarray(inst.emission) * gain)
+    envmap = drawn["lighting"]["envmap"]
+    if envmap is not None:
+        first = varied.manifest.lights[0]
+        assert first.type == "envmap" and first.rotation_deg == envmap["rotation_deg"]
+        assert Path(first.filename) == Path(envmap["file"]).resolve()
+        assert not any(light.type == "constant" for light in varied.manifest.lights)
+
+
 def test_kelvin_and_colour_jitter_follow_colour_science():
     from scenes.sequence.variation import jitter_color, kelvin_to_rgb
 

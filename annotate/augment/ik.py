@@ -14,7 +14,7 @@ CHAINS = {
 }
 
 
-def _full_rotations(model, params):
+def full_rotations(model, params):
     full = model._full_pose(params["global_orient"], params["body_pose"], params["left_hand_pose"],
                             params["right_hand_pose"], params.get("jaw_pose"), params.get("leye_pose"),
                             params.get("reye_pose"), params.get("use_pca", False), params.get("flat_hand_mean", True))
@@ -22,7 +22,7 @@ def _full_rotations(model, params):
     return Rotation.from_rotvec(full.reshape(-1, 3).astype(np.float64)).as_matrix().reshape(frames, NUM_JOINTS, 3, 3)
 
 
-def _forward(model, rot, joints_rest, transl):
+def forward_kinematics(model, rot, joints_rest, transl):
     """World rotations (T, J, 3, 3) and joint positions (T, J, 3) in the model frame."""
     transforms, pos = model.chain_transforms(rot, joints_rest)
     return transforms[..., :3], pos + transl[:, None]
@@ -59,11 +59,11 @@ def solve_ccd(model, params, targets, weights=None, iterations=300, max_step=0.5
     spine in the wrists' chains (the other wrist held where it was).
     Returns a new body_pose (T, 63).
     Joints off the targeted chains (and their effectors) are untouched."""
-    rot = _full_rotations(model, params)
+    rot = full_rotations(model, params)
     frames = rot.shape[0]
     joints_rest = np.broadcast_to(model.rest_joints(params.get("betas")).astype(np.float64), (frames, NUM_JOINTS, 3)).copy()
     transl = np.asarray(params["transl"], np.float64)
-    original_world, start = _forward(model, rot, joints_rest, transl)
+    original_world, start = forward_kinematics(model, rot, joints_rest, transl)
     goals, masks = {}, {}
     for effector, goal in targets.items():  # the weighted target each effector is driven to
         w = np.ones(frames) if weights is None or effector not in weights else np.asarray(weights[effector], float)
@@ -73,7 +73,7 @@ def solve_ccd(model, params, targets, weights=None, iterations=300, max_step=0.5
     _sweeps(model, rot, joints_rest, transl, goals, {e: CHAINS[e] for e in goals}, masks, iterations, max_step,
             tolerance)
     if use_spine:
-        _, pos = _forward(model, rot, joints_rest, transl)
+        _, pos = forward_kinematics(model, rot, joints_rest, transl)
         missed = {e: np.linalg.norm(pos[:, JOINT_INDEX[e]] - g, axis=1) > tolerance for e, g in goals.items()
                   if e in HOLDS}
         stretch = np.any([m for m in missed.values()], axis=0) if missed else np.zeros(frames, bool)
@@ -91,7 +91,7 @@ def solve_ccd(model, params, targets, weights=None, iterations=300, max_step=0.5
                     tolerance)
             targets = {**targets, **{e: g for e, g in spine_goals.items() if e not in targets}}
     if keep_orientation:
-        world_rot, _ = _forward(model, rot, joints_rest, transl)
+        world_rot, _ = forward_kinematics(model, rot, joints_rest, transl)
         for effector in targets:
             e = JOINT_INDEX[effector]
             parent = world_rot[:, PARENTS[e]]
@@ -103,7 +103,7 @@ def _sweeps(model, rot, joints_rest, transl, goals, chains, masks, iterations, m
     """CCD sweeps (rot is updated in place): each effector's chain, nearest joint first, turned
     towards its goal; masks (T,) scale each effector's steps (0: that frame keeps its pose)."""
     for _ in range(iterations):
-        _, pos = _forward(model, rot, joints_rest, transl)
+        _, pos = forward_kinematics(model, rot, joints_rest, transl)
         if max((np.linalg.norm(pos[:, JOINT_INDEX[e]] - g, axis=1) * (masks[e] > 0)).max()
                for e, g in goals.items()) < tolerance:
             break
@@ -111,7 +111,7 @@ def _sweeps(model, rot, joints_rest, transl, goals, chains, masks, iterations, m
             e = JOINT_INDEX[effector]
             for joint_name in chains[effector]:
                 j = JOINT_INDEX[joint_name]
-                world_rot, pos = _forward(model, rot, joints_rest, transl)
+                world_rot, pos = forward_kinematics(model, rot, joints_rest, transl)
                 delta = _rotation_between(pos[:, e] - pos[:, j], goal - pos[:, j])
                 step = Rotation.from_matrix(delta).as_rotvec()
                 norm = np.linalg.norm(step, axis=1, keepdims=True)

@@ -89,8 +89,8 @@ def prepare_sequence(source, out_dir, settings, frames=None, camera_file=None, a
                                                      frames)
     if plan is not None:
         write_plan(out_dir, plan, assembler, plot=True)
-    contacts = _annotate(prepared, out_dir) if annotate and assembler.sequence.human is not None else None
     _write_sequence_files(prepared, out_dir)
+    contacts = _annotate(prepared, out_dir) if annotate and assembler.sequence.human is not None else None
     return prepared, contacts
 
 

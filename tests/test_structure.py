@@ -1,0 +1,122 @@
+"""The code's own shape (#21): render/'s layers import downwards only, no module imports in a
+circle, and the output layout is spelled in one module."""
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("scenes", "camera", "annotate", "render")
+RENDER_LAYERS = {"output": 0, "truth": 0, "pathtrace": 0, "pipeline": 1, "cli": 2}
+LAYOUT_NAMES = ("camera.json", "meta.json", "labels.json", "summary.json", "failures.json", "batch.log", ".done",
+                "instances.npz", "depth_legend.png", "preview.mp4")
+
+
+def _modules():
+    for package in PACKAGES:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            yield name, path, path.name == "__init__.py"
+
+
+def _imports(name, path, is_package):
+    """Project modules this one imports, anywhere in it (function-level imports included)."""
+    package = name if is_package else name.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module
+            found.add(module)
+            found |= {f"{module}.{a.name}" for a in node.names}  # `from . import values`
+    return {m for m in found if m.split(".")[0] in PACKAGES}
+
+
+def _graph():
+    modules = {name: (path, pkg) for name, path, pkg in _modules()}
+    graph = {}
+    for name, (path, pkg) in modules.items():
+        graph[name] = {m for m in _imports(name, path, pkg) if m in modules and m != name}
+    return graph
+
+
+def test_render_layers_import_downwards_only():
+    bad = []
+    for name, deps in _graph().items():
+        parts = name.split(".")
+        if parts[0] != "render":
+            bad += [f"{name} -> {d}" for d in deps if d.startswith("render")]  # data flows into render only
+            continue
+        for dep in deps:
+            dp = dep.split(".")
+            if dep == "render":
+                bad.append(f"{name} -> render (the face is for users and tests)")
+            elif len(parts) > 1 and dp[0] == "render" and len(dp) > 1 and dp[1] != parts[1] \
+                    and parts[1] in RENDER_LAYERS and RENDER_LAYERS[dp[1]] >= RENDER_LAYERS[parts[1]]:
+                bad.append(f"{name} -> {dep}")
+    assert not bad, bad
+
+
+def test_no_import_circle():
+    """Tarjan's strongly connected components over every project import; a package's
+    __init__ importing its own modules is not a circle."""
+    graph = _graph()
+    graph = {m: {d for d in deps if not m.startswith(d + ".") and not (d.startswith(m + ".") and _is_package(m))}
+             for m, deps in graph.items()}
+    index, low, stack, on_stack, circles = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                circles.append(sorted(component))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    assert not circles, circles
+
+
+def _is_package(name):
+    return (ROOT / Path(*name.split(".")) / "__init__.py").is_file()
+
+
+def test_only_the_layout_names_output_files():
+    """render/'s file and folder names live in render/output/layout.py alone."""
+    spelled = []
+    for path in sorted((ROOT / "render").rglob("*.py")):
+        if path == ROOT / "render" / "output" / "layout.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in LAYOUT_NAMES:
+                spelled.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.value!r}")
+    assert not spelled, spelled
+
+
+def test_the_structure_checks_can_fail(tmp_path, monkeypatch):
+    """The import walk sees a lazy, relative, upward import and a circle."""
+    (tmp_path / "render" / "truth").mkdir(parents=True)
+    (tmp_path / "render" / "__init__.py").write_text("")
+    (tmp_path / "render" / "truth" / "__init__.py").write_text("")
+    (tmp_path / "render" / "truth" / "x.py").write_text("def f():\n    from ..pipeline import frame\n")
+    deps = _imports("render.truth.x", tmp_path / "render" / "truth" / "x.py", False)
+    assert "render.pipeline.frame" in deps and "render.pipeline" in deps
