@@ -3,11 +3,12 @@
   contact.npz        frames (T,), contact (T, V) bool, contact_instance (T, V) int32 (−1 none,
                      else a labels.json instance id), signed_distance (T, V) float32 (negative
                      inside, +inf farther than the query band), distance_threshold (m),
-                     angle_threshold_deg
+                     angle_threshold_deg, vertex_part (V,) uint8 (0 none, else part_names[k-1]),
+                     part_names (P,)
   penetration.json   per-frame max/mean/median/count and the sequence summary (Fig. A3)
   keypoints.npz      see annotate/keypoints.py
   smplx_world.npz, smplx_camera.npz   SMPL-X parameters per frame in both frames (+ K)
-  actions.npz        names (A,), labels (T, A) multi-hot
+  actions.npz        names (A,), labels (T, A) multi-hot, frames (T,)
   object_poses.npz   per dynamic instance `<name>` (T, 4, 4) world-from-object
   plots/penetration_curve.png, plots/penetration_bars.png
 """
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from scenes.body.smplx_layout import PART_NAMES
 from scenes.io_utils import save_npz, write_json
 
 from . import penetration
@@ -62,6 +64,7 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
         timings["contact_s"] = time.perf_counter() - t0
         save_npz(out / CONTACT_FILE, frames=np.asarray(frames, np.int32), contact=contact,
                   contact_instance=instance, signed_distance=signed,
+                  vertex_part=assembler.body_model.vertex_part.astype(np.uint8), part_names=np.array(PART_NAMES),
                   distance_threshold=np.float32(cfg.distance_threshold),
                   angle_threshold_deg=np.float32(cfg.angle_threshold_deg))
         per_frame = [dict(frame=int(t), **penetration.frame_stats(signed[i])) for i, t in enumerate(frames)]
@@ -75,7 +78,8 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
             annotate_view(assembler, out_dir, cameras, frames, variant)
         timings["keypoints_params_s"] = time.perf_counter() - t0
     if seq.action_labels is not None:
-        save_npz(out / "actions.npz", names=np.array(seq.action_names), labels=seq.action_labels[frames])
+        save_npz(out / "actions.npz", names=np.array(seq.action_names), labels=seq.action_labels[frames],
+                 frames=np.asarray(frames, np.int32))
     poses = {}
     for inst in assembler.instances:
         if inst.dynamic:

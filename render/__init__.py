@@ -14,6 +14,8 @@ _PUBLIC = {  # module (under render/) -> its public names
     "output.frame_writer": ('FrameWriter',),
     "output.layout": ('ALL_PASSES', 'CHANNELS', 'DEFAULT_PASSES', 'SequenceFiles', 'channels_for', 'sequence_folders'),
     "output.records": ('merge_instance_records',),
+    "output.dataset": ('Frame', 'RenderedDataset', 'RenderedSequence', 'open_dataset'),
+    "output.index": ('build_index', 'read_index'),
     "output.writers": ('depth_preview', 'encode_srgb8', 'exr_channels', 'palette_colours', 'read_exr', 'write_amodal', 'write_exr'),
     "pathtrace.denoise": ('BORDER', 'Denoiser', 'Guides'),
     "pathtrace.emission": ('directly_visible_emission', 'emitter_pixels'),

@@ -475,17 +475,19 @@ def test_batch_workers_die_with_a_killed_parent_and_a_second_run_is_refused(tmp_
     write_yaml(data_dir / "s.yaml", data)
     out = tmp_path / "out"
     proc = _hsi("batch", data_dir, "--out", out, "--res", "32x24", "--spp", "2", "--chunk", "2", "--quiet")
-    assert _wait_for(lambda: (out / "demo" / "camera.json").is_file()), proc.communicate()
-    # a second run on the same folder refuses at once
-    second = _hsi("batch", data_dir, "--out", out, "--quiet")
-    _, err2 = second.communicate(timeout=120)
-    assert second.returncode == 2 and "another hsi-render batch" in err2 and "Traceback" not in err2
-    workers = lambda: [l for l in subprocess.run(["ps", "-eo", "pid,ppid,args"], capture_output=True, text=True)
-                       .stdout.splitlines() if l.split()[1] == str(proc.pid)]  # noqa: E731
-    assert _wait_for(lambda: any("multiprocessing" in l for l in workers()))
-    worker_pids = [int(l.split()[0]) for l in workers() if "multiprocessing" in l]
-    proc.kill()
-    proc.communicate(timeout=30)
+    try:
+        assert _wait_for(lambda: (out / "demo" / "camera.json").is_file()), "the batch wrote no camera.json"
+        # a second run on the same folder refuses at once
+        second = _hsi("batch", data_dir, "--out", out, "--quiet")
+        _, err2 = second.communicate(timeout=120)
+        assert second.returncode == 2 and "another hsi-render batch" in err2 and "Traceback" not in err2
+        workers = lambda: [l for l in subprocess.run(["ps", "-eo", "pid,ppid,args"], capture_output=True, text=True)
+                           .stdout.splitlines() if l.split()[1] == str(proc.pid)]  # noqa: E731
+        assert _wait_for(lambda: any("multiprocessing" in l for l in workers()))
+        worker_pids = [int(l.split()[0]) for l in workers() if "multiprocessing" in l]
+    finally:  # a failed check must not leave the batch running
+        proc.kill()
+        proc.communicate(timeout=30)
     alive = lambda: [p for p in worker_pids if os.path.exists(f"/proc/{p}") and  # noqa: E731
                      "Z" not in open(f"/proc/{p}/stat").read().split()[2]]
     assert _wait_for(lambda: not alive(), timeout=10), f"workers {alive()} outlived their parent"

@@ -134,6 +134,13 @@ def cmd_export_coco(args):
     print(f"wrote {args.out}: {images} image(s), {annotations} annotation(s)")
 
 
+def cmd_index(args):
+    from ..output.index import build_index
+
+    path, rows = build_index(args.dir, workers=args.workers, progress=not args.quiet)
+    print(f"wrote {path}: {rows} frame(s)")
+
+
 def cmd_import_trumans(args):
     from scenes.converters.trumans import import_trumans
 
@@ -294,6 +301,12 @@ def _add_dataset_commands(sub):
     p.add_argument("dir", type=v.existing_path, help="a rendered sequence folder, or a batch output")
     p.add_argument("--out", required=True, type=Path)
     p.set_defaults(func=cmd_export_coco)
+
+    p = sub.add_parser("index", help="DIR/index.parquet: one row per rendered frame (select frames with pandas/DuckDB)")
+    p.add_argument("dir", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    p.add_argument("--workers", type=v.int_at_least(1), default=None, help="reader threads (default: all cores)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_index)
 
     p = sub.add_parser("export", help="one assembled frame as glTF (.glb)")
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")

@@ -156,6 +156,13 @@ class BatchFiles:
     lock = property(lambda self: self.root / ".hsi-batch.lock")  # one batch per folder (flock)
 
 
+INDEX_FILE = "index.parquet"  # `hsi-render index`: one row per frame of every sequence folder below
+
+
+def index_path(out_dir):
+    return Path(out_dir) / INDEX_FILE
+
+
 def view_root(out_dir, view, multi_view):
     """The sequence folder of a view: the render's own folder, or DIR/views/<view>/."""
     return Path(out_dir) / VIEWS_DIR / view if multi_view else Path(out_dir)

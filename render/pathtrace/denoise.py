@@ -79,6 +79,11 @@ class Denoiser:
         self.last_denoise_s = 0.0
         self.last_emission = None  # the last emitter image's seconds, casts, rays, emitter pixels
 
+    @classmethod
+    def of(cls, settings):
+        """The denoiser path-tracing settings ask for (PathTracing: denoise, variant, quality)."""
+        return cls(settings.denoise, settings.variant, settings.denoise_quality)
+
     def describe(self):
         """What meta.json records: denoiser, version, device, quality, guides."""
         import importlib.metadata as md

@@ -25,11 +25,9 @@ from .materials import bsdf_for, material_key, textured_body_bsdf
 SENSOR_KEY = "sensor"
 STATIC_GROUP = "static_group"
 # Static geometry stays plain top-level meshes up to this size: their rebuild on each RGB frame
-# (Embree high quality, ~0.8 us per triangle: < 0.5 s) costs less than routing every static hit
-# through an instance. Instancing costs more than its +17 % render time on the demo at 64 spp:
-# the traced kernel grows too, and at few samples tracing dominates (the 0.47 M-triangle kitchen
-# at 160x120, 4 spp: 0.51 s per RGB call instanced against 0.10 s flat, for an update of 0.12 s
-# against 0.18 s). Above it, one shapegroup (rebuilt at ~0.2 us per triangle).
+# costs less than routing every static hit through an instance, whose nested call also grows the
+# traced kernel (at few samples tracing dominates). Above it, one shapegroup. The measurements
+# behind the threshold: bench/RESULTS.md (scene_scaling, the kitchen's flat and instanced RGB).
 STATIC_FLAT_MAX_TRIANGLES = 600_000
 
 

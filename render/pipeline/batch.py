@@ -156,11 +156,13 @@ def output_lock(out_dir):
 _worker_state = {}
 
 
-def _die_with_parent():
+def _die_with_parent(parent=None):
     """A worker must not outlive the batch: the kernel kills it when its parent dies (Linux
     PR_SET_PDEATHSIG), and a watcher thread exits if it is re-parented (other systems, or a
-    parent that died before the signal was armed). Orphaned workers once ran for 14+ minutes."""
-    parent = os.getppid()
+    parent that died before the signal was armed). parent: the batch's pid, as the batch saw it
+    (a worker started just after its parent died reads its new parent from getppid; that one
+    once lived on). Orphaned workers once ran for 14+ minutes."""
+    parent = os.getppid() if parent is None else parent
     if sys.platform.startswith("linux"):
         import ctypes
         import signal
@@ -179,8 +181,8 @@ def _die_with_parent():
     threading.Thread(target=watch, name="hsi-parent-watch", daemon=True).start()
 
 
-def _init_worker(options, threads):
-    _die_with_parent()
+def _init_worker(options, threads, parent=None):
+    _die_with_parent(parent)
     _worker_state.clear()
     _worker_state["options"] = options
     _worker_state["threads"] = threads
@@ -315,7 +317,7 @@ def _run_local(units, out_dir, options, progress, results):
     while queue:
         # spawn, not fork: forking a process whose Dr.Jit thread pool is running is unsafe.
         pool = ProcessPoolExecutor(max_workers=options.workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_init_worker, initargs=(options, threads),
+                                   initializer=_init_worker, initargs=(options, threads, os.getpid()),
                                    max_tasks_per_child=tasks_per_child)
         futures = {}
         try:

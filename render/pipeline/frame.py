@@ -45,13 +45,13 @@ class FrameRenderer:
         # built on the first frame's camera, whose principal point it fixes.
         self.rgb_scene = None
         self._wants_rgb_scene = bool({"rgb", "albedo"} & passes)  # albedo needs the BSDFs this scene holds
-        self.denoiser = Denoiser(pt.denoise, pt.variant, pt.denoise_quality)
+        self.denoiser = Denoiser.of(pt)
         init_mitsuba(pt.variant, pt.threads)  # threads take effect before the first scene only
         self.ray_scenes = assembler.ray_scenes(pt.variant)
         model = assembler.body_model
         self.vertex_part = None if model is None else model.vertex_part.astype(np.uint32)
         self.timings = Timings()
-        self._view_cameras = {}  # view -> {frame: camera}: flow projects into the neighbours' (set_cameras)
+        self._cameras_of_view = {}  # view -> {frame: camera}: flow projects into the neighbours' (set_cameras)
         self._rgb_frame = None  # the frame the path-tracing scene was last updated to
         self._flow = bool(passes & {"flow", "scene_flow"})  # the hits stay on the device for these
         self.motion = self._flow or "amodal" in passes
@@ -78,10 +78,10 @@ class FrameRenderer:
 
     def set_cameras(self, cameras, view=0):
         """{frame: camera} of a view: flow projects into the cameras of t-1 and t+1."""
-        self._view_cameras[view] = cameras
+        self._cameras_of_view[view] = cameras
 
-    def render(self, t, camera, vertex_contact=None, view=0, view_cameras=None):
-        """(RGB or None, GroundTruth) of frame t seen by `camera`. Multi-view: `view_cameras`
+    def render(self, t, camera, vertex_contact=None, view=0, frame_cameras=None):
+        """(RGB or None, GroundTruth) of frame t seen by `camera`. Multi-view: `frame_cameras`
         lists every view's camera at t; the scenes are updated once per frame (at its first
         view), each view renders its sensor."""
         s = self.settings
@@ -89,7 +89,7 @@ class FrameRenderer:
         state = self.assembler.frame(t)
         body = state.body
         self.ray_scenes.set_frame(t, None if body is None else body.vertices, state.part_transforms)
-        t_rgb_update = self._update_rgb_scene(t, state, camera, view_cameras)
+        t_rgb_update = self._update_rgb_scene(t, state, camera, frame_cameras)
         t1 = time.perf_counter()
         gt = cast_ground_truth(self.ray_scenes, camera, self.vertex_part, vertex_contact,
                                None if body is None else body.normals,
@@ -97,7 +97,7 @@ class FrameRenderer:
                                motion=self._flow)
         if self.motion or "body_correspondence" in s.passes:
             t_motion = time.perf_counter()
-            self._motion_passes(t, camera, gt, vertex_contact, self._view_cameras.get(view, {}))
+            self._motion_passes(t, camera, gt, vertex_contact, self._cameras_of_view.get(view, {}))
             self.timings.motion.append(time.perf_counter() - t_motion)
         t2 = time.perf_counter()
         rgb = self._rgb(t, view, gt) if "rgb" in s.passes else None
@@ -108,16 +108,16 @@ class FrameRenderer:
         self.timings.rgb_update.append(t_rgb_update)
         return rgb, gt
 
-    def _update_rgb_scene(self, t, state, camera, view_cameras):
+    def _update_rgb_scene(self, t, state, camera, frame_cameras):
         """Build (first frame) or update the path-tracing scene to frame t; its seconds."""
         if not self._wants_rgb_scene:
             return 0.0
-        sensors = list(view_cameras) if view_cameras is not None and len(view_cameras) > 1 else camera
+        sensors = list(frame_cameras) if frame_cameras is not None and len(frame_cameras) > 1 else camera
         if self.rgb_scene is None:
             pt = self.settings.path_tracing
             self.rgb_scene = MitsubaScene(self.assembler, pt.variant, pt.width, pt.height, pt.max_depth,
                                           threads=pt.threads, rfilter=pt.rfilter, camera=sensors)
-        if self._rgb_frame == t and view_cameras is not None:
+        if self._rgb_frame == t and frame_cameras is not None:
             return 0.0
         t_scene = time.perf_counter()
         self.rgb_scene.set_frame(state, sensors)

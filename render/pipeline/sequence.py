@@ -146,15 +146,16 @@ def _write_sequence_files(prepared, out_dir):
 def sequence_meta(prepared, timings=None, **extra):
     """meta.json of a render, a batch sequence, or (with `view`) one view of a multi-view render."""
     s = prepared.settings
-    pt = s.path_tracing
     first = prepared.views[0].name
     frames = prepared.frames
+    sequence = prepared.assembler.sequence
     return {
+        "sequence": sequence.name, "split": sequence.manifest.split, "fps": sequence.fps,
         "versions": _versions(), "variant": s.variant, "spp": s.spp, "seed": s.seed,
         "max_depth": s.max_depth, "resolution": [s.width, s.height], "film": film_meta(s.rfilter),
         "depth_preview_range_m": list(prepared.depth_range[first]) if prepared.depth_range else None,
         "passes": list(s.passes), "frames": [frames[0], frames[-1]] if frames else [],
-        **extra, "timings": timings, "denoise": Denoiser(pt.denoise, pt.variant, pt.denoise_quality).describe(),
+        **extra, "timings": timings, "denoise": Denoiser.of(s.path_tracing).describe(),
         "variation_drawn": prepared.drawn, "spp_auto": prepared.spp_auto,
         "rgb_reproducibility": RGB_REPRODUCIBILITY,
     }
@@ -212,7 +213,7 @@ def render_views(prepared, out_dir, contacts=None, frames=None):
         frame_cameras = [prepared.cameras[name][t] for name in names]
         for view, name in enumerate(names):
             rgb, gt = renderer.render(t, frame_cameras[view], None if contacts is None else contacts[t], view=view,
-                                      view_cameras=frame_cameras)
+                                      frame_cameras=frame_cameras)
             per_view_rgb[name].append(renderer.timings.rgb[-1])
             rgb8 = writer.write(roots[name], t, rgb, gt)
             if rgb8 is not None and s.video:

@@ -1,0 +1,231 @@
+"""Reading a rendered dataset back: `open_dataset(DIR)` -> sequences -> frames, through the
+layout (layout.py) alone.
+
+A RenderedDataset is a map-style dataset: `len(ds)`, `ds[i]` -> {name: numpy array}, picklable
+(it holds paths only; each process opens what it reads), so PyTorch's DataLoader takes it with
+any number of workers and without this module importing torch. Frames are lazy: a Frame decodes
+its EXR on the first channel asked for (the EXR is zlib-compressed, so it is decoded, not
+mapped), and a sequence's annotation arrays are read once per process, the first time a frame
+asks for them. `select(...)` filters frames through index.parquet (`hsi-render index`).
+"""
+import json
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from scenes.errors import InputError
+
+from .layout import SequenceFiles, sequence_folders
+
+# what ds[i] returns by default (those the frame has): fixed shapes per sequence, so PyTorch's
+# default collate batches them
+DEFAULT_FIELDS = ("rgb", "depth", "normal", "instance", "semantic", "part", "contact", "alpha", "flow_fw",
+                  "flow_bw", "keypoints_2d", "keypoints_visibility", "smplx", "K", "world_to_camera")
+FIELDS = DEFAULT_FIELDS + ("amodal",)  # amodal: {instance id: (H, W) bool}, as many as the frame has
+_CHANNEL_GROUPS = {  # field -> EXR channels (stacked on the last axis when several)
+    "depth": ("depth.Z",), "distance": ("distance.Z",), "normal": ("normal.X", "normal.Y", "normal.Z"),
+    "instance": ("instance",), "semantic": ("semantic",), "part": ("part",), "contact": ("contact",),
+    "alpha": ("A",), "albedo": ("albedo.R", "albedo.G", "albedo.B"), "flow_fw": ("flow_fw.X", "flow_fw.Y"),
+    "flow_bw": ("flow_bw.X", "flow_bw.Y"), "scene_flow": ("scene_flow.X", "scene_flow.Y", "scene_flow.Z"),
+    "body_vertex": ("body_vertex",), "body_uv": ("body_uv.U", "body_uv.V"), "rgb_linear": ("R", "G", "B"),
+}
+
+
+class RenderedSequence:
+    """One rendered sequence folder: its meta, labels, cameras and annotations."""
+
+    def __init__(self, root):
+        self.files = SequenceFiles(root)
+        self.root = self.files.root
+
+    def __getstate__(self):  # paths only: each process reads for itself
+        return {"files": self.files, "root": self.root}
+
+    @cached_property
+    def meta(self):
+        return _read_json(self.files.meta_json)
+
+    @cached_property
+    def labels(self):
+        return _read_json(self.files.labels_json)
+
+    @property
+    def name(self):
+        return self.meta.get("sequence") or self.root.name
+
+    @cached_property
+    def frames(self):
+        """The frames on disk (their EXR), in order."""
+        return [t for t, _ in self.files.exr_frames()]
+
+    @cached_property
+    def cameras(self):
+        """{frame: (K (3, 3), world_to_camera (4, 4))} from camera.json."""
+        data = _read_json(self.files.camera_json)
+        return {int(c["frame"]): (np.asarray(c["K"], np.float64), np.asarray(c["world_to_camera"], np.float64))
+                for c in data["frames"]}
+
+    def annotation(self, name):
+        """{key: array} of annotations/<name>.npz (None when absent), read once per process."""
+        cache = self.__dict__.setdefault("_annotations", {})
+        if name not in cache:
+            path = self.files.annotations / f"{name}.npz"
+            if path.is_file():
+                with np.load(path, allow_pickle=False) as data:
+                    cache[name] = {k: data[k] for k in data.files}
+            else:
+                cache[name] = None
+        return cache[name]
+
+    def row_of(self, name, t):
+        """The row of frame t in annotations/<name>.npz (None without one)."""
+        data = self.annotation(name)
+        if data is None or "frames" not in data:
+            return None
+        rows = self.__dict__.setdefault("_rows", {})
+        if name not in rows:
+            rows[name] = {int(f): i for i, f in enumerate(data["frames"])}
+        return rows[name].get(int(t))
+
+    def frame(self, t):
+        return Frame(self, int(t))
+
+
+@dataclass
+class Frame:
+    """Frame t of a sequence; every field is read when first asked for."""
+    sequence: RenderedSequence
+    t: int
+
+    @cached_property
+    def exr(self):
+        from .writers import read_exr
+
+        path = self.sequence.files.exr(self.t)
+        try:
+            return read_exr(path)
+        except Exception as exc:  # noqa: BLE001  (any decoder failure is a corrupt file)
+            raise InputError(f"cannot read the EXR ({exc})", file=path) from None
+
+    def channel(self, field):
+        names = _CHANNEL_GROUPS[field]
+        if not all(n in self.exr for n in names):
+            return None
+        arrays = [self.exr[n] for n in names]
+        return arrays[0] if len(arrays) == 1 else np.stack(arrays, -1)
+
+    @property
+    def rgb(self):
+        """(H, W, 3) uint8 sRGB from rgb/<frame>.png (None without RGB)."""
+        from PIL import Image
+
+        path = self.sequence.files.rgb(self.t)
+        if not path.is_file():
+            return None
+        with Image.open(path) as image:
+            return np.asarray(image.convert("RGB"))
+
+    @property
+    def amodal(self):
+        """{instance id: (H, W) bool} amodal masks (None without the amodal pass)."""
+        path = self.sequence.files.amodal(self.t)
+        if not path.is_file():
+            return None
+        from pycocotools import mask as mask_utils
+
+        masks = _read_json(path)["masks"]
+        return {int(k): mask_utils.decode({"size": v["size"], "counts": v["counts"].encode("ascii")}).astype(bool)
+                for k, v in masks.items()}
+
+    def _keypoints(self, key):
+        row = self.sequence.row_of("keypoints", self.t)
+        return None if row is None else self.sequence.annotation("keypoints")[key][row]
+
+    @property
+    def smplx(self):
+        """The SMPL-X parameters of this frame in its camera frame (smplx_camera.npz), or None."""
+        row = self.sequence.row_of("smplx_camera", self.t)
+        if row is None:
+            return None
+        data = self.sequence.annotation("smplx_camera")
+        return {k: (v if k == "betas" or v.ndim == 0 else v[row]) for k, v in data.items()
+                if k not in ("frames", "K", "world_to_camera")}
+
+    def get(self, field):
+        if field in _CHANNEL_GROUPS:
+            return self.channel(field)
+        if field == "keypoints_2d":
+            return self._keypoints("joints_2d")
+        if field == "keypoints_visibility":
+            return self._keypoints("visibility")
+        if field in ("K", "world_to_camera"):
+            camera = self.sequence.cameras.get(self.t)
+            return None if camera is None else camera[0 if field == "K" else 1]
+        return getattr(self, field)
+
+
+class RenderedDataset:
+    """Every rendered frame under an output folder (a render, its views, or a batch)."""
+
+    def __init__(self, root, fields=DEFAULT_FIELDS, frames=None):
+        """fields: what ds[i] returns (those a frame lacks are left out); frames: [(sequence
+        folder, frame)] to hold (select() passes them), else all on disk."""
+        self.root = Path(root)
+        self.fields = tuple(fields)
+        unknown = [f for f in self.fields if f not in FIELDS and f not in _CHANNEL_GROUPS]
+        if unknown:
+            raise InputError(f"unknown field(s) {unknown}; choose from {', '.join(FIELDS + tuple(_CHANNEL_GROUPS))}",
+                             field="fields")
+        folders = [p for p in sequence_folders(self.root) if SequenceFiles(p).exr_dir.is_dir()]
+        if not folders:
+            raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=self.root)
+        self.sequences = [RenderedSequence(p) for p in folders]
+        by_root = {s.root: s for s in self.sequences}
+        if frames is None:
+            self._items = [(s, t) for s in self.sequences for t in s.frames]
+        else:
+            self._items = [(by_root[Path(r)], int(t)) for r, t in frames]
+
+    def __len__(self):
+        return len(self._items)
+
+    def frame(self, i) -> Frame:
+        sequence, t = self._items[i]
+        return sequence.frame(t)
+
+    def __getitem__(self, i):
+        frame = self.frame(i)
+        sample = {"sequence": frame.sequence.name, "frame": np.int64(frame.t)}
+        for field in self.fields:
+            value = frame.get(field)
+            if value is not None:
+                sample[field] = value
+        return sample
+
+    def select(self, where=None, **equals):
+        """The frames whose index row passes: `equals` (column == value, or value in a list or
+        set), then `where` (a function of the row dict). Needs index.parquet."""
+        from .index import read_index
+
+        kept = []
+        for row in read_index(self.root):
+            if all((row[k] in v) if isinstance(v, (list, tuple, set)) else row[k] == v for k, v in equals.items()) \
+                    and (where is None or where(row)):
+                kept.append((self.root / row["folder"], row["frame"]))
+        return RenderedDataset(self.root, self.fields, kept)
+
+
+def open_dataset(root, fields=DEFAULT_FIELDS):
+    """A rendered output as a RenderedDataset (see the module docstring)."""
+    return RenderedDataset(root, fields)
+
+
+def _read_json(path):
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError("missing", file=path) from None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read the JSON ({exc})", file=path) from None

@@ -1,0 +1,147 @@
+"""`hsi-render index DIR`: DIR/index.parquet, one row per rendered frame, to select frames with
+pandas, DuckDB or `RenderedDataset.select` ("hands in contact with a chair, both visible,
+train split") without opening a single EXR.
+
+Columns (one row per frame of every sequence folder under DIR):
+  folder (the sequence folder, relative to DIR), sequence, split, frame, spp, seed,
+  variation_drawn (JSON text or null), actions (names active at the frame),
+  visible_instances, visible_pixels (ids > 0 seen at pixel centres and their pixel counts, from
+  the EXR's `instance` channel), visible_classes,
+  hand_visible_left, hand_visible_right (fraction of the hand's 16 joints, wrist included, that
+  are visible in keypoints.npz; null without a human),
+  contact_instances, contact_classes (what the body touches), contact_parts (the body parts that
+  touch), contact_pairs (list of {part, instance, vertices}: body vertices in contact per part
+  and object, from contact.npz),
+  K (9 values, row-major), world_to_camera (16 values, row-major).
+"""
+import json
+import os
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from scenes.body.smplx_layout import HAND_JOINT_SETS
+from scenes.errors import InputError
+
+from .dataset import RenderedSequence
+from .layout import SequenceFiles, index_path, sequence_folders
+
+
+def _schema():
+    import pyarrow as pa
+
+    pair = pa.struct([("part", pa.string()), ("instance", pa.int32()), ("vertices", pa.int32())])
+    return pa.schema([
+        ("folder", pa.string()), ("sequence", pa.string()), ("split", pa.string()), ("frame", pa.int32()),
+        ("spp", pa.int32()), ("seed", pa.int64()), ("variation_drawn", pa.string()),
+        ("actions", pa.list_(pa.string())),
+        ("visible_instances", pa.list_(pa.int32())), ("visible_pixels", pa.list_(pa.int64())),
+        ("visible_classes", pa.list_(pa.string())),
+        ("hand_visible_left", pa.float32()), ("hand_visible_right", pa.float32()),
+        ("contact_instances", pa.list_(pa.int32())), ("contact_classes", pa.list_(pa.string())),
+        ("contact_parts", pa.list_(pa.string())), ("contact_pairs", pa.list_(pair)),
+        ("K", pa.list_(pa.float64(), 9)), ("world_to_camera", pa.list_(pa.float64(), 16)),
+    ])
+
+
+def sequence_rows(folder, relative_to):
+    """The index rows of one sequence folder."""
+    seq = RenderedSequence(folder)
+    meta, classes = seq.meta, {int(k): v["class"] for k, v in seq.labels["instances"].items()}
+    actions = seq.annotation("actions")
+    contact = seq.annotation("contact")
+    part_names = [str(p) for p in contact["part_names"]] if contact is not None and "part_names" in contact else None
+    base = {"folder": str(Path(folder).relative_to(relative_to)), "sequence": seq.name,
+            "split": meta.get("split", "none"), "spp": int(meta.get("spp", 0)), "seed": int(meta.get("seed", 0)),
+            "variation_drawn": None if meta.get("variation_drawn") is None else json.dumps(meta["variation_drawn"])}
+    rows = []
+    for t, exr in seq.files.exr_frames():
+        ids, counts = _visible(seq.frame(t), exr)
+        row = {**base, "frame": t, "visible_instances": ids, "visible_pixels": counts,
+               "visible_classes": [classes.get(i, "unknown") for i in ids],
+               "actions": _actions(seq, actions, t), **_hands(seq, t), **_contacts(seq, contact, part_names, classes, t)}
+        K, w2c = seq.cameras[t]
+        row.update(K=K.ravel().tolist(), world_to_camera=w2c.ravel().tolist())
+        rows.append(row)
+    return rows
+
+
+def _visible(frame, exr_path):
+    ids = frame.channel("instance")
+    if ids is None:
+        raise InputError("has no `instance` channel: render with the instance pass to index it", file=exr_path)
+    counts = np.bincount(ids.ravel())
+    present = np.flatnonzero(counts[1:]) + 1
+    return present.astype(int).tolist(), counts[present].astype(int).tolist()
+
+
+def _actions(seq, actions, t):
+    row = seq.row_of("actions", t)
+    if row is None:
+        return []
+    return [str(n) for n, on in zip(actions["names"], actions["labels"][row]) if on]
+
+
+def _hands(seq, t):
+    row = seq.row_of("keypoints", t)
+    if row is None:
+        return {"hand_visible_left": None, "hand_visible_right": None}
+    vis = seq.annotation("keypoints")["visibility"][row]
+    return {f"hand_visible_{side}": float(np.mean(vis[list(joints)] == 2)) for side, joints in HAND_JOINT_SETS.items()}
+
+
+def _contacts(seq, contact, part_names, classes, t):
+    row = seq.row_of("contact", t)
+    empty = {"contact_instances": [], "contact_classes": [], "contact_parts": [], "contact_pairs": []}
+    if row is None:
+        return empty
+    touched = contact["contact_instance"][row]
+    where = touched >= 0
+    if not where.any():
+        return empty
+    parts = contact["vertex_part"][where].astype(np.int64) if part_names is not None else np.zeros(where.sum(), np.int64)
+    pairs, counts = np.unique(np.stack([parts, touched[where].astype(np.int64)], 1), axis=0, return_counts=True)
+    name = (lambda p: part_names[p - 1] if part_names is not None and p > 0 else "body")  # noqa: E731
+    instances = sorted({int(i) for _, i in pairs})
+    return {"contact_instances": instances, "contact_classes": [classes.get(i, "unknown") for i in instances],
+            "contact_parts": sorted({name(int(p)) for p, _ in pairs}),
+            "contact_pairs": [{"part": name(int(p)), "instance": int(i), "vertices": int(n)}
+                              for (p, i), n in zip(pairs, counts)]}
+
+
+def build_index(root, workers=None, progress=True):
+    """Write root/index.parquet; returns (its path, the number of rows)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from tqdm import tqdm
+
+    from scenes.io_utils import atomic_path
+
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError("output folder to index not found", file=root)
+    folders = [p for p in sequence_folders(root) if SequenceFiles(p).exr_dir.is_dir()]
+    if not folders:
+        raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=root)
+    rows = []
+    # threads: OpenEXR decodes without the GIL, and a thread pool needs no importable __main__
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+        for part in tqdm(pool.map(sequence_rows, folders, [root] * len(folders)), total=len(folders),
+                         desc="index", unit="sequence", disable=not progress):
+            rows += part
+    table = pa.Table.from_pylist(rows, schema=_schema())
+    path = index_path(root)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
+    return path, len(rows)
+
+
+def read_index(root):
+    """The rows of root/index.parquet as dicts."""
+    import pyarrow.parquet as pq
+
+    path = index_path(root)
+    if not path.is_file():
+        raise InputError("no index.parquet here: run `hsi-render index` on this folder first", file=path)
+    return pq.read_table(path).to_pylist()
