@@ -26,12 +26,22 @@ def world_params(assembler, frames):
 
 
 def _world(assembler, frames):
+    """Hand poses are written as the full 45-d axis-angle the model applies (PCA expanded, the
+    hand mean added), so that the files hold `use_pca: False, flat_hand_mean: True` whatever
+    the motion file used: what smplx.create(..., use_pca=False, flat_hand_mean=True) takes."""
     human = assembler.sequence.human
+    model = assembler.body_model
     p = {k: (v if k == "betas" else v[frames]) for k, v in human.params.items()}
-    pelvis = assembler.body_model.rest_joints(p["betas"])[0].astype(np.float64)
+    for side in ("left", "right"):
+        key = f"{side}_hand_pose"
+        if key in p:
+            p[key] = model.hand_pose_to_full(side, p[key], human.use_pca, human.flat_hand_mean)
+    pelvis = model.rest_joints(p["betas"])[0].astype(np.float64)
     M = human.model_to_world
     go_w, tr_w = rigid_reparameterise(p["global_orient"], p["transl"], pelvis, M[:3, :3], M[:3, 3])
     shared = {k: v for k, v in p.items() if k not in ("global_orient", "transl")}
+    shared.update(use_pca=np.bool_(False), flat_hand_mean=np.bool_(True),
+                  gender=np.array(assembler.sequence.manifest.human.gender))
     world = {**shared, "global_orient": go_w, "transl": tr_w, "frames": np.asarray(frames)}
     return world, pelvis, shared
 

@@ -118,3 +118,38 @@ def test_loader_reads_what_the_files_hold_and_selects_through_the_index(rendered
     picked = ds.select(split="val", where=lambda r: bool(r["contact_instances"]))
     assert [int(picked[i]["frame"]) for i in range(len(picked))] == want and want
     assert len(ds.select(split="train")) == 0
+
+
+def test_hmr_labels_repose_onto_their_keypoints(rendered, tmp_path):
+    """BEDLAM's labels: SMPL-X posed from pose_cam, shape and trans_cam (+ cam_ext's
+    translation, as its trainer forms it) and projected with cam_int lands on gtkps."""
+    from render import export_hmr
+    from render.export.hmr import MIN_JOINTS_INSIDE
+
+    out, assembler = rendered
+    written = export_hmr(out, tmp_path / "hmr", crop=32)
+    (path, count), = written.items()
+    assert path.parent.name == "val" and count > 0
+    with np.load(path) as labels:
+        data = {k: labels[k] for k in labels.files}
+    assert data["pose_cam"].shape == (count, 165) and data["gtkps"].shape == (count, 55, 3)
+    assert set(data["gender"]) <= {"m", "f", "n"} and all((out / name).is_file() for name in data["imgname"])
+    model = assembler.body_model
+    for i in range(count):
+        pose = data["pose_cam"][i][None]
+        transl = (data["trans_cam"][i] + data["cam_ext"][i][:3, 3])[None]
+        joints = model.joints(pose[:, :3], pose[:, 3:66], pose[:, 75:120], pose[:, 120:165], transl,
+                              betas=data["shape"][i], jaw_pose=pose[:, 66:69], leye_pose=pose[:, 69:72],
+                              reye_pose=pose[:, 72:75], expression=data["expression"][i][None])[0].astype(np.float64)
+        uvw = joints @ data["cam_int"][i].T
+        np.testing.assert_allclose(uvw[:, :2] / uvw[:, 2:], data["gtkps"][i][:, :2], atol=0.5)
+        inside = ((data["gtkps"][i][:22, :2] >= 0) & (data["gtkps"][i][:22, :2] <= [W, H])).all(1)
+        assert inside.sum() >= MIN_JOINTS_INSIDE
+        # the box BEDLAM's trainer crops: centred on the inside joints, max side / 200 x 1.2
+        pts = data["gtkps"][i][:22, :2][inside]
+        np.testing.assert_allclose(data["center"][i], (pts.min(0) + pts.max(0)) / 2)
+        assert data["scale"][i] == pytest.approx((pts.max(0) - pts.min(0)).max() / 200 * 1.2)
+    crop = tmp_path / "hmr" / data["crop_imgname"][0]
+    from PIL import Image
+
+    assert Image.open(crop).size == (32, 32)

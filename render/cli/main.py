@@ -134,6 +134,14 @@ def cmd_export_coco(args):
     print(f"wrote {args.out}: {images} image(s), {annotations} annotation(s)")
 
 
+def cmd_export_hmr(args):
+    from ..export.hmr import export_hmr
+
+    written = export_hmr(args.dataset, args.out, fps=args.fps, crop=args.crop)
+    for path, frames in written.items():
+        print(f"wrote {path}: {frames} frame(s)")
+
+
 def cmd_index(args):
     from ..output.index import build_index
 
@@ -301,6 +309,15 @@ def _add_dataset_commands(sub):
     p.add_argument("dir", type=v.existing_path, help="a rendered sequence folder, or a batch output")
     p.add_argument("--out", required=True, type=Path)
     p.set_defaults(func=cmd_export_coco)
+
+    p = sub.add_parser("export-hmr", help="BEDLAM-style HMR label files (one npz per sequence and split)")
+    p.add_argument("dataset", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--fps", type=v.finite_float(0.0, inclusive=False), default=None,
+                   help="keep every round(sequence fps / FPS)-th rendered frame (default: all)")
+    p.add_argument("--crop", type=v.int_at_least(8), default=None, metavar="PX",
+                   help="also write each person's square crop, PX x PX (crop_imgname)")
+    p.set_defaults(func=cmd_export_hmr)
 
     p = sub.add_parser("index", help="DIR/index.parquet: one row per rendered frame (select frames with pandas/DuckDB)")
     p.add_argument("dir", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")

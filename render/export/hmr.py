@@ -1,0 +1,143 @@
+"""`hsi-render export-hmr DATASET --out DIR`: the label files BEDLAM ships for human mesh
+recovery, one npz per sequence folder and split: DIR/<split>/<name>.npz, with the keys BEDLAM's
+data_processing/df_full_body.py writes and train/dataset/dataset.py reads:
+
+  imgname (N,)        the RGB PNG, relative to DATASET (crop_imgname: the crop, relative to DIR)
+  center (N, 2), scale (N,)   the person's box: the 22 body joints inside the image, centre and
+                      max(side) / 200 x 1.2 (BEDLAM's SCALE_FACTOR_BBOX)
+  pose_cam (N, 165)   SMPL-X axis-angle: global_orient in the camera (OpenCV) frame, body 63,
+                      jaw 3, leye 3, reye 3, left hand 45, right hand 45 (use_pca=False,
+                      flat_hand_mean=True, as BEDLAM's models)
+  pose_world (N, 165) the same with global_orient in the dataset's z-up world
+  shape (N, B)        betas; trans_cam (N, 3) with cam_ext: the body in the camera frame is
+                      SMPL-X(pose_cam, shape, transl = trans_cam + cam_ext[:3, 3]), which is
+                      the translation BEDLAM's trainer forms; trans_world (N, 3)
+  cam_int (N, 3, 3)   K (OpenCV: pixel centres at integers); cam_ext (N, 4, 4) world_to_camera
+  gtkps (N, 55, 3)    the 55 SMPL-X joints projected, (x, y, 1) (BEDLAM's homogeneous form; its
+                      trainer reads the first 24)
+  gender (N,)         'm', 'f' or 'n'; sub (N,) the sequence; expression (N, E), frame (N,)
+
+A person is exported at a frame when at least MIN_JOINTS_INSIDE of its 22 body joints project
+inside the image (BEDLAM's rule) and at least MIN_JOINTS_VISIBLE of them are unoccluded
+(keypoints.npz visibility 2). `--fps F` keeps every round(fps / F)-th rendered frame.
+"""
+from pathlib import Path
+
+import numpy as np
+
+from scenes.errors import InputError
+from scenes.io_utils import save_npz
+
+from ..output.dataset import RenderedSequence
+from ..output.layout import SequenceFiles, sequence_folders
+
+BODY_JOINTS = 22
+MIN_JOINTS_INSIDE = 12
+MIN_JOINTS_VISIBLE = 6
+SCALE_FACTOR_BBOX = 1.2
+GENDER_CODE = {"male": "m", "female": "f", "neutral": "n"}
+POSE_KEYS = ("body_pose", "jaw_pose", "leye_pose", "reye_pose", "left_hand_pose", "right_hand_pose")
+
+
+def person_box(joints_2d, width, height):
+    """(center, scale, joints inside): BEDLAM's box from the body joints inside the image."""
+    inside = (joints_2d[:, 0] >= 0) & (joints_2d[:, 0] <= width) & (joints_2d[:, 1] >= 0) & (joints_2d[:, 1] <= height)
+    if not inside.any():
+        return None, None, 0
+    pts = joints_2d[inside]
+    lo, hi = pts.min(0), pts.max(0)
+    return (lo + hi) / 2, float(max(hi - lo) / 200.0 * SCALE_FACTOR_BBOX), int(inside.sum())
+
+
+def full_pose(params, row, global_orient):
+    """(165,) BEDLAM's pose vector from smplx_*.npz at `row` with this global_orient."""
+    frames = len(params["global_orient"])
+    parts = [np.asarray(global_orient, np.float64)]
+    for key in POSE_KEYS:
+        value = params.get(key)
+        width = 63 if key == "body_pose" else (45 if "hand" in key else 3)
+        parts.append(np.zeros(width) if value is None or len(value) != frames else np.asarray(value[row], np.float64))
+    return np.concatenate(parts)
+
+
+def _sequence_labels(seq, root, stride, crop, out_dir):
+    """{key: list} of one sequence folder's exported frames (empty without a human)."""
+    cam, world, kp = (seq.annotation(n) for n in ("smplx_camera", "smplx_world", "keypoints"))
+    if cam is None or kp is None:
+        return None
+    if not bool(cam.get("flat_hand_mean", True)) or bool(cam.get("use_pca", False)):
+        raise InputError("hand poses are not full axis-angle with flat_hand_mean (annotations from an older "
+                         "hsi-render): re-run `hsi-render annotate`", file=seq.files.annotations / "smplx_camera.npz")
+    gender = GENDER_CODE.get(str(cam.get("gender", "neutral")), "n")
+    width, height = int(seq.meta["resolution"][0]), int(seq.meta["resolution"][1])
+    frames = [t for t in seq.frames if seq.row_of("smplx_camera", t) is not None and seq.row_of("keypoints", t) is not None]
+    labels = {k: [] for k in ("imgname", "center", "scale", "pose_cam", "pose_world", "shape", "trans_cam",
+                              "trans_world", "cam_int", "cam_ext", "gtkps", "gender", "sub", "expression", "frame")}
+    if crop:
+        labels["crop_imgname"] = []
+    for t in frames[::stride]:
+        r_kp, r_cam, r_world = seq.row_of("keypoints", t), seq.row_of("smplx_camera", t), seq.row_of("smplx_world", t)
+        uv, vis = kp["joints_2d"][r_kp].astype(np.float64), kp["visibility"][r_kp]
+        center, scale, inside = person_box(uv[:BODY_JOINTS], width, height)
+        if inside < MIN_JOINTS_INSIDE or int((vis[:BODY_JOINTS] == 2).sum()) < MIN_JOINTS_VISIBLE:
+            continue
+        w2c, K = cam["world_to_camera"][r_cam], cam["K"][r_cam]
+        image = seq.files.rgb(t)
+        labels["imgname"].append(str(image.relative_to(root)))
+        labels["center"].append(center)
+        labels["scale"].append(scale)
+        labels["pose_cam"].append(full_pose(cam, r_cam, cam["global_orient"][r_cam]))
+        labels["pose_world"].append(full_pose(world, r_world, world["global_orient"][r_world]) if world is not None
+                                    else np.full(165, np.nan))
+        labels["shape"].append(np.asarray(cam["betas"], np.float64))
+        labels["trans_cam"].append(cam["transl"][r_cam] - w2c[:3, 3])
+        labels["trans_world"].append(world["transl"][r_world] if world is not None else np.full(3, np.nan))
+        labels["cam_int"].append(K)
+        labels["cam_ext"].append(w2c)
+        labels["gtkps"].append(np.concatenate([uv, np.ones((len(uv), 1))], 1))
+        labels["gender"].append(gender)
+        labels["sub"].append(seq.name)
+        labels["expression"].append(cam["expression"][r_cam] if "expression" in cam else np.zeros(0))
+        labels["frame"].append(t)
+        if crop:
+            labels["crop_imgname"].append(_write_crop(image, center, scale, crop, out_dir, seq.name, t))
+    return labels
+
+
+def _write_crop(image_path, center, scale, size, out_dir, name, t):
+    """The person's square box (side 200 x scale, outside the image black), resized to size x size."""
+    from PIL import Image
+
+    from ..output.writers import write_png
+
+    side = 200.0 * scale
+    box = tuple(float(v) for v in (center[0] - side / 2, center[1] - side / 2, center[0] + side / 2,
+                                   center[1] + side / 2))
+    with Image.open(image_path) as img:
+        crop = img.convert("RGB").transform((size, size), Image.Transform.EXTENT, box, Image.Resampling.BILINEAR)
+    path = Path(out_dir) / "crops" / name / f"{t:06d}.png"
+    write_png(path, np.asarray(crop))
+    return str(path.relative_to(out_dir))
+
+
+def export_hmr(root, out_dir, fps=None, crop=None):
+    """Write the label files; returns {file: frames} (sequences without a person are skipped)."""
+    root, out_dir = Path(root), Path(out_dir)
+    folders = [p for p in sequence_folders(root) if SequenceFiles(p).exr_dir.is_dir()]
+    if not folders:
+        raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=root)
+    written = {}
+    for folder in folders:
+        seq = RenderedSequence(folder)
+        stride = 1 if fps is None else max(1, int(round(float(seq.meta.get("fps", 30.0)) / fps)))
+        labels = _sequence_labels(seq, root, stride, crop, out_dir)
+        if labels is None or not labels["imgname"]:
+            continue
+        name = "__".join(folder.relative_to(root).parts) or seq.name
+        path = out_dir / seq.meta.get("split", "none") / f"{name}.npz"
+        save_npz(path, **{k: np.asarray(v) for k, v in labels.items()})
+        written[path] = len(labels["imgname"])
+    if not written:
+        raise InputError("no frame to export: no sequence here has a visible enough person with SMPL-X and "
+                         "keypoint annotations", file=root)
+    return written
