@@ -17,6 +17,7 @@ _PUBLIC = {  # module (under render/) -> its public names
     "output.dataset": ('Frame', 'RenderedDataset', 'RenderedSequence', 'open_dataset'),
     "output.index": ('build_index', 'read_index'),
     "export.hmr": ('export_hmr',),
+    "export.bop": ('export_bop',),
     "output.writers": ('depth_preview', 'encode_srgb8', 'exr_channels', 'palette_colours', 'read_exr', 'write_amodal', 'write_exr'),
     "pathtrace.denoise": ('BORDER', 'Denoiser', 'Guides'),
     "pathtrace.emission": ('directly_visible_emission', 'emitter_pixels'),

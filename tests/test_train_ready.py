@@ -153,3 +153,80 @@ def test_hmr_labels_repose_onto_their_keypoints(rendered, tmp_path):
     from PIL import Image
 
     assert Image.open(crop).size == (32, 32)
+
+
+def _rasterise(vertices, faces, K, width, height):
+    """(H, W) bool: pixel centres inside a projected front-or-back triangle (a second method to
+    Mitsuba's rays: plain 2D point-in-triangle tests)."""
+    uvw = vertices @ K.T
+    uv = uvw[:, :2] / uvw[:, 2:]
+    tri = uv[faces]
+    mask = np.zeros((height, width), bool)
+    lo, hi = np.floor(tri.min(1)).astype(int), np.ceil(tri.max(1)).astype(int)
+    keep = (uvw[faces][:, :, 2] > 0).all(1) & (hi[:, 0] >= 0) & (hi[:, 1] >= 0) & (lo[:, 0] < width) & (lo[:, 1] < height)
+    for (a, b, c), (x0, y0), (x1, y1) in zip(tri[keep], lo[keep], hi[keep]):
+        ys, xs = np.mgrid[max(y0, 0):min(y1, height - 1) + 1, max(x0, 0):min(x1, width - 1) + 1]
+        p = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)
+        d = [(q[0] - p[:, 0]) * (r[1] - p[:, 1]) - (q[1] - p[:, 1]) * (r[0] - p[:, 0])
+             for q, r in ((a, b), (b, c), (c, a))]
+        inside = ((d[0] >= 0) & (d[1] >= 0) & (d[2] >= 0)) | ((d[0] <= 0) & (d[1] <= 0) & (d[2] <= 0))
+        mask[ys.ravel()[inside], xs.ravel()[inside]] = True
+    return mask
+
+
+def test_bop_models_posed_by_their_ground_truth_match_the_masks(demo_manifest, tmp_path):
+    """A real TRUMANS kitchen chair carried through the demo: each BOP model (PLY, mm) posed
+    with cam_R_m2c, cam_t_m2c and rasterised covers its mask/ (IoU >= 0.99); visib_fract is
+    visible / amodal pixels; visible masks of two objects never overlap."""
+    import json
+
+    import trimesh
+    from PIL import Image
+
+    from render import RenderSettings, export_bop, fixed_camera, render_sequence
+    from scenes.assembler import SceneAssembler
+    from scenes.io_utils import write_json
+    from scenes.pinhole import cameras_json, intrinsics_from_fov, look_at, PinholeCamera
+    from scenes.sequence.manifest import load_sequence
+    from tests.carried_chair import write_carried_chair
+
+    manifest = write_carried_chair(demo_manifest, TRUMANS / "objects" / "kitchen_chair_1.obj", tmp_path / "seq",
+                                   frames=4, start=30)
+    assembler = SceneAssembler(load_sequence(manifest))
+    chair = assembler.instance("chair").world_from_object[0][:3, 3]
+    camera = tmp_path / "camera.json"
+    write_json(camera, cameras_json({0: PinholeCamera(intrinsics_from_fov(W, H, 60), look_at(chair + [-1.6, -1.6, 0.8],
+                                                                                               chair), W, H)}))
+    out = tmp_path / "out"
+    render_sequence(manifest, out, RenderSettings(width=W, height=H, spp=1, denoise="none", progress=False,
+                                                  video=False, passes=("rgb", "depth", "instance", "amodal")),
+                    camera_file=camera, annotate=False)
+    written = export_bop(out, tmp_path / "bop")
+    (scene, annotations), = written.items()
+    assert annotations >= 4
+    info = json.loads((tmp_path / "bop" / "models" / "models_info.json").read_text())
+    gt = json.loads((scene / "scene_gt.json").read_text())
+    gt_info = json.loads((scene / "scene_gt_info.json").read_text())
+    cams = json.loads((scene / "scene_camera.json").read_text())
+    for image, objects in gt.items():
+        K = np.array(cams[image]["cam_K"]).reshape(3, 3)
+        visible_union = np.zeros((H, W), int)
+        for k, (obj, meta) in enumerate(zip(objects, gt_info[image])):
+            model = trimesh.load(tmp_path / "bop" / "models" / f"obj_{obj['obj_id']:06d}.ply", process=False)
+            assert model.vertex_normals.shape == model.vertices.shape
+            lo = model.vertices.min(0)
+            assert np.allclose(lo, [info[str(obj["obj_id"])][f"min_{a}"] for a in "xyz"])
+            R, t = np.array(obj["cam_R_m2c"]).reshape(3, 3), np.array(obj["cam_t_m2c"])
+            posed = model.vertices @ R.T + t  # mm, camera frame
+            raster = _rasterise(posed, np.asarray(model.faces), K, W, H)
+            mask = np.asarray(Image.open(scene / "mask" / f"{int(image):06d}_{k:06d}.png")) > 0
+            visib = np.asarray(Image.open(scene / "mask_visib" / f"{int(image):06d}_{k:06d}.png")) > 0
+            iou = (raster & mask).sum() / max((raster | mask).sum(), 1)
+            assert iou >= 0.99, (image, obj["obj_id"], iou)
+            assert meta["px_count_all"] == mask.sum() and meta["px_count_visib"] == visib.sum()
+            assert meta["visib_fract"] == pytest.approx(visib.sum() / mask.sum())
+            assert not (visib & ~mask).any()
+            visible_union += visib
+        assert visible_union.max() <= 1
+    depth = np.asarray(Image.open(scene / "depth" / f"{int(next(iter(gt))):06d}.png"))
+    assert depth.dtype == np.uint16 and depth.max() > 0

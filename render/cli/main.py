@@ -142,6 +142,14 @@ def cmd_export_hmr(args):
         print(f"wrote {path}: {frames} frame(s)")
 
 
+def cmd_export_bop(args):
+    from ..export.bop import export_bop
+
+    written = export_bop(args.dataset, args.out)
+    for path, annotations in written.items():
+        print(f"wrote {path}: {annotations} object annotation(s)")
+
+
 def cmd_index(args):
     from ..output.index import build_index
 
@@ -318,6 +326,11 @@ def _add_dataset_commands(sub):
     p.add_argument("--crop", type=v.int_at_least(8), default=None, metavar="PX",
                    help="also write each person's square crop, PX x PX (crop_imgname)")
     p.set_defaults(func=cmd_export_hmr)
+
+    p = sub.add_parser("export-bop", help="the objects in BOP's layout (models, masks, depth, poses)")
+    p.add_argument("dataset", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    p.add_argument("--out", required=True, type=Path)
+    p.set_defaults(func=cmd_export_bop)
 
     p = sub.add_parser("index", help="DIR/index.parquet: one row per rendered frame (select frames with pandas/DuckDB)")
     p.add_argument("dir", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")

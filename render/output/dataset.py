@@ -9,6 +9,7 @@ mapped), and a sequence's annotation arrays are read once per process, the first
 asks for them. `select(...)` filters frames through index.parquet (`hsi-render index`).
 """
 import json
+import warnings
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -136,8 +137,10 @@ class Frame:
         from pycocotools import mask as mask_utils
 
         masks = _read_json(path)["masks"]
-        return {int(k): mask_utils.decode({"size": v["size"], "counts": v["counts"].encode("ascii")}).astype(bool)
-                for k, v in masks.items()}
+        with warnings.catch_warnings():  # pycocotools' own numpy-2 copy-keyword warning, not ours
+            warnings.simplefilter("ignore", DeprecationWarning)
+            return {int(k): mask_utils.decode({"size": v["size"], "counts": v["counts"].encode("ascii")}).astype(bool)
+                    for k, v in masks.items()}
 
     def _keypoints(self, key):
         row = self.sequence.row_of("keypoints", self.t)

@@ -151,6 +151,7 @@ def sequence_meta(prepared, timings=None, **extra):
     sequence = prepared.assembler.sequence
     return {
         "sequence": sequence.name, "split": sequence.manifest.split, "fps": sequence.fps,
+        "manifest": str(sequence.path.resolve()),  # exporters that need the geometry load it from here
         "versions": _versions(), "variant": s.variant, "spp": s.spp, "seed": s.seed,
         "max_depth": s.max_depth, "resolution": [s.width, s.height], "film": film_meta(s.rfilter),
         "depth_preview_range_m": list(prepared.depth_range[first]) if prepared.depth_range else None,

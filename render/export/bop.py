@@ -1,0 +1,181 @@
+"""`hsi-render export-bop DATASET --out DIR`: the objects of a rendered dataset in the BOP
+layout (thodan/bop_toolkit docs/bop_datasets_format.md), for 6D object pose training:
+
+  models/obj_<id>.ply       each object's mesh in millimetres (ASCII PLY with vertex normals),
+                            origin at its 3D box centre; models/models_info.json: diameter (the
+                            largest vertex distance), min_x/y/z, size_x/y/z (mm)
+  <split>_pbr/<scene>/      one BOP scene per sequence folder (scene ids in sorted folder order):
+    rgb/<im>.png            the render's own RGB; depth/<im>.png uint16, depth in mm =
+                            value x depth_scale (DEPTH_SCALE; 0: no surface or beyond the range)
+    mask/<im>_<k>.png       the object's whole silhouette (the amodal mask); mask_visib/ its
+                            visible pixels (the pixel-centre `instance` channel, so two objects'
+                            visible masks never overlap)
+    scene_camera.json       cam_K, depth_scale, cam_R_w2c, cam_t_w2c (mm)
+    scene_gt.json           per image: [{obj_id, cam_R_m2c, cam_t_m2c (mm)}]
+    scene_gt_info.json      bbox_obj, bbox_visib (x, y, w, h), px_count_all/valid/visib, visib_fract
+  Image ids are the rendered frame numbers.
+
+Exported: the rigid and static object instances (not the human, the room's floor, walls and
+ceiling, lights, nor articulated objects, whose shape changes) in frames that hold their amodal
+mask: rigid objects always have one under the `amodal` pass; static ones when `--amodal NAMES`
+asked for them. Identical meshes share one obj_id. BOP's axes are OpenCV's camera axes; the
+world is hsi-render's z-up world (cam_*_w2c).
+"""
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from scenes.errors import InputError
+from scenes.io_utils import atomic_path, write_json
+
+from ..output.dataset import RenderedSequence
+from ..output.layout import SequenceFiles, sequence_folders
+
+DEPTH_SCALE = 1.0  # mm per depth PNG unit: 1 mm steps up to 65.5 m
+NOT_OBJECTS = ("human", "floor", "wall", "ceiling", "light")
+
+
+def _model_of(inst):
+    """(vertices (V, 3) object space, faces) of a rigid or static instance's parts."""
+    from scenes.engines.mitsuba_runtime import concatenate_meshes
+    from scenes.conventions import transform_points
+
+    ofp = inst.object_from_part if inst.object_from_part.ndim == 3 else inst.object_from_part[0]
+    vertices, faces, _ = concatenate_meshes([(transform_points(ofp[p], part.vertices), part.faces)
+                                             for p, part in enumerate(inst.parts)])
+    return np.asarray(vertices, np.float64), np.asarray(faces, np.int64)
+
+
+class _Models:
+    """obj_ids by geometry, and models/ written once per id."""
+
+    def __init__(self, out_dir):
+        self.dir = Path(out_dir) / "models"
+        self.ids, self.info, self.centres = {}, {}, {}
+
+    def obj_id(self, vertices, faces):
+        key = hashlib.blake2b(np.ascontiguousarray(vertices).tobytes() + np.ascontiguousarray(faces).tobytes(),
+                              digest_size=16).hexdigest()
+        if key not in self.ids:
+            obj_id = len(self.ids) + 1
+            self.ids[key] = obj_id
+            self.centres[obj_id] = (vertices.min(0) + vertices.max(0)) / 2
+            self._write(obj_id, (vertices - self.centres[obj_id]) * 1000.0, faces)
+        return self.ids[key]
+
+    def _write(self, obj_id, vertices_mm, faces):
+        import trimesh
+        from scipy.spatial import ConvexHull, distance
+
+        mesh = trimesh.Trimesh(vertices_mm, faces, process=False)
+        with atomic_path(self.dir / f"obj_{obj_id:06d}.ply") as tmp:
+            Path(tmp).write_bytes(trimesh.exchange.ply.export_ply(mesh, encoding="ascii", vertex_normal=True))
+        hull = vertices_mm[ConvexHull(vertices_mm).vertices] if len(vertices_mm) > 3 else vertices_mm
+        lo, hi = vertices_mm.min(0), vertices_mm.max(0)
+        self.info[str(obj_id)] = {"diameter": float(distance.pdist(hull).max()), "min_x": float(lo[0]),
+                                  "min_y": float(lo[1]), "min_z": float(lo[2]), "size_x": float(hi[0] - lo[0]),
+                                  "size_y": float(hi[1] - lo[1]), "size_z": float(hi[2] - lo[2])}
+
+    def finish(self):
+        write_json(self.dir / "models_info.json", self.info)
+
+
+def _box(mask):
+    if not mask.any():
+        return [-1, -1, -1, -1]
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    return [int(cols[0]), int(rows[0]), int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1)]
+
+
+def _png(path, array):
+    from ..output.writers import write_png
+
+    write_png(path, array)
+
+
+def _scene(seq, scene_dir, models):
+    """One sequence folder as one BOP scene; returns the number of object annotations."""
+    from scenes.sequence.manifest import load_sequence
+
+    manifest = seq.meta.get("manifest")
+    if not manifest or not Path(manifest).is_file():
+        raise InputError("the sequence manifest this render came from is gone (meta.json `manifest`): BOP needs "
+                         "the object meshes", file=seq.files.meta_json, field="manifest")
+    sequence = load_sequence(manifest)
+    objects = {i.id: i for i in sequence.instances
+               if i.kind in ("rigid", "static") and i.class_name not in NOT_OBJECTS and i.emission is None}
+    obj_ids = {}
+    cameras, gts, infos = {}, {}, {}
+    annotations = 0
+    for t in seq.frames:
+        frame = seq.frame(t)
+        amodal = frame.amodal or {}
+        present = [iid for iid in sorted(amodal) if iid in objects and amodal[iid].any()]
+        K, w2c = seq.cameras[t]
+        cameras[str(t)] = {"cam_K": K.ravel().tolist(), "depth_scale": DEPTH_SCALE,
+                           "cam_R_w2c": w2c[:3, :3].ravel().tolist(), "cam_t_w2c": (w2c[:3, 3] * 1000).tolist()}
+        ids, depth = frame.channel("instance"), frame.channel("depth")
+        depth_png = np.where(np.isfinite(depth), np.round(depth * 1000.0 / DEPTH_SCALE), 0)
+        depth_png = np.where(depth_png > 65535, 0, depth_png).astype(np.uint16)
+        stem = f"{t:06d}"
+        _png(scene_dir / "depth" / f"{stem}.png", depth_png)
+        if seq.files.rgb(t).is_file():
+            with atomic_path(scene_dir / "rgb" / f"{stem}.png") as tmp:
+                Path(tmp).write_bytes(seq.files.rgb(t).read_bytes())
+        gts[str(t)], infos[str(t)] = [], []
+        for k, iid in enumerate(present):
+            inst = objects[iid]
+            if iid not in obj_ids:
+                obj_ids[iid] = models.obj_id(*_model_of(inst))
+            obj_id = obj_ids[iid]
+            wfo = inst.world_from_object if inst.world_from_object.ndim == 2 else inst.world_from_object[t]
+            centre = np.eye(4)
+            centre[:3, 3] = models.centres[obj_id]
+            m2c = w2c @ wfo @ centre
+            gts[str(t)].append({"obj_id": obj_id, "cam_R_m2c": m2c[:3, :3].ravel().tolist(),
+                                "cam_t_m2c": (m2c[:3, 3] * 1000).tolist()})
+            whole, visible = amodal[iid], ids == iid
+            infos[str(t)].append({"bbox_obj": _box(whole), "bbox_visib": _box(visible),
+                                  "px_count_all": int(whole.sum()), "px_count_valid": int((whole & (depth_png > 0)).sum()),
+                                  "px_count_visib": int(visible.sum()),
+                                  "visib_fract": float(visible.sum() / whole.sum())})
+            _png(scene_dir / "mask" / f"{stem}_{k:06d}.png", whole.astype(np.uint8) * 255)
+            _png(scene_dir / "mask_visib" / f"{stem}_{k:06d}.png", visible.astype(np.uint8) * 255)
+            annotations += 1
+    write_json(scene_dir / "scene_camera.json", cameras)
+    write_json(scene_dir / "scene_gt.json", gts)
+    write_json(scene_dir / "scene_gt_info.json", infos)
+    return annotations
+
+
+def export_bop(root, out_dir):
+    """Write the BOP dataset; returns {scene folder: object annotations}."""
+    root, out_dir = Path(root), Path(out_dir)
+    folders = [p for p in sequence_folders(root) if SequenceFiles(p).exr_dir.is_dir()]
+    if not folders:
+        raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=root)
+    models = _Models(out_dir)
+    written = {}
+    for scene_id, folder in enumerate(folders):
+        seq = RenderedSequence(folder)
+        if "amodal" not in seq.meta.get("passes", []) or "instance" not in seq.meta["passes"]:
+            raise InputError("BOP needs the amodal and instance passes (mask/, px_count_all): render with "
+                             "--passes ...,instance,amodal", file=seq.files.meta_json, field="passes")
+        scene_dir = out_dir / f"{seq.meta.get('split', 'none')}_pbr" / f"{scene_id:06d}"
+        written[scene_dir] = _scene(seq, scene_dir, models)
+    if not models.ids:
+        raise InputError("no object to export: no rigid object (or static one asked for with --amodal) appears "
+                         "in an amodal mask", file=root)
+    models.finish()
+    write_json(out_dir / "scenes.json", {f"{p.parent.name}/{p.name}": str(f.relative_to(root))
+                                         for p, f in zip(written, folders)})
+    return written
+
+
+def read_scene_gt(scene_dir):
+    """scene_gt.json and scene_gt_info.json of a BOP scene, keyed by image id (int)."""
+    gt = json.loads((Path(scene_dir) / "scene_gt.json").read_text())
+    info = json.loads((Path(scene_dir) / "scene_gt_info.json").read_text())
+    return {int(k): v for k, v in gt.items()}, {int(k): v for k, v in info.items()}
