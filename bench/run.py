@@ -25,6 +25,7 @@ BENCHMARKS = {
     "cycles": ("bench.bench_cycles", "#12: hsi-render vs Blender Cycles + OIDN, same scene and run, 160x120, denoised error and time (needs a bpy interpreter)"),
     "emission": ("bench.bench_emission", "#20: emitter image's share of the denoised RGB time (<= 10 %) and default vs raw 16 spp, demo + room.glb + test.glb, 320x240"),
     "default_spp": ("bench.bench_default_spp", "#20: denoised error at 4-16 spp vs raw 1024 spp on the demo's frame 60 (320x240) and a preview (640x480): the defaults"),
+    "train_ready": ("bench.bench_train_ready", "#22: index, export-hmr (annotations alone, >= 200 frames/s), export-bop, and 8 loader processes reading 1,000 frames at 320x240 (>= 100 frames/s)"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 
