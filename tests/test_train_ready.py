@@ -230,3 +230,165 @@ def test_bop_models_posed_by_their_ground_truth_match_the_masks(demo_manifest, t
         assert visible_union.max() <= 1
     depth = np.asarray(Image.open(scene / "depth" / f"{int(next(iter(gt))):06d}.png"))
     assert depth.dtype == np.uint16 and depth.max() > 0
+
+
+@pytest.fixture(scope="module")
+def release(tmp_path_factory):
+    """The real TRUMANS segment beside a watertight TRUMANS sofa, a TRUMANS kitchen chair
+    sliding beside it, 50 frames rendered (ground truth only) and exported as a release."""
+    import yaml
+
+    from render import RenderSettings, export_trumans, fixed_camera, render_sequence
+    from scenes.assembler import SceneAssembler
+    from scenes.converters.trumans import import_trumans
+    from scenes.io_utils import write_json
+    from scenes.pinhole import cameras_json
+    from scenes.sequence.manifest import load_sequence
+
+    root = tmp_path_factory.mktemp("release")
+    manifest = import_trumans(SEGMENT, root / "seq", "standin", scene_mesh=TRUMANS / "objects" / "sofa.obj",
+                              scene_id=12)[0]
+    data = yaml.safe_load(manifest.read_text())
+    frames = data["frames"]
+    poses = np.tile(np.eye(4), (frames, 1, 1))
+    poses[:, :3, 3] = np.stack([1.2 + 0.001 * np.arange(frames), np.full(frames, 0.0), np.full(frames, -0.8)], 1)
+    poses[:, :3, :3] = [[[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]]
+                        for a in 0.002 * np.arange(frames)]  # y-up track: a turn about the vertical
+    np.save(manifest.parent / "chair.npy", poses)
+    data["rigid"] = [{"name": "kitchen_chair", "class": "rigid_chair", "up": "y", "poses": "chair.npy",
+                      "mesh": str(TRUMANS / "objects" / "kitchen_chair_1.obj")}]
+    manifest.write_text(yaml.safe_dump(data))
+    assembler = SceneAssembler(load_sequence(manifest))
+    camera = root / "camera.json"
+    write_json(camera, cameras_json({0: fixed_camera(assembler, 32, 24)}))
+    out = root / "render"
+    render_sequence(manifest, out, RenderSettings(width=32, height=24, progress=False, video=False,
+                                                  passes=("depth", "instance")),
+                    frames=range(1200, 1250), camera_file=camera, assembler=assembler)
+    report = export_trumans(out, root / "Data_release", progress=False)
+    return root / "Data_release", assembler, report
+
+
+def test_release_imports_back_into_the_sequence(release, tmp_path):
+    """import-trumans of the export gives back the motion (joints within 1e-5 m) and the
+    chair's poses (within 1e-6)."""
+    from scenes.assembler import SceneAssembler
+    from scenes.converters.trumans import import_trumans
+    from scenes.sequence.manifest import load_sequence
+
+    data_release, original, report = release
+    (name, segment), = report["segments"].items()
+    assert segment["frames"] == 50 and not segment["body_differs"]
+    back = SceneAssembler(load_sequence(import_trumans(data_release, tmp_path / "back", "standin")[0]))
+    assert back.frames == 50
+    for t in (0, 17, 49):
+        np.testing.assert_allclose(back.body(t).joints, original.body(1200 + t).joints, atol=1e-5)
+    chair_back, chair = back.instance("kitchen_chair"), original.instance("kitchen_chair")
+    np.testing.assert_allclose(chair_back.world_from_object, chair.world_from_object[1200:1250], atol=1e-6)
+    scene = np.load(data_release / "scene_list.npy")
+    assert list(scene) == sorted(scene) and np.load(data_release / "scene_flag.npy").max() < len(scene)
+
+
+def test_release_occupancy_is_the_inside_test(release):
+    """Scene/<name>.npy against trimesh's inside test of the (watertight) sofa, y-up, at
+    voxel centres in and around it."""
+    import trimesh
+
+    from scenes.conventions import Y_UP_TO_Z_UP
+
+    data_release, original, _ = release
+    (scene_file,) = sorted((data_release / "Scene").iterdir())
+    grid = np.load(scene_file)
+    assert grid.shape == (300, 100, 400) and grid.dtype == bool and grid.any()
+    static = [(part, vertices) for inst, part, vertices in original.world_parts(0) if not inst.dynamic]
+    offsets = np.cumsum([0] + [len(v) for _, v in static[:-1]])
+    world = np.vstack([v for _, v in static])
+    faces = np.vstack([part.faces + o for (part, _), o in zip(static, offsets)])
+    # the sequence's z-up world turned to the release's y-up one
+    mesh_y = trimesh.Trimesh(world @ np.linalg.inv(Y_UP_TO_Z_UP)[:3, :3].T, faces, process=True)
+    assert mesh_y.is_watertight  # so trimesh's ray-parity inside test is exact
+    rng = np.random.default_rng(3)
+    lo, hi = mesh_y.bounds
+    size = np.array([6.0, 2.0, 8.0]) / np.array(grid.shape)
+    index = np.floor((rng.uniform(lo - 0.05, hi + 0.05, (3000, 3)) - [-3.0, 0.0, -4.0]) / size).astype(int)
+    index = np.clip(index, 0, np.array(grid.shape) - 1)
+    centres = [-3.0, 0.0, -4.0] + (index + 0.5) * size
+    np.testing.assert_array_equal(grid[tuple(index.T)], mesh_y.contains(centres))
+
+
+def test_a_window_read_with_the_trainers_rules(release):
+    """A 16-frame window at step 3 as TrumansDataset.__getitem__ forms it: canonicalised and
+    normalised joints in [-1, 1], the chair's points placed row-vector style (<= 9000, padded),
+    a scene flag into the sorted Scene/ listing, (16, 10) action labels."""
+    import os
+    import pickle
+
+    from render.export.trumans import canonical_window
+    from scenes.conventions import Y_UP_TO_Z_UP
+
+    data_release, original, _ = release
+    load = lambda name: np.load(data_release / f"{name}.npy", allow_pickle=False)  # noqa: E731
+    starts, joints, orient = load("idx_start"), load("human_joints"), load("human_orient")
+    assert list(starts) == list(range(50 - 45)) and joints.shape == (50, 24, 3)
+    norm = np.load(data_release / "norm.npy", allow_pickle=True).item()["(16, 3)"]
+    flags, mats = load("object_flag"), load("object_mat")
+    assert flags.shape == (50, 35) and mats.shape == (50, 5, 4, 4)
+    objects = [np.load(data_release / "Object_chairs" / "Object" / f) for f in
+               sorted(os.listdir(data_release / "Object_chairs" / "Object"))]
+    for idx in starts:
+        window = canonical_window(joints, orient, idx)
+        normalised = -1 + 2 * (window - norm[0]) / (norm[1] - norm[0])
+        assert normalised.shape == (16, 24, 3) and normalised.min() >= -1 - 1e-6 and normalised.max() <= 1 + 1e-6
+        points = np.concatenate([objects[k] @ mats[idx][slot][:3, :3] + mats[idx][slot][:3, 3]
+                                 for k, slot in enumerate(flags[idx]) if slot >= 0])
+        assert len(points) <= 9000
+        padded = np.pad(points, ((0, 9000 - len(points)), (0, 0)))
+        assert padded.shape == (9000, 3)
+        # the placed points lie on the chair where the sequence has it (back in its z-up world)
+        chair_world = np.vstack([v for inst, _, v in original.world_parts(1200 + idx) if inst.name == "kitchen_chair"])
+        points_z = points @ Y_UP_TO_Z_UP[:3, :3].T
+        assert (points_z.min(0) >= chair_world.min(0) - 1e-4).all() and (points_z.max(0) <= chair_world.max(0) + 1e-4).all()
+    assert load("scene_flag")[starts[0]] < len(os.listdir(data_release / "Scene"))
+    assert load("action_label")[starts[0]: starts[0] + 48: 3].shape == (16, 10)
+    with open(data_release / "smplx_result" / f"{load('seg_name')[0]}_smplx_results.pkl", "rb") as fh:
+        params = pickle.load(fh)
+    np.testing.assert_array_equal(params["global_orient"], orient[load("seg_name") == load("seg_name")[0]])
+
+
+def test_release_append_adds_an_augmented_copy_and_recomputes_the_windows(release, tmp_path):
+    """--append: a second segment (named as `augment` names its copies) joins the release as
+    `<segment>_augment1`; idx_start and norm.npy cover both; a clash is refused."""
+    import shutil
+
+    import yaml
+
+    from render import RenderSettings, export_trumans, render_sequence
+    from render.export.trumans import canonical_window
+    from scenes.errors import InputError
+
+    data_release, original, report = release
+    copy = tmp_path / "Data_release"
+    shutil.copytree(data_release, copy)
+    (base,) = report["segments"]
+    manifest = original.sequence.path
+    data = yaml.safe_load(manifest.read_text())
+    data["name"] = f"{data['name']}_aug_kitchen_chair"
+    augmented = manifest.parent / "augmented.yaml"
+    augmented.write_text(yaml.safe_dump(data))
+    out = tmp_path / "render"
+    render_sequence(augmented, out, RenderSettings(width=32, height=24, progress=False, video=False,
+                                                   passes=("depth", "instance")),
+                    frames=range(1300, 1350), camera_file=data_release.parent / "camera.json")
+    export_trumans(out, copy, append=True, progress=False)
+    seg = np.load(copy / "seg_name.npy")
+    assert list(dict.fromkeys(seg)) == [base, f"{base}_augment1"] and len(seg) == 100
+    starts = np.load(copy / "idx_start.npy")
+    assert list(starts) == list(range(5)) + list(range(50, 55))
+    joints, orient = np.load(copy / "human_joints.npy"), np.load(copy / "human_orient.npy")
+    lo, hi = np.load(copy / "norm.npy", allow_pickle=True).item()["(16, 3)"]
+    windows = np.stack([canonical_window(joints, orient, s) for s in starts]).reshape(-1, 3)
+    np.testing.assert_allclose([lo, hi], [windows.min(0), windows.max(0)], rtol=1e-6, atol=1e-6)
+    flags = np.load(copy / "object_flag.npy")
+    assert (flags[:, list(np.load(copy / "object_list.npy")).index("kitchen_chair")] == 0).all()
+    with pytest.raises(InputError, match="already"):
+        export_trumans(out, copy, append=True, progress=False)

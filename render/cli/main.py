@@ -150,6 +150,16 @@ def cmd_export_bop(args):
         print(f"wrote {path}: {annotations} object annotation(s)")
 
 
+def cmd_export_trumans(args):
+    from ..export.trumans import export_trumans
+
+    report = export_trumans(args.dataset, args.out, append=args.append, progress=not args.quiet)
+    differs = {name: seg["body_differs"] for name, seg in report["segments"].items() if seg["body_differs"]}
+    for name, notes in differs.items():
+        print(f"{name}: {'; '.join(notes)}")
+    print(f"wrote {args.out}: {len(report['segments'])} segment(s), {report['rows']} frame(s) in the release")
+
+
 def cmd_index(args):
     from ..output.index import build_index
 
@@ -252,6 +262,7 @@ def build_parser():
     sub = parser.add_subparsers(dest="command", required=True)
     _add_render_commands(sub)
     _add_dataset_commands(sub)
+    _add_export_commands(sub)
     _add_stage_commands(sub)
     return parser
 
@@ -318,25 +329,6 @@ def _add_dataset_commands(sub):
     p.add_argument("--out", required=True, type=Path)
     p.set_defaults(func=cmd_export_coco)
 
-    p = sub.add_parser("export-hmr", help="BEDLAM-style HMR label files (one npz per sequence and split)")
-    p.add_argument("dataset", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
-    p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--fps", type=v.finite_float(0.0, inclusive=False), default=None,
-                   help="keep every round(sequence fps / FPS)-th rendered frame (default: all)")
-    p.add_argument("--crop", type=v.int_at_least(8), default=None, metavar="PX",
-                   help="also write each person's square crop, PX x PX (crop_imgname)")
-    p.set_defaults(func=cmd_export_hmr)
-
-    p = sub.add_parser("export-bop", help="the objects in BOP's layout (models, masks, depth, poses)")
-    p.add_argument("dataset", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
-    p.add_argument("--out", required=True, type=Path)
-    p.set_defaults(func=cmd_export_bop)
-
-    p = sub.add_parser("index", help="DIR/index.parquet: one row per rendered frame (select frames with pandas/DuckDB)")
-    p.add_argument("dir", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
-    p.add_argument("--workers", type=v.int_at_least(1), default=None, help="reader threads (default: all cores)")
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=cmd_index)
 
     p = sub.add_parser("export", help="one assembled frame as glTF (.glb)")
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
@@ -353,6 +345,36 @@ def _add_dataset_commands(sub):
     p.add_argument("--scene-id", type=v.int_at_least(0), default=None)
     p.add_argument("--splits", type=v.splits, default=None, help="e.g. train=1-70,val=71-80,test=91-100")
     p.set_defaults(func=cmd_import_trumans)
+
+
+def _add_export_commands(sub):
+    """index, export-hmr, export-bop, export-trumans: rendered datasets for trainers."""
+    p = sub.add_parser("export-hmr", help="BEDLAM-style HMR label files (one npz per sequence and split)")
+    p.add_argument("dataset", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--fps", type=v.finite_float(0.0, inclusive=False), default=None,
+                   help="keep every round(sequence fps / FPS)-th rendered frame (default: all)")
+    p.add_argument("--crop", type=v.int_at_least(8), default=None, metavar="PX",
+                   help="also write each person's square crop, PX x PX (crop_imgname)")
+    p.set_defaults(func=cmd_export_hmr)
+
+    p = sub.add_parser("export-bop", help="the objects in BOP's layout (models, masks, depth, poses)")
+    p.add_argument("dataset", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    p.add_argument("--out", required=True, type=Path)
+    p.set_defaults(func=cmd_export_bop)
+
+    p = sub.add_parser("export-trumans", help="the TRUMANS release layout its trainer reads (y-up, 30 fps)")
+    p.add_argument("dataset", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--append", action="store_true", help="add to an existing release (norm.npy, idx_start recomputed)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_export_trumans)
+
+    p = sub.add_parser("index", help="DIR/index.parquet: one row per rendered frame (select frames with pandas/DuckDB)")
+    p.add_argument("dir", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    p.add_argument("--workers", type=v.int_at_least(1), default=None, help="reader threads (default: all cores)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_index)
 
 
 def _add_stage_commands(sub):

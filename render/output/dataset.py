@@ -18,7 +18,7 @@ import numpy as np
 
 from scenes.errors import InputError
 
-from .layout import SequenceFiles, sequence_folders
+from .layout import SequenceFiles, index_path, sequence_folders
 
 # what ds[i] returns by default (those the frame has): fixed shapes per sequence, so PyTorch's
 # default collate batches them
@@ -210,8 +210,6 @@ class RenderedDataset:
     def select(self, where=None, **equals):
         """The frames whose index row passes: `equals` (column == value, or value in a list or
         set), then `where` (a function of the row dict). Needs index.parquet."""
-        from .index import read_index
-
         kept = []
         for row in read_index(self.root):
             if all((row[k] in v) if isinstance(v, (list, tuple, set)) else row[k] == v for k, v in equals.items()) \
@@ -223,6 +221,16 @@ class RenderedDataset:
 def open_dataset(root, fields=DEFAULT_FIELDS):
     """A rendered output as a RenderedDataset (see the module docstring)."""
     return RenderedDataset(root, fields)
+
+
+def read_index(root):
+    """The rows of root/index.parquet (`hsi-render index`) as dicts."""
+    import pyarrow.parquet as pq
+
+    path = index_path(root)
+    if not path.is_file():
+        raise InputError("no index.parquet here: run `hsi-render index` on this folder first", file=path)
+    return pq.read_table(path).to_pylist()
 
 
 def _read_json(path):

@@ -24,7 +24,7 @@ import numpy as np
 from scenes.body.smplx_layout import HAND_JOINT_SETS
 from scenes.errors import InputError
 
-from .dataset import RenderedSequence
+from .dataset import RenderedSequence, read_index  # noqa: F401  (read_index: the reading side)
 from .layout import SequenceFiles, index_path, sequence_folders
 
 
@@ -135,13 +135,3 @@ def build_index(root, workers=None, progress=True):
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
     return path, len(rows)
-
-
-def read_index(root):
-    """The rows of root/index.parquet as dicts."""
-    import pyarrow.parquet as pq
-
-    path = index_path(root)
-    if not path.is_file():
-        raise InputError("no index.parquet here: run `hsi-render index` on this folder first", file=path)
-    return pq.read_table(path).to_pylist()

@@ -153,6 +153,8 @@ def import_release(root, out_dir, model, segment=None, splits=None):
         manifest = {"format": "hsi-render/sequence-1", "name": seg, "fps": FPS, "frames": frames,
                     "split": split_for(scene_id, splits), "scene_id": scene_id, "static": [], "rigid": []}
         scene_mesh = root / "Scene" / f"{scene_name}.obj"
+        if not scene_mesh.is_file():  # hsi-render's export keeps meshes out of Scene/ (the trainer lists it)
+            scene_mesh = root / "Scene_mesh" / f"{scene_name}.obj"
         if scene_mesh.is_file():
             manifest["static"].append({"name": scene_name, "class": "other", "mesh": str(scene_mesh.resolve()),
                                        "up": "y"})
