@@ -539,3 +539,38 @@ def test_listed_variants_work_or_say_why_in_one_line(tmp_path, capsys):
                        "--res", "24x18", "--spp", "4", "--variant", "cuda_ad_rgb")
     if status != 0:
         _assert_one_line(status, err, "cuda_ad_rgb", "GPU")
+
+
+# ---- exporters: one line for what they cannot export ---------------------------------------------
+
+@pytest.fixture(scope="module")
+def gt_only_render(demo_manifest, tmp_path_factory):
+    """Four demo frames with depth alone: no instance channel, no amodal masks."""
+    from render import RenderSettings, render_sequence
+
+    out = tmp_path_factory.mktemp("gt_only") / "out"
+    render_sequence(demo_manifest, out, RenderSettings(width=32, height=24, progress=False, video=False,
+                                                       passes=("depth",)), frames=range(10, 14))
+    return out
+
+
+def test_exporters_refuse_what_they_cannot_export_in_one_line(gt_only_render, tmp_path, capsys):
+    status, err = _cli(capsys, "export-bop", gt_only_render, "--out", tmp_path / "bop")
+    _assert_one_line(status, err, "meta.json", "amodal")
+    status, err = _cli(capsys, "index", gt_only_render)
+    _assert_one_line(status, err, "meta.json", "instance")
+    status, err = _cli(capsys, "export-hmr", tmp_path, "--out", tmp_path / "hmr")
+    _assert_one_line(status, err, "no rendered sequence")
+    (gt_only_render / "annotations" / "smplx_world.npz").rename(tmp_path / "smplx_world.npz")
+    try:
+        status, err = _cli(capsys, "export-trumans", gt_only_render, "--out", tmp_path / "release")
+        _assert_one_line(status, err, "smplx_world.npz")
+    finally:
+        (tmp_path / "smplx_world.npz").rename(gt_only_render / "annotations" / "smplx_world.npz")
+    import json
+
+    meta = json.loads((gt_only_render / "meta.json").read_text())
+    (gt_only_render / "meta.json").write_text(json.dumps({**meta, "manifest": str(tmp_path / "gone.yaml")}))
+    status, err = _cli(capsys, "export-trumans", gt_only_render, "--out", tmp_path / "release")
+    _assert_one_line(status, err, "meta.json", "manifest")
+    assert not (tmp_path / "release").exists() and not (tmp_path / "bop").exists()

@@ -124,6 +124,11 @@ def build_index(root, workers=None, progress=True):
     folders = [p for p in sequence_folders(root) if SequenceFiles(p).exr_dir.is_dir()]
     if not folders:
         raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=root)
+    for folder in folders:  # refused before any work
+        files = SequenceFiles(folder)
+        if "instance" not in RenderedSequence(folder).meta.get("passes", []):
+            raise InputError("the index counts visible instances: render with the instance pass", file=files.meta_json,
+                             field="passes")
     rows = []
     # threads: OpenEXR decodes without the GIL, and a thread pool needs no importable __main__
     with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
