@@ -217,6 +217,50 @@ def test_ray_cluster_renders_the_same_dataset(dataset, reference, tmp_path):
     _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
 
 
+RAY_CLUSTER_RUNNER = """
+import json, sys, threading, time
+from pathlib import Path
+from ray.cluster_utils import Cluster
+from render import BatchOptions, RenderSettings, run_batch
+
+cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})  # the head runs no task
+keep = cluster.add_node(num_cpus=1)
+lost = cluster.add_node(num_cpus=1)
+cluster.wait_for_nodes()
+out = Path(sys.argv[2])
+def lose_a_node():  # mid-run: after the first chunks are done, before the last
+    while len(list(out.glob("*/.done/chunk_*.json"))) < 2:
+        time.sleep(0.1)
+    cluster.remove_node(lost)
+threading.Thread(target=lose_a_node, daemon=True).start()
+options = BatchOptions(render=RenderSettings(width=32, height=24, spp=1), chunk=2, progress=False)
+summaries = [run_batch(sys.argv[1], out, options, ray_address=cluster.address)]
+if summaries[-1]["failures"]:  # what the README tells users: run the same command again
+    summaries.append(run_batch(sys.argv[1], out, options, ray_address=cluster.address))
+print("SUMMARY " + json.dumps(summaries))
+cluster.shutdown()
+"""
+
+
+def test_ray_cluster_losing_a_node_mid_run_gives_the_same_bits(dataset, reference, tmp_path):
+    """A real multi-node cluster (Ray's cluster_utils: a head and two 1-CPU worker nodes, in a
+    loopback-only network namespace); one worker node is removed mid-run. The batch finishes
+    (or its rerun does), `check` passes and every ground-truth channel equals the local run."""
+    pytest.importorskip("ray", reason="the Ray extra is not installed (pip install hsi-render[ray])")
+    command = _in_loopback_namespace([sys.executable, "-c", RAY_CLUSTER_RUNNER, str(dataset), str(tmp_path)])
+    if command is None:
+        pytest.skip("cannot make a network namespace with only loopback (needs unshare -n, as root)")
+    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    summaries = json.loads(next(l for l in run.stdout.splitlines() if l.startswith("SUMMARY "))[8:])
+    assert summaries[-1]["failures"] == 0 and summaries[0]["backend"] == "ray"
+    assert sum(s["frames_rendered"] for s in summaries) >= 2 * FRAMES
+    assert len(summaries[0]["per_node"]) == 2  # both worker nodes rendered
+    assert check_output(tmp_path)[1] == []
+    _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
+    _assert_timings_cover_every_frame(tmp_path)
+
+
 def test_motion_passes_across_chunks_equal_one_render(dataset, tmp_path):
     """Flow at a chunk's first and last frames needs the neighbouring chunk's frames: batch
     (chunks of 3) must give exactly what one render of the whole sequence gives."""

@@ -40,7 +40,9 @@ def _add_render_options(p, spp=64, res=(640, 480), denoised_spp=DENOISED_SPP):
     p.add_argument("--variant", type=v.variant, default="llvm_ad_rgb",
                    help="Mitsuba variant: " + ", ".join(v.SUPPORTED_VARIANTS) + " (cuda_*: NVIDIA GPU)")
     p.add_argument("--exposure", type=v.finite_float(-30, 30), default=0.0, help="stops, for the PNGs")
-    p.add_argument("--threads", type=v.int_at_least(1), default=None, help="Dr.Jit threads (default: all cores)")
+    p.add_argument("--threads", type=v.int_at_least(1), default=None,
+                   help="Dr.Jit threads (default: all cores; batch: cores / workers; batch --ray: the CPUs each task asks "
+                        "Ray for and runs, default 1)")
     p.add_argument("--camera", type=v.existing_path, default=None, help="camera.json to use instead of the planner")
     p.add_argument("--denoise", choices=DENOISERS, default="oidn",
                    help="denoise the RGB in linear HDR (oidn, the default: CPU/CUDA; optix: cuda_* variants; "
@@ -290,7 +292,9 @@ def _add_render_commands(sub):
     p.add_argument("dataset", type=v.existing_path, help="folder (searched recursively) or index file of manifests")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--split", choices=("train", "val", "test", "all"), default="all")
-    p.add_argument("--workers", type=v.int_at_least(1), default=1)
+    p.add_argument("--workers", type=v.int_at_least(1), default=None,
+                   help="local: worker processes (default 1), each with cores / workers Dr.Jit threads; --ray: a cap on "
+                        "tasks in flight (default: two per task slot of the cluster)")
     p.add_argument("--ray", default=None, metavar="ADDRESS", help="'auto', an address, or 'local' (start one)")
     p.add_argument("--chunk", type=v.int_at_least(1), default=30, help="frames per work unit")
     p.add_argument("--recycle", type=v.int_at_least(1), default=4, help="sequences per worker process before it is replaced")

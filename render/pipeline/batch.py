@@ -59,7 +59,7 @@ class BatchOptions:
     """How to render (the same settings as `render`) and how to schedule it."""
     render: RenderSettings = field(default_factory=RenderSettings)
     chunk: int = 30
-    workers: int = 1
+    workers: int | None = None  # local: worker processes (None: 1); Ray: a cap on tasks in flight (None: none)
     recycle: int = 4          # sequences per worker process before it is replaced (Mitsuba leaks per load)
     force: bool = False
     progress: bool = True
@@ -244,7 +244,8 @@ def run_unit(unit, out_dir, options=None, threads=None):
     """Run one unit; returns a result dict (never raises: failures are data)."""
     options = options or _worker_state["options"]
     threads = threads if threads is not None else _worker_state.get("threads")
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    where = {"node": _worker_state.get("node", "local"), "pid": os.getpid()}
     try:
         if "init_error" in _worker_state:
             raise _worker_state["init_error"]
@@ -260,10 +261,12 @@ def run_unit(unit, out_dir, options=None, threads=None):
         write_json(_marker(out_dir, unit), {"unit": asdict(unit), "seconds": time.perf_counter() - t0,
                                             "timings": per_pass})
         return {"unit": asdict(unit), "ok": True, "frames": frames, "render_s": render_s, "setup_s": setup_s,
-                "seconds": time.perf_counter() - t0}
+                "scene_built": unit.kind == "chunk" and setup_s > 0, "seconds": time.perf_counter() - t0,
+                "cpu_s": time.process_time() - cpu0, **where}
     except Exception as exc:
         return {"unit": asdict(unit), "ok": False, "error": f"{type(exc).__name__}: {exc}",
-                "traceback": traceback.format_exc(), "seconds": time.perf_counter() - t0}
+                "traceback": traceback.format_exc(), "seconds": time.perf_counter() - t0,
+                "cpu_s": time.process_time() - cpu0, **where}
 
 
 # ---- parent side --------------------------------------------------------------------------
@@ -304,11 +307,13 @@ class Progress:
         self.bar.close()
 
 
-def _run_local(units, out_dir, options, progress, results):
+def _run_local(units, out_dir, options, progress, results, nodes):
     """Process pool; a broken pool (a worker died) is rebuilt and its in-flight units retried once."""
     if not units:
         return
-    threads = max(1, (os.cpu_count() or 1) // options.workers)
+    workers = options.workers or 1
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    nodes["local"] = {"cores": os.cpu_count() or 1, "slots": workers}
     # Recycling counts sequences: a worker takes about `recycle` sequences' worth of chunks.
     per_sequence = max(sum(1 for u in units if u.name == name) for name in {u.name for u in units})
     tasks_per_child = max(1, options.recycle * per_sequence)
@@ -316,13 +321,13 @@ def _run_local(units, out_dir, options, progress, results):
     queue = list(units)
     while queue:
         # spawn, not fork: forking a process whose Dr.Jit thread pool is running is unsafe.
-        pool = ProcessPoolExecutor(max_workers=options.workers, mp_context=multiprocessing.get_context("spawn"),
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                    initializer=_init_worker, initargs=(options, threads, os.getpid()),
                                    max_tasks_per_child=tasks_per_child)
         futures = {}
         try:
             while queue or futures:
-                while queue and len(futures) < options.workers * 2:
+                while queue and len(futures) < workers * 2:
                     unit = queue.pop(0)
                     attempts[unit] += 1
                     futures[pool.submit(run_unit, unit, out_dir)] = unit
@@ -358,34 +363,115 @@ def _kill_workers(pool):
             process.join(2)
 
 
-def _run_ray(units, out_dir, options, address, progress, results):
+def _run_ray(units, out_dir, options, address, progress, results, nodes):
+    """Units as Ray tasks, each asking for the CPUs it uses (--threads, default 1) and the GPU of
+    a cuda_* variant; a sequence's chunks prefer the node that built its scene. A task lost with
+    its node is retried by Ray (RAY_TASK_RETRIES), on another node."""
     import ray
 
     ray.init(address=None if address in (None, "local") else address, ignore_reinit_error=True,
              include_dashboard=False, log_to_driver=False)
     try:
-        gpus = 1 if options.render.variant.startswith("cuda") else 0
-        threads = max(1, int(ray.cluster_resources().get("CPU", 1)) // max(1, options.workers))
-        per_sequence = max(sum(1 for u in units if u.name == name) for name in {u.name for u in units})
-        remote = ray.remote(num_cpus=1, num_gpus=gpus, max_calls=options.recycle * per_sequence)(_ray_unit)
-        refs = {remote.remote(unit, str(out_dir), options, threads): unit for unit in units}
-        while refs:
-            done, _ = ray.wait(list(refs), num_returns=1)
-            unit = refs.pop(done[0])
-            try:
-                result = ray.get(done[0])
-            except Exception as exc:  # the worker died
-                result = {"unit": asdict(unit), "ok": False, "error": f"ray worker failed: {exc}",
-                          "traceback": "", "seconds": 0.0}
-            results.append(result)
-            progress.update(result)
+        scheduler = _RayScheduler(ray, units, out_dir, options)
+        for node in ray.nodes():
+            cores = int(node.get("Resources", {}).get("CPU", 0))
+            if node.get("Alive") and cores:
+                nodes[node["NodeID"]] = {"cores": cores, "slots": max(1, cores // scheduler.threads),
+                                         "address": node.get("NodeManagerAddress")}
+        scheduler.run(progress, results)
     finally:
         ray.shutdown()
 
 
+RAY_TASK_RETRIES = 2     # a unit whose node (or worker) dies is run again this many times
+RAY_IN_FLIGHT = 2        # tasks submitted per task slot of the cluster: the next one waits on the node
+
+
+class _RayScheduler:
+    def __init__(self, ray, units, out_dir, options):
+        self.ray, self.out_dir, self.options = ray, str(out_dir), options
+        self.threads = options.render.threads or 1
+        per_sequence = max(sum(1 for u in units if u.name == name) for name in {u.name for u in units})
+        self.remote = ray.remote(num_cpus=self.threads, num_gpus=1 if options.render.variant.startswith("cuda") else 0,
+                                 max_calls=options.recycle * per_sequence, max_retries=RAY_TASK_RETRIES)(_ray_unit)
+        self.pending = {}
+        for unit in units:
+            self.pending.setdefault(unit.name, []).append(unit)
+        self.home = {}        # sequence -> the node that last ran one of its units (its scene is built there)
+        self.in_flight = {}   # ref -> unit
+        slots = max(1, int(ray.cluster_resources().get("CPU", 1)) // self.threads)
+        self.capacity = RAY_IN_FLIGHT * slots if options.workers is None else min(options.workers, RAY_IN_FLIGHT * slots)
+
+    def _next(self):
+        """The next unit, in sequence order: a sequence's chunks go out one after another (a
+        worker process holds one sequence's scene at a time), to its home node once its first
+        unit found one; a sequence without a home gets one unit out, then the next sequence does."""
+        busy = {u.name for u in self.in_flight.values()}
+        names = [n for n in self.pending if self.pending[n]]
+        for name in names:
+            if name in self.home or name not in busy:
+                return self.pending[name].pop(0)
+        return self.pending[names[0]].pop(0) if names else None
+
+    def _submit(self, unit):
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+        home = self.home.get(unit.name)
+        strategy = NodeAffinitySchedulingStrategy(home, soft=True) if home else "DEFAULT"
+        ref = self.remote.options(scheduling_strategy=strategy).remote(unit, self.out_dir, self.options, self.threads)
+        self.in_flight[ref] = unit
+
+    def run(self, progress, results):
+        while any(self.pending.values()) or self.in_flight:
+            while len(self.in_flight) < self.capacity:
+                unit = self._next()
+                if unit is None:
+                    break
+                self._submit(unit)
+            done, _ = self.ray.wait(list(self.in_flight), num_returns=1)
+            unit = self.in_flight.pop(done[0])
+            try:
+                result = self.ray.get(done[0])
+            except Exception as exc:  # retried RAY_TASK_RETRIES times and lost each time
+                result = {"unit": asdict(unit), "ok": False, "error": f"ray task lost: {type(exc).__name__}: {exc}",
+                          "traceback": "", "seconds": 0.0}
+            if result.get("node"):
+                self.home[unit.name] = result["node"]
+            results.append(result)
+            progress.update(result)
+
+
 def _ray_unit(unit, out_dir, options, threads):
-    _init_worker(options, threads)
+    """A unit in a Ray worker process, set up once per process (Dr.Jit's thread count is fixed
+    by its first scene; the scene cache lives across the process's tasks)."""
+    import ray
+
+    if "options" not in _worker_state:
+        _init_worker(options, threads)
+        _worker_state["node"] = ray.get_runtime_context().get_node_id()
     return run_unit(unit, out_dir)
+
+
+def node_figures(results, wall_s, cores_of_node):
+    """Per node: frames, frames/s over the phase, busy fraction (task seconds / (wall x its task
+    slots)); and the whole phase's CPU utilisation (CPU seconds / (wall x cores))."""
+    per_node = {}
+    for r in results:
+        if "node" not in r:
+            continue
+        entry = per_node.setdefault(r["node"], {"frames": 0, "units": 0, "busy_s": 0.0, "cpu_s": 0.0})
+        entry["frames"] += r.get("frames", 0)
+        entry["units"] += 1
+        entry["busy_s"] += r.get("seconds", 0.0)
+        entry["cpu_s"] += r.get("cpu_s", 0.0)
+    for node, entry in per_node.items():
+        slots = cores_of_node.get(node, {}).get("slots", 1)
+        entry["frames_per_s"] = entry["frames"] / wall_s if wall_s else 0.0
+        entry["busy_fraction"] = entry["busy_s"] / (wall_s * slots) if wall_s else 0.0
+        entry["cores"] = cores_of_node.get(node, {}).get("cores")
+    cores = sum(c["cores"] for c in cores_of_node.values() if c.get("cores"))
+    cpu = sum(entry["cpu_s"] for entry in per_node.values())
+    return per_node, (cpu / (wall_s * cores) if wall_s and cores else None)
 
 
 def disk_usage(path):
@@ -433,14 +519,20 @@ def _run_phases(dataset, files, options, split, ray_address):
                 "ok": False, "error": error, "traceback": "", "seconds": 0.0} for path, error in invalid]
     for result in results:
         log.error("%s: %s", result["unit"]["manifest"], result["error"])
-    runner = (lambda units: _run_ray(units, out_dir, options, ray_address, progress, results)) if ray_address \
-        else (lambda units: _run_local(units, out_dir, options, progress, results))
+    nodes = {}
+    runner = (lambda units: _run_ray(units, out_dir, options, ray_address, progress, results, nodes)) if ray_address \
+        else (lambda units: _run_local(units, out_dir, options, progress, results, nodes))
     t_prepare = time.perf_counter()
     runner(prepare)
     t_chunks = time.perf_counter()
     failed = {r["unit"]["name"] for r in results if not r["ok"]}
+    before = len(results)
     runner([u for u in chunks if u.name not in failed])  # no cameras/labels: nothing to render
     phases = {"prepare_s": t_chunks - t_prepare, "render_phase_s": time.perf_counter() - t_chunks}
+    per_node, utilisation = node_figures(results[before:], phases["render_phase_s"], nodes)
+    for node, figures in per_node.items():
+        log.info("node %s: %d frames, %.2f frames/s, busy %.0f %%", node, figures["frames"], figures["frames_per_s"],
+                 100 * figures["busy_fraction"])
     progress.close()
     failed = {r["unit"]["name"] for r in results if not r["ok"]}
     if "amodal" in options.render.passes:  # per-frame records -> annotations/instances.npz
@@ -460,7 +552,18 @@ def _run_phases(dataset, files, options, split, ray_address):
             "backend": "ray" if ray_address else "process-pool", **phases,
             "frame_render_s_total": sum(r.get("render_s") or 0.0 for r in results if r["ok"]),
             "scene_setup_s_total": sum(r.get("setup_s") or 0.0 for r in results if r["ok"]),
+            "scene_builds": _scene_builds(results), "per_node": per_node, "cpu_utilisation": utilisation,
             "timings": timings}
+
+
+def _scene_builds(results):
+    """{sequence: how many times its chunks' scene was built} (once per worker process that
+    rendered it: the placement keeps a sequence on one node)."""
+    builds = {}
+    for r in results:
+        if r.get("ok") and r["unit"]["kind"] == "chunk":
+            builds[r["unit"]["name"]] = builds.get(r["unit"]["name"], 0) + int(bool(r.get("scene_built")))
+    return builds
 
 
 def sequence_timings(seq_dir):
