@@ -26,6 +26,8 @@ BENCHMARKS = {
     "emission": ("bench.bench_emission", "#20: emitter image's share of the denoised RGB time (<= 10 %) and default vs raw 16 spp, demo + room.glb + test.glb, 320x240"),
     "default_spp": ("bench.bench_default_spp", "#20: denoised error at 4-16 spp vs raw 1024 spp on the demo's frame 60 (320x240) and a preview (640x480): the defaults"),
     "train_ready": ("bench.bench_train_ready", "#22: index, export-hmr (annotations alone, >= 200 frames/s), export-bop, and 8 loader processes reading 1,000 frames at 320x240 (>= 100 frames/s)"),
+    "batch_scaling": ("bench.bench_batch_scaling", "#23: 1 and 2 local workers and a 2-node Ray cluster, same demo dataset, 320x240: frames/s, scaling efficiency, CPU utilisation (>= 85 %), projection for 1.6 M frames"),
+    "memory_long": ("bench.bench_memory_long", "#23: RSS of one worker over 1,000 frames at 320x240 with every pass (after 1,000 within 5 % of after 100)"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 

@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
+from tests.loopback import in_loopback_namespace
+
 from render import BatchOptions, discover, run_batch
 from render import check_output
 from render import RenderSettings
@@ -189,30 +191,19 @@ print("SUMMARY " + json.dumps(summary))
 """
 
 
-def _in_loopback_namespace(argv):
-    """argv inside a network namespace of its own with only loopback up (Ray then binds to
-    127.0.0.1 and can send nothing elsewhere, not even to this machine's own address); None
-    where such a namespace cannot be made."""
-    import shutil
-
-    if not (shutil.which("unshare") and shutil.which("ip")):
-        return None
-    probe = subprocess.run(["unshare", "-n", "ip", "link", "set", "lo", "up"], capture_output=True)
-    if probe.returncode != 0:
-        return None
-    import shlex
-
-    return ["unshare", "-n", "sh", "-c", "ip link set lo up && exec " + " ".join(shlex.quote(a) for a in argv)]
+def _ray_script(script, dataset, out):
+    """Run a Ray script in a loopback-only network namespace; what it printed after SUMMARY."""
+    pytest.importorskip("ray", reason="the Ray extra is not installed (pip install hsi-render[ray])")
+    command = in_loopback_namespace([sys.executable, "-c", script, str(dataset), str(out)])
+    if command is None:
+        pytest.skip("cannot make a network namespace with only loopback (needs unshare -n, as root)")
+    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return json.loads(next(l for l in run.stdout.splitlines() if l.startswith("SUMMARY "))[8:])
 
 
 def test_ray_cluster_renders_the_same_dataset(dataset, reference, tmp_path):
-    pytest.importorskip("ray", reason="the Ray extra is not installed (pip install hsi-render[ray])")
-    command = _in_loopback_namespace([sys.executable, "-c", RAY_RUNNER, str(dataset), str(tmp_path)])
-    if command is None:
-        pytest.skip("cannot make a network namespace with only loopback (needs unshare -n, as root)")
-    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr[-3000:]
-    summary = json.loads(next(l for l in run.stdout.splitlines() if l.startswith("SUMMARY "))[8:])
+    summary = _ray_script(RAY_RUNNER, dataset, tmp_path)
     assert summary["backend"] == "ray" and summary["failures"] == 0
     _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
 
@@ -246,13 +237,7 @@ def test_ray_cluster_losing_a_node_mid_run_gives_the_same_bits(dataset, referenc
     """A real multi-node cluster (Ray's cluster_utils: a head and two 1-CPU worker nodes, in a
     loopback-only network namespace); one worker node is removed mid-run. The batch finishes
     (or its rerun does), `check` passes and every ground-truth channel equals the local run."""
-    pytest.importorskip("ray", reason="the Ray extra is not installed (pip install hsi-render[ray])")
-    command = _in_loopback_namespace([sys.executable, "-c", RAY_CLUSTER_RUNNER, str(dataset), str(tmp_path)])
-    if command is None:
-        pytest.skip("cannot make a network namespace with only loopback (needs unshare -n, as root)")
-    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=900)
-    assert run.returncode == 0, run.stderr[-3000:]
-    summaries = json.loads(next(l for l in run.stdout.splitlines() if l.startswith("SUMMARY "))[8:])
+    summaries = _ray_script(RAY_CLUSTER_RUNNER, dataset, tmp_path)
     assert summaries[-1]["failures"] == 0 and summaries[0]["backend"] == "ray"
     assert sum(s["frames_rendered"] for s in summaries) >= 2 * FRAMES
     assert len(summaries[0]["per_node"]) == 2  # both worker nodes rendered

@@ -333,7 +333,6 @@ def _add_dataset_commands(sub):
     p.add_argument("--out", required=True, type=Path)
     p.set_defaults(func=cmd_export_coco)
 
-
     p = sub.add_parser("export", help="one assembled frame as glTF (.glb)")
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
     p.add_argument("--frame", type=v.int_at_least(0), required=True)
@@ -351,10 +350,14 @@ def _add_dataset_commands(sub):
     p.set_defaults(func=cmd_import_trumans)
 
 
+def _rendered_output(p, name="dataset"):
+    p.add_argument(name, type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+
+
 def _add_export_commands(sub):
     """index, export-hmr, export-bop, export-trumans: rendered datasets for trainers."""
     p = sub.add_parser("export-hmr", help="BEDLAM-style HMR label files (one npz per sequence and split)")
-    p.add_argument("dataset", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    _rendered_output(p)
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--fps", type=v.finite_float(0.0, inclusive=False), default=None,
                    help="keep every round(sequence fps / FPS)-th rendered frame (default: all)")
@@ -363,19 +366,19 @@ def _add_export_commands(sub):
     p.set_defaults(func=cmd_export_hmr)
 
     p = sub.add_parser("export-bop", help="the objects in BOP's layout (models, masks, depth, poses)")
-    p.add_argument("dataset", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    _rendered_output(p)
     p.add_argument("--out", required=True, type=Path)
     p.set_defaults(func=cmd_export_bop)
 
     p = sub.add_parser("export-trumans", help="the TRUMANS release layout its trainer reads (y-up, 30 fps)")
-    p.add_argument("dataset", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    _rendered_output(p)
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--append", action="store_true", help="add to an existing release (norm.npy, idx_start recomputed)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_export_trumans)
 
     p = sub.add_parser("index", help="DIR/index.parquet: one row per rendered frame (select frames with pandas/DuckDB)")
-    p.add_argument("dir", type=v.existing_path, help="a rendered sequence folder, a multi-view render, or a batch output")
+    _rendered_output(p, "dir")
     p.add_argument("--workers", type=v.int_at_least(1), default=None, help="reader threads (default: all cores)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_index)
