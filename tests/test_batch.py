@@ -99,6 +99,37 @@ def test_two_workers_give_the_same_outputs(dataset, reference, tmp_path):
     _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
 
 
+def test_two_writers_racing_on_one_folder(dataset, reference, tmp_path):
+    """Two batches started at once on one output folder (as two nodes' launches would): one
+    holds the folder's lock and renders, the other is refused at once; a rerun afterwards
+    resumes (nothing left to do) and the output equals the reference."""
+    import threading
+
+    from scenes.errors import InputError
+
+    outcomes, start = [], threading.Barrier(2)
+
+    def writer():
+        start.wait()
+        try:
+            outcomes.append(run_batch(dataset, tmp_path, _options()))
+        except InputError as exc:
+            outcomes.append(exc)
+
+    threads = [threading.Thread(target=writer) for _ in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(600)
+    refused = [o for o in outcomes if isinstance(o, InputError)]
+    finished = [o for o in outcomes if isinstance(o, dict)]
+    assert len(refused) == 1 and "another hsi-render batch" in str(refused[0]) and len(finished) == 1
+    assert finished[0]["failures"] == 0 and finished[0]["frames_rendered"] == 2 * FRAMES
+    assert run_batch(dataset, tmp_path, _options())["frames_rendered"] == 0  # resumed: nothing to redo
+    assert check_output(tmp_path)[1] == []
+    _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
+
+
 def test_check_finds_missing_and_corrupt_frames(reference, tmp_path):
     import shutil
 

@@ -487,19 +487,20 @@ def run_batch(dataset, out_dir, options: BatchOptions, split="all", ray_address=
     log.addHandler(handler)
     log.setLevel(logging.INFO)
     log.propagate = False  # the log file and the progress bar report; no duplicate stderr lines
-    with output_lock(files.root):
-        try:
-            sweep_temporaries(files.root)
-            summary = _run_phases(dataset, files, options, split, ray_address)
-            write_json(files.summary, summary)
-            log.info("summary: %s", summary)
-            return summary
-        except BaseException:
-            sweep_temporaries(files.root)  # what the killed workers were writing
-            raise
-        finally:
-            log.removeHandler(handler)
-            handler.close()
+    try:
+        with output_lock(files.root):
+            try:
+                sweep_temporaries(files.root)
+                summary = _run_phases(dataset, files, options, split, ray_address)
+                write_json(files.summary, summary)
+                log.info("summary: %s", summary)
+                return summary
+            except BaseException:
+                sweep_temporaries(files.root)  # what the killed workers were writing
+                raise
+    finally:  # also when the lock is refused: no handler is left on the logger
+        log.removeHandler(handler)
+        handler.close()
 
 
 def _run_phases(dataset, files, options, split, ray_address):
