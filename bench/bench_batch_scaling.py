@@ -54,10 +54,13 @@ def run():
         run_ = subprocess.run(command, cwd=Path(__file__).resolve().parents[1], capture_output=True, text=True)
         summary = json.loads(next(l for l in run_.stdout.splitlines() if l.startswith("SUMMARY "))[8:])
         out["ray_2_nodes"] = _figures(summary, 2)
+    # Every run uses all of this machine's cores (one worker runs cores Dr.Jit threads), so the
+    # efficiency of spreading the work over processes or nodes is the frame rate against one
+    # worker's on the same cores.
     one = out["local_1"]["render_phase_fps"]
     for key in ("local_2", "ray_2_nodes"):
         if isinstance(out[key], dict):
-            out[key]["scaling_efficiency"] = out[key]["render_phase_fps"] / (one * out[key]["slots"])
+            out[key]["scaling_efficiency"] = out[key]["render_phase_fps"] / one
     per_core = out["local_2"]["render_phase_fps"] / 2  # frames/s per core when every core is busy
     hours = TRUMANS_FRAMES / (per_core * NODE_CORES) / 3600
     return {"benchmark": "batch_scaling", "resolution": [320, 240], "spp": 8, **out,

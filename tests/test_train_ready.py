@@ -156,16 +156,17 @@ def test_hmr_labels_repose_onto_their_keypoints(rendered, tmp_path):
 
 
 def _rasterise(vertices, faces, K, width, height):
-    """(H, W) bool: pixel centres inside a projected front-or-back triangle (a second method to
-    Mitsuba's rays: plain 2D point-in-triangle tests)."""
+    """(H, W) bool: pixel centres (integer coordinates, OpenCV) inside a projected triangle,
+    either winding (a second method to Mitsuba's rays: plain 2D point-in-triangle tests)."""
     uvw = vertices @ K.T
     uv = uvw[:, :2] / uvw[:, 2:]
     tri = uv[faces]
+    lo, hi = np.ceil(tri.min(1)).astype(int), np.floor(tri.max(1)).astype(int)
+    lo, hi = np.maximum(lo, 0), np.minimum(hi, [width - 1, height - 1])
+    keep = (uvw[faces][:, :, 2] > 0).all(1) & (lo <= hi).all(1)  # triangles that hold a pixel centre
     mask = np.zeros((height, width), bool)
-    lo, hi = np.floor(tri.min(1)).astype(int), np.ceil(tri.max(1)).astype(int)
-    keep = (uvw[faces][:, :, 2] > 0).all(1) & (hi[:, 0] >= 0) & (hi[:, 1] >= 0) & (lo[:, 0] < width) & (lo[:, 1] < height)
     for (a, b, c), (x0, y0), (x1, y1) in zip(tri[keep], lo[keep], hi[keep]):
-        ys, xs = np.mgrid[max(y0, 0):min(y1, height - 1) + 1, max(x0, 0):min(x1, width - 1) + 1]
+        ys, xs = np.mgrid[y0:y1 + 1, x0:x1 + 1]
         p = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)
         d = [(q[0] - p[:, 0]) * (r[1] - p[:, 1]) - (q[1] - p[:, 1]) * (r[0] - p[:, 0])
              for q, r in ((a, b), (b, c), (c, a))]

@@ -45,8 +45,8 @@ def _schema():
     ])
 
 
-def sequence_rows(folder, relative_to):
-    """The index rows of one sequence folder."""
+def sequence_rows(folder, relative_to, pool=None):
+    """The index rows of one sequence folder (its EXRs decoded on `pool`'s threads)."""
     seq = RenderedSequence(folder)
     meta, classes = seq.meta, {int(k): v["class"] for k, v in seq.labels["instances"].items()}
     actions = seq.annotation("actions")
@@ -56,8 +56,9 @@ def sequence_rows(folder, relative_to):
             "split": meta.get("split", "none"), "spp": int(meta.get("spp", 0)), "seed": int(meta.get("seed", 0)),
             "variation_drawn": None if meta.get("variation_drawn") is None else json.dumps(meta["variation_drawn"])}
     rows = []
-    for t, exr in seq.files.exr_frames():
-        ids, counts = _visible(seq.frame(t), exr)
+    frames = seq.files.exr_frames()
+    visible = (pool.map if pool is not None else map)(lambda item: _visible(seq.frame(item[0]), item[1]), frames)
+    for (t, exr), (ids, counts) in zip(frames, visible):
         row = {**base, "frame": t, "visible_instances": ids, "visible_pixels": counts,
                "visible_classes": [classes.get(i, "unknown") for i in ids],
                "actions": _actions(seq, actions, t), **_hands(seq, t), **_contacts(seq, contact, part_names, classes, t)}
@@ -130,11 +131,11 @@ def build_index(root, workers=None, progress=True):
             raise InputError("the index counts visible instances: render with the instance pass", file=files.meta_json,
                              field="passes")
     rows = []
-    # threads: OpenEXR decodes without the GIL, and a thread pool needs no importable __main__
+    # threads over frames: OpenEXR decodes without the GIL (2 threads: 2x here), and a thread
+    # pool needs no importable __main__
     with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-        for part in tqdm(pool.map(sequence_rows, folders, [root] * len(folders)), total=len(folders),
-                         desc="index", unit="sequence", disable=not progress):
-            rows += part
+        for folder in tqdm(folders, desc="index", unit="sequence", disable=not progress):
+            rows += sequence_rows(folder, root, pool)
     table = pa.Table.from_pylist(rows, schema=_schema())
     path = index_path(root)
     with atomic_path(path) as tmp:

@@ -32,10 +32,12 @@ def write_exr(path, channels: dict):
 
 
 def read_exr(path) -> dict:
+    """{channel name: (H, W) array}. The binding's arrays own their pixels, so they are kept as
+    they are: a copy cost a fifth of the read (the loader's floor)."""
     import OpenEXR
 
     with OpenEXR.File(str(path), separate_channels=True) as exr:
-        return {name: np.array(ch.pixels) for name, ch in exr.channels().items()}
+        return {name: ch.pixels for name, ch in exr.channels().items()}
 
 
 def encode_srgb8(rgb_linear, exposure=0.0):
