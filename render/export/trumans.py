@@ -24,8 +24,6 @@ smplx_result_in_cam/<seg>_smplx_results.pkl (numpy-only pickles; in_cam: OpenCV 
 video_render/<seg>.mp4 (the render's preview). `--append` adds segments to an existing release
 and recomputes norm.npy and idx_start.
 """
-import io
-import json
 import pickle
 from pathlib import Path
 
