@@ -32,20 +32,10 @@ from scenes.io_utils import atomic_path, write_json
 
 from ..output.dataset import RenderedSequence
 from ..output.layout import SequenceFiles, sequence_folders
+from ..output.writers import write_png
 
 DEPTH_SCALE = 1.0  # mm per depth PNG unit: 1 mm steps up to 65.5 m
 NOT_OBJECTS = ("human", "floor", "wall", "ceiling", "light")
-
-
-def _model_of(inst):
-    """(vertices (V, 3) object space, faces) of a rigid or static instance's parts."""
-    from scenes.engines.mitsuba_runtime import concatenate_meshes
-    from scenes.conventions import transform_points
-
-    ofp = inst.object_from_part if inst.object_from_part.ndim == 3 else inst.object_from_part[0]
-    vertices, faces, _ = concatenate_meshes([(transform_points(ofp[p], part.vertices), part.faces)
-                                             for p, part in enumerate(inst.parts)])
-    return np.asarray(vertices, np.float64), np.asarray(faces, np.int64)
 
 
 class _Models:
@@ -89,12 +79,6 @@ def _box(mask):
     return [int(cols[0]), int(rows[0]), int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1)]
 
 
-def _png(path, array):
-    from ..output.writers import write_png
-
-    write_png(path, array)
-
-
 def _scene(seq, scene_dir, models):
     """One sequence folder as one BOP scene; returns the number of object annotations."""
     from scenes.sequence.manifest import load_sequence
@@ -120,7 +104,7 @@ def _scene(seq, scene_dir, models):
         depth_png = np.where(np.isfinite(depth), np.round(depth * 1000.0 / DEPTH_SCALE), 0)
         depth_png = np.where(depth_png > 65535, 0, depth_png).astype(np.uint16)
         stem = f"{t:06d}"
-        _png(scene_dir / "depth" / f"{stem}.png", depth_png)
+        write_png(scene_dir / "depth" / f"{stem}.png", depth_png)
         if seq.files.rgb(t).is_file():
             with atomic_path(scene_dir / "rgb" / f"{stem}.png") as tmp:
                 Path(tmp).write_bytes(seq.files.rgb(t).read_bytes())
@@ -128,7 +112,7 @@ def _scene(seq, scene_dir, models):
         for k, iid in enumerate(present):
             inst = objects[iid]
             if iid not in obj_ids:
-                obj_ids[iid] = models.obj_id(*_model_of(inst))
+                obj_ids[iid] = models.obj_id(*inst.object_mesh())
             obj_id = obj_ids[iid]
             wfo = inst.world_from_object if inst.world_from_object.ndim == 2 else inst.world_from_object[t]
             centre = np.eye(4)
@@ -141,8 +125,8 @@ def _scene(seq, scene_dir, models):
                                   "px_count_all": int(whole.sum()), "px_count_valid": int((whole & (depth_png > 0)).sum()),
                                   "px_count_visib": int(visible.sum()),
                                   "visib_fract": float(visible.sum() / whole.sum())})
-            _png(scene_dir / "mask" / f"{stem}_{k:06d}.png", whole.astype(np.uint8) * 255)
-            _png(scene_dir / "mask_visib" / f"{stem}_{k:06d}.png", visible.astype(np.uint8) * 255)
+            write_png(scene_dir / "mask" / f"{stem}_{k:06d}.png", whole.astype(np.uint8) * 255)
+            write_png(scene_dir / "mask_visib" / f"{stem}_{k:06d}.png", visible.astype(np.uint8) * 255)
             annotations += 1
     write_json(scene_dir / "scene_camera.json", cameras)
     write_json(scene_dir / "scene_gt.json", gts)

@@ -25,6 +25,7 @@ video_render/<seg>.mp4 (the render's preview). `--append` adds segments to an ex
 and recomputes norm.npy and idx_start.
 """
 import pickle
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -51,9 +52,11 @@ PER_FRAME = ("human_orient", "human_transl", "human_pose", "left_hand_pose", "ri
 
 
 def _resampled(values, fps, rotations=False):
-    """(T, ...) at `fps` -> at FPS; rotations (T, K, 3) axis-angle by slerp, the rest linearly."""
+    """(T, ...) at `fps` -> at FPS; rotations (T, K, 3) axis-angle by slerp, returned (T', 3K);
+    the rest linearly, in their own shape."""
     if abs(fps - FPS) < 1e-9 or len(values) < 2:
-        return np.asarray(values)
+        values = np.asarray(values)
+        return values.reshape(len(values), -1) if rotations else values
     src = np.arange(len(values)) / fps
     dst = np.arange(int(np.floor(src[-1] * FPS + 1e-9)) + 1) / FPS
     if rotations:
@@ -106,11 +109,11 @@ class _Segment:
         pelvis = model.rest_joints(betas)[0].astype(np.float64)
         orient, transl = rigid_reparameterise(w["global_orient"], w["transl"], pelvis, Z_UP_TO_Y_UP[:3, :3],
                                               np.zeros(3))
-        out = {"human_orient": _resampled(orient[:, None], self.fps, rotations=True).reshape(-1, 3),
+        out = {"human_orient": _resampled(orient[:, None], self.fps, rotations=True),
                "human_transl": _resampled(transl, self.fps)}
         for key, width in (("human_pose", 63), ("left_hand_pose", 45), ("right_hand_pose", 45)):
             source = w["body_pose" if key == "human_pose" else key]
-            out[key] = _resampled(source.reshape(len(source), -1, 3), self.fps, rotations=True).reshape(-1, width)
+            out[key] = _resampled(source.reshape(len(source), width // 3, 3), self.fps, rotations=True)
         joints = model.joints(out["human_orient"], out["human_pose"], out["left_hand_pose"], out["right_hand_pose"],
                               out["human_transl"], betas=betas)
         out["human_joints"] = joints[:, list(JOINTS)].astype(np.float64)
@@ -123,6 +126,7 @@ class _Segment:
             notes.append(f"resampled from {self.fps:g} fps")
         return out, notes
 
+    @cached_property
     def object_poses(self):
         """{name: (T30, 4, 4) y-up world-from-object} of the rigid objects."""
         out = {}
@@ -289,7 +293,7 @@ def export_trumans(root, out_dir, append=False, progress=True):
         raise InputError(f"segment(s) {clash} are in the release already", file=out_dir / "seg_name.npy")
     scene_names = _scene_names(segments, [] if previous is None else [str(s) for s in previous["scene_list"]])
     scene_list = sorted(set(scene_names.values()) | ({str(s) for s in previous["scene_list"]} if previous else set()))
-    object_names = {name for seg in segments for name in seg.object_poses()}
+    object_names = {name for seg in segments for name in seg.object_poses}
     object_list = sorted(object_names | ({str(o) for o in previous["object_list"]} if previous else set()))
     if len(object_list) > MAX_OBJECTS:
         raise InputError(f"{len(object_list)} rigid objects: the release's object_flag has {MAX_OBJECTS} columns",
@@ -300,7 +304,7 @@ def export_trumans(root, out_dir, append=False, progress=True):
                           disable=not progress):
         human, notes = seg.human()
         count = len(human["human_orient"])
-        poses = seg.object_poses()
+        poses = seg.object_poses
         if len(poses) > SLOTS:
             raise InputError(f"{len(poses)} rigid objects in one segment: the release has {SLOTS} slots",
                              file=seg.rendered.files.meta_json)
@@ -314,10 +318,11 @@ def export_trumans(root, out_dir, append=False, progress=True):
         rows["seg_name"].append(np.full(count, name))
         rows["frame_id"].append(np.arange(count))
         rows["scene_flag"].append(np.full(count, scene_list.index(scene_names[seg.scene_key()])))
-        rows["action_label"].append(seg.actions(count))
+        actions = seg.actions(count)
+        rows["action_label"].append(actions)
         rows["object_flag"].append(flags)
         rows["object_mat"].append(mats)
-        _segment_files(seg, name, out_dir, human, poses, count)
+        _segment_files(seg, name, out_dir, human, poses, actions)
         report["segments"][name] = {"folder": str(seg.rendered.root.relative_to(root)) or ".", "frames": count,
                                     "body_differs": notes}
     arrays = {key: np.concatenate(value) for key, value in rows.items()}
@@ -367,12 +372,12 @@ def _write_arrays(out_dir, arrays, scene_list, object_list):
     _object_npy(out_dir / "norm.npy", {f"{(WINDOW, 3)}": norm})
 
 
-def _segment_files(seg, name, out_dir, human, poses, count):
+def _segment_files(seg, name, out_dir, human, poses, labels):
     """Object_pose, Actions, smplx_result{,_in_cam} and the video of one segment."""
+    count = len(labels)
     _object_npy(out_dir / "Object_all" / "Object_pose" / f"{name}.npy",
                 {obj: {"location": pose[:count, :3, 3], "rotation": Rotation.from_matrix(pose[:count, :3, :3]).as_euler("xyz")}
                  for obj, pose in poses.items()})
-    labels = seg.actions(count)
     lines = []
     for k, action in enumerate(TRUMANS_ACTIONS):
         on = np.flatnonzero(np.diff(np.concatenate([[0], labels[:, k] > 0, [0]]).astype(int)))
@@ -414,16 +419,12 @@ def _object_files(segments, out_dir):
     """Object_all/Object_mesh/<name>.obj (object space, y-up) and the trainer's point sets."""
     import trimesh
 
-    from scenes.engines.mitsuba_runtime import concatenate_meshes
-
     for seg in segments:
         for inst in seg.assembler.instances:
             if inst.kind != "rigid":
                 continue
-            ofp = inst.object_from_part if inst.object_from_part.ndim == 3 else inst.object_from_part[0]
-            vertices, faces, _ = concatenate_meshes([(p.vertices @ ofp[k][:3, :3].T + ofp[k][:3, 3], p.faces)
-                                                     for k, p in enumerate(inst.parts)])
-            vertices = np.asarray(vertices, np.float64) @ Z_UP_TO_Y_UP[:3, :3].T
+            vertices, faces = inst.object_mesh()
+            vertices = vertices @ Z_UP_TO_Y_UP[:3, :3].T
             _obj(out_dir / "Object_all" / "Object_mesh" / f"{inst.name}.obj", vertices, faces)
             points, _ = trimesh.sample.sample_surface(trimesh.Trimesh(vertices, faces, process=False),
                                                       POINTS_PER_OBJECT, seed=0)

@@ -18,20 +18,25 @@ import numpy as np
 
 from scenes.errors import InputError
 
-from .layout import SequenceFiles, index_path, sequence_folders
+from .layout import CHANNELS, SequenceFiles, index_path, sequence_folders
 
 # what ds[i] returns by default (those the frame has): fixed shapes per sequence, so PyTorch's
 # default collate batches them
 DEFAULT_FIELDS = ("rgb", "depth", "normal", "instance", "semantic", "part", "contact", "alpha", "flow_fw",
                   "flow_bw", "keypoints_2d", "keypoints_visibility", "smplx", "K", "world_to_camera")
 FIELDS = DEFAULT_FIELDS + ("amodal",)  # amodal: {instance id: (H, W) bool}, as many as the frame has
-_CHANNEL_GROUPS = {  # field -> EXR channels (stacked on the last axis when several)
-    "depth": ("depth.Z",), "distance": ("distance.Z",), "normal": ("normal.X", "normal.Y", "normal.Z"),
-    "instance": ("instance",), "semantic": ("semantic",), "part": ("part",), "contact": ("contact",),
-    "alpha": ("A",), "albedo": ("albedo.R", "albedo.G", "albedo.B"), "flow_fw": ("flow_fw.X", "flow_fw.Y"),
-    "flow_bw": ("flow_bw.X", "flow_bw.Y"), "scene_flow": ("scene_flow.X", "scene_flow.Y", "scene_flow.Z"),
-    "body_vertex": ("body_vertex",), "body_uv": ("body_uv.U", "body_uv.V"), "rgb_linear": ("R", "G", "B"),
-}
+
+
+def _channel_groups():
+    """field -> EXR channels (stacked on the last axis when several), from the layout's table;
+    the float RGB is `rgb_linear` (`rgb` is the sRGB PNG)."""
+    groups = {}
+    for name, (source, _) in CHANNELS.items():
+        groups.setdefault("rgb_linear" if source == "rgb" else source, []).append(name)
+    return groups
+
+
+_CHANNEL_GROUPS = _channel_groups()
 
 
 class RenderedSequence:

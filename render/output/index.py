@@ -24,7 +24,7 @@ import numpy as np
 from scenes.body.smplx_layout import HAND_JOINT_SETS
 from scenes.errors import InputError
 
-from .dataset import RenderedSequence, read_index  # noqa: F401  (read_index: the reading side)
+from .dataset import RenderedSequence
 from .layout import SequenceFiles, index_path, sequence_folders
 
 

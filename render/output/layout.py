@@ -83,6 +83,11 @@ VIEWS_DIR = "views"
 DONE_DIR = ".done"
 
 
+def _under_root(*parts):
+    """A property: that path under the object's root folder."""
+    return property(lambda self: self.root.joinpath(*parts))
+
+
 def frame_stem(t):
     return f"{int(t):06d}"
 
@@ -93,18 +98,18 @@ class SequenceFiles:
     def __init__(self, root):
         self.root = Path(root)
 
-    camera_json = property(lambda self: self.root / "camera.json")
-    labels_json = property(lambda self: self.root / "labels.json")
-    meta_json = property(lambda self: self.root / "meta.json")
-    video = property(lambda self: self.root / "preview.mp4")
-    depth_legend = property(lambda self: self.root / "preview" / "depth_legend.png")
-    exr_dir = property(lambda self: self.root / "exr")
-    annotations = property(lambda self: self.root / ANNOTATIONS_DIR)
-    contact = property(lambda self: self.root / ANNOTATIONS_DIR / CONTACT_FILE)
-    keypoints = property(lambda self: self.root / ANNOTATIONS_DIR / KEYPOINTS_FILE)
-    instances = property(lambda self: self.root / ANNOTATIONS_DIR / "instances.npz")
-    visibility = property(lambda self: self.root / "camera_plan_visibility.json")
-    done = property(lambda self: self.root / DONE_DIR)
+    camera_json = _under_root("camera.json")
+    labels_json = _under_root("labels.json")
+    meta_json = _under_root("meta.json")
+    video = _under_root("preview.mp4")
+    depth_legend = _under_root("preview", "depth_legend.png")
+    exr_dir = _under_root("exr")
+    annotations = _under_root(ANNOTATIONS_DIR)
+    contact = _under_root(ANNOTATIONS_DIR, CONTACT_FILE)
+    keypoints = _under_root(ANNOTATIONS_DIR, KEYPOINTS_FILE)
+    instances = _under_root(ANNOTATIONS_DIR, "instances.npz")
+    visibility = _under_root("camera_plan_visibility.json")
+    done = _under_root(DONE_DIR)
 
     def exr(self, t):
         return self.exr_dir / f"{frame_stem(t)}.exr"
@@ -139,9 +144,7 @@ class SequenceFiles:
     def chunk_markers(self):
         return sorted(self.done.glob("chunk_*.json"))
 
-    @property
-    def prepare_marker(self):
-        return self.done / "prepare.json"
+    prepare_marker = _under_root(DONE_DIR, "prepare.json")
 
 
 class BatchFiles:
@@ -150,10 +153,10 @@ class BatchFiles:
     def __init__(self, root):
         self.root = Path(root)
 
-    log = property(lambda self: self.root / "batch.log")
-    summary = property(lambda self: self.root / "summary.json")
-    failures = property(lambda self: self.root / "failures.json")
-    lock = property(lambda self: self.root / ".hsi-batch.lock")  # one batch per folder (flock)
+    log = _under_root("batch.log")
+    summary = _under_root("summary.json")
+    failures = _under_root("failures.json")
+    lock = _under_root(".hsi-batch.lock")  # one batch per folder (flock)
 
 
 INDEX_FILE = "index.parquet"  # `hsi-render index`: one row per frame of every sequence folder below

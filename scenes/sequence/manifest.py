@@ -49,6 +49,14 @@ class Instance:
             groups.setdefault(motion, []).append(p)
         return list(groups.values())
 
+    def object_mesh(self, t: int = 0):
+        """(vertices (V, 3), faces (F, 3)) of all parts as one mesh in object space at frame t
+        (what exporters write as the object's model)."""
+        ofp = self.object_from_part if self.object_from_part.ndim == 3 else self.object_from_part[t]
+        vertices = [exact_math.transform_points(ofp[p], part.vertices) for p, part in enumerate(self.parts)]
+        offsets = np.cumsum([0] + [len(v) for v in vertices[:-1]])
+        return np.vstack(vertices), np.vstack([part.faces + o for part, o in zip(self.parts, offsets)]).astype(np.int64)
+
     def part_transforms(self, t: int) -> np.ndarray:
         """(P, 4, 4) world-from-part at frame t."""
         w = self.world_from_object if self.world_from_object.ndim == 2 else self.world_from_object[t]
