@@ -250,16 +250,21 @@ keep = cluster.add_node(num_cpus=1)
 lost = cluster.add_node(num_cpus=1)
 cluster.wait_for_nodes()
 out = Path(sys.argv[2])
-def lose_a_node():  # mid-run: after the first chunks are done, before the last
+removed = {}
+def lose_a_busy_node():  # mid-run: the node that just finished a chunk (its sequence's home)
     while len(list(out.glob("*/.done/chunk_*.json"))) < 2:
-        time.sleep(0.1)
-    cluster.remove_node(lost)
-threading.Thread(target=lose_a_node, daemon=True).start()
+        time.sleep(0.05)
+    newest = max(out.glob("*/.done/chunk_*.json"), key=lambda p: p.stat().st_mtime)
+    busy = json.loads(newest.read_text())["node"]
+    victim = next(n for n in (keep, lost) if n.node_id == busy)
+    removed.update(node=busy, markers=len(list(out.glob("*/.done/chunk_*.json"))))
+    cluster.remove_node(victim)
+threading.Thread(target=lose_a_busy_node, daemon=True).start()
 options = BatchOptions(render=RenderSettings(width=32, height=24, spp=1), chunk=2, progress=False)
 summaries = [run_batch(sys.argv[1], out, options, ray_address=cluster.address)]
 if summaries[-1]["failures"]:  # what the README tells users: run the same command again
     summaries.append(run_batch(sys.argv[1], out, options, ray_address=cluster.address))
-print("SUMMARY " + json.dumps(summaries))
+print("SUMMARY " + json.dumps({"summaries": summaries, "removed": removed}))
 cluster.shutdown()
 """
 
@@ -268,10 +273,14 @@ def test_ray_cluster_losing_a_node_mid_run_gives_the_same_bits(dataset, referenc
     """A real multi-node cluster (Ray's cluster_utils: a head and two 1-CPU worker nodes, in a
     loopback-only network namespace); one worker node is removed mid-run. The batch finishes
     (or its rerun does), `check` passes and every ground-truth channel equals the local run."""
-    summaries = _ray_script(RAY_CLUSTER_RUNNER, dataset, tmp_path)
+    report = _ray_script(RAY_CLUSTER_RUNNER, dataset, tmp_path)
+    summaries, removed = report["summaries"], report["removed"]
     assert summaries[-1]["failures"] == 0 and summaries[0]["backend"] == "ray"
     assert sum(s["frames_rendered"] for s in summaries) >= 2 * FRAMES
-    assert len(summaries[0]["per_node"]) == 2  # both worker nodes rendered
+    markers = [json.loads(m.read_text()) for m in tmp_path.glob("*/.done/chunk_*.json")]
+    # a node that was rendering was lost before the batch was done; the other node finished it
+    assert removed and removed["markers"] < len(markers) == 2 * FRAMES // 2
+    assert {m["node"] for m in markers} - {removed["node"]}
     assert check_output(tmp_path)[1] == []
     _assert_same_ground_truth(_channels(reference), _channels(tmp_path))
     _assert_timings_cover_every_frame(tmp_path)

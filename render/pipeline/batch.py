@@ -259,7 +259,7 @@ def run_unit(unit, out_dir, options=None, threads=None):
         else:
             frames, render_s, setup_s, per_pass = _chunk(unit, out_dir, settings)
         write_json(_marker(out_dir, unit), {"unit": asdict(unit), "seconds": time.perf_counter() - t0,
-                                            "timings": per_pass})
+                                            "timings": per_pass, "node": where["node"]})
         return {"unit": asdict(unit), "ok": True, "frames": frames, "render_s": render_s, "setup_s": setup_s,
                 "scene_built": unit.kind == "chunk" and setup_s > 0, "seconds": time.perf_counter() - t0,
                 "cpu_s": time.process_time() - cpu0, **where}
