@@ -148,6 +148,28 @@ class SceneAssembler:
         transforms = {inst.id: inst.part_transforms(t) for inst in self.instances}
         return FrameState(t, transforms, self.body(t))
 
+    def frame_at(self, time: float) -> FrameState:
+        """The world at a time between frames (motion blur's sub-frames), in frame units; an
+        integer time is frame(t), bit for bit. Poses are interpolated (scenes/subframe.py)."""
+        from scenes.subframe import body_params_at
+
+        t0 = int(np.floor(time))
+        alpha = float(time - t0)
+        if alpha == 0.0:
+            return self.frame(t0)
+        if not 0 <= t0 < self.frames - 1:
+            raise IndexError(f"time {time} outside 0..{self.frames - 1}")
+        transforms = {inst.id: inst.part_transforms_between(t0, alpha) for inst in self.instances}
+        body = None
+        if self.sequence.human is not None:
+            params = body_params_at(self.sequence.human.params, t0, alpha, self.sequence.human.use_pca)
+            out = self.body_model.forward(**self._model_kwargs(params))
+            m = self.sequence.human.model_to_world
+            body = BodyState(transform_points(m, out.vertices)[0].astype(np.float32),
+                             transform_points(m, out.joints)[0].astype(np.float32),
+                             transform_vectors(m, out.normals)[0].astype(np.float32))
+        return FrameState(t0, transforms, body)
+
     def world_parts(self, t: int):
         """Yield (instance, part, world vertices (V, 3)) at frame t — for exporters and tests."""
         for inst in self.instances:

@@ -2,21 +2,38 @@
 
 Shared by camera/ (which plans them) and render/ (which renders through them).
 """
+import dataclasses
 import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from scenes import exact_math
+from scenes.lens import Distortion, ThinLens
 
 
 @dataclass
 class PinholeCamera:
-    """K (3, 3); world_to_camera (4, 4), OpenCV axes, world z-up metres."""
+    """K (3, 3); world_to_camera (4, 4), OpenCV axes, world z-up metres; distortion: OpenCV's
+    lens model (scenes/lens.py) between the normalised image plane and K, or None."""
     K: np.ndarray
     world_to_camera: np.ndarray
     width: int
     height: int
+    distortion: Distortion | None = None
+    lens: ThinLens | None = None    # depth of field; None: a pinhole (ground truth always is one)
+
+    @property
+    def intrinsics_key(self):
+        """What fixes the pixel -> camera-ray mapping (caches key on it)."""
+        return (self.K.tobytes(), self.width, self.height, self.distortion)
+
+    def moved(self, world_to_camera):
+        """The same camera model at another pose."""
+        return dataclasses.replace(self, world_to_camera=world_to_camera)
+
+    def with_K(self, K):
+        return dataclasses.replace(self, K=K)
 
     @property
     def camera_to_world(self):
@@ -29,7 +46,7 @@ class PinholeCamera:
     def camera_directions(self):
         """(H*W, 3) float32 unit camera-space directions through the pixel centres, row-major;
         read-only and cached per intrinsics."""
-        return _camera_directions(self.K.tobytes(), self.width, self.height)
+        return _camera_directions(self.K.tobytes(), self.width, self.height, self.distortion)
 
     def pixel_rays(self):
         """Rays through every pixel centre, row-major: origin (3,), directions (H*W, 3) unit
@@ -39,22 +56,35 @@ class PinholeCamera:
         return self.center, d_world, d_cam[:, 2]
 
     def project(self, points):
-        """points (N, 3) world -> pixel coordinates (N, 2) and camera depth z (N,)."""
+        """points (N, 3) world -> pixel coordinates (N, 2) and camera depth z (N,) (through the
+        lens distortion, as cv2.projectPoints)."""
         cam = exact_math.transform_points(self.world_to_camera, points)
-        uvw = exact_math.rows_times(cam, self.K.T)
-        return uvw[:, :2] / uvw[:, 2:3], cam[:, 2]
+        if self.distortion is None:
+            uvw = exact_math.rows_times(cam, self.K.T)
+            return uvw[:, :2] / uvw[:, 2:3], cam[:, 2]
+        xd, yd = self.distortion.distort(cam[:, 0] / cam[:, 2], cam[:, 1] / cam[:, 2])
+        K = self.K
+        return np.stack([K[0, 0] * xd + K[0, 1] * yd + K[0, 2], K[1, 1] * yd + K[1, 2]], axis=1), cam[:, 2]
 
     def to_json(self, frame):
-        return {"frame": int(frame), "K": self.K.tolist(), "world_to_camera": self.world_to_camera.tolist()}
+        out = {"frame": int(frame), "K": self.K.tolist(), "world_to_camera": self.world_to_camera.tolist()}
+        if self.distortion is not None:  # OpenCV's names: cv2 reads dist_coeffs as it is
+            out.update(distortion_model=self.distortion.model, dist_coeffs=list(self.distortion.coeffs))
+        if self.lens is not None:
+            out.update(self.lens.to_json())
+        return out
 
 
 @functools.lru_cache(maxsize=8)
-def _camera_directions(k_bytes, width, height):
+def _camera_directions(k_bytes, width, height, distortion=None):
     """Unit camera-space directions through each pixel centre; fixed per intrinsics, so cached."""
     K = np.frombuffer(k_bytes, np.float64).reshape(3, 3)
     u, v = np.meshgrid(np.arange(width), np.arange(height))
     pix = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], axis=1)
     d_cam = exact_math.rows_times(pix, exact_math.inverse_3x3(K).T)
+    if distortion is not None:  # the distorted pixel's ray: the same undistortion as the RGB sensor's
+        x, y = distortion.undistort(d_cam[:, 0], d_cam[:, 1])
+        d_cam = np.stack([x, y, np.ones_like(x)], axis=1)
     d_cam /= exact_math.norm(d_cam)[:, None]
     d_cam = d_cam.astype(np.float32)  # what the ray caster takes; halves the per-frame rotation
     d_cam.setflags(write=False)
@@ -127,13 +157,38 @@ def load_cameras(path):
             m = np.asarray(f["world_to_camera"], np.float64)
             frame = int(f.get("frame", i))
             check_camera(K, m, w, h, file=path, frame=frame)
-            cams.append(PinholeCamera(K, m, w, h))
+            cams.append(PinholeCamera(K, m, w, h, _distortion_of(f, path, frame), _lens_of(f, path, frame)))
             frames.append(frame)
     except FileNotFoundError:
         raise InputError("camera file not found", file=path) from None
     except (KeyError, ValueError, TypeError, UnicodeDecodeError, IsADirectoryError) as exc:
         raise InputError(f"malformed camera file ({type(exc).__name__}: {exc})", file=path) from None
     return cams, frames
+
+
+def _distortion_of(entry, path, frame):
+    """A camera.json frame's `distortion_model` + `dist_coeffs` (OpenCV's names), or None."""
+    from scenes.errors import InputError
+
+    if "dist_coeffs" not in entry and "distortion_model" not in entry:
+        return None
+    try:
+        return Distortion(str(entry.get("distortion_model", "opencv")), tuple(entry["dist_coeffs"]))
+    except (ValueError, TypeError, KeyError) as exc:
+        raise InputError(f"bad lens distortion ({exc})", file=path, field="dist_coeffs", frame=frame) from None
+
+
+def _lens_of(entry, path, frame):
+    from scenes.errors import InputError
+
+    try:
+        lens = ThinLens.from_json(entry)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"bad thin-lens values ({exc})", file=path, field="focus_distance_m", frame=frame) from None
+    if lens is not None and not (lens.aperture_radius >= 0 and lens.focus_distance > 0):
+        raise InputError("aperture_radius_m must be >= 0 and focus_distance_m > 0", file=path,
+                         field="focus_distance_m", frame=frame)
+    return lens
 
 
 def resized(camera: "PinholeCamera", width, height) -> "PinholeCamera":
@@ -147,7 +202,7 @@ def resized(camera: "PinholeCamera", width, height) -> "PinholeCamera":
     K[1, 1] *= sy
     K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
     K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
-    return PinholeCamera(K, camera.world_to_camera, width, height)
+    return dataclasses.replace(camera, K=K, width=width, height=height)
 
 
 def camera_file_resolution(path):

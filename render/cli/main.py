@@ -12,6 +12,7 @@ from ..output.layout import DEFAULT_PASSES, SequenceFiles
 from ..pathtrace.denoise import DENOISERS, QUALITIES
 from ..pipeline.settings import FILMS, RenderSettings, parse_passes
 from . import values as v
+from .effects_flags import add_effect_options, effects_from_args
 
 EXIT_BAD_INPUT = 2
 EXIT_SIGTERM, EXIT_SIGINT = 143, 130
@@ -61,6 +62,7 @@ def _add_render_options(p, spp=64, res=(640, 480), denoised_spp=DENOISED_SPP):
     p.add_argument("--views", type=v.existing_path, default=None, metavar="FILE.yaml",
                    help="multi-view: adaptive/alternative/fixed/stereo views (else the manifest's `views:`)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_effect_options(p)
 
 
 def settings_from_args(args, passes=None):
@@ -81,6 +83,8 @@ def settings_from_args(args, passes=None):
                           half=args.half, variation=None if args.variation is None else str(args.variation),
                           views=None if args.views is None else str(args.views),
                           amodal_instances=tuple(n.strip() for n in args.amodal.split(",") if n.strip()),
+                          camera_effects=effects_from_args(args),
+                          effects_file=None if args.effects is None else str(args.effects),
                           progress=not args.quiet)
 
 

@@ -4,7 +4,9 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from . import writers
+from scenes.io_utils import atomic_path
+
+from . import isp, writers
 from .layout import SequenceFiles
 from .records import write_record
 
@@ -21,19 +23,37 @@ class FrameWriter:
         self.passes = tuple(output.passes)
         self.half = output.half
         self.exposure = output.exposure
+        self.sensor = getattr(output, "sensor", None)
+        self._falloff = {}  # intrinsics -> vignetting map
         self.depth_range = {Path(k): v for k, v in (depth_range or {}).items()}
         self.timings = timings if timings is not None else []
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="hsi-writer")
         self._pending = []
 
-    def write(self, root, t, rgb, gt):
+    def write(self, root, t, rgb, gt, camera=None, camera_seed=0):
         """Queue frame t's files under the sequence folder `root`; returns the sRGB 8-bit image
-        (or None without RGB) for the preview video."""
+        (or None without RGB) for the preview video. camera, camera_seed: the frame's camera
+        (vignetting) and the sensor noise's seed, for the camera image."""
         rgb8 = writers.encode_srgb8(rgb, self.exposure) if rgb is not None else None
         while len(self._pending) >= self.MAX_PENDING:
             self._pending.pop(0).result()
         self._pending.append(self._pool.submit(self._write_files, SequenceFiles(root), t, rgb, rgb8, gt))
+        if self.sensor is not None and rgb is not None:
+            self._pending.append(self._pool.submit(self._write_camera_image, SequenceFiles(root), t, rgb, camera,
+                                                   camera_seed))
         return rgb8
+
+    def _write_camera_image(self, files, t, rgb, camera, seed):
+        spec = self.sensor
+        falloff = None
+        if spec.vignetting > 0 and camera is not None:
+            key = (camera.intrinsics_key, spec.vignetting)
+            if key not in self._falloff:
+                self._falloff = {key: isp.vignetting(camera, spec.vignetting)}
+            falloff = self._falloff[key]
+        image = isp.camera_image(rgb, spec, self.exposure, seed, falloff)
+        with atomic_path(files.camera_image(t, spec.jpeg_quality is not None)) as tmp:
+            tmp.write_bytes(isp.encode(image, spec.jpeg_quality))
 
     def flush(self):
         """Wait for every queued file; re-raises the first write error."""

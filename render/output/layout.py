@@ -8,6 +8,7 @@ multi-view render: DIR/views/<view>/):
     camera.json labels.json meta.json preview.mp4
     exr/<frame>.exr            every channel of the frame (CHANNELS)
     rgb/<frame>.png            sRGB 8-bit
+    camera/<frame>.jpg         the sensor + ISP image (camera_effects.sensor; .png without JPEG)
     preview/<kind>/<frame>.png depth, instance, contact, flow (PREVIEWS); preview/depth_legend.png
     amodal/<frame>.json        COCO RLE amodal masks (amodal pass)
     instances/<frame>.npz      per-frame instance records, merged into annotations/instances.npz
@@ -116,6 +117,9 @@ class SequenceFiles:
 
     def rgb(self, t):
         return self.root / "rgb" / f"{frame_stem(t)}.png"
+
+    def camera_image(self, t, jpeg=True):
+        return self.root / "camera" / f"{frame_stem(t)}.{'jpg' if jpeg else 'png'}"
 
     def preview(self, kind, t):
         return self.root / "preview" / kind / f"{frame_stem(t)}.png"

@@ -122,6 +122,19 @@ class Denoiser:
         self.last_denoise_s = time.perf_counter() - t0  # what denoising adds to a plain render
         return DenoisedFrame(denoised + emitted, hidden + emitted, guides)
 
+    def sample(self, rgb_scene, spp, seed, view=0):
+        """(noisy beauty with its emitters, guides), not denoised: one of the sub-renders motion
+        blur averages, or a depth-of-field frame (an emitter image rendered apart would be sharp)."""
+        noisy = render_rgb(rgb_scene, spp, seed, view)
+        return noisy, self.guides(rgb_scene, seed, view, spp=min(int(spp), GUIDE_SPP_MAX))
+
+    def denoise_whole(self, noisy, guides, rgb_scene, view=0) -> DenoisedFrame:
+        """Denoise a beauty that keeps its directly visible emitters."""
+        t0 = time.perf_counter()
+        out = self(noisy, guides, rgb_scene, view)
+        self.last_denoise_s = time.perf_counter() - t0
+        return DenoisedFrame(out, noisy, guides)
+
     def emitted(self, rgb_scene, seed, view=0, emitters=None, surroundings=None):
         """The directly visible emitters alone: sampled where they are on RGB variants with a box
         film; spectral variants (whose emitters return spectra) and other films render them with

@@ -19,6 +19,7 @@ from scenes.errors import InputError
 from scenes.engines.mitsuba_runtime import (concatenate_meshes, init_mitsuba, make_mesh, mitsuba_uv,
                                             scalar_transform, set_mesh_vertices, transform_param)
 
+from . import lens_sensor
 from .lights import emitter_dicts
 from .materials import bsdf_for, material_key, textured_body_bsdf
 
@@ -138,7 +139,11 @@ class MitsubaScene:
                       **emitter_dicts(mi, self.sequence),
                       "integrator": {"type": "path", "max_depth": self.max_depth}}
         # One sensor per view (multi-view: every view renders from this one scene and update).
-        scene_dict.update(self._sensor_dicts(list(camera) if isinstance(camera, (list, tuple)) else [camera]))
+        view_cameras = list(camera) if isinstance(camera, (list, tuple)) else [camera]
+        # OpenCV distortion or a thin lens: the Python sensor (render/pathtrace/lens_sensor.py);
+        # otherwise Mitsuba's perspective sensor, as before those existed
+        self.lens = any(c is not None and (c.distortion is not None or c.lens is not None) for c in view_cameras)
+        scene_dict.update(self._lens_sensors(view_cameras) if self.lens else self._sensor_dicts(view_cameras))
         self.scene = mi.load_dict(scene_dict)
         self.params = mi.traverse(self.scene)
         self._sensors = {s.id(): s for s in self.scene.sensors()}
@@ -238,6 +243,25 @@ class MitsubaScene:
             self._intrinsics.append(None)
         return sensors
 
+    def _lens_sensors(self, view_cameras):
+        """Two lens sensors per view (stratified and independent samplers, as _sensor_dicts)."""
+        mi = self.mi
+        lens_sensor.register(mi)
+        sensors = {}
+        self._principal, self._intrinsics = [], []
+        for view, cam in enumerate(view_cameras):
+            for sampler in ("multijitter", "independent"):
+                sensor = mi.load_dict({
+                    "type": lens_sensor.SENSOR_TYPE,
+                    "film": {"type": "hdrfilm", "width": self.width, "height": self.height, "pixel_format": "rgb",
+                             "rfilter": {"type": self.rfilter}},
+                    "sampler": {"type": sampler, "sample_count": 1}})
+                sensor.set_id(_sensor_key(view, sampler))
+                sensors[_sensor_key(view, sampler)] = sensor
+            self._principal.append(None)
+            self._intrinsics.append(None)
+        return sensors
+
     def set_frame(self, frame_state, camera):
         """Stage what moves at this frame (and the camera, or one camera per view); one
         params.update()."""
@@ -260,8 +284,15 @@ class MitsubaScene:
         if (camera.width, camera.height) != (self.width, self.height):
             raise InputError(f"camera is {camera.width}x{camera.height} but the film is {self.width}x{self.height}",
                              field="width")
-        key = (camera.K.tobytes(), camera.width, camera.height)
         sensor = _sensor_key(view)
+        if self.lens:  # any K, principal point and focus per frame; the distortion model per sequence
+            lens = camera.lens
+            for twin in (sensor, _sensor_key(view, "independent")):
+                self._sensors[twin].set_camera(camera.K, camera.camera_to_world, camera.distortion,
+                                               0.0 if lens is None else lens.aperture_radius,
+                                               1.0 if lens is None else lens.focus_distance)
+            return
+        key = (camera.K.tobytes(), camera.width, camera.height)
         if key != self._intrinsics[view]:
             # The principal point is fixed when the scene is built; fov can change per frame.
             fov_x, off_x, off_y = sensor_parameters(camera)

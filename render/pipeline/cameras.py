@@ -18,6 +18,7 @@ from scenes.pinhole import (PinholeCamera, camera_file_resolution, cameras_for_f
                             look_at)
 from scenes.sequence.manifest_schema import ViewSpec
 
+from .effects import needs_neighbours, shake_path, with_lens
 from .settings import DEFAULT_FOV_X
 
 SINGLE_VIEW = "main"  # the name of a single-view render's one view (its files lie in the render's folder)
@@ -44,7 +45,7 @@ def offset_principal(camera, settings):
     K = camera.K.copy()
     K[0, 2] += dx
     K[1, 2] += dy
-    return PinholeCamera(K, camera.world_to_camera, camera.width, camera.height)
+    return camera.with_K(K)
 
 
 def planner_config(settings):
@@ -76,8 +77,9 @@ def settings_for_camera_file(settings, camera_file):
 
 
 def frames_to_plan(settings, frames, frame_count):
-    """The frames that need a camera: flow also projects into the neighbours' cameras."""
-    if not {"flow", "scene_flow"} & set(settings.passes):
+    """The frames that need a camera: flow projects into the neighbours' cameras, and motion
+    blur's sub-frames lie between them."""
+    if not {"flow", "scene_flow"} & set(settings.passes) and not needs_neighbours(settings.camera_effects):
         return list(frames)
     return sorted({u for t in frames for u in (t - 1, t, t + 1) if 0 <= u < frame_count})
 
@@ -115,7 +117,7 @@ def stereo_partner(camera, baseline):
     along the camera's +x."""
     w2c = camera.world_to_camera.copy()
     w2c[0, 3] -= baseline
-    return PinholeCamera(camera.K, w2c, camera.width, camera.height)
+    return camera.moved(w2c)
 
 
 def view_cameras(assembler, settings, views, frames):
@@ -137,13 +139,17 @@ def view_cameras(assembler, settings, views, frames):
                 raise InputError(f"view '{v.name}': a fixed view needs `camera` (a camera.json)", field="views")
             path = Path(v.camera) if Path(v.camera).is_absolute() else assembler.sequence.path.parent / v.camera
             cameras[v.name] = cameras_for_frames(path, frames, (settings.width, settings.height))
+    sequence, effects = assembler.sequence, settings.camera_effects
+    for name in list(cameras):  # shake on each path; a stereo partner follows its shaken left camera
+        cameras[name] = shake_path(cameras[name], effects, sequence.fps, assembler.frames, settings.seed,
+                                   f"{sequence.name}:{name}")
     for v in views:
         if v.type == "stereo":
             if v.of not in cameras:
                 raise InputError(f"view '{v.name}': `of` must name a non-stereo view ({', '.join(cameras)})",
                                  field="views")
             cameras[v.name] = {t: stereo_partner(cam, v.baseline) for t, cam in cameras[v.of].items()}
-    return {v.name: cameras[v.name] for v in views}, plan
+    return {v.name: with_lens(cameras[v.name], effects, assembler) for v in views}, plan
 
 
 def _planned(assembler, settings, views, frames):

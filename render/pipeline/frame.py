@@ -8,13 +8,15 @@ import numpy as np
 from scenes.engines.mitsuba_runtime import init_mitsuba
 from scenes.errors import InputError
 
-from ..pathtrace.denoise import Denoiser
+from ..pathtrace.denoise import Denoiser, Guides
 from ..pathtrace.emission import emitter_pixels
+from ..pathtrace.motion_blur import average, split_spp, subframe_seed, subframe_times
 from ..pathtrace.rgb import frame_seed, render_rgb
 from ..pathtrace.scene import MitsubaScene
 from ..truth import motion
 from ..truth.instances import InstanceRecorder
 from ..truth.passes import cast_ground_truth
+from .effects import camera_between
 
 
 @dataclass
@@ -57,6 +59,12 @@ class FrameRenderer:
         self.motion = self._flow or "amodal" in passes
         if self.motion:
             self.ray_scenes.keep_frames(3)  # t-1, t, t+1: one dynamic-scene update per frame in order
+        effects = settings.camera_effects
+        self.blur = None if effects is None else effects.motion_blur
+        # a thin lens blurs emitters too: they stay in the image the denoiser sees
+        self._emitters_apart = effects is None or effects.depth_of_field is None
+        self._blurred = (None, {})  # (frame, {view: image or DenoisedFrame}): every view's, rendered at view 0
+        self._frame_cameras = []
         self._amodal_static = {}
         self._recorder = None
         if "amodal" in passes:
@@ -86,6 +94,7 @@ class FrameRenderer:
         view), each view renders its sensor."""
         s = self.settings
         t0 = time.perf_counter()
+        self._frame_cameras = list(frame_cameras) if frame_cameras is not None else [camera]
         state = self.assembler.frame(t)
         body = state.body
         self.ray_scenes.set_frame(t, None if body is None else body.vertices, state.part_transforms)
@@ -128,15 +137,50 @@ class FrameRenderer:
         """The frame's RGB (denoised unless --denoise none); noisy and guides into gt on request."""
         s = self.settings
         seed = frame_seed(self.assembler.sequence.name, t, s.seed)
-        if self.denoiser.kind == "none":
+        if self.blur is not None:
+            if self._blurred[0] != t:
+                self._blurred = (t, self._render_over_shutter(t, seed))
+            frame = self._blurred[1][view]
+            if self.denoiser.kind == "none":
+                return frame
+        elif self.denoiser.kind == "none":
             return render_rgb(self.rgb_scene, s.spp, seed, view)
-        frame = self.denoiser.render(self.rgb_scene, s.spp, seed, view, emitter_pixels(gt))
+        elif self._emitters_apart:
+            frame = self.denoiser.render(self.rgb_scene, s.spp, seed, view, emitter_pixels(gt))
+        else:
+            frame = self.denoiser.denoise_whole(*self.denoiser.sample(self.rgb_scene, s.spp, seed, view),
+                                                self.rgb_scene, view)
         if "noisy" in s.passes:
             gt.noisy = frame.noisy
         if "guides" in s.passes:
             gt.guide_albedo, gt.guide_normal = frame.guides.albedo, frame.guides.normal
         self.timings.denoise.append(self.denoiser.last_denoise_s)
         return frame.rgb
+
+    def _render_over_shutter(self, t, seed):
+        """{view: RGB (or DenoisedFrame)} of frame t, motion-blurred: every view rendered at
+        each sub-frame time (one scene update per sub-frame; a stereo pair shares the shutter),
+        averaged with equal weights, then denoised (render/pathtrace/motion_blur.py)."""
+        s, blur, scene = self.settings, self.blur, self.rgb_scene
+        views = list(range(len(self._frame_cameras)))
+        noisy, guides = {v: [] for v in views}, {v: [] for v in views}
+        times = subframe_times(t, blur.shutter, blur.samples, self.assembler.frames)
+        for k, (when, spp) in enumerate(zip(times, split_spp(s.spp, blur.samples))):
+            cameras = [camera_between(self._cameras_of_view.get(v), when, self._frame_cameras[v]) for v in views]
+            scene.set_frame(self.assembler.frame_at(when), cameras if len(cameras) > 1 else cameras[0])
+            for v in views:
+                if self.denoiser.kind == "none":
+                    noisy[v].append(render_rgb(scene, spp, subframe_seed(seed, k), v))
+                else:
+                    image, guide = self.denoiser.sample(scene, spp, subframe_seed(seed, k), v)
+                    noisy[v].append(image)
+                    guides[v].append(guide)
+        self._rgb_frame = None  # the scene is at the last sub-frame now, not at t
+        if self.denoiser.kind == "none":
+            return {v: average(noisy[v]) for v in views}
+        return {v: self.denoiser.denoise_whole(
+            average(noisy[v]), Guides(average([g.albedo for g in guides[v]]), average([g.normal for g in guides[v]])),
+            scene, v) for v in views}
 
     def _motion_passes(self, t, camera, gt, vertex_contact, cameras):
         """Flow (both directions), scene flow, body correspondences, amodal masks and the

@@ -20,13 +20,18 @@ from scenes.sequence.variation import load_variation_file, vary
 
 from ..output import writers
 from ..output.frame_writer import FrameWriter
+from ..output.isp import camera_seed
 from ..output.layout import SequenceFiles, view_root
 from ..output.records import merge_instance_records
 from ..pathtrace.denoise import Denoiser
+from ..pathtrace.rgb import frame_seed
 from ..pathtrace.spp_pilot import choose_spp
 from ..truth.depth_range import sequence_depth_range
 from .cameras import (fixed_camera, frames_to_plan, load_views, offset_principal, plan_cameras, settings_for_camera_file,
                       single_view, view_cameras)
+from .effects import describe as describe_effects
+from .effects import resolve as resolve_effects
+from .effects import with_lens
 from .frame import FrameRenderer
 from .settings import RenderSettings, film_meta, with_camera_draw
 
@@ -57,14 +62,22 @@ def load_varied(source, settings, assembler=None):
     settings with the draw's camera. A sequence its caller varied already is taken as it is."""
     sequence = assembler.sequence if assembler is not None else load_sequence(source)
     if sequence.variation_drawn is not None:
-        return assembler or SceneAssembler(sequence), with_camera_draw(settings, sequence.variation_drawn), \
-            sequence.variation_drawn
+        drawn = sequence.variation_drawn
+        return assembler or SceneAssembler(sequence), _with_effects(with_camera_draw(settings, drawn), sequence, drawn), \
+            drawn
     spec = load_variation_file(settings.variation) if settings.variation is not None else sequence.manifest.variation
     varied, drawn = vary(sequence, spec, settings.seed)
     if drawn is None:
-        return assembler or SceneAssembler(sequence), settings, None
+        return assembler or SceneAssembler(sequence), _with_effects(settings, sequence, None), None
     body_model = assembler.body_model if assembler is not None else None  # loaded once
-    return SceneAssembler(varied, body_model=body_model), with_camera_draw(settings, drawn), drawn
+    return SceneAssembler(varied, body_model=body_model), _with_effects(with_camera_draw(settings, drawn), sequence,
+                                                                       drawn), drawn
+
+
+def _with_effects(settings, sequence, drawn):
+    """The settings with the sequence's camera effects resolved (render/pipeline/effects.py)."""
+    effects = resolve_effects(sequence.manifest.camera_effects, settings.effects_file, settings.camera_effects, drawn)
+    return replace(settings, camera_effects=effects, effects_file=None)
 
 
 def prepare_sequence(source, out_dir, settings, frames=None, camera_file=None, assembler=None, annotate=True,
@@ -136,7 +149,10 @@ def _write_sequence_files(prepared, out_dir):
         cameras = prepared.cameras[view.name]
         if prepared.multi_view:
             write_json(files.labels_json, labels)
-        write_json(files.camera_json, cameras_json({t: cameras[t] for t in prepared.frames}))
+        content = cameras_json({t: cameras[t] for t in prepared.frames})
+        if prepared.settings.camera_effects is not None:  # what made these cameras (and the RGB)
+            content["camera_effects"] = describe_effects(prepared.settings.camera_effects, prepared.settings.spp)
+        write_json(files.camera_json, content)
         if "depth" in prepared.settings.passes:
             rays = prepared.assembler.ray_scenes(prepared.settings.variant)
             prepared.depth_range[view.name] = sequence_depth_range(rays, cameras)
@@ -158,6 +174,7 @@ def sequence_meta(prepared, timings=None, **extra):
         "passes": list(s.passes), "frames": [frames[0], frames[-1]] if frames else [],
         **extra, "timings": timings, "denoise": Denoiser.of(s.path_tracing).describe(),
         "variation_drawn": prepared.drawn, "spp_auto": prepared.spp_auto,
+        "camera_effects": describe_effects(s.camera_effects, s.spp),
         "rgb_reproducibility": RGB_REPRODUCIBILITY,
     }
 
@@ -216,7 +233,8 @@ def render_views(prepared, out_dir, contacts=None, frames=None):
             rgb, gt = renderer.render(t, frame_cameras[view], None if contacts is None else contacts[t], view=view,
                                       frame_cameras=frame_cameras)
             per_view_rgb[name].append(renderer.timings.rgb[-1])
-            rgb8 = writer.write(roots[name], t, rgb, gt)
+            rgb8 = writer.write(roots[name], t, rgb, gt, frame_cameras[view],
+                                camera_seed(frame_seed(prepared.assembler.sequence.name, t, s.seed), view))
             if rgb8 is not None and s.video:
                 video[name].append(rgb8)
     writer.close()
@@ -263,6 +281,7 @@ def render_preview(seq_path, frame, out_png, settings: RenderSettings, camera_fi
         camera = plan_cameras(assembler, settings, camera_file, [frame])[0][frame]
     else:
         camera = offset_principal(fixed_camera(assembler, settings.width, settings.height, settings.fov_x), settings)
+    camera = with_lens({frame: camera}, settings.camera_effects, assembler)[frame]  # a still: no shake
     renderer = FrameRenderer(assembler, replace(settings, passes=("rgb",)))
     rgb, _ = renderer.render(frame, camera)
     writers.write_png(out_png, writers.encode_srgb8(rgb, settings.exposure), compress_level=6)

@@ -37,6 +37,7 @@ class Output:
     passes: tuple
     half: bool
     exposure: float
+    sensor: object = None   # camera_effects.sensor (SensorSpec): the camera image beside the linear one
 
 
 @dataclass
@@ -65,6 +66,10 @@ class RenderSettings:
     amodal_instances: tuple = ()      # static instances (names) that get amodal masks too
     # scene
     variation: str | None = None      # a variation YAML for every sequence (else the manifest's block)
+    # real-camera effects (render/pipeline/effects.py): the CLI flags' (a CameraEffectsSpec), over
+    # the manifest's and an --effects file's; resolved per sequence by load_varied
+    camera_effects: object = None
+    effects_file: str | None = None
     # output
     exposure: float = 0.0
     half: bool = False                # half floats for RGB, normals, flow (depth float32, ids uint32)
@@ -78,7 +83,8 @@ class RenderSettings:
 
     @property
     def output(self) -> Output:
-        return Output(tuple(self.passes), self.half, self.exposure)
+        effects = self.camera_effects
+        return Output(tuple(self.passes), self.half, self.exposure, None if effects is None else effects.sensor)
 
     @property
     def denoised(self):

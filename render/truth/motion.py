@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenes import exact_math
+from scenes.lens import drjit_ops
 
 BACKGROUND, VISIBLE, OCCLUDED, OUTSIDE = 0, 1, 2, 3  # flow_*_valid codes ("0: no flow here")
 # A carried point counts as occluded when something lies nearer than this along the ray from the
@@ -76,8 +77,13 @@ def flow_to(rays, hits: Hits, camera, t, t_other, camera_other, occlusion=True, 
     E = camera_other.world_to_camera
     xc = [op(E[r, 0]) * moved[0] + op(E[r, 1]) * moved[1] + op(E[r, 2]) * moved[2] + op(E[r, 3]) for r in range(3)]
     K = camera_other.K
-    px = (op(K[0, 0]) * xc[0] + op(K[0, 1]) * xc[1]) / xc[2] + op(K[0, 2])
-    py = op(K[1, 1]) * xc[1] / xc[2] + op(K[1, 2])
+    if camera_other.distortion is None:
+        px = (op(K[0, 0]) * xc[0] + op(K[0, 1]) * xc[1]) / xc[2] + op(K[0, 2])
+        py = op(K[1, 1]) * xc[1] / xc[2] + op(K[1, 2])
+    else:  # into the neighbour's distorted pixels, by the lens model its rays came from
+        xd, yd = camera_other.distortion.distort(xc[0] / xc[2], xc[1] / xc[2], drjit_ops())
+        px = op(K[0, 0]) * xd + op(K[0, 1]) * yd + op(K[0, 2])
+        py = op(K[1, 1]) * yd + op(K[1, 2])
     index = dr.arange(mi.UInt32, h * w)
     x0, y0 = mi.Float(index % w), mi.Float(index // w)
     hit = dev["valid"]

@@ -217,7 +217,7 @@ class RayScenes:
         alignment varies), and each change recompiles the kernel (~200 ms)."""
         import drjit as dr
 
-        key = (camera.K.tobytes(), camera.width, camera.height)
+        key = camera.intrinsics_key
         if key not in self._directions:
             dirs = camera.camera_directions()
             arrays = [self.mi.Float(np.array(dirs[:, k], np.float32)) for k in range(3)]

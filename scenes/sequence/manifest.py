@@ -63,6 +63,22 @@ class Instance:
         o = self.object_from_part if self.object_from_part.ndim == 3 else self.object_from_part[t]
         return exact_math.matmul(w, o)
 
+    def part_transforms_between(self, t0: int, alpha: float) -> np.ndarray:
+        """(P, 4, 4) world-from-part at time t0 + alpha (0 < alpha < 1): the object's pose and
+        each part's pose on it screw-interpolated apart (a revolute link on a moving base
+        still swings about its hinge), then composed."""
+        from scenes.subframe import screw_interpolate
+
+        def between(track, rest_ndim):
+            if track.ndim == rest_ndim:
+                return track
+            a, b = track[t0], track[min(t0 + 1, len(track) - 1)]
+            if rest_ndim == 2:
+                return screw_interpolate(a, b, alpha)
+            return np.stack([screw_interpolate(a[p], b[p], alpha) for p in range(len(a))])
+
+        return exact_math.matmul(between(self.world_from_object, 2), between(self.object_from_part, 3))
+
 
 @dataclass
 class Human:

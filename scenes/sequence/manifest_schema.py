@@ -139,6 +139,98 @@ class CameraVariation(_Ranges):
     radius: Range | None = None          # B.7 ring radius (m), default 2.0
 
 
+class MotionBlurSpec(_Strict):
+    """A shutter open for `shutter` of the frame interval (0.5 = 180 degrees), centred on the
+    frame's instant, sampled at `samples` sub-frame times (odd: one is the instant)."""
+    shutter: float = Field(0.5, gt=0, le=1)
+    samples: int = Field(7, ge=3, le=63)
+
+    @field_validator("samples")
+    @classmethod
+    def _odd(cls, value):
+        if value % 2 == 0:
+            raise ValueError(f"samples must be odd (one sub-frame on the frame's instant), got {value}")
+        return value
+
+
+class DepthOfFieldSpec(_Strict):
+    """A thin lens: its aperture by f-number (with the sensor width that gives the focal length
+    in metres from K) or radius; focus a planar distance (m) or hand | body | <instance name>."""
+    f_number: float | None = Field(None, gt=0)
+    aperture_radius_m: float | None = Field(None, ge=0)
+    sensor_width_mm: float = Field(36.0, gt=0)
+    focus: float | str = "hand"
+
+    @field_validator("aperture_radius_m")
+    @classmethod
+    def _one_aperture(cls, value, info):
+        if value is not None and info.data.get("f_number") is not None:
+            raise ValueError("give f_number or aperture_radius_m, not both")
+        return value
+
+
+class DistortionSpec(_Strict):
+    """OpenCV's lens models and coefficient order (scenes/lens.py)."""
+    model: Literal["opencv", "fisheye"] = "opencv"
+    coeffs: list[float]
+
+
+class SensorSpec(_Strict):
+    """The camera image beside the linear one (render/output/isp.py): electrons = radiance x
+    photon_scale x exposure, Poisson shot noise, gain = iso / 100 (DN per electron), Gaussian
+    read noise (electrons), white balance, vignetting, tone curve, JPEG."""
+    photon_scale: float = Field(4000.0, gt=0)   # electrons per unit linear radiance at the full exposure
+    iso: float = Field(100.0, gt=0)
+    read_noise: float = Field(2.0, ge=0)        # electrons RMS
+    full_well: float = Field(20000.0, gt=0)     # DN that map to white (1.0) before the tone curve
+    white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    vignetting: float = Field(0.0, ge=0, le=1)  # 0: none; 1: the full cos^4 fall-off
+    tone: Literal["srgb", "filmic"] = "srgb"
+    jpeg_quality: int | None = Field(90, ge=1, le=100)  # None: a PNG
+
+
+class ShakeSpec(_Strict):
+    """Hand-held jitter on top of the planned path: RMS rotation (degrees, per axis) and
+    translation (cm, per axis), band-limited to band_hz."""
+    rotation_deg: float = Field(0.3, ge=0)
+    translation_cm: float = Field(0.5, ge=0)
+    band_hz: tuple[float, float] = (0.5, 4.0)
+
+    @field_validator("band_hz")
+    @classmethod
+    def _band(cls, value):
+        if not 0 < value[0] < value[1]:
+            raise ValueError(f"band_hz must be 0 < low < high, got {list(value)}")
+        return value
+
+
+class CameraEffectsSpec(_Strict):
+    """Real-camera effects, each off unless given (render/pipeline/effects.py)."""
+    motion_blur: MotionBlurSpec | None = None
+    depth_of_field: DepthOfFieldSpec | None = None
+    distortion: DistortionSpec | None = None
+    sensor: SensorSpec | None = None
+    shake: ShakeSpec | None = None
+
+
+class EffectsVariation(_Ranges):
+    """Ranges drawn per sequence for the camera effects; a drawn effect is switched on (with
+    the manifest's other values for it, or the defaults)."""
+    shutter: Range | None = None
+    f_number: Range | None = None
+    focus_m: Range | None = None
+    k1: Range | None = None
+    k2: Range | None = None
+    p1: Range | None = None
+    p2: Range | None = None
+    k3: Range | None = None
+    iso: Range | None = None
+    read_noise: Range | None = None
+    jpeg_quality: Range | None = None
+    shake_rotation_deg: Range | None = None
+    shake_translation_cm: Range | None = None
+
+
 class LightingVariation(_Strict):
     envmaps: EnvmapVariation | None = None
     lights: LightVariation | None = None
@@ -150,6 +242,7 @@ class VariationSpec(_Strict):
     lighting: LightingVariation | None = None
     materials: list[MaterialVariation] = []
     camera: CameraVariation | None = None
+    camera_effects: EffectsVariation | None = None
 
 
 class ViewSpec(_Strict):
@@ -185,6 +278,7 @@ class SequenceManifest(_Strict):
     lights: list[LightSpec] = []
     variation: VariationSpec | None = None
     views: list[ViewSpec] = []
+    camera_effects: CameraEffectsSpec | None = None
 
     @field_validator("name")
     @classmethod

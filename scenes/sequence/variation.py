@@ -91,7 +91,7 @@ def manifest_light_name(index):
 
 
 def draw(spec, sequence, seed, root):
-    """The drawn values (JSON-able), in a fixed order: camera, lighting, materials."""
+    """The drawn values (JSON-able), in a fixed order: camera, lighting, materials, camera effects."""
     rng = _rng(sequence.manifest.name, seed)
     drawn = {"seed": int(seed), "sequence": sequence.manifest.name}
     if spec.camera is not None:
@@ -103,6 +103,9 @@ def draw(spec, sequence, seed, root):
         materials.update(_draw_materials(m, k, sequence, rng, root))
     if materials:
         drawn["materials"] = materials
+    if spec.camera_effects is not None:  # last: adding it leaves the other draws as they were
+        drawn["camera_effects"] = {name: _uniform(rng, bounds) for name, bounds in spec.camera_effects
+                                   if bounds is not None}
     return drawn
 
 

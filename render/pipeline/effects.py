@@ -1,0 +1,212 @@
+"""Real-camera effects of a sequence: which are on (the manifest's `camera_effects:`, then
+`--effects FILE.yaml`, then the CLI flags, then a variation's draw), and what they do to the
+cameras: shake on the planned path, OpenCV lens distortion and the thin lens (autofocus per
+frame) on every camera, and the camera between frames for motion blur's sub-frames.
+
+Ground truth stays the sharp pinhole's at each frame's instant, through the same distorted
+pixel -> ray mapping as the RGB (README, "Camera effects").
+"""
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from camera.shake import Shake, shaken
+from scenes.errors import InputError
+from scenes.lens import Distortion, ThinLens
+from scenes.sequence.manifest_schema import (CameraEffectsSpec, DepthOfFieldSpec, DistortionSpec, MotionBlurSpec,
+                                             SensorSpec, ShakeSpec)
+from scenes.subframe import screw_interpolate
+
+LEFT_WRIST, RIGHT_WRIST, PELVIS = 20, 21, 0  # SMPL-X joints autofocus aims at
+MIN_FOCUS_M = 0.05
+# A drawn value -> (effect, field): a variation's `camera_effects` ranges
+DRAWN_FIELDS = {"shutter": ("motion_blur", "shutter"), "f_number": ("depth_of_field", "f_number"),
+                "focus_m": ("depth_of_field", "focus"), "iso": ("sensor", "iso"),
+                "read_noise": ("sensor", "read_noise"), "jpeg_quality": ("sensor", "jpeg_quality"),
+                "shake_rotation_deg": ("shake", "rotation_deg"),
+                "shake_translation_cm": ("shake", "translation_cm")}
+DISTORTION_DRAWN = ("k1", "k2", "p1", "p2", "k3")
+SPECS = {"motion_blur": MotionBlurSpec, "depth_of_field": DepthOfFieldSpec, "distortion": DistortionSpec,
+         "sensor": SensorSpec, "shake": ShakeSpec}
+
+
+def load_effects_file(path):
+    """--effects FILE.yaml -> CameraEffectsSpec (errors name the file and field)."""
+    import yaml
+    from pydantic import ValidationError
+
+    from scenes.sequence.manifest import field_path
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise InputError(f"cannot read the camera-effects file ({type(exc).__name__})", file=path) from None
+    try:
+        return CameraEffectsSpec.model_validate((data or {}).get("camera_effects", data or {}))
+    except (ValidationError, AttributeError) as exc:
+        first = exc.errors()[0] if isinstance(exc, ValidationError) else {"msg": str(exc), "loc": ()}
+        raise InputError(first["msg"], file=path, field=field_path(("camera_effects", *first["loc"]))) from None
+
+
+def merged(base, override):
+    """Effects of `base` with those `override` sets replaced field by field (None: unchanged)."""
+    if override is None:
+        return base
+    out = {} if base is None else base.model_dump()
+    for name, spec in override:
+        if spec is not None:
+            out[name] = {**(out.get(name) or {}), **spec.model_dump(exclude_unset=True)}
+    return CameraEffectsSpec.model_validate(out)
+
+
+def with_draw(effects, drawn):
+    """A variation's `camera_effects` draw applied: each drawn value switches its effect on."""
+    values = (drawn or {}).get("camera_effects")
+    if not values:
+        return effects
+    out = {} if effects is None else effects.model_dump()
+    for key, value in values.items():
+        if key in DISTORTION_DRAWN:
+            dist = out.get("distortion") or {"model": "opencv", "coeffs": [0.0] * 5}
+            coeffs = list(dist["coeffs"]) + [0.0] * (5 - len(dist["coeffs"]))
+            coeffs[DISTORTION_DRAWN.index(key)] = value
+            out["distortion"] = {**dist, "coeffs": coeffs}
+            continue
+        effect, field = DRAWN_FIELDS[key]
+        out[effect] = {**(out.get(effect) or {}), field: int(round(value)) if field == "jpeg_quality" else value}
+    try:
+        return CameraEffectsSpec.model_validate(out)
+    except Exception as exc:
+        raise InputError(f"the drawn camera effects are invalid ({exc})", field="variation.camera_effects") from None
+
+
+def resolve(manifest_effects, effects_file=None, flags=None, drawn=None):
+    """The sequence's effects: manifest, then --effects FILE, then CLI flags, then the draw."""
+    effects = merged(manifest_effects, load_effects_file(effects_file) if effects_file else None)
+    effects = merged(effects, flags)
+    effects = with_draw(effects, drawn)
+    if effects is not None and not any(spec is not None for _, spec in effects):
+        return None
+    return effects
+
+
+def needs_neighbours(effects):
+    """Motion blur reads the cameras of t - 1 and t + 1 (the camera between frames)."""
+    return effects is not None and effects.motion_blur is not None
+
+
+def shake_path(cameras, effects, fps, frame_count, seed, view_name):
+    """A view's {frame: camera} with the shake on (unchanged without it)."""
+    if effects is None or effects.shake is None:
+        return cameras
+    return shaken(cameras, Shake(effects.shake, fps, frame_count, seed, view_name))
+
+
+def with_lens(cameras, effects, assembler):
+    """{frame: camera} with the lens distortion and the thin lens (focused per frame) attached."""
+    if effects is None or (effects.distortion is None and effects.depth_of_field is None):
+        return cameras
+    distortion = None
+    if effects.distortion is not None:
+        try:
+            distortion = Distortion(effects.distortion.model, tuple(effects.distortion.coeffs))
+        except ValueError as exc:
+            raise InputError(str(exc), field="camera_effects.distortion.coeffs") from None
+    dof = effects.depth_of_field
+    focus = _focus_distances(cameras, dof, assembler) if dof is not None else {}
+    out = {}
+    for t, cam in cameras.items():
+        lens = ThinLens(aperture_radius(dof, cam), focus[t]) if dof is not None else None
+        out[t] = dataclasses.replace(cam, distortion=distortion, lens=lens)
+    return out
+
+
+def aperture_radius(dof, camera):
+    """Metres: given, or focal length / (2 N), the focal length from fx and the sensor width."""
+    if dof.aperture_radius_m is not None:
+        return float(dof.aperture_radius_m)
+    if dof.f_number is None:
+        raise InputError("depth of field needs f_number or aperture_radius_m", field="camera_effects.depth_of_field")
+    focal_m = camera.K[0, 0] * dof.sensor_width_mm / 1000.0 / camera.width
+    return float(focal_m / (2 * dof.f_number))
+
+
+def _focus_distances(cameras, dof, assembler):
+    """{frame: planar focus distance (m)}: fixed, or the target's camera-z at each frame."""
+    frames = sorted(cameras)
+    focus = dof.focus
+    if not isinstance(focus, str):
+        if not focus > 0:
+            raise InputError(f"focus distance must be positive, got {focus}", field="camera_effects.depth_of_field.focus")
+        return {t: float(focus) for t in frames}
+    if focus in ("hand", "body"):
+        if assembler.sequence.human is None:
+            raise InputError(f"focus: {focus} needs a human in the sequence", field="camera_effects.depth_of_field.focus")
+        joints = assembler.body_joints(frames).astype(np.float64)
+        targets = {t: joints[i][[LEFT_WRIST, RIGHT_WRIST] if focus == "hand" else [PELVIS]]
+                   for i, t in enumerate(frames)}
+    else:
+        try:
+            inst = assembler.instance(focus)
+        except KeyError:
+            known = ", ".join(["hand", "body", *(i.name for i in assembler.instances)])
+            raise InputError(f"focus '{focus}' is no instance (choose a distance or one of: {known})",
+                             field="camera_effects.depth_of_field.focus") from None
+        targets = {t: _instance_centre(inst, t)[None] for t in frames}
+    out = {}
+    for t in frames:
+        _, z = cameras[t].project(targets[t])
+        z = z[z > MIN_FOCUS_M]
+        out[t] = float(z.min()) if len(z) else MIN_FOCUS_M  # hand: the nearer wrist
+    return out
+
+
+def _instance_centre(inst, t):
+    from scenes.conventions import transform_points
+
+    pts = np.vstack([transform_points(m, p.vertices) for p, m in zip(inst.parts, inst.part_transforms(t))])
+    return (pts.min(0) + pts.max(0)) / 2
+
+
+def camera_between(cameras, time, fallback=None):
+    """The camera at a fractional frame time: the pose screw-interpolated between the frames'
+    cameras, K and focus linearly; clamped to the frames there are."""
+    known = sorted(cameras) if cameras else []
+    if not known:
+        return fallback
+    time = min(max(time, known[0]), known[-1])
+    t0 = int(np.floor(time))
+    alpha = time - t0
+    if t0 not in cameras:
+        return cameras[min(known, key=lambda t: abs(t - time))]
+    a = cameras[t0]
+    if alpha == 0 or t0 + 1 not in cameras:
+        return a
+    b = cameras[t0 + 1]
+    from scenes import exact_math
+
+    c2w = screw_interpolate(a.camera_to_world, b.camera_to_world, alpha)
+    lens = a.lens if a.lens is None else ThinLens(a.lens.aperture_radius, (1 - alpha) * a.lens.focus_distance +
+                                                  alpha * b.lens.focus_distance)
+    return dataclasses.replace(a, K=(1 - alpha) * a.K + alpha * b.K, world_to_camera=exact_math.inverse_rigid(c2w),
+                               lens=lens)
+
+
+def describe(effects, spp=None):
+    """meta.json's `camera_effects`: every effect's parameters, and how motion blur split spp."""
+    if effects is None:
+        return None
+    out = effects.model_dump(exclude_none=True)
+    if effects.motion_blur is not None and spp is not None:
+        from ..pathtrace.motion_blur import split_spp, subframe_offsets
+
+        blur = effects.motion_blur
+        out["motion_blur"].update(
+            subframe_offsets_frames=subframe_offsets(blur.shutter, blur.samples),
+            spp_per_subframe=split_spp(spp, blur.samples), subframe_weights="equal (a box shutter)",
+            ground_truth="the frame's instant (sharp)")
+    if effects.depth_of_field is not None:
+        out["depth_of_field"]["ground_truth"] = "pinhole through the lens centre"
+    return out

@@ -1,0 +1,71 @@
+"""Poses between frames, for motion blur's sub-frame times: rotations by slerp, rigid
+transforms by screw interpolation, never vertex lerp.
+
+Screw interpolation (T0 (T0^-1 T1)^a) follows a revolute joint's arc and a prismatic joint's
+line exactly, since each moves its link by a screw about a fixed axis; SMPL-X joints are
+slerped in their parents' frames and the body re-skinned, so a swinging arm sweeps an arc.
+"""
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+# SMPL-X parameters that are axis-angle rotations, (T, 3k); the others (transl, PCA hand
+# coefficients, expression) interpolate linearly.
+AXIS_ANGLE = ("global_orient", "body_pose", "jaw_pose", "leye_pose", "reye_pose")
+HAND_POSES = ("left_hand_pose", "right_hand_pose")
+
+
+def slerp_axis_angle(a, b, alpha):
+    """(3k,) axis-angle rows a, b -> the joint-wise slerp at alpha, (3k,)."""
+    a, b = np.asarray(a, np.float64).reshape(-1, 3), np.asarray(b, np.float64).reshape(-1, 3)
+    ra, rb = Rotation.from_rotvec(a), Rotation.from_rotvec(b)
+    delta = (ra.inv() * rb).as_rotvec()  # the shorter way round, per joint
+    return (ra * Rotation.from_rotvec(alpha * delta)).as_rotvec().reshape(-1)
+
+
+def body_params_at(params, t0, alpha, use_pca):
+    """One frame of SMPL-X parameters between frames t0 and t0 + 1 (alpha in [0, 1]): each
+    array with a leading (1, ...) axis, as the body model takes them."""
+    out = {}
+    for key, value in params.items():
+        if key == "betas":
+            out[key] = value
+            continue
+        a, b = value[t0], value[min(t0 + 1, len(value) - 1)]
+        if key in AXIS_ANGLE or (key in HAND_POSES and not use_pca):
+            out[key] = slerp_axis_angle(a, b, alpha)[None]
+        else:
+            out[key] = ((1 - alpha) * np.asarray(a, np.float64) + alpha * np.asarray(b, np.float64))[None]
+    return out
+
+
+def screw_interpolate(m0, m1, alpha):
+    """Rigid (4, 4) transforms -> m0 (m0^-1 m1)^alpha (the constant-velocity screw between them)."""
+    m0, m1 = np.asarray(m0, np.float64), np.asarray(m1, np.float64)
+    if alpha == 0 or np.array_equal(m0, m1):
+        return m0.copy()
+    if alpha == 1:
+        return m1.copy()
+    delta = np.linalg.solve(m0, m1)
+    omega = Rotation.from_matrix(delta[:3, :3]).as_rotvec()
+    theta = float(np.linalg.norm(omega))
+    t = delta[:3, 3]
+    step = np.eye(4)
+    step[:3, :3] = Rotation.from_rotvec(alpha * omega).as_matrix()
+    if theta < 1e-9:
+        step[:3, 3] = alpha * t
+    else:  # translation of the fractional screw: V(a w) V(w)^-1 t (SE(3) exponential's V)
+        step[:3, 3] = _v_matrix(alpha * omega) @ np.linalg.solve(_v_matrix(omega), t)
+    return m0 @ step
+
+
+def _v_matrix(omega):
+    theta = float(np.linalg.norm(omega))
+    w = np.array([[0, -omega[2], omega[1]], [omega[2], 0, -omega[0]], [-omega[1], omega[0], 0]])
+    if theta < 1e-9:
+        return np.eye(3) + w / 2
+    return np.eye(3) + (1 - np.cos(theta)) / theta ** 2 * w + (theta - np.sin(theta)) / theta ** 3 * (w @ w)
+
+
+def rotation_slerp(r0, r1, alpha):
+    """3x3 rotations -> their slerp at alpha."""
+    return Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([r0, r1])))([alpha]).as_matrix()[0]
