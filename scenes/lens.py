@@ -104,6 +104,24 @@ class Distortion:
             y = y - (j11 * ey - j21 * ex) / det
         return x, y
 
+    def unrepresentable_pixel(self, K, width, height):
+        """None, or an image-border pixel (u, v) no ray reaches: the model folds back before
+        it (a polynomial fitted to a narrower lens), so undistortion has no valid answer there."""
+        u = np.concatenate([np.arange(width), np.arange(width), np.zeros(height), np.full(height, width - 1.0)])
+        v = np.concatenate([np.zeros(width), np.full(width, height - 1.0), np.arange(height), np.arange(height)])
+        yd = (v - K[1, 2]) / K[1, 1]
+        xd = (u - K[0, 2] - K[0, 1] * yd) / K[0, 0]
+        x, y = self.undistort(xd, yd, steps=30)
+        fx, fy = self.distort(x, y)
+        bad = ~(np.hypot(fx - xd, fy - yd) < 1e-9)
+        if self.model == "opencv":
+            (j11, j12), (j21, j22) = self._jacobian(x, y)
+            bad |= ~(j11 * j22 - j12 * j21 > 0)  # beyond the fold: a root on the branch that maps backwards
+        if bad.any():
+            i = int(np.argmax(bad))
+            return int(u[i]), int(v[i])
+        return None
+
     def _jacobian(self, x, y):
         """d(xd, yd)/d(x, y) of the opencv model, analytic (float32 sensors cannot difference it)."""
         k1, k2, p1, p2, k3, k4, k5, k6 = (self.coeffs + (0.0,) * 4)[:8]

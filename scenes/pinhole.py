@@ -114,6 +114,19 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)):
     return m
 
 
+def check_lens(camera, file=None, frame=None, field="dist_coeffs"):
+    """A distortion model must give a ray for every pixel of the image."""
+    from scenes.errors import InputError
+
+    if camera.distortion is None:
+        return
+    pixel = camera.distortion.unrepresentable_pixel(camera.K, camera.width, camera.height)
+    if pixel is not None:
+        raise InputError(f"the {camera.distortion.model} distortion folds back inside the image: no ray reaches "
+                         f"pixel {pixel} (coefficients fitted to a narrower field of view?)", file=file, field=field,
+                         frame=frame)
+
+
 def check_camera(K, world_to_camera, width, height, file=None, frame=None):
     """Everything a renderer needs of a camera, checked before any work starts."""
     from scenes.errors import InputError
@@ -158,6 +171,8 @@ def load_cameras(path):
             frame = int(f.get("frame", i))
             check_camera(K, m, w, h, file=path, frame=frame)
             cams.append(PinholeCamera(K, m, w, h, _distortion_of(f, path, frame), _lens_of(f, path, frame)))
+            if i == 0 or cams[-1].intrinsics_key != cams[-2].intrinsics_key:
+                check_lens(cams[-1], path, frame)
             frames.append(frame)
     except FileNotFoundError:
         raise InputError("camera file not found", file=path) from None

@@ -6,7 +6,7 @@ line exactly, since each moves its link by a screw about a fixed axis; SMPL-X jo
 slerped in their parents' frames and the body re-skinned, so a swinging arm sweeps an arc.
 """
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 # SMPL-X parameters that are axis-angle rotations, (T, 3k); the others (transl, PCA hand
 # coefficients, expression) interpolate linearly.
@@ -53,8 +53,8 @@ def screw_interpolate(m0, m1, alpha):
     step[:3, :3] = Rotation.from_rotvec(alpha * omega).as_matrix()
     if theta < 1e-9:
         step[:3, 3] = alpha * t
-    else:  # translation of the fractional screw: V(a w) V(w)^-1 t (SE(3) exponential's V)
-        step[:3, 3] = _v_matrix(alpha * omega) @ np.linalg.solve(_v_matrix(omega), t)
+    else:  # the fractional screw exp(a xi), xi = (w, V(w)^-1 t): translation a V(a w) V(w)^-1 t
+        step[:3, 3] = alpha * (_v_matrix(alpha * omega) @ np.linalg.solve(_v_matrix(omega), t))
     return m0 @ step
 
 
@@ -64,8 +64,3 @@ def _v_matrix(omega):
     if theta < 1e-9:
         return np.eye(3) + w / 2
     return np.eye(3) + (1 - np.cos(theta)) / theta ** 2 * w + (theta - np.sin(theta)) / theta ** 3 * (w @ w)
-
-
-def rotation_slerp(r0, r1, alpha):
-    """3x3 rotations -> their slerp at alpha."""
-    return Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([r0, r1])))([alpha]).as_matrix()[0]

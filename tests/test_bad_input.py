@@ -201,6 +201,13 @@ MANIFEST_CASES = {
     "fixed view without a camera": _mutate_field(("views",), [{"name": "rig", "type": "fixed"}],
                                                  ("view 'rig'", "needs `camera`")),
     "escaping view name": _mutate_field(("views",), [{"name": "../x"}], ("views[0].name",)),
+    "camera_effects: an unknown effect": _mutate_field(("camera_effects",), {"bloom": {}},
+                                                       ("camera_effects.bloom",)),
+    "camera_effects: a lens that folds": _mutate_field(
+        ("camera_effects",), {"distortion": {"coeffs": [-0.6, 0.0, 0.0, 0.0, 0.0]}},
+        ("camera_effects.distortion.coeffs", "folds back")),
+    "variation camera_effects low above high": _mutate_field(("variation",), {"camera_effects": {"shutter": [0.8, 0.2]}},
+                                                             ("variation.camera_effects.shutter",)),
 }
 
 
@@ -287,6 +294,18 @@ CLI_CASES = {
     "--variation file missing": (["render", "{seq}", "--variation", "{dir}/nope.yaml"], "--variation"),
     "--denoise bogus": (["render", "{seq}", "--denoise", "bogus"], "--denoise"),
     "--denoise-quality best": (["render", "{seq}", "--denoise-quality", "best"], "--denoise-quality"),
+    "--distortion with 3 coefficients": (["render", "{seq}", "--distortion", "opencv:0.1,0,0"], "--distortion"),
+    "--distortion of an unknown model": (["render", "{seq}", "--distortion", "kannala:0.1"], "--distortion"),
+    "--shutter-samples even": (["render", "{seq}", "--shutter", "0.5", "--shutter-samples", "6"], "--samples"),
+    "--shutter above 1": (["render", "{seq}", "--shutter", "1.5"], "--shutter"),
+    "motion blur with fewer spp than sub-frames": (["render", "{seq}", "--shutter", "0.5", "--spp", "3"], "7 spp"),
+    "--focus on an unknown instance": (["render", "{seq}", "--f-number", "2", "--focus", "nope"], "'nope'"),
+    "--f-number with --aperture-radius": (["render", "{seq}", "--f-number", "2", "--aperture-radius", "0.01"],
+                                          "not both"),
+    "--shake with one number": (["render", "{seq}", "--shake", "0.5"], "--shake"),
+    "--shake-band reversed": (["render", "{seq}", "--shake", "0.5,1", "--shake-band", "4,1"], "band_hz"),
+    "--jpeg-quality 101": (["render", "{seq}", "--iso", "200", "--jpeg-quality", "101"], "--jpeg-quality"),
+    "--effects file missing": (["render", "{seq}", "--effects", "{dir}/nope.yaml"], "--effects"),
 }
 
 

@@ -83,6 +83,7 @@ def _scene(seq, scene_dir, models):
     """One sequence folder as one BOP scene; returns the number of object annotations."""
     from scenes.sequence.manifest import load_sequence
 
+    seq.refuse_distortion("BOP's")
     manifest = seq.meta.get("manifest")
     if not manifest or not Path(manifest).is_file():
         raise InputError("the sequence manifest this render came from is gone (meta.json `manifest`): BOP needs "

@@ -65,6 +65,7 @@ def _sequence_labels(seq, root, stride, crop, out_dir):
     cam, world, kp = (seq.annotation(n) for n in ("smplx_camera", "smplx_world", "keypoints"))
     if cam is None or kp is None:
         return None
+    seq.refuse_distortion("BEDLAM's")
     if not bool(cam.get("flat_hand_mean", True)) or bool(cam.get("use_pca", False)):
         raise InputError("hand poses are not full axis-angle with flat_hand_mean (annotations from an older "
                          "hsi-render): re-run `hsi-render annotate`", file=seq.files.annotations / "smplx_camera.npz")

@@ -73,6 +73,23 @@ class RenderedSequence:
         return {int(c["frame"]): (np.asarray(c["K"], np.float64), np.asarray(c["world_to_camera"], np.float64))
                 for c in data["frames"]}
 
+    @cached_property
+    def distortion(self):
+        """The lens distortion camera.json records ({model, coeffs}), or None: a pinhole."""
+        for c in _read_json(self.files.camera_json)["frames"]:
+            if "dist_coeffs" in c:
+                return {"model": c.get("distortion_model", "opencv"), "coeffs": c["dist_coeffs"]}
+        return None
+
+    def refuse_distortion(self, fmt):
+        """Formats whose camera is a pinhole K cannot carry a distorted render."""
+        if self.distortion is not None:
+            from scenes.errors import InputError
+
+            raise InputError(f"{fmt} cameras are pinhole K without distortion coefficients; this render has "
+                             f"{self.distortion['model']} lens distortion (render without it to export)",
+                             file=self.files.camera_json, field="dist_coeffs")
+
     def annotation(self, name):
         """{key: array} of annotations/<name>.npz (None when absent), read once per process."""
         cache = self.__dict__.setdefault("_annotations", {})

@@ -14,6 +14,7 @@ import numpy as np
 from camera.shake import Shake, shaken
 from scenes.errors import InputError
 from scenes.lens import Distortion, ThinLens
+from scenes.pinhole import check_lens
 from scenes.sequence.manifest_schema import (CameraEffectsSpec, DepthOfFieldSpec, DistortionSpec, MotionBlurSpec,
                                              SensorSpec, ShakeSpec)
 from scenes.subframe import screw_interpolate
@@ -116,10 +117,13 @@ def with_lens(cameras, effects, assembler):
             raise InputError(str(exc), field="camera_effects.distortion.coeffs") from None
     dof = effects.depth_of_field
     focus = _focus_distances(cameras, dof, assembler) if dof is not None else {}
-    out = {}
+    out, checked = {}, set()
     for t, cam in cameras.items():
         lens = ThinLens(aperture_radius(dof, cam), focus[t]) if dof is not None else None
         out[t] = dataclasses.replace(cam, distortion=distortion, lens=lens)
+        if out[t].intrinsics_key not in checked:
+            check_lens(out[t], field="camera_effects.distortion.coeffs", frame=t)
+            checked.add(out[t].intrinsics_key)
     return out
 
 
