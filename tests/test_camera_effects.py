@@ -173,16 +173,29 @@ def test_out_of_focus_edge_blurs_by_the_thin_lens_circle_of_confusion(tmp_path, 
     depth, radius, w, h = 2.0, 0.05, 160, 48
     assembler = _edge_scene(tmp_path, depth)
     cam = _looking_along_x(w, h)
+    K = cam.K.copy()
+    K[0, 2] += 17.3  # a real K's principal point, off the centre: the lens is centred on it
+    K[1, 2] -= 4.6
     lens = ThinLens(radius, focus)
-    cam = PinholeCamera(cam.K, cam.world_to_camera, w, h, None, lens)
-    profile = _column_profile(_rgb(assembler, cam, spp=256))
-    if profile[0] > profile[-1]:
+    cam = PinholeCamera(K, cam.world_to_camera, w, h, None, lens)
+    renderer = FrameRenderer(assembler, RenderSettings(width=w, height=h, spp=256, passes=("rgb", "instance"),
+                                                       denoise="none", max_depth=2, progress=False))
+    rgb, gt = renderer.render(0, cam)
+    profile = _column_profile(rgb.mean(axis=2))
+    flipped = profile[0] > profile[-1]
+    if flipped:
         profile = profile[::-1]
     expected = lens.blur_diameter_px(depth, cam.K[0, 0])
-    if focus == depth:  # in focus: one partly covered pixel between dark and light, as a pinhole
-        assert np.sum((profile > 0.03) & (profile < 0.97)) <= 1
+    edge_gt = np.flatnonzero(np.diff(gt.instance[h // 2].astype(np.int64)))[0] + 0.5  # between these pixels
+    if flipped:
+        edge_gt = w - 1 - edge_gt
+    if focus == depth:  # in focus: one partly covered pixel between dark and light, where the pinhole has it
+        partial = np.flatnonzero((profile > 0.03) & (profile < 0.97))
+        assert len(partial) <= 1
+        assert abs((partial[0] if len(partial) else np.flatnonzero(profile > 0.5)[0] - 0.5) - edge_gt) <= 1.0
         return
-    _, diameter = _fit_disk_blur(profile)
+    edge, diameter = _fit_disk_blur(profile)
+    assert abs(edge - edge_gt) <= 0.5  # blurred about the pinhole's edge
     assert expected > 4
     assert abs(diameter - expected) <= 0.1 * expected, (diameter, expected)
 
@@ -403,3 +416,34 @@ def test_flags_set_effects_over_the_manifest(demo_manifest, tmp_path):
     assert abs(cams[1]["focus_distance_m"] - (w2c[2, :3] @ pelvis + w2c[2, 3])) < 1e-6
     focal_m = cams[1]["K"][0][0] * 0.036 / 32
     assert abs(cams[1]["aperture_radius_m"] - focal_m / 16) < 1e-12
+
+
+def test_the_lens_sensor_without_a_lens_is_mitsubas_perspective_sensor(tmp_path):
+    """Same K (off-centre principal point), same pose: the Python sensor's rays through any film
+    position are the perspective sensor's, and both report the same camera transform."""
+    import dataclasses
+
+    import drjit as dr
+
+    from render.pathtrace.scene import MitsubaScene
+
+    assembler = _edge_scene(tmp_path, 2.0)
+    K = intrinsics_from_fov(96, 64, 55)
+    K[0, 2] += 6.2
+    K[1, 2] -= 3.1
+    pinhole = PinholeCamera(K, look_at([0.1, 0.2, 0.3], [2.0, -0.4, 0.1]), 96, 64)
+    lensed = dataclasses.replace(pinhole, lens=ThinLens(0.0, 1.0))
+    scenes = [MitsubaScene(assembler, width=96, height=64, camera=c) for c in (pinhole, lensed)]
+    rays = []
+    for scene, cam in zip(scenes, (pinhole, lensed)):
+        scene.set_frame(assembler.frame(0), cam)
+        mi = scene.mi
+        rng = np.random.default_rng(0)
+        pos = mi.Point2f(*(mi.Float(rng.uniform(0, 1, 200).astype(np.float32)) for _ in range(2)))
+        ray, _ = scene.sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
+        dr.eval(ray.d)
+        rays.append(np.asarray(ray.d))
+        rays.append(np.asarray(scene.world_to_sensor().matrix, np.float64).reshape(-1)[:16])
+    assert scenes[1].lens and not scenes[0].lens
+    np.testing.assert_allclose(rays[2], rays[0], atol=2e-6)
+    np.testing.assert_allclose(rays[3], rays[1], atol=1e-5)

@@ -250,3 +250,29 @@ def test_distorted_ids_in_the_trumans_kitchen_equal_an_opencv_ray_cast(tmp_path,
     np.testing.assert_allclose(gt.depth.ravel()[hit], depth[hit], rtol=2e-4)
     pinhole = PinholeCamera(camera.K, camera.world_to_camera, w, h)
     assert (cast_ground_truth(rays, pinhole).instance != gt.instance).mean() > 0.05  # the lens does matter
+
+
+def test_a_stereo_pair_shares_its_shutter_lens_and_shake(demo_manifest, demo_assembler, tmp_path):
+    """Multi-view with every camera effect: the right camera of a stereo pair is its shaken left
+    camera moved by the baseline, with the same lens model; both views' ground truth matches an
+    independent cast; the denoiser keeps the emitters in the blurred image (meta.json says so)."""
+    from tests.test_camera_effects import _demo_copy
+
+    manifest = _demo_copy(demo_manifest, tmp_path, views=[{"name": "left"},
+                                                         {"name": "right", "type": "stereo", "of": "left",
+                                                          "baseline": 0.12}])
+    effects = {**EFFECTS["motion_blur"], **EFFECTS["distortion"], **EFFECTS["shake"],
+               "depth_of_field": {"f_number": 2.0, "focus": 2.5}}
+    out = tmp_path / "out"
+    meta = render_sequence(manifest, out, _settings(effects, passes=("rgb", "depth", "instance")), frames=[11],
+                           annotate=False)
+    assert "in the denoised image" in meta["denoise"]["emitters"]
+    left, right = _camera(out / "views" / "left", 11), _camera(out / "views" / "right", 11)
+    assert left.distortion == right.distortion is not None and left.lens == right.lens
+    np.testing.assert_array_equal(right.world_to_camera[:3, :3], left.world_to_camera[:3, :3])
+    np.testing.assert_allclose(right.world_to_camera[:3, 3], left.world_to_camera[:3, 3] - [0.12, 0, 0], atol=1e-12)
+    for view, camera in (("left", left), ("right", right)):
+        gt = read_exr(out / "views" / view / "exr" / "000011.exr")
+        pixels, ids, _ = _independent_cast(demo_assembler, 11, camera, stride=9)
+        assert (gt["instance"].astype(np.int64).ravel()[pixels] == ids).mean() > 0.99
+        assert np.isfinite(gt["R"]).all() and gt["R"].mean() > 0

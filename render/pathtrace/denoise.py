@@ -84,8 +84,9 @@ class Denoiser:
         """The denoiser path-tracing settings ask for (PathTracing: denoise, variant, quality)."""
         return cls(settings.denoise, settings.variant, settings.denoise_quality)
 
-    def describe(self):
-        """What meta.json records: denoiser, version, device, quality, guides."""
+    def describe(self, emitters_apart=True):
+        """What meta.json records: denoiser, version, device, quality, guides. emitters_apart:
+        False where motion blur or a thin lens keeps the emitters in the denoised image."""
         import importlib.metadata as md
 
         if self.kind == "none":
@@ -96,7 +97,9 @@ class Denoiser:
         return {"denoiser": self.kind, "version": version, "device": device, "quality": quality,
                 "guides": f"aov albedo + sh_normal on the beauty's samples (up to {GUIDE_SPP_MAX} spp), through "
                           "the RGB's own film",
-                "emitters": "directly visible emitters rendered apart (stratified, not denoised) and added after denoising"}
+                "emitters": "directly visible emitters rendered apart (stratified, not denoised) and added after denoising"
+                if emitters_apart else "directly visible emitters in the denoised image (motion blur / depth of field "
+                                       "blur them too)"}
 
     def _path(self, mi, max_depth, hide_emitters):
         """A path integrator, loaded once per setting (load_dict in a loop leaks). hide_emitters:
@@ -183,7 +186,7 @@ class Denoiser:
         h, w = rgb.shape[:2]
         if self._optix is None:
             self._optix = mi.OptixDenoiser(input_size=[w, h], albedo=True, normals=True, temporal=False)
-        to_sensor = rgb_scene.sensor_of(view).world_transform().inverse()  # OptiX wants camera-space normals
+        to_sensor = rgb_scene.world_to_sensor(view)  # OptiX wants camera-space normals
         out = self._optix(mi.TensorXf(np.ascontiguousarray(rgb, np.float32)),
                           albedo=mi.TensorXf(guides.albedo), normals=mi.TensorXf(guides.normal), to_sensor=to_sensor)
         return np.asarray(out, np.float32)[..., :3]

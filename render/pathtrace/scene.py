@@ -249,6 +249,7 @@ class MitsubaScene:
         lens_sensor.register(mi)
         sensors = {}
         self._principal, self._intrinsics = [], []
+        self._lens_to_world = {}
         for view, cam in enumerate(view_cameras):
             for sampler in ("multijitter", "independent"):
                 sensor = mi.load_dict({
@@ -286,6 +287,7 @@ class MitsubaScene:
                              field="width")
         sensor = _sensor_key(view)
         if self.lens:  # any K, principal point and focus per frame; the distortion model per sequence
+            self._lens_to_world[view] = camera.camera_to_world @ OPENCV_TO_MITSUBA_CAMERA
             lens = camera.lens
             for twin in (sensor, _sensor_key(view, "independent")):
                 self._sensors[twin].set_camera(camera.K, camera.camera_to_world, camera.distortion,
@@ -305,6 +307,13 @@ class MitsubaScene:
         to_world = transform_param(self.mi, camera.camera_to_world @ OPENCV_TO_MITSUBA_CAMERA)
         for twin in (sensor, _sensor_key(view, "independent")):
             self.params[f"{twin}.to_world"] = to_world
+
+    def world_to_sensor(self, view=0):
+        """Mitsuba's world -> camera transform of a view (OptiX's denoiser wants camera-space
+        normals); a lens sensor keeps its pose itself, not in a to_world parameter."""
+        if self.lens:
+            return self.mi.Transform4f(np.linalg.inv(self._lens_to_world[view]).tolist())
+        return self.sensor_of(view).world_transform().inverse()
 
     def sensor_of(self, view, spp=None):
         """The view's sensor for rendering `spp` samples: stratified wherever that count can be."""

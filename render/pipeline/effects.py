@@ -93,6 +93,12 @@ def resolve(manifest_effects, effects_file=None, flags=None, drawn=None):
     return effects
 
 
+def emitters_apart(effects):
+    """Whether the denoised RGB renders directly visible emitters apart (sharp, added after
+    denoising): not where motion blur or a thin lens must blur them too."""
+    return effects is None or (effects.motion_blur is None and effects.depth_of_field is None)
+
+
 def needs_neighbours(effects):
     """Motion blur reads the cameras of t - 1 and t + 1 (the camera between frames)."""
     return effects is not None and effects.motion_blur is not None

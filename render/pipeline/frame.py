@@ -16,7 +16,7 @@ from ..pathtrace.scene import MitsubaScene
 from ..truth import motion
 from ..truth.instances import InstanceRecorder
 from ..truth.passes import cast_ground_truth
-from .effects import camera_between
+from .effects import camera_between, emitters_apart
 
 
 @dataclass
@@ -62,7 +62,7 @@ class FrameRenderer:
         effects = settings.camera_effects
         self.blur = None if effects is None else effects.motion_blur
         # a thin lens blurs emitters too: they stay in the image the denoiser sees
-        self._emitters_apart = effects is None or effects.depth_of_field is None
+        self._emitters_apart = emitters_apart(effects)
         self._blurred = (None, {})  # (frame, {view: image or DenoisedFrame}): every view's, rendered at view 0
         self._frame_cameras = []
         self._amodal_static = {}

@@ -30,6 +30,7 @@ from ..truth.depth_range import sequence_depth_range
 from .cameras import (fixed_camera, frames_to_plan, load_views, offset_principal, plan_cameras, settings_for_camera_file,
                       single_view, view_cameras)
 from .effects import describe as describe_effects
+from .effects import emitters_apart
 from .effects import resolve as resolve_effects
 from .effects import with_lens
 from .frame import FrameRenderer
@@ -124,6 +125,10 @@ def _auto_spp(assembler, settings, cameras, frames):
     middle = frames[len(frames) // 2]
     spp, quality, report = choose_spp(assembler, settings.path_tracing, cameras[middle], middle,
                                       settings.target_error)
+    blur = settings.camera_effects.motion_blur if settings.camera_effects is not None else None
+    if blur is not None and spp < blur.samples:  # every sub-frame needs a sample
+        spp = int(blur.samples)
+        report = {**report, "pilot_spp": report["chosen_spp"], "chosen_spp": spp, "raised_for_motion_blur": True}
     return replace(settings, spp=spp, denoise_quality=quality), report
 
 
@@ -172,7 +177,7 @@ def sequence_meta(prepared, timings=None, **extra):
         "max_depth": s.max_depth, "resolution": [s.width, s.height], "film": film_meta(s.rfilter),
         "depth_preview_range_m": list(prepared.depth_range[first]) if prepared.depth_range else None,
         "passes": list(s.passes), "frames": [frames[0], frames[-1]] if frames else [],
-        **extra, "timings": timings, "denoise": Denoiser.of(s.path_tracing).describe(),
+        **extra, "timings": timings, "denoise": Denoiser.of(s.path_tracing).describe(emitters_apart(s.camera_effects)),
         "variation_drawn": prepared.drawn, "spp_auto": prepared.spp_auto,
         "camera_effects": describe_effects(s.camera_effects, s.spp),
         "rgb_reproducibility": RGB_REPRODUCIBILITY,
