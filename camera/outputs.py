@@ -11,9 +11,34 @@ def write_plan(out_dir, result, assembler, plot=True):
     out_dir = Path(out_dir)
     plan = dict(result.plan)
     plan["timings"] = result.timings
+    plan["theta_per_frame"] = np.asarray(result.theta, float).tolist()  # the spline θ(t), radians
+    plan["map"] = top_down_map(result, assembler)
     write_json(out_dir / "camera_plan.json", plan)
     if plot:
         plot_plan(out_dir, result, assembler)
+
+
+def _footprints(assembler):
+    """[(class, outline (N, 2))]: each part's outline seen from above (floor and ceiling left out)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    out = []
+    for inst, part, verts in assembler.world_parts(0):
+        if inst.class_name in ("floor", "ceiling"):
+            continue
+        try:
+            hull = ConvexHull(verts[:, :2])
+            out.append((inst.class_name, verts[np.append(hull.vertices, hull.vertices[0]), :2]))
+        except (QhullError, ValueError):
+            continue
+    return out
+
+
+def top_down_map(result, assembler):
+    """The plan seen from above, for viewers: part outlines, the human's path, the camera's."""
+    eyes = np.array([c.center for c in result.cameras])
+    return {"outlines": [np.round(o, 4).tolist() for _, o in _footprints(assembler)],
+            "human": np.round(result.origin[:, :2], 4).tolist(), "camera": np.round(eyes[:, :2], 4).tolist()}
 
 
 def _save(fig, path):
@@ -37,18 +62,9 @@ def plot_plan(out_dir, result, assembler):
     ax.set_xlabel("frame"); ax.set_ylabel("θ (deg, human frame, unwrapped)"); ax.legend()
     _save(fig, out_dir / "plots" / "camera_theta.png"); plt.close(fig)
 
-    from scipy.spatial import ConvexHull, QhullError
-
     fig, ax = plt.subplots(figsize=(6, 6))
-    for inst, part, verts in assembler.world_parts(0):
-        if inst.class_name in ("floor", "ceiling"):
-            continue
-        try:  # each part's footprint: the outline of its vertices seen from above
-            hull = ConvexHull(verts[:, :2])
-            outline = verts[np.append(hull.vertices, hull.vertices[0]), :2]
-            ax.plot(outline[:, 0], outline[:, 1], "-", color="0.55", lw=0.8)
-        except (QhullError, ValueError):
-            ax.plot(verts[:, 0], verts[:, 1], ".", color="0.6", ms=1)
+    for _, outline in _footprints(assembler):
+        ax.plot(outline[:, 0], outline[:, 1], "-", color="0.55", lw=0.8)
     eyes = np.array([c.center for c in result.cameras])
     ax.plot(result.origin[:, 0], result.origin[:, 1], "-", color="tab:red", label="human (root on floor)")
     ax.plot(eyes[:, 0], eyes[:, 1], "-", color="tab:blue", label="camera")

@@ -5,7 +5,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("scenes", "camera", "annotate", "render")
-RENDER_LAYERS = {"output": 0, "truth": 0, "pathtrace": 0, "pipeline": 1, "export": 1, "cli": 2}
+RENDER_LAYERS = {"output": 0, "truth": 0, "pathtrace": 0, "pipeline": 1, "export": 1, "view": 1, "cli": 2}
 LAYOUT_NAMES = ("camera.json", "meta.json", "labels.json", "summary.json", "failures.json", "batch.log", ".done",
                 "instances.npz", "depth_legend.png", "preview.mp4")
 

@@ -173,6 +173,17 @@ def cmd_index(args):
     print(f"wrote {path}: {rows} frame(s)")
 
 
+def cmd_view(args):
+    from ..view.serve import serve
+    from ..view.site import build_site
+
+    index = build_site(args.dir, args.out, max_width=args.width, fmt=args.format, quality=args.quality,
+                       progress=not args.quiet)
+    print(f"wrote {index} (open it in a browser; file:// works)")
+    if args.serve is not None:
+        serve(index.parent, args.serve, args.host)
+
+
 def cmd_import_trumans(args):
     from scenes.converters.trumans import import_trumans
 
@@ -359,7 +370,7 @@ def _rendered_output(p, name="dataset"):
 
 
 def _add_export_commands(sub):
-    """index, export-hmr, export-bop, export-trumans: rendered datasets for trainers."""
+    """index, export-hmr, export-bop, export-trumans, view: rendered datasets for trainers and people."""
     p = sub.add_parser("export-hmr", help="BEDLAM-style HMR label files (one npz per sequence and split)")
     _rendered_output(p)
     p.add_argument("--out", required=True, type=Path)
@@ -386,6 +397,18 @@ def _add_export_commands(sub):
     p.add_argument("--workers", type=v.int_at_least(1), default=None, help="reader threads (default: all cores)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_index)
+
+    p = sub.add_parser("view", help="a static site to browse a render/demo/batch output (player, overlays, plan)")
+    _rendered_output(p, "dir")
+    p.add_argument("--out", type=Path, default=None, help="the site's folder (default DIR/site)")
+    p.add_argument("--serve", type=v.int_at_least(0), default=None, metavar="PORT",
+                   help="then serve the site over HTTP on this port (0: any free one), e.g. through ssh -L")
+    p.add_argument("--host", default="127.0.0.1", help="the address --serve listens on")
+    p.add_argument("--width", type=v.int_at_least(16), default=640, help="images wider than this are scaled down")
+    p.add_argument("--format", choices=("webp", "png"), default="webp", help="image encoding (png: lossless)")
+    p.add_argument("--quality", type=v.int_at_least(1), default=85, help="WebP quality (100: lossless)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_view)
 
 
 def _add_stage_commands(sub):

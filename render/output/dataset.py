@@ -18,7 +18,7 @@ import numpy as np
 
 from scenes.errors import InputError
 
-from .layout import CHANNELS, SequenceFiles, index_path, sequence_folders
+from .layout import CHANNELS, SequenceFiles, annotation_folders, index_path, sequence_folders
 
 # what ds[i] returns by default (those the frame has): fixed shapes per sequence, so PyTorch's
 # default collate batches them
@@ -91,11 +91,12 @@ class RenderedSequence:
                              file=self.files.camera_json, field="dist_coeffs")
 
     def annotation(self, name):
-        """{key: array} of annotations/<name>.npz (None when absent), read once per process."""
+        """{key: array} of annotations/<name>.npz (None when absent), read once per process; a
+        view of a multi-view render finds the scene-level ones (contact, actions) in the render's."""
         cache = self.__dict__.setdefault("_annotations", {})
         if name not in cache:
-            path = self.files.annotations / f"{name}.npz"
-            if path.is_file():
+            path = next((p for p in (d / f"{name}.npz" for d in annotation_folders(self.root)) if p.is_file()), None)
+            if path is not None:
                 with np.load(path, allow_pickle=False) as data:
                     cache[name] = {k: data[k] for k in data.files}
             else:

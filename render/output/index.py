@@ -61,7 +61,7 @@ def sequence_rows(folder, relative_to, pool=None):
     for (t, exr), (ids, counts) in zip(frames, visible):
         row = {**base, "frame": t, "visible_instances": ids, "visible_pixels": counts,
                "visible_classes": [classes.get(i, "unknown") for i in ids],
-               "actions": _actions(seq, actions, t), **_hands(seq, t), **_contacts(seq, contact, part_names, classes, t)}
+               "actions": _actions(seq, actions, t), **hand_visibility(seq, t), **_contacts(seq, contact, part_names, classes, t)}
         K, w2c = seq.cameras[t]
         row.update(K=K.ravel().tolist(), world_to_camera=w2c.ravel().tolist())
         rows.append(row)
@@ -84,7 +84,8 @@ def _actions(seq, actions, t):
     return [str(n) for n, on in zip(actions["names"], actions["labels"][row]) if on]
 
 
-def _hands(seq, t):
+def hand_visibility(seq, t):
+    """{hand_visible_left, hand_visible_right}: the fraction of each hand's joints visible (None without keypoints)."""
     row = seq.row_of("keypoints", t)
     if row is None:
         return {"hand_visible_left": None, "hand_visible_right": None}

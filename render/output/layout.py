@@ -163,6 +163,34 @@ class BatchFiles:
     lock = _under_root(".hsi-batch.lock")  # one batch per folder (flock)
 
 
+class SiteFiles:
+    """`hsi-render view`'s static site (render/view/): a dataset page, a page per sequence
+    folder with its channel images, and the page's own scripts and styles."""
+
+    def __init__(self, root):
+        self.root = Path(root)
+
+    index_html = _under_root("index.html")
+    dataset_js = _under_root("dataset.js")
+    assets = _under_root("assets")
+
+    def sequence_dir(self, key):
+        return self.root / "seq" / key
+
+    def sequence_html(self, key):
+        return self.sequence_dir(key) / "index.html"
+
+    def sequence_js(self, key):
+        return self.sequence_dir(key) / "sequence.js"
+
+    def image(self, key, channel, t, ext):
+        return self.sequence_dir(key) / channel / f"{frame_stem(t)}.{ext}"
+
+    def legend(self, key):
+        return self.sequence_dir(key) / "depth_legend.png"
+
+
+SITE_DIR = "site"  # `hsi-render view DIR` writes DIR/site unless --out says otherwise
 INDEX_FILE = "index.parquet"  # `hsi-render index`: one row per frame of every sequence folder below
 
 
@@ -173,6 +201,16 @@ def index_path(out_dir):
 def view_root(out_dir, view, multi_view):
     """The sequence folder of a view: the render's own folder, or DIR/views/<view>/."""
     return Path(out_dir) / VIEWS_DIR / view if multi_view else Path(out_dir)
+
+
+def annotation_folders(folder):
+    """Where a sequence folder's annotations are, in order: its own annotations/, then, for one
+    view of a multi-view render, the render's scene-level annotations/ (contact, actions, ...)."""
+    folder = Path(folder)
+    own = SequenceFiles(folder).annotations
+    if folder.parent.name == VIEWS_DIR:
+        return [own, SequenceFiles(folder.parent.parent).annotations]
+    return [own]
 
 
 def sequence_folders(out_dir):

@@ -1,0 +1,63 @@
+"""The dataset page's table: one row per sequence folder — split, frames, classes, contact
+frames, hand visibility, spp, failures — from index.parquet (`hsi-render index`) when it is
+there, else from the outputs themselves."""
+import json
+
+import numpy as np
+
+from ..output.dataset import RenderedSequence
+from ..output.index import hand_visibility
+
+
+def _from_index(index, folder_name):
+    rows = [r for r in index if r["folder"] == folder_name]
+    if not rows:
+        return None
+    classes = sorted({c for r in rows for c in r["visible_classes"]} - {"unknown"})
+    contact_frames = sum(len(r["contact_instances"]) > 0 for r in rows)
+    hands = [v for r in rows for v in (r["hand_visible_left"], r["hand_visible_right"]) if v is not None]
+    return {"frames": len(rows), "classes": classes, "contact_frames": int(contact_frames),
+            "hand_visibility": round(float(np.mean(hands)), 3) if hands else None, "source": "index.parquet"}
+
+
+def _from_outputs(seq):
+    frames = seq.frames
+    classes = sorted({v["class"] for v in seq.labels["instances"].values()})
+    contact = seq.annotation("contact")
+    contact_frames = 0
+    if contact is not None:
+        contact_frames = int(sum((seq.row_of("contact", t) is not None and
+                                  (contact["contact_instance"][seq.row_of("contact", t)] >= 0).any()) for t in frames))
+    values = [v for t in frames for v in hand_visibility(seq, t).values() if v is not None]
+    return {"frames": len(frames), "classes": classes, "contact_frames": contact_frames,
+            "hand_visibility": round(float(np.mean(values)), 3) if values else None, "source": "outputs"}
+
+
+def _failures(failures_file):
+    if not failures_file.is_file():
+        return {}
+    out = {}
+    for entry in json.loads(failures_file.read_text()):
+        out.setdefault(entry["unit"]["name"], []).append(entry["error"])
+    return out
+
+
+def dataset_rows(root, folders, keys, index_file, failures_file):
+    index = None
+    if index_file.is_file():
+        import pyarrow.parquet as pq
+
+        index = pq.read_table(index_file, columns=["folder", "visible_classes", "contact_instances",
+                                                   "hand_visible_left", "hand_visible_right"]).to_pylist()
+    failures = _failures(failures_file)
+    rows = []
+    for folder in folders:
+        seq = RenderedSequence(folder)
+        folder_name = str(folder.resolve().relative_to(root.resolve())) if folder != root else "."
+        row = (_from_index(index, folder_name) if index is not None else None) or _from_outputs(seq)
+        meta = seq.meta
+        row.update(key=keys[str(folder)], sequence=seq.name, view=meta.get("view"),
+                   split=meta.get("split", "none"), spp=meta.get("spp"),
+                   failures=failures.get(seq.name, []), url=f"seq/{keys[str(folder)]}/index.html")
+        rows.append(row)
+    return rows

@@ -1,0 +1,125 @@
+"""What a sequence page shows beside its images, as one JSON-able dict: frames and fps, the
+label table with palette colours, per-frame overlays (2-D keypoints with visibility, boxes
+with names, projected contact vertices, hand visibility), the camera plan (θ(t) with
+keyframes and captures, the top-down map) and the render's meta. Overlay coordinates are
+render pixels (OpenCV: pixel centres at integers); the page scales them to the image."""
+import json
+import logging
+
+import numpy as np
+
+from ..output import writers
+from ..output.index import hand_visibility
+
+log = logging.getLogger(__name__)
+CONTACT_VERTEX_STRIDE = 4  # a quarter of the touching vertices is enough to see where a hand rests
+
+
+def label_table(seq):
+    """[{id, name, class, colour}] of the instances, colours from the viewer's (and previews') palette."""
+    instances = {int(k): v for k, v in seq.labels["instances"].items()}
+    palette = writers.palette_colours(max(instances, default=0) + 1)
+    return [{"id": i, "name": v["name"], "class": v["class"], "colour": "#%02x%02x%02x" % tuple(palette[i])}
+            for i, v in sorted(instances.items())]
+
+
+def class_table(seq):
+    classes = {int(k): v for k, v in seq.labels.get("classes", {}).items()}
+    palette = writers.palette_colours(max(classes, default=0) + 1)
+    return [{"id": i, "name": v, "colour": "#%02x%02x%02x" % tuple(palette[i])} for i, v in sorted(classes.items())]
+
+
+def _boxes(frame, names):
+    """[[id, name, x0, y0, x1, y1]] of each visible instance (pixel edges, render pixels)."""
+    instance = frame.channel("instance")
+    if instance is None:
+        return []
+    out = []
+    for iid in np.unique(instance):
+        if iid == 0:
+            continue
+        rows, cols = np.nonzero(instance == iid)
+        out.append([int(iid), names.get(int(iid), str(iid)), float(cols.min() - 0.5), float(rows.min() - 0.5),
+                    float(cols.max() + 0.5), float(rows.max() + 0.5)])
+    return out
+
+
+def _keypoints(seq, t):
+    row = seq.row_of("keypoints", t)
+    if row is None:
+        return None
+    kp = seq.annotation("keypoints")
+    return [[round(float(x), 3), round(float(y), 3), int(v)] for (x, y), v in zip(kp["joints_2d"][row], kp["visibility"][row])]
+
+
+class ContactProjector:
+    """The touching body vertices of each frame, projected by its camera: the body re-posed from
+    the sequence's manifest (meta.json `manifest`), the contacts from contact.npz."""
+
+    def __init__(self, seq):
+        self.seq = seq
+        self.assembler = None
+        contact = seq.annotation("contact")
+        manifest = seq.meta.get("manifest")
+        if contact is None or not manifest:
+            return
+        try:
+            from scenes.assembler import SceneAssembler
+            from scenes.pinhole import load_cameras
+            from scenes.sequence.manifest import load_sequence
+
+            self.assembler = SceneAssembler(load_sequence(manifest))
+            cams, frames = load_cameras(seq.files.camera_json)
+            self.cameras = dict(zip(frames, cams))
+        except Exception as exc:  # noqa: BLE001  (the overlay is optional; the page says it is missing)
+            log.warning("contact vertices left out of %s: its manifest cannot be loaded (%s)", seq.root, exc)
+            self.assembler = None
+
+    def __call__(self, t):
+        if self.assembler is None or self.assembler.sequence.human is None or t not in self.cameras:
+            return None
+        row = self.seq.row_of("contact", t)
+        if row is None:
+            return []
+        touched = self.seq.annotation("contact")["contact_instance"][row]
+        ids = np.flatnonzero(touched >= 0)[::CONTACT_VERTEX_STRIDE]
+        if not len(ids):
+            return []
+        pix, z = self.cameras[t].project(self.assembler.body(t).vertices[ids].astype(np.float64))
+        return [[round(float(x), 2), round(float(y), 2), int(touched[v])] for (x, y), v, d in zip(pix, ids, z) if d > 0]
+
+
+def camera_plan(seq):
+    """The planner's record for the side panel: θ(t) per frame, keyframes, each keyframe's
+    chosen angle and capturing proposals, the top-down map; None for fixed cameras."""
+    path = seq.root / "camera_plan.json"
+    if not path.is_file():
+        return None
+    plan = json.loads(path.read_text())
+    angles = np.asarray(plan["proposal_angles"])
+    return {"theta": plan.get("theta_per_frame"), "keyframes": plan["keyframes"],
+            "chosen_theta": angles[plan["chosen"]].tolist(), "proposal_angles": angles.tolist(),
+            "captures": plan["captures"], "map": plan.get("map")}
+
+
+def sequence_data(seq, frames, channels, site_size, ext, depth_range):
+    """The dict a sequence page reads (window.HSI_SEQUENCE)."""
+    meta = seq.meta
+    names = {int(k): v["name"] for k, v in seq.labels["instances"].items()}
+    contact = ContactProjector(seq)
+    per_frame = {}
+    for t in frames:
+        frame = seq.frame(t)
+        hands = hand_visibility(seq, t)
+        per_frame[str(t)] = {"keypoints": _keypoints(seq, t), "boxes": _boxes(frame, names),
+                             "contact": contact(t), "hands": [hands["hand_visible_left"], hands["hand_visible_right"]]}
+    return {
+        "name": seq.name, "split": meta.get("split", "none"), "fps": float(meta.get("fps", 30.0)),
+        "frames": list(frames), "channels": channels, "ext": ext,
+        "render_size": list(meta.get("resolution", site_size)), "site_size": list(site_size),
+        "labels": label_table(seq), "classes": class_table(seq),
+        "depth_range_m": None if depth_range is None else [float(depth_range[0]), float(depth_range[1])],
+        "overlays": per_frame, "plan": camera_plan(seq),
+        "meta": {k: meta.get(k) for k in ("spp", "seed", "variant", "resolution", "passes", "variation_drawn",
+                                          "camera_effects", "spp_auto", "denoise", "timings", "frames")},
+    }

@@ -1,0 +1,27 @@
+"""`hsi-render view --serve PORT`: the site over HTTP (Python's own server), for a remote machine
+(ssh -L PORT:localhost:PORT). It stops on Ctrl-C or SIGTERM: the CLI's handlers only flag the
+signal, so the main thread watches for it while a thread serves."""
+import functools
+import http.server
+import threading
+
+from scenes.io_utils import check_stop
+
+
+class _QuietHandler(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, format, *args):  # noqa: A002  (the stdlib's name)
+        pass
+
+
+def serve(site_dir, port, host="127.0.0.1"):
+    handler = functools.partial(_QuietHandler, directory=str(site_dir))
+    with http.server.ThreadingHTTPServer((host, int(port)), handler) as server:
+        print(f"serving {site_dir} at http://{host}:{server.server_address[1]}/ (Ctrl-C stops)", flush=True)
+        thread = threading.Thread(target=server.serve_forever, name="hsi-view-server", daemon=True)
+        thread.start()
+        try:
+            while thread.is_alive():
+                thread.join(0.2)
+                check_stop()
+        finally:
+            server.shutdown()

@@ -1,0 +1,123 @@
+"""`hsi-render view DIR`: a static site for a render, demo, multi-view or batch output. It opens
+from file:// (data ride in <script> files, which file:// pages may load, unlike fetch) or
+through --serve; the page's scripts and styles ship in the package (render/view/static/: no
+CDN, no build step).
+
+Every channel image is encoded once here, at the site's size, in WebP or PNG; the pages load
+them lazily (the current frame and a few ahead)."""
+import json
+import shutil
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from scenes.errors import InputError
+from scenes.io_utils import atomic_path
+
+from ..output.dataset import RenderedSequence
+from ..output.layout import SITE_DIR, BatchFiles, SiteFiles, index_path, sequence_folders
+from . import images
+from .dataset_rows import dataset_rows
+from .sequence_data import sequence_data
+
+STATIC = Path(__file__).resolve().parent / "static"
+FORMATS = ("webp", "png")
+
+
+def _write_text(path, text):
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def _script(variable, data):
+    """A JS file that sets window.<variable> (JSON inside: no code from the data)."""
+    return f"window.{variable} = {json.dumps(data, separators=(',', ':'), allow_nan=False)};\n"
+
+
+def sequence_key(folder, root):
+    """A folder's name on the site: its path below the output, '/' -> '__' ('main' for the output itself)."""
+    rel = Path(folder).resolve().relative_to(Path(root).resolve())
+    return "__".join(rel.parts) or "main"
+
+
+def site_size(render_size, max_width):
+    w, h = render_size
+    if max_width is None or w <= max_width:
+        return int(w), int(h)
+    return int(max_width), max(1, int(round(h * max_width / w)))
+
+
+def build_site(root, out=None, max_width=640, fmt="webp", quality=85, workers=4, progress=True):
+    """Write the site; -> its index.html."""
+    root = Path(root)
+    if fmt not in FORMATS:
+        raise InputError(f"unknown image format '{fmt}' (choose from {', '.join(FORMATS)})", field="--format")
+    folders = sequence_folders(root) if root.is_dir() else []
+    folders = [f for f in folders if RenderedSequence(f).files.meta_json.is_file()]
+    if not folders:
+        raise InputError("no rendered sequence here (a render, demo or batch output: folders with camera.json, "
+                         "meta.json and exr/)", file=root)
+    site = SiteFiles(out if out is not None else root / SITE_DIR)
+    _copy_assets(site)
+    keys = {}
+    for folder in folders:
+        key = sequence_key(folder, root)
+        keys[str(folder)] = key
+        _build_sequence(RenderedSequence(folder), key, site, max_width, fmt, quality, workers, progress)
+    rows = dataset_rows(root, folders, keys, index_path(root), BatchFiles(root).failures)
+    _write_text(site.dataset_js, _script("HSI_DATASET", {"root": str(root), "sequences": rows}))
+    _write_text(site.index_html, _page("dataset.html", title=f"hsi-render: {root.name}", depth=""))
+    return site.index_html
+
+
+def _copy_assets(site):
+    site.assets.mkdir(parents=True, exist_ok=True)
+    for name in ("viewer.js", "dataset.js", "style.css"):
+        shutil.copyfile(STATIC / name, site.assets / name)
+
+
+def _page(template, title, depth):
+    """An HTML page from a template; depth: the path back to the site's root ('../../' for a sequence)."""
+    html = (STATIC / template).read_text(encoding="utf-8")
+    import html as html_lib
+
+    return html.replace("{{title}}", html_lib.escape(title)).replace("{{root}}", depth)
+
+
+def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
+    from tqdm import tqdm
+
+    frames = seq.frames
+    if not frames:
+        raise InputError("no frames rendered in this folder", file=seq.files.exr_dir)
+    render_size = tuple(seq.meta.get("resolution") or seq.frame(frames[0]).channel("instance").shape[::-1])
+    size = site_size(render_size, max_width)
+    channels = images.available(seq.frame(frames[0]))
+    depth_range = seq.meta.get("depth_preview_range_m")
+    if depth_range is None and "depth" in channels:  # one scale for the sequence, from its own frames
+        samples = np.concatenate([seq.frame(t).channel("depth")[::7, ::7].ravel() for t in frames[::max(1, len(frames) // 8)]])
+        samples = samples[np.isfinite(samples)]
+        depth_range = (0.0, float(np.percentile(samples, 99))) if len(samples) else (0.0, 1.0)
+
+    def encode_frame(t):
+        frame = seq.frame(t)
+        for name in channels:
+            image = images.channel_image(frame, name, depth_range)
+            if image is None:
+                continue
+            data = images.encode(images.resized(image, size, name), fmt, quality)
+            path = site.image(key, name, t, fmt)
+            with atomic_path(path) as tmp:
+                tmp.write_bytes(data)
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:  # zlib, libwebp and OpenEXR release the GIL
+        list(tqdm(pool.map(encode_frame, frames), total=len(frames), desc=f"view {key}", unit="frame",
+                  disable=not progress))
+    if seq.files.depth_legend.is_file():
+        shutil.copyfile(seq.files.depth_legend, site.legend(key))
+    data = sequence_data(seq, frames, channels, size, fmt, depth_range)
+    data["legend"] = "depth_legend.png" if seq.files.depth_legend.is_file() else None
+    data["key"] = key
+    _write_text(site.sequence_js(key), _script("HSI_SEQUENCE", data))
+    _write_text(site.sequence_html(key), _page("sequence.html", title=f"{seq.name} ({key})", depth="../../"))

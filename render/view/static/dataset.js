@@ -1,0 +1,80 @@
+// hsi-render view: the dataset page. Data: window.HSI_DATASET (dataset.js beside this page).
+// Filter syntax: words match the name, view, split or classes; key:value matches a field
+// (split:train); key>n, key<n, key=n compare numbers (frames>100, contact>0, hands<0.5, spp=8).
+"use strict";
+(function () {
+  const rows = window.HSI_DATASET.sequences;
+  const $ = (id) => document.getElementById(id);
+  const body = $("sequences").tBodies[0];
+  const ALIASES = { contact: "contact_frames", hands: "hand_visibility", name: "sequence", class: "classes" };
+  let sortKey = "sequence", sortDir = 1;
+
+  $("title").textContent = `hsi-render dataset: ${window.HSI_DATASET.root} (${rows.length} sequences)`;
+  for (const split of [...new Set(rows.map((r) => r.split))].sort()) {
+    const o = document.createElement("option"); o.value = split; o.textContent = split; $("split").appendChild(o);
+  }
+
+  function value(r, key) {
+    const v = r[ALIASES[key] || key];
+    return Array.isArray(v) ? (key === "failures" ? v.length : v.join(" ")) : v;
+  }
+
+  function matches(r, token) {
+    const cmp = token.match(/^(\w+)(>=|<=|>|<|=|:)(.+)$/);
+    if (cmp) {
+      const [, key, op, raw] = cmp;
+      const v = value(r, key);
+      if (op === ":") return String(v ?? "").toLowerCase().includes(raw.toLowerCase());
+      const a = Number(v), b = Number(raw);
+      if (v === null || v === undefined || Number.isNaN(a)) return false;
+      return { ">": a > b, "<": a < b, ">=": a >= b, "<=": a <= b, "=": a === b }[op];
+    }
+    const text = [r.sequence, r.key, r.view, r.split, ...(r.classes || [])].join(" ").toLowerCase();
+    return text.includes(token.toLowerCase());
+  }
+
+  function cell(tr, text) { const td = tr.insertCell(); td.textContent = text; return td; }
+
+  function draw() {
+    const tokens = $("filter").value.trim().split(/\s+/).filter(Boolean);
+    const split = $("split").value;
+    const shown = rows.filter((r) => (!split || r.split === split) && tokens.every((t) => matches(r, t)));
+    shown.sort((a, b) => {
+      const x = value(a, sortKey), y = value(b, sortKey);
+      if (x === y) return 0;
+      if (x === null || x === undefined) return 1;
+      if (y === null || y === undefined) return -1;
+      return (typeof x === "number" && typeof y === "number" ? x - y : String(x).localeCompare(String(y))) * sortDir;
+    });
+    body.innerHTML = "";
+    for (const r of shown) {
+      const tr = body.insertRow();
+      tr.dataset.key = r.key;
+      if (r.failures.length) tr.classList.add("failed");
+      const a = document.createElement("a");
+      a.href = r.url; a.textContent = r.view ? `${r.sequence} / ${r.view}` : r.sequence;
+      tr.insertCell().appendChild(a);
+      cell(tr, r.split); cell(tr, r.frames); cell(tr, (r.classes || []).join(", "));
+      cell(tr, r.contact_frames); cell(tr, r.hand_visibility === null ? "–" : r.hand_visibility.toFixed(2));
+      cell(tr, r.spp ?? "–"); cell(tr, r.failures.length ? r.failures.join("; ") : "");
+    }
+    $("count").textContent = `${shown.length} of ${rows.length}`;
+    for (const th of $("sequences").tHead.rows[0].cells) {
+      th.classList.toggle("sorted-asc", th.dataset.key === sortKey && sortDir > 0);
+      th.classList.toggle("sorted-desc", th.dataset.key === sortKey && sortDir < 0);
+    }
+  }
+
+  for (const th of $("sequences").tHead.rows[0].cells) {
+    th.addEventListener("click", () => {
+      sortDir = th.dataset.key === sortKey ? -sortDir : 1;
+      sortKey = th.dataset.key;
+      draw();
+    });
+  }
+  $("filter").addEventListener("input", draw);
+  $("split").addEventListener("change", draw);
+  const params = new URLSearchParams(location.hash.slice(1));
+  if (params.get("filter")) $("filter").value = params.get("filter");
+  draw();
+})();

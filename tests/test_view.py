@@ -1,0 +1,231 @@
+"""`hsi-render view` in a real browser: Debian's chromium driven by Playwright, on a multi-view
+render of the demo. The pages load without console errors (from file:// and over --serve); the
+slider shows the frame it is moved to (the screenshot equals the encoded image); the instance
+channel shows each label's colour where the EXR has its id; keypoints land on keypoints.npz;
+the dataset page's filter finds what it should."""
+import io
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from render import read_exr
+
+CHROMIUM = os.environ.get("HSI_CHROMIUM", shutil.which("chromium") or "/usr/bin/chromium")
+pytestmark = pytest.mark.skipif(not Path(CHROMIUM).is_file(), reason=f"no chromium at {CHROMIUM} (./hsi test installs it)")
+W, H = 240, 180
+FRAMES = 8
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run", "--force-color-profile=srgb"]
+
+
+@pytest.fixture(scope="module")
+def rendered(demo_manifest, tmp_path_factory):
+    """The demo seen by two views (the planner's, and its stereo partner), every channel the viewer shows."""
+    import yaml
+
+    from render import RenderSettings, render_sequence
+
+    folder = tmp_path_factory.mktemp("view")
+    data = yaml.safe_load(demo_manifest.read_text())
+    data["views"] = [{"name": "left"}, {"name": "right", "type": "stereo", "of": "left"}]
+    manifest = demo_manifest.parent / "two_views.yaml"
+    manifest.write_text(yaml.safe_dump(data))
+    out = folder / "render"
+    render_sequence(manifest, out, RenderSettings(
+        width=W, height=H, spp=2, denoise="none", progress=False, video=False,
+        passes=("rgb", "depth", "normal", "instance", "semantic", "part", "contact", "flow", "amodal")),
+        frames=range(10, 10 + FRAMES))
+    return out
+
+
+@pytest.fixture(scope="module")
+def site(rendered):
+    from render.view.site import build_site
+
+    return build_site(rendered, fmt="png", progress=False).parent  # lossless: screenshots compare exactly
+
+
+@pytest.fixture(scope="module")
+def browser():
+    playwright = pytest.importorskip("playwright.sync_api")
+    with playwright.sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield chromium
+        chromium.close()
+
+
+class Page:
+    """A page with its console errors collected."""
+
+    def __init__(self, browser, url):
+        self.page = browser.new_page(viewport={"width": 1400, "height": 1000})
+        self.errors = []
+        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
+        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+        self.page.goto(url)
+
+    def state(self):
+        return self.page.evaluate("window.hsiViewer.state()")
+
+    def wait_shown(self, frame, channel):
+        self.page.wait_for_function(
+            "([f, c]) => { const s = window.hsiViewer.state(); return s.frame === f && s.channel === c && s.loaded; }",
+            arg=[frame, channel])
+
+    def png(self, selector):
+        """The element's pixels on screen (what is drawn over it included)."""
+        from PIL import Image
+
+        box = self.page.locator(selector).bounding_box()
+        clip = {"x": round(box["x"]), "y": round(box["y"]), "width": round(box["width"]), "height": round(box["height"])}
+        return np.asarray(Image.open(io.BytesIO(self.page.screenshot(clip=clip))).convert("RGB"))
+
+    def set_overlays(self, **on):
+        for name, checked in on.items():
+            self.page.locator(f"#overlays input[data-overlay={name}]").set_checked(checked)
+
+
+def _sequence_url(site, view, frame=None, channel=None):
+    url = (site / "seq" / f"views__{view}" / "index.html").as_uri()
+    return url + (f"#frame={frame}&channel={channel}" if frame is not None else "")
+
+
+def test_pages_load_without_console_errors_and_show_every_channel(site, browser):
+    page = Page(browser, (site / "index.html").as_uri())
+    assert page.page.locator("#sequences tbody tr").count() == 2
+    page.page.locator("#sequences a", has_text="right").click()
+    page.page.wait_for_function("window.hsiViewer && window.hsiViewer.state().loaded")
+    data = json.loads(re.search(r"= (.*);\s*$", (site / "seq" / "views__right" / "sequence.js").read_text(), re.S)[1])
+    assert set(data["channels"]) == {"rgb", "depth", "normal", "instance", "semantic", "part", "contact", "flow", "amodal"}
+    for channel in data["channels"]:
+        page.page.locator(f"#channels button[data-channel={channel}]").click()
+        page.wait_shown(10, channel)
+    page.page.keyboard.press("Space")  # play at the sequence's fps, then stop
+    page.page.wait_for_function("window.hsiViewer.state().frame > 11")
+    page.page.keyboard.press("Space")
+    assert page.errors == []
+
+
+def test_the_slider_shows_the_frame_it_is_moved_to(site, rendered, browser):
+    from PIL import Image
+
+    page = Page(browser, _sequence_url(site, "left"))
+    page.set_overlays(keypoints=False, hands=False)
+    index = 5  # frame 15
+    page.page.eval_on_selector("#slider", "(el, v) => { el.value = v; el.dispatchEvent(new Event('input')); }", index)
+    page.wait_shown(15, "rgb")
+    assert "frame=15" in page.page.url
+    shown = page.png("#frame")
+    encoded = np.asarray(Image.open(site / "seq" / "views__left" / "rgb" / "000015.png").convert("RGB"))
+    np.testing.assert_array_equal(shown, encoded)
+    np.testing.assert_array_equal(encoded, np.asarray(Image.open(rendered / "views" / "left" / "rgb" / "000015.png")))
+    page.page.keyboard.press("ArrowRight")
+    page.wait_shown(16, "rgb")
+    assert page.errors == []
+
+
+def test_the_instance_channel_shows_each_labels_colour_where_the_exr_has_its_id(site, rendered, browser):
+    page = Page(browser, _sequence_url(site, "left", 13, "instance"))
+    page.set_overlays(keypoints=False, hands=False)
+    page.wait_shown(13, "instance")
+    shown = page.png("#frame")
+    ids = read_exr(rendered / "views" / "left" / "exr" / "000013.exr")["instance"]
+    swatches = page.page.eval_on_selector_all(
+        "#labels tbody tr", "rows => rows.map(r => [Number(r.dataset.id), r.querySelector('.swatch').style.background])")
+    colours = {i: tuple(int(c) for c in re.findall(r"\d+", css)) for i, css in swatches}
+    present = [int(i) for i in np.unique(ids) if i > 0]
+    assert len(present) >= 4
+    for iid in present:
+        assert (shown[ids == iid] == colours[iid]).all(), iid
+    assert page.errors == []
+
+
+def test_the_keypoint_overlay_lands_on_keypoints_npz(site, rendered, browser):
+    """The overlay drawn alone (the difference of two screenshots): each isolated joint's mark
+    is centred within 1 px of its 2-D keypoint."""
+    from scipy import ndimage
+
+    t = 12
+    page = Page(browser, _sequence_url(site, "left", t, "rgb"))
+    page.set_overlays(keypoints=False, hands=False)
+    page.wait_shown(t, "rgb")
+    bare = page.png("#stage").astype(int)
+    page.set_overlays(keypoints=True)
+    marked = page.png("#stage").astype(int)
+    drawn = np.abs(marked - bare).sum(-1) > 30
+    kp = np.load(rendered / "views" / "left" / "annotations" / "keypoints.npz")
+    row = int(np.flatnonzero(kp["frames"] == t)[0])
+    xy, vis = kp["joints_2d"][row], kp["visibility"][row]
+    shown = xy[vis > 0]
+    labels, count = ndimage.label(drawn)
+    centres = np.array(ndimage.center_of_mass(drawn, labels, range(1, count + 1)))[:, ::-1]  # (x, y) pixel indices
+    isolated = [p for p in shown if np.sort(np.linalg.norm(shown - p, axis=1))[1] > 9]
+    assert len(isolated) >= 3
+    for p in isolated:
+        nearest = np.linalg.norm(centres - p, axis=1).min()
+        assert nearest <= 1.0, (p, nearest)
+    assert page.errors == []
+
+
+def test_the_dataset_filter_finds_what_it_should(site, browser):
+    page = Page(browser, (site / "index.html").as_uri())
+    rows = lambda: page.page.eval_on_selector_all("#sequences tbody tr", "rs => rs.map(r => r.dataset.key)")  # noqa: E731
+    assert rows() == ["views__left", "views__right"]
+    for text, expected in [("right", ["views__right"]), ("split:none", ["views__left", "views__right"]),
+                           ("frames>100", []), (f"frames={FRAMES}", ["views__left", "views__right"]),
+                           ("sofa left", ["views__left"]), ("contact>0", ["views__left", "views__right"])]:
+        page.page.fill("#filter", text)
+        assert rows() == expected, text
+    page.page.fill("#filter", "")
+    data = json.loads(re.search(r"= (.*);\s*$", (site / "dataset.js").read_text(), re.S)[1])["sequences"]
+    by_hands = [r["key"] for r in sorted(data, key=lambda r: r["hand_visibility"])]
+    assert by_hands[0] != by_hands[1] or len({r["hand_visibility"] for r in data}) == 1
+    page.page.locator("#sequences th[data-key=hand_visibility]").click()
+    assert rows() == by_hands
+    page.page.locator("#sequences th[data-key=hand_visibility]").click()  # again: descending
+    assert rows() == by_hands[::-1]
+    assert page.errors == []
+
+
+def test_dataset_rows_come_from_the_index_when_it_is_there(site, rendered):
+    from render.output.index import build_index
+    from render.view.site import build_site
+
+    before = json.loads(re.search(r"= (.*);\s*$", (site / "dataset.js").read_text(), re.S)[1])["sequences"]
+    build_index(rendered, progress=False)
+    other = build_site(rendered, rendered.parent / "site_from_index", fmt="webp", progress=False).parent
+    after = json.loads(re.search(r"= (.*);\s*$", (other / "dataset.js").read_text(), re.S)[1])["sequences"]
+    assert [r["source"] for r in before] == ["outputs"] * 2 and [r["source"] for r in after] == ["index.parquet"] * 2
+    for a, b in zip(before, after):
+        for key in ("frames", "contact_frames", "hand_visibility"):
+            assert a[key] == b[key], key
+        assert set(b["classes"]) <= set(a["classes"])  # the index lists the classes seen, the labels all of them
+    (rendered / "index.parquet").unlink()
+
+
+def test_serve_answers_over_http_and_stops(site, rendered, browser):
+    """--serve PORT: the same pages over HTTP; the server stops on SIGTERM, nothing left behind."""
+    proc = subprocess.Popen([sys.executable, "-m", "render.cli", "view", str(rendered), "--out", str(site),
+                             "--format", "png", "--serve", "0", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        while True:
+            line = proc.stdout.readline()
+            assert line, proc.stderr.read()
+            match = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
+            if match:
+                break
+        page = Page(browser, f"http://127.0.0.1:{match[1]}/seq/views__left/index.html#frame=14&channel=depth")
+        page.wait_shown(14, "depth")
+        assert page.errors == []
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    assert proc.returncode is not None
