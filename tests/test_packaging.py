@@ -55,6 +55,8 @@ def test_wheel_holds_every_package_of_the_tree(wheel_venv):
                 for top in ("scenes", "camera", "render", "annotate") for p in (ROOT / top).rglob("__init__.py")}
     in_wheel = {n.rsplit("/", 1)[0].replace("/", ".") for n in names if n.endswith("__init__.py")}
     assert packages and packages <= in_wheel, packages - in_wheel
+    static = {str(p.relative_to(ROOT)).replace(os.sep, "/") for p in (ROOT / "render" / "view" / "static").iterdir()}
+    assert static and static <= set(names), static - set(names)  # the viewer's pages ship with it
 
 
 def test_a_subcommand_of_each_package_runs_from_the_wheel(wheel_venv, tmp_path):

@@ -110,6 +110,7 @@ class SequenceFiles:
     keypoints = _under_root(ANNOTATIONS_DIR, KEYPOINTS_FILE)
     instances = _under_root(ANNOTATIONS_DIR, "instances.npz")
     visibility = _under_root("camera_plan_visibility.json")
+    camera_plan = _under_root("camera_plan.json")  # camera/outputs.py writes it
     done = _under_root(DONE_DIR)
 
     def exr(self, t):
@@ -211,6 +212,14 @@ def annotation_folders(folder):
     if folder.parent.name == VIEWS_DIR:
         return [own, SequenceFiles(folder.parent.parent).annotations]
     return [own]
+
+
+def plan_files(folder):
+    """Where a sequence folder's camera plan may be: its own, then (a view of a multi-view
+    render) the render's, planned once for its adaptive views."""
+    folder = Path(folder)
+    own = SequenceFiles(folder).camera_plan
+    return [own, SequenceFiles(folder.parent.parent).camera_plan] if folder.parent.name == VIEWS_DIR else [own]
 
 
 def sequence_folders(out_dir):

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..output import writers
 from ..output.index import hand_visibility
+from ..output.layout import plan_files
 
 log = logging.getLogger(__name__)
 CONTACT_VERTEX_STRIDE = 4  # a quarter of the touching vertices is enough to see where a hand rests
@@ -91,9 +92,13 @@ class ContactProjector:
 
 def camera_plan(seq):
     """The planner's record for the side panel: θ(t) per frame, keyframes, each keyframe's
-    chosen angle and capturing proposals, the top-down map; None for fixed cameras."""
-    path = seq.root / "camera_plan.json"
-    if not path.is_file():
+    chosen angle and capturing proposals, the top-down map; None for fixed cameras. A view of a
+    multi-view render shows the render's plan (its adaptive path; a stereo or alternative view
+    is drawn against it)."""
+    path = next((p for p in plan_files(seq.root) if p.is_file()), None)
+    view = seq.meta.get("view")
+    kinds = {v["name"]: v.get("type", "adaptive") for v in seq.meta.get("views") or []}
+    if path is None or kinds.get(view, "adaptive") == "fixed":
         return None
     plan = json.loads(path.read_text())
     angles = np.asarray(plan["proposal_angles"])
