@@ -447,3 +447,20 @@ def test_the_lens_sensor_without_a_lens_is_mitsubas_perspective_sensor(tmp_path)
     assert scenes[1].lens and not scenes[0].lens
     np.testing.assert_allclose(rays[2], rays[0], atol=2e-6)
     np.testing.assert_allclose(rays[3], rays[1], atol=1e-5)
+
+
+def test_an_effects_file_goes_over_the_manifest_and_names_its_bad_fields(tmp_path):
+    from render.pipeline.effects import resolve
+    from scenes.errors import InputError
+
+    manifest = CameraEffectsSpec.model_validate({"motion_blur": {"shutter": 0.3}, "sensor": {"iso": 200}})
+    good = write_yaml(tmp_path / "fx.yaml", {"camera_effects": {"motion_blur": {"samples": 9}}})
+    flags = CameraEffectsSpec.model_validate({"sensor": {"iso": 1600}})
+    effects = resolve(manifest, good, flags, {"camera_effects": {"k1": -0.1}})
+    assert (effects.motion_blur.shutter, effects.motion_blur.samples) == (0.3, 9)  # file over manifest, field by field
+    assert effects.sensor.iso == 1600 and effects.distortion.coeffs[0] == -0.1  # flags, then the draw
+    bad = write_yaml(tmp_path / "bad.yaml", {"camera_effects": {"motion_blur": {"samples": 4}}})
+    with pytest.raises(InputError) as err:
+        resolve(None, bad)
+    assert "bad.yaml" in str(err.value) and "camera_effects.motion_blur.samples" in str(err.value)
+    assert resolve(None) is None

@@ -7,7 +7,6 @@ Ground truth stays the sharp pinhole's at each frame's instant, through the same
 pixel -> ray mapping as the RGB (README, "Camera effects").
 """
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 
@@ -33,22 +32,10 @@ SPECS = {"motion_blur": MotionBlurSpec, "depth_of_field": DepthOfFieldSpec, "dis
 
 
 def load_effects_file(path):
-    """--effects FILE.yaml -> CameraEffectsSpec (errors name the file and field)."""
-    import yaml
-    from pydantic import ValidationError
+    """--effects FILE.yaml (a camera_effects block, or the file is one) -> CameraEffectsSpec."""
+    from scenes.sequence.manifest import read_spec_file
 
-    from scenes.sequence.manifest import field_path
-
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise InputError(f"cannot read the camera-effects file ({type(exc).__name__})", file=path) from None
-    try:
-        return CameraEffectsSpec.model_validate((data or {}).get("camera_effects", data or {}))
-    except (ValidationError, AttributeError) as exc:
-        first = exc.errors()[0] if isinstance(exc, ValidationError) else {"msg": str(exc), "loc": ()}
-        raise InputError(first["msg"], file=path, field=field_path(("camera_effects", *first["loc"]))) from None
+    return read_spec_file(path, CameraEffectsSpec, "camera-effects", key="camera_effects")
 
 
 def merged(base, override):

@@ -155,6 +155,27 @@ def field_path(loc):
     return out
 
 
+def read_spec_file(path, model, what, key=None):
+    """A YAML file -> a validated pydantic `model` (its `key` block when the file has one);
+    errors name the file and the field. what: the file's kind, for the message."""
+    import yaml
+    from pydantic import ValidationError
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise InputError(f"cannot read the {what} file ({type(exc).__name__})", file=path) from None
+    if key is not None and isinstance(data, dict) and key in data:
+        data = data[key]
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = (key, *first["loc"]) if key is not None else first["loc"]
+        raise InputError(first["msg"], file=path, field=field_path(loc)) from None
+
+
 def _matrix(value, file, field_name, invertible=True):
     m = check_shape(np.asarray(value, np.float64), (4, 4), file=file, field=field_name)
     m = check_finite(m, file=file, field=field_name)

@@ -25,21 +25,9 @@ LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # Rec.709 / sRGB primaries
 
 def load_variation_file(path):
     """--variation FILE.yaml -> VariationSpec (errors name the file and field)."""
-    import yaml
-    from pydantic import ValidationError
+    from scenes.sequence.manifest import read_spec_file
 
-    from scenes.sequence.manifest import field_path
-
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise InputError(f"cannot read the variation file ({type(exc).__name__})", file=path) from None
-    try:
-        return VariationSpec.model_validate(data or {})
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        raise InputError(first["msg"], file=path, field=field_path(first["loc"])) from None
+    return read_spec_file(path, VariationSpec, "variation")
 
 
 def _rng(sequence_name, seed):
