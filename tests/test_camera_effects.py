@@ -464,3 +464,7 @@ def test_an_effects_file_goes_over_the_manifest_and_names_its_bad_fields(tmp_pat
         resolve(None, bad)
     assert "bad.yaml" in str(err.value) and "camera_effects.motion_blur.samples" in str(err.value)
     assert resolve(None) is None
+    radius = CameraEffectsSpec.model_validate({"depth_of_field": {"aperture_radius_m": 0.01}})
+    over = resolve(CameraEffectsSpec.model_validate({"depth_of_field": {"f_number": 2.0, "focus": 3.0}}), None, radius)
+    assert over.depth_of_field.f_number is None and over.depth_of_field.aperture_radius_m == 0.01
+    assert over.depth_of_field.focus == 3.0

@@ -14,8 +14,7 @@ from camera.shake import Shake, shaken
 from scenes.errors import InputError
 from scenes.lens import Distortion, ThinLens
 from scenes.pinhole import check_lens
-from scenes.sequence.manifest_schema import (CameraEffectsSpec, DepthOfFieldSpec, DistortionSpec, MotionBlurSpec,
-                                             SensorSpec, ShakeSpec)
+from scenes.sequence.manifest_schema import CameraEffectsSpec
 from scenes.subframe import screw_interpolate
 
 LEFT_WRIST, RIGHT_WRIST, PELVIS = 20, 21, 0  # SMPL-X joints autofocus aims at
@@ -27,8 +26,7 @@ DRAWN_FIELDS = {"shutter": ("motion_blur", "shutter"), "f_number": ("depth_of_fi
                 "shake_rotation_deg": ("shake", "rotation_deg"),
                 "shake_translation_cm": ("shake", "translation_cm")}
 DISTORTION_DRAWN = ("k1", "k2", "p1", "p2", "k3")
-SPECS = {"motion_blur": MotionBlurSpec, "depth_of_field": DepthOfFieldSpec, "distortion": DistortionSpec,
-         "sensor": SensorSpec, "shake": ShakeSpec}
+APERTURE_FIELDS = ("f_number", "aperture_radius_m")  # one or the other: an override of one drops the other
 
 
 def load_effects_file(path):
@@ -44,8 +42,14 @@ def merged(base, override):
         return base
     out = {} if base is None else base.model_dump()
     for name, spec in override:
-        if spec is not None:
-            out[name] = {**(out.get(name) or {}), **spec.model_dump(exclude_unset=True)}
+        if spec is None:
+            continue
+        given = spec.model_dump(exclude_unset=True)
+        kept = dict(out.get(name) or {})
+        if any(k in given for k in APERTURE_FIELDS):
+            for k in APERTURE_FIELDS:
+                kept.pop(k, None)
+        out[name] = {**kept, **given}
     return CameraEffectsSpec.model_validate(out)
 
 
@@ -63,7 +67,8 @@ def with_draw(effects, drawn):
             out["distortion"] = {**dist, "coeffs": coeffs}
             continue
         effect, field = DRAWN_FIELDS[key]
-        out[effect] = {**(out.get(effect) or {}), field: int(round(value)) if field == "jpeg_quality" else value}
+        kept = {k: v for k, v in (out.get(effect) or {}).items() if not (field in APERTURE_FIELDS and k in APERTURE_FIELDS)}
+        out[effect] = {**kept, field: int(round(value)) if field == "jpeg_quality" else value}
     try:
         return CameraEffectsSpec.model_validate(out)
     except Exception as exc:
