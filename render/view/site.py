@@ -117,7 +117,7 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
     if seq.files.depth_legend.is_file():
         shutil.copyfile(seq.files.depth_legend, site.legend(key))
     data = sequence_data(seq, frames, channels, size, fmt, depth_range)
-    data["legend"] = "depth_legend.png" if seq.files.depth_legend.is_file() else None
+    data["legend"] = site.legend(key).name if seq.files.depth_legend.is_file() else None
     data["key"] = key
     _write_text(site.sequence_js(key), _script("HSI_SEQUENCE", data))
     _write_text(site.sequence_html(key), _page("sequence.html", title=f"{seq.name} ({key})", depth="../../"))
