@@ -229,3 +229,25 @@ def test_serve_answers_over_http_and_stops(site, rendered, browser):
         proc.terminate()
         proc.wait(timeout=20)
     assert proc.returncode is not None
+
+
+def test_failed_sequences_are_listed_and_found(rendered, browser, tmp_path):
+    """A batch's failures.json: a sequence that failed before writing anything gets a row of
+    its own (no link); failures of a rendered one are shown on its rows; `failures>0` finds both."""
+    from render.view.site import build_site
+
+    failures = rendered / "failures.json"  # where a batch writes it (render/output/layout.py BatchFiles)
+    failures.write_text(json.dumps([
+        {"unit": {"name": "ghost", "kind": "prepare", "start": 0}, "error": "file x.obj: not found", "traceback": ""},
+        {"unit": {"name": "demo", "kind": "chunk", "start": 30}, "error": "frame 31: NaN in poses", "traceback": ""}]))
+    try:
+        site = build_site(rendered, tmp_path / "site", fmt="webp", progress=False).parent
+    finally:
+        failures.unlink()
+    page = Page(browser, (site / "index.html").as_uri() + "#filter=failures%3E0")
+    keys = page.page.eval_on_selector_all("#sequences tbody tr", "rs => rs.map(r => [r.dataset.key, r.className])")
+    assert sorted(k for k, _ in keys) == ["ghost", "views__left", "views__right"]
+    assert all(c == "failed" for _, c in keys)
+    assert page.page.locator("#sequences tbody tr[data-key=ghost] a").count() == 0
+    assert "NaN in poses" in page.page.locator("#sequences tbody tr[data-key=views__left]").inner_text()
+    assert page.errors == []

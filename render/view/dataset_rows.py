@@ -60,4 +60,10 @@ def dataset_rows(root, folders, keys, index_file, failures_file):
                    split=meta.get("split", "none"), spp=meta.get("spp"),
                    failures=failures.get(seq.name, []), url=f"seq/{keys[str(folder)]}/index.html")
         rows.append(row)
+    shown = {r["sequence"] for r in rows}
+    for name, errors in sorted(failures.items()):  # failed before anything viewable was written
+        if name not in shown:
+            rows.append({"key": None, "sequence": name, "view": None, "split": None, "spp": None, "frames": 0,
+                         "classes": [], "contact_frames": 0, "hand_visibility": None, "failures": errors,
+                         "url": None, "source": "failures.json"})
     return rows

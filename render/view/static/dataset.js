@@ -10,7 +10,7 @@
   let sortKey = "sequence", sortDir = 1;
 
   $("title").textContent = `hsi-render dataset: ${window.HSI_DATASET.root} (${rows.length} sequences)`;
-  for (const split of [...new Set(rows.map((r) => r.split))].sort()) {
+  for (const split of [...new Set(rows.map((r) => r.split).filter((s) => s))].sort()) {
     const o = document.createElement("option"); o.value = split; o.textContent = split; $("split").appendChild(o);
   }
 
@@ -49,12 +49,15 @@
     body.innerHTML = "";
     for (const r of shown) {
       const tr = body.insertRow();
-      tr.dataset.key = r.key;
+      tr.dataset.key = r.key || r.sequence;
       if (r.failures.length) tr.classList.add("failed");
-      const a = document.createElement("a");
-      a.href = r.url; a.textContent = r.view ? `${r.sequence} / ${r.view}` : r.sequence;
-      tr.insertCell().appendChild(a);
-      cell(tr, r.split); cell(tr, r.frames); cell(tr, (r.classes || []).join(", "));
+      const name = r.view ? `${r.sequence} / ${r.view}` : r.sequence;
+      if (r.url) {
+        const a = document.createElement("a");
+        a.href = r.url; a.textContent = name;
+        tr.insertCell().appendChild(a);
+      } else cell(tr, name);  // failed before anything was rendered: nothing to open
+      cell(tr, r.split ?? "–"); cell(tr, r.frames); cell(tr, (r.classes || []).join(", "));
       cell(tr, r.contact_frames); cell(tr, r.hand_visibility === null ? "–" : r.hand_visibility.toFixed(2));
       cell(tr, r.spp ?? "–"); cell(tr, r.failures.length ? r.failures.join("; ") : "");
     }
