@@ -234,9 +234,10 @@ def test_serve_answers_over_http_and_stops(site, rendered, browser):
 def test_failed_sequences_are_listed_and_found(rendered, browser, tmp_path):
     """A batch's failures.json: a sequence that failed before writing anything gets a row of
     its own (no link); failures of a rendered one are shown on its rows; `failures>0` finds both."""
+    from render.output.layout import BatchFiles
     from render.view.site import build_site
 
-    failures = rendered / "failures.json"  # where a batch writes it (render/output/layout.py BatchFiles)
+    failures = BatchFiles(rendered).failures  # where a batch writes it
     failures.write_text(json.dumps([
         {"unit": {"name": "ghost", "kind": "prepare", "start": 0}, "error": "file x.obj: not found", "traceback": ""},
         {"unit": {"name": "demo", "kind": "chunk", "start": 30}, "error": "frame 31: NaN in poses", "traceback": ""}]))

@@ -65,5 +65,5 @@ def dataset_rows(root, folders, keys, index_file, failures_file):
         if name not in shown:
             rows.append({"key": None, "sequence": name, "view": None, "split": None, "spp": None, "frames": 0,
                          "classes": [], "contact_frames": 0, "hand_visibility": None, "failures": errors,
-                         "url": None, "source": "failures.json"})
+                         "url": None, "source": failures_file.name})
     return rows
