@@ -12,10 +12,11 @@ def write_plan(out_dir, result, assembler, plot=True):
     plan = dict(result.plan)
     plan["timings"] = result.timings
     plan["theta_per_frame"] = np.asarray(result.theta, float).tolist()  # the spline θ(t), radians
-    plan["map"] = top_down_map(result, assembler)
+    footprints = _footprints(assembler)  # hulls of every part: once, for the map and its plot
+    plan["map"] = top_down_map(result, footprints)
     write_json(out_dir / "camera_plan.json", plan)
     if plot:
-        plot_plan(out_dir, result, assembler)
+        plot_plan(out_dir, result, footprints)
 
 
 def _footprints(assembler):
@@ -34,10 +35,10 @@ def _footprints(assembler):
     return out
 
 
-def top_down_map(result, assembler):
+def top_down_map(result, footprints):
     """The plan seen from above, for viewers: part outlines, the human's path, the camera's."""
     eyes = np.array([c.center for c in result.cameras])
-    return {"outlines": [np.round(o, 4).tolist() for _, o in _footprints(assembler)],
+    return {"outlines": [np.round(o, 4).tolist() for _, o in footprints],
             "human": np.round(result.origin[:, :2], 4).tolist(), "camera": np.round(eyes[:, :2], 4).tolist()}
 
 
@@ -46,7 +47,7 @@ def _save(fig, path):
         fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
 
 
-def plot_plan(out_dir, result, assembler):
+def plot_plan(out_dir, result, footprints):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,7 +64,7 @@ def plot_plan(out_dir, result, assembler):
     _save(fig, out_dir / "plots" / "camera_theta.png"); plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 6))
-    for _, outline in _footprints(assembler):
+    for _, outline in footprints:
         ax.plot(outline[:, 0], outline[:, 1], "-", color="0.55", lw=0.8)
     eyes = np.array([c.center for c in result.cameras])
     ax.plot(result.origin[:, 0], result.origin[:, 1], "-", color="tab:red", label="human (root on floor)")

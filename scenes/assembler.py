@@ -151,7 +151,7 @@ class SceneAssembler:
     def frame_at(self, time: float) -> FrameState:
         """The world at a time between frames (motion blur's sub-frames), in frame units; an
         integer time is frame(t), bit for bit. Poses are interpolated (scenes/subframe.py)."""
-        from scenes.subframe import body_params_at
+        from scenes.sequence.motion import params_at
 
         t0 = int(np.floor(time))
         alpha = float(time - t0)
@@ -162,7 +162,7 @@ class SceneAssembler:
         transforms = {inst.id: inst.part_transforms_between(t0, alpha) for inst in self.instances}
         body = None
         if self.sequence.human is not None:
-            params = body_params_at(self.sequence.human.params, t0, alpha, self.sequence.human.use_pca)
+            params = params_at(self.sequence.human.params, [time], self.sequence.human.use_pca)
             out = self.body_model.forward(**self._model_kwargs(params))
             m = self.sequence.human.model_to_world
             body = BodyState(transform_points(m, out.vertices)[0].astype(np.float32),

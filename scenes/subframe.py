@@ -3,39 +3,11 @@ transforms by screw interpolation, never vertex lerp.
 
 Screw interpolation (T0 (T0^-1 T1)^a) follows a revolute joint's arc and a prismatic joint's
 line exactly, since each moves its link by a screw about a fixed axis; SMPL-X joints are
-slerped in their parents' frames and the body re-skinned, so a swinging arm sweeps an arc.
+slerped in their parents' frames (scenes/sequence/motion.params_at) and the body re-skinned,
+so a swinging arm sweeps an arc.
 """
 import numpy as np
 from scipy.spatial.transform import Rotation
-
-# SMPL-X parameters that are axis-angle rotations, (T, 3k); the others (transl, PCA hand
-# coefficients, expression) interpolate linearly.
-AXIS_ANGLE = ("global_orient", "body_pose", "jaw_pose", "leye_pose", "reye_pose")
-HAND_POSES = ("left_hand_pose", "right_hand_pose")
-
-
-def slerp_axis_angle(a, b, alpha):
-    """(3k,) axis-angle rows a, b -> the joint-wise slerp at alpha, (3k,)."""
-    a, b = np.asarray(a, np.float64).reshape(-1, 3), np.asarray(b, np.float64).reshape(-1, 3)
-    ra, rb = Rotation.from_rotvec(a), Rotation.from_rotvec(b)
-    delta = (ra.inv() * rb).as_rotvec()  # the shorter way round, per joint
-    return (ra * Rotation.from_rotvec(alpha * delta)).as_rotvec().reshape(-1)
-
-
-def body_params_at(params, t0, alpha, use_pca):
-    """One frame of SMPL-X parameters between frames t0 and t0 + 1 (alpha in [0, 1]): each
-    array with a leading (1, ...) axis, as the body model takes them."""
-    out = {}
-    for key, value in params.items():
-        if key == "betas":
-            out[key] = value
-            continue
-        a, b = value[t0], value[min(t0 + 1, len(value) - 1)]
-        if key in AXIS_ANGLE or (key in HAND_POSES and not use_pca):
-            out[key] = slerp_axis_angle(a, b, alpha)[None]
-        else:
-            out[key] = ((1 - alpha) * np.asarray(a, np.float64) + alpha * np.asarray(b, np.float64))[None]
-    return out
 
 
 def screw_interpolate(m0, m1, alpha):

@@ -67,16 +67,20 @@ class RenderedSequence:
         return [t for t, _ in self.files.exr_frames()]
 
     @cached_property
+    def camera_file(self):
+        """camera.json's content, read once."""
+        return _read_json(self.files.camera_json)
+
+    @cached_property
     def cameras(self):
         """{frame: (K (3, 3), world_to_camera (4, 4))} from camera.json."""
-        data = _read_json(self.files.camera_json)
         return {int(c["frame"]): (np.asarray(c["K"], np.float64), np.asarray(c["world_to_camera"], np.float64))
-                for c in data["frames"]}
+                for c in self.camera_file["frames"]}
 
     @cached_property
     def distortion(self):
         """The lens distortion camera.json records ({model, coeffs}), or None: a pinhole."""
-        for c in _read_json(self.files.camera_json)["frames"]:
+        for c in self.camera_file["frames"]:
             if "dist_coeffs" in c:
                 return {"model": c.get("distortion_model", "opencv"), "coeffs": c["dist_coeffs"]}
         return None
@@ -140,9 +144,9 @@ class Frame:
         arrays = [self.exr[n] for n in names]
         return arrays[0] if len(arrays) == 1 else np.stack(arrays, -1)
 
-    @property
+    @cached_property
     def rgb(self):
-        """(H, W, 3) uint8 sRGB from rgb/<frame>.png (None without RGB)."""
+        """(H, W, 3) uint8 sRGB from rgb/<frame>.png (None without RGB), decoded once."""
         from PIL import Image
 
         path = self.sequence.files.rgb(self.t)

@@ -143,7 +143,7 @@ class MitsubaScene:
         # OpenCV distortion or a thin lens: the Python sensor (render/pathtrace/lens_sensor.py);
         # otherwise Mitsuba's perspective sensor, as before those existed
         self.lens = any(c is not None and (c.distortion is not None or c.lens is not None) for c in view_cameras)
-        scene_dict.update(self._lens_sensors(view_cameras) if self.lens else self._sensor_dicts(view_cameras))
+        scene_dict.update(self._sensor_dicts(view_cameras))
         self.scene = mi.load_dict(scene_dict)
         self.params = mi.traverse(self.scene)
         self._sensors = {s.id(): s for s in self.scene.sensors()}
@@ -222,44 +222,32 @@ class MitsubaScene:
         the independent sampler's raw error for the same cost, and keeps emitter and object
         edges clean), and an independent-sampler twin for the counts multijitter would round.
         Loaded one by one: load_dict instantiates equal dicts once, so two views with equal
-        intrinsics would share one sensor."""
+        intrinsics would share one sensor. Lens sensors are placed per frame (_set_sensor)."""
         mi = self.mi
+        if self.lens:
+            lens_sensor.register(mi)
+            self._lens_to_world = {}
         sensors = {}
         self._principal, self._intrinsics = [], []
         for view, cam in enumerate(view_cameras):
-            fov_x, off_x, off_y = (60.0, 0.0, 0.0) if cam is None else sensor_parameters(cam)
+            if self.lens:
+                optics, principal = {"type": lens_sensor.SENSOR_TYPE}, None
+            else:
+                fov_x, off_x, off_y = (60.0, 0.0, 0.0) if cam is None else sensor_parameters(cam)
+                optics = {"type": "perspective", "fov_axis": "x", "fov": fov_x, "near_clip": 0.01, "far_clip": 1000.0,
+                          "principal_point_offset_x": off_x, "principal_point_offset_y": off_y,
+                          "to_world": mi.ScalarTransform4f()}
+                principal = (off_x, off_y)
             for sampler in ("multijitter", "independent"):
                 sensor = mi.load_dict({
-                    "type": "perspective", "fov_axis": "x", "fov": fov_x, "near_clip": 0.01, "far_clip": 1000.0,
-                    "principal_point_offset_x": off_x, "principal_point_offset_y": off_y,
-                    "to_world": mi.ScalarTransform4f(),
+                    **optics,
                     "film": {"type": "hdrfilm", "width": self.width, "height": self.height, "pixel_format": "rgb",
                              "rfilter": {"type": self.rfilter}},
                     "sampler": {"type": sampler, "sample_count": 1},
                 })
                 sensor.set_id(_sensor_key(view, sampler))
                 sensors[_sensor_key(view, sampler)] = sensor
-            self._principal.append((off_x, off_y))
-            self._intrinsics.append(None)
-        return sensors
-
-    def _lens_sensors(self, view_cameras):
-        """Two lens sensors per view (stratified and independent samplers, as _sensor_dicts)."""
-        mi = self.mi
-        lens_sensor.register(mi)
-        sensors = {}
-        self._principal, self._intrinsics = [], []
-        self._lens_to_world = {}
-        for view, cam in enumerate(view_cameras):
-            for sampler in ("multijitter", "independent"):
-                sensor = mi.load_dict({
-                    "type": lens_sensor.SENSOR_TYPE,
-                    "film": {"type": "hdrfilm", "width": self.width, "height": self.height, "pixel_format": "rgb",
-                             "rfilter": {"type": self.rfilter}},
-                    "sampler": {"type": sampler, "sample_count": 1}})
-                sensor.set_id(_sensor_key(view, sampler))
-                sensors[_sensor_key(view, sampler)] = sensor
-            self._principal.append(None)
+            self._principal.append(principal)
             self._intrinsics.append(None)
         return sensors
 

@@ -11,6 +11,7 @@ import dataclasses
 import numpy as np
 
 from camera.shake import Shake, shaken
+from scenes import exact_math
 from scenes.errors import InputError
 from scenes.lens import Distortion, ThinLens
 from scenes.pinhole import check_lens
@@ -187,8 +188,6 @@ def camera_between(cameras, time, fallback=None):
     if alpha == 0 or t0 + 1 not in cameras:
         return a
     b = cameras[t0 + 1]
-    from scenes import exact_math
-
     c2w = screw_interpolate(a.camera_to_world, b.camera_to_world, alpha)
     lens = a.lens if a.lens is None else ThinLens(a.lens.aperture_radius, (1 - alpha) * a.lens.focus_distance +
                                                   alpha * b.lens.focus_distance)

@@ -9,8 +9,7 @@ from ..output.dataset import RenderedSequence
 from ..output.index import hand_visibility
 
 
-def _from_index(index, folder_name):
-    rows = [r for r in index if r["folder"] == folder_name]
+def _from_index(rows):
     if not rows:
         return None
     classes = sorted({c for r in rows for c in r["visible_classes"]} - {"unknown"})
@@ -24,10 +23,8 @@ def _from_outputs(seq):
     frames = seq.frames
     classes = sorted({v["class"] for v in seq.labels["instances"].values()})
     contact = seq.annotation("contact")
-    contact_frames = 0
-    if contact is not None:
-        contact_frames = int(sum((seq.row_of("contact", t) is not None and
-                                  (contact["contact_instance"][seq.row_of("contact", t)] >= 0).any()) for t in frames))
+    rows = [seq.row_of("contact", t) for t in frames] if contact is not None else []
+    contact_frames = int(sum((contact["contact_instance"][r] >= 0).any() for r in rows if r is not None))
     values = [v for t in frames for v in hand_visibility(seq, t).values() if v is not None]
     return {"frames": len(frames), "classes": classes, "contact_frames": contact_frames,
             "hand_visibility": round(float(np.mean(values)), 3) if values else None, "source": "outputs"}
@@ -47,14 +44,16 @@ def dataset_rows(root, folders, keys, index_file, failures_file):
     if index_file.is_file():
         import pyarrow.parquet as pq
 
-        index = pq.read_table(index_file, columns=["folder", "visible_classes", "contact_instances",
-                                                   "hand_visible_left", "hand_visible_right"]).to_pylist()
+        index = {}  # folder -> its frames' rows, grouped in one pass
+        for r in pq.read_table(index_file, columns=["folder", "visible_classes", "contact_instances",
+                                                    "hand_visible_left", "hand_visible_right"]).to_pylist():
+            index.setdefault(r["folder"], []).append(r)
     failures = _failures(failures_file)
     rows = []
     for folder in folders:
         seq = RenderedSequence(folder)
         folder_name = str(folder.resolve().relative_to(root.resolve())) if folder != root else "."
-        row = (_from_index(index, folder_name) if index is not None else None) or _from_outputs(seq)
+        row = (_from_index(index.get(folder_name)) if index is not None else None) or _from_outputs(seq)
         meta = seq.meta
         row.update(key=keys[str(folder)], sequence=seq.name, view=meta.get("view"),
                    split=meta.get("split", "none"), spp=meta.get("spp"),

@@ -30,18 +30,20 @@ def class_table(seq):
     return [{"id": i, "name": v, "colour": "#%02x%02x%02x" % tuple(palette[i])} for i, v in sorted(classes.items())]
 
 
-def _boxes(frame, names):
-    """[[id, name, x0, y0, x1, y1]] of each visible instance (pixel edges, render pixels)."""
+def visible_boxes(frame, names):
+    """[[id, name, x0, y0, x1, y1]] of each visible instance (pixel edges, render pixels), from
+    the frame's instance channel in one pass (scipy's find_objects)."""
+    from scipy import ndimage
+
     instance = frame.channel("instance")
     if instance is None:
         return []
     out = []
-    for iid in np.unique(instance):
-        if iid == 0:
-            continue
-        rows, cols = np.nonzero(instance == iid)
-        out.append([int(iid), names.get(int(iid), str(iid)), float(cols.min() - 0.5), float(rows.min() - 0.5),
-                    float(cols.max() + 0.5), float(rows.max() + 0.5)])
+    for index, box in enumerate(ndimage.find_objects(instance.astype(np.int64))):
+        if box is not None:
+            rows, cols = box
+            out.append([index + 1, names.get(index + 1, str(index + 1)), float(cols.start - 0.5),
+                        float(rows.start - 0.5), float(cols.stop - 0.5), float(rows.stop - 0.5)])
     return out
 
 
@@ -107,16 +109,19 @@ def camera_plan(seq):
             "captures": plan["captures"], "map": plan.get("map")}
 
 
-def sequence_data(seq, frames, channels, site_size, ext, depth_range):
-    """The dict a sequence page reads (window.HSI_SEQUENCE)."""
+def instance_names(seq):
+    return {int(k): v["name"] for k, v in seq.labels["instances"].items()}
+
+
+def sequence_data(seq, frames, channels, site_size, ext, depth_range, boxes):
+    """The dict a sequence page reads (window.HSI_SEQUENCE); boxes: {frame: visible_boxes}, made
+    while the frame's images were (its EXR decoded once)."""
     meta = seq.meta
-    names = {int(k): v["name"] for k, v in seq.labels["instances"].items()}
     contact = ContactProjector(seq)
     per_frame = {}
     for t in frames:
-        frame = seq.frame(t)
         hands = hand_visibility(seq, t)
-        per_frame[str(t)] = {"keypoints": _keypoints(seq, t), "boxes": _boxes(frame, names),
+        per_frame[str(t)] = {"keypoints": _keypoints(seq, t), "boxes": boxes[t],
                              "contact": contact(t), "hands": [hands["hand_visible_left"], hands["hand_visible_right"]]}
     return {
         "name": seq.name, "split": meta.get("split", "none"), "fps": float(meta.get("fps", 30.0)),

@@ -19,7 +19,7 @@ from ..output.dataset import RenderedSequence
 from ..output.layout import SITE_DIR, BatchFiles, SiteFiles, index_path, sequence_folders
 from . import images
 from .dataset_rows import dataset_rows
-from .sequence_data import sequence_data
+from .sequence_data import instance_names, sequence_data, visible_boxes
 
 STATIC = Path(__file__).resolve().parent / "static"
 FORMATS = ("webp", "png")
@@ -100,7 +100,10 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
         samples = samples[np.isfinite(samples)]
         depth_range = (0.0, float(np.percentile(samples, 99))) if len(samples) else (0.0, 1.0)
 
+    names = instance_names(seq)
+
     def encode_frame(t):
+        """The frame's channel images written; -> its boxes (the overlay), from the same decode."""
         frame = seq.frame(t)
         for name in channels:
             image = images.channel_image(frame, name, depth_range)
@@ -110,13 +113,14 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
             path = site.image(key, name, t, fmt)
             with atomic_path(path) as tmp:
                 tmp.write_bytes(data)
+        return visible_boxes(frame, names)
 
     with ThreadPoolExecutor(max_workers=workers) as pool:  # zlib, libwebp and OpenEXR release the GIL
-        list(tqdm(pool.map(encode_frame, frames), total=len(frames), desc=f"view {key}", unit="frame",
-                  disable=not progress))
+        boxes = dict(zip(frames, tqdm(pool.map(encode_frame, frames), total=len(frames), desc=f"view {key}",
+                                      unit="frame", disable=not progress)))
     if seq.files.depth_legend.is_file():
         shutil.copyfile(seq.files.depth_legend, site.legend(key))
-    data = sequence_data(seq, frames, channels, size, fmt, depth_range)
+    data = sequence_data(seq, frames, channels, size, fmt, depth_range, boxes)
     data["legend"] = site.legend(key).name if seq.files.depth_legend.is_file() else None
     data["key"] = key
     _write_text(site.sequence_js(key), _script("HSI_SEQUENCE", data))

@@ -88,11 +88,20 @@ ROTATION_KEYS = ("global_orient", "body_pose", "jaw_pose", "leye_pose", "reye_po
 def resample(params, src_fps, dst_fps, use_pca=False):
     """Per-frame parameters at dst_fps: joint rotations by slerp, translation and blend-shape
     coefficients linearly. Frame k of the result is at time k / dst_fps."""
+    total = len(params["global_orient"])
+    count = int(np.floor((total - 1) * dst_fps / src_fps + 1e-9)) + 1
+    return params_at(params, np.arange(count) * (src_fps / dst_fps), use_pca)
+
+
+def params_at(params, times, use_pca=False):
+    """The parameters at fractional frame times (T',): joint rotations by slerp between the
+    neighbouring frames, translation and blend-shape coefficients linearly (resampling, and
+    motion blur's sub-frames)."""
     from scipy.spatial.transform import Rotation
 
     total = len(params["global_orient"])
-    count = int(np.floor((total - 1) * dst_fps / src_fps + 1e-9)) + 1
-    times = np.arange(count) * (src_fps / dst_fps)
+    times = np.asarray(times, np.float64)
+    count = len(times)
     lo = np.minimum(np.floor(times).astype(int), total - 1)
     hi = np.minimum(lo + 1, total - 1)
     alpha = (times - lo)[:, None]
