@@ -325,3 +325,46 @@ def test_variation_file_gives_each_sequence_its_own_reproducible_draw(dataset, t
         w, h = drawn["a"][name]["camera"]["resolution"]
         assert check_output(tmp_path / "a")[1] == []
         assert read_exr(tmp_path / "a" / name / "exr" / "000007.exr")["depth.Z"].shape == (h, w)
+
+
+def test_a_batch_chunk_writes_what_render_writes(dataset, tmp_path):
+    """One frame loop (render/pipeline/frame_loop.py): the same frames from `batch` (chunks of
+    3) and from `render` are the same files; ground truth and annotations bit for bit, the RGB
+    within the float-atomics bound of the README, the camera images (per-frame sensor seed,
+    vignetting) within one DN of it."""
+    from PIL import Image
+
+    from render import render_sequence
+    from scenes.sequence.manifest_schema import CameraEffectsSpec, SensorSpec
+
+    effects = CameraEffectsSpec(sensor=SensorSpec(vignetting=0.6, iso=800, jpeg_quality=None))
+    settings = RenderSettings(width=32, height=24, spp=2, progress=False, video=False, camera_effects=effects,
+                              denoise="none")
+    assert run_batch(dataset, tmp_path / "batch", _options(render=settings, chunk=3), split="train")["failures"] == 0
+    render_sequence(next((dataset / "seq_a").glob("*.yaml")), tmp_path / "render", settings)
+    batch, single = tmp_path / "batch" / "seq_a", tmp_path / "render"
+
+    def files(root):
+        return {p.relative_to(root) for p in root.rglob("*") if p.is_file() and ".done" not in p.parts}
+
+    names = files(batch) - {Path("meta.json")}
+    assert names == files(single) - {Path("meta.json")}
+    assert {p for p in names if p.parts[0] == "camera"} and {p for p in names if p.parts[0] == "annotations"}
+    for name in sorted(names):
+        a, b = batch / name, single / name
+        if name.suffix == ".exr":
+            ea, eb = read_exr(a), read_exr(b)
+            assert ea.keys() == eb.keys()
+            for channel in ea:
+                if channel in ("R", "G", "B"):
+                    np.testing.assert_allclose(ea[channel], eb[channel], atol=2.4e-7, rtol=0, err_msg=f"{name}")
+                else:
+                    np.testing.assert_array_equal(ea[channel], eb[channel], err_msg=f"{name} {channel}")
+        elif name.parts[0] in ("camera", "rgb"):
+            diff = np.abs(np.asarray(Image.open(a), np.int16) - np.asarray(Image.open(b), np.int16))
+            assert diff.max() <= 1, f"{name}: {diff.max()} DN apart"
+        elif name.suffix == ".json":  # seconds differ from run to run
+            ja, jb = json.loads(a.read_text()), json.loads(b.read_text())
+            assert {k: v for k, v in ja.items() if k != "timings"} == {k: v for k, v in jb.items() if k != "timings"}
+        else:
+            assert a.read_bytes() == b.read_bytes(), name

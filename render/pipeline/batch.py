@@ -35,6 +35,7 @@ from ..output.frame_writer import FrameWriter
 from ..output.layout import BatchFiles, SequenceFiles
 from ..output.records import merge_instance_records
 from .frame import FrameRenderer
+from .frame_loop import render_frames
 from .sequence import prepare_sequence, reopen_prepared, sequence_meta
 from .settings import RenderSettings
 
@@ -225,15 +226,14 @@ def _chunk(unit, out_dir, settings):
         renderer.set_cameras(prepared.cameras[view])  # flow projects into the neighbouring frames' cameras
         writer = FrameWriter(prepared.settings.output, {seq_dir: (prepared.depth_range or {}).get(view)},
                              renderer.timings.write)
-        cached = (unit.manifest, renderer, writer, prepared.cameras[view], contacts)
+        cached = (unit.manifest, renderer, writer, prepared, contacts)
         _worker_state["sequence"] = cached
         setup_s = time.perf_counter() - t_setup
-    _, renderer, writer, cameras, contact = cached
+    _, renderer, writer, prepared, contacts = cached
     timings = renderer.timings
     before = {k: len(v) for k, v in vars(timings).items()}
-    for t in range(unit.start, unit.stop):
-        rgb, gt = renderer.render(t, cameras[t], None if contact is None else contact[t])
-        writer.write(seq_dir, t, rgb, gt)
+    render_frames(prepared, renderer, writer, {prepared.views[0].name: seq_dir}, range(unit.start, unit.stop),
+                  contacts)
     writer.flush()
     per_pass = {k: [float(x) for x in v[before[k]:]] for k, v in vars(timings).items()}  # this chunk's frames
     render_s = sum(sum(per_pass[k]) for k in ("update", "ground_truth", "rgb"))

@@ -20,11 +20,9 @@ from scenes.sequence.variation import load_variation_file, vary
 
 from ..output import writers
 from ..output.frame_writer import FrameWriter
-from ..output.isp import camera_seed
 from ..output.layout import SequenceFiles, view_root
 from ..output.records import merge_instance_records
 from ..pathtrace.denoise import Denoiser
-from ..pathtrace.rgb import frame_seed
 from ..pathtrace.spp_pilot import choose_spp
 from ..truth.depth_range import sequence_depth_range
 from .cameras import (fixed_camera, frames_to_plan, load_views, offset_principal, plan_cameras, settings_for_camera_file,
@@ -34,6 +32,7 @@ from .effects import emitters_apart
 from .effects import resolve as resolve_effects
 from .effects import with_lens
 from .frame import FrameRenderer
+from .frame_loop import render_frames
 from .settings import RenderSettings, film_meta, with_camera_draw
 
 RGB_REPRODUCIBILITY = "ids/depth/normal/contact bit-identical for a seed; RGB up to float-atomics noise"
@@ -219,8 +218,6 @@ def reopen_prepared(manifest, seq_dir, settings):
 def render_views(prepared, out_dir, contacts=None, frames=None):
     """Render `frames` (default: the prepared ones) of every view, in frame order; -> meta
     (also written as DIR/meta.json, and per view for a multi-view render)."""
-    from tqdm import tqdm
-
     s, names = prepared.settings, [v.name for v in prepared.views]
     frames = prepared.frames if frames is None else list(frames)
     roots = {name: prepared.root(out_dir, name) for name in names}
@@ -229,27 +226,15 @@ def render_views(prepared, out_dir, contacts=None, frames=None):
                          renderer.timings.write)
     for view, name in enumerate(names):
         renderer.set_cameras(prepared.cameras[name], view)
-    video, per_view_rgb = {name: [] for name in names}, {name: [] for name in names}
-    label = prepared.assembler.sequence.name + (f" ({len(names)} views)" if prepared.multi_view else "")
-    for t in tqdm(frames, desc=f"render {label}", unit="frame", disable=not s.progress):
-        check_stop()
-        frame_cameras = [prepared.cameras[name][t] for name in names]
-        for view, name in enumerate(names):
-            rgb, gt = renderer.render(t, frame_cameras[view], None if contacts is None else contacts[t], view=view,
-                                      frame_cameras=frame_cameras)
-            per_view_rgb[name].append(renderer.timings.rgb[-1])
-            rgb8 = writer.write(roots[name], t, rgb, gt, frame_cameras[view],
-                                camera_seed(frame_seed(prepared.assembler.sequence.name, t, s.seed), view))
-            if rgb8 is not None and s.video:
-                video[name].append(rgb8)
+    done = render_frames(prepared, renderer, writer, roots, frames, contacts, keep_video=s.video, progress=s.progress)
     writer.close()
     check_stop()
     for name in names:
         if "amodal" in s.passes:
             merge_instance_records(roots[name])
-        if video[name]:
-            writers.write_mp4(SequenceFiles(roots[name]).video, video[name], prepared.assembler.sequence.fps)
-    return _write_render_meta(prepared, out_dir, renderer.timings, per_view_rgb, len(frames))
+        if done.video[name]:
+            writers.write_mp4(SequenceFiles(roots[name]).video, done.video[name], prepared.assembler.sequence.fps)
+    return _write_render_meta(prepared, out_dir, renderer.timings, done.rgb_seconds, len(frames))
 
 
 def _write_render_meta(prepared, out_dir, timings, per_view_rgb, frame_count):
