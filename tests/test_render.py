@@ -236,17 +236,38 @@ def test_depth_previews_share_one_scale_with_a_legend(rendered_demo):
 def test_instance_palette_tells_neighbouring_ids_apart():
     """Ids numbered together (the parts of a room, objects side by side) get colours far apart:
     any two ids within 8 of each other differ by at least ΔE2000 15 (the old hash palette: 4.5,
-    near-identical); 0 stays black; the table is stable."""
+    near-identical); ids 1..PALETTE_SIZE all differ (ΔE2000 >= 5: none repeats every 9 ids as
+    the 216-colour table did); past that the stated rule (id i > 0 as id 1 + (i-1) % size);
+    0 stays black; the table is stable and its cost follows the pixels, not the ids' values."""
     import warnings
 
     import colour
 
     from render import palette_colours
+    from render.output.writers import PALETTE_SIZE, id_palette
 
-    colours = palette_colours(257)
+    colours = palette_colours(PALETTE_SIZE + 1)
     assert (colours[0] == 0).all() and np.array_equal(palette_colours(20), colours[:20])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         lab = colour.XYZ_to_Lab(colour.sRGB_to_XYZ(colours[1:] / 255.0))
-        near = min(colour.delta_E(lab[i], lab[i + k], method="CIE 2000") for k in range(1, 9) for i in range(256 - k))
-    assert near >= 15
+        near = min(colour.delta_E(lab[i], lab[i + k], method="CIE 2000") for k in range(1, 9)
+                   for i in range(PALETTE_SIZE - k))
+        every = colour.delta_E(lab[:, None], lab[None], method="CIE 2000")
+    np.fill_diagonal(every, np.inf)
+    assert near >= 15 and every.min() >= 5
+    big = np.array([[PALETTE_SIZE + 1, 2 * PALETTE_SIZE + 3, 2**32 - 1]], np.int64)
+    np.testing.assert_array_equal(id_palette(big)[0], colours[[1, 3, 1 + (2**32 - 2) % PALETTE_SIZE]])
+
+
+def test_demo_ids_have_distinct_colours(demo_manifest):
+    """Every instance id and every semantic class of the demo has its own preview colour
+    (before: floor and human #ff0000, walls and light_0 #0000ff; human and table one green)."""
+    from render.output.writers import id_palette
+    from scenes.sequence.manifest import load_sequence
+
+    labels = load_sequence(demo_manifest).labels()
+    for table in (labels["instances"], labels["classes"]):
+        ids = np.array(sorted(int(i) for i in table))
+        colours = {tuple(c) for c in id_palette(ids)}
+        assert len(colours) == len(ids), table

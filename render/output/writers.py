@@ -58,42 +58,61 @@ def write_png(path, image_u8, compress_level=1):
 
 
 PALETTE_WINDOW = 8  # ids this close (numbered together: parts of a room, objects side by side) stay apart
+PALETTE_SIZE = 255  # distinct colours for ids 1..255; id 0 (nothing) is black
+NEIGHBOUR_DELTA_E = 18.0  # ΔE2000 the palette keeps between ids within PALETTE_WINDOW while it can
 _PALETTE = None
 
 
 def palette_colours(count):
-    """Stable colours for ids 0..count-1 (0 = black). Each id's colour is the candidate (an HSV
-    grid of 216 vivid and muted colours) farthest, in CIE Lab (colour-science), from the colours
-    of the PALETTE_WINDOW ids before it: ids of neighbouring objects never look alike (the old
-    hash palette put ids within 8 of each other at ΔE2000 4.5). The same table serves the
-    instance previews and the viewer."""
+    """Stable colours for ids 0..count-1: 0 is black, ids 1..PALETTE_SIZE each their own colour,
+    and past that the colours repeat: id i > 0 has the colour of id 1 + (i - 1) % PALETTE_SIZE.
+    The same table serves the instance previews and the viewer."""
+    table = _palette()
+    ids = np.arange(count)
+    return table[np.where(ids > 0, 1 + (ids - 1) % PALETTE_SIZE, 0)]
+
+
+def _palette():
+    """(PALETTE_SIZE + 1, 3) uint8, built once: from a 16-level sRGB grid (Lab lightness > 25),
+    each id takes, among the colours at least NEIGHBOUR_DELTA_E (CIEDE2000, colour-science) from
+    the PALETTE_WINDOW ids before it, the one farthest from every id before it. Neighbouring ids
+    never look alike and no two ids of a sequence share a colour (the previous 216-colour table
+    repeated every 9 ids: the demo's floor and human were both #ff0000)."""
     global _PALETTE
-    if _PALETTE is None or len(_PALETTE) < count:
-        _PALETTE = _greedy_palette(max(count, 1024))
-    return _PALETTE[:count]
+    if _PALETTE is not None:
+        return _PALETTE
+    import warnings
 
-
-def _greedy_palette(count):
     import colour
-    from matplotlib.colors import hsv_to_rgb
 
-    h, s_, v = np.meshgrid(np.arange(24) / 24, (1.0, 0.7, 0.45), (1.0, 0.8, 0.6), indexing="ij")
-    candidates = hsv_to_rgb(np.stack([h.ravel(), s_.ravel(), v.ravel()], -1))
+    levels = np.linspace(0.0, 1.0, 16)
+    candidates = np.stack(np.meshgrid(levels, levels, levels, indexing="ij"), -1).reshape(-1, 3)
     lab = colour.XYZ_to_Lab(colour.sRGB_to_XYZ(candidates))
-    chosen = [0]
-    for _ in range(count - 2):
-        recent = lab[chosen[-PALETTE_WINDOW:]]
-        distance = np.linalg.norm(lab[:, None] - recent[None], axis=2).min(axis=1)
-        chosen.append(int(np.argmax(distance)))
-    rgb = np.zeros((count, 3), np.uint8)
+    candidates, lab = candidates[lab[:, 0] > 25], lab[lab[:, 0] > 25]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # colour-science's domain-range notes
+        chosen = [int(np.argmin(np.abs(candidates - (1.0, 0.0, 0.0)).sum(1)))]  # id 1: red
+        to_each = [colour.delta_E(lab, lab[chosen[0]], method="CIE 2000")]
+        to_all = to_each[0].copy()
+        for _ in range(PALETTE_SIZE - 1):
+            to_window = np.min(to_each[-PALETTE_WINDOW:], axis=0)
+            apart = to_window >= NEIGHBOUR_DELTA_E
+            k = int(np.argmax(np.where(apart, to_all, -1.0) if apart.any() else to_window))
+            chosen.append(k)
+            to_each.append(colour.delta_E(lab, lab[k], method="CIE 2000"))
+            to_all = np.minimum(to_all, to_each[-1])
+    rgb = np.zeros((PALETTE_SIZE + 1, 3), np.uint8)
     rgb[1:] = (candidates[chosen] * 255 + 0.5).astype(np.uint8)
+    _PALETTE = rgb
     return rgb
 
 
 def id_palette(ids):
-    """(H, W) ids -> (H, W, 3) uint8 colours, via a lookup table."""
-    ids = np.asarray(ids)
-    return palette_colours(int(ids.max()) + 1 if ids.size else 1)[ids]
+    """(H, W) ids -> (H, W, 3) uint8 colours (palette_colours' rule); the cost follows the
+    pixels, never the ids' values."""
+    ids = np.asarray(ids).astype(np.int64)
+    wrapped = np.where(ids > 0, 1 + (ids - 1) % PALETTE_SIZE, 0)
+    return _palette()[wrapped]
 
 
 _TURBO_LUT = None

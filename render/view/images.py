@@ -51,7 +51,7 @@ def channel_image(frame, name, depth_range):
         instance = frame.channel("instance").astype(np.int64)
         out = np.zeros(instance.shape + (3,), np.float32)
         for iid, mask in sorted((frame.amodal or {}).items()):
-            colour = writers.palette_colours(iid + 1)[iid].astype(np.float32)
+            colour = writers.id_palette(iid).astype(np.float32)
             hidden = mask & (instance != iid)
             out[mask & ~hidden] = colour
             out[hidden] = np.maximum(out[hidden], colour * 0.5)

@@ -19,15 +19,16 @@ CONTACT_VERTEX_STRIDE = 4  # a quarter of the touching vertices is enough to see
 def label_table(seq):
     """[{id, name, class, colour}] of the instances, colours from the viewer's (and previews') palette."""
     instances = {int(k): v for k, v in seq.labels["instances"].items()}
-    palette = writers.palette_colours(max(instances, default=0) + 1)
-    return [{"id": i, "name": v["name"], "class": v["class"], "colour": "#%02x%02x%02x" % tuple(palette[i])}
-            for i, v in sorted(instances.items())]
+    return [{"id": i, "name": v["name"], "class": v["class"], "colour": _hex(i)} for i, v in sorted(instances.items())]
 
 
 def class_table(seq):
     classes = {int(k): v for k, v in seq.labels.get("classes", {}).items()}
-    palette = writers.palette_colours(max(classes, default=0) + 1)
-    return [{"id": i, "name": v, "colour": "#%02x%02x%02x" % tuple(palette[i])} for i, v in sorted(classes.items())]
+    return [{"id": i, "name": v, "colour": _hex(i)} for i, v in sorted(classes.items())]
+
+
+def _hex(i):
+    return "#%02x%02x%02x" % tuple(int(c) for c in writers.id_palette(i))
 
 
 def visible_boxes(frame, names):
