@@ -202,38 +202,39 @@ def test_out_of_focus_edge_blurs_by_the_thin_lens_circle_of_confusion(tmp_path, 
 
 def test_edge_ramp_of_a_moving_plate_is_velocity_times_shutter(tmp_path):
     """A dark plate sliding along world +y at v m/frame in front of a light wall: the blurred
-    edge is the mean of K pixel-filtered step edges spread evenly over its travel while the
-    shutter is open; a fit of that model gives the travel back, to compare with
-    v x shutter x f / z."""
+    edge is a pixel-filtered step edge swept uniformly over its travel while the shutter is open
+    (the continuous box profile); a fit of that model gives the travel back, to compare with
+    v x shutter x f / z. With K = 7 sub-frames at both shutter ends the fit would give 7/6 of
+    it (0.8 px too long); at the K slices' midpoints it is the asked travel."""
     from scipy.optimize import least_squares
 
-    w, h, v, z, shutter, samples = 160, 40, 0.06, 2.0, 0.8, 15
+    w, h, v, z, shutter, samples = 160, 40, 0.06, 2.0, 0.8, 7
     poses = np.stack([np.eye(4)] * 5)
     poses[:, 1, 3] = v * np.arange(5)
     plate = np.array([[z, -0.6, -2.0], [z, -0.6, 2.0], [z, 0.2, 2.0], [z, 0.2, -2.0]], float)
     assembler = _flat_lit_scene(tmp_path, [("wall", _wall(4.0), 0.85)], [("plate", plate, 0.05, poses)], frames=5)
     cam = _looking_along_x(w, h)
     effects = CameraEffectsSpec.model_validate({"motion_blur": {"shutter": shutter, "samples": samples}})
-    image = _rgb(assembler, cam, spp=15 * 16, t=2, effects=effects)
+    image = _rgb(assembler, cam, spp=samples * 32, t=2, effects=effects)
     sharp_x = cam.project(np.array([[z, 0.2 + 2 * v, 0.0]]))[0][0, 0]
     window = np.arange(int(sharp_x) - 14, int(sharp_x) + 15)  # the plate's edge at y = 0.2 only
     profile = image[5:-5, window].mean(axis=0)
     profile = (profile - np.median(profile[:4])) / (np.median(profile[-4:]) - np.median(profile[:4]))
-    steps = np.array([k / (samples - 1) - 0.5 for k in range(samples)])
+    sweep = (np.arange(2000) + 0.5) / 2000 - 0.5  # the edge's positions over the open shutter, uniform
 
     def model(p):
         edge, travel = p
         centre = window.astype(float)  # pixel x covers [x - 0.5, x + 0.5]
-        pos = edge + travel * steps
-        covered = np.clip(centre[:, None] + 0.5 - pos[None], 0.0, 1.0)  # light beyond each step edge
+        pos = edge + travel * sweep
+        covered = np.clip(centre[:, None] + 0.5 - pos[None], 0.0, 1.0)  # light beyond the edge
         return covered.mean(axis=1)
 
     fit = least_squares(lambda p: model(p) - profile, [sharp_x, 3.0])
     measured = abs(fit.x[1])
     expected = v * shutter * cam.K[0, 0] / z
     assert expected > 4
-    assert abs(fit.x[0] - sharp_x) < 0.5  # centred on the frame's instant
-    assert abs(measured - expected) <= 0.5, (measured, expected)
+    assert abs(fit.x[0] - sharp_x) < 0.3  # centred on the frame's instant
+    assert abs(measured - expected) <= 0.3, (measured, expected)
 
 
 def test_open_shutter_on_a_static_scene_is_the_sharp_frame_within_noise(tmp_path):
@@ -254,8 +255,9 @@ def test_spp_split_and_subframe_times():
     from scenes.errors import InputError
 
     assert split_spp(8, 7) == [1, 1, 1, 2, 1, 1, 1] and sum(split_spp(23, 7)) == 23
-    assert subframe_offsets(0.5, 7)[3] == 0.0 and subframe_offsets(0.5, 7)[0] == -0.25
-    assert subframe_times(0, 0.5, 3, 10) == [0.0, 0.0, 0.25]
+    assert subframe_offsets(0.5, 7)[3] == 0.0 and subframe_offsets(0.5, 7)[0] == pytest.approx(-0.25 * 6 / 7)
+    assert subframe_offsets(0.6, 3) == pytest.approx([-0.2, 0.0, 0.2])  # midpoints of three 0.2-frame slices
+    assert subframe_times(0, 0.6, 3, 10) == pytest.approx([0.0, 0.0, 0.2])
     with pytest.raises(InputError, match="at least 7 spp"):
         split_spp(4, 7)
 

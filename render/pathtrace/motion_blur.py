@@ -14,8 +14,10 @@ SUBFRAME_SEED_STRIDE = 0x2545F491  # each sub-frame's samples apart from the oth
 
 
 def subframe_offsets(shutter, samples):
-    """Sub-frame times relative to the frame's instant, in frames, centred: the middle one is 0."""
-    return [float(shutter * (k / (samples - 1) - 0.5)) for k in range(samples)]
+    """Sub-frame times relative to the frame's instant, in frames: the midpoints of K equal
+    slices of the open shutter, so K equal weights integrate a box of exactly `shutter` frames
+    (samples at both ends would blur K/(K-1) times too far); K odd puts one at the instant."""
+    return [float(shutter * ((k + 0.5) / samples - 0.5)) for k in range(samples)]
 
 
 def subframe_times(t, shutter, samples, frame_count):
