@@ -155,6 +155,32 @@ def test_hmr_labels_repose_onto_their_keypoints(rendered, tmp_path):
     assert Image.open(crop).size == (32, 32)
 
 
+def test_hmr_person_rule_is_bedlams_label_writer(rendered, tmp_path):
+    """A person is kept where at least 8 of its 22 body joints lie inside [0, W] x [0, H]
+    (BEDLAM's df_full_body_smplx_bedlam2.py; no occlusion rule), whatever their visibility;
+    the flags move the thresholds. Checked against keypoints.npz frame by frame."""
+    from render import export_hmr
+    from render.export.hmr import MIN_JOINTS_INSIDE, MIN_JOINTS_VISIBLE
+
+    assert (MIN_JOINTS_INSIDE, MIN_JOINTS_VISIBLE) == (8, 0)
+    out, _ = rendered
+    with np.load(out / "annotations" / "keypoints.npz") as kp:
+        uv, vis, frames = kp["joints_2d"][:, :22].astype(np.float64), kp["visibility"][:, :22], list(kp["frames"])
+    inside = ((uv >= 0) & (uv <= [W, H])).all(-1).sum(1)
+    visible = (vis == 2).sum(1)
+    for n_inside, n_visible in ((8, 0), (12, 0), (22, 0), (8, 12)):
+        expected = [int(t) for t, a, b in zip(frames, inside, visible) if a >= n_inside and b >= n_visible]
+        try:
+            written = export_hmr(out, tmp_path / f"hmr_{n_inside}_{n_visible}", min_joints_inside=n_inside,
+                                 min_joints_visible=n_visible)
+        except Exception as exc:  # nothing to export is its own error
+            assert not expected and "no frame to export" in str(exc)
+            continue
+        (path, _), = written.items()
+        with np.load(path) as labels:
+            assert [int(t) for t in labels["frame"]] == expected, (n_inside, n_visible)
+
+
 def _rasterise(vertices, faces, K, width, height):
     """(H, W) bool: pixel centres (integer coordinates, OpenCV) inside a projected triangle,
     either winding (a second method to Mitsuba's rays: plain 2D point-in-triangle tests)."""

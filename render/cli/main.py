@@ -143,7 +143,8 @@ def cmd_export_coco(args):
 def cmd_export_hmr(args):
     from ..export.hmr import export_hmr
 
-    written = export_hmr(args.dataset, args.out, fps=args.fps, crop=args.crop)
+    written = export_hmr(args.dataset, args.out, fps=args.fps, crop=args.crop,
+                         min_joints_inside=args.min_joints_inside, min_joints_visible=args.min_joints_visible)
     for path, frames in written.items():
         print(f"wrote {path}: {frames} frame(s)")
 
@@ -378,6 +379,11 @@ def _add_export_commands(sub):
                    help="keep every round(sequence fps / FPS)-th rendered frame (default: all)")
     p.add_argument("--crop", type=v.int_at_least(8), default=None, metavar="PX",
                    help="also write each person's square crop, PX x PX (crop_imgname)")
+    p.add_argument("--min-joints-inside", type=v.int_at_least(1), default=8, metavar="N",
+                   help="keep a person with at least N of its 22 body joints inside the image "
+                        "(default: %(default)s, BEDLAM's label writer)")
+    p.add_argument("--min-joints-visible", type=v.int_at_least(0), default=0, metavar="N",
+                   help="and at least N of them unoccluded (default: %(default)s, BEDLAM has no such rule)")
     p.set_defaults(func=cmd_export_hmr)
 
     p = sub.add_parser("export-bop", help="the objects in BOP's layout (models, masks, depth, poses)")

@@ -17,9 +17,12 @@ data_processing/df_full_body.py writes and train/dataset/dataset.py reads:
                       trainer reads the first 24)
   gender (N,)         'm', 'f' or 'n'; sub (N,) the sequence; expression (N, E), frame (N,)
 
-A person is exported at a frame when at least MIN_JOINTS_INSIDE of its 22 body joints project
-inside the image (BEDLAM's rule) and at least MIN_JOINTS_VISIBLE of them are unoccluded
-(keypoints.npz visibility 2). `--fps F` keeps every round(fps / F)-th rendered frame.
+A person is exported at a frame by BEDLAM's own label writer's rule: at least MIN_JOINTS_INSIDE
+(8) of its 22 body joints project inside the image [0, W] x [0, H] (pixelite1201/BEDLAM,
+data_processing/df_full_body_smplx_bedlam2.py, `num_vis_joints < 8: continue`; BEDLAM 1's
+df_full_body.py used 12). BEDLAM has no occlusion rule; `--min-joints-visible N` adds one (at
+least N of the 22 unoccluded, keypoints.npz visibility 2). `--fps F` keeps every
+round(fps / F)-th rendered frame.
 """
 from pathlib import Path
 
@@ -32,8 +35,8 @@ from ..output.dataset import RenderedSequence
 from ..output.layout import SequenceFiles, sequence_folders
 
 BODY_JOINTS = 22
-MIN_JOINTS_INSIDE = 12
-MIN_JOINTS_VISIBLE = 6
+MIN_JOINTS_INSIDE = 8   # BEDLAM's label writer (module docstring)
+MIN_JOINTS_VISIBLE = 0  # BEDLAM's: no occlusion rule
 SCALE_FACTOR_BBOX = 1.2
 GENDER_CODE = {"male": "m", "female": "f", "neutral": "n"}
 POSE_KEYS = ("body_pose", "jaw_pose", "leye_pose", "reye_pose", "left_hand_pose", "right_hand_pose")
@@ -60,7 +63,7 @@ def full_pose(params, row, global_orient):
     return np.concatenate(parts)
 
 
-def _sequence_labels(seq, root, stride, crop, out_dir):
+def _sequence_labels(seq, root, stride, crop, out_dir, min_inside, min_visible):
     """{key: list} of one sequence folder's exported frames (empty without a human)."""
     cam, world, kp = (seq.annotation(n) for n in ("smplx_camera", "smplx_world", "keypoints"))
     if cam is None or kp is None:
@@ -80,7 +83,7 @@ def _sequence_labels(seq, root, stride, crop, out_dir):
         r_kp, r_cam, r_world = seq.row_of("keypoints", t), seq.row_of("smplx_camera", t), seq.row_of("smplx_world", t)
         uv, vis = kp["joints_2d"][r_kp].astype(np.float64), kp["visibility"][r_kp]
         center, scale, inside = person_box(uv[:BODY_JOINTS], width, height)
-        if inside < MIN_JOINTS_INSIDE or int((vis[:BODY_JOINTS] == 2).sum()) < MIN_JOINTS_VISIBLE:
+        if inside < min_inside or int((vis[:BODY_JOINTS] == 2).sum()) < min_visible:
             continue
         w2c, K = cam["world_to_camera"][r_cam], cam["K"][r_cam]
         image = seq.files.rgb(t)
@@ -121,8 +124,11 @@ def _write_crop(image_path, center, scale, size, out_dir, name, t):
     return str(path.relative_to(out_dir))
 
 
-def export_hmr(root, out_dir, fps=None, crop=None):
-    """Write the label files; returns {file: frames} (sequences without a person are skipped)."""
+def export_hmr(root, out_dir, fps=None, crop=None, min_joints_inside=MIN_JOINTS_INSIDE,
+               min_joints_visible=MIN_JOINTS_VISIBLE):
+    """Write the label files; returns {file: frames} (sequences without a person are skipped).
+    A person is kept at a frame with at least `min_joints_inside` of its 22 body joints inside
+    the image and `min_joints_visible` of them unoccluded (defaults: BEDLAM's rule)."""
     root, out_dir = Path(root), Path(out_dir)
     folders = [p for p in sequence_folders(root) if SequenceFiles(p).exr_dir.is_dir()]
     if not folders:
@@ -131,7 +137,7 @@ def export_hmr(root, out_dir, fps=None, crop=None):
     for folder in folders:
         seq = RenderedSequence(folder)
         stride = 1 if fps is None else max(1, int(round(float(seq.meta.get("fps", 30.0)) / fps)))
-        labels = _sequence_labels(seq, root, stride, crop, out_dir)
+        labels = _sequence_labels(seq, root, stride, crop, out_dir, min_joints_inside, min_joints_visible)
         if labels is None or not labels["imgname"]:
             continue
         name = "__".join(folder.relative_to(root).parts) or seq.name
