@@ -120,6 +120,38 @@ def test_loader_reads_what_the_files_hold_and_selects_through_the_index(rendered
     assert len(ds.select(split="train")) == 0
 
 
+def _batchable(value, where):
+    """PyTorch's default_collate rules without torch: str, numbers, and numpy arrays or scalars
+    of a numeric or bool dtype (its np_str_obj_array_pattern refuses [SaUO]), dicts of them."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _batchable(v, f"{where}.{k}")
+    elif isinstance(value, (np.ndarray, np.generic)):
+        assert value.dtype.kind not in "SaUO", f"{where}: {value.dtype} (default_collate refuses it)"
+    else:
+        assert isinstance(value, (str, int, float, bool)), f"{where}: {type(value).__name__}"
+
+
+def test_every_default_field_batches_with_a_default_collate(rendered):
+    """The README's `DataLoader(ds, num_workers=8)`: every default field of two frames batches
+    (the SMPL-X gender came as a 0-d <U7 array, which default_collate refuses): checked by its
+    rules, and by torch's own default_collate where torch is installed."""
+    from render import open_dataset
+
+    out, _ = rendered
+    ds = open_dataset(out)
+    samples = [ds[0], ds[1]]
+    assert isinstance(samples[0]["smplx"]["gender"], str)
+    for sample in samples:
+        _batchable(sample, "ds[i]")
+    try:
+        from torch.utils.data import default_collate
+    except ImportError:
+        return
+    batch = default_collate(samples)
+    assert batch["smplx"]["gender"] == [samples[0]["smplx"]["gender"]] * 2
+
+
 def test_hmr_labels_repose_onto_their_keypoints(rendered, tmp_path):
     """BEDLAM's labels: SMPL-X posed from pose_cam, shape and trans_cam (+ cam_ext's
     translation, as its trainer forms it) and projected with cam_int lands on gtkps."""

@@ -180,7 +180,7 @@ class Frame:
         if row is None:
             return None
         data = self.sequence.annotation("smplx_camera")
-        return {k: (v if k == "betas" or v.ndim == 0 else v[row]) for k, v in data.items()
+        return {k: _collatable(v if k == "betas" or v.ndim == 0 else v[row]) for k, v in data.items()
                 if k not in ("frames", "K", "world_to_camera")}
 
     def get(self, field):
@@ -194,6 +194,14 @@ class Frame:
             camera = self.sequence.cameras.get(self.t)
             return None if camera is None else camera[0 if field == "K" else 1]
         return getattr(self, field)
+
+
+def _collatable(value):
+    """What a default collate batches: text as str (PyTorch's default_collate refuses numpy's
+    string arrays, e.g. the 0-d `<U7` gender), numbers as numpy arrays or scalars."""
+    if isinstance(value, np.ndarray) and value.dtype.kind in "US" and value.ndim == 0:
+        return str(value)
+    return value
 
 
 class RenderedDataset:
