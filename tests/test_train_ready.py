@@ -451,3 +451,62 @@ def test_release_append_adds_an_augmented_copy_and_recomputes_the_windows(releas
     assert (flags[:, list(np.load(copy / "object_list.npy")).index("kitchen_chair")] == 0).all()
     with pytest.raises(InputError, match="already"):
         export_trumans(out, copy, append=True, progress=False)
+
+
+def test_demo_actions_gender_and_pickles_in_the_release(demo_manifest, tmp_path):
+    """The demo's four actions ("walk", "reach", "lift bottle", "open cabinet"): "lift bottle"
+    sets the "bottle" column by the word rule (before: all zeros), every action's spans are in
+    Actions/<seg>.txt under its own name, an --action-map entry overrides; the pickles say the
+    body's gender (neutral, not "male") and name only numpy globals that numpy 1.23 has."""
+    import pickletools
+
+    from render import RenderSettings, export_trumans, render_sequence
+    from render.export.trumans import trumans_label
+    from scenes.converters.trumans import TRUMANS_ACTIONS
+    from scenes.sequence.manifest import load_sequence
+
+    assert trumans_label("lift bottle") == TRUMANS_ACTIONS.index("bottle")
+    assert trumans_label("lie down on the sofa") == TRUMANS_ACTIONS.index("lie down")
+    assert trumans_label("walk") is None and trumans_label("walk", {"walk": "squat"}) == TRUMANS_ACTIONS.index("squat")
+    out = tmp_path / "render"
+    render_sequence(demo_manifest, out, RenderSettings(width=32, height=24, progress=False, video=False,
+                                                       passes=("depth",)))
+    sequence = load_sequence(demo_manifest)
+    names, labels = sequence.action_names, np.asarray(sequence.action_labels)
+    report = export_trumans(out, tmp_path / "release", progress=False, action_map={"open cabinet": "book"})
+    (seg, entry), = report["segments"].items()
+    assert entry["action_labels"] == {"walk": None, "reach": None, "lift bottle": "bottle", "open cabinet": "book"}
+    action_label = np.load(tmp_path / "release" / "action_label.npy")
+    for name, column in (("lift bottle", "bottle"), ("open cabinet", "book")):
+        expected = labels[:, names.index(name)]
+        assert expected.any()
+        np.testing.assert_array_equal(action_label[:, TRUMANS_ACTIONS.index(column)], expected)
+    lines = (tmp_path / "release" / "Actions" / f"{seg}.txt").read_text().splitlines()
+    for k, name in enumerate(names):  # every action's runs, by its own name
+        on = np.flatnonzero(np.diff(np.concatenate([[0], labels[:, k] > 0, [0]])))
+        assert sorted(l for l in lines if l.endswith("\t" + name)) == \
+            sorted(f"{a}\t{b - 1}\t{name}" for a, b in zip(on[::2], on[1::2])), name
+    pickles = list((tmp_path / "release").rglob("*.pkl"))
+    assert pickles
+    for path in pickles + [tmp_path / "release" / "norm.npy"] + list((tmp_path / "release").rglob("Object_pose/*.npy")):
+        raw = path.read_bytes()
+        raw = raw[raw.index(b"\x80"):] if path.suffix == ".npy" else raw  # past the .npy header
+        stack, memo, globals_named = [], {}, set()
+        for op, arg, _ in pickletools.genops(raw):
+            if op.name in ("SHORT_BINUNICODE", "BINUNICODE", "UNICODE"):
+                stack.append(arg)
+            elif op.name == "MEMOIZE":
+                memo[len(memo)] = stack[-1] if stack else None
+            elif op.name in ("BINGET", "LONG_BINGET", "GET"):
+                stack.append(memo.get(arg))
+            elif op.name == "STACK_GLOBAL":
+                globals_named.add(f"{stack[-2]}.{stack[-1]}")
+            elif op.name == "GLOBAL":
+                globals_named.add(arg.replace(" ", "."))
+        assert globals_named <= {"numpy.array", "numpy.ndarray"}, (path, globals_named)
+    with open(next((tmp_path / "release" / "smplx_result").glob("*.pkl")), "rb") as fh:
+        import pickle
+
+        params = pickle.load(fh)
+    assert params["gender"] == sequence.manifest.human.gender == "neutral"
+    assert isinstance(params["global_orient"], np.ndarray) and params["global_orient"].flags.writeable

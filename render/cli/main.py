@@ -160,7 +160,10 @@ def cmd_export_bop(args):
 def cmd_export_trumans(args):
     from ..export.trumans import export_trumans
 
-    report = export_trumans(args.dataset, args.out, append=args.append, progress=not args.quiet)
+    from ..export.trumans import read_action_map
+
+    action_map = None if args.action_map is None else read_action_map(args.action_map)
+    report = export_trumans(args.dataset, args.out, append=args.append, progress=not args.quiet, action_map=action_map)
     differs = {name: seg["body_differs"] for name, seg in report["segments"].items() if seg["body_differs"]}
     for name, notes in differs.items():
         print(f"{name}: {'; '.join(notes)}")
@@ -395,6 +398,9 @@ def _add_export_commands(sub):
     _rendered_output(p)
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--append", action="store_true", help="add to an existing release (norm.npy, idx_start recomputed)")
+    p.add_argument("--action-map", type=Path, default=None, metavar="FILE",
+                   help="YAML/JSON {action name: TRUMANS label or null} over the default word match "
+                        "(an action takes the label all of whose words its name has: 'lift bottle' -> bottle)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_export_trumans)
 

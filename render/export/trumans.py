@@ -24,7 +24,7 @@ smplx_result_in_cam/<seg>_smplx_results.pkl (numpy-only pickles; in_cam: OpenCV 
 video_render/<seg>.mp4 (the render's preview). `--append` adds segments to an existing release
 and recomputes norm.npy and idx_start.
 """
-import pickle
+import re
 from functools import cached_property
 from pathlib import Path
 
@@ -39,6 +39,7 @@ from scenes.io_utils import atomic_path, write_json
 
 from ..output.dataset import RenderedSequence
 from ..output.layout import SequenceFiles, sequence_folders
+from .portable_pickle import write_object_npy, write_pickle
 
 FPS = 30.0
 JOINTS = (*range(22), 25, 40)           # trumans.yaml joints_ind
@@ -49,6 +50,37 @@ GRID_LO, GRID_HI, GRID_SHAPE = np.array([-3.0, 0.0, -4.0]), np.array([3.0, 2.0, 
 Z_UP_TO_Y_UP = np.linalg.inv(Y_UP_TO_Z_UP)
 PER_FRAME = ("human_orient", "human_transl", "human_pose", "left_hand_pose", "right_hand_pose", "human_joints",
              "seg_name", "frame_id", "scene_flag", "action_label", "object_flag", "object_mat")
+
+
+def trumans_label(name, action_map=None):
+    """The TRUMANS_ACTIONS index an action maps to, or None. `action_map` ({action name: TRUMANS
+    label or None}) decides where it names the action; otherwise the label whose every word is
+    a word of the action's name, the longest such ("lift bottle" -> bottle, "lie down on the
+    sofa" -> lie down, "walk" -> none)."""
+    if action_map is not None and name in action_map:
+        label = action_map[name]
+        return None if label is None else TRUMANS_ACTIONS.index(label)
+    words = set(re.findall(r"[a-z]+", name.lower()))
+    matches = [k for k, label in enumerate(TRUMANS_ACTIONS) if set(label.split()) <= words]
+    return max(matches, key=lambda k: len(TRUMANS_ACTIONS[k].split()), default=None)
+
+
+def read_action_map(path):
+    """--action-map FILE (YAML or JSON): {action name: TRUMANS label or null}."""
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise InputError(f"cannot read the action map ({type(exc).__name__})", file=path) from None
+    if not isinstance(data, dict):
+        raise InputError("an action map is a mapping {action name: TRUMANS label or null}", file=path)
+    for name, label in data.items():
+        if label is not None and label not in TRUMANS_ACTIONS:
+            raise InputError(f"'{label}' is no TRUMANS label (choose from {', '.join(TRUMANS_ACTIONS)}, or null)",
+                             file=path, field=str(name))
+    return {str(k): v for k, v in data.items()}
 
 
 def _resampled(values, fps, rotations=False):
@@ -96,6 +128,7 @@ class _Segment:
             raise InputError("no smplx_world.npz: export-trumans needs a sequence with a human, annotated",
                              file=self.rendered.files.annotations)
         self.name = self.assembler.sequence.name
+        self.gender = str(self.assembler.sequence.manifest.human.gender)  # the body the labels were made with
         self.fps = float(meta.get("fps", FPS))
         self.frames = [int(t) for t in self.world["frames"]]
         if self.frames != list(range(self.frames[0], self.frames[0] + len(self.frames))):
@@ -138,16 +171,23 @@ class _Segment:
             out[inst.name] = _poses_resampled(Z_UP_TO_Y_UP @ wfo[self.frames] @ Y_UP_TO_Z_UP, self.fps)
         return out
 
-    def actions(self, count):
+    def actions(self, count, action_map=None):
+        """(labels (count, 10) over TRUMANS_ACTIONS, [(start, end, text)] spans of every action
+        by its own name, {action name: TRUMANS label or None}), at 30 fps."""
         labels = np.zeros((count, len(TRUMANS_ACTIONS)), np.float64)
         data = self.rendered.annotation("actions")
-        if data is not None:
-            names = [str(n).lower() for n in data["names"]]
-            for k, action in enumerate(TRUMANS_ACTIONS):
-                if action in names:
-                    column = data["labels"][:, names.index(action)].astype(np.float64)
-                    labels[:, k] = np.round(_resampled(column, self.fps))[:count]
-        return labels
+        spans, mapped = [], {}
+        if data is None:
+            return labels, spans, mapped
+        for k, name in enumerate(str(n) for n in data["names"]):
+            column = np.round(_resampled(data["labels"][:, k].astype(np.float64), self.fps))[:count]
+            label = trumans_label(name, action_map)
+            mapped[name] = None if label is None else TRUMANS_ACTIONS[label]
+            if label is not None:
+                labels[:, label] = np.maximum(labels[:, label], column)
+            on = np.flatnonzero(np.diff(np.concatenate([[0], column > 0, [0]]).astype(int)))
+            spans += [(int(a), int(b) - 1, name) for a, b in zip(on[::2], on[1::2])]
+        return labels, sorted(spans), mapped
 
     def static_meshes(self):
         """(vertices, faces) of the static instances, y-up world."""
@@ -215,17 +255,6 @@ def norm_range(joints, orient, starts):
     return [lo.astype(np.float32), hi.astype(np.float32)]
 
 
-def _object_npy(path, data):
-    """An object-dtype .npy holding a pickled dict, as the release stores them."""
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.save(fh, np.array(data, dtype=object), allow_pickle=True)
-
-
-def _pickle(path, data):
-    with atomic_path(path) as tmp:
-        Path(tmp).write_bytes(pickle.dumps(data, protocol=4))
-
-
 def _save(path, array):
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.save(fh, array)
@@ -276,8 +305,9 @@ def _remapped(arrays, scene_list, object_list):
     return arrays
 
 
-def export_trumans(root, out_dir, append=False, progress=True):
-    """Write the release under out_dir; returns the export report (also export_report.json)."""
+def export_trumans(root, out_dir, append=False, progress=True, action_map=None):
+    """Write the release under out_dir; returns the export report (also export_report.json).
+    action_map: {action name: TRUMANS label or None} over trumans_label's word match."""
     from tqdm import tqdm
 
     root, out_dir = Path(root), Path(out_dir)
@@ -318,13 +348,13 @@ def export_trumans(root, out_dir, append=False, progress=True):
         rows["seg_name"].append(np.full(count, name))
         rows["frame_id"].append(np.arange(count))
         rows["scene_flag"].append(np.full(count, scene_list.index(scene_names[seg.scene_key()])))
-        actions = seg.actions(count)
+        actions, spans, mapped = seg.actions(count, action_map)
         rows["action_label"].append(actions)
         rows["object_flag"].append(flags)
         rows["object_mat"].append(mats)
-        _segment_files(seg, name, out_dir, human, poses, actions)
+        _segment_files(seg, name, out_dir, human, poses, count, spans)
         report["segments"][name] = {"folder": str(seg.rendered.root.relative_to(root)) or ".", "frames": count,
-                                    "body_differs": notes}
+                                    "body_differs": notes, "action_labels": mapped}
     arrays = {key: np.concatenate(value) for key, value in rows.items()}
     if previous is not None:
         previous = _remapped(previous, scene_list, object_list)
@@ -369,32 +399,29 @@ def _write_arrays(out_dir, arrays, scene_list, object_list):
     _save(out_dir / "idx_start.npy", starts)
     norm = norm_range(arrays["human_joints"], arrays["human_orient"], starts) if len(starts) else \
         [np.zeros(3, np.float32), np.ones(3, np.float32)]
-    _object_npy(out_dir / "norm.npy", {f"{(WINDOW, 3)}": norm})
+    write_object_npy(out_dir / "norm.npy", {f"{(WINDOW, 3)}": norm})
 
 
-def _segment_files(seg, name, out_dir, human, poses, labels):
-    """Object_pose, Actions, smplx_result{,_in_cam} and the video of one segment."""
-    count = len(labels)
-    _object_npy(out_dir / "Object_all" / "Object_pose" / f"{name}.npy",
+def _segment_files(seg, name, out_dir, human, poses, count, spans):
+    """Object_pose, Actions (every action's spans, by its own name), smplx_result{,_in_cam} and
+    the video of one segment."""
+    write_object_npy(out_dir / "Object_all" / "Object_pose" / f"{name}.npy",
                 {obj: {"location": pose[:count, :3, 3], "rotation": Rotation.from_matrix(pose[:count, :3, :3]).as_euler("xyz")}
                  for obj, pose in poses.items()})
-    lines = []
-    for k, action in enumerate(TRUMANS_ACTIONS):
-        on = np.flatnonzero(np.diff(np.concatenate([[0], labels[:, k] > 0, [0]]).astype(int)))
-        lines += [f"{a}\t{b - 1}\t{action}" for a, b in zip(on[::2], on[1::2])]
     with atomic_path(out_dir / "Actions" / f"{name}.txt") as tmp:
-        Path(tmp).write_text("".join(line + "\n" for line in sorted(lines, key=lambda l: int(l.split("\t")[0]))))
+        Path(tmp).write_text("".join(f"{a}\t{b}\t{text}\n" for a, b, text in spans))
     params = {"global_orient": human["human_orient"], "body_pose": human["human_pose"],
               "left_hand_pose": human["left_hand_pose"], "right_hand_pose": human["right_hand_pose"],
-              "transl": human["human_transl"], "betas": np.asarray(seg.world["betas"]), "gender": "male"}
+              "transl": human["human_transl"], "betas": np.asarray(seg.world["betas"]), "gender": seg.gender}
     for key in ("jaw_pose", "leye_pose", "reye_pose", "expression"):
         if key in seg.world:
             params[key] = _resampled(seg.world[key], seg.fps, rotations=key != "expression")[:count]
-    _pickle(out_dir / "smplx_result" / f"{name}_smplx_results.pkl", params)
+    write_pickle(out_dir / "smplx_result" / f"{name}_smplx_results.pkl", params)
     camera = seg.rendered.annotation("smplx_camera")
     if camera is not None:
-        _pickle(out_dir / "smplx_result_in_cam" / f"{name}_smplx_results.pkl",
-                {k: np.asarray(v) for k, v in camera.items() if k not in ("use_pca", "flat_hand_mean", "gender")})
+        write_pickle(out_dir / "smplx_result_in_cam" / f"{name}_smplx_results.pkl",
+                {**{k: np.asarray(v) for k, v in camera.items() if k not in ("use_pca", "flat_hand_mean", "gender")},
+                      "gender": seg.gender})
     video = seg.rendered.files.video
     if video.is_file():
         with atomic_path(out_dir / "video_render" / f"{name}.mp4") as tmp:

@@ -20,6 +20,7 @@ _SCALAR = np.float64(0).__reduce__()[0]
 
 _ALLOWED = {
     "ndarray": np.ndarray, "dtype": np.dtype, "_reconstruct": _RECONSTRUCT, "scalar": _SCALAR,
+    "array": np.array,  # hsi-render's own portable pickles (render/export/portable_pickle.py)
     "float64": np.float64, "float32": np.float32, "int64": np.int64, "int32": np.int32,
     "uint32": np.uint32, "bool_": np.bool_, "set": set, "frozenset": frozenset,
     "OrderedDict": __import__("collections").OrderedDict,
@@ -27,7 +28,7 @@ _ALLOWED = {
     "_reconstructor": copyreg._reconstructor, "object": object,  # protocol 0/1 objects
 }
 _MODULES = {
-    "numpy": {"ndarray", "dtype", "float64", "float32", "int64", "int32", "uint32", "bool_"},
+    "numpy": {"ndarray", "array", "dtype", "float64", "float32", "int64", "int32", "uint32", "bool_"},
     "numpy.core.multiarray": {"_reconstruct", "scalar"}, "numpy._core.multiarray": {"_reconstruct", "scalar"},
     "builtins": {"set", "frozenset", "object"}, "__builtin__": {"set", "frozenset", "object"},
     "collections": {"OrderedDict"}, "copyreg": {"_reconstructor"}, "copy_reg": {"_reconstructor"},
