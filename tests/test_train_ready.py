@@ -235,8 +235,11 @@ def _rasterise(vertices, faces, K, width, height):
 
 def test_bop_models_posed_by_their_ground_truth_match_the_masks(demo_manifest, tmp_path):
     """A real TRUMANS kitchen chair carried through the demo: each BOP model (PLY, mm) posed
-    with cam_R_m2c, cam_t_m2c and rasterised covers its mask/ (IoU >= 0.99); visib_fract is
-    visible / amodal pixels; visible masks of two objects never overlap."""
+    with cam_R_m2c, cam_t_m2c and rasterised covers its mask/ (IoU >= 0.99); scene_gt_info by
+    bop_toolkit's calc_gt_info formulas, checked on objects the frame cuts: px_count_all and
+    bbox_obj over the whole silhouette on its 3W x 3H canvas (rasterised here, a second method),
+    visib_fract = px_count_visib / px_count_all, boxes [x, y, x_max - x_min, y_max - y_min];
+    visible masks of two objects never overlap."""
     import json
 
     import trimesh
@@ -267,8 +270,10 @@ def test_bop_models_posed_by_their_ground_truth_match_the_masks(demo_manifest, t
     gt = json.loads((scene / "scene_gt.json").read_text())
     gt_info = json.loads((scene / "scene_gt_info.json").read_text())
     cams = json.loads((scene / "scene_camera.json").read_text())
+    cut = 0
     for image, objects in gt.items():
         K = np.array(cams[image]["cam_K"]).reshape(3, 3)
+        K_canvas = K + [[0, 0, W], [0, 0, H], [0, 0, 0]]
         visible_union = np.zeros((H, W), int)
         for k, (obj, meta) in enumerate(zip(objects, gt_info[image])):
             model = trimesh.load(tmp_path / "bop" / "models" / f"obj_{obj['obj_id']:06d}.ply", process=False)
@@ -282,11 +287,21 @@ def test_bop_models_posed_by_their_ground_truth_match_the_masks(demo_manifest, t
             visib = np.asarray(Image.open(scene / "mask_visib" / f"{int(image):06d}_{k:06d}.png")) > 0
             iou = (raster & mask).sum() / max((raster | mask).sum(), 1)
             assert iou >= 0.99, (image, obj["obj_id"], iou)
-            assert meta["px_count_all"] == mask.sum() and meta["px_count_visib"] == visib.sum()
-            assert meta["visib_fract"] == pytest.approx(visib.sum() / mask.sum())
+            canvas = _rasterise(posed, np.asarray(model.faces), K_canvas, 3 * W, 3 * H)
+            assert (canvas[H:2 * H, W:2 * W] == raster).all()
+            assert abs(meta["px_count_all"] - canvas.sum()) <= max(2, 0.01 * canvas.sum()), (image, meta)
+            ys, xs = np.nonzero(canvas)
+            box = [xs.min() - W, ys.min() - H, xs.max() - xs.min(), ys.max() - ys.min()]
+            assert np.abs(np.array(meta["bbox_obj"]) - box).max() <= 1, (meta["bbox_obj"], box)
+            vy, vx = np.nonzero(visib)
+            assert meta["bbox_visib"] == [vx.min(), vy.min(), vx.max() - vx.min(), vy.max() - vy.min()]
+            assert meta["px_count_visib"] == visib.sum() and meta["px_count_all"] >= mask.sum()
+            assert meta["visib_fract"] == pytest.approx(visib.sum() / meta["px_count_all"])
+            cut += meta["px_count_all"] > mask.sum()
             assert not (visib & ~mask).any()
             visible_union += visib
         assert visible_union.max() <= 1
+    assert cut > 0  # the frame's edge cuts an object somewhere: the case calc_gt_info counts apart
     depth = np.asarray(Image.open(scene / "depth" / f"{int(next(iter(gt))):06d}.png"))
     assert depth.dtype == np.uint16 and depth.max() > 0
 

@@ -15,6 +15,13 @@ layout (thodan/bop_toolkit docs/bop_datasets_format.md), for 6D object pose trai
     scene_gt_info.json      bbox_obj, bbox_visib (x, y, w, h), px_count_all/valid/visib, visib_fract
   Image ids are the rendered frame numbers.
 
+scene_gt_info follows bop_toolkit's scripts/calc_gt_info.py: px_count_all and bbox_obj count
+the object's whole silhouette, also where the frame cuts it (the toolkit renders on a canvas
+three times the image's size, the image in its middle; so does WholeSilhouettes here, by
+pixel-centre rays against the object alone), visib_fract = px_count_visib / px_count_all, a box
+is [x_min, y_min, x_max - x_min, y_max - y_min] of the pixels (misc.calc_2d_bbox), and both
+boxes are [-1, -1, -1, -1] when no pixel is visible.
+
 Exported: the rigid and static object instances (not the human, the room's floor, walls and
 ceiling, lights, nor articulated objects, whose shape changes) in frames that hold their amodal
 mask: rigid objects always have one under the `amodal` pass; static ones when `--amodal NAMES`
@@ -27,7 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes import exact_math
+from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
 from scenes.errors import InputError
+from scenes.pinhole import PinholeCamera
 from scenes.io_utils import atomic_path, write_json
 
 from ..output.dataset import RenderedSequence
@@ -72,14 +82,60 @@ class _Models:
         write_json(self.dir / "models_info.json", self.info)
 
 
-def _box(mask):
-    if not mask.any():
-        return [-1, -1, -1, -1]
-    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
-    return [int(cols[0]), int(rows[0]), int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1)]
+def _box(xs, ys):
+    """bop_toolkit's misc.calc_2d_bbox: [x, y, w, h] with w = x_max - x_min (pixel indices)."""
+    return [int(xs.min()), int(ys.min()), int(xs.max() - xs.min()), int(ys.max() - ys.min())]
 
 
-def _scene(seq, scene_dir, models):
+class WholeSilhouettes:
+    """Each object's silhouette on bop_toolkit's canvas (3W x 3H, the image at offset (W, H)):
+    the pixels of it outside the image, by pixel-centre rays against the object alone (one
+    Mitsuba scene per object, its vertices moved per frame). Inside the image the render's own
+    amodal mask stands, so the two agree there by construction."""
+
+    def __init__(self, variant):
+        from scenes.engines.mitsuba_runtime import init_mitsuba
+
+        self.mi = init_mitsuba(variant)
+        self._scenes = {}
+
+    def outside(self, inst, t, camera):
+        """(xs, ys) of the silhouette's pixels outside the image, in image pixel coordinates."""
+        vertices, faces = inst.object_mesh(t)
+        wfo = inst.world_from_object if inst.world_from_object.ndim == 2 else inst.world_from_object[t]
+        world = exact_math.transform_points(wfo, vertices)
+        uv, z = camera.project(world)
+        w, h = camera.width, camera.height
+        if (z > 0).all() and (uv >= -0.5).all() and (uv[:, 0] < w - 0.5).all() and (uv[:, 1] < h - 0.5).all():
+            return np.zeros(0, int), np.zeros(0, int)  # every vertex projects inside: nothing is cut
+        K = camera.K.copy()
+        K[0, 2] += w
+        K[1, 2] += h
+        canvas = PinholeCamera(K, camera.world_to_camera, 3 * w, 3 * h)
+        hit = self._cast(inst, world, faces, canvas).reshape(3 * h, 3 * w)
+        hit[h:2 * h, w:2 * w] = False
+        ys, xs = np.nonzero(hit)
+        return xs - w, ys - h
+
+    def _cast(self, inst, world, faces, camera):
+        from scenes.engines.mitsuba_runtime import make_mesh, set_mesh_vertices
+
+        mi = self.mi
+        if inst.id not in self._scenes:
+            scene = mi.load_dict({"type": "scene", "alone": make_mesh(mi, "alone", world, faces)})
+            self._scenes[inst.id] = (scene, mi.traverse(scene))
+        scene, params = self._scenes[inst.id]
+        key = next(k[: -len(".vertex_positions")] for k in params.keys() if k.endswith("vertex_positions"))
+        set_mesh_vertices(mi, params, key, world)
+        params.update()
+        origin, directions, _ = camera.pixel_rays()
+        n = len(directions)
+        ray = mi.Ray3f(mi.Point3f(*(mi.Float(np.full(n, c, np.float32)) for c in origin)),
+                       mi.Vector3f(*(mi.Float(np.ascontiguousarray(directions[:, k])) for k in range(3))))
+        return np.asarray(scene.ray_test(ray), bool)
+
+
+def _scene(seq, scene_dir, models, silhouettes):
     """One sequence folder as one BOP scene; returns the number of object annotations."""
     from scenes.sequence.manifest import load_sequence
 
@@ -102,6 +158,7 @@ def _scene(seq, scene_dir, models):
         cameras[str(t)] = {"cam_K": K.ravel().tolist(), "depth_scale": DEPTH_SCALE,
                            "cam_R_w2c": w2c[:3, :3].ravel().tolist(), "cam_t_w2c": (w2c[:3, 3] * 1000).tolist()}
         ids, depth = frame.channel("instance"), frame.channel("depth")
+        camera = PinholeCamera(K, w2c, ids.shape[1], ids.shape[0])
         depth_png = np.where(np.isfinite(depth), np.round(depth * 1000.0 / DEPTH_SCALE), 0)
         depth_png = np.where(depth_png > 65535, 0, depth_png).astype(np.uint16)
         stem = f"{t:06d}"
@@ -122,10 +179,7 @@ def _scene(seq, scene_dir, models):
             gts[str(t)].append({"obj_id": obj_id, "cam_R_m2c": m2c[:3, :3].ravel().tolist(),
                                 "cam_t_m2c": (m2c[:3, 3] * 1000).tolist()})
             whole, visible = amodal[iid], ids == iid
-            infos[str(t)].append({"bbox_obj": _box(whole), "bbox_visib": _box(visible),
-                                  "px_count_all": int(whole.sum()), "px_count_valid": int((whole & (depth_png > 0)).sum()),
-                                  "px_count_visib": int(visible.sum()),
-                                  "visib_fract": float(visible.sum() / whole.sum())})
+            infos[str(t)].append(_gt_info(whole, visible, depth_png, silhouettes.outside(inst, t, camera)))
             write_png(scene_dir / "mask" / f"{stem}_{k:06d}.png", whole.astype(np.uint8) * 255)
             write_png(scene_dir / "mask_visib" / f"{stem}_{k:06d}.png", visible.astype(np.uint8) * 255)
             annotations += 1
@@ -135,6 +189,21 @@ def _scene(seq, scene_dir, models):
     return annotations
 
 
+def _gt_info(whole, visible, depth_png, outside):
+    """One object's scene_gt_info entry (bop_toolkit's calc_gt_info definitions): whole (H, W)
+    its amodal mask in the image, visible its visible pixels, outside its silhouette's pixels
+    beyond the image (xs, ys)."""
+    ys, xs = np.nonzero(whole)
+    all_xs, all_ys = np.concatenate([xs, outside[0]]), np.concatenate([ys, outside[1]])
+    count_all, count_visib = len(all_xs), int(visible.sum())
+    seen = count_visib > 0
+    vy, vx = np.nonzero(visible)
+    return {"bbox_obj": _box(all_xs, all_ys) if seen else [-1, -1, -1, -1],
+            "bbox_visib": _box(vx, vy) if seen else [-1, -1, -1, -1],
+            "px_count_all": count_all, "px_count_valid": int((whole & (depth_png > 0)).sum()),
+            "px_count_visib": count_visib, "visib_fract": count_visib / count_all if count_all else 0.0}
+
+
 def export_bop(root, out_dir):
     """Write the BOP dataset; returns {scene folder: object annotations}."""
     root, out_dir = Path(root), Path(out_dir)
@@ -142,6 +211,7 @@ def export_bop(root, out_dir):
     if not folders:
         raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=root)
     models = _Models(out_dir)
+    silhouettes = None
     written = {}
     for scene_id, folder in enumerate(folders):
         seq = RenderedSequence(folder)
@@ -149,7 +219,8 @@ def export_bop(root, out_dir):
             raise InputError("BOP needs the amodal and instance passes (mask/, px_count_all): render with "
                              "--passes ...,instance,amodal", file=seq.files.meta_json, field="passes")
         scene_dir = out_dir / f"{seq.meta.get('split', 'none')}_pbr" / f"{scene_id:06d}"
-        written[scene_dir] = _scene(seq, scene_dir, models)
+        silhouettes = silhouettes or WholeSilhouettes(seq.meta.get("variant") or DEFAULT_VARIANT)
+        written[scene_dir] = _scene(seq, scene_dir, models, silhouettes)
     if not models.ids:
         raise InputError("no object to export: no rigid object (or static one asked for with --amodal) appears "
                          "in an amodal mask", file=root)
