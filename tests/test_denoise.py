@@ -168,6 +168,45 @@ def test_spp_auto_picks_the_smallest_spp_reaching_the_target(demo_manifest):
         chosen["none", 0.03]["chosen_spp"]
 
 
+def test_spp_auto_choice_is_within_the_target_against_a_converged_render(demo_manifest):
+    """The pilot's reference is averaged from renders whose own error is at most a quarter of the
+    target (raised from 2 x 256 spp where needed) at the render's resolution, and the chosen
+    (spp, quality), rendered afresh at a frame seed, is within the target measured against an
+    independent converged render (two 2048-spp renders at other seeds, their own error
+    subtracted). A target no reference can verify is refused in one line."""
+    from render import RenderSettings, fixed_camera, relative_mse, render_rgb
+    from render import choose_spp
+    from render.pathtrace.scene import MitsubaScene
+    from render.pathtrace.spp_pilot import REFERENCE_SHARE
+    from scenes.assembler import SceneAssembler
+    from scenes.errors import InputError
+    from scenes.sequence.manifest import load_sequence
+
+    assembler = SceneAssembler(load_sequence(demo_manifest))
+    camera = fixed_camera(assembler, 40, 30)
+    scene = MitsubaScene(assembler, "llvm_ad_rgb", 40, 30, 8, camera=camera)
+    scene.set_frame(assembler.frame(10), camera)
+    a, b = render_rgb(scene, 2048, 91), render_rgb(scene, 2048, 92)
+    converged, converged_error = (a + b) / 2, relative_mse(a, b) / 4
+    target = 0.01
+    assert converged_error < target / 10
+    for denoise in ("none", "oidn"):
+        settings = RenderSettings(width=40, height=30, denoise=denoise, progress=False)
+        spp, quality, report = choose_spp(assembler, settings.path_tracing, camera, 10, target)
+        assert report["reached"] and report["pilot_resolution"] == [40, 30]
+        assert report["reference_own_error"] <= REFERENCE_SHARE * target
+        if denoise == "none":
+            image = render_rgb(scene, spp, 12345)
+        else:
+            from render import Denoiser
+
+            image = Denoiser("oidn", "llvm_ad_rgb", quality).render(scene, spp, 12345).rgb
+        error = relative_mse(image, converged) - converged_error
+        assert error <= target, (denoise, spp, quality, error, report["chosen_relative_mse"])
+    with pytest.raises(InputError, match="cannot be verified.*--target-error|--target-error.*cannot be verified"):
+        choose_spp(assembler, RenderSettings(width=40, height=30, denoise="none").path_tracing, camera, 10, 1e-7)
+
+
 def test_spp_auto_is_recorded_and_used_by_render(demo_manifest, tmp_path):
     import json
     import subprocess

@@ -3,24 +3,31 @@ in the least time measured on the machine at hand (raw frames: the smallest spp)
 pilot per sequence (not per frame, so a sequence's frames match), recorded in meta.json as
 `spp_auto` with every candidate's error and time.
 
-The pilot renders the sequence's middle frame at half the resolution: a reference at
-REFERENCE_SPP twice with different seeds (half their relative mean squared difference is the
-reference's own error, subtracted as in bench/RESULTS.md's equal_quality), then each candidate
-spp, denoised as the render will be, until one reaches the target. Error: the mean over pixels
-and channels of (x - ref)^2 / (ref^2 + 0.01)."""
+The pilot renders the sequence's middle frame at the render's own resolution (so its ranking is
+the render's: noise and OIDN's behaviour both depend on it): a reference from two renders at
+different seeds, averaged (a quarter of their relative mean squared difference is the
+average's own error, subtracted from each candidate's as in bench/RESULTS.md's equal_quality).
+The reference's own error must be at most REFERENCE_SHARE of the target, or the candidates'
+errors below it would be noise: from REFERENCE_SPP its spp is raised (the error falls as
+1/spp) up to REFERENCE_MAX_SPP, and a target even that cannot verify is refused in one line.
+Then each candidate spp, denoised as the render will be, until one reaches the target. Error:
+the mean over pixels and channels of (x - ref)^2 / (ref^2 + 0.01)."""
 import gc
+import math
 import time
 
 import numpy as np
 
-from scenes.pinhole import resized
+from scenes.errors import InputError
 
 from .denoise import QUALITIES, Denoiser
 from .rgb import PILOT_CANDIDATE_SEED, PILOT_REFERENCE_SEEDS, pilot_seed, render_rgb
 from .scene import MitsubaScene
 
 CANDIDATE_SPPS = (1, 2, 4, 8, 16, 32, 64, 128)
-REFERENCE_SPP = 256
+REFERENCE_SPP = 256        # each of the reference's two renders, to start with
+REFERENCE_MAX_SPP = 8192   # each; past that a target is refused as unverifiable
+REFERENCE_SHARE = 0.25     # the reference's own error may be at most this part of the target
 
 
 def relative_squared_error(x, ref):
@@ -40,15 +47,12 @@ def choose_spp(assembler, settings, camera, frame, target_error):
     that took the least time wins (the pilot's timings scale with the pixel count, as both path
     tracing and OIDN do)."""
     t0 = time.perf_counter()
-    w, h = max(camera.width // 2, 8), max(camera.height // 2, 8)
-    pilot_camera = resized(camera, w, h)
+    w, h = camera.width, camera.height
     scene = MitsubaScene(assembler, settings.variant, w, h, settings.max_depth, threads=settings.threads,
-                         rfilter=settings.rfilter, camera=pilot_camera)
-    scene.set_frame(assembler.frame(frame), pilot_camera)
+                         rfilter=settings.rfilter, camera=camera)
+    scene.set_frame(assembler.frame(frame), camera)
     seed = pilot_seed(settings.seed)
-    ref_a = render_rgb(scene, REFERENCE_SPP, seed + PILOT_REFERENCE_SEEDS[0])
-    ref_b = render_rgb(scene, REFERENCE_SPP, seed + PILOT_REFERENCE_SEEDS[1])
-    reference_error = relative_mse(ref_b, ref_a) / 2
+    reference, reference_error, reference_spp = _reference(scene, seed, target_error)
     qualities = (None,) if settings.denoise == "none" else (QUALITIES if settings.denoise == "oidn" else ("high",))
     tried, reached = [], []
     for quality in qualities:
@@ -62,7 +66,7 @@ def choose_spp(assembler, settings, camera, frame, target_error):
             t_render = time.perf_counter()
             image = render()
             seconds = time.perf_counter() - t_render
-            error = relative_mse(image, ref_a) - reference_error
+            error = relative_mse(image, reference) - reference_error
             tried.append({"spp": spp, "quality": quality, "relative_mse": error, "seconds": seconds})
             if error <= target_error:
                 reached.append(tried[-1])
@@ -74,8 +78,27 @@ def choose_spp(assembler, settings, camera, frame, target_error):
               "chosen_quality": best["quality"] or settings.denoise_quality,
               "chosen_relative_mse": best["relative_mse"], "chosen_pilot_seconds": best["seconds"],
               "reached": bool(reached), "pilot_frame": int(frame), "pilot_resolution": [w, h],
-              "reference_spp": REFERENCE_SPP, "reference_own_error": reference_error,
+              "reference_spp": 2 * reference_spp, "reference_own_error": reference_error,
               "denoise": settings.denoise, "tried": tried, "seconds": time.perf_counter() - t0}
-    if target_error < reference_error:
-        report["note"] = "the target is below the pilot reference's own error: the choice is not reliable"
     return report["chosen_spp"], report["chosen_quality"], report
+
+
+def _reference(scene, seed, target_error):
+    """(the average of two renders at different seeds, its own relative MSE, each one's spp),
+    with the own error at most REFERENCE_SHARE x target_error; else InputError."""
+    spp = REFERENCE_SPP
+    while True:
+        a = render_rgb(scene, spp, seed + PILOT_REFERENCE_SEEDS[0])
+        b = render_rgb(scene, spp, seed + PILOT_REFERENCE_SEEDS[1])
+        reference = (a + b) / 2
+        own_error = relative_mse(a, b) / 4  # of the average: each render's is half their difference's
+        wanted = REFERENCE_SHARE * target_error
+        if own_error <= wanted:
+            return reference, own_error, spp
+        needed = spp * own_error / wanted  # own error falls as 1 / spp
+        if spp >= REFERENCE_MAX_SPP or needed > REFERENCE_MAX_SPP * 1.5:  # not reachable: refused before rendering
+            floor = own_error * spp / REFERENCE_MAX_SPP
+            raise InputError(f"target {target_error:g} cannot be verified: the pilot's reference would need "
+                             f"{2 * needed:.0f} spp (at most {2 * REFERENCE_MAX_SPP}: own error {floor:.2g}); ask "
+                             f"for {floor / REFERENCE_SHARE:.2g} or more", field="--target-error")
+        spp = int(min(REFERENCE_MAX_SPP, 2 ** math.ceil(math.log2(needed))))
