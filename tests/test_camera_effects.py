@@ -470,3 +470,27 @@ def test_an_effects_file_goes_over_the_manifest_and_names_its_bad_fields(tmp_pat
     over = resolve(CameraEffectsSpec.model_validate({"depth_of_field": {"f_number": 2.0, "focus": 3.0}}), None, radius)
     assert over.depth_of_field.f_number is None and over.depth_of_field.aperture_radius_m == 0.01
     assert over.depth_of_field.focus == 3.0
+
+
+def test_a_pinhole_with_fx_not_fy_and_skew_renders_rgb_through_the_lens_sensor(tmp_path):
+    """Mitsuba's perspective sensor takes only square pixels without skew; such a K (as a
+    calibration gives) renders through the lens sensor, and its RGB agrees with the pixel-centre
+    ground truth: every pixel away from the edge has the grey of the wall the instance channel
+    names (before: refused for RGB)."""
+    from scipy.ndimage import binary_erosion
+
+    assembler = _edge_scene(tmp_path, 2.0)
+    K = intrinsics_from_fov(64, 48, 50)
+    K[1, 1] *= 1.15
+    K[0, 1] = 4.0
+    camera = PinholeCamera(K, look_at([0, 0, 0], [1, 0.05, 0.02]), 64, 48)
+    renderer = FrameRenderer(assembler, RenderSettings(width=64, height=48, spp=16, passes=("rgb", "instance"),
+                                                       denoise="none", max_depth=2, progress=False))
+    rgb, gt = renderer.render(0, camera)
+    assert renderer.rgb_scene.lens
+    grey = rgb.mean(axis=2)
+    dark, light = (assembler.instance(n).id for n in ("dark", "light"))
+    for iid, lo, hi in ((dark, 0.0, 0.25), (light, 0.6, 1.5)):
+        core = binary_erosion(gt.instance == iid, iterations=1)
+        assert core.sum() > 200
+        assert ((grey[core] > lo) & (grey[core] < hi)).all(), iid

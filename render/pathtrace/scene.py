@@ -32,6 +32,13 @@ STATIC_GROUP = "static_group"
 STATIC_FLAT_MAX_TRIANGLES = 600_000
 
 
+def perspective_represents(camera):
+    """Whether Mitsuba's perspective sensor can take this camera's K: square pixels, no skew
+    (else the lens sensor renders it: render/pathtrace/lens_sensor.py)."""
+    K = camera.K
+    return abs(K[0, 0] - K[1, 1]) <= 1e-6 * abs(K[0, 0]) and abs(K[0, 1]) <= 1e-9 * abs(K[0, 0])
+
+
 def check_sensor_camera(camera):
     """What the perspective sensor can represent: square pixels (fx == fy), no skew."""
     K = camera.K
@@ -140,9 +147,10 @@ class MitsubaScene:
                       "integrator": {"type": "path", "max_depth": self.max_depth}}
         # One sensor per view (multi-view: every view renders from this one scene and update).
         view_cameras = list(camera) if isinstance(camera, (list, tuple)) else [camera]
-        # OpenCV distortion or a thin lens: the Python sensor (render/pathtrace/lens_sensor.py);
-        # otherwise Mitsuba's perspective sensor, as before those existed
-        self.lens = any(c is not None and (c.distortion is not None or c.lens is not None) for c in view_cameras)
+        # OpenCV distortion, a thin lens, fx != fy or skew: the Python sensor
+        # (render/pathtrace/lens_sensor.py); otherwise Mitsuba's perspective sensor, as before those existed
+        self.lens = any(c is not None and (c.distortion is not None or c.lens is not None or not perspective_represents(c))
+                        for c in view_cameras)
         scene_dict.update(self._sensor_dicts(view_cameras))
         self.scene = mi.load_dict(scene_dict)
         self.params = mi.traverse(self.scene)
@@ -288,7 +296,7 @@ class MitsubaScene:
             fov_x, off_x, off_y = sensor_parameters(camera)
             if max(abs(off_x - self._principal[view][0]), abs(off_y - self._principal[view][1])) > 1e-9:
                 raise InputError("the principal point must be the same for every frame", field="K")
-            check_sensor_camera(camera)
+            check_sensor_camera(camera)  # this view's first camera had square pixels: every frame's must
             for twin in (sensor, _sensor_key(view, "independent")):
                 self.params[f"{twin}.x_fov"] = fov_x
             self._intrinsics[view] = key
