@@ -296,7 +296,7 @@ CLI_CASES = {
     "--denoise-quality best": (["render", "{seq}", "--denoise-quality", "best"], "--denoise-quality"),
     "--distortion with 3 coefficients": (["render", "{seq}", "--distortion", "opencv:0.1,0,0"], "--distortion"),
     "--distortion of an unknown model": (["render", "{seq}", "--distortion", "kannala:0.1"], "--distortion"),
-    "--shutter-samples even": (["render", "{seq}", "--shutter", "0.5", "--shutter-samples", "6"], "--samples"),
+    "--shutter-samples even": (["render", "{seq}", "--shutter", "0.5", "--shutter-samples", "6"], "--shutter-samples"),
     "--shutter above 1": (["render", "{seq}", "--shutter", "1.5"], "--shutter"),
     "motion blur with fewer spp than sub-frames": (["render", "{seq}", "--shutter", "0.5", "--spp", "3"], "7 spp"),
     "--focus on an unknown instance": (["render", "{seq}", "--f-number", "2", "--focus", "nope"], "'nope'"),
@@ -307,6 +307,40 @@ CLI_CASES = {
     "--jpeg-quality 101": (["render", "{seq}", "--iso", "200", "--jpeg-quality", "101"], "--jpeg-quality"),
     "--effects file missing": (["render", "{seq}", "--effects", "{dir}/nope.yaml"], "--effects"),
 }
+# Effects refused with their reason and the flag's own name, before any file is written (#30)
+EFFECT_CASES = {
+    "--distortion not numbers": (["--distortion", "opencv:abc,0,0,0"], ("--distortion", "'abc'")),
+    "--shake negative": (["--shake", "-0.3,0.5"], ("--shake", "greater than or equal to 0")),
+    "--shake-band above Nyquist": (["--shake", "0.5,1", "--shake-band", "1,40"], ("Nyquist", "15 Hz")),
+    "--aperture-radius negative": (["--aperture-radius", "-0.01"], ("--aperture-radius",)),
+    "--spp below the sub-frames": (["--spp", "3", "--shutter", "0.5", "--shutter-samples", "5"], ("--spp", "5 spp")),
+    "--distortion negative k1": (["--distortion", "opencv:-9,0,0,0", "--res", "64x48"], ("distortion", "folds back")),
+}
+
+
+@pytest.mark.parametrize("case", sorted(EFFECT_CASES))
+def test_bad_effects_name_their_flag_and_reason_and_write_nothing(tmp_path, capsys, case):
+    d, data = _base(tmp_path)
+    write_yaml(d / "s.yaml", data)
+    flags, needles = EFFECT_CASES[case]
+    status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", *flags)
+    _assert_one_line(status, err, *needles)
+    assert not any(f in err[0] for f in ("--samples", "--aperture-radius-m", "--rotation-deg", "--band-hz",
+                                          "invalid parse_distortion"))
+    assert not (tmp_path / "out").exists() or not [p for p in (tmp_path / "out").rglob("*") if p.is_file()]
+
+
+@pytest.mark.parametrize("ranges, needle", [({"shutter": [0.5, 3.0]}, "shutter: 3"),
+                                            ({"jpeg_quality": [0, 50]}, "jpeg_quality: 0"),
+                                            ({"iso": [-100, 400]}, "iso: -100")])
+def test_variation_ranges_are_checked_against_each_effect(tmp_path, capsys, ranges, needle):
+    """Both ends of a drawn range must be values the effect takes (before: a shutter [0.5, 3]
+    failed for some seeds with a pydantic dump; jpeg_quality [0, 50] was accepted)."""
+    d, data = _base(tmp_path)
+    write_yaml(d / "s.yaml", data)
+    variation = write_yaml(tmp_path / "variation.yaml", {"camera_effects": ranges})
+    status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", "--variation", variation)
+    _assert_one_line(status, err, needle, "camera_effects")
 
 
 @pytest.mark.parametrize("case", sorted(CLI_CASES))

@@ -1,9 +1,45 @@
 """The camera-effect flags of the rendering commands, and the CameraEffectsSpec they make
 (over the manifest's `camera_effects:` and an --effects file: render/pipeline/effects.py)."""
+import argparse
+import re
+
 from scenes.errors import InputError
 from scenes.lens import parse_distortion
 
 from . import values as v
+
+# CameraEffectsSpec's (effect, field) -> the flag that sets it, for error lines
+FLAG_OF_FIELD = {("motion_blur", "shutter"): "--shutter", ("motion_blur", "samples"): "--shutter-samples",
+                 ("depth_of_field", "f_number"): "--f-number", ("depth_of_field", "aperture_radius_m"): "--aperture-radius",
+                 ("depth_of_field", "focus"): "--focus", ("distortion", "model"): "--distortion",
+                 ("distortion", "coeffs"): "--distortion", ("sensor", "iso"): "--iso",
+                 ("sensor", "jpeg_quality"): "--jpeg-quality", ("shake", "rotation_deg"): "--shake",
+                 ("shake", "translation_cm"): "--shake", ("shake", "band_hz"): "--shake-band"}
+# Flags whose value may start with '-' (a negative coefficient or amplitude), which argparse
+# would take for an option: joined as --flag=VALUE before parsing (joined_values).
+SIGNED_VALUE_FLAGS = ("--distortion", "--shake", "--shake-band", "--focus")
+
+
+def joined_values(argv):
+    """argv with `--shake -0.3,0.5` written `--shake=-0.3,0.5` (what argparse reads as a value)."""
+    out, rest = [], list(argv)
+    while rest:
+        arg = rest.pop(0)
+        if arg in SIGNED_VALUE_FLAGS and rest and re.match(r"-[\d.]", rest[0]):
+            arg = f"{arg}={rest.pop(0)}"
+        out.append(arg)
+    return out
+
+
+def _distortion(text):
+    """--distortion's type: parse_distortion's reason kept in argparse's one line."""
+    try:
+        return parse_distortion(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc).split(": ", 1)[-1]) from None
+
+
+_distortion.__name__ = "distortion"
 
 
 def add_effect_options(p):
@@ -21,7 +57,7 @@ def add_effect_options(p):
                    help="depth of field: the aperture radius in metres (instead of --f-number)")
     g.add_argument("--focus", default=None, metavar="M|hand|body|NAME",
                    help="depth of field: a planar focus distance, or autofocus on the hand, the body or an instance")
-    g.add_argument("--distortion", type=parse_distortion, default=None, metavar="MODEL:C1,C2,...",
+    g.add_argument("--distortion", type=_distortion, default=None, metavar="MODEL:C1,C2,...",
                    help="OpenCV lens distortion: opencv:k1,k2,p1,p2[,k3[,k4,k5,k6]] or fisheye:k1,k2,k3,k4")
     g.add_argument("--iso", type=v.finite_float(0.0, inclusive=False), default=None,
                    help="the camera image (sensor noise + ISP) at this ISO")
@@ -58,7 +94,9 @@ def effects_from_args(args):
         return CameraEffectsSpec.model_validate(out)
     except ValidationError as exc:
         first = exc.errors()[0]
-        raise InputError(first["msg"], field="--" + str(first["loc"][-1]).replace("_", "-")) from None
+        loc = tuple(str(x) for x in first["loc"])
+        flag = FLAG_OF_FIELD.get(loc[:2], "--" + loc[0].replace("_", "-"))
+        raise InputError(first["msg"].removeprefix("Value error, "), field=flag) from None
 
 
 def _given(**values):

@@ -12,7 +12,7 @@ from ..output.layout import DEFAULT_PASSES, SequenceFiles
 from ..pathtrace.denoise import DENOISERS, QUALITIES
 from ..pipeline.settings import FILMS, RenderSettings, parse_passes
 from . import values as v
-from .effects_flags import add_effect_options, effects_from_args
+from .effects_flags import add_effect_options, effects_from_args, joined_values
 
 EXIT_BAD_INPUT = 2
 EXIT_SIGTERM, EXIT_SIGINT = 143, 130
@@ -465,7 +465,7 @@ def main(argv=None):
     from scenes.io_utils import check_output_folder, remove_active_temporaries, remove_if_holds_no_files
     from scenes.engines.mitsuba_runtime import BackendError
 
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(joined_values(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     from scenes.io_utils import Stopped
 

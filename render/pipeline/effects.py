@@ -9,23 +9,18 @@ pixel -> ray mapping as the RGB (README, "Camera effects").
 import dataclasses
 
 import numpy as np
+from pydantic import ValidationError
 
 from camera.shake import Shake, shaken
 from scenes import exact_math
 from scenes.errors import InputError
 from scenes.lens import Distortion, ThinLens
 from scenes.pinhole import check_lens
-from scenes.sequence.manifest_schema import CameraEffectsSpec
+from scenes.sequence.manifest_schema import DRAWN_EFFECT_FIELDS, CameraEffectsSpec
 from scenes.subframe import screw_interpolate
 
 LEFT_WRIST, RIGHT_WRIST, PELVIS = 20, 21, 0  # SMPL-X joints autofocus aims at
 MIN_FOCUS_M = 0.05
-# A drawn value -> (effect, field): a variation's `camera_effects` ranges
-DRAWN_FIELDS = {"shutter": ("motion_blur", "shutter"), "f_number": ("depth_of_field", "f_number"),
-                "focus_m": ("depth_of_field", "focus"), "iso": ("sensor", "iso"),
-                "read_noise": ("sensor", "read_noise"), "jpeg_quality": ("sensor", "jpeg_quality"),
-                "shake_rotation_deg": ("shake", "rotation_deg"),
-                "shake_translation_cm": ("shake", "translation_cm")}
 DISTORTION_DRAWN = ("k1", "k2", "p1", "p2", "k3")
 APERTURE_FIELDS = ("f_number", "aperture_radius_m")  # one or the other: an override of one drops the other
 
@@ -67,13 +62,15 @@ def with_draw(effects, drawn):
             coeffs[DISTORTION_DRAWN.index(key)] = value
             out["distortion"] = {**dist, "coeffs": coeffs}
             continue
-        effect, field = DRAWN_FIELDS[key]
+        effect, field = DRAWN_EFFECT_FIELDS[key]
         kept = {k: v for k, v in (out.get(effect) or {}).items() if not (field in APERTURE_FIELDS and k in APERTURE_FIELDS)}
         out[effect] = {**kept, field: int(round(value)) if field == "jpeg_quality" else value}
     try:
         return CameraEffectsSpec.model_validate(out)
-    except Exception as exc:
-        raise InputError(f"the drawn camera effects are invalid ({exc})", field="variation.camera_effects") from None
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise InputError(f"the drawn camera effects are invalid: {first['msg']}",
+                         field="variation.camera_effects." + ".".join(str(x) for x in first["loc"])) from None
 
 
 def resolve(manifest_effects, effects_file=None, flags=None, drawn=None):
@@ -84,6 +81,21 @@ def resolve(manifest_effects, effects_file=None, flags=None, drawn=None):
     if effects is not None and not any(spec is not None for _, spec in effects):
         return None
     return effects
+
+
+def check_for_sequence(effects, fps, spp=None):
+    """What the effects ask of this sequence and render, checked before any work: a shake band
+    below the frame rate's Nyquist limit (a per-frame path cannot hold faster motion), and an
+    spp of at least one sample per motion-blur sub-frame (spp None: --spp auto, raised to it)."""
+    if effects is None:
+        return
+    if effects.shake is not None and effects.shake.band_hz[1] > fps / 2:
+        raise InputError(f"the shake band's high end {effects.shake.band_hz[1]:g} Hz is above the Nyquist limit "
+                         f"{fps / 2:g} Hz of this {fps:g}-fps sequence", field="camera_effects.shake.band_hz")
+    blur = effects.motion_blur
+    if blur is not None and spp is not None and spp < blur.samples:
+        raise InputError(f"motion blur with {blur.samples} sub-frames needs at least {blur.samples} spp (have {spp})",
+                         field="--spp")
 
 
 def emitters_apart(effects):

@@ -27,6 +27,7 @@ from ..pathtrace.spp_pilot import choose_spp
 from ..truth.depth_range import sequence_depth_range
 from .cameras import (fixed_camera, frames_to_plan, load_views, offset_principal, plan_cameras, settings_for_camera_file,
                       single_view, view_cameras)
+from .effects import check_for_sequence as check_effects
 from .effects import describe as describe_effects
 from .effects import emitters_apart
 from .effects import resolve as resolve_effects
@@ -77,6 +78,7 @@ def load_varied(source, settings, assembler=None):
 def _with_effects(settings, sequence, drawn):
     """The settings with the sequence's camera effects resolved (render/pipeline/effects.py)."""
     effects = resolve_effects(sequence.manifest.camera_effects, settings.effects_file, settings.camera_effects, drawn)
+    check_effects(effects, sequence.fps, None if settings.target_error is not None else settings.spp)
     return replace(settings, camera_effects=effects, effects_file=None)
 
 

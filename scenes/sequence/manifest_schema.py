@@ -4,7 +4,7 @@ Paths are relative to the manifest's folder. Units: metres; world z-up; fps fram
 """
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 Matrix4 = list[list[float]]
 FORMAT = "hsi-render/sequence-1"
@@ -213,9 +213,20 @@ class CameraEffectsSpec(_Strict):
     shake: ShakeSpec | None = None
 
 
+# A variation's drawn camera-effect value -> (effect, field) it sets (render/pipeline/effects.py)
+DRAWN_EFFECT_FIELDS = {"shutter": ("motion_blur", "shutter"), "f_number": ("depth_of_field", "f_number"),
+                       "focus_m": ("depth_of_field", "focus"), "iso": ("sensor", "iso"),
+                       "read_noise": ("sensor", "read_noise"), "jpeg_quality": ("sensor", "jpeg_quality"),
+                       "shake_rotation_deg": ("shake", "rotation_deg"),
+                       "shake_translation_cm": ("shake", "translation_cm")}
+_EFFECT_SPECS = {"motion_blur": MotionBlurSpec, "depth_of_field": DepthOfFieldSpec, "sensor": SensorSpec,
+                 "shake": ShakeSpec}
+
+
 class EffectsVariation(_Ranges):
     """Ranges drawn per sequence for the camera effects; a drawn effect is switched on (with
-    the manifest's other values for it, or the defaults)."""
+    the manifest's other values for it, or the defaults). Both ends of each range must be
+    values its effect allows, so no seed draws an invalid one."""
     shutter: Range | None = None
     f_number: Range | None = None
     focus_m: Range | None = None
@@ -229,6 +240,18 @@ class EffectsVariation(_Ranges):
     jpeg_quality: Range | None = None
     shake_rotation_deg: Range | None = None
     shake_translation_cm: Range | None = None
+
+    @model_validator(mode="after")
+    def _ends_allowed(self):
+        for key, (effect, field) in DRAWN_EFFECT_FIELDS.items():
+            for value in getattr(self, key) or ():
+                drawn = int(round(value)) if field == "jpeg_quality" else value
+                try:
+                    _EFFECT_SPECS[effect].model_validate({field: drawn})
+                except ValidationError as exc:
+                    reason = exc.errors()[0]["msg"]
+                    raise ValueError(f"{key}: {value:g} is not a value {effect}.{field} takes ({reason})") from None
+        return self
 
 
 class LightingVariation(_Strict):
