@@ -160,6 +160,8 @@ def test_bad_sequence_fails_alone(dataset, tmp_path):
     assert failures[0]["unit"]["name"] == "broken" and "missing.obj" in failures[0]["error"]
     assert "Traceback" in failures[0]["traceback"]
     assert len(list((tmp_path / "out" / "seq_a" / "exr").glob("*.exr"))) == FRAMES
+    problems = check_output(tmp_path / "out")[1]  # the failed sequence has no folder: failures.json tells
+    assert [p for p in problems if p.startswith("broken: ")] and "missing.obj" in problems[0]
 
 
 def _batch_process(dataset, out, workers):
@@ -368,3 +370,8 @@ def test_a_batch_chunk_writes_what_render_writes(dataset, tmp_path):
             assert {k: v for k, v in ja.items() if k != "timings"} == {k: v for k, v in jb.items() if k != "timings"}
         else:
             assert a.read_bytes() == b.read_bytes(), name
+    assert check_output(single)[1] == []
+    (single / "camera" / "000001.png").unlink()  # check knows the camera images
+    (single / "camera" / "000002.png").write_bytes(b"\x89PNG not really")
+    assert sorted(check_output(single)[1]) == ["render: frame 1: camera/000001.png missing",
+                                               "render: frame 2: camera/000002.png corrupt (UnidentifiedImageError)"]

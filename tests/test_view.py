@@ -178,13 +178,14 @@ def test_the_dataset_filter_finds_what_it_should(site, browser):
     page = Page(browser, (site / "index.html").as_uri())
     rows = lambda: page.page.eval_on_selector_all("#sequences tbody tr", "rs => rs.map(r => r.dataset.key)")  # noqa: E731
     assert rows() == ["views__left", "views__right"]
+    data = json.loads(re.search(r"= (.*);\s*$", (site / "dataset.js").read_text(), re.S)[1])["sequences"]
+    seen = next(r["classes"] for r in data if r["key"] == "views__left")[-1]  # a class visible in the left view
     for text, expected in [("right", ["views__right"]), ("split:none", ["views__left", "views__right"]),
                            ("frames>100", []), (f"frames={FRAMES}", ["views__left", "views__right"]),
-                           ("sofa left", ["views__left"]), ("contact>0", ["views__left", "views__right"])]:
+                           (f"{seen} left", ["views__left"]), ("contact>0", ["views__left", "views__right"])]:
         page.page.fill("#filter", text)
         assert rows() == expected, text
     page.page.fill("#filter", "")
-    data = json.loads(re.search(r"= (.*);\s*$", (site / "dataset.js").read_text(), re.S)[1])["sequences"]
     by_hands = [r["key"] for r in sorted(data, key=lambda r: r["hand_visibility"])]
     assert by_hands[0] != by_hands[1] or len({r["hand_visibility"] for r in data}) == 1
     page.page.locator("#sequences th[data-key=hand_visibility]").click()
@@ -204,9 +205,10 @@ def test_dataset_rows_come_from_the_index_when_it_is_there(site, rendered):
     after = json.loads(re.search(r"= (.*);\s*$", (other / "dataset.js").read_text(), re.S)[1])["sequences"]
     assert [r["source"] for r in before] == ["outputs"] * 2 and [r["source"] for r in after] == ["index.parquet"] * 2
     for a, b in zip(before, after):
-        for key in ("frames", "contact_frames", "hand_visibility"):
+        for key in ("frames", "contact_frames", "hand_visibility", "classes"):  # one definition of each
             assert a[key] == b[key], key
-        assert set(b["classes"]) <= set(a["classes"])  # the index lists the classes seen, the labels all of them
+    labelled = {v["class"] for v in json.loads((rendered / "labels.json").read_text())["instances"].values()}
+    assert set(before[0]["classes"]) < labelled  # the classes seen in the frames, not every labelled one
     (rendered / "index.parquet").unlink()
 
 
@@ -251,4 +253,39 @@ def test_failed_sequences_are_listed_and_found(rendered, browser, tmp_path):
     assert all(c == "failed" for _, c in keys)
     assert page.page.locator("#sequences tbody tr[data-key=ghost] a").count() == 0
     assert "NaN in poses" in page.page.locator("#sequences tbody tr[data-key=views__left]").inner_text()
+    assert page.errors == []
+
+
+def test_a_damaged_output_is_said_to_be_damaged(rendered, browser, tmp_path, caplog):
+    """Deleted EXRs, RGB PNGs, camera_plan.json and contact.npz: `view` warns of each, the page
+    lists them and marks what it cannot show (the frame whose RGB is gone, the plan that is
+    missing rather than "fixed camera", contact frames unknown rather than 0)."""
+    import logging
+
+    from render.view.site import build_site
+
+    damaged = tmp_path / "render"
+    shutil.copytree(rendered, damaged)
+    left = damaged / "views" / "left"
+    (left / "exr" / "000012.exr").unlink()
+    (left / "rgb" / "000013.png").unlink()
+    (damaged / "camera_plan.json").unlink()
+    (damaged / "annotations" / "contact.npz").unlink()
+    with caplog.at_level(logging.WARNING, logger="hsi-render.view"):
+        site = build_site(damaged, tmp_path / "site", fmt="png", progress=False).parent
+    said = [r.getMessage() for r in caplog.records if "views/left" in r.getMessage()]
+    for needle in ("exr/: 1 frame(s) missing (12)", "rgb/: the RGB PNG of 1 frame(s) missing (13)",
+                   "camera_plan.json missing", "contact.npz missing"):
+        assert any(needle in line for line in said), (needle, said)
+    page = Page(browser, _sequence_url(site, "left", 13, "rgb"))
+    page.page.wait_for_function("() => window.hsiViewer.state().missing")
+    assert page.page.locator("#missing").is_visible()
+    listed = page.page.locator("#missing li").all_inner_texts()
+    assert len(listed) == 4 and any("camera_plan.json" in line for line in listed)
+    assert "rgb missing" in page.page.locator("#frame-label").inner_text()
+    assert page.page.evaluate("HSI_SEQUENCE.plan_missing") and 12 not in page.page.evaluate("HSI_SEQUENCE.frames")
+    page.page.evaluate("window.hsiViewer.show(0)")
+    assert not page.state()["missing"]
+    rows = json.loads(re.search(r"= (.*);\s*$", (site / "dataset.js").read_text(), re.S)[1])["sequences"]
+    assert all(r["contact_frames"] is None and r["missing"] for r in rows)
     assert page.errors == []

@@ -5,7 +5,7 @@ from pathlib import Path
 
 from scenes.errors import InputError
 
-from .layout import SequenceFiles, channels_for, sequence_folders
+from .layout import BatchFiles, SequenceFiles, channels_for, sequence_folders
 
 
 def check_sequence(seq_dir):
@@ -48,15 +48,20 @@ def check_sequence(seq_dir):
             problems.append(f"{seq_dir.name}: frame {t}: corrupt {path.name} ({exc})")
         if "amodal" in meta["passes"] and not files.amodal(t).is_file():
             problems.append(f"{seq_dir.name}: frame {t}: missing {files.amodal(t).relative_to(seq_dir)}")
-        for png in files.pngs(meta["passes"], t):
-            problem = _png_problem(png, width, height)
+        images = list(files.pngs(meta["passes"], t))
+        sensor = (meta.get("camera_effects") or {}).get("sensor")
+        if sensor is not None and "rgb" in meta["passes"]:  # the camera image beside the linear one
+            images.append(files.camera_image(t, sensor.get("jpeg_quality") is not None))
+        for image in images:
+            problem = _image_problem(image, width, height)
             if problem:
-                problems.append(f"{seq_dir.name}: frame {t}: {png.relative_to(seq_dir)} {problem}")
+                problems.append(f"{seq_dir.name}: frame {t}: {image.relative_to(seq_dir)} {problem}")
     return problems
 
 
-def _png_problem(path, width, height):
-    """None if the PNG decodes completely at the frame's size (verify() alone misses truncation)."""
+def _image_problem(path, width, height):
+    """None if the PNG or JPEG decodes completely at the frame's size (verify() alone misses
+    truncation)."""
     from PIL import Image
 
     if not path.is_file():
@@ -71,12 +76,28 @@ def _png_problem(path, width, height):
     return None
 
 
+def batch_failures(out_dir):
+    """One problem line per unit a batch's failures.json lists (a sequence whose prepare step
+    failed has no folder to check, so only this file tells of it)."""
+    path = BatchFiles(out_dir).failures
+    if not path.is_file():
+        return []
+    try:
+        failures = json.loads(path.read_text())
+        return [f"{f['unit']['name']}: batch unit {f['unit']['kind']}"
+                + (f" [{f['unit']['start']}:{f['unit']['stop']}]" if f["unit"]["kind"] == "chunk" else "")
+                + f" failed: {f.get('error', 'unknown error')}" for f in failures]
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        return [f"{path.name}: corrupt ({type(exc).__name__})"]
+
+
 def check_output(out_dir):
+    """(sequence folders, problems) of a render or batch output folder."""
     out_dir = Path(out_dir)
     if not out_dir.is_dir():
         raise InputError("output folder to check not found", file=out_dir)
     seq_dirs = sequence_folders(out_dir)
-    problems = []
+    problems = batch_failures(out_dir)
     for seq_dir in seq_dirs:
         problems += check_sequence(seq_dir)
     if not seq_dirs:

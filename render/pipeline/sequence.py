@@ -52,6 +52,7 @@ class PreparedSequence:
     frames: list                 # the frames to render
     plan_s: float = 0.0
     depth_range: dict | None = None  # view name -> (near, far) metres of its depth previews
+    planned: bool = False        # the B.7 planner made the first view's cameras (camera_plan.json)
 
     def root(self, out_dir, view):
         return view_root(out_dir, view, self.multi_view)
@@ -104,6 +105,7 @@ def prepare_sequence(source, out_dir, settings, frames=None, camera_file=None, a
                                                      frames)
     if plan is not None:
         write_plan(out_dir, plan, assembler, plot=True)
+        prepared.planned = True
     _write_sequence_files(prepared, out_dir)
     contacts = _annotate(prepared, out_dir) if annotate and assembler.sequence.human is not None else None
     return prepared, contacts
@@ -178,6 +180,7 @@ def sequence_meta(prepared, timings=None, **extra):
         "max_depth": s.max_depth, "resolution": [s.width, s.height], "film": film_meta(s.rfilter),
         "depth_preview_range_m": list(prepared.depth_range[first]) if prepared.depth_range else None,
         "passes": list(s.passes), "frames": [frames[0], frames[-1]] if frames else [],
+        "camera_planned": prepared.planned,  # readers tell a missing camera_plan.json from a fixed camera
         **extra, "timings": timings, "denoise": Denoiser.of(s.path_tracing).describe(emitters_apart(s.camera_effects)),
         "variation_drawn": prepared.drawn, "spp_auto": prepared.spp_auto,
         "camera_effects": describe_effects(s.camera_effects, s.spp),
@@ -212,7 +215,8 @@ def reopen_prepared(manifest, seq_dir, settings):
     depth = meta.get("depth_preview_range_m")
     prepared = PreparedSequence(assembler, settings, drawn, meta.get("spp_auto"), [view], False,
                                 {view.name: cameras_for_frames(files.camera_json, frames)}, frames,
-                                depth_range=None if depth is None else {view.name: tuple(depth)})
+                                depth_range=None if depth is None else {view.name: tuple(depth)},
+                                planned=bool(meta.get("camera_planned")))
     contacts = read_contact_labels(seq_dir) if "contact" in settings.passes else None
     return prepared, contacts
 

@@ -1,32 +1,34 @@
-"""The dataset page's table: one row per sequence folder — split, frames, classes, contact
-frames, hand visibility, spp, failures — from index.parquet (`hsi-render index`) when it is
-there, else from the outputs themselves."""
+"""The dataset page's table: one row per sequence folder — split, frames, visible classes,
+contact frames, hand visibility, spp, failures, missing outputs — from index.parquet
+(`hsi-render index`) when it is there, else from the outputs themselves. The classes are one
+definition either way: the classes of the instances visible in some rendered frame (the site
+build finds them in each frame's instance channel, as the index does)."""
 import json
 
 import numpy as np
 
 from ..output.dataset import RenderedSequence
 from ..output.index import hand_visibility
+from .missing import missing_outputs
 
 
 def _from_index(rows):
     if not rows:
         return None
-    classes = sorted({c for r in rows for c in r["visible_classes"]} - {"unknown"})
     contact_frames = sum(len(r["contact_instances"]) > 0 for r in rows)
     hands = [v for r in rows for v in (r["hand_visible_left"], r["hand_visible_right"]) if v is not None]
-    return {"frames": len(rows), "classes": classes, "contact_frames": int(contact_frames),
+    return {"frames": len(rows), "contact_frames": int(contact_frames),
             "hand_visibility": round(float(np.mean(hands)), 3) if hands else None, "source": "index.parquet"}
 
 
 def _from_outputs(seq):
     frames = seq.frames
-    classes = sorted({v["class"] for v in seq.labels["instances"].values()})
     contact = seq.annotation("contact")
     rows = [seq.row_of("contact", t) for t in frames] if contact is not None else []
-    contact_frames = int(sum((contact["contact_instance"][r] >= 0).any() for r in rows if r is not None))
+    contact_frames = None if contact is None else \
+        int(sum((contact["contact_instance"][r] >= 0).any() for r in rows if r is not None))  # None: unknown
     values = [v for t in frames for v in hand_visibility(seq, t).values() if v is not None]
-    return {"frames": len(frames), "classes": classes, "contact_frames": contact_frames,
+    return {"frames": len(frames), "contact_frames": contact_frames,
             "hand_visibility": round(float(np.mean(values)), 3) if values else None, "source": "outputs"}
 
 
@@ -39,7 +41,14 @@ def _failures(failures_file):
     return out
 
 
-def dataset_rows(root, folders, keys, index_file, failures_file):
+def visible_classes(seq, instance_ids):
+    """The classes of these instance ids by labels.json (unlabelled ids and 'unknown' left out)."""
+    labels = seq.labels["instances"]
+    return sorted({labels[str(i)]["class"] for i in instance_ids if str(i) in labels} - {"unknown"})
+
+
+def dataset_rows(root, folders, keys, index_file, failures_file, visible):
+    """visible: {folder: instance ids seen in its frames}."""
     index = None
     if index_file.is_file():
         import pyarrow.parquet as pq
@@ -56,6 +65,7 @@ def dataset_rows(root, folders, keys, index_file, failures_file):
         row = (_from_index(index.get(folder_name)) if index is not None else None) or _from_outputs(seq)
         meta = seq.meta
         row.update(key=keys[str(folder)], sequence=seq.name, view=meta.get("view"),
+                   classes=visible_classes(seq, visible.get(str(folder), ())), missing=missing_outputs(seq),
                    split=meta.get("split", "none"), spp=meta.get("spp"),
                    failures=failures.get(seq.name, []), url=f"seq/{keys[str(folder)]}/index.html")
         rows.append(row)
@@ -63,6 +73,7 @@ def dataset_rows(root, folders, keys, index_file, failures_file):
     for name, errors in sorted(failures.items()):  # failed before anything viewable was written
         if name not in shown:
             rows.append({"key": None, "sequence": name, "view": None, "split": None, "spp": None, "frames": 0,
-                         "classes": [], "contact_frames": 0, "hand_visibility": None, "failures": errors,
+                         "classes": [], "contact_frames": None, "hand_visibility": None, "failures": errors,
+                         "missing": [],
                          "url": None, "source": failures_file.name})
     return rows

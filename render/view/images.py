@@ -14,8 +14,8 @@ def available(frame):
     """The channels a frame has (its EXR's channel groups, its PNG, its amodal masks)."""
     out = []
     for name in CHANNELS:
-        if name == "rgb":
-            ok = frame.sequence.files.rgb(frame.t).is_file()
+        if name == "rgb":  # the sequence's pass, so a frame whose PNG is missing is marked, not dropped
+            ok = "rgb" in (frame.sequence.meta.get("passes") or []) or frame.sequence.files.rgb(frame.t).is_file()
         elif name == "flow":
             ok = frame.channel("flow_fw") is not None
         elif name == "amodal":

@@ -11,6 +11,7 @@ import numpy as np
 from ..output import writers
 from ..output.index import hand_visibility
 from ..output.layout import plan_files
+from .missing import missing_frames, missing_outputs
 
 log = logging.getLogger(__name__)
 CONTACT_VERTEX_STRIDE = 4  # a quarter of the touching vertices is enough to see where a hand rests
@@ -131,6 +132,8 @@ def sequence_data(seq, frames, channels, site_size, ext, depth_range, boxes):
         "labels": label_table(seq), "classes": class_table(seq),
         "depth_range_m": None if depth_range is None else [float(depth_range[0]), float(depth_range[1])],
         "overlays": per_frame, "plan": camera_plan(seq),
+        "missing": missing_outputs(seq), "missing_frames": {"rgb": missing_frames(seq)["rgb"]},
+        "plan_missing": bool(meta.get("camera_planned")) and not any(p.is_file() for p in plan_files(seq.root)),
         "meta": {k: meta.get(k) for k in ("spp", "seed", "variant", "resolution", "passes", "variation_drawn",
                                           "camera_effects", "spp_auto", "denoise", "timings", "frames")},
     }

@@ -6,6 +6,7 @@ CDN, no build step).
 Every channel image is encoded once here, at the site's size, in WebP or PNG; the pages load
 them lazily (the current frame and a few ahead)."""
 import json
+import logging
 import shutil
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -21,6 +22,7 @@ from . import images
 from .dataset_rows import dataset_rows
 from .sequence_data import instance_names, sequence_data, visible_boxes
 
+log = logging.getLogger("hsi-render.view")
 STATIC = Path(__file__).resolve().parent / "static"
 FORMATS = ("webp", "png")
 
@@ -60,12 +62,13 @@ def build_site(root, out=None, max_width=640, fmt="webp", quality=85, workers=4,
                          "meta.json and exr/)", file=root)
     site = SiteFiles(out if out is not None else root / SITE_DIR)
     _copy_assets(site)
-    keys = {}
+    keys, visible = {}, {}
     for folder in folders:
         key = sequence_key(folder, root)
         keys[str(folder)] = key
-        _build_sequence(RenderedSequence(folder), key, site, max_width, fmt, quality, workers, progress)
-    rows = dataset_rows(root, folders, keys, index_path(root), BatchFiles(root).failures)
+        visible[str(folder)] = _build_sequence(RenderedSequence(folder), key, site, max_width, fmt, quality, workers,
+                                               progress)
+    rows = dataset_rows(root, folders, keys, index_path(root), BatchFiles(root).failures, visible)
     _write_text(site.dataset_js, _script("HSI_DATASET", {"root": str(root), "sequences": rows}))
     _write_text(site.index_html, _page("dataset.html", title=f"hsi-render: {root.name}", depth=""))
     return site.index_html
@@ -86,6 +89,7 @@ def _page(template, title, depth):
 
 
 def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
+    """The sequence's page and images; -> the instance ids visible in its frames."""
     from tqdm import tqdm
 
     frames = seq.frames
@@ -106,6 +110,8 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
         """The frame's channel images written; -> its boxes (the overlay), from the same decode."""
         frame = seq.frame(t)
         for name in channels:
+            if name == "rgb" and frame.rgb is None:
+                continue  # its PNG is missing: the page marks the frame (render/view/missing.py)
             image = images.channel_image(frame, name, depth_range)
             if image is None:
                 continue
@@ -121,7 +127,10 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
     if seq.files.depth_legend.is_file():
         shutil.copyfile(seq.files.depth_legend, site.legend(key))
     data = sequence_data(seq, frames, channels, size, fmt, depth_range, boxes)
+    for line in data["missing"]:
+        log.warning("%s: %s", seq.root, line)
     data["legend"] = site.legend(key).name if seq.files.depth_legend.is_file() else None
     data["key"] = key
     _write_text(site.sequence_js(key), _script("HSI_SEQUENCE", data))
     _write_text(site.sequence_html(key), _page("sequence.html", title=f"{seq.name} ({key})", depth="../../"))
+    return {box[0] for frame_boxes in boxes.values() for box in frame_boxes}

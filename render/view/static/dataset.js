@@ -58,8 +58,10 @@
         tr.insertCell().appendChild(a);
       } else cell(tr, name);  // failed before anything was rendered: nothing to open
       cell(tr, r.split ?? "–"); cell(tr, r.frames); cell(tr, (r.classes || []).join(", "));
-      cell(tr, r.contact_frames); cell(tr, r.hand_visibility === null ? "–" : r.hand_visibility.toFixed(2));
-      cell(tr, r.spp ?? "–"); cell(tr, r.failures.length ? r.failures.join("; ") : "");
+      cell(tr, r.contact_frames ?? "–"); cell(tr, r.hand_visibility === null ? "–" : r.hand_visibility.toFixed(2));
+      cell(tr, r.spp ?? "–");
+      cell(tr, [...r.failures, ...(r.missing || []).map((m) => `⚠ ${m}`)].join("; "));
+      if ((r.missing || []).length) tr.classList.add("incomplete");
     }
     $("count").textContent = `${shown.length} of ${rows.length}`;
     for (const th of $("sequences").tHead.rows[0].cells) {

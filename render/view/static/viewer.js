@@ -11,6 +11,7 @@
   const PRELOAD = 16, CACHE_MAX = 600;
   const VISIBLE = 2, OCCLUDED = 1;  // keypoints.npz visibility codes (0: outside the image)
   const cache = new Map();
+  const BLANK = "data:image/gif;base64,R0lGODlhAQABAAAAACw=";  // a 1x1 transparent stand-in for a missing file
   const overlays = {};
   const labels = new Map(D.labels.map((l) => [l.id, l]));
   let index = 0, channel = D.channels[0], playing = false, lastStep = 0;
@@ -34,7 +35,10 @@
   }
 
   function preload(i) {
-    for (let k = 1; k <= PRELOAD; k++) image(channel, D.frames[(i + k) % D.frames.length]);
+    for (let k = 1; k <= PRELOAD; k++) {
+      const t = D.frames[(i + k) % D.frames.length];
+      if (!absent(channel, t)) image(channel, t);
+    }
   }
 
   // OpenCV pixel centres sit at integers; the canvas's pixel i spans [i, i + 1)
@@ -135,7 +139,10 @@
     const plan = D.plan;
     const theta = $("theta").getContext("2d"), map = $("map").getContext("2d");
     for (const ctx of [theta, map]) { ctx.clearRect(0, 0, ctx.canvas.width, ctx.canvas.height); ctx.font = "11px sans-serif"; }
-    if (!plan || !plan.theta) { theta.fillText("fixed camera: no plan", 8, 16); return; }
+    if (!plan || !plan.theta) {
+      theta.fillText(D.plan_missing ? "camera plan missing (see the warnings above)" : "fixed camera: no plan", 8, 16);
+      return;
+    }
     const th = unwrap(plan.theta).map((v) => (v * 180) / Math.PI);
     const lo = Math.min(...th) - 20, hi = Math.max(...th) + 20, n = th.length;
     const cw = theta.canvas.width, ch = theta.canvas.height;
@@ -173,6 +180,12 @@
     map.fillStyle = "#000"; map.fillText("top-down: human (red), camera (blue)", 10, 12);
   }
 
+  function warnings() {
+    const box = $("missing");
+    box.hidden = !(D.missing && D.missing.length);
+    for (const line of D.missing || []) { const li = document.createElement("li"); li.textContent = line; box.appendChild(li); }
+  }
+
   function legend() {
     const box = $("legend");
     box.innerHTML = "";
@@ -183,15 +196,24 @@
     }
   }
 
+  function absent(ch, t) { return ((D.missing_frames || {})[ch] || []).includes(t); }
+
   function show(i) {
     index = Math.max(0, Math.min(D.frames.length - 1, i));
     const t = D.frames[index];
-    img.src = image(channel, t).src;
+    const gone = absent(channel, t);  // its file is missing: say so, never show a blank as the frame
+    img.src = gone ? BLANK : image(channel, t).src;
     img.dataset.frame = String(t);
     img.dataset.channel = channel;
+    img.dataset.missing = gone ? "1" : "";
     slider.value = String(index);
-    $("frame-label").textContent = `frame ${t}  (${index + 1} / ${D.frames.length})`;
+    $("frame-label").textContent = `frame ${t}  (${index + 1} / ${D.frames.length})` + (gone ? `  · ${channel} missing` : "");
     drawOverlay(t); frameMeta(t); drawPlan(t);
+    if (gone) {
+      const ctx = overlay.getContext("2d");
+      ctx.fillStyle = "rgba(120,0,0,0.75)"; ctx.fillRect(0, H / 2 - 14, W, 28);
+      ctx.fillStyle = "#fff"; ctx.font = "14px sans-serif"; ctx.fillText(`${channel} of frame ${t} is missing`, 8, H / 2 + 5);
+    }
     history.replaceState(null, "", `#frame=${t}&channel=${channel}`);
     preload(index);
   }
@@ -206,8 +228,8 @@
   function tick(now) {
     if (!playing) return;
     if (now - lastStep >= 1000 / D.fps) {
-      const next = image(channel, D.frames[(index + 1) % D.frames.length]);
-      if (next.complete) { lastStep = now; show((index + 1) % D.frames.length); }
+      const t = D.frames[(index + 1) % D.frames.length];
+      if (absent(channel, t) || image(channel, t).complete) { lastStep = now; show((index + 1) % D.frames.length); }
     }
     requestAnimationFrame(tick);
   }
@@ -240,12 +262,13 @@
   const params = new URLSearchParams(location.hash.slice(1));
   const start = D.frames.indexOf(Number(params.get("frame")));
   if (D.channels.includes(params.get("channel"))) channel = params.get("channel");
-  labelTable(); renderMeta();
+  labelTable(); renderMeta(); warnings();
   index = start >= 0 ? start : 0;
   setChannel(channel);
   // for tests and scripts: which frame and channel the page shows, and whether it has loaded
   window.hsiViewer = {
     show, setChannel,
-    state: () => ({ frame: D.frames[index], channel, loaded: img.complete && img.naturalWidth > 0 }),
+    state: () => ({ frame: D.frames[index], channel, loaded: img.complete && img.naturalWidth > 0,
+                    missing: img.dataset.missing === "1" }),
   };
 })();
