@@ -80,3 +80,18 @@ def test_annotate_without_a_camera_writes_the_world_parameters(tmp_path, demo_ma
                                             world["left_hand_pose"][t:t + 1], world["right_hand_pose"][t:t + 1],
                                             world["transl"][t:t + 1], betas=world["betas"], with_normals=False)
     np.testing.assert_allclose(out.vertices[0], demo_assembler.body(t).vertices, atol=1e-4)
+
+
+def test_preview_shows_what_render_writes_for_that_frame(tmp_path, demo_manifest):
+    """`preview` uses render's camera (the planner's path, with shake) and the frame's own
+    sampler seed: its PNG is render's rgb/<frame>.png (before: a fixed look-at camera, the body
+    seen from behind where render saw it from the front)."""
+    from PIL import Image
+
+    common = ["--res", "40x30", "--spp", "2", "--denoise", "none", "--shake", "0.3,0.5"]
+    assert main(["render", str(demo_manifest), "--out", str(tmp_path / "r"), "--frames", "20:22", "--passes", "rgb",
+                 "--quiet", *common]) == 0
+    assert main(["preview", str(demo_manifest), "--frame", "21", "--out", str(tmp_path / "p.png"), *common]) == 0
+    rendered = np.asarray(Image.open(tmp_path / "r" / "rgb" / "000021.png"), np.int16)
+    preview = np.asarray(Image.open(tmp_path / "p.png"), np.int16)
+    assert np.abs(rendered - preview).max() <= 1

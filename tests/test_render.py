@@ -271,3 +271,18 @@ def test_demo_ids_have_distinct_colours(demo_manifest):
         ids = np.array(sorted(int(i) for i in table))
         colours = {tuple(c) for c in id_palette(ids)}
         assert len(colours) == len(ids), table
+
+
+def test_srgb_encoding_is_colour_sciences():
+    """encode_srgb8's own sRGB formula gives colour-science's cctf_encoding bit for bit (float64)
+    and byte for byte (uint8), on a dense ramp and random linear values."""
+    import colour
+
+    from render.output.writers import encode_srgb8, srgb_oetf
+
+    x = np.concatenate([np.linspace(0, 1, 200_001), np.random.default_rng(0).uniform(0, 1, 100_000),
+                        [0.0031308, np.nextafter(0.0031308, 1), 1.0]])
+    np.testing.assert_array_equal(srgb_oetf(x), colour.cctf_encoding(x, function="sRGB"))
+    image = x[:300_000].reshape(1000, 100, 3).astype(np.float32)
+    expected = np.round(np.clip(colour.cctf_encoding(np.clip(image, 0, 1), function="sRGB"), 0, 1) * 255)
+    np.testing.assert_array_equal(encode_srgb8(image), expected.astype(np.uint8))

@@ -40,13 +40,18 @@ def read_exr(path) -> dict:
         return {name: ch.pixels for name, ch in exr.channels().items()}
 
 
+def srgb_oetf(linear):
+    """IEC 61966-2-1's sRGB encoding, in float64 as colour-science's cctf_encoding("sRGB")
+    computes it (tests/test_render.py checks them equal). Written here because importing colour
+    costs 1.3 s (it imports matplotlib through colour.plotting), most of a preview's start-up."""
+    linear = np.asarray(linear, np.float64)
+    return np.where(linear <= 0.0031308, linear * 12.92, 1.055 * np.power(np.maximum(linear, 0.0), 1 / 2.4) - 0.055)
+
+
 def encode_srgb8(rgb_linear, exposure=0.0):
     """Linear Rec.709 -> sRGB-encoded uint8, exposure in stops."""
-    import colour
-
     scaled = np.clip(rgb_linear * (2.0 ** exposure), 0.0, 1.0)
-    encoded = colour.cctf_encoding(scaled, function="sRGB")
-    return np.round(np.clip(encoded, 0, 1) * 255).astype(np.uint8)
+    return np.round(np.clip(srgb_oetf(scaled), 0, 1) * 255).astype(np.uint8)
 
 
 def write_png(path, image_u8, compress_level=1):

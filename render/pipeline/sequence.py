@@ -25,13 +25,11 @@ from ..output.records import merge_instance_records
 from ..pathtrace.denoise import Denoiser
 from ..pathtrace.spp_pilot import choose_spp
 from ..truth.depth_range import sequence_depth_range
-from .cameras import (fixed_camera, frames_to_plan, load_views, offset_principal, plan_cameras, settings_for_camera_file,
-                      single_view, view_cameras)
+from .cameras import frames_to_plan, load_views, settings_for_camera_file, single_view, view_cameras
 from .effects import check_for_sequence as check_effects
 from .effects import describe as describe_effects
 from .effects import emitters_apart
 from .effects import resolve as resolve_effects
-from .effects import with_lens
 from .frame import FrameRenderer
 from .frame_loop import render_frames
 from .settings import RenderSettings, film_meta, with_camera_draw
@@ -268,17 +266,18 @@ def render_sequence(seq_path, out_dir, settings: RenderSettings, frames=None, ca
 
 
 def render_preview(seq_path, frame, out_png, settings: RenderSettings, camera_file=None):
-    """One shot: RGB of one frame as a PNG (fixed look-at camera unless camera_file is given)."""
+    """One shot: the RGB of one frame as a PNG, seen by the camera `render` gives that frame (the
+    planner's path or the manifest's first view, with its shake and lens; or camera_file), at
+    the frame's own sampler seed: the image `render` writes for it."""
     settings = settings_for_camera_file(settings, camera_file)
     assembler, settings, _ = load_varied(seq_path, settings)
     if not 0 <= frame < assembler.frames:
         raise InputError(f"frame {frame} outside 0..{assembler.frames - 1}", file=seq_path, frame=frame)
-    if camera_file is not None:
-        camera = plan_cameras(assembler, settings, camera_file, [frame])[0][frame]
-    else:
-        camera = offset_principal(fixed_camera(assembler, settings.width, settings.height, settings.fov_x), settings)
-    camera = with_lens({frame: camera}, settings.camera_effects, assembler)[frame]  # a still: no shake
+    views = load_views(assembler, settings) or [single_view(camera_file)]
+    cameras, _ = view_cameras(assembler, settings, views, frames_to_plan(settings, [frame], assembler.frames))
+    first = cameras[views[0].name]
     renderer = FrameRenderer(assembler, replace(settings, passes=("rgb",)))
-    rgb, _ = renderer.render(frame, camera)
+    renderer.set_cameras(first)  # motion blur's sub-frames lie between this frame's camera and its neighbours'
+    rgb, _ = renderer.render(frame, first[frame])
     writers.write_png(out_png, writers.encode_srgb8(rgb, settings.exposure), compress_level=6)
     return out_png
