@@ -105,7 +105,8 @@ class ContactAnnotator:
             if (sequence, name) in _WARNED_NON_WATERTIGHT:
                 continue
             _WARNED_NON_WATERTIGHT.add((sequence, name))
-            log.warning("%s: %d of %d part(s) not watertight (inside tests use winding numbers, robust to holes)",
+            # info, not a warning: the winding-number inside test is robust to holes, nothing to act on
+            log.info("%s: %d of %d part(s) not watertight (inside tests use winding numbers, robust to holes)",
                         name, bad, total)
 
     def frame(self, t) -> ContactFrame:

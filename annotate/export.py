@@ -19,6 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from scenes.body.smplx_layout import PART_NAMES
+from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
 from scenes.io_utils import save_npz, write_json
 
 from . import penetration
@@ -28,7 +29,7 @@ from .keypoints import project_keypoints
 from .smplx_params import world_and_camera_params, world_params
 
 
-def annotate_view(assembler, out_dir, cameras, frames, variant="llvm_ad_rgb"):
+def annotate_view(assembler, out_dir, cameras, frames, variant=DEFAULT_VARIANT):
     """What depends on the camera: keypoints.npz and smplx_camera.npz under out_dir/annotations."""
     out = Path(out_dir) / ANNOTATIONS_DIR
     kp = project_keypoints(assembler.ray_scenes(variant), assembler, cameras, frames)
@@ -38,7 +39,7 @@ def annotate_view(assembler, out_dir, cameras, frames, variant="llvm_ad_rgb"):
 
 
 def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactConfig | None = None,
-                      variant="llvm_ad_rgb", progress=True, camera_level=True):
+                      variant=DEFAULT_VARIANT, progress=True, camera_level=True):
     """Write all annotations; returns {frame: (V,) uint32 touched instance id (0 none)} for render.
     camera_level=False: only the scene-level ones (cameras are then used for nothing else)."""
     out = Path(out_dir) / ANNOTATIONS_DIR

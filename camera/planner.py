@@ -7,6 +7,7 @@ import numpy as np
 
 from scenes import exact_math
 from scenes.conventions import transform_points
+from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
 from scenes.pinhole import intrinsics_from_fov
 from scenes.body.smplx_layout import HAND_JOINT_SETS
 
@@ -149,7 +150,7 @@ def thresholds_for(counts, valid, joint_count, fraction):
     return thresholds, captures
 
 
-def plan_sequence(assembler, cfg: PlannerConfig | None = None, variant="llvm_ad_rgb", scenes=None,
+def plan_sequence(assembler, cfg: PlannerConfig | None = None, variant=DEFAULT_VARIANT, scenes=None,
                   alternatives=0, min_separation_deg=45.0) -> PlanResult:
     """B.7's camera; with `alternatives`, also the next-best distinct trajectories (PlanResult.
     alternatives: one camera list each), at least `min_separation_deg` from the earlier ones at

@@ -10,6 +10,7 @@ import numpy as np
 
 from scenes.body.body_model import BodyModel
 from scenes.conventions import transform_points, transform_vectors
+from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
 from scenes.sequence.manifest import Instance, Sequence
 
 BODY_BLOCK = 16  # frames evaluated together (and cached, two blocks) by the body model
@@ -74,7 +75,7 @@ class SceneAssembler:
         """Drop the cached body blocks; the next access evaluates them again."""
         self._cache.clear()
 
-    def ray_scenes(self, variant="llvm_ad_rgb"):
+    def ray_scenes(self, variant=DEFAULT_VARIANT):
         """The exact-ray scenes of this sequence (scenes.engines.ray_scenes), built once per
         variant and shared by the camera planner, keypoints and renderer: every copy is another
         static BVH build and, as Dr.Jit traces every registered shape into each call, a slower

@@ -95,3 +95,56 @@ def test_preview_shows_what_render_writes_for_that_frame(tmp_path, demo_manifest
     rendered = np.asarray(Image.open(tmp_path / "r" / "rgb" / "000021.png"), np.int16)
     preview = np.asarray(Image.open(tmp_path / "p.png"), np.int16)
     assert np.abs(rendered - preview).max() <= 1
+
+
+def test_a_quiet_render_says_one_line_and_nothing_else(tmp_path, demo_manifest):
+    """--quiet: "wrote DIR" and nothing on stderr: no Warp CUDA-driver or module-load lines
+    (native writes: run in a fresh process), no "not watertight" notes about the demo's own
+    meshes, no timings dictionary."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "q"
+    result = subprocess.run([sys.executable, "-m", "render.cli", "render", str(demo_manifest), "--out", str(out),
+                             "--frames", "0:2", "--res", "32x24", "--spp", "1", "--quiet"],
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == f"wrote {out}" and result.stderr.strip() == "", (result.stdout, result.stderr)
+
+
+def test_help_explains_every_option_and_shows_defaults():
+    """Every option and positional of every command has help text, and a default is shown."""
+    import argparse
+
+    from render.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    bare = [f"{name} {a.option_strings[-1] if a.option_strings else a.dest}" for name, p in commands.items()
+            for a in p._actions if not a.help and a.dest != "help"]
+    assert bare == []
+    text = commands["render"].format_help()
+    assert "A:B" in text and "(default: 0)" in text and "(default: llvm_ad_rgb)" in text
+
+
+def test_view_serve_refuses_a_bad_or_taken_port_before_building(tmp_path, capsys, demo_manifest):
+    import socket
+
+    out = tmp_path / "r"
+    assert main(["render", str(demo_manifest), "--out", str(out), "--frames", "0:2", "--res", "32x24",
+                 "--passes", "depth,instance", "--quiet"]) == 0
+    capsys.readouterr()
+    try:
+        status = main(["view", str(out), "--serve", "99999", "--quiet"])
+    except SystemExit as exc:
+        status = exc.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and "--serve" in err[0] and "65535" in err[0]
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        status = main(["view", str(out), "--serve", str(port), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and f"127.0.0.1:{port}" in err[0]
+    assert not (out / "site").exists()  # refused before any image was encoded

@@ -1,6 +1,8 @@
 """Motion and occlusion ground truth (render/truth/motion.py) against independent truth: analytic
 plane intersections, reprojection of depth by the camera motion, a second ray caster (trimesh)
 for the body, and pycocotools for the amodal masks."""
+import json
+
 import numpy as np
 import pytest
 import trimesh
@@ -317,6 +319,8 @@ def test_export_coco_opens_with_pycocotools(rendered_motion, tmp_path, demo_asse
     coco = COCO(str(out))
     assert len(coco.getImgIds()) == 5
     image = coco.loadImgs(coco.getImgIds())[2]
+    meta = json.loads((rendered_motion / "meta.json").read_text())
+    assert image["sequence"] == meta["sequence"] != rendered_motion.name  # the sequence's name, as the index says
     ids = read_exr(rendered_motion / "exr" / f"{image['frame']:06d}.exr")["instance"]
     anns = coco.loadAnns(coco.getAnnIds(imgIds=[image["id"]]))
     assert anns and {a["instance_id"] for a in anns} == set(np.unique(ids[ids > 0]).tolist())

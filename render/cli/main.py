@@ -1,14 +1,16 @@
 """hsi-render's command line. Each subcommand is a thin layer over the stages' public functions;
 every value is checked when it is parsed (values.py). A command imports the stages it runs, so
 `--help` and a usage error answer before any renderer is loaded."""
+import functools
 import logging
 import sys
 import time
 from pathlib import Path
 
+from camera.planner import PlannerConfig
 from scenes.errors import InputError
 
-from ..output.layout import DEFAULT_PASSES, SequenceFiles
+from ..output.layout import ALL_PASSES, DEFAULT_PASSES, SequenceFiles
 from ..pathtrace.denoise import DENOISERS, QUALITIES
 from ..pipeline.settings import FILMS, RenderSettings, parse_passes
 from . import values as v
@@ -23,6 +25,7 @@ EXIT_SIGTERM, EXIT_SIGINT = 143, 130
 # 320x240 needs 8 (0.89x; 4 spp: 1.59x), a 640x480 preview 4 (0.96x).
 DENOISED_SPP = 8
 PREVIEW_DENOISED_SPP = 4
+PASSES_HELP = "comma list of " + ",".join(ALL_PASSES) + " (default: " + ",".join(DEFAULT_PASSES) + ")"
 
 
 def _add_render_options(p, spp=64, res=(640, 480), denoised_spp=DENOISED_SPP):
@@ -36,9 +39,10 @@ def _add_render_options(p, spp=64, res=(640, 480), denoised_spp=DENOISED_SPP):
                         "'auto' (with --target-error: a per-sequence pilot picks it)")
     p.add_argument("--target-error", type=v.finite_float(0.0, inclusive=False), default=None, metavar="E",
                    help="--spp auto: the relative MSE the (denoised) frame must reach")
-    p.add_argument("--seed", type=v.int_at_least(0), default=0)
-    p.add_argument("--max-depth", type=v.int_at_least(1), default=8, help="path length limit")
-    p.add_argument("--variant", type=v.variant, default="llvm_ad_rgb",
+    p.add_argument("--seed", type=v.int_at_least(0), default=RenderSettings.seed,
+                   help="seeds the sampler (with the sequence name and frame), the variation draw and the effects' noise")
+    p.add_argument("--max-depth", type=v.int_at_least(1), default=RenderSettings.max_depth, help="path length limit")
+    p.add_argument("--variant", type=v.variant, default=RenderSettings.variant,
                    help="Mitsuba variant: " + ", ".join(v.SUPPORTED_VARIANTS) + " (cuda_*: NVIDIA GPU)")
     p.add_argument("--exposure", type=v.finite_float(-30, 30), default=0.0, help="stops, for the PNGs")
     p.add_argument("--threads", type=v.int_at_least(1), default=None,
@@ -112,7 +116,12 @@ def cmd_render(args):
     frames = range(*args.frames) if args.frames else None
     meta = render_sequence(args.sequence, args.out, settings_from_args(args, args.passes), frames=frames,
                            camera_file=args.camera)
-    print(f"wrote {args.out} ({meta['timings']})")
+    if args.quiet:
+        print(f"wrote {args.out}")
+        return
+    timings, (first, last) = meta["timings"], meta["frames"]
+    per_frame = sum(timings[k]["mean_s"] for k in ("update", "ground_truth", "rgb"))
+    print(f"wrote {args.out}: {last - first + 1} frame(s), {per_frame:.2f} s a frame (meta.json: every timing)")
 
 
 def cmd_preview(args):
@@ -178,14 +187,22 @@ def cmd_index(args):
 
 
 def cmd_view(args):
-    from ..view.serve import serve
+    from ..output.layout import SITE_DIR
+    from ..view.serve import bind, serve
     from ..view.site import build_site
 
-    index = build_site(args.dir, args.out, max_width=args.width, fmt=args.format, quality=args.quality,
-                       progress=not args.quiet)
+    site_dir = args.out if args.out is not None else Path(args.dir) / SITE_DIR
+    server = bind(site_dir, args.serve, args.host) if args.serve is not None else None
+    try:
+        index = build_site(args.dir, args.out, max_width=args.width, fmt=args.format, quality=args.quality,
+                           progress=not args.quiet)
+    except BaseException:
+        if server is not None:
+            server.server_close()
+        raise
     print(f"wrote {index} (open it in a browser; file:// works)")
-    if args.serve is not None:
-        serve(index.parent, args.serve, args.host)
+    if server is not None:
+        serve(server, index.parent)
 
 
 def cmd_import_trumans(args):
@@ -278,9 +295,11 @@ def cmd_augment(args):
 
 def build_parser():
     parser = v.OneLineParser(prog="hsi-render", description="Physically based renders of human-scene interaction "
-                             "sequences with exact ground truth: render, batch, check and export datasets.")
-    parser.add_argument("-v", "--verbose", action="store_true")
-    sub = parser.add_subparsers(dest="command", required=True)
+                             "sequences with exact ground truth: render, batch, check and export datasets.",
+                             formatter_class=v.DefaultsShown)
+    parser.add_argument("-v", "--verbose", action="store_true", help="log what each stage does")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=v.OneLineParser)
+    sub.add_parser = functools.partial(sub.add_parser, formatter_class=v.DefaultsShown)
     _add_render_commands(sub)
     _add_dataset_commands(sub)
     _add_export_commands(sub)
@@ -291,26 +310,26 @@ def build_parser():
 def _add_render_commands(sub):
     """demo, render, batch, preview: the commands that path-trace."""
     p = sub.add_parser("demo", help="generate and render the embedded demo")
-    p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--frames", type=v.int_at_least(2), default=120)
-    p.add_argument("--passes", default=None)
+    p.add_argument("--out", required=True, type=Path, help="folder for the demo's sequence/ and render/")
+    p.add_argument("--frames", type=v.int_at_least(2), default=120, help="how many frames the demo has (a count)")
+    p.add_argument("--passes", default=None, help=PASSES_HELP)
     _add_render_options(p, spp=16, res=(320, 240))
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("render", help="render a sequence: RGB + ground truth + annotations")
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
-    p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--frames", type=v.frame_range, default=None, help="A:B, B exclusive")
-    p.add_argument("--passes", default=None, help="comma list of rgb,depth,distance,normal,instance,"
-                                                  "semantic,contact,part,alpha,albedo,flow,scene_flow,"
-                                                  "body_correspondence,amodal,noisy,guides")
+    p.add_argument("--out", required=True, type=Path, help="the render's folder (layout: README, 'Outputs')")
+    p.add_argument("--frames", type=v.frame_range, default=None,
+                   help="a frame range A:B (frames A..B-1; default: every frame)")
+    p.add_argument("--passes", default=None, help=PASSES_HELP)
     _add_render_options(p)
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("batch", help="render a whole dataset: parallel, resumable")
     p.add_argument("dataset", type=v.existing_path, help="folder (searched recursively) or index file of manifests")
-    p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--split", choices=("train", "val", "test", "all"), default="all")
+    p.add_argument("--out", required=True, type=Path, help="the batch's folder: one sequence folder each, summary.json")
+    p.add_argument("--split", choices=("train", "val", "test", "all"), default="all",
+                   help="render only the manifests of this split")
     p.add_argument("--workers", type=v.int_at_least(1), default=None,
                    help="local: worker processes (default 1), each with cores / workers Dr.Jit threads; --ray: a cap on "
                         "tasks in flight (default: two per task slot of the cluster)")
@@ -318,14 +337,14 @@ def _add_render_commands(sub):
     p.add_argument("--chunk", type=v.int_at_least(1), default=30, help="frames per work unit")
     p.add_argument("--recycle", type=v.int_at_least(1), default=4, help="sequences per worker process before it is replaced")
     p.add_argument("--force", action="store_true", help="re-render what is already complete")
-    p.add_argument("--passes", default=None)
+    p.add_argument("--passes", default=None, help=PASSES_HELP)
     _add_render_options(p)
     p.set_defaults(func=cmd_batch)
 
     p = sub.add_parser("preview", help="one RGB frame as a PNG")
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
-    p.add_argument("--frame", type=v.int_at_least(0), required=True)
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--frame", type=v.int_at_least(0), required=True, help="the frame to render")
+    p.add_argument("--out", required=True, type=Path, help="the PNG to write")
     _add_render_options(p, spp=16, denoised_spp=PREVIEW_DENOISED_SPP)
     p.set_defaults(func=cmd_preview)
 
@@ -340,31 +359,32 @@ def _add_dataset_commands(sub):
     p.add_argument("--window", type=v.int_at_least(1), default=30, help="W of A3, frames")
     p.add_argument("--strict", action="store_true",
                    help="exit 1 when IK leaves a wrist more than 5 mm off its target (or the other wrist off its place)")
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path, help="folder of the augmented sequence (manifest and report)")
     p.set_defaults(func=cmd_augment)
 
     p = sub.add_parser("check", help="verify a render/batch output folder")
-    p.add_argument("out", type=Path)
+    p.add_argument("out", type=Path, help="a render, multi-view render or batch output folder")
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("export-coco", help="a render/batch output as COCO instances (RLE masks, boxes, keypoints)")
     p.add_argument("dir", type=v.existing_path, help="a rendered sequence folder, or a batch output")
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path, help="the COCO JSON file to write")
     p.set_defaults(func=cmd_export_coco)
 
     p = sub.add_parser("export", help="one assembled frame as glTF (.glb)")
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
-    p.add_argument("--frame", type=v.int_at_least(0), required=True)
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--frame", type=v.int_at_least(0), required=True, help="the frame to export")
+    p.add_argument("--out", required=True, type=Path, help="the .glb file to write")
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("import-trumans", help="TRUMANS data -> sequence manifests")
-    p.add_argument("root", type=v.existing_path)
-    p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--segment", default=None)
+    p.add_argument("root", type=v.existing_path, help="a TRUMANS release folder, or one segment's _smplx_results.pkl")
+    p.add_argument("--out", required=True, type=Path, help="folder for the sequence manifests (one per segment)")
+    p.add_argument("--segment", default=None, help="import only this segment (its name)")
     p.add_argument("--model", default="standin", help="SMPL-X model file, or 'standin'")
     p.add_argument("--scene", type=v.existing_path, default=None, help="scene mesh for segment pickles")
-    p.add_argument("--scene-id", type=v.int_at_least(0), default=None)
+    p.add_argument("--scene-id", type=v.int_at_least(0), default=None,
+                   help="the TRUMANS scene number, which picks the split (B.2)")
     p.add_argument("--splits", type=v.splits, default=None, help="e.g. train=1-70,val=71-80,test=91-100")
     p.set_defaults(func=cmd_import_trumans)
 
@@ -377,7 +397,7 @@ def _add_export_commands(sub):
     """index, export-hmr, export-bop, export-trumans, view: rendered datasets for trainers and people."""
     p = sub.add_parser("export-hmr", help="BEDLAM-style HMR label files (one npz per sequence and split)")
     _rendered_output(p)
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path, help="folder for <split>/<sequence>.npz (and crops/)")
     p.add_argument("--fps", type=v.finite_float(0.0, inclusive=False), default=None,
                    help="keep every round(sequence fps / FPS)-th rendered frame (default: all)")
     p.add_argument("--crop", type=v.int_at_least(8), default=None, metavar="PX",
@@ -391,35 +411,35 @@ def _add_export_commands(sub):
 
     p = sub.add_parser("export-bop", help="the objects in BOP's layout (models, masks, depth, poses)")
     _rendered_output(p)
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path, help="the BOP dataset's folder (models/, <split>_pbr/)")
     p.set_defaults(func=cmd_export_bop)
 
     p = sub.add_parser("export-trumans", help="the TRUMANS release layout its trainer reads (y-up, 30 fps)")
     _rendered_output(p)
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path, help="the release's folder (Data_release/)")
     p.add_argument("--append", action="store_true", help="add to an existing release (norm.npy, idx_start recomputed)")
     p.add_argument("--action-map", type=Path, default=None, metavar="FILE",
                    help="YAML/JSON {action name: TRUMANS label or null} over the default word match "
                         "(an action takes the label all of whose words its name has: 'lift bottle' -> bottle)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_export_trumans)
 
     p = sub.add_parser("index", help="DIR/index.parquet: one row per rendered frame (select frames with pandas/DuckDB)")
     _rendered_output(p, "dir")
     p.add_argument("--workers", type=v.int_at_least(1), default=None, help="reader threads (default: all cores)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_index)
 
     p = sub.add_parser("view", help="a static site to browse a render/demo/batch output (player, overlays, plan)")
     _rendered_output(p, "dir")
     p.add_argument("--out", type=Path, default=None, help="the site's folder (default DIR/site)")
-    p.add_argument("--serve", type=v.int_at_least(0), default=None, metavar="PORT",
+    p.add_argument("--serve", type=v.port, default=None, metavar="PORT",
                    help="then serve the site over HTTP on this port (0: any free one), e.g. through ssh -L")
     p.add_argument("--host", default="127.0.0.1", help="the address --serve listens on")
     p.add_argument("--width", type=v.int_at_least(16), default=640, help="images wider than this are scaled down")
     p.add_argument("--format", choices=("webp", "png"), default="webp", help="image encoding (png: lossless)")
     p.add_argument("--quality", type=v.int_at_least(1), default=85, help="WebP quality (100: lossless)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_view)
 
 
@@ -427,26 +447,33 @@ def _add_stage_commands(sub):
     """camera, annotate: one stage of the pipeline on its own."""
     p = sub.add_parser("camera", help="plan the adaptive camera (TRUMANS B.7)")
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
-    p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--plot", action="store_true")
-    p.add_argument("--res", type=v.resolution, default=(640, 480))
-    p.add_argument("--keyframe-interval", type=v.int_at_least(1), default=30)
-    p.add_argument("--proposals", type=v.int_at_least(1), default=20)
-    p.add_argument("--radius", type=v.finite_float(0.0, inclusive=False), default=2.0)
-    p.add_argument("--height", type=v.finite_float(0.0, inclusive=False), default=1.4)
-    p.add_argument("--variant", type=v.variant, default="llvm_ad_rgb")
+    p.add_argument("--out", required=True, type=Path, help="folder for camera.json and camera_plan.json")
+    p.add_argument("--plot", action="store_true", help="also the plan's plots (θ over time, top-down map, heat map)")
+    p.add_argument("--res", type=v.resolution, default=(RenderSettings.width, RenderSettings.height),
+                   help=f"WxH of the image the cameras are planned for (default: {RenderSettings.width}x"
+                        f"{RenderSettings.height})")
+    p.add_argument("--keyframe-interval", type=v.int_at_least(1), default=PlannerConfig.keyframe_interval,
+                   help="frames between B.7's keyframes")
+    p.add_argument("--proposals", type=v.int_at_least(1), default=PlannerConfig.proposals,
+                   help="camera proposals on the ring around the human at each keyframe")
+    p.add_argument("--radius", type=v.finite_float(0.0, inclusive=False), default=RenderSettings.camera_radius,
+                   help="the ring's radius (m)")
+    p.add_argument("--height", type=v.finite_float(0.0, inclusive=False), default=RenderSettings.camera_height,
+                   help="the cameras' height above the floor (m)")
+    p.add_argument("--variant", type=v.variant, default=RenderSettings.variant, help="Mitsuba variant of its ray casts")
     p.set_defaults(func=cmd_camera)
 
     p = sub.add_parser("annotate", help="contact, penetration, keypoints, parameters, labels")
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
-    p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--camera", type=v.existing_path, default=None)
+    p.add_argument("--out", required=True, type=Path, help="folder for annotations/ (and its plots)")
+    p.add_argument("--camera", type=v.existing_path, default=None,
+                   help="camera.json for the camera-level files (keypoints, SMPL-X in the camera; default: OUT's)")
     p.add_argument("--distance", type=v.finite_float(0.0, 1.0, inclusive=False), default=0.02,
                    help="contact distance threshold (m)")
     p.add_argument("--angle", type=v.finite_float(0.0, 180.0, inclusive=False), default=60.0,
                    help="contact angle threshold (deg)")
-    p.add_argument("--variant", type=v.variant, default="llvm_ad_rgb")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--variant", type=v.variant, default=RenderSettings.variant, help="Mitsuba variant of its ray casts")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_annotate)
 
 

@@ -31,6 +31,14 @@ def int_at_least(low):
     return parse
 
 
+def port(text):
+    """A TCP port, 0 (any free one) to 65535."""
+    value = int_at_least(0)(text)
+    if value > 65535:
+        _fail(f"must be a TCP port (0-65535), got {value}")
+    return value
+
+
 def spp_value(text):
     """An spp >= 1, or 'auto'."""
     if text.strip().lower() == "auto":
@@ -163,6 +171,17 @@ def variant(text):
     if text not in SUPPORTED_VARIANTS:
         _fail(f"variant must be one of {', '.join(SUPPORTED_VARIANTS)}, got '{text}'")
     return text
+
+
+class DefaultsShown(argparse.HelpFormatter):
+    """--help shows each option's default where it has one and its help does not say it."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        unset = action.default is None or action.default is False or action.default in ("", argparse.SUPPRESS)
+        if "default" in text or unset or not action.option_strings:
+            return text
+        return text + " (default: %(default)s)"
 
 
 class OneLineParser(argparse.ArgumentParser):

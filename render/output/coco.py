@@ -20,6 +20,7 @@ from scenes.classes import CLASS_TABLE, class_id
 from scenes.errors import InputError
 from scenes.io_utils import write_json
 
+from .dataset import RenderedSequence
 from .layout import SequenceFiles, sequence_folders
 from .writers import read_exr, rle_json
 
@@ -89,7 +90,8 @@ def export_coco(root, out_json):
             image_id = len(images) + 1
             rgb = files.rgb(t)
             images.append({"id": image_id, "width": int(w), "height": int(h), "frame": t,
-                           "sequence": files.root.name,
+                           "sequence": RenderedSequence(files.root).name,  # meta.json's, as the index says
+                           "folder": str(files.root.relative_to(Path(root))) if files.root != Path(root) else ".",
                            "file_name": str((rgb if rgb.is_file() else exr).relative_to(Path(root)))})
             amodal = {}
             amodal_file = files.amodal(t)

@@ -16,7 +16,7 @@ import numpy as np
 
 from scenes.conventions import OPENCV_TO_MITSUBA_CAMERA, transform_points
 from scenes.errors import InputError
-from scenes.engines.mitsuba_runtime import (concatenate_meshes, init_mitsuba, make_mesh, mitsuba_uv,
+from scenes.engines.mitsuba_runtime import (DEFAULT_VARIANT, concatenate_meshes, init_mitsuba, make_mesh, mitsuba_uv,
                                             scalar_transform, set_mesh_vertices, transform_param)
 
 from . import lens_sensor
@@ -125,7 +125,7 @@ def _concatenate(parts, world=None, uv_wanted=False):
 class MitsubaScene:
     """Materials, emitters, sensor and integrator of a sequence in one mi.Scene (RGB only)."""
 
-    def __init__(self, assembler, variant="llvm_ad_rgb", width=640, height=480,
+    def __init__(self, assembler, variant=DEFAULT_VARIANT, width=640, height=480,
                  max_depth=8, threads=None, rfilter="box", camera=None, instanced=None):
         """Samples per pixel are given per render call (render_rgb, Denoiser.render). camera:
         the first frame's camera, or one per view (its principal point is fixed here)."""

@@ -610,7 +610,7 @@ def _record_failures(files, results):
 
 def print_summary(summary, stream=sys.stdout):
     gib = summary["disk_bytes"] / 2**30
-    print(f"{summary['sequences']} sequences, {summary['frames_rendered']} frames in {summary['seconds']:.1f} s "
+    print(f"{summary['sequences']} sequence(s), {summary['frames_rendered']} frames in {summary['seconds']:.1f} s "
           f"({summary['frames_per_s']:.2f} frames/s), {summary['failures']} failed, {gib:.2f} GiB on disk",
           file=stream)
     if summary["failed_sequences"]:

@@ -3,11 +3,13 @@ grouped by the concern that reads each field; each stage takes its own group (pa
 truth, output) and nothing more."""
 from dataclasses import dataclass, replace
 
+from camera.planner import PlannerConfig
 from scenes.errors import InputError
+from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
 
 from ..output.layout import ALL_PASSES, DEFAULT_PASSES
 
-DEFAULT_FOV_X = 60.0
+DEFAULT_FOV_X = PlannerConfig.fov_x
 # The film's reconstruction filter (Mitsuba's `rfilter`), the same for raw and denoised frames.
 # box: each pixel averages the samples inside it, the footprint the pixel-centre ground truth and
 # the emitter image use, and uncorrelated noise for the denoiser; gaussian: Mitsuba's default
@@ -47,15 +49,15 @@ class RenderSettings:
     height: int = 480
     explicit_resolution: bool = True  # False: a --camera file's own size wins over width/height
     fov_x: float = DEFAULT_FOV_X
-    camera_height: float = 1.4        # B.7 ring height (m) and radius (m) for the planner
-    camera_radius: float = 2.0
+    camera_height: float = PlannerConfig.camera_height  # B.7 ring height (m) and radius (m) for the planner
+    camera_radius: float = PlannerConfig.radius
     principal_offset: tuple = (0.0, 0.0)  # pixels added to the planner's principal point
     views: str | None = None          # a views YAML (else the manifest's `views:`); see render/pipeline/cameras.py
     # path tracing
     spp: int = 8                      # denoised (the default); with denoise="none" the CLI uses 64
     max_depth: int = 8
     seed: int = 0
-    variant: str = "llvm_ad_rgb"
+    variant: str = DEFAULT_VARIANT
     threads: int | None = None
     rfilter: str = "box"              # the film's reconstruction filter, both modes (--film); see FILMS
     denoise: str = "oidn"             # oidn | optix (cuda_* variants) | none; see render/pathtrace/denoise.py

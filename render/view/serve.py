@@ -5,6 +5,7 @@ import functools
 import http.server
 import threading
 
+from scenes.errors import InputError
 from scenes.io_utils import check_stop
 
 
@@ -13,10 +14,21 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
         pass
 
 
-def serve(site_dir, port, host="127.0.0.1"):
+def bind(site_dir, port, host="127.0.0.1"):
+    """The server, bound (before the site is built, so a port in use is said at once); InputError
+    naming the port when it cannot be had."""
     handler = functools.partial(_QuietHandler, directory=str(site_dir))
-    with http.server.ThreadingHTTPServer((host, int(port)), handler) as server:
-        print(f"serving {site_dir} at http://{host}:{server.server_address[1]}/ (Ctrl-C stops)", flush=True)
+    try:
+        return http.server.ThreadingHTTPServer((host, int(port)), handler)
+    except OSError as exc:
+        raise InputError(f"cannot listen on {host}:{port} ({exc.strerror or exc})", field="--serve") from None
+
+
+def serve(server, site_dir):
+    """Serve until Ctrl-C or SIGTERM."""
+    host, port = server.server_address[:2]
+    with server:
+        print(f"serving {site_dir} at http://{host}:{port}/ (Ctrl-C stops)", flush=True)
         thread = threading.Thread(target=server.serve_forever, name="hsi-view-server", daemon=True)
         thread.start()
         try:

@@ -1,6 +1,8 @@
 """Closest points and robust inside/outside on triangle meshes, through NVIDIA Warp's BVH
 queries (`mesh_query_point_sign_winding_number`: the sign is a generalised winding number, so
 holes in a mesh do not flip it the way ray parity does). Runs on CPU, or CUDA when present."""
+import contextlib
+import os
 import warnings
 
 import numpy as np
@@ -9,20 +11,40 @@ _wp = None
 _kernel = None
 
 
+@contextlib.contextmanager
+def _native_output_silenced():
+    """Standard output and error closed at the file-descriptor level: Warp's native code writes
+    with fprintf, past Python's sys.stdout and sys.stderr."""
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
+
+
 def _warp():
     global _wp, _kernel
     if _wp is None:
-        import warp as wp
+        with _native_output_silenced():  # its import and init print a banner and, without a GPU, a CUDA warning
+            import warp as wp
 
-        import contextlib
-        import io
-
-        wp.config.quiet = True
-        # Warp prints a banner and a CUDA warning on machines without a GPU: keep stdout clean.
-        with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()), \
-                contextlib.redirect_stderr(io.StringIO()):
-            warnings.simplefilter("ignore")
-            wp.init()
+            if hasattr(wp.config, "log_level"):  # "Module ... load on device 'cpu' took ..." is info
+                wp.config.log_level = wp.LOG_WARNING
+            else:  # older Warp's switch for the same lines
+                wp.config.quiet = True
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                wp.init()
 
         @wp.kernel
         def closest_signed(mesh: wp.uint64, points: wp.array(dtype=wp.vec3), max_dist: float,

@@ -25,14 +25,14 @@ import numpy as np
 
 from scenes import exact_math
 from scenes.conventions import transform_points
-from scenes.engines.mitsuba_runtime import (concatenate_meshes, init_mitsuba, make_mesh, scalar_transform,
+from scenes.engines.mitsuba_runtime import (DEFAULT_VARIANT, concatenate_meshes, init_mitsuba, make_mesh, scalar_transform,
                                             set_mesh_vertices, transform_param)
 
 
 class RayScenes:
     BODY_KEY = "human"
 
-    def __init__(self, assembler, variant="llvm_ad_rgb"):
+    def __init__(self, assembler, variant=DEFAULT_VARIANT):
         from scenes.classes import class_id
         from scenes.errors import InputError
 
