@@ -23,7 +23,9 @@ from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
 from scenes.io_utils import save_npz, write_json
 
 from . import penetration
-from .files import ANNOTATIONS_DIR, CONTACT_FILE, KEYPOINTS_FILE, touched_ids
+from scenes.output_names import ANNOTATE_META, PENETRATION_JSON, PENETRATION_PLOTS, PLOTS_DIR
+
+from .files import annotation_path, touched_ids
 from .contact import ContactAnnotator, ContactConfig
 from .keypoints import project_keypoints
 from .smplx_params import world_and_camera_params, world_params
@@ -31,18 +33,18 @@ from .smplx_params import world_and_camera_params, world_params
 
 def annotate_view(assembler, out_dir, cameras, frames, variant=DEFAULT_VARIANT):
     """What depends on the camera: keypoints.npz and smplx_camera.npz under out_dir/annotations."""
-    out = Path(out_dir) / ANNOTATIONS_DIR
     kp = project_keypoints(assembler.ray_scenes(variant), assembler, cameras, frames)
-    save_npz(out / KEYPOINTS_FILE, **kp)
+    save_npz(annotation_path(out_dir, "keypoints"), **kp)
     _, camera = world_and_camera_params(assembler, cameras, frames)
-    save_npz(out / "smplx_camera.npz", **camera)
+    save_npz(annotation_path(out_dir, "smplx_camera"), **camera)
 
 
 def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactConfig | None = None,
                       variant=DEFAULT_VARIANT, progress=True, camera_level=True):
     """Write all annotations; returns {frame: (V,) uint32 touched instance id (0 none)} for render.
-    camera_level=False: only the scene-level ones (cameras are then used for nothing else)."""
-    out = Path(out_dir) / ANNOTATIONS_DIR
+    camera_level=False: only the scene-level ones (cameras are then used for nothing else).
+    labels.json, which names the contact ids, is the caller's (render's prepare, the CLI)."""
+    out = annotation_path(out_dir, "contact").parent
     frames = list(range(assembler.frames)) if frames is None else list(frames)
     seq = assembler.sequence
     timings = {}
@@ -63,23 +65,23 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
             contact[i], instance[i], signed[i] = result.contact, result.instance, result.signed_distance
             contact_labels[t] = touched_ids(result.instance)
         timings["contact_s"] = time.perf_counter() - t0
-        save_npz(out / CONTACT_FILE, frames=np.asarray(frames, np.int32), contact=contact,
+        save_npz(annotation_path(out_dir, "contact"), frames=np.asarray(frames, np.int32), contact=contact,
                   contact_instance=instance, signed_distance=signed,
                   vertex_part=assembler.body_model.vertex_part.astype(np.uint8), part_names=np.array(PART_NAMES),
                   distance_threshold=np.float32(cfg.distance_threshold),
                   angle_threshold_deg=np.float32(cfg.angle_threshold_deg))
         per_frame = [dict(frame=int(t), **penetration.frame_stats(signed[i])) for i, t in enumerate(frames)]
         summary = penetration.summary(per_frame)
-        write_json(out / "penetration.json", {"per_frame": per_frame, "summary": summary,
-                                              "non_watertight": annotator.non_watertight})
-        penetration.plot(summary, out / "plots" / "penetration")
+        write_json(out / PENETRATION_JSON, {"per_frame": per_frame, "summary": summary,
+                                            "non_watertight": annotator.non_watertight})
+        penetration.plot(summary, out / PLOTS_DIR / PENETRATION_PLOTS)
         t0 = time.perf_counter()
-        save_npz(out / "smplx_world.npz", **world_params(assembler, frames))  # needs no camera
+        save_npz(annotation_path(out_dir, "smplx_world"), **world_params(assembler, frames))  # needs no camera
         if cameras is not None and camera_level:  # multi-view renders write these per view (annotate_view)
             annotate_view(assembler, out_dir, cameras, frames, variant)
         timings["keypoints_params_s"] = time.perf_counter() - t0
     if seq.action_labels is not None:
-        save_npz(out / "actions.npz", names=np.array(seq.action_names), labels=seq.action_labels[frames],
+        save_npz(annotation_path(out_dir, "actions"), names=np.array(seq.action_names), labels=seq.action_labels[frames],
                  frames=np.asarray(frames, np.int32))
     poses = {}
     for inst in assembler.instances:
@@ -89,9 +91,7 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
             if inst.kind == "articulated":  # and every part's world pose, for part-level labels
                 poses[f"{inst.name}.parts"] = np.stack([inst.part_transforms(t) for t in frames])
     if poses:
-        save_npz(out / "object_poses.npz", **poses)
-    # Contact ids are instance ids: name them beside the annotations even without a render.
-    write_json(Path(out_dir) / "labels.json", seq.labels())
-    write_json(out / "annotate_meta.json", {"frames": [frames[0], frames[-1]] if frames else [], "timings": timings})
+        save_npz(annotation_path(out_dir, "object_poses"), **poses)
+    write_json(out / ANNOTATE_META, {"frames": [frames[0], frames[-1]] if frames else [], "timings": timings})
     return contact_labels
 

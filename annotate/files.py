@@ -4,9 +4,12 @@ from pathlib import Path
 
 import numpy as np
 
-ANNOTATIONS_DIR = "annotations"  # under a sequence's output folder; the files below inside it
-CONTACT_FILE = "contact.npz"
-KEYPOINTS_FILE = "keypoints.npz"
+from scenes.output_names import ANNOTATION_FILES, ANNOTATIONS_DIR
+
+
+def annotation_path(out_dir, key):
+    """out_dir/annotations/<the file of `key`> (scenes/output_names.py's table)."""
+    return Path(out_dir) / ANNOTATIONS_DIR / ANNOTATION_FILES[key]
 
 
 def touched_ids(contact_instance):
@@ -17,7 +20,7 @@ def touched_ids(contact_instance):
 def read_contact_labels(out_dir):
     """What annotate_sequence returned, from the contact.npz it wrote under out_dir (None when
     there is none): {frame: (V,) uint32 touched instance id (0 none)}."""
-    path = Path(out_dir) / ANNOTATIONS_DIR / CONTACT_FILE
+    path = annotation_path(out_dir, "contact")
     if not path.is_file():
         return None
     with np.load(path) as data:

@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes.io_utils import atomic_path, write_json
+from scenes.output_names import CAMERA_PLAN, CAMERA_PLOTS, PLOTS_DIR
 
 
 def write_plan(out_dir, result, assembler, plot=True):
@@ -14,7 +15,7 @@ def write_plan(out_dir, result, assembler, plot=True):
     plan["theta_per_frame"] = np.asarray(result.theta, float).tolist()  # the spline θ(t), radians
     footprints = _footprints(assembler)  # hulls of every part: once, for the map and its plot
     plan["map"] = top_down_map(result, footprints)
-    write_json(out_dir / "camera_plan.json", plan)
+    write_json(out_dir / CAMERA_PLAN, plan)
     if plot:
         plot_plan(out_dir, result, footprints)
 
@@ -61,7 +62,7 @@ def plot_plan(out_dir, result, footprints):
     ax.plot(np.arange(len(result.theta)), np.degrees(result.theta), label="spline θ(t)")
     ax.plot(keys, np.degrees(np.unwrap(angles[chosen])), "o", label="keyframe choice")
     ax.set_xlabel("frame"); ax.set_ylabel("θ (deg, human frame, unwrapped)"); ax.legend()
-    _save(fig, out_dir / "plots" / "camera_theta.png"); plt.close(fig)
+    _save(fig, out_dir / PLOTS_DIR / CAMERA_PLOTS["theta"]); plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 6))
     for _, outline in footprints:
@@ -71,7 +72,7 @@ def plot_plan(out_dir, result, footprints):
     ax.plot(eyes[:, 0], eyes[:, 1], "-", color="tab:blue", label="camera")
     ax.plot(eyes[keys, 0], eyes[keys, 1], "o", color="tab:blue", ms=4)
     ax.set_aspect("equal"); ax.legend(loc="upper right"); ax.set_title("top-down (world x, y, m)")
-    _save(fig, out_dir / "plots" / "camera_map.png"); plt.close(fig)
+    _save(fig, out_dir / PLOTS_DIR / CAMERA_PLOTS["map"]); plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(8, 3.5))
     counts = np.array(plan["visible_counts"], float)
@@ -81,4 +82,4 @@ def plot_plan(out_dir, result, footprints):
     ax.plot(np.arange(len(keys)), chosen, "r.-", label="chosen")
     ax.set_xlabel("keyframe"); ax.set_ylabel("proposal"); ax.legend(loc="upper right")
     fig.colorbar(im, ax=ax, label="visible hand joints (blank = invalid)")
-    _save(fig, out_dir / "plots" / "camera_visibility.png"); plt.close(fig)
+    _save(fig, out_dir / PLOTS_DIR / CAMERA_PLOTS["visibility"]); plt.close(fig)

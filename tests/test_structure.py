@@ -6,8 +6,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("scenes", "camera", "annotate", "render")
 RENDER_LAYERS = {"output": 0, "truth": 0, "pathtrace": 0, "pipeline": 1, "export": 1, "view": 1, "cli": 2}
-LAYOUT_NAMES = ("camera.json", "meta.json", "labels.json", "summary.json", "failures.json", "batch.log", ".done",
-                "instances.npz", "depth_legend.png", "preview.mp4")
+NAMES_TABLE = ROOT / "scenes" / "output_names.py"
+
+
+def _output_names():
+    """The table's file names (those with a dot: folder names such as rgb, exr or camera are
+    also pass names and ordinary words, so they are not scanned)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("output_names", NAMES_TABLE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return {n for n in module.all_names() if "." in n}
 
 
 def _modules():
@@ -100,20 +110,37 @@ def _is_package(name):
     return (ROOT / Path(*name.split(".")) / "__init__.py").is_file()
 
 
-def test_only_the_layout_names_output_files():
-    """render/'s file and folder names live in render/output/layout.py alone."""
-    spelled = []
-    for path in sorted((ROOT / "render").rglob("*.py")):
-        if path == ROOT / "render" / "output" / "layout.py":
-            continue
+def _package_files():
+    return [path for package in PACKAGES for path in sorted((ROOT / package).rglob("*.py")) if path != NAMES_TABLE]
+
+
+def _spelled(names, paths):
+    """'file:line name' of every string constant in `paths` that is one of `names`."""
+    out = []
+    for path in paths:
         for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in LAYOUT_NAMES:
-                spelled.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.value!r}")
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in names:
+                out.append(f"{path.name}:{node.lineno} {node.value!r}")
+    return out
+
+
+def test_only_the_names_table_spells_output_files():
+    """Every output file name (annotations, camera plan, previews, batch files, sites) lives in
+    scenes/output_names.py alone: no package spells one (#30: annotate/export.py spelled seven,
+    camera/outputs.py camera_plan.json)."""
+    names = _output_names()
+    assert {"camera.json", "camera_plan.json", "contact.npz", "penetration.json", "index.parquet", "failures.json",
+            ".done", "preview.mp4", "depth_legend.png", "sequence.js"} <= names
+    spelled = _spelled(names, _package_files())
     assert not spelled, spelled
 
 
 def test_the_structure_checks_can_fail(tmp_path, monkeypatch):
-    """The import walk sees a lazy, relative, upward import and a circle."""
+    """The import walk sees a lazy, relative, upward import and a circle; the names scan sees a
+    spelled name."""
+    bad = tmp_path / "spells.py"
+    bad.write_text("PATH = 'camera_plan.json'\nOTHER = f'{1}.npz'\n")
+    assert _spelled(_output_names(), [bad]) == ["spells.py:1 'camera_plan.json'"]
     (tmp_path / "render" / "truth").mkdir(parents=True)
     (tmp_path / "render" / "__init__.py").write_text("")
     (tmp_path / "render" / "truth" / "__init__.py").write_text("")

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from camera.planner import PlannerConfig
 from scenes.errors import InputError
+from scenes.io_utils import write_json
 
 from ..output.layout import ALL_PASSES, DEFAULT_PASSES, SequenceFiles
 from ..pathtrace.denoise import DENOISERS, QUALITIES
@@ -217,18 +218,18 @@ def cmd_camera(args):
     from camera.outputs import write_plan
     from camera.planner import PlannerConfig, plan_sequence
     from scenes.assembler import SceneAssembler
-    from scenes.io_utils import write_json
     from scenes.sequence.manifest import load_sequence
     from scenes.pinhole import cameras_json
 
     assembler = SceneAssembler(load_sequence(args.sequence))
-    w, h = args.res or (640, 480)
+    w, h = args.res
     result = plan_sequence(assembler, PlannerConfig(width=w, height_px=h, keyframe_interval=args.keyframe_interval,
                                                     proposals=args.proposals, radius=args.radius,
                                                     camera_height=args.height), variant=args.variant)
     write_plan(args.out, result, assembler, plot=args.plot)
-    write_json(SequenceFiles(args.out).camera_json, cameras_json(dict(enumerate(result.cameras))))
-    print(f"wrote {args.out}/camera.json, camera_plan.json" + (", plots/" if args.plot else ""))
+    files = SequenceFiles(args.out)
+    write_json(files.camera_json, cameras_json(dict(enumerate(result.cameras))))
+    print(f"wrote {files.camera_json}, {files.camera_plan.name}" + (f", {files.plots.name}/" if args.plot else ""))
 
 
 def cmd_annotate(args):
@@ -245,8 +246,10 @@ def cmd_annotate(args):
         cameras = cameras_for_frames(camera_file, range(assembler.frames))
     config = ContactConfig(distance_threshold=args.distance, angle_threshold_deg=args.angle)
     annotate_sequence(assembler, args.out, cameras, config=config, variant=args.variant, progress=not args.quiet)
-    print(f"wrote {args.out}/annotations/" + ("" if cameras else " (no camera.json: no keypoints.npz or "
-                                                                 "smplx_camera.npz)"))
+    files = SequenceFiles(args.out)
+    write_json(files.labels_json, assembler.sequence.labels())  # contact ids are instance ids: named beside them
+    print(f"wrote {files.annotations}/" + ("" if cameras else f" (no {files.camera_json.name}: no "
+                                           f"{files.keypoints.name} or {files.annotation('smplx_camera').name})"))
 
 
 def cmd_batch(args):

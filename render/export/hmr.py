@@ -71,7 +71,7 @@ def _sequence_labels(seq, root, stride, crop, out_dir, min_inside, min_visible):
     seq.refuse_distortion("BEDLAM's")
     if not bool(cam.get("flat_hand_mean", True)) or bool(cam.get("use_pca", False)):
         raise InputError("hand poses are not full axis-angle with flat_hand_mean (annotations from an older "
-                         "hsi-render): re-run `hsi-render annotate`", file=seq.files.annotations / "smplx_camera.npz")
+                         "hsi-render): re-run `hsi-render annotate`", file=seq.files.annotation("smplx_camera"))
     gender = GENDER_CODE.get(str(cam.get("gender", "neutral")), "n")
     width, height = int(seq.meta["resolution"][0]), int(seq.meta["resolution"][1])
     frames = [t for t in seq.frames if seq.row_of("smplx_camera", t) is not None and seq.row_of("keypoints", t) is not None]

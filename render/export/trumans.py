@@ -133,7 +133,7 @@ class _Segment:
         self.frames = [int(t) for t in self.world["frames"]]
         if self.frames != list(range(self.frames[0], self.frames[0] + len(self.frames))):
             raise InputError("the annotated frames are not consecutive: a release segment needs every frame",
-                             file=self.rendered.files.annotations / "smplx_world.npz", field="frames")
+                             file=self.rendered.files.annotation("smplx_world"), field="frames")
 
     def human(self):
         """{key: (T30, ...)} y-up parameters and joints, and notes on how the body differs."""

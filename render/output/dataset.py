@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes.errors import InputError
+from scenes.output_names import ANNOTATION_FILES
 
 from .layout import CHANNELS, SequenceFiles, annotation_folders, index_path, sequence_folders
 
@@ -95,11 +96,13 @@ class RenderedSequence:
                              file=self.files.camera_json, field="dist_coeffs")
 
     def annotation(self, name):
-        """{key: array} of annotations/<name>.npz (None when absent), read once per process; a
-        view of a multi-view render finds the scene-level ones (contact, actions) in the render's."""
+        """{key: array} of an annotation by its key (scenes/output_names.ANNOTATION_FILES: contact,
+        keypoints, smplx_world, ...; None when absent), read once per process; a view of a
+        multi-view render finds the scene-level ones (contact, actions) in the render's."""
         cache = self.__dict__.setdefault("_annotations", {})
         if name not in cache:
-            path = next((p for p in (d / f"{name}.npz" for d in annotation_folders(self.root)) if p.is_file()), None)
+            file_name = ANNOTATION_FILES[name]
+            path = next((p for p in (d / file_name for d in annotation_folders(self.root)) if p.is_file()), None)
             if path is not None:
                 with np.load(path, allow_pickle=False) as data:
                     cache[name] = {k: data[k] for k in data.files}

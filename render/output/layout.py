@@ -1,6 +1,7 @@
-"""The one owner of hsi-render's output layout: pass names, EXR channel sets, folder and file
-names, for writing and reading alike (the frame writer, check, export-coco, record merging,
-batch markers, and loaders). Nothing else spells a folder or file name of the outputs.
+"""The one owner of hsi-render's output layout: pass names, EXR channel sets, and the paths of
+every output, for writing and reading alike (the frame writer, check, export-coco, record
+merging, batch markers, and loaders). The names themselves are scenes/output_names.py's table
+(annotate/ and camera/ write some of these files too); nothing else spells one.
 
 A rendered sequence folder (single-view render, one batch sequence, or one view of a
 multi-view render: DIR/views/<view>/):
@@ -20,7 +21,8 @@ A batch output holds one such folder per sequence, and batch.log, summary.json, 
 """
 from pathlib import Path
 
-from annotate.files import ANNOTATIONS_DIR, CONTACT_FILE, KEYPOINTS_FILE
+from scenes import output_names as names
+from scenes.output_names import DONE_DIR, INDEX_FILE, SITE_DIR, VIEWS_DIR  # noqa: F401  (re-exported for readers)
 
 # ---- passes ------------------------------------------------------------------------------
 
@@ -80,10 +82,6 @@ def previews_for(passes):
 
 # ---- folders and files -------------------------------------------------------------------
 
-VIEWS_DIR = "views"
-DONE_DIR = ".done"
-
-
 def _under_root(*parts):
     """A property: that path under the object's root folder."""
     return property(lambda self: self.root.joinpath(*parts))
@@ -99,41 +97,48 @@ class SequenceFiles:
     def __init__(self, root):
         self.root = Path(root)
 
-    camera_json = _under_root("camera.json")
-    labels_json = _under_root("labels.json")
-    meta_json = _under_root("meta.json")
-    video = _under_root("preview.mp4")
-    depth_legend = _under_root("preview", "depth_legend.png")
-    exr_dir = _under_root("exr")
-    annotations = _under_root(ANNOTATIONS_DIR)
-    contact = _under_root(ANNOTATIONS_DIR, CONTACT_FILE)
-    keypoints = _under_root(ANNOTATIONS_DIR, KEYPOINTS_FILE)
-    instances = _under_root(ANNOTATIONS_DIR, "instances.npz")
-    visibility = _under_root("camera_plan_visibility.json")
-    camera_plan = _under_root("camera_plan.json")  # camera/outputs.py writes it
-    done = _under_root(DONE_DIR)
+    camera_json = _under_root(names.CAMERA_JSON)
+    labels_json = _under_root(names.LABELS_JSON)
+    meta_json = _under_root(names.META_JSON)
+    video = _under_root(names.VIDEO)
+    depth_legend = _under_root(names.PREVIEW_DIR, names.DEPTH_LEGEND)
+    exr_dir = _under_root(names.EXR_DIR)
+    annotations = _under_root(names.ANNOTATIONS_DIR)
+    contact = _under_root(names.ANNOTATIONS_DIR, names.ANNOTATION_FILES["contact"])
+    keypoints = _under_root(names.ANNOTATIONS_DIR, names.ANNOTATION_FILES["keypoints"])
+    instances = _under_root(names.ANNOTATIONS_DIR, names.ANNOTATION_FILES["instances"])
+    visibility = _under_root(names.CAMERA_PLAN_VISIBILITY)
+    camera_plan = _under_root(names.CAMERA_PLAN)  # camera/outputs.py writes it
+    plots = _under_root(names.PLOTS_DIR)
+    done = _under_root(names.DONE_DIR)
+
+    def annotation(self, key):
+        """annotations/<file> of an annotation key (output_names.ANNOTATION_FILES)."""
+        if key not in names.ANNOTATION_FILES:
+            raise KeyError(f"no annotation '{key}' (known: {', '.join(names.ANNOTATION_FILES)})")
+        return self.annotations / names.ANNOTATION_FILES[key]
 
     def exr(self, t):
         return self.exr_dir / f"{frame_stem(t)}.exr"
 
     def rgb(self, t):
-        return self.root / "rgb" / f"{frame_stem(t)}.png"
+        return self.root / names.RGB_DIR / f"{frame_stem(t)}.png"
 
     def camera_image(self, t, jpeg=True):
-        return self.root / "camera" / f"{frame_stem(t)}.{'jpg' if jpeg else 'png'}"
+        return self.root / names.CAMERA_IMAGE_DIR / f"{frame_stem(t)}.{'jpg' if jpeg else 'png'}"
 
     def preview(self, kind, t):
-        return self.root / "preview" / kind / f"{frame_stem(t)}.png"
+        return self.root / names.PREVIEW_DIR / kind / f"{frame_stem(t)}.png"
 
     def amodal(self, t):
-        return self.root / "amodal" / f"{frame_stem(t)}.json"
+        return self.root / names.AMODAL_DIR / f"{frame_stem(t)}.json"
 
     def record(self, t):
-        return self.root / "instances" / f"{frame_stem(t)}.npz"
+        return self.root / names.RECORDS_DIR / f"{frame_stem(t)}.npz"
 
     def records(self):
         """The per-frame instance records on disk, in frame order."""
-        return sorted((self.root / "instances").glob("[0-9]*.npz"))
+        return sorted((self.root / names.RECORDS_DIR).glob("[0-9]*.npz"))
 
     def exr_frames(self):
         """[(frame, EXR path)] of the frames on disk, in order."""
@@ -149,7 +154,7 @@ class SequenceFiles:
     def chunk_markers(self):
         return sorted(self.done.glob("chunk_*.json"))
 
-    prepare_marker = _under_root(DONE_DIR, "prepare.json")
+    prepare_marker = _under_root(names.DONE_DIR, names.PREPARE_MARKER)
 
 
 class BatchFiles:
@@ -158,10 +163,10 @@ class BatchFiles:
     def __init__(self, root):
         self.root = Path(root)
 
-    log = _under_root("batch.log")
-    summary = _under_root("summary.json")
-    failures = _under_root("failures.json")
-    lock = _under_root(".hsi-batch.lock")  # one batch per folder (flock)
+    log = _under_root(names.BATCH_LOG)
+    summary = _under_root(names.SUMMARY_JSON)
+    failures = _under_root(names.FAILURES_JSON)
+    lock = _under_root(names.BATCH_LOCK)  # one batch per folder (flock)
 
 
 class SiteFiles:
@@ -171,28 +176,24 @@ class SiteFiles:
     def __init__(self, root):
         self.root = Path(root)
 
-    index_html = _under_root("index.html")
-    dataset_js = _under_root("dataset.js")
-    assets = _under_root("assets")
+    index_html = _under_root(names.SITE_INDEX)
+    dataset_js = _under_root(names.SITE_DATASET_JS)
+    assets = _under_root(names.SITE_ASSETS)
 
     def sequence_dir(self, key):
-        return self.root / "seq" / key
+        return self.root / names.SITE_SEQUENCES / key
 
     def sequence_html(self, key):
-        return self.sequence_dir(key) / "index.html"
+        return self.sequence_dir(key) / names.SITE_INDEX
 
     def sequence_js(self, key):
-        return self.sequence_dir(key) / "sequence.js"
+        return self.sequence_dir(key) / names.SITE_SEQUENCE_JS
 
     def image(self, key, channel, t, ext):
         return self.sequence_dir(key) / channel / f"{frame_stem(t)}.{ext}"
 
     def legend(self, key):
-        return self.sequence_dir(key) / "depth_legend.png"
-
-
-SITE_DIR = "site"  # `hsi-render view DIR` writes DIR/site unless --out says otherwise
-INDEX_FILE = "index.parquet"  # `hsi-render index`: one row per frame of every sequence folder below
+        return self.sequence_dir(key) / names.DEPTH_LEGEND
 
 
 def index_path(out_dir):

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..output.dataset import RenderedSequence
 from ..output.index import hand_visibility
+from ..output.layout import INDEX_FILE
 from .missing import missing_outputs
 
 
@@ -18,7 +19,7 @@ def _from_index(rows):
     contact_frames = sum(len(r["contact_instances"]) > 0 for r in rows)
     hands = [v for r in rows for v in (r["hand_visible_left"], r["hand_visible_right"]) if v is not None]
     return {"frames": len(rows), "contact_frames": int(contact_frames),
-            "hand_visibility": round(float(np.mean(hands)), 3) if hands else None, "source": "index.parquet"}
+            "hand_visibility": round(float(np.mean(hands)), 3) if hands else None, "source": INDEX_FILE}
 
 
 def _from_outputs(seq):

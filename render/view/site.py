@@ -76,8 +76,9 @@ def build_site(root, out=None, max_width=640, fmt="webp", quality=85, workers=4,
 
 def _copy_assets(site):
     site.assets.mkdir(parents=True, exist_ok=True)
-    for name in ("viewer.js", "dataset.js", "style.css"):
-        shutil.copyfile(STATIC / name, site.assets / name)
+    for path in sorted(STATIC.iterdir()):  # the pages' scripts and styles (the templates stay here)
+        if path.suffix in (".js", ".css"):
+            shutil.copyfile(path, site.assets / path.name)
 
 
 def _page(template, title, depth):
