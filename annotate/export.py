@@ -13,7 +13,6 @@
   plots/penetration_curve.png, plots/penetration_bars.png
 """
 import time
-from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm

@@ -10,7 +10,7 @@ import importlib
 
 _PUBLIC = {  # module (under render/) -> its public names
     "output.check": ('check_output', 'check_sequence'),
-    "output.coco": ('export_coco',),
+    "export.coco": ('export_coco',),
     "output.frame_writer": ('FrameWriter',),
     "output.layout": ('ALL_PASSES', 'CHANNELS', 'DEFAULT_PASSES', 'SequenceFiles', 'channels_for', 'sequence_folders'),
     "output.records": ('merge_instance_records',),

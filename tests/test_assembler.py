@@ -47,7 +47,7 @@ def test_body_cache_is_consistent(demo_assembler):
 
 
 def test_export_glb_names_nodes_and_converts_to_y_up(demo_assembler, tmp_path):
-    from scenes.export_gltf import export_frame
+    from render.export.gltf import export_frame
 
     path = export_frame(demo_assembler, 10, tmp_path / "frame.glb")
     scene = trimesh.load(path, force="scene")

@@ -14,7 +14,7 @@ CABINET = FIXTURES / "partnet-mobility" / "40147" / "mobility.urdf"
 
 @pytest.fixture(scope="module")
 def imported(tmp_path_factory):
-    from scenes.converters.trumans import import_trumans
+    from scenes.importers.trumans import import_trumans
 
     out = tmp_path_factory.mktemp("trumans")
     paths = import_trumans(SEGMENT, out, "standin", scene_mesh=TRUMANS / "room.glb", scene_id=75)
@@ -44,7 +44,7 @@ def test_import_refuses_code_in_pickles(tmp_path):
     import pickle
 
     from scenes.errors import InputError
-    from scenes.converters.trumans import import_trumans
+    from scenes.importers.trumans import import_trumans
 
     bad = tmp_path / "x_smplx_results.pkl"
     bad.write_bytes(pickle.dumps({"global_orient": CodeInPickle()}))

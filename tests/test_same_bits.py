@@ -62,7 +62,7 @@ def sequences(tmp_path_factory, standin_path):
 
 
 def _real_kitchen(folder, standin_path):
-    from scenes.converters.trumans import import_trumans
+    from scenes.importers.trumans import import_trumans
 
     manifest = import_trumans(TRUMANS / "2023-02-12@22-16-01_smplx_results.pkl", folder.parent / "imported",
                               standin_path, scene_mesh=TRUMANS / "test.glb", scene_id=75)[0]

@@ -77,7 +77,7 @@ def test_area_lights_have_an_instance_a_class_and_depth(demo_assembler):
 
 
 def test_export_includes_the_lights(demo_assembler, tmp_path):
-    from scenes.export_gltf import export_frame
+    from render.export.gltf import export_frame
 
     out = export_frame(demo_assembler, 0, tmp_path / "scene.glb")
     names = set(trimesh.load(out, force="scene").graph.nodes_geometry)

@@ -20,7 +20,7 @@ def rendered(tmp_path_factory):
     from a fixed camera with contact, keypoints, SMPL-X, amodal masks and actions."""
     from render import RenderSettings, fixed_camera, render_sequence
     from scenes.assembler import SceneAssembler
-    from scenes.converters.trumans import import_trumans
+    from scenes.importers.trumans import import_trumans
     from scenes.io_utils import write_json
     from scenes.pinhole import cameras_json
     from scenes.sequence.manifest import load_sequence
@@ -314,7 +314,7 @@ def release(tmp_path_factory):
 
     from render import RenderSettings, export_trumans, fixed_camera, render_sequence
     from scenes.assembler import SceneAssembler
-    from scenes.converters.trumans import import_trumans
+    from scenes.importers.trumans import import_trumans
     from scenes.io_utils import write_json
     from scenes.pinhole import cameras_json
     from scenes.sequence.manifest import load_sequence
@@ -347,7 +347,7 @@ def test_release_imports_back_into_the_sequence(release, tmp_path):
     """import-trumans of the export gives back the motion (joints within 1e-5 m) and the
     chair's poses (within 1e-6)."""
     from scenes.assembler import SceneAssembler
-    from scenes.converters.trumans import import_trumans
+    from scenes.importers.trumans import import_trumans
     from scenes.sequence.manifest import load_sequence
 
     data_release, original, report = release
@@ -477,7 +477,7 @@ def test_demo_actions_gender_and_pickles_in_the_release(demo_manifest, tmp_path)
 
     from render import RenderSettings, export_trumans, render_sequence
     from render.export.trumans import trumans_label
-    from scenes.converters.trumans import TRUMANS_ACTIONS
+    from scenes.importers.trumans import TRUMANS_ACTIONS
     from scenes.sequence.manifest import load_sequence
 
     assert trumans_label("lift bottle") == TRUMANS_ACTIONS.index("bottle")

@@ -6,7 +6,7 @@ import trimesh
 from scenes.errors import InputError
 from scenes.sequence.manifest import load_sequence
 from scenes.sequence.pose_tracks import load_pose_track
-from scenes.converters.trumans import import_trumans, split_for
+from scenes.importers.trumans import import_trumans, split_for
 from tests.conftest import CodeInPickle
 
 

@@ -134,7 +134,7 @@ def cmd_preview(args):
 
 def cmd_export(args):
     from scenes.assembler import SceneAssembler
-    from scenes.export_gltf import export_frame
+    from render.export.gltf import export_frame
     from scenes.sequence.manifest import load_sequence
 
     assembler = SceneAssembler(load_sequence(args.sequence))
@@ -144,7 +144,7 @@ def cmd_export(args):
 
 
 def cmd_export_coco(args):
-    from ..output.coco import export_coco
+    from ..export.coco import export_coco
 
     images, annotations = export_coco(args.dir, args.out)
     print(f"wrote {args.out}: {images} image(s), {annotations} annotation(s)")
@@ -207,7 +207,7 @@ def cmd_view(args):
 
 
 def cmd_import_trumans(args):
-    from scenes.converters.trumans import import_trumans
+    from scenes.importers.trumans import import_trumans
 
     paths = import_trumans(args.root, args.out, args.model, args.segment, args.scene, args.scene_id, args.splits)
     for p in paths:

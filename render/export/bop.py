@@ -41,7 +41,7 @@ from scenes.pinhole import PinholeCamera
 from scenes.io_utils import atomic_path, write_json
 
 from ..output.dataset import RenderedSequence
-from ..output.layout import SequenceFiles, sequence_folders
+from ..output.layout import rendered_folders
 from ..output.writers import write_png
 
 DEPTH_SCALE = 1.0  # mm per depth PNG unit: 1 mm steps up to 65.5 m
@@ -207,9 +207,7 @@ def _gt_info(whole, visible, depth_png, outside):
 def export_bop(root, out_dir):
     """Write the BOP dataset; returns {scene folder: object annotations}."""
     root, out_dir = Path(root), Path(out_dir)
-    folders = [p for p in sequence_folders(root) if SequenceFiles(p).exr_dir.is_dir()]
-    if not folders:
-        raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=root)
+    folders = rendered_folders(root)
     models = _Models(out_dir)
     silhouettes = None
     written = {}

@@ -32,7 +32,7 @@ from scenes.errors import InputError
 from scenes.io_utils import save_npz
 
 from ..output.dataset import RenderedSequence
-from ..output.layout import SequenceFiles, sequence_folders
+from ..output.layout import rendered_folders
 
 BODY_JOINTS = 22
 MIN_JOINTS_INSIDE = 8   # BEDLAM's label writer (module docstring)
@@ -130,9 +130,7 @@ def export_hmr(root, out_dir, fps=None, crop=None, min_joints_inside=MIN_JOINTS_
     A person is kept at a frame with at least `min_joints_inside` of its 22 body joints inside
     the image and `min_joints_visible` of them unoccluded (defaults: BEDLAM's rule)."""
     root, out_dir = Path(root), Path(out_dir)
-    folders = [p for p in sequence_folders(root) if SequenceFiles(p).exr_dir.is_dir()]
-    if not folders:
-        raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=root)
+    folders = rendered_folders(root)
     written = {}
     for folder in folders:
         seq = RenderedSequence(folder)

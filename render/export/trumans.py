@@ -33,12 +33,12 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from annotate.smplx_params import rigid_reparameterise
 from scenes.conventions import Y_UP_TO_Z_UP
-from scenes.converters.trumans import TRUMANS_ACTIONS
+from scenes.importers.trumans import TRUMANS_ACTIONS
 from scenes.errors import InputError
 from scenes.io_utils import atomic_path, write_json
 
 from ..output.dataset import RenderedSequence
-from ..output.layout import SequenceFiles, sequence_folders
+from ..output.layout import rendered_folders
 from .portable_pickle import write_object_npy, write_pickle
 
 FPS = 30.0
@@ -311,9 +311,7 @@ def export_trumans(root, out_dir, append=False, progress=True, action_map=None):
     from tqdm import tqdm
 
     root, out_dir = Path(root), Path(out_dir)
-    folders = [p for p in sequence_folders(root) if SequenceFiles(p).exr_dir.is_dir()]
-    if not folders:
-        raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=root)
+    folders = rendered_folders(root)
     segments = [_Segment(f) for f in folders]
     seg_names = _segment_names(segments)
     previous = _read_release(out_dir) if append else None

@@ -19,7 +19,7 @@ import numpy as np
 from scenes.errors import InputError
 from scenes.output_names import ANNOTATION_FILES
 
-from .layout import CHANNELS, SequenceFiles, annotation_folders, index_path, sequence_folders
+from .layout import CHANNELS, SequenceFiles, annotation_folders, index_path, rendered_folders
 
 # what ds[i] returns by default (those the frame has): fixed shapes per sequence, so PyTorch's
 # default collate batches them
@@ -219,9 +219,7 @@ class RenderedDataset:
         if unknown:
             raise InputError(f"unknown field(s) {unknown}; choose from {', '.join(FIELDS + tuple(_CHANNEL_GROUPS))}",
                              field="fields")
-        folders = [p for p in sequence_folders(self.root) if SequenceFiles(p).exr_dir.is_dir()]
-        if not folders:
-            raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=self.root)
+        folders = rendered_folders(self.root)
         self.sequences = [RenderedSequence(p) for p in folders]
         by_root = {s.root: s for s in self.sequences}
         if frames is None:

@@ -25,7 +25,7 @@ from scenes.body.smplx_layout import HAND_JOINT_SETS
 from scenes.errors import InputError
 
 from .dataset import RenderedSequence
-from .layout import SequenceFiles, index_path, sequence_folders
+from .layout import SequenceFiles, index_path, rendered_folders
 
 
 def _schema():
@@ -123,9 +123,7 @@ def build_index(root, workers=None, progress=True):
     root = Path(root)
     if not root.is_dir():
         raise InputError("output folder to index not found", file=root)
-    folders = [p for p in sequence_folders(root) if SequenceFiles(p).exr_dir.is_dir()]
-    if not folders:
-        raise InputError("no rendered sequence here (a folder with camera.json and exr/)", file=root)
+    folders = rendered_folders(root)
     for folder in folders:  # refused before any work
         files = SequenceFiles(folder)
         if "instance" not in RenderedSequence(folder).meta.get("passes", []):

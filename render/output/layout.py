@@ -22,6 +22,7 @@ A batch output holds one such folder per sequence, and batch.log, summary.json, 
 from pathlib import Path
 
 from scenes import output_names as names
+from scenes.errors import InputError
 from scenes.output_names import DONE_DIR, INDEX_FILE, SITE_DIR, VIEWS_DIR  # noqa: F401  (re-exported for readers)
 
 # ---- passes ------------------------------------------------------------------------------
@@ -221,6 +222,22 @@ def plan_files(folder):
     folder = Path(folder)
     own = SequenceFiles(folder).camera_plan
     return [own, SequenceFiles(folder.parent.parent).camera_plan] if folder.parent.name == VIEWS_DIR else [own]
+
+
+def rendered_folders(root):
+    """The rendered sequence folders under root (each with camera.json, meta.json and exr/: a
+    render, a view of a multi-view render, a batch's sequences), in order; InputError when
+    there is none, the one message every reader of outputs gives."""
+    root = Path(root)
+    found = [p for p in sequence_folders(root) if _rendered(SequenceFiles(p))] if root.is_dir() else []
+    if not found:
+        raise InputError("no rendered sequence here (a render, demo or batch output: folders with "
+                         f"{names.CAMERA_JSON}, {names.META_JSON} and {names.EXR_DIR}/)", file=root)
+    return found
+
+
+def _rendered(files):
+    return files.camera_json.is_file() and files.meta_json.is_file() and files.exr_dir.is_dir()
 
 
 def sequence_folders(out_dir):

@@ -17,7 +17,7 @@ from scenes.errors import InputError
 from scenes.io_utils import atomic_path
 
 from ..output.dataset import RenderedSequence
-from ..output.layout import SITE_DIR, BatchFiles, SiteFiles, index_path, sequence_folders
+from ..output.layout import BatchFiles, SITE_DIR, SiteFiles, index_path, rendered_folders
 from . import images
 from .dataset_rows import dataset_rows
 from .sequence_data import instance_names, sequence_data, visible_boxes
@@ -55,11 +55,7 @@ def build_site(root, out=None, max_width=640, fmt="webp", quality=85, workers=4,
     root = Path(root)
     if fmt not in FORMATS:
         raise InputError(f"unknown image format '{fmt}' (choose from {', '.join(FORMATS)})", field="--format")
-    folders = sequence_folders(root) if root.is_dir() else []
-    folders = [f for f in folders if RenderedSequence(f).files.meta_json.is_file()]
-    if not folders:
-        raise InputError("no rendered sequence here (a render, demo or batch output: folders with camera.json, "
-                         "meta.json and exr/)", file=root)
+    folders = rendered_folders(root)
     site = SiteFiles(out if out is not None else root / SITE_DIR)
     _copy_assets(site)
     keys, visible = {}, {}

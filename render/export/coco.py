@@ -20,9 +20,9 @@ from scenes.classes import CLASS_TABLE, class_id
 from scenes.errors import InputError
 from scenes.io_utils import write_json
 
-from .dataset import RenderedSequence
-from .layout import SequenceFiles, sequence_folders
-from .writers import read_exr, rle_json
+from ..output.dataset import RenderedSequence
+from ..output.layout import SequenceFiles, rendered_folders
+from ..output.writers import read_exr, rle_json
 
 COCO_KEYPOINTS = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
                   "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip", "left_knee",
@@ -36,11 +36,7 @@ COCO_SKELETON = [[16, 14], [14, 12], [17, 15], [15, 13], [12, 13], [6, 12], [7, 
 
 
 def _sequences(root):
-    found = [SequenceFiles(p) for p in sequence_folders(root)]
-    found = [f for f in found if f.labels_json.is_file() and f.exr_dir.is_dir()]
-    if not found:
-        raise InputError("no rendered sequence here (a folder with labels.json and exr/)", file=root)
-    return found
+    return [SequenceFiles(p) for p in rendered_folders(root)]
 
 
 def _keypoints(files):
