@@ -252,7 +252,7 @@ def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_pat
     w, h = 96, 72
     renderer = _renderer(_lit_ceiling(tmp_path), spp=4, denoise="oidn")
     camera = PinholeCamera(intrinsics_from_fov(w, h, 70), look_at([-0.4, 0, 1.0], [0.6, 0, 2.0]), w, h)
-    renderer.settings.width, renderer.settings.height = w, h
+    renderer.settings = renderer.settings.resolved(width=w, height=h)
     from render import MitsubaScene
 
     scene = MitsubaScene(renderer.assembler, width=w, height=h, rfilter="box", camera=camera)

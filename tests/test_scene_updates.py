@@ -129,7 +129,9 @@ def test_camera_file_size_wins_unless_a_resolution_is_given(demo_manifest, tmp_p
     render_sequence(demo_manifest, tmp_path / "a", settings, frames=[3], camera_file=cam, annotate=False)
     assert read_exr(tmp_path / "a" / "exr" / "000003.exr")["depth.Z"].shape == (30, 40)
     # an explicit size rescales the camera: the same view at twice the resolution
-    settings.explicit_resolution, settings.width, settings.height = True, 80, 60
+    from dataclasses import replace
+
+    settings = replace(settings, explicit_resolution=True, width=80, height=60)  # the request is frozen
     render_sequence(demo_manifest, tmp_path / "b", settings, frames=[3], camera_file=cam, annotate=False)
     small = read_exr(tmp_path / "a" / "exr" / "000003.exr")["instance"]
     big = read_exr(tmp_path / "b" / "exr" / "000003.exr")["instance"]

@@ -372,3 +372,31 @@ def test_texture_swap_draws_from_the_folder_and_shows_in_the_albedo(demo_manifes
     expected = np.asarray(Image.open(picked).convert("RGB"), np.float64)[0, 0] / 255.0
     linear = np.where(expected <= 0.04045, expected / 12.92, ((expected + 0.055) / 1.055) ** 2.4)  # sRGB decode
     np.testing.assert_allclose(np.median(gt.albedo[floor], axis=0), linear, atol=0.02)
+
+
+def test_the_request_stays_as_asked_and_the_plan_says_what_was_resolved(demo_manifest, tmp_path):
+    """RenderSettings is the frozen request; prepare_sequence resolves a RenderPlan from it
+    (the variation's camera draw here) without touching it, and meta.json records the plan."""
+    import dataclasses
+    import json
+
+    import yaml
+
+    from render import RenderSettings, prepare_sequence
+    from render.pipeline.settings import RenderPlan
+
+    variation = tmp_path / "variation.yaml"
+    variation.write_text(yaml.safe_dump({"camera": {"resolutions": [[40, 30]], "fov_deg": [50, 50]}}))
+    request = RenderSettings(width=32, height=24, spp=1, passes=("depth",), progress=False, video=False,
+                             variation=str(variation))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        request.spp = 4
+    prepared, _ = prepare_sequence(demo_manifest, tmp_path / "out", request, frames=range(2), annotate=False)
+    plan = prepared.plan
+    assert isinstance(plan, RenderPlan) and plan.request is request
+    assert (request.width, request.height, request.fov_x) == (32, 24, 60.0)
+    assert (plan.width, plan.height, plan.fov_x) == (40, 30, 50.0) and plan.seed == request.seed
+    with pytest.raises(TypeError, match="resolves only"):
+        plan.resolved(seed=3)
+    camera = json.loads((tmp_path / "out" / "camera.json").read_text())
+    assert (camera["width"], camera["height"]) == (40, 30)

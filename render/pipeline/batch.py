@@ -221,10 +221,10 @@ def _chunk(unit, out_dir, settings):
             gc.collect()
         t_setup = time.perf_counter()
         prepared, contacts = reopen_prepared(unit.manifest, seq_dir, settings)
-        renderer = FrameRenderer(prepared.assembler, prepared.settings)  # the scene is built once per sequence
+        renderer = FrameRenderer(prepared.assembler, prepared.plan)  # the scene is built once per sequence
         view = prepared.views[0].name
         renderer.set_cameras(prepared.cameras[view])  # flow projects into the neighbouring frames' cameras
-        writer = FrameWriter(prepared.settings.output, {seq_dir: (prepared.depth_range or {}).get(view)},
+        writer = FrameWriter(prepared.plan.output, {seq_dir: (prepared.depth_range or {}).get(view)},
                              renderer.timings.write)
         cached = (unit.manifest, renderer, writer, prepared, contacts)
         _worker_state["sequence"] = cached

@@ -7,7 +7,6 @@ Views (the manifest's `views:`, or `--views FILE.yaml`): `adaptive` (B.7's camer
 rig), `stereo` (the right camera of a rectified pair with the view `of`, `baseline` metres along
 its +x). A single-view render is one view: `adaptive`, or `fixed` on its --camera file.
 """
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,7 @@ from scenes.pinhole import (PinholeCamera, camera_file_resolution, cameras_for_f
 from scenes.sequence.manifest_schema import ViewSpec
 
 from .effects import needs_neighbours, shake_path, with_lens
-from .settings import DEFAULT_FOV_X
+from .settings import DEFAULT_FOV_X, RenderPlan
 
 SINGLE_VIEW = "main"  # the name of a single-view render's one view (its files lie in the render's folder)
 
@@ -67,13 +66,15 @@ def plan_cameras(assembler, settings, camera_file=None, frames=None):
 
 
 def settings_for_camera_file(settings, camera_file):
-    """Validate a camera file up front; unless a resolution was asked for, render at its size."""
+    """The plan (render/pipeline/settings.py) with a camera file checked up front: unless a
+    resolution was asked for, the render is at the file's size."""
+    plan = RenderPlan.of(settings)
     if camera_file is None:
-        return settings
+        return plan
     width, height = camera_file_resolution(camera_file)
-    if settings.explicit_resolution:
-        return settings
-    return replace(settings, width=width, height=height)
+    if plan.explicit_resolution:
+        return plan
+    return plan.resolved(width=width, height=height)
 
 
 def frames_to_plan(settings, frames, frame_count):

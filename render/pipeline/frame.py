@@ -17,6 +17,7 @@ from ..truth import motion
 from ..truth.instances import InstanceRecorder
 from ..truth.passes import cast_ground_truth
 from .effects import camera_between, emitters_apart
+from .settings import RenderPlan
 
 
 @dataclass
@@ -38,6 +39,8 @@ class FrameRenderer:
     """Builds the scenes of a sequence once; renders frames by parameter updates."""
 
     def __init__(self, assembler, settings):
+        """settings: the sequence's RenderPlan (a RenderSettings is taken as its own plan)."""
+        settings = RenderPlan.of(settings)
         self.assembler = assembler
         self.settings = settings
         passes = set(settings.passes)

@@ -3,7 +3,7 @@ plan, annotations, labels, depth scale) serves `render`, multi-view renders, `ba
 chunks; its frames then render view by view, and meta.json is built by one function."""
 import json
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +32,7 @@ from .effects import emitters_apart
 from .effects import resolve as resolve_effects
 from .frame import FrameRenderer
 from .frame_loop import render_frames
-from .settings import RenderSettings, film_meta, with_camera_draw
+from .settings import RenderPlan, RenderSettings, film_meta, with_camera_draw
 
 RGB_REPRODUCIBILITY = "ids/depth/normal/contact bit-identical for a seed; RGB up to float-atomics noise"
 
@@ -41,7 +41,7 @@ RGB_REPRODUCIBILITY = "ids/depth/normal/contact bit-identical for a seed; RGB up
 class PreparedSequence:
     """What every frame of a sequence's render shares, as prepare_sequence left it on disk."""
     assembler: SceneAssembler
-    settings: RenderSettings     # with the variation's camera draw and the spp pilot's choice
+    plan: RenderPlan             # the request resolved: camera file, variation's camera draw, effects, spp pilot
     drawn: dict | None           # the variation's draw (meta.json `variation_drawn`)
     spp_auto: dict | None        # the spp pilot's report
     views: list                  # [ViewSpec]; one (SINGLE_VIEW) for a single-view render
@@ -57,9 +57,11 @@ class PreparedSequence:
 
 
 def load_varied(source, settings, assembler=None):
-    """(assembler, settings, draw): the sequence (a manifest path, or the given assembler's)
-    with its variation drawn and applied (--variation FILE, else the manifest's block), and the
-    settings with the draw's camera. A sequence its caller varied already is taken as it is."""
+    """(assembler, plan, draw): the sequence (a manifest path, or the given assembler's) with
+    its variation drawn and applied (--variation FILE, else the manifest's block), and the plan
+    (settings: a request or a plan) with the draw's camera and the sequence's camera effects
+    resolved. A sequence its caller varied already is taken as it is."""
+    settings = RenderPlan.of(settings)
     sequence = assembler.sequence if assembler is not None else load_sequence(source)
     if sequence.variation_drawn is not None:
         drawn = sequence.variation_drawn
@@ -74,35 +76,37 @@ def load_varied(source, settings, assembler=None):
                                                                        drawn), drawn
 
 
-def _with_effects(settings, sequence, drawn):
-    """The settings with the sequence's camera effects resolved (render/pipeline/effects.py)."""
-    effects = resolve_effects(sequence.manifest.camera_effects, settings.effects_file, settings.camera_effects, drawn)
-    check_effects(effects, sequence.fps, None if settings.target_error is not None else settings.spp)
-    return replace(settings, camera_effects=effects, effects_file=None)
+def _with_effects(plan, sequence, drawn):
+    """The plan with the sequence's camera effects resolved (render/pipeline/effects.py): the
+    manifest's, then the request's --effects file and flags, then the draw."""
+    request = plan.request
+    effects = resolve_effects(sequence.manifest.camera_effects, request.effects_file, request.camera_effects, drawn)
+    check_effects(effects, sequence.fps, None if plan.target_error is not None else plan.spp)
+    return plan.resolved(camera_effects=effects)
 
 
 def prepare_sequence(source, out_dir, settings, frames=None, camera_file=None, assembler=None, annotate=True,
                      views_allowed=True):
     """Everything before a sequence's frames, written under out_dir; -> (PreparedSequence,
-    {frame: (V,) contact ids} or None). source: a manifest path (or None with `assembler`)."""
+    {frame: (V,) contact ids} or None). source: a manifest path (or None with `assembler`);
+    settings: the request (RenderSettings), resolved here into the sequence's RenderPlan."""
     out_dir = Path(out_dir)
-    settings = settings_for_camera_file(settings, camera_file)  # checks the file before any work
-    assembler, settings, drawn = load_varied(source, settings, assembler)
+    plan = settings_for_camera_file(settings, camera_file)  # checks the file before any work
+    assembler, plan, drawn = load_varied(source, plan, assembler)
     frames = _checked_frames(assembler, frames, source)
-    views = load_views(assembler, settings)
+    views = load_views(assembler, plan)
     if views and not views_allowed:
         raise InputError("multi-view sequences are rendered with `render` (batch renders one view per sequence)",
                          file=source, field="views")
-    prepared = PreparedSequence(assembler, settings, drawn, None, views or [single_view(camera_file)],
+    prepared = PreparedSequence(assembler, plan, drawn, None, views or [single_view(camera_file)],
                                 bool(views), {}, frames)
     t_plan = time.perf_counter()
-    prepared.cameras, plan = view_cameras(assembler, settings, prepared.views,
-                                          frames_to_plan(settings, frames, assembler.frames))
+    prepared.cameras, camera_plan = view_cameras(assembler, plan, prepared.views,
+                                                 frames_to_plan(plan, frames, assembler.frames))
     prepared.plan_s = time.perf_counter() - t_plan
-    prepared.settings, prepared.spp_auto = _auto_spp(assembler, settings, prepared.cameras[prepared.views[0].name],
-                                                     frames)
-    if plan is not None:
-        write_plan(out_dir, plan, assembler, plot=True)
+    prepared.plan, prepared.spp_auto = _auto_spp(assembler, plan, prepared.cameras[prepared.views[0].name], frames)
+    if camera_plan is not None:
+        write_plan(out_dir, camera_plan, assembler, plot=True)
         prepared.planned = True
     _write_sequence_files(prepared, out_dir)
     contacts = _annotate(prepared, out_dir) if annotate and assembler.sequence.human is not None else None
@@ -118,24 +122,24 @@ def _checked_frames(assembler, frames, source):
     return frames
 
 
-def _auto_spp(assembler, settings, cameras, frames):
+def _auto_spp(assembler, plan, cameras, frames):
     """--spp auto: one pilot on the middle frame picks spp (and the OIDN quality) for the whole
-    sequence; -> (settings, the pilot's report or None)."""
-    if settings.target_error is None or "rgb" not in settings.passes:
-        return settings, None
+    sequence; -> (plan, the pilot's report or None)."""
+    if plan.target_error is None or "rgb" not in plan.passes:
+        return plan, None
     middle = frames[len(frames) // 2]
-    spp, quality, report = choose_spp(assembler, settings.path_tracing, cameras[middle], middle,
-                                      settings.target_error)
-    blur = settings.camera_effects.motion_blur if settings.camera_effects is not None else None
+    spp, quality, report = choose_spp(assembler, plan.path_tracing, cameras[middle], middle,
+                                      plan.target_error)
+    blur = plan.camera_effects.motion_blur if plan.camera_effects is not None else None
     if blur is not None and spp < blur.samples:  # every sub-frame needs a sample
         spp = int(blur.samples)
         report = {**report, "pilot_spp": report["chosen_spp"], "chosen_spp": spp, "raised_for_motion_blur": True}
-    return replace(settings, spp=spp, denoise_quality=quality), report
+    return plan.resolved(spp=spp, denoise_quality=quality), report
 
 
 def _annotate(prepared, out_dir):
     """annotate/'s files: scene-level under out_dir, camera-level per view; the contacts."""
-    s, first = prepared.settings, prepared.views[0].name
+    s, first = prepared.plan, prepared.views[0].name
     contacts = annotate_sequence(prepared.assembler, out_dir, prepared.cameras[first], prepared.frames,
                                  variant=s.variant, progress=s.progress, camera_level=not prepared.multi_view)
     if prepared.multi_view:
@@ -156,18 +160,18 @@ def _write_sequence_files(prepared, out_dir):
         if prepared.multi_view:
             write_json(files.labels_json, labels)
         content = cameras_json({t: cameras[t] for t in prepared.frames})
-        if prepared.settings.camera_effects is not None:  # what made these cameras (and the RGB)
-            content["camera_effects"] = describe_effects(prepared.settings.camera_effects, prepared.settings.spp)
+        if prepared.plan.camera_effects is not None:  # what made these cameras (and the RGB)
+            content["camera_effects"] = describe_effects(prepared.plan.camera_effects, prepared.plan.spp)
         write_json(files.camera_json, content)
-        if "depth" in prepared.settings.passes:
-            rays = prepared.assembler.ray_scenes(prepared.settings.variant)
+        if "depth" in prepared.plan.passes:
+            rays = prepared.assembler.ray_scenes(prepared.plan.variant)
             prepared.depth_range[view.name] = sequence_depth_range(rays, cameras)
             writers.write_depth_legend(files.depth_legend, prepared.depth_range[view.name])
 
 
 def sequence_meta(prepared, timings=None, **extra):
     """meta.json of a render, a batch sequence, or (with `view`) one view of a multi-view render."""
-    s = prepared.settings
+    s = prepared.plan
     first = prepared.views[0].name
     frames = prepared.frames
     sequence = prepared.assembler.sequence
@@ -203,26 +207,26 @@ def reopen_prepared(manifest, seq_dir, settings):
     variation, spp and depth scale from its meta.json, its cameras from camera.json, its
     contacts from annotate's contact.npz; -> (PreparedSequence, contacts or None)."""
     files = SequenceFiles(seq_dir)
-    assembler, settings, drawn = load_varied(manifest, settings)
+    assembler, plan, drawn = load_varied(manifest, settings)
     meta = json.loads(files.meta_json.read_text())
-    if settings.target_error is not None:  # --spp auto: what the sequence's pilot chose
+    if plan.target_error is not None:  # --spp auto: what the sequence's pilot chose
         chosen = meta["spp_auto"]
-        settings = replace(settings, spp=chosen["chosen_spp"], denoise_quality=chosen["chosen_quality"])
+        plan = plan.resolved(spp=chosen["chosen_spp"], denoise_quality=chosen["chosen_quality"])
     frames = list(range(assembler.frames))
     view = single_view()
     depth = meta.get("depth_preview_range_m")
-    prepared = PreparedSequence(assembler, settings, drawn, meta.get("spp_auto"), [view], False,
+    prepared = PreparedSequence(assembler, plan, drawn, meta.get("spp_auto"), [view], False,
                                 {view.name: cameras_for_frames(files.camera_json, frames)}, frames,
                                 depth_range=None if depth is None else {view.name: tuple(depth)},
                                 planned=bool(meta.get("camera_planned")))
-    contacts = read_contact_labels(seq_dir) if "contact" in settings.passes else None
+    contacts = read_contact_labels(seq_dir) if "contact" in plan.passes else None
     return prepared, contacts
 
 
 def render_views(prepared, out_dir, contacts=None, frames=None):
     """Render `frames` (default: the prepared ones) of every view, in frame order; -> meta
     (also written as DIR/meta.json, and per view for a multi-view render)."""
-    s, names = prepared.settings, [v.name for v in prepared.views]
+    s, names = prepared.plan, [v.name for v in prepared.views]
     frames = prepared.frames if frames is None else list(frames)
     roots = {name: prepared.root(out_dir, name) for name in names}
     renderer = FrameRenderer(prepared.assembler, s)
@@ -269,15 +273,15 @@ def render_preview(seq_path, frame, out_png, settings: RenderSettings, camera_fi
     """One shot: the RGB of one frame as a PNG, seen by the camera `render` gives that frame (the
     planner's path or the manifest's first view, with its shake and lens; or camera_file), at
     the frame's own sampler seed: the image `render` writes for it."""
-    settings = settings_for_camera_file(settings, camera_file)
-    assembler, settings, _ = load_varied(seq_path, settings)
+    plan = settings_for_camera_file(settings, camera_file)
+    assembler, plan, _ = load_varied(seq_path, plan)
     if not 0 <= frame < assembler.frames:
         raise InputError(f"frame {frame} outside 0..{assembler.frames - 1}", file=seq_path, frame=frame)
-    views = load_views(assembler, settings) or [single_view(camera_file)]
-    cameras, _ = view_cameras(assembler, settings, views, frames_to_plan(settings, [frame], assembler.frames))
+    views = load_views(assembler, plan) or [single_view(camera_file)]
+    cameras, _ = view_cameras(assembler, plan, views, frames_to_plan(plan, [frame], assembler.frames))
     first = cameras[views[0].name]
-    renderer = FrameRenderer(assembler, replace(settings, passes=("rgb",)))
+    renderer = FrameRenderer(assembler, plan.resolved(passes=("rgb",)))
     renderer.set_cameras(first)  # motion blur's sub-frames lie between this frame's camera and its neighbours'
     rgb, _ = renderer.render(frame, first[frame])
-    writers.write_png(out_png, writers.encode_srgb8(rgb, settings.exposure), compress_level=6)
+    writers.write_png(out_png, writers.encode_srgb8(rgb, plan.exposure), compress_level=6)
     return out_png

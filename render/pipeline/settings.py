@@ -1,7 +1,12 @@
-"""What a render is asked for: RenderSettings, one flat record the CLI and callers fill in,
-grouped by the concern that reads each field; each stage takes its own group (path_tracing,
-truth, output) and nothing more."""
-from dataclasses import dataclass, replace
+"""What a render is asked for, and what it was resolved to.
+
+RenderSettings is the request: one flat, frozen record the CLI and callers fill in. RenderPlan
+is what prepare_sequence resolves from it for one sequence (resolution from a camera file, the
+variation's camera draw, the camera effects of manifest + file + flags + draw, the --spp auto
+pilot's spp and quality) and records in meta.json; the frame stages read the plan, each its own
+group (path_tracing, output) and nothing more. `plan.spp` is always the spp rendered;
+`plan.request.spp` what was asked."""
+from dataclasses import dataclass, fields, replace
 
 from camera.planner import PlannerConfig
 from scenes.errors import InputError
@@ -42,7 +47,7 @@ class Output:
     sensor: object = None   # camera_effects.sensor (SensorSpec): the camera image beside the linear one
 
 
-@dataclass
+@dataclass(frozen=True)
 class RenderSettings:
     # the image and its camera
     width: int = 640
@@ -80,6 +85,53 @@ class RenderSettings:
 
     @property
     def path_tracing(self) -> PathTracing:
+        """The request taken as it is (no sequence resolved it): RenderPlan.of(self)'s."""
+        return RenderPlan.of(self).path_tracing
+
+
+# What a plan resolves per sequence; the other fields are the request's as asked.
+RESOLVED = ("width", "height", "fov_x", "camera_height", "camera_radius", "principal_offset", "spp",
+            "denoise_quality", "camera_effects", "passes")
+
+
+@dataclass(frozen=True)
+class RenderPlan:
+    """A request resolved for one sequence (module docstring). Built by RenderPlan.of(request)
+    and refined only by the resolution steps of render/pipeline (cameras.settings_for_camera_file,
+    with_camera_draw, sequence.load_varied's effects and the spp pilot), each from the request."""
+    request: RenderSettings
+    width: int
+    height: int
+    fov_x: float
+    camera_height: float
+    camera_radius: float
+    principal_offset: tuple
+    spp: int
+    denoise_quality: str
+    camera_effects: object      # CameraEffectsSpec or None: every source merged
+    passes: tuple
+
+    @classmethod
+    def of(cls, settings):
+        """The plan of a request before any resolution (a plan is returned as it is)."""
+        if isinstance(settings, RenderPlan):
+            return settings
+        return cls(settings, **{name: getattr(settings, name) for name in RESOLVED})
+
+    def resolved(self, **changes):
+        """This plan with resolved values (names in RESOLVED only)."""
+        unknown = set(changes) - set(RESOLVED)
+        if unknown:
+            raise TypeError(f"a plan resolves only {RESOLVED}, not {sorted(unknown)}")
+        return replace(self, **changes)
+
+    def __getattr__(self, name):  # the request's own fields (seed, variant, ...), as asked
+        if name in _REQUEST_FIELDS:
+            return getattr(self.request, name)
+        raise AttributeError(name)
+
+    @property
+    def path_tracing(self) -> PathTracing:
         return PathTracing(self.variant, self.width, self.height, self.spp, self.max_depth, self.seed, self.threads,
                            self.rfilter, self.denoise if "rgb" in self.passes else "none", self.denoise_quality)
 
@@ -91,6 +143,9 @@ class RenderSettings:
     @property
     def denoised(self):
         return self.path_tracing.denoise != "none"
+
+
+_REQUEST_FIELDS = {f.name for f in fields(RenderSettings)} - set(RESOLVED)
 
 
 def film_meta(rfilter):
@@ -109,12 +164,13 @@ def parse_passes(text):
     return passes
 
 
-def with_camera_draw(settings, drawn):
-    """A variation's camera draw (scenes/sequence/variation.py) applied to the settings: field
+def with_camera_draw(plan, drawn):
+    """A variation's camera draw (scenes/sequence/variation.py) resolved into the plan: field
     of view, resolution, B.7 height/radius, principal point."""
+    plan = RenderPlan.of(plan)
     cam = (drawn or {}).get("camera")
     if not cam:
-        return settings
+        return plan
     changes = {}
     if "resolution" in cam:
         changes.update(width=cam["resolution"][0], height=cam["resolution"][1])
@@ -126,4 +182,4 @@ def with_camera_draw(settings, drawn):
         changes["camera_radius"] = cam["radius_m"]
     if "principal_offset_px" in cam:
         changes["principal_offset"] = tuple(cam["principal_offset_px"])
-    return replace(settings, **changes)
+    return plan.resolved(**changes)
