@@ -78,7 +78,7 @@ def _scene(level):
 
 def _isp_ms(repeats=20):
     from render.output.isp import camera_image, encode, vignetting
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov
+    from camera.pinhole import PinholeCamera, intrinsics_from_fov
     from scenes.sequence.manifest_schema import SensorSpec
 
     spec = SensorSpec(iso=800, vignetting=0.5, tone="filmic", jpeg_quality=90)

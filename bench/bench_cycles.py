@@ -109,7 +109,7 @@ def _mitsuba(folder, paths):
     from render import MitsubaScene
     from render import render_rgb
     from scenes.assembler import SceneAssembler
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scenes.sequence.manifest import load_sequence
 
     manifest = folder / "room.yaml"

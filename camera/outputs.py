@@ -1,5 +1,5 @@
 """camera_plan.json and the plan's plots (θ over time, top-down map, heat map); camera.json
-itself is written by whoever decides the frames (scenes.pinhole.cameras_json)."""
+itself is written by whoever decides the frames (camera.pinhole.cameras_json)."""
 from pathlib import Path
 
 import numpy as np

@@ -8,7 +8,7 @@ import numpy as np
 from scenes import exact_math
 from scenes.conventions import transform_points
 from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
-from scenes.pinhole import intrinsics_from_fov
+from camera.pinhole import intrinsics_from_fov
 from scenes.body.smplx_layout import HAND_JOINT_SETS
 
 from .dp import distinct_paths, viterbi

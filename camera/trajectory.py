@@ -2,7 +2,7 @@
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from scenes.pinhole import PinholeCamera
+from camera.pinhole import PinholeCamera
 
 
 

@@ -360,7 +360,7 @@ def test_bad_command_line_values_are_refused_before_work(tmp_path, capsys, case)
 
 # ---- camera files, output folders, check ---------------------------------------------------------
 def _camera(tmp_path, w, h, K=None, m=None, name="cam.json"):
-    from scenes.pinhole import intrinsics_from_fov, look_at
+    from camera.pinhole import intrinsics_from_fov, look_at
 
     K = intrinsics_from_fov(max(w, 1), max(h, 1), 60) if K is None else K
     m = look_at([3, 3, 2], [0, 0, 0]) if m is None else m

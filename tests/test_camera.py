@@ -156,7 +156,7 @@ def test_wall_between_proposal_and_hand_hides_the_hand(demo_manifest, tmp_path):
 
 def test_vectorised_cameras_equal_look_at():
     from camera.trajectory import cameras_along
-    from scenes.pinhole import intrinsics_from_fov, look_at
+    from camera.pinhole import intrinsics_from_fov, look_at
 
     rng = np.random.default_rng(0)
     origin = np.c_[rng.normal(size=(5, 2)), np.zeros(5)]

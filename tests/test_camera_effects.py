@@ -12,8 +12,8 @@ cv2 = pytest.importorskip("cv2")
 
 from render import FrameRenderer, RenderSettings  # noqa: E402
 from scenes.assembler import SceneAssembler  # noqa: E402
-from scenes.lens import Distortion, ThinLens  # noqa: E402
-from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at  # noqa: E402
+from camera.lens import Distortion, ThinLens  # noqa: E402
+from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at  # noqa: E402
 from scenes.sequence.manifest import load_sequence  # noqa: E402
 from scenes.sequence.manifest_schema import CameraEffectsSpec, SensorSpec, ShakeSpec  # noqa: E402
 from tests.conftest import write_yaml  # noqa: E402
@@ -80,7 +80,7 @@ def test_a_lens_that_folds_inside_the_image_is_refused():
 
 
 def test_camera_json_carries_opencvs_names(tmp_path):
-    from scenes.pinhole import cameras_json, load_cameras
+    from camera.pinhole import cameras_json, load_cameras
 
     cam = PinholeCamera(intrinsics_from_fov(64, 48, 60), look_at([0, -2, 1], [0, 0, 1]), 64, 48, LENSES[1],
                         ThinLens(0.01, 1.5))

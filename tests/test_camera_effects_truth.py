@@ -12,8 +12,8 @@ cv2 = pytest.importorskip("cv2")
 
 from render import FrameRenderer, RenderSettings, read_exr, render_sequence  # noqa: E402
 from scenes.assembler import SceneAssembler  # noqa: E402
-from scenes.lens import Distortion  # noqa: E402
-from scenes.pinhole import PinholeCamera, intrinsics_from_fov, load_cameras, look_at  # noqa: E402
+from camera.lens import Distortion  # noqa: E402
+from camera.pinhole import PinholeCamera, intrinsics_from_fov, load_cameras, look_at  # noqa: E402
 from scenes.sequence.manifest import load_sequence  # noqa: E402
 from scenes.sequence.manifest_schema import CameraEffectsSpec  # noqa: E402
 from tests.conftest import FIXTURES, write_yaml  # noqa: E402

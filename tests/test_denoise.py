@@ -31,7 +31,7 @@ def _renderer(path, **kw):
 
 
 def _camera():
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
 
     return PinholeCamera(intrinsics_from_fov(W, H, 60), look_at([0, 0, 0], [1, 0, 0]), W, H)
 
@@ -246,7 +246,7 @@ def test_directly_visible_lights_are_rendered_apart_and_keep_their_edges(tmp_pat
     from render import Denoiser
     from render import cast_ground_truth, render_rgb
     from scenes.classes import class_id
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scipy.ndimage import binary_dilation
 
     w, h = 96, 72
@@ -317,7 +317,7 @@ def _lit_ceiling_view(tmp_path, eye, fov):
     from render import MitsubaScene
     from render import cast_ground_truth
     from scenes.assembler import SceneAssembler
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scenes.sequence.manifest import load_sequence
 
     w, h = 96, 72
@@ -439,7 +439,7 @@ def test_environment_through_a_window_equals_a_full_frame_emission_render(tmp_pa
     from render import MitsubaScene
     from render import cast_ground_truth
     from scenes.assembler import SceneAssembler
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scenes.sequence.manifest import load_sequence
 
     w, h = 96, 72

@@ -56,7 +56,7 @@ def test_room_glb_renders_textured(imported, tmp_path):
     from render import FrameRenderer, RenderSettings
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
 
     assembler = SceneAssembler(load_sequence(imported))
     textured = [p for inst in assembler.instances for p in inst.parts if p.material.texture is not None]
@@ -80,7 +80,7 @@ def test_room_glb_path_traces_every_piece_the_ground_truth_has(imported):
     from render import FrameRenderer, RenderSettings
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from tests.conftest import assert_path_traced_geometry_is_the_ground_truths
 
     assembler = SceneAssembler(load_sequence(imported))
@@ -172,7 +172,7 @@ def test_draco_scene_loads_real_geometry_into_the_ground_truth(tmp_path):
     from render import cast_ground_truth
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scenes.engines.ray_scenes import RayScenes
 
     seq = load_sequence(_draco_manifest(tmp_path))

@@ -10,7 +10,7 @@ import trimesh
 from render import BACKGROUND, OCCLUDED, OUTSIDE, VISIBLE
 from render import FrameRenderer, RenderSettings, fixed_camera
 from scenes.assembler import SceneAssembler
-from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
 from scenes.sequence.manifest import load_sequence
 from tests.conftest import write_yaml
 

@@ -9,7 +9,7 @@ from render import FrameRenderer, RenderSettings, fixed_camera, render_sequence
 from render import read_exr
 from scenes.assembler import SceneAssembler
 from scenes.sequence.manifest import load_sequence
-from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
 from tests.conftest import pixel_centre_rays, write_yaml
 
 W, H = 96, 72

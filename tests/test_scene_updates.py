@@ -58,7 +58,7 @@ def test_split_scenes_equal_one_flat_scene_on_moving_frames(demo_assembler):
 def test_area_lights_have_an_instance_a_class_and_depth(demo_assembler):
     from render import cast_ground_truth
     from scenes.classes import class_id
-    from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+    from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
     from scenes.engines.ray_scenes import RayScenes
 
     lights = [i for i in demo_assembler.instances if i.class_name == "light"]
@@ -90,7 +90,7 @@ def test_off_centre_principal_point_renders_where_ground_truth_says(tmp_path):
     from render import FrameRenderer, RenderSettings
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
-    from scenes.pinhole import PinholeCamera, look_at
+    from camera.pinhole import PinholeCamera, look_at
 
     box_obj(tmp_path / "box.obj", (0.3, 0.3, 0.3), (3, 0.5, 0.3))
     path = write_yaml(tmp_path / "s.yaml", {"name": "pp", "frames": 1, "static": [
@@ -109,7 +109,7 @@ def test_off_centre_principal_point_renders_where_ground_truth_says(tmp_path):
 
 
 def _camera_file(path, w, h, K=None, world_to_camera=None):
-    from scenes.pinhole import intrinsics_from_fov, look_at
+    from camera.pinhole import intrinsics_from_fov, look_at
 
     K = intrinsics_from_fov(w, h, 70) if K is None else K
     m = look_at([-2.5, -2.5, 1.6], [0.3, 0.3, 0.9]) if world_to_camera is None else world_to_camera
@@ -148,7 +148,7 @@ def test_camera_file_size_wins_unless_a_resolution_is_given(demo_manifest, tmp_p
 def test_bad_camera_files_fail_before_any_work(demo_manifest, tmp_path, mutate, field):
     from render import RenderSettings, render_sequence
     from scenes.errors import InputError
-    from scenes.pinhole import intrinsics_from_fov, look_at
+    from camera.pinhole import intrinsics_from_fov, look_at
 
     K, m = mutate(intrinsics_from_fov(40, 30, 70), look_at([-2.5, -2.5, 1.6], [0.3, 0.3, 0.9]))
     cam = _camera_file(tmp_path / "cam.json", 40, 30, K, m)
@@ -160,7 +160,7 @@ def test_bad_camera_files_fail_before_any_work(demo_manifest, tmp_path, mutate, 
 
 def test_zero_size_camera_file_is_an_input_error(tmp_path):
     from scenes.errors import InputError
-    from scenes.pinhole import load_cameras
+    from camera.pinhole import load_cameras
 
     with pytest.raises(InputError, match="width"):
         load_cameras(_camera_file(tmp_path / "c.json", 0, 30))

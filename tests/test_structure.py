@@ -71,6 +71,15 @@ def test_render_layers_import_downwards_only():
     assert not bad, bad
 
 
+def test_data_flows_one_way_between_the_stages():
+    """scenes imports no stage; camera and annotate import scenes only (neither the other nor
+    render): scenes -> camera / annotate -> render."""
+    allowed = {"scenes": {"scenes"}, "camera": {"scenes", "camera"}, "annotate": {"scenes", "annotate"}}
+    bad = [f"{name} -> {dep}" for name, deps in _graph().items() if name.split(".")[0] in allowed
+           for dep in deps if dep.split(".")[0] not in allowed[name.split(".")[0]]]
+    assert not bad, bad
+
+
 def test_no_import_circle():
     """Tarjan's strongly connected components over every project import; a package's
     __init__ importing its own modules is not a circle."""

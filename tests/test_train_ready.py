@@ -22,7 +22,7 @@ def rendered(tmp_path_factory):
     from scenes.assembler import SceneAssembler
     from scenes.importers.trumans import import_trumans
     from scenes.io_utils import write_json
-    from scenes.pinhole import cameras_json
+    from camera.pinhole import cameras_json
     from scenes.sequence.manifest import load_sequence
 
     root = tmp_path_factory.mktemp("train_ready")
@@ -248,7 +248,7 @@ def test_bop_models_posed_by_their_ground_truth_match_the_masks(demo_manifest, t
     from render import RenderSettings, export_bop, fixed_camera, render_sequence
     from scenes.assembler import SceneAssembler
     from scenes.io_utils import write_json
-    from scenes.pinhole import cameras_json, intrinsics_from_fov, look_at, PinholeCamera
+    from camera.pinhole import cameras_json, intrinsics_from_fov, look_at, PinholeCamera
     from scenes.sequence.manifest import load_sequence
     from tests.carried_chair import write_carried_chair
 
@@ -316,7 +316,7 @@ def release(tmp_path_factory):
     from scenes.assembler import SceneAssembler
     from scenes.importers.trumans import import_trumans
     from scenes.io_utils import write_json
-    from scenes.pinhole import cameras_json
+    from camera.pinhole import cameras_json
     from scenes.sequence.manifest import load_sequence
 
     root = tmp_path_factory.mktemp("release")

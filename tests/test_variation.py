@@ -10,7 +10,7 @@ import yaml
 from render import FrameRenderer, RenderSettings, render_sequence
 from render import read_exr
 from scenes.assembler import SceneAssembler
-from scenes.pinhole import PinholeCamera, intrinsics_from_fov, look_at
+from camera.pinhole import PinholeCamera, intrinsics_from_fov, look_at
 from scenes.sequence.manifest import load_sequence
 from tests.conftest import write_yaml
 
@@ -219,7 +219,7 @@ def test_a_uv_layout_of_another_model_is_refused(tmp_path, demo_manifest):
 
 def _write_camera_file(path, cam):
     from scenes.io_utils import write_json
-    from scenes.pinhole import cameras_json
+    from camera.pinhole import cameras_json
 
     write_json(path, cameras_json({0: cam}))
     return path.name

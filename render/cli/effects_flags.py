@@ -4,7 +4,7 @@ import argparse
 import re
 
 from scenes.errors import InputError
-from scenes.lens import parse_distortion
+from camera.lens import parse_distortion
 
 from . import values as v
 

@@ -216,19 +216,23 @@ def cmd_import_trumans(args):
 
 def cmd_camera(args):
     from camera.outputs import write_plan
-    from camera.planner import PlannerConfig, plan_sequence
+    from camera.pinhole import cameras_json
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
-    from scenes.pinhole import cameras_json
+
+    from ..pipeline.cameras import plan_cameras
 
     assembler = SceneAssembler(load_sequence(args.sequence))
     w, h = args.res
-    result = plan_sequence(assembler, PlannerConfig(width=w, height_px=h, keyframe_interval=args.keyframe_interval,
-                                                    proposals=args.proposals, radius=args.radius,
-                                                    camera_height=args.height), variant=args.variant)
+    request = RenderSettings(width=w, height=h, camera_radius=args.radius, camera_height=args.height,
+                             variant=args.variant)
+    cameras, result = plan_cameras(assembler, request, keyframe_interval=args.keyframe_interval,
+                                   proposals=args.proposals)  # render's own builder of planned cameras
+    if result is None:
+        raise InputError("the planner follows a human: this sequence has none", file=args.sequence, field="human")
     write_plan(args.out, result, assembler, plot=args.plot)
     files = SequenceFiles(args.out)
-    write_json(files.camera_json, cameras_json(dict(enumerate(result.cameras))))
+    write_json(files.camera_json, cameras_json(cameras))
     print(f"wrote {files.camera_json}, {files.camera_plan.name}" + (f", {files.plots.name}/" if args.plot else ""))
 
 
@@ -237,7 +241,7 @@ def cmd_annotate(args):
     from annotate.export import annotate_sequence
     from scenes.assembler import SceneAssembler
     from scenes.sequence.manifest import load_sequence
-    from scenes.pinhole import cameras_for_frames
+    from camera.pinhole import cameras_for_frames
 
     assembler = SceneAssembler(load_sequence(args.sequence))
     cameras = None

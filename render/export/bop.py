@@ -37,7 +37,7 @@ import numpy as np
 from scenes import exact_math
 from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
 from scenes.errors import InputError
-from scenes.pinhole import PinholeCamera
+from camera.pinhole import PinholeCamera
 from scenes.io_utils import atomic_path, write_json
 
 from ..output.dataset import RenderedSequence

@@ -1,5 +1,5 @@
 """A camera Mitsuba 3.9.1 lacks: OpenCV's K (any principal point, skew, fx != fy), OpenCV's lens
-distortion (scenes/lens.py) and a thin lens, in one sensor written in Python
+distortion (camera/lens.py) and a thin lens, in one sensor written in Python
 (`mi.register_sensor`), which runs inside the vectorised kernels.
 
 A film sample (Mitsuba's pixel i spans [i, i+1); OpenCV's pixel centres sit at integers) goes
@@ -10,7 +10,7 @@ pinhole ray's point on that plane give the ray, so the in-focus plane stays shar
 principal point is wherever K puts it. Camera values are opaque Dr.Jit variables: a literal
 would change the kernel's IR, and each change recompiles it.
 """
-from scenes.lens import drjit_ops
+from camera.lens import drjit_ops
 
 SENSOR_TYPE = "hsi_lens"
 _registered = set()

@@ -13,7 +13,7 @@ import numpy as np
 
 from camera.planner import PlannerConfig, plan_sequence
 from scenes.errors import InputError
-from scenes.pinhole import (PinholeCamera, camera_file_resolution, cameras_for_frames, intrinsics_from_fov,
+from camera.pinhole import (PinholeCamera, camera_file_resolution, cameras_for_frames, intrinsics_from_fov,
                             look_at)
 from scenes.sequence.manifest_schema import ViewSpec
 
@@ -47,21 +47,24 @@ def offset_principal(camera, settings):
     return camera.with_K(K)
 
 
-def planner_config(settings):
+def planner_config(settings, **planner):
+    """The B.7 planner's config for these settings; `planner`: its own fields (keyframe_interval,
+    proposals, ...) where a caller sets them (the `camera` command)."""
     return PlannerConfig(width=settings.width, height_px=settings.height, fov_x=settings.fov_x,
-                         camera_height=settings.camera_height, radius=settings.camera_radius)
+                         camera_height=settings.camera_height, radius=settings.camera_radius, **planner)
 
 
-def plan_cameras(assembler, settings, camera_file=None, frames=None):
+def plan_cameras(assembler, settings, camera_file=None, frames=None, **planner):
     """({frame: camera}, the planner's result or None): from camera_file, else the adaptive
-    planner (camera/), else (no human to follow) the fixed look-at camera."""
+    planner (camera/; `planner`: PlannerConfig fields to set), else (no human to follow) the
+    fixed look-at camera."""
     frames = list(range(assembler.frames)) if frames is None else list(frames)
     if camera_file is not None:
         return cameras_for_frames(camera_file, frames, (settings.width, settings.height)), None
     if assembler.sequence.human is None:
         cam = offset_principal(fixed_camera(assembler, settings.width, settings.height, settings.fov_x), settings)
         return {t: cam for t in frames}, None
-    result = plan_sequence(assembler, planner_config(settings), variant=settings.variant)
+    result = plan_sequence(assembler, planner_config(settings, **planner), variant=settings.variant)
     return {t: offset_principal(result.cameras[t], settings) for t in frames}, result
 
 

@@ -14,8 +14,8 @@ from pydantic import ValidationError
 from camera.shake import Shake, shaken
 from scenes import exact_math
 from scenes.errors import InputError
-from scenes.lens import Distortion, ThinLens
-from scenes.pinhole import check_lens
+from camera.lens import Distortion, ThinLens
+from camera.pinhole import check_lens
 from scenes.sequence.manifest_schema import DRAWN_EFFECT_FIELDS, CameraEffectsSpec
 from scenes.subframe import screw_interpolate
 

@@ -14,7 +14,7 @@ from camera.outputs import write_plan
 from scenes.assembler import SceneAssembler
 from scenes.errors import InputError
 from scenes.io_utils import check_stop, write_json
-from scenes.pinhole import cameras_for_frames, cameras_json
+from camera.pinhole import cameras_for_frames, cameras_json
 from scenes.sequence.manifest import load_sequence
 from scenes.sequence.variation import load_variation_file, vary
 

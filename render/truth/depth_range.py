@@ -1,7 +1,7 @@
 """One colour scale for a sequence's depth previews, so a distance keeps its colour."""
 import numpy as np
 
-from scenes.pinhole import resized
+from camera.pinhole import resized
 
 DEPTH_RANGE_CAMERAS = 8     # cameras of a sequence sampled for its depth previews' scale
 DEPTH_RANGE_RAYS = (32, 24)  # rays per sampled camera

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenes import exact_math
-from scenes.lens import drjit_ops
+from camera.lens import drjit_ops
 
 BACKGROUND, VISIBLE, OCCLUDED, OUTSIDE = 0, 1, 2, 3  # flow_*_valid codes ("0: no flow here")
 # A carried point counts as occluded when something lies nearer than this along the ray from the

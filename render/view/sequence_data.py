@@ -70,7 +70,7 @@ class ContactProjector:
             return
         try:
             from scenes.assembler import SceneAssembler
-            from scenes.pinhole import load_cameras
+            from camera.pinhole import load_cameras
             from scenes.sequence.manifest import load_sequence
 
             self.assembler = SceneAssembler(load_sequence(manifest))

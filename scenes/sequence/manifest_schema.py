@@ -170,7 +170,7 @@ class DepthOfFieldSpec(_Strict):
 
 
 class DistortionSpec(_Strict):
-    """OpenCV's lens models and coefficient order (scenes/lens.py)."""
+    """OpenCV's lens models and coefficient order (camera/lens.py)."""
     model: Literal["opencv", "fisheye"] = "opencv"
     coeffs: list[float]
 

@@ -9,13 +9,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenes import exact_math
-from scenes.lens import Distortion, ThinLens
+from camera.lens import Distortion, ThinLens
 
 
 @dataclass
 class PinholeCamera:
     """K (3, 3); world_to_camera (4, 4), OpenCV axes, world z-up metres; distortion: OpenCV's
-    lens model (scenes/lens.py) between the normalised image plane and K, or None."""
+    lens model (camera/lens.py) between the normalised image plane and K, or None."""
     K: np.ndarray
     world_to_camera: np.ndarray
     width: int
