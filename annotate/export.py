@@ -19,13 +19,12 @@ from tqdm import tqdm
 
 from scenes.body.smplx_layout import PART_NAMES
 from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
-from scenes.io_utils import save_npz, write_json
-
-from . import penetration
+from scenes.io_utils import check_stop, save_npz, write_json
 from scenes.output_names import ANNOTATE_META, PENETRATION_JSON, PENETRATION_PLOTS, PLOTS_DIR
 
-from .files import annotation_path, touched_ids
+from . import penetration
 from .contact import ContactAnnotator, ContactConfig
+from .files import annotation_path, touched_ids
 from .keypoints import project_keypoints
 from .smplx_params import world_and_camera_params, world_params
 
@@ -56,7 +55,6 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
         instance = np.full((count, verts), -1, np.int32)
         signed = np.zeros((count, verts), np.float32)
         t0 = time.perf_counter()
-        from scenes.io_utils import check_stop
 
         for i, t in enumerate(tqdm(frames, desc="contact", unit="frame", disable=not progress)):
             check_stop()

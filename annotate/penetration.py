@@ -3,6 +3,8 @@ vertices; per sequence (or dataset) the fraction of frames below each threshold 
 counts per depth range."""
 import numpy as np
 
+from scenes.io_utils import atomic_path
+
 THRESHOLDS_M = np.round(np.arange(0.0, 0.1001, 0.005), 4)     # x-axis of the curve
 RANGES_M = ((0.0, 0.005), (0.005, 0.01), (0.01, 0.02), (0.02, 0.05), (0.05, 0.1), (0.1, np.inf))
 
@@ -33,8 +35,6 @@ def plot(summary_data, path_prefix):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from scenes.io_utils import atomic_path
 
     th = np.array(summary_data["thresholds_m"]) * 100
     fig, ax = plt.subplots(figsize=(5, 3.5))

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenes.errors import InputError
+
 MODELS = {"opencv": (4, 5, 8), "fisheye": (4,)}  # allowed coefficient counts
 NEWTON_STEPS = 8  # undistortion: quadratic convergence, float64 exact after ~5 for real lenses
 
@@ -159,8 +161,6 @@ class ThinLens:
 
 def parse_distortion(text, field="--distortion"):
     """'opencv:k1,k2,p1,p2[,k3...]' or 'fisheye:k1,k2,k3,k4' -> Distortion (InputError otherwise)."""
-    from scenes.errors import InputError
-
     model, _, values = str(text).partition(":")
     try:
         return Distortion(model.strip(), tuple(float(v) for v in values.split(",") if v.strip()))

@@ -4,12 +4,14 @@ Shared by camera/ (which plans them) and render/ (which renders through them).
 """
 import dataclasses
 import functools
+import json
 from dataclasses import dataclass
 
 import numpy as np
 
-from scenes import exact_math
 from camera.lens import Distortion, ThinLens
+from scenes import exact_math
+from scenes.errors import InputError
 
 
 @dataclass
@@ -116,8 +118,6 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)):
 
 def check_lens(camera, file=None, frame=None, field="dist_coeffs"):
     """A distortion model must give a ray for every pixel of the image."""
-    from scenes.errors import InputError
-
     if camera.distortion is None:
         return
     pixel = camera.distortion.unrepresentable_pixel(camera.K, camera.width, camera.height)
@@ -129,8 +129,6 @@ def check_lens(camera, file=None, frame=None, field="dist_coeffs"):
 
 def check_camera(K, world_to_camera, width, height, file=None, frame=None):
     """Everything a renderer needs of a camera, checked before any work starts."""
-    from scenes.errors import InputError
-
     def fail(msg, field):
         raise InputError(msg, file=file, field=field, frame=frame)
 
@@ -151,10 +149,6 @@ def check_camera(K, world_to_camera, width, height, file=None, frame=None):
 
 def load_cameras(path):
     """camera.json -> (list[PinholeCamera], frames list), every camera checked."""
-    import json
-
-    from scenes.errors import InputError
-
     try:
         data = json.loads(open(path).read())
         if not isinstance(data, dict):
@@ -183,8 +177,6 @@ def load_cameras(path):
 
 def _distortion_of(entry, path, frame):
     """A camera.json frame's `distortion_model` + `dist_coeffs` (OpenCV's names), or None."""
-    from scenes.errors import InputError
-
     if "dist_coeffs" not in entry and "distortion_model" not in entry:
         return None
     try:
@@ -194,8 +186,6 @@ def _distortion_of(entry, path, frame):
 
 
 def _lens_of(entry, path, frame):
-    from scenes.errors import InputError
-
     try:
         lens = ThinLens.from_json(entry)
     except (KeyError, TypeError, ValueError) as exc:
@@ -235,8 +225,6 @@ def cameras_json(cameras: dict) -> dict:
 def cameras_for_frames(path, frames, resolution=None) -> dict:
     """camera.json -> {frame: PinholeCamera} for `frames`: a file with one camera is a fixed
     camera for all of them; otherwise every frame must be listed. resolution (W, H): resize."""
-    from scenes.errors import InputError
-
     cams, cam_frames = load_cameras(path)
     if resolution is not None:
         cams = [resized(c, *resolution) for c in cams]

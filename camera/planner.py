@@ -5,34 +5,17 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from scenes import exact_math
-from scenes.conventions import transform_points
-from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
 from camera.pinhole import intrinsics_from_fov
+from scenes import exact_math
 from scenes.body.smplx_layout import HAND_JOINT_SETS
+from scenes.conventions import transform_points
+from scenes.engines.geometry_queries import MeshQuery
+from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
 
+from .config import PlannerConfig
 from .dp import distinct_paths, viterbi
 from .human_frame import human_frames, ring_positions
 from .trajectory import cameras_along, interpolate_angles, keyframe_indices
-
-
-@dataclass
-class PlannerConfig:
-    camera_height: float = 1.4        # above the floor, m
-    radius: float = 2.0               # ring radius, m
-    keyframe_interval: int = 30       # frames
-    proposals: int = 20               # per keyframe, evenly spaced in θ
-    active_hand_distance: float = 0.20   # m; farther than this from every dynamic object -> right hand
-    visible_distance: float = 0.10    # m; first hit within this of the joint counts as visible
-    visible_fraction: float = 0.75    # base threshold: this share of the hand's joints
-    coverage_weight: float = 1.0
-    rotation_weight: float = 0.5      # per radian of camera turn
-    facing_sigma: float = 15.0        # frames; smoothing of the human frame
-    wall_margin: float = 0.15         # m kept between a pulled-in camera and what blocked it
-    min_radius: float = 0.75          # m; a proposal pulled in closer than this is dropped
-    width: int = 640
-    height_px: int = 480
-    fov_x: float = 60.0
 
 
 @dataclass
@@ -49,8 +32,6 @@ class PlanResult:
 
 def _dynamic_trees(assembler):
     """Per dynamic part: (instance, part index, BVH in part space) for closest points."""
-    from scenes.engines.geometry_queries import MeshQuery
-
     return [(inst, p, MeshQuery(part.vertices, part.faces))
             for inst in assembler.instances if inst.dynamic for p, part in enumerate(inst.parts)]
 

@@ -11,7 +11,11 @@ import numpy as np
 from scenes.body.body_model import BodyModel
 from scenes.conventions import transform_points, transform_vectors
 from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
+from scenes.errors import InputError
 from scenes.sequence.manifest import Instance, Sequence
+from scenes.sequence.motion import params_at
+
+from .engines.ray_scenes import RayScenes
 
 BODY_BLOCK = 16  # frames evaluated together (and cached, two blocks) by the body model
 
@@ -57,8 +61,6 @@ class SceneAssembler:
     def _check_motion_fits(self, model):
         """Shape/expression coefficients beyond what the model file has would be dropped (or
         crash the blend shapes): an error naming the motion file instead."""
-        from scenes.errors import InputError
-
         human = self.sequence.human
         where = self.sequence.path.parent / self.sequence.manifest.human.motion
         limits = {"betas": model.shape_dirs.shape[-1], "expression": model.expr_dirs.shape[-1]}
@@ -81,8 +83,6 @@ class SceneAssembler:
         static BVH build and, as Dr.Jit traces every registered shape into each call, a slower
         path tracer. Each user moves it to its frame (set_frame) before casting."""
         if variant not in self._ray_scenes:
-            from .engines.ray_scenes import RayScenes
-
             self._ray_scenes[variant] = RayScenes(self, variant)
         return self._ray_scenes[variant]
 
@@ -152,8 +152,6 @@ class SceneAssembler:
     def frame_at(self, time: float) -> FrameState:
         """The world at a time between frames (motion blur's sub-frames), in frame units; an
         integer time is frame(t), bit for bit. Poses are interpolated (scenes/subframe.py)."""
-        from scenes.sequence.motion import params_at
-
         t0 = int(np.floor(time))
         alpha = float(time - t0)
         if alpha == 0.0:

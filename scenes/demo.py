@@ -11,13 +11,15 @@ import trimesh
 import yaml
 from scipy.spatial.transform import Rotation
 
+from scenes.body.appearance import clothes_texture
 from scenes.body.body_model import BodyModel
+from scenes.body.smplx_layout import JOINT_INDEX, PART_NAMES
+from scenes.body.standin_model import write_standin
 from scenes.conventions import Y_UP_TO_Z_UP, transform_points
 from scenes.io_utils import atomic_path, write_text
 from scenes.sequence.motion import save_motion
 from scenes.sequence.pose_tracks import save_pose_track
-from scenes.body.smplx_layout import JOINT_INDEX
-from scenes.body.standin_model import write_standin
+from scenes.sky import write_sky_exr
 
 ROOM = 6.0          # square room side, metres
 WALL_HEIGHT = 2.6
@@ -121,12 +123,9 @@ def write_demo_sequence(out_dir, frames: int = 120) -> Path:
     # A person in clothes: skin, shirt, trousers, shoes painted on the stand-in's UV layout.
     from PIL import Image
 
-    from scenes.body.appearance import clothes_texture
-
     texture, _ = clothes_texture(model, seed=0)
     with atomic_path(assets / "body_texture.png") as tmp:
         Image.fromarray(texture).save(tmp, format="PNG")
-    from scenes.sky import write_sky_exr
 
     write_sky_exr(assets / "sky.exr")  # for `variation.lighting.envmaps` (not used by default)
     body = model.forward(params["global_orient"], params["body_pose"], params["left_hand_pose"],
@@ -237,8 +236,6 @@ def _hand_frames(joints):
 def _grip_offset(model, vertices, hand, radius=0.035, distance=0.05):
     """Horizontal offset from the hand joint to the bottle's axis: of 16 directions, the one whose
     cylinder holds the fewest right-hand vertices (the palm side, with the fingers around it)."""
-    from scenes.body.smplx_layout import PART_NAMES
-
     hand_verts = vertices[model.vertex_part == PART_NAMES.index("right_hand") + 1]
     best, best_count = None, None
     for angle in np.linspace(0, 2 * np.pi, 16, endpoint=False):

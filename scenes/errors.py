@@ -1,5 +1,7 @@
 """The one error type a user sees for bad input: it says what, where, and what to do."""
 
+import numpy as np
+
 
 class InputError(ValueError):
     """Bad user input. The message names the file, the field and (where relevant) the frame."""
@@ -18,8 +20,6 @@ class InputError(ValueError):
 
 def check_finite(array, *, file=None, field=None):
     """Raise InputError naming the first frame that holds NaN or inf (axis 0 is frames)."""
-    import numpy as np
-
     array = np.asarray(array)
     if array.dtype.kind not in "fc" or array.size == 0:
         return array
@@ -32,8 +32,6 @@ def check_finite(array, *, file=None, field=None):
 
 def check_shape(array, shape, *, file=None, field=None):
     """shape: tuple with None for free dimensions. Returns the array."""
-    import numpy as np
-
     array = np.asarray(array)
     ok = array.ndim == len(shape) and all(s is None or s == a for s, a in zip(shape, array.shape))
     if not ok:

@@ -5,8 +5,11 @@ import errno
 import json
 import os
 import re
+import shutil
 import threading
 from pathlib import Path
+
+import numpy as np
 
 from scenes.errors import InputError
 
@@ -101,8 +104,6 @@ def write_json(path, data):
 
 def save_npz(path, compressed=True, **arrays):
     """An .npz written atomically (compressed unless asked otherwise)."""
-    import numpy as np
-
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         (np.savez_compressed if compressed else np.savez)(fh, **arrays)
 
@@ -137,8 +138,6 @@ def inside(root, path, *, file=None, field=None):
 def remove_if_holds_no_files(path):
     """Remove a folder this command created if bad input stopped it before any file was written
     (empty sub-folders aside): a failed command leaves nothing behind."""
-    import shutil
-
     path = Path(path)
     if path.is_dir() and not any(p.is_file() or p.is_symlink() for p in path.rglob("*")):
         shutil.rmtree(path, ignore_errors=True)

@@ -21,13 +21,15 @@ import numpy as np
 import trimesh
 import yaml
 
+from annotate.contact import ContactAnnotator, ContactConfig
 from scenes.assembler import SceneAssembler
-from scenes.conventions import transform_vectors
+from scenes.body.smplx_layout import JOINT_INDEX, PART_NAMES
+from scenes.conventions import Y_UP_TO_Z_UP, Z_UP_TO_Y_UP, transform_points, transform_vectors
 from scenes.errors import InputError
+from scenes.importers.meshes import load_mesh_parts
 from scenes.io_utils import atomic_path, write_json, write_text
 from scenes.sequence.manifest import absolute_paths, load_sequence
 from scenes.sequence.motion import save_motion
-from scenes.body.smplx_layout import JOINT_INDEX, PART_NAMES
 
 from . import offsets as off
 from .ik import effector_positions, solve_ccd
@@ -50,8 +52,6 @@ class ContactEvent:
 
 def _object_annotator(assembler, instance):
     """B.6 contact against this one instance only."""
-    from annotate.contact import ContactAnnotator, ContactConfig
-
     return ContactAnnotator(assembler, ContactConfig(classes=(instance.class_name,)), instance_ids={instance.id})
 
 
@@ -150,8 +150,6 @@ def offset_tracks(events, frames, window=off.WINDOW):
 def object_space_mesh(parts, object_from_part=None):
     """One mesh of the parts in object space (node transforms applied: a y-up file's parts are
     rotated into the z-up object frame, where poses, the wrist and the scale live)."""
-    from scenes.conventions import transform_points
-
     mats = [p.node_transform for p in parts] if object_from_part is None else object_from_part
     return trimesh.util.concatenate([trimesh.Trimesh(transform_points(m, p.vertices), p.faces, process=False)
                                      for p, m in zip(parts, mats)])
@@ -173,8 +171,6 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
     """Write the augmented sequence under out_dir; returns (manifest path, report dict).
     keep_orientation / refine: the hand-orientation and contact-refinement steps (on by
     default; switches for measuring what each contributes)."""
-    from scenes.importers.meshes import load_mesh_parts
-
     seq_path, out_dir = Path(seq_path).resolve(), Path(out_dir)
     sequence = load_sequence(seq_path)
     if sequence.human is None:
@@ -295,8 +291,6 @@ def contact_kept(augmented_manifest, object_name, events, min_vertices=3):
 
 def _write_scaled(mesh_path, scale, up, out):
     """The object's mesh with its object-space vertices scaled (materials kept), as glTF."""
-    from scenes.conventions import Y_UP_TO_Z_UP, Z_UP_TO_Y_UP
-
     scene = trimesh.load(mesh_path, force="scene", process=False,
                          resolver=trimesh.resolvers.FilePathResolver(mesh_path.parent, allow_anywhere=True))
     is_gltf = mesh_path.suffix.lower() in (".glb", ".gltf")

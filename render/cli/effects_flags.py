@@ -3,8 +3,11 @@
 import argparse
 import re
 
-from scenes.errors import InputError
+from pydantic import ValidationError
+
 from camera.lens import parse_distortion
+from scenes.errors import InputError
+from scenes.sequence.manifest_schema import CameraEffectsSpec
 
 from . import values as v
 
@@ -70,10 +73,6 @@ def add_effect_options(p):
 
 def effects_from_args(args):
     """A CameraEffectsSpec of what the flags set (None: no flag given)."""
-    from pydantic import ValidationError
-
-    from scenes.sequence.manifest_schema import CameraEffectsSpec
-
     out = {}
     if args.shutter is not None or args.shutter_samples is not None:
         out["motion_blur"] = _given(shutter=args.shutter, samples=args.shutter_samples)

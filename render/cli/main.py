@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from camera.planner import PlannerConfig
+from camera.config import PlannerConfig
 from scenes.errors import InputError
 from scenes.io_utils import write_json
 

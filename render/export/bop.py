@@ -34,11 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes import exact_math
-from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
-from scenes.errors import InputError
 from camera.pinhole import PinholeCamera
+from scenes import exact_math
+from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT, init_mitsuba, make_mesh, set_mesh_vertices
+from scenes.errors import InputError
 from scenes.io_utils import atomic_path, write_json
+from scenes.sequence.manifest import load_sequence
 
 from ..output.dataset import RenderedSequence
 from ..output.layout import rendered_folders
@@ -94,8 +95,6 @@ class WholeSilhouettes:
     amodal mask stands, so the two agree there by construction."""
 
     def __init__(self, variant):
-        from scenes.engines.mitsuba_runtime import init_mitsuba
-
         self.mi = init_mitsuba(variant)
         self._scenes = {}
 
@@ -118,8 +117,6 @@ class WholeSilhouettes:
         return xs - w, ys - h
 
     def _cast(self, inst, world, faces, camera):
-        from scenes.engines.mitsuba_runtime import make_mesh, set_mesh_vertices
-
         mi = self.mi
         if inst.id not in self._scenes:
             scene = mi.load_dict({"type": "scene", "alone": make_mesh(mi, "alone", world, faces)})
@@ -137,8 +134,6 @@ class WholeSilhouettes:
 
 def _scene(seq, scene_dir, models, silhouettes):
     """One sequence folder as one BOP scene; returns the number of object annotations."""
-    from scenes.sequence.manifest import load_sequence
-
     seq.refuse_distortion("BOP's")
     manifest = seq.meta.get("manifest")
     if not manifest or not Path(manifest).is_file():

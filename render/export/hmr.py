@@ -33,6 +33,7 @@ from scenes.io_utils import save_npz
 
 from ..output.dataset import RenderedSequence
 from ..output.layout import rendered_folders
+from ..output.writers import write_png
 
 BODY_JOINTS = 22
 MIN_JOINTS_INSIDE = 8   # BEDLAM's label writer (module docstring)
@@ -111,8 +112,6 @@ def _sequence_labels(seq, root, stride, crop, out_dir, min_inside, min_visible):
 def _write_crop(image_path, center, scale, size, out_dir, name, t):
     """The person's square box (side 200 x scale, outside the image black), resized to size x size."""
     from PIL import Image
-
-    from ..output.writers import write_png
 
     side = 200.0 * scale
     box = tuple(float(v) for v in (center[0] - side / 2, center[1] - side / 2, center[0] + side / 2,

@@ -29,13 +29,19 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+import yaml
 from scipy.spatial.transform import Rotation, Slerp
+from tqdm import tqdm
 
 from annotate.smplx_params import rigid_reparameterise
+from scenes.assembler import SceneAssembler
 from scenes.conventions import Y_UP_TO_Z_UP
-from scenes.importers.trumans import TRUMANS_ACTIONS
+from scenes.engines.geometry_queries import MeshQuery
+from scenes.engines.mitsuba_runtime import concatenate_meshes
 from scenes.errors import InputError
+from scenes.importers.trumans import TRUMANS_ACTIONS
 from scenes.io_utils import atomic_path, write_json
+from scenes.sequence.manifest import load_sequence
 
 from ..output.dataset import RenderedSequence
 from ..output.layout import rendered_folders
@@ -67,8 +73,6 @@ def trumans_label(name, action_map=None):
 
 def read_action_map(path):
     """--action-map FILE (YAML or JSON): {action name: TRUMANS label or null}."""
-    import yaml
-
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
@@ -113,9 +117,6 @@ class _Segment:
     """One sequence folder as a TRUMANS segment, y-up, 30 fps."""
 
     def __init__(self, folder):
-        from scenes.assembler import SceneAssembler
-        from scenes.sequence.manifest import load_sequence
-
         self.rendered = RenderedSequence(folder)
         meta = self.rendered.meta
         manifest = meta.get("manifest")
@@ -191,8 +192,6 @@ class _Segment:
 
     def static_meshes(self):
         """(vertices, faces) of the static instances, y-up world."""
-        from scenes.engines.mitsuba_runtime import concatenate_meshes
-
         parts = [(vertices, part.faces) for inst, part, vertices in self.assembler.world_parts(0)
                  if not inst.dynamic and inst.emission is None]
         if not parts:
@@ -208,8 +207,6 @@ class _Segment:
 
 def occupancy(vertices, faces):
     """(300, 100, 400) bool: voxel centres inside the mesh (winding-number sign), y-up grid."""
-    from scenes.engines.geometry_queries import MeshQuery
-
     grid = np.zeros(GRID_SHAPE, bool)
     if len(faces) == 0:
         return grid
@@ -308,8 +305,6 @@ def _remapped(arrays, scene_list, object_list):
 def export_trumans(root, out_dir, append=False, progress=True, action_map=None):
     """Write the release under out_dir; returns the export report (also export_report.json).
     action_map: {action name: TRUMANS label or None} over trumans_label's word match."""
-    from tqdm import tqdm
-
     root, out_dir = Path(root), Path(out_dir)
     folders = rendered_folders(root)
     segments = [_Segment(f) for f in folders]

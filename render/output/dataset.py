@@ -20,6 +20,7 @@ from scenes.errors import InputError
 from scenes.output_names import ANNOTATION_FILES
 
 from .layout import CHANNELS, SequenceFiles, annotation_folders, index_path, rendered_folders
+from .writers import read_exr
 
 # what ds[i] returns by default (those the frame has): fixed shapes per sequence, so PyTorch's
 # default collate batches them
@@ -89,8 +90,6 @@ class RenderedSequence:
     def refuse_distortion(self, fmt):
         """Formats whose camera is a pinhole K cannot carry a distorted render."""
         if self.distortion is not None:
-            from scenes.errors import InputError
-
             raise InputError(f"{fmt} cameras are pinhole K without distortion coefficients; this render has "
                              f"{self.distortion['model']} lens distortion (render without it to export)",
                              file=self.files.camera_json, field="dist_coeffs")
@@ -132,8 +131,6 @@ class Frame:
 
     @cached_property
     def exr(self):
-        from .writers import read_exr
-
         path = self.sequence.files.exr(self.t)
         try:
             return read_exr(path)

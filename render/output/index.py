@@ -20,9 +20,11 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from scenes.body.smplx_layout import HAND_JOINT_SETS
 from scenes.errors import InputError
+from scenes.io_utils import atomic_path
 
 from .dataset import RenderedSequence
 from .layout import SequenceFiles, index_path, rendered_folders
@@ -116,9 +118,6 @@ def build_index(root, workers=None, progress=True):
     """Write root/index.parquet; returns (its path, the number of rows)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
-    from tqdm import tqdm
-
-    from scenes.io_utils import atomic_path
 
     root = Path(root)
     if not root.is_dir():

@@ -1,10 +1,13 @@
 """File formats of render/'s outputs: multi-channel EXR, PNG previews, MP4, COCO RLE JSON.
 Atomic writes only; which file goes where is render/output/layout.py's."""
+import warnings
+
 import numpy as np
 
 from scenes.io_utils import atomic_path, write_json
 
 from .layout import HALF_SOURCES, ID_CHANNELS, channels_for
+
 
 def exr_channels(rgb, gt, passes, half=False):
     """{channel name: (H, W) array} for the requested passes (layout.channels_for); ids as
@@ -86,7 +89,6 @@ def _palette():
     global _PALETTE
     if _PALETTE is not None:
         return _PALETTE
-    import warnings
 
     import colour
 

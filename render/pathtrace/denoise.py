@@ -16,6 +16,7 @@ smears into a halo (its share of the error: bench/RESULTS.md).
 The guides use the beauty's own samples (same seed and spp, so the same pixel positions), so
 their edges match the beauty's partial coverage exactly; the normals are left as averaged.
 """
+import importlib.metadata as md
 import time
 from dataclasses import dataclass
 
@@ -87,8 +88,6 @@ class Denoiser:
     def describe(self, emitters_apart=True):
         """What meta.json records: denoiser, version, device, quality, guides. emitters_apart:
         False where motion blur or a thin lens keeps the emitters in the denoised image."""
-        import importlib.metadata as md
-
         if self.kind == "none":
             return {"denoiser": "none"}
         version = md.version("pyoidn") if self.kind == "oidn" else md.version("mitsuba")

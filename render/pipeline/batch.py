@@ -16,6 +16,7 @@ import json
 import logging
 import multiprocessing
 import os
+import signal
 import sys
 import threading
 import time
@@ -26,6 +27,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+import yaml
+from tqdm import tqdm
 
 from scenes.engines.mitsuba_runtime import init_mitsuba
 from scenes.errors import InputError
@@ -69,8 +72,6 @@ class BatchOptions:
 def discover(dataset, split="all"):
     """Manifest paths under a folder (recursively) or listed in an index file (one per line, or
     a JSON list), filtered by their split tag."""
-    import yaml
-
     dataset = Path(dataset)
     if dataset.is_dir():
         candidates = sorted(p for p in dataset.rglob("*") if p.suffix in (".yaml", ".yml", ".json") and p.is_file())
@@ -166,7 +167,6 @@ def _die_with_parent(parent=None):
     parent = os.getppid() if parent is None else parent
     if sys.platform.startswith("linux"):
         import ctypes
-        import signal
 
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
@@ -276,8 +276,6 @@ class Progress:
     progress, frames/s and ETA."""
 
     def __init__(self, total_frames, enabled, frames_per_sequence=None):
-        from tqdm import tqdm
-
         self.bar = tqdm(total=total_frames, unit="frame", desc="batch", disable=not enabled, smoothing=0.1)
         self.enabled = enabled
         self.todo = dict(frames_per_sequence or {})

@@ -10,11 +10,13 @@ its +x). A single-view render is one view: `adaptive`, or `fixed` on its --camer
 from pathlib import Path
 
 import numpy as np
+import yaml
+from pydantic import TypeAdapter, ValidationError
 
+from camera.pinhole import PinholeCamera, camera_file_resolution, cameras_for_frames, intrinsics_from_fov, look_at
 from camera.planner import PlannerConfig, plan_sequence
 from scenes.errors import InputError
-from camera.pinhole import (PinholeCamera, camera_file_resolution, cameras_for_frames, intrinsics_from_fov,
-                            look_at)
+from scenes.sequence.manifest import field_path
 from scenes.sequence.manifest_schema import ViewSpec
 
 from .effects import needs_neighbours, shake_path, with_lens
@@ -92,10 +94,6 @@ def load_views(assembler, settings):
     """[ViewSpec] from --views FILE.yaml or the manifest (empty: a single-view render)."""
     if settings.views is None:
         return list(assembler.sequence.manifest.views)
-    import yaml
-    from pydantic import TypeAdapter, ValidationError
-
-    from scenes.sequence.manifest import field_path
 
     path = Path(settings.views)
     try:

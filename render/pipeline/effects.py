@@ -11,13 +11,17 @@ import dataclasses
 import numpy as np
 from pydantic import ValidationError
 
-from camera.shake import Shake, shaken
-from scenes import exact_math
-from scenes.errors import InputError
 from camera.lens import Distortion, ThinLens
 from camera.pinhole import check_lens
+from camera.shake import Shake, shaken
+from scenes import exact_math
+from scenes.conventions import transform_points
+from scenes.errors import InputError
+from scenes.sequence.manifest import read_spec_file
 from scenes.sequence.manifest_schema import DRAWN_EFFECT_FIELDS, CameraEffectsSpec
 from scenes.subframe import screw_interpolate
+
+from ..pathtrace.motion_blur import split_spp, subframe_offsets
 
 LEFT_WRIST, RIGHT_WRIST, PELVIS = 20, 21, 0  # SMPL-X joints autofocus aims at
 MIN_FOCUS_M = 0.05
@@ -27,8 +31,6 @@ APERTURE_FIELDS = ("f_number", "aperture_radius_m")  # one or the other: an over
 
 def load_effects_file(path):
     """--effects FILE.yaml (a camera_effects block, or the file is one) -> CameraEffectsSpec."""
-    from scenes.sequence.manifest import read_spec_file
-
     return read_spec_file(path, CameraEffectsSpec, "camera-effects", key="camera_effects")
 
 
@@ -179,8 +181,6 @@ def _focus_distances(cameras, dof, assembler):
 
 
 def _instance_centre(inst, t):
-    from scenes.conventions import transform_points
-
     pts = np.vstack([transform_points(m, p.vertices) for p, m in zip(inst.parts, inst.part_transforms(t))])
     return (pts.min(0) + pts.max(0)) / 2
 
@@ -213,8 +213,6 @@ def describe(effects, spp=None):
         return None
     out = effects.model_dump(exclude_none=True)
     if effects.motion_blur is not None and spp is not None:
-        from ..pathtrace.motion_blur import split_spp, subframe_offsets
-
         blur = effects.motion_blur
         out["motion_blur"].update(
             subframe_offsets_frames=subframe_offsets(blur.shutter, blur.samples),

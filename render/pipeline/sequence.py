@@ -1,6 +1,7 @@
 """Rendering a sequence. One prepare step (variation, every view's cameras, spp, the camera
 plan, annotations, labels, depth scale) serves `render`, multi-view renders, `batch` and its
 chunks; its frames then render view by view, and meta.json is built by one function."""
+import importlib.metadata as md
 import json
 import time
 from dataclasses import dataclass
@@ -11,10 +12,10 @@ import numpy as np
 from annotate.export import annotate_sequence, annotate_view
 from annotate.files import read_contact_labels
 from camera.outputs import write_plan
+from camera.pinhole import cameras_for_frames, cameras_json
 from scenes.assembler import SceneAssembler
 from scenes.errors import InputError
 from scenes.io_utils import check_stop, write_json
-from camera.pinhole import cameras_for_frames, cameras_json
 from scenes.sequence.manifest import load_sequence
 from scenes.sequence.variation import load_variation_file, vary
 
@@ -191,8 +192,6 @@ def sequence_meta(prepared, timings=None, **extra):
 
 
 def _versions():
-    import importlib.metadata as md
-
     out = {}
     for pkg in ("hsi-render", "mitsuba", "drjit", "numpy", "trimesh"):
         try:

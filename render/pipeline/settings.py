@@ -8,7 +8,7 @@ group (path_tracing, output) and nothing more. `plan.spp` is always the spp rend
 `plan.request.spp` what was asked."""
 from dataclasses import dataclass, fields, replace
 
-from camera.planner import PlannerConfig
+from camera.config import PlannerConfig
 from scenes.errors import InputError
 from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT
 

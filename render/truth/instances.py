@@ -5,6 +5,7 @@ instances without an amodal mask (static ones not asked for)."""
 import numpy as np
 
 from scenes import exact_math
+from scenes.body.smplx_layout import PART_NAMES
 
 from .motion import OCCLUSION_SLACK_ABS, OCCLUSION_SLACK_REL
 
@@ -48,8 +49,6 @@ class InstanceRecorder:
         model = assembler.body_model
         self.hand_vertices = []
         if model is not None:
-            from scenes.body.smplx_layout import PART_NAMES
-
             for side in ("left_hand", "right_hand"):
                 self.hand_vertices.append(np.flatnonzero(model.vertex_part == PART_NAMES.index(side) + 1))
 

@@ -14,8 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenes import exact_math
 from camera.lens import drjit_ops
+from scenes import exact_math
+from scenes.conventions import transform_points
+from scenes.engines.mitsuba_runtime import concatenate_meshes, make_mesh
 
 BACKGROUND, VISIBLE, OCCLUDED, OUTSIDE = 0, 1, 2, 3  # flow_*_valid codes ("0: no flow here")
 # A carried point counts as occluded when something lies nearer than this along the ray from the
@@ -233,9 +235,6 @@ def amodal_masks(rays, camera, static_requests=None, part_leaves=None):
 
 def instance_scene(mi, assembler, instance_id):
     """A scene holding one static instance alone (its amodal mask on request), built once."""
-    from scenes.conventions import transform_points
-    from scenes.engines.mitsuba_runtime import concatenate_meshes, make_mesh
-
     inst = assembler.instance(instance_id)
     mats = inst.part_transforms(0)
     v, f, _ = concatenate_meshes([(transform_points(mats[p], part.vertices), part.faces)

@@ -5,6 +5,7 @@ CDN, no build step).
 
 Every channel image is encoded once here, at the site's size, in WebP or PNG; the pages load
 them lazily (the current frame and a few ahead)."""
+import html as html_lib
 import json
 import logging
 import shutil
@@ -12,12 +13,13 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from scenes.errors import InputError
 from scenes.io_utils import atomic_path
 
 from ..output.dataset import RenderedSequence
-from ..output.layout import BatchFiles, SITE_DIR, SiteFiles, index_path, rendered_folders
+from ..output.layout import SITE_DIR, BatchFiles, SiteFiles, index_path, rendered_folders
 from . import images
 from .dataset_rows import dataset_rows
 from .sequence_data import instance_names, sequence_data, visible_boxes
@@ -80,15 +82,12 @@ def _copy_assets(site):
 def _page(template, title, depth):
     """An HTML page from a template; depth: the path back to the site's root ('../../' for a sequence)."""
     html = (STATIC / template).read_text(encoding="utf-8")
-    import html as html_lib
 
     return html.replace("{{title}}", html_lib.escape(title)).replace("{{root}}", depth)
 
 
 def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
     """The sequence's page and images; -> the instance ids visible in its frames."""
-    from tqdm import tqdm
-
     frames = seq.frames
     if not frames:
         raise InputError("no frames rendered in this folder", file=seq.files.exr_dir)

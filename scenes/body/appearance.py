@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes.body.smplx_layout import PART_NAMES
 from scenes.errors import InputError
 
 # Garment by body part (PART_NAMES order): what the generated texture paints there.
@@ -77,8 +78,6 @@ def clothes_texture(model, seed=0, size=512):
     """(size, size, 3) uint8 sRGB texture on the model's own UV layout: each face painted with
     its body part's garment colour (a face belongs to the part most of its corners do)."""
     from PIL import Image, ImageDraw
-
-    from scenes.body.smplx_layout import PART_NAMES
 
     if model.texcoords is None:
         raise InputError("the body model has no UV layout (vt/ft) to paint a texture on", file=model.path)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes.body.smplx_layout import JOINT_INDEX, NUM_JOINTS, PARENTS
+from scenes.io_utils import atomic_path
 
 NUM_VERTICES = 10475
 NUM_SHAPE, NUM_EXPRESSION = 300, 100
@@ -227,8 +228,6 @@ def build_standin(seed: int = 0) -> dict:
 
 def write_standin(path, seed: int = 0) -> Path:
     """Write the stand-in model (npz) atomically; returns the path."""
-    from scenes.io_utils import atomic_path
-
     path = Path(path)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:

@@ -3,6 +3,7 @@ queries (`mesh_query_point_sign_winding_number`: the sign is a generalised windi
 holes in a mesh do not flip it the way ray parity does). Runs on CPU, or CUDA when present."""
 import contextlib
 import os
+import sys
 import warnings
 
 import numpy as np
@@ -15,8 +16,6 @@ _kernel = None
 def _native_output_silenced():
     """Standard output and error closed at the file-descriptor level: Warp's native code writes
     with fprintf, past Python's sys.stdout and sys.stderr."""
-    import sys
-
     sys.stdout.flush()
     sys.stderr.flush()
     saved = [os.dup(1), os.dup(2)]

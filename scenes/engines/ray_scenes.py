@@ -24,18 +24,17 @@ with its instance and class id.
 import numpy as np
 
 from scenes import exact_math
+from scenes.classes import class_id
 from scenes.conventions import transform_points
-from scenes.engines.mitsuba_runtime import (DEFAULT_VARIANT, concatenate_meshes, init_mitsuba, make_mesh, scalar_transform,
-                                            set_mesh_vertices, transform_param)
+from scenes.engines.mitsuba_runtime import (DEFAULT_VARIANT, concatenate_meshes, init_mitsuba, make_mesh,
+                                            scalar_transform, set_mesh_vertices, transform_param)
+from scenes.errors import InputError
 
 
 class RayScenes:
     BODY_KEY = "human"
 
     def __init__(self, assembler, variant=DEFAULT_VARIANT):
-        from scenes.classes import class_id
-        from scenes.errors import InputError
-
         self.mi = mi = init_mitsuba(variant)
         if "scalar" in mi.variant():
             raise InputError("scalar variants cast one ray at a time (minutes per frame); use "

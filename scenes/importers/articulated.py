@@ -2,6 +2,7 @@
 import contextlib
 import logging
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -15,8 +16,6 @@ LIMIT_TOLERANCE = 1e-6
 
 def _check_xml(path):
     """One clear line for a URDF that is not XML (yourdfpy's own message says nothing useful)."""
-    from xml.etree import ElementTree
-
     try:
         root = ElementTree.parse(path).getroot()
     except ElementTree.ParseError as exc:

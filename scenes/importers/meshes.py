@@ -1,5 +1,7 @@
 """Mesh files (OBJ, PLY, GLB/glTF) -> plain mesh parts with PBR materials, via trimesh."""
+import json
 import logging
+import struct
 from dataclasses import dataclass, field
 from fnmatch import fnmatch
 from pathlib import Path
@@ -86,9 +88,6 @@ SUPPORTED_REQUIRED_GLTF_EXTENSIONS = {"KHR_draco_mesh_compression"}
 def gltf_json(path):
     """The JSON part of a .glb or .gltf file (None if it cannot be read as one). Reads only the
     header and the JSON chunk: trimesh reads the (possibly large) binary chunk itself."""
-    import json
-    import struct
-
     try:
         with open(path, "rb") as fh:
             head = fh.read(20)

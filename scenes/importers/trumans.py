@@ -13,18 +13,21 @@ converted by `model_to_world = Y_UP_TO_Z_UP`, meshes by `up: y`, and object pose
 C·P_y·C⁻¹ with C = Y_UP_TO_Z_UP. Splits follow B.2 (scenes 1–70 train, 71–80 val, 91–100 test).
 """
 import io
+import pickle
 import re
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from scenes.body.standin_model import write_standin
+from scenes.classes import OBJECT_CLASSES
 from scenes.conventions import Y_UP_TO_Z_UP
 from scenes.errors import InputError, check_finite
+from scenes.importers.safe_pickle import NumpyOnlyUnpickler, load_numpy_pickle
 from scenes.io_utils import atomic_path, inside, safe_name, write_text
 from scenes.sequence.motion import save_motion
 from scenes.sequence.pose_tracks import save_pose_track
-from scenes.importers.safe_pickle import NumpyOnlyUnpickler, load_numpy_pickle
 
 DEFAULT_SPLITS = {"train": (1, 70), "val": (71, 80), "test": (91, 100)}
 TRUMANS_ACTIONS = ["lie down", "squat", "mouse", "keyboard", "laptop", "phone", "book", "bottle", "pen", "vase"]
@@ -48,8 +51,6 @@ def scene_number(name):
 
 def load_object_npy(path):
     """An object-dtype .npy (a pickled dict) read with the numpy-only unpickler."""
-    import pickle
-
     fmt = np.lib.format
     with open(path, "rb") as fh:
         try:
@@ -77,8 +78,6 @@ def _convert_pose(location, rotation_xyz):
 
 def _model_entry(model, out_dir):
     if model == "standin":
-        from scenes.body.standin_model import write_standin
-
         path = write_standin(out_dir / "SMPLX_MALE.npz")
         return path.name
     path = Path(model).resolve()
@@ -193,8 +192,6 @@ def import_release(root, out_dir, model, segment=None, splits=None):
 
 
 def _guess_class(name):
-    from scenes.classes import OBJECT_CLASSES
-
     lowered = name.lower()
     for cls in OBJECT_CLASSES:
         if cls.split("_")[-1] in lowered:

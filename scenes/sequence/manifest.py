@@ -8,14 +8,15 @@ import yaml
 from pydantic import ValidationError
 
 from scenes import exact_math
-from scenes.importers.articulated import ArticulatedModel
-from scenes.classes import class_id
+from scenes.classes import class_id, classes_json
 from scenes.conventions import Y_UP_TO_Z_UP
 from scenes.errors import InputError, check_finite, check_shape
-from scenes.sequence.manifest_schema import SequenceManifest
+from scenes.importers.articulated import ArticulatedModel
 from scenes.importers.meshes import MeshPart, ensure_uv, group_parts, load_mesh_parts
+from scenes.sequence.manifest_schema import SequenceManifest
 from scenes.sequence.motion import load_motion
 from scenes.sequence.pose_tracks import load_pose_track
+from scenes.subframe import screw_interpolate
 
 
 @dataclass
@@ -67,8 +68,6 @@ class Instance:
         """(P, 4, 4) world-from-part at time t0 + alpha (0 < alpha < 1): the object's pose and
         each part's pose on it screw-interpolated apart (a revolute link on a moving base
         still swings about its hinge), then composed."""
-        from scenes.subframe import screw_interpolate
-
         def between(track, rest_ndim):
             if track.ndim == rest_ndim:
                 return track
@@ -116,8 +115,6 @@ class Sequence:
 
     def labels(self) -> dict:
         """labels.json content: instance ids, names and classes, and the class table."""
-        from scenes.classes import classes_json
-
         instances = {str(i.id): {"name": i.name, "class": i.class_name} for i in self.instances}
         if self.human is not None:
             instances[str(self.human.id)] = {"name": self.human.name, "class": "human"}
@@ -158,9 +155,6 @@ def field_path(loc):
 def read_spec_file(path, model, what, key=None):
     """A YAML file -> a validated pydantic `model` (its `key` block when the file has one);
     errors name the file and the field. what: the file's kind, for the message."""
-    import yaml
-    from pydantic import ValidationError
-
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}

@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from scenes.io_utils import safe_name
+
 Matrix4 = list[list[float]]
 FORMAT = "hsi-render/sequence-1"
 
@@ -281,8 +283,6 @@ class ViewSpec(_Strict):
     @field_validator("name")
     @classmethod
     def _name_is_a_file_name(cls, value):
-        from scenes.io_utils import safe_name
-
         return safe_name(value, what="view name")
 
 
@@ -307,6 +307,5 @@ class SequenceManifest(_Strict):
     @classmethod
     def _name_is_a_file_name(cls, value):
         # The name becomes output folder names (batch: DIR/<name>/): one safe-name rule.
-        from scenes.io_utils import safe_name
 
         return safe_name(value, what="sequence name")

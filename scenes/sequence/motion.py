@@ -14,6 +14,7 @@ import numpy as np
 
 from scenes.errors import InputError, check_finite
 from scenes.importers.safe_pickle import load_numpy_pickle
+from scenes.io_utils import atomic_path
 
 log = logging.getLogger(__name__)
 
@@ -202,8 +203,6 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
 
 def save_motion(path, params):
     """Write an `smplx`-format npz atomically."""
-    from scenes.io_utils import atomic_path
-
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **{k: np.asarray(v) for k, v in params.items()})

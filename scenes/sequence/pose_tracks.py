@@ -12,6 +12,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from scenes.errors import InputError, check_finite
+from scenes.io_utils import atomic_path
 
 
 def _compose(location, rotation):
@@ -101,8 +102,6 @@ def load_pose_track(path) -> np.ndarray:
 
 
 def save_pose_track(path, poses):
-    from scenes.io_utils import atomic_path
-
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             np.save(fh, np.asarray(poses, np.float64))

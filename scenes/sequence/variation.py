@@ -16,6 +16,7 @@ import numpy as np
 from scenes.classes import class_id
 from scenes.default_materials import effective_material
 from scenes.errors import InputError
+from scenes.sequence.manifest import read_spec_file
 from scenes.sequence.manifest_schema import LightSpec, VariationSpec
 
 HDR_SUFFIXES = (".exr", ".hdr")
@@ -25,8 +26,6 @@ LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # Rec.709 / sRGB primaries
 
 def load_variation_file(path):
     """--variation FILE.yaml -> VariationSpec (errors name the file and field)."""
-    from scenes.sequence.manifest import read_spec_file
-
     return read_spec_file(path, VariationSpec, "variation")
 
 
