@@ -30,6 +30,7 @@ BENCHMARKS = {
     "memory_long": ("bench.bench_memory_long", "#23: RSS of one worker over 1,000 frames at 320x240 with every pass (after 1,000 within 5 % of after 100)"),
     "camera_effects": ("bench.bench_camera_effects", "#24: motion blur (K=7) vs a sharp frame at the same spp (<= 1.3x), distortion vs the perspective sensor (<= 5 %), depth of field, the ISP image (<= 20 ms), 640x480, demo and ~1M triangles"),
     "viewer": ("bench.bench_viewer", "#25: hsi-render view on a 1,000-frame sequence in Debian's chromium: first frame shown (<= 2 s), scrubbing (>= 20 frames/s), site build rate"),
+    "startup": ("bench.bench_startup", "#30: hsi-render --help, the imports of a preview before its first frame, and colour-science's import (fresh interpreters, median of 5)"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 

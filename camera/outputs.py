@@ -9,6 +9,8 @@ from scenes.output_names import CAMERA_PLAN, CAMERA_PLOTS, PLOTS_DIR
 
 
 def write_plan(out_dir, result, assembler, plot=True):
+    """camera_plan.json (the planner's record, θ(t), the top-down map) under out_dir, and its
+    plots on request."""
     out_dir = Path(out_dir)
     plan = dict(result.plan)
     plan["timings"] = result.timings
@@ -49,6 +51,8 @@ def _save(fig, path):
 
 
 def plot_plan(out_dir, result, footprints):
+    """The plan's plots under out_dir/plots: θ over time, the top-down map, the visibility heat
+    map."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -35,6 +35,7 @@ class PinholeCamera:
         return dataclasses.replace(self, world_to_camera=world_to_camera)
 
     def with_K(self, K):
+        """The same camera with another K."""
         return dataclasses.replace(self, K=K)
 
     @property
@@ -69,6 +70,7 @@ class PinholeCamera:
         return np.stack([K[0, 0] * xd + K[0, 1] * yd + K[0, 2], K[1, 1] * yd + K[1, 2]], axis=1), cam[:, 2]
 
     def to_json(self, frame):
+        """camera.json's entry of this camera at `frame` (OpenCV's names)."""
         out = {"frame": int(frame), "K": self.K.tolist(), "world_to_camera": self.world_to_camera.tolist()}
         if self.distortion is not None:  # OpenCV's names: cv2 reads dist_coeffs as it is
             out.update(distortion_model=self.distortion.model, dist_coeffs=list(self.distortion.coeffs))
@@ -211,6 +213,7 @@ def resized(camera: "PinholeCamera", width, height) -> "PinholeCamera":
 
 
 def camera_file_resolution(path):
+    """(width, height) a camera.json declares (checked)."""
     cams, _ = load_cameras(path)
     return cams[0].width, cams[0].height
 

@@ -36,6 +36,9 @@ class FrameState:
 
 
 class SceneAssembler:
+    """The per-frame scene state every stage reads: instance part transforms, the posed body
+    (vertices, normals, joints) and the frame's state, built from a Sequence (the body model
+    loaded once)."""
     def __init__(self, sequence: Sequence, body_model: BodyModel | None = None):
         self.sequence = sequence
         self._body_model = body_model
@@ -87,6 +90,7 @@ class SceneAssembler:
         return self._ray_scenes[variant]
 
     def instance(self, name_or_id):
+        """The instance of this id or name (KeyError when there is none)."""
         for inst in self.instances:
             if inst.name == name_or_id or inst.id == name_or_id:
                 return inst
@@ -107,6 +111,8 @@ class SceneAssembler:
         return self._cache[index]
 
     def body(self, frame: int) -> BodyState | None:
+        """The posed SMPL-X body at frame t (vertices, normals, joints), or None without a
+        human."""
         if self.sequence.human is None:
             return None
         if not 0 <= frame < self.frames:
@@ -144,6 +150,7 @@ class SceneAssembler:
                 for i in range(len(frames))]
 
     def frame(self, t: int) -> FrameState:
+        """Frame t's scene state: every instance's part transforms and the body."""
         if not 0 <= t < self.frames:
             raise IndexError(f"frame {t} outside 0..{self.frames - 1}")
         transforms = {inst.id: inst.part_transforms(t) for inst in self.instances}

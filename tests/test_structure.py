@@ -156,3 +156,33 @@ def test_the_structure_checks_can_fail(tmp_path, monkeypatch):
     (tmp_path / "render" / "truth" / "x.py").write_text("def f():\n    from ..pipeline import frame\n")
     deps = _imports("render.truth.x", tmp_path / "render" / "truth" / "x.py", False)
     assert "render.pipeline.frame" in deps and "render.pipeline" in deps
+
+
+USER_MODULES = ("scenes.sequence.manifest", "scenes.assembler", "scenes.demo", "scenes.body.body_model",
+                "camera.planner", "camera.pinhole", "camera.outputs", "annotate.export", "annotate.augment.pipeline",
+                "scenes.importers.trumans", "render.export.gltf")
+
+
+def test_every_public_function_a_user_calls_has_a_docstring():
+    """render's public face (render.__all__) and the stages' entry points: every public
+    function, class and method says what it does (#30: load_sequence had none)."""
+    import importlib
+    import inspect
+
+    import render
+
+    objects = [(f"render.{n}", getattr(render, n)) for n in render.__all__]
+    for name in USER_MODULES:
+        module = importlib.import_module(name)
+        objects += [(f"{name}.{n}", o) for n, o in vars(module).items()
+                    if not n.startswith("_") and getattr(o, "__module__", None) == name]
+    bare = []
+    for name, obj in objects:
+        if not (inspect.isfunction(obj) or inspect.isclass(obj)):
+            continue
+        if not inspect.getdoc(obj):
+            bare.append(name)
+        if inspect.isclass(obj):
+            bare += [f"{name}.{m}" for m, f in vars(obj).items()
+                     if not m.startswith("_") and inspect.isfunction(f) and not f.__doc__]
+    assert bare == [], bare

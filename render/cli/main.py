@@ -22,8 +22,7 @@ EXIT_SIGTERM, EXIT_SIGINT = 143, 130
 
 
 # Denoised defaults, each the smallest spp whose frame reaches the error of a raw 1024-spp one at
-# that command's own resolution (bench default_spp, bench/RESULTS.md): the demo's frame 60 at
-# 320x240 needs 8 (0.89x; 4 spp: 1.59x), a 640x480 preview 4 (0.96x).
+# that command's own resolution (bench default_spp; its figures: bench/RESULTS.md).
 DENOISED_SPP = 8
 PREVIEW_DENOISED_SPP = 4
 PASSES_HELP = "comma list of " + ",".join(ALL_PASSES) + " (default: " + ",".join(DEFAULT_PASSES) + ")"

@@ -15,6 +15,8 @@ def _material(part_material):
 
 
 def frame_scene(assembler, frame) -> trimesh.Scene:
+    """One assembled frame as a trimesh Scene in glTF's +Y-up convention (world (x, y, z) -> (x,
+    z, -y)), metres."""
     scene = trimesh.Scene()
     for inst in assembler.instances:
         mats = inst.part_transforms(frame)
@@ -35,6 +37,7 @@ def frame_scene(assembler, frame) -> trimesh.Scene:
 
 
 def export_frame(assembler, frame, path):
+    """Write frame t of the assembled sequence as a .glb; returns its path."""
     scene = frame_scene(assembler, frame)
     with atomic_path(path) as tmp:
         scene.export(tmp, file_type="glb")

@@ -120,6 +120,7 @@ class RenderedSequence:
         return rows[name].get(int(t))
 
     def frame(self, t):
+        """Frame t of this sequence folder (a Frame, its files decoded on first use)."""
         return Frame(self, int(t))
 
 
@@ -138,6 +139,8 @@ class Frame:
             raise InputError(f"cannot read the EXR ({exc})", file=path) from None
 
     def channel(self, field):
+        """(H, W) or (H, W, C) array of a channel group of the frame's EXR (depth, normal,
+        instance, ...), or None when the frame lacks it."""
         names = _CHANNEL_GROUPS[field]
         if not all(n in self.exr for n in names):
             return None
@@ -184,6 +187,8 @@ class Frame:
                 if k not in ("frames", "K", "world_to_camera")}
 
     def get(self, field):
+        """One field of the frame by its loader name (a channel group, keypoints_2d, K, smplx,
+        ...), or None."""
         if field in _CHANNEL_GROUPS:
             return self.channel(field)
         if field == "keypoints_2d":
@@ -228,6 +233,7 @@ class RenderedDataset:
         return len(self._items)
 
     def frame(self, i) -> Frame:
+        """The i-th frame of the dataset (a Frame, its files decoded on first use)."""
         sequence, t = self._items[i]
         return sequence.frame(t)
 

@@ -61,6 +61,7 @@ class FrameWriter:
             self._pending.pop(0).result()
 
     def close(self):
+        """Wait for every queued file and stop the writer threads."""
         self.flush()
         self._pool.shutdown(wait=True)
 

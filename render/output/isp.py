@@ -74,7 +74,7 @@ def raw_dn(radiance, spec, exposure=0.0, seed=0, falloff=None):
 
 def tone(linear, curve):
     """[0, 1] linear -> [0, 1] display as uint8: sRGB's curve, or a filmic shoulder (Narkowicz's
-    fit of ACES) followed by it. A lookup table: the power function per pixel costs 15 ms a frame."""
+    fit of ACES) followed by it. A lookup table: cheaper than the power function per pixel."""
     index = np.clip(linear * (_SRGB_LUT_SIZE - 1) + 0.5, 0, _SRGB_LUT_SIZE - 1).astype(np.int32)
     return _tone_table(curve)[index]
 

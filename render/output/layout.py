@@ -120,21 +120,27 @@ class SequenceFiles:
         return self.annotations / names.ANNOTATION_FILES[key]
 
     def exr(self, t):
+        """exr/<frame>.exr: every channel of frame t."""
         return self.exr_dir / f"{frame_stem(t)}.exr"
 
     def rgb(self, t):
+        """rgb/<frame>.png: frame t in sRGB, 8 bits."""
         return self.root / names.RGB_DIR / f"{frame_stem(t)}.png"
 
     def camera_image(self, t, jpeg=True):
+        """camera/<frame>.jpg (or .png without JPEG): the sensor + ISP image of frame t."""
         return self.root / names.CAMERA_IMAGE_DIR / f"{frame_stem(t)}.{'jpg' if jpeg else 'png'}"
 
     def preview(self, kind, t):
+        """preview/<kind>/<frame>.png: the depth, instance, contact or flow preview of frame t."""
         return self.root / names.PREVIEW_DIR / kind / f"{frame_stem(t)}.png"
 
     def amodal(self, t):
+        """amodal/<frame>.json: frame t's COCO RLE amodal masks."""
         return self.root / names.AMODAL_DIR / f"{frame_stem(t)}.json"
 
     def record(self, t):
+        """instances/<frame>.npz: frame t's per-instance record (merged into annotations/)."""
         return self.root / names.RECORDS_DIR / f"{frame_stem(t)}.npz"
 
     def records(self):
@@ -150,9 +156,11 @@ class SequenceFiles:
         return ([self.rgb(t)] if "rgb" in passes else []) + [self.preview(kind, t) for kind in previews_for(passes)]
 
     def chunk_marker(self, start, stop):
+        """The batch marker of the finished chunk of frames [start, stop)."""
         return self.done / f"chunk_{start:06d}_{stop:06d}.json"
 
     def chunk_markers(self):
+        """The batch's chunk markers on disk, in order."""
         return sorted(self.done.glob("chunk_*.json"))
 
     prepare_marker = _under_root(names.DONE_DIR, names.PREPARE_MARKER)

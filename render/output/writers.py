@@ -25,9 +25,11 @@ def exr_channels(rgb, gt, passes, half=False):
 
 
 def write_exr(path, channels: dict):
+    """Write {channel name: (H, W) array} as a ZIP-compressed scanline EXR, atomically (a
+    temporary name, then renamed)."""
     import OpenEXR
 
-    # zlib level 1: measured 31 ms against 47 ms (default level) per 640x480 GT frame, same size.
+    # zlib level 1: faster than the default level at the same size (bench/RESULTS.md).
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage, "zipCompressionLevel": 1}
     with atomic_path(path) as tmp:
         with OpenEXR.File(header, channels) as exr:
@@ -46,7 +48,7 @@ def read_exr(path) -> dict:
 def srgb_oetf(linear):
     """IEC 61966-2-1's sRGB encoding, in float64 as colour-science's cctf_encoding("sRGB")
     computes it (tests/test_render.py checks them equal). Written here because importing colour
-    costs 1.3 s (it imports matplotlib through colour.plotting), most of a preview's start-up."""
+    imports matplotlib through colour.plotting: most of a preview's start-up (bench/RESULTS.md)."""
     linear = np.asarray(linear, np.float64)
     return np.where(linear <= 0.0031308, linear * 12.92, 1.055 * np.power(np.maximum(linear, 0.0), 1 / 2.4) - 0.055)
 

@@ -69,6 +69,8 @@ def check_denoiser(kind, variant, quality="high"):
 
 
 class Denoiser:
+    """The RGB denoiser of a render (OIDN, OptiX or none): samples noisy frames with their
+    guides, denoises them, and describes itself for meta.json."""
     def __init__(self, kind, variant, quality="high"):
         check_denoiser(kind, variant, quality)
         self.kind = kind
@@ -155,6 +157,7 @@ class Denoiser:
         return render_rgb(rgb_scene, SPECTRAL_EMISSION_SPP, seed, view, self._path(mi, 1, False))
 
     def guides(self, rgb_scene, seed, view=0, spp=GUIDE_SPP_MAX) -> Guides:
+        """The denoiser's guides (albedo, camera-space normals) of a view of the scene."""
         mi = rgb_scene.mi
         if self._aov is None:
             self._aov = mi.load_dict({"type": "aov", "aovs": "albedo:albedo,nn:sh_normal"})

@@ -49,7 +49,7 @@ class _Emitters:
     light's shape, front normal and (uniform) radiance, and the environment. Evaluating these
     directly keeps every cast one small kernel: `si.emitter(scene)` and a full surface
     interaction are calls dispatched over every shape of the scene, which Dr.Jit traces anew on
-    each cast (on the 0.45 M-triangle TRUMANS kitchen, ~0.8 s a cast whatever its ray count)."""
+    each cast, whatever its ray count (bench/RESULTS.md)."""
 
     def __init__(self, rgb_scene):
         import drjit as dr

@@ -36,6 +36,7 @@ def relative_squared_error(x, ref):
 
 
 def relative_mse(x, ref):
+    """The mean over pixels and channels of relative_squared_error(x, ref)."""
     return float(np.mean(relative_squared_error(x, ref)))
 
 

@@ -254,7 +254,7 @@ def run_unit(unit, out_dir, options=None, threads=None):
         if unit.kind == "prepare":
             _prepare(unit, out_dir, settings)
             # Its scenes must be gone before this worker path-traces: Dr.Jit traces every live
-            # Shape into each call (measured: RGB 0.21 s -> 0.12 s per frame on the kitchen).
+            # Shape into each call (bench/RESULTS.md).
             gc.collect()
         else:
             frames, render_s, setup_s, per_pass = _chunk(unit, out_dir, settings)

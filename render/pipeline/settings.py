@@ -155,6 +155,8 @@ def film_meta(rfilter):
 
 
 def parse_passes(text):
+    """'rgb,depth,...' -> a tuple of pass names, each checked against ALL_PASSES (InputError
+    naming --passes)."""
     passes = tuple(p.strip() for p in text.split(",") if p.strip())
     if not passes:
         raise InputError(f"no pass named in '{text}'; choose from {', '.join(ALL_PASSES)}", field="--passes")

@@ -92,7 +92,7 @@ def _cast_vectorised(scenes, camera, R, albedo_scene=None, motion=False):
     d_cam = scenes.camera_directions(camera)
     n = camera.width * camera.height
     # Camera values enter as opaque variables, not literals: a literal changes the kernel's IR,
-    # and each change recompiles it (~200 ms).
+    # and each change recompiles it.
     rows = [[dr.opaque(mi.Float, float(x)) for x in row] for row in R]  # world -> camera
     d = mi.Vector3f(*(rows[0][k] * d_cam[0] + rows[1][k] * d_cam[1] + rows[2][k] * d_cam[2] for k in range(3)))
     ray = mi.Ray3f(mi.Point3f(*(dr.opaque(mi.Float, float(c), n) for c in camera.center)), d)

@@ -105,6 +105,9 @@ class BodyOutput:
 
 
 class BodyModel:
+    """An SMPL-X body model (the official .npz/.pkl, or the generated stand-in): shape blend,
+    pose correctives and linear blend skinning through scenes/exact_math.py's fixed-order
+    products."""
     def __init__(self, data: dict, path="<memory>"):
         for key in REQUIRED_KEYS:
             if key not in data:
@@ -180,6 +183,7 @@ class BodyModel:
         return hand_pose
 
     def rest_joints(self, betas=None):
+        """(J, 3) joint positions of the shaped body in its rest pose."""
         return self._regressor @ (self.v_template + self._shape_offsets(betas))
 
     def _shape_offsets(self, betas):

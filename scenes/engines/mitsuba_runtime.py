@@ -94,7 +94,7 @@ def make_mesh(mi, name, vertices, faces, uv=None, normals=None, props=None):
 def transform_param(mi, matrix):
     """A 4x4 numpy matrix as the Transform4f type the active variant's parameters take. JIT
     values are made opaque: a literal would be baked into every kernel that reads it, so each
-    new frame's transform would recompile the 307k-ray kernels (measured: 150-250 ms a frame)."""
+    new frame's transform would recompile the ray kernels (bench/RESULTS.md)."""
     m = np.asarray(matrix, np.float64).tolist()
     if "scalar" in mi.variant():
         return mi.ScalarTransform4f(m)

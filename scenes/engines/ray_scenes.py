@@ -1,8 +1,8 @@
 """Geometry-only Mitsuba scenes for exact rays (ground truth, camera planning, keypoints).
 
-Mitsuba 3.9.1 rebuilds the BVH of every shape and every shapegroup on any `params.update()`
-(measured: ~0.2 µs per static triangle even when only an instance transform changed), so one
-scene holding the room cannot follow what moves. Two scenes instead:
+Mitsuba 3.9.1 rebuilds the BVH of every shape and every shapegroup on any `params.update()`,
+even when only an instance transform changed (bench/RESULTS.md, 'Figures behind design choices'), so one scene holding the room cannot
+follow what moves. Two scenes instead:
   * static: every static part merged into one mesh, built once and never updated;
   * dynamic: the body, and per rigid/articulated instance one mesh for each set of parts that
     move together, each in a shapegroup placed by its instance transform; an update rebuilds
@@ -11,8 +11,8 @@ A ray's answer is the nearer of its two hits, so it is exactly what one scene wo
 
 Few shapes, on purpose: Dr.Jit traces a call on a shape pointer for every Shape registered in
 the process, not just the scene's, so a hundred part meshes here made the path tracer's kernel
-of another scene 20x slower (measured: 0.3 s -> 7 s per 160x120 frame). Which part a triangle
-belongs to is a table lookup (face -> leaf) instead.
+of another scene many times slower (bench/RESULTS.md). Which part a triangle belongs to is a
+table lookup (face -> leaf) instead.
 
 Motion ground truth needs the scene at t-1 and t+1 as well as at t: `keep_frames(3)` holds
 that many dynamic scenes, each at its own frame, so rendering in order updates one of them per
@@ -213,7 +213,7 @@ class RayScenes:
     def camera_directions(self, camera):
         """Camera-space unit directions through each pixel centre, as three Dr.Jit arrays made
         once per intrinsics: a freshly mapped numpy buffer changes the kernel's IR (its
-        alignment varies), and each change recompiles the kernel (~200 ms)."""
+        alignment varies), and each change recompiles the kernel."""
         import drjit as dr
 
         key = camera.intrinsics_key
@@ -288,8 +288,8 @@ class _DynamicSlot:
         vertices = None
         if rays.has_body:
             vertices = rays.assembler.body(t).vertices if body_vertices is None else body_vertices
-            # In a group too: a group's BVH is rebuilt at Embree's medium quality, ~4x faster than
-            # the top level's high-quality build of a plain mesh (body: ~5 ms against ~17 ms).
+            # In a group too: a group's BVH is rebuilt at Embree's medium quality, faster than the
+            # top level's high-quality build of a plain mesh (bench/RESULTS.md).
             scene[f"{rays.BODY_KEY}_group"] = {"type": "shapegroup", rays.BODY_KEY: make_mesh(
                 mi, rays.BODY_KEY, vertices, rays.assembler.body_model.faces)}
             scene[f"{rays.BODY_KEY}_inst"] = {"type": "instance",

@@ -35,6 +35,8 @@ FPS = 30
 
 
 def split_for(scene_id, splits=None):
+    """The split (train/val/test) of a TRUMANS scene number, by the release's ranges or
+    `splits`."""
     splits = splits or DEFAULT_SPLITS
     if scene_id is None:
         return "none"
@@ -45,6 +47,7 @@ def split_for(scene_id, splits=None):
 
 
 def scene_number(name):
+    """The TRUMANS scene number in a segment or scene name, or None."""
     match = re.search(r"(\d+)", str(name))
     return int(match.group(1)) if match else None
 
@@ -200,6 +203,8 @@ def _guess_class(name):
 
 
 def import_trumans(root, out_dir, model, segment=None, scene_mesh=None, scene_id=None, splits=None):
+    """TRUMANS data (a release folder or one segment's _smplx_results.pkl) -> sequence manifests
+    under out_dir, one per segment; returns their paths."""
     root = Path(root)
     if not root.exists():
         raise InputError("TRUMANS root not found", file=root)

@@ -188,6 +188,9 @@ def _frames_match(array, frames, file, field_name):
 
 
 def load_sequence(path) -> Sequence:
+    """A sequence manifest (YAML or JSON) -> a validated Sequence: instances, human, motion,
+    cameras' views, effects and variation, every path resolved from the manifest's folder.
+    Bad input raises InputError naming the file, field and frame."""
     path = Path(path).resolve()
     raw = _read_manifest(path)
     try:
