@@ -23,12 +23,12 @@ EXIT_SIGTERM, EXIT_SIGINT = 143, 130
 
 # Denoised defaults, each the smallest spp whose frame reaches the error of a raw 1024-spp one at
 # that command's own resolution (bench default_spp; its figures: bench/RESULTS.md).
-DENOISED_SPP = 8
+DENOISED_SPP = RenderSettings.spp
 PREVIEW_DENOISED_SPP = 4
 PASSES_HELP = "comma list of " + ",".join(ALL_PASSES) + " (default: " + ",".join(DEFAULT_PASSES) + ")"
 
 
-def _add_render_options(p, spp=64, res=(640, 480), denoised_spp=DENOISED_SPP):
+def _add_render_options(p, spp=64, res=(RenderSettings.width, RenderSettings.height), denoised_spp=DENOISED_SPP):
     """spp: the default without denoising (--denoise none); denoised frames default to denoised_spp."""
     p.set_defaults(default_res=res, raw_spp=spp, denoised_spp=denoised_spp)
     p.add_argument("--res", type=v.resolution, default=None,
@@ -44,17 +44,17 @@ def _add_render_options(p, spp=64, res=(640, 480), denoised_spp=DENOISED_SPP):
     p.add_argument("--max-depth", type=v.int_at_least(1), default=RenderSettings.max_depth, help="path length limit")
     p.add_argument("--variant", type=v.variant, default=RenderSettings.variant,
                    help="Mitsuba variant: " + ", ".join(v.SUPPORTED_VARIANTS) + " (cuda_*: NVIDIA GPU)")
-    p.add_argument("--exposure", type=v.finite_float(-30, 30), default=0.0, help="stops, for the PNGs")
+    p.add_argument("--exposure", type=v.finite_float(-30, 30), default=RenderSettings.exposure, help="stops, for the PNGs")
     p.add_argument("--threads", type=v.int_at_least(1), default=None,
                    help="Dr.Jit threads (default: all cores; batch: cores / workers; batch --ray: the CPUs each task asks "
                         "Ray for and runs, default 1)")
     p.add_argument("--camera", type=v.existing_path, default=None, help="camera.json to use instead of the planner")
-    p.add_argument("--denoise", choices=DENOISERS, default="oidn",
+    p.add_argument("--denoise", choices=DENOISERS, default=RenderSettings.denoise,
                    help="denoise the RGB in linear HDR (oidn, the default: CPU/CUDA; optix: cuda_* variants; "
                         "none: the raw estimate)")
-    p.add_argument("--denoise-quality", choices=QUALITIES, default="high",
+    p.add_argument("--denoise-quality", choices=QUALITIES, default=RenderSettings.denoise_quality,
                    help="OIDN's quality: balanced and fast are faster than high, at more error (bench/RESULTS.md)")
-    p.add_argument("--film", choices=FILMS, default="box",
+    p.add_argument("--film", choices=FILMS, default=RenderSettings.rfilter,
                    help="the film's reconstruction filter, the same with and without --denoise (default box: each "
                         "pixel averages its own samples; gaussian: softer, noise correlated across pixels)")
     p.add_argument("--half", action="store_true",
