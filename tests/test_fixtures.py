@@ -280,9 +280,10 @@ def test_too_short_motion_blames_what_overruns_it(tmp_path, standin_path, frame_
     assert info.value.field == field and "amass.yaml" in message and "125 frames" in message and "\n" not in message
 
 
-def test_open_partnet_parts_are_one_warning_line_per_instance(tmp_path, caplog):
+def test_open_partnet_parts_are_one_note_line_per_instance(tmp_path, caplog):
     """The PartNet cabinet's many open parts: one line naming the instance with a count, once
-    per process and sequence (not every part's name on one line)."""
+    per process and sequence (not every part's name on one line); an info note, not a warning
+    (the winding-number inside test is robust to holes: nothing for a user to do, #30)."""
     import logging
 
     from annotate.contact import ContactAnnotator
@@ -293,11 +294,12 @@ def test_open_partnet_parts_are_one_warning_line_per_instance(tmp_path, caplog):
     spec = {"name": "cab", "frames": 1, "articulated": [
         {"name": "cabinet", "class": "cabinet", "urdf": str(CABINET), "joints": "joints.npz", "scale": 0.6, "up": "y"}]}
     assembler = SceneAssembler(load_sequence(write_yaml(tmp_path / "s.yaml", spec)))
-    with caplog.at_level(logging.WARNING, logger="annotate.contact"):
+    with caplog.at_level(logging.INFO, logger="annotate.contact"):
         first = ContactAnnotator(assembler)
         ContactAnnotator(assembler)
-    lines = [r.getMessage() for r in caplog.records if "watertight" in r.getMessage()]
-    assert len(first.non_watertight) > 20 and len(lines) == 1
+    records = [r for r in caplog.records if "watertight" in r.getMessage()]
+    lines = [r.getMessage() for r in records]
+    assert len(first.non_watertight) > 20 and len(lines) == 1 and records[0].levelno == logging.INFO
     assert lines[0].startswith(f"cabinet: {len(first.non_watertight)} of {len(assembler.instance('cabinet').parts)} part(s)")
 
 
