@@ -3,11 +3,8 @@
 import argparse
 import re
 
-from pydantic import ValidationError
-
 from camera.lens import parse_distortion
 from scenes.errors import InputError
-from scenes.sequence.manifest_schema import CameraEffectsSpec
 
 from . import values as v
 
@@ -73,6 +70,11 @@ def add_effect_options(p):
 
 def effects_from_args(args):
     """A CameraEffectsSpec of what the flags set (None: no flag given)."""
+    # deferred: the manifest schema (pydantic) is a tenth of a second `--help` need not pay
+    from pydantic import ValidationError
+
+    from scenes.sequence.manifest_schema import CameraEffectsSpec
+
     out = {}
     if args.shutter is not None or args.shutter_samples is not None:
         out["motion_blur"] = _given(shutter=args.shutter, samples=args.shutter_samples)
