@@ -627,3 +627,42 @@ def test_exporters_refuse_what_they_cannot_export_in_one_line(gt_only_render, tm
     status, err = _cli(capsys, "export-trumans", gt_only_render, "--out", tmp_path / "release")
     _assert_one_line(status, err, "meta.json", "manifest")
     assert not (tmp_path / "release").exists() and not (tmp_path / "bop").exists()
+
+
+@pytest.fixture(scope="module")
+def amodal_render(demo_manifest, tmp_path_factory):
+    from render import RenderSettings, render_sequence
+
+    out = tmp_path_factory.mktemp("amodal") / "out"
+    render_sequence(demo_manifest, out, RenderSettings(width=32, height=24, progress=False, video=False,
+                                                       passes=("depth", "instance", "amodal")),
+                    frames=range(30, 32), annotate=False)
+    return out
+
+
+@pytest.mark.parametrize("forge, needle", [
+    (lambda r: {**r, "size": [300000, 300000]}, "the frame's"),   # pycocotools' decoder trusts the size
+    (lambda r: {**r, "counts": r["counts"] + "Z1"}, "runs cover"),  # runs past the buffer
+    (lambda r: {**r, "counts": "\x7f\x7f"}, "corrupt RLE"),
+    (lambda r: {"size": r["size"]}, "counts: str"),
+])
+def test_a_forged_amodal_mask_is_refused_before_pycocotools_decodes_it(amodal_render, tmp_path, capsys, forge, needle):
+    """An amodal record from a downloaded output: size and runs checked against the frame
+    before the C decoder sees it, by `view`, `export-bop` and `open_dataset` alike."""
+    import shutil
+
+    from render import open_dataset
+    from scenes.errors import InputError
+
+    out = tmp_path / "out"
+    shutil.copytree(amodal_render, out)
+    path = out / "amodal" / "000030.json"
+    data = json.loads(path.read_text())
+    key = next(iter(data["masks"]))
+    data["masks"][key] = forge(data["masks"][key])
+    path.write_text(json.dumps(data))
+    with pytest.raises(InputError, match=needle):
+        open_dataset(out, fields=("amodal",))[0]
+    for command in (["view", out, "--out", tmp_path / "site", "--quiet"], ["export-bop", out, "--out", tmp_path / "bop"]):
+        status, err = _cli(capsys, *command)
+        _assert_one_line(status, err, needle, "000030.json")

@@ -9,7 +9,6 @@ mapped), and a sequence's annotation arrays are read once per process, the first
 asks for them. `select(...)` filters frames through index.parquet (`hsi-render index`).
 """
 import json
-import warnings
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -20,7 +19,7 @@ from scenes.errors import InputError
 from scenes.output_names import ANNOTATION_FILES
 
 from .layout import CHANNELS, SequenceFiles, annotation_folders, index_path, rendered_folders
-from .writers import read_exr
+from .writers import decode_rle, read_exr
 
 # what ds[i] returns by default (those the frame has): fixed shapes per sequence, so PyTorch's
 # default collate batches them
@@ -164,13 +163,27 @@ class Frame:
         path = self.sequence.files.amodal(self.t)
         if not path.is_file():
             return None
-        from pycocotools import mask as mask_utils
+        data = _read_json(path)
+        masks = data.get("masks") if isinstance(data, dict) else None
+        if not isinstance(masks, dict):
+            raise InputError("no `masks` mapping", file=path)
+        height, width = self.size
+        out = {}
+        for key, record in masks.items():
+            if not str(key).isdigit():
+                raise InputError(f"mask key {key!r} is not an instance id", file=path)
+            out[int(key)] = decode_rle(record, height, width, path)
+        return out
 
-        masks = _read_json(path)["masks"]
-        with warnings.catch_warnings():  # pycocotools' own numpy-2 copy-keyword warning, not ours
-            warnings.simplefilter("ignore", DeprecationWarning)
-            return {int(k): mask_utils.decode({"size": v["size"], "counts": v["counts"].encode("ascii")}).astype(bool)
-                    for k, v in masks.items()}
+    @property
+    def size(self):
+        """(height, width) of the frame, by meta.json's resolution (checked)."""
+        resolution = self.sequence.meta.get("resolution")
+        if not (isinstance(resolution, list) and len(resolution) == 2 and all(isinstance(v, int) and 0 < v <= 65536
+                                                                               for v in resolution)):
+            raise InputError(f"resolution must be [width, height] of positive integers, got {resolution!r}",
+                             file=self.sequence.files.meta_json, field="resolution")
+        return resolution[1], resolution[0]
 
     def _keypoints(self, key):
         row = self.sequence.row_of("keypoints", self.t)

@@ -4,6 +4,7 @@ import warnings
 
 import numpy as np
 
+from scenes.errors import InputError
 from scenes.io_utils import atomic_path, write_json
 
 from .layout import HALF_SOURCES, ID_CHANNELS, channels_for
@@ -198,6 +199,56 @@ def rle_json(mask):
 
     rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8)))
     return {"size": [int(x) for x in rle["size"]], "counts": rle["counts"].decode("ascii")}
+
+
+def rle_run_lengths(counts):
+    """COCO's compressed RLE string -> its run lengths (the format pycocotools' rleFrString
+    reads: 6-bit groups from '0', a continuation bit, runs after the second stored as deltas),
+    decoded here in Python: pycocotools' C decoder trusts the string and the size, so a record
+    from a downloaded output is checked before it reaches it. ValueError on a malformed string."""
+    runs, p, n = [], 0, len(counts)
+    while p < n:
+        value, shift, more = 0, 0, True
+        while more:
+            if p >= n:
+                raise ValueError("the counts string ends inside a number")
+            c = ord(counts[p]) - 48
+            if not 0 <= c < 64:
+                raise ValueError(f"character {counts[p]!r} is not of COCO's RLE alphabet")
+            value |= (c & 0x1F) << shift
+            more = bool(c & 0x20)
+            p += 1
+            shift += 5
+            if not more and c & 0x10:
+                value |= -1 << shift
+            if shift > 60:
+                raise ValueError("a run length of more than 60 bits")
+        if len(runs) > 2:
+            value += runs[-2]
+        runs.append(value)
+    return runs
+
+
+def decode_rle(record, height, width, where):
+    """(height, width) bool of one COCO RLE record read from a file, after checking that its
+    size is the frame's and its runs cover exactly height x width pixels (InputError naming
+    `where` otherwise: pycocotools would read or write past its buffer)."""
+    from pycocotools import mask as mask_utils
+
+    size, counts = (record.get("size"), record.get("counts")) if isinstance(record, dict) else (None, None)
+    if not isinstance(counts, str) or not isinstance(size, list) or [int(x) if isinstance(x, int) else None
+                                                                     for x in size] != [height, width]:
+        raise InputError(f"an RLE mask must be {{size: [{height}, {width}] (the frame's), counts: str}}", file=where)
+    try:
+        runs = rle_run_lengths(counts)
+    except ValueError as exc:
+        raise InputError(f"a corrupt RLE mask ({exc})", file=where) from None
+    if any(r < 0 for r in runs) or sum(runs) != height * width:
+        raise InputError(f"an RLE mask whose runs cover {sum(runs)} pixels, not the frame's {height * width}",
+                         file=where)
+    with warnings.catch_warnings():  # pycocotools' own numpy-2 copy-keyword warning, not ours
+        warnings.simplefilter("ignore", DeprecationWarning)
+        return mask_utils.decode({"size": [height, width], "counts": counts.encode("ascii")}).astype(bool)
 
 
 def write_amodal(path, frame, masks, shape):
