@@ -277,3 +277,84 @@ def test_hand_pose_conventions_as_smplx_applies_them(body_model, use_pca, flat_h
     a = _posed(body_model, left_hand_pose=left, right_hand_pose=right, use_pca=use_pca, flat_hand_mean=flat_hand_mean)
     b = _posed(body_model, left_hand_pose=full["left"], right_hand_pose=full["right"])
     np.testing.assert_allclose(a.vertices, b.vertices, atol=2e-5)
+
+
+def _sparse_state(matrix, **forged):
+    """A Python 2-style pickled CSC matrix's state, with fields forged."""
+    state = {"_shape": matrix.shape, "maxprint": 50, "format": "csc", "indices": matrix.indices.copy(),
+             "indptr": matrix.indptr.copy(), "data": matrix.data.copy()}
+    state.update(forged)
+    return state
+
+
+@pytest.mark.parametrize("case", ["index past the end", "negative index", "indptr past nnz", "indptr decreasing",
+                                  "short indptr", "shape 2^20 x 2^20", "object data", "format claims csr"])
+def test_a_forged_sparse_regressor_is_one_line_never_a_crash(body_model, tmp_path, case):
+    """scipy's C code trusts a sparse matrix's indices and indptr: forged ones (one index just
+    past the end, the heap overflow that exited 0) are refused in one line naming the file and
+    the field, in a subprocess so that a crash would show as a signal, not kill the test run."""
+    import copyreg
+    import subprocess
+    import sys
+
+    import scipy.sparse
+
+    from tests import py2_pickle
+
+    csc = scipy.sparse.csc_matrix(_raw(body_model)["J_regressor"])
+    forged = {
+        "index past the end": {"indices": np.where(np.arange(csc.nnz) == csc.nnz - 1, csc.shape[0], csc.indices)},
+        "negative index": {"indices": np.where(np.arange(csc.nnz) == 0, -5, csc.indices)},
+        "indptr past nnz": {"indptr": np.where(np.arange(len(csc.indptr)) == len(csc.indptr) - 1, csc.nnz + 1000,
+                                               csc.indptr)},
+        "indptr decreasing": {"indptr": csc.indptr[::-1].copy()},
+        "short indptr": {"indptr": csc.indptr[:-5].copy()},
+        "shape 2^20 x 2^20": {"_shape": (2 ** 20, 2 ** 20)},
+        "object data": {"data": np.array([{"x": 1}] * csc.nnz, dtype=object)},
+        "format claims csr": {"format": "csr", "_shape": (csc.shape[1], csc.shape[0])},
+    }[case]
+    raw = _raw(body_model)
+    raw["J_regressor"] = csc
+
+    class Forging(py2_pickle._Python2Pickler):
+        def reducer_override(self, obj):
+            if isinstance(obj, scipy.sparse.spmatrix):
+                return copyreg.__newobj__, (type(obj),), _sparse_state(obj, **forged)
+            return NotImplemented
+
+    import io
+
+    buffer = io.BytesIO()
+    Forging(buffer, protocol=2).dump(raw)
+    path = tmp_path / "SMPLX_NEUTRAL.pkl"
+    path.write_bytes(buffer.getvalue())
+    code = ("import sys\nfrom scenes.body.body_model import BodyModel\nfrom scenes.errors import InputError\n"
+            "try:\n    BodyModel.load(sys.argv[1])\nexcept InputError as exc:\n    print(exc, file=sys.stderr); sys.exit(2)\n")
+    result = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=120,
+                            cwd=__import__("pathlib").Path(__file__).resolve().parents[1])
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 2, (result.returncode, result.stderr[-500:])  # no signal, no exit 0
+    assert len(lines) == 1 and "SMPLX_NEUTRAL.pkl" in lines[0] and ("J_regressor" in lines[0] or "object" in lines[0])
+
+
+def test_a_pickle_cannot_change_the_classes_it_may_name(tmp_path):
+    """A pickle that BUILDs state onto an allowed class itself (not an instance) changes nothing
+    outside its own load: the stand-ins and wrappers are fresh per load."""
+    import pickle
+
+    import scipy.sparse
+
+    from scenes.importers.safe_pickle import NumpyOnlyUnpickler, load_numpy_pickle
+
+    # GLOBAL scipy.sparse.csc_matrix; BUILD (None, {"toarray": 1}) onto the class; STOP
+    payload = (b"\x80\x02cscipy.sparse.csc\ncsc_matrix\nN}q\x00X\x07\x00\x00\x00toarrayq\x01K\x01s\x86b.")
+    path = tmp_path / "evil.pkl"
+    path.write_bytes(payload)
+    before = scipy.sparse.csc_matrix.toarray
+    try:
+        load_numpy_pickle(path)
+    except Exception:  # noqa: BLE001  (refused or loaded: either way nothing outside may change)
+        pass
+    assert scipy.sparse.csc_matrix.toarray is before and "toarray" not in vars(scipy.sparse.csc_matrix)
+    other = NumpyOnlyUnpickler(open(path, "rb"))
+    assert not hasattr(other.find_class("scipy.sparse.csc", "csc_matrix"), "toarray")

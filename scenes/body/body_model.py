@@ -122,7 +122,7 @@ class BodyModel:
         self.shape_dirs, self.expr_dirs = _shape_and_expression_dirs(_numeric(data, "shapedirs", path, np.float32),
                                                                       num_verts, path)
         self.pose_dirs = _pose_dirs(_numeric(data, "posedirs", path, np.float32), num_verts, path)  # (486, V*3)
-        regressor = data["J_regressor"]
+        regressor = data["J_regressor"]  # dense: load_numpy_pickle checked and expanded a sparse one
         regressor = sparse_to_dense(regressor) if scipy.sparse.issparse(regressor) else _numeric(data, "J_regressor", path)
         self.joint_regressor = np.asarray(regressor, np.float32)
         self.weights = _numeric(data, "weights", path, np.float32)

@@ -6,6 +6,13 @@ come from the internet, so only the classes needed to rebuild numpy arrays are a
 released SMPL/SMPL-X .pkl files are Python 2 pickles (protocol 2, byte strings read as latin-1)
 naming modules by their old paths (`numpy.core.multiarray`, `scipy.sparse.csc`): each allowed
 name maps to today's object here, so no deprecated module is imported.
+
+Nothing but plain data leaves: scipy sparse matrices are rebuilt as per-load stand-ins that only
+collect their state, which is then checked completely (format, dtypes, shape, every index and
+pointer) and turned into a dense numpy array by numpy alone: scipy's C code trusts `indices` and
+`indptr`, and a forged pair reads or writes outside its buffers. Each load gets its own
+stand-ins and copyreg wrapper, so a pickle that sets attributes on what it was allowed to name
+changes nothing for the rest of the process.
 """
 import copyreg
 import pickle
@@ -38,25 +45,98 @@ _MODULES = {
 }
 
 
+MAX_SPARSE_ELEMENTS = 2 ** 26  # a dense SMPL-X J_regressor is 55 x 10,475 (576k); 64M is far past any model
+
+
+class _SparseState:
+    """What a pickled scipy sparse matrix's state rebuilds into here: its attributes, nothing run."""
+    format = None
+
+
 class NumpyOnlyUnpickler(pickle.Unpickler):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._own = {  # fresh per load: what a pickle does to them stays with this load
+            "csc_matrix": type("csc_matrix", (_SparseState,), {"format": "csc"}),
+            "csr_matrix": type("csr_matrix", (_SparseState,), {"format": "csr"}),
+            "_reconstructor": lambda cls, base, state: copyreg._reconstructor(cls, base, state),
+        }
+
     def find_class(self, module, name):
         if name in _MODULES.get(module, ()):
+            if name in self._own:
+                return self._own[name]
             return _ALLOWED[name]
         hint = " (a chumpy object: convert the file with smplx's tools/clean_ch.py)" if module.startswith("chumpy") else ""
         raise pickle.UnpicklingError(f"refusing to load {module}.{name}: only numpy data is allowed{hint}")
 
 
 def load_numpy_pickle(path):
+    """The pickle's content as plain data: dicts, lists, numpy arrays and scalars, strings; its
+    sparse matrices as checked dense arrays (InputError naming the file otherwise)."""
     try:
         with open(path, "rb") as fh:
-            return NumpyOnlyUnpickler(fh, encoding="latin1").load()
+            data = NumpyOnlyUnpickler(fh, encoding="latin1").load()
     except FileNotFoundError:
         raise InputError("file not found", file=path) from None
     except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, TypeError, IndexError) as exc:
         raise InputError(f"not a numpy-only pickle ({exc})", file=path) from None
+    return _plain(data, path, "")
 
 
-def sparse_to_dense(matrix):
+def _plain(value, path, where):
+    """Sparse stand-ins inside dicts, lists and tuples replaced by their checked dense arrays."""
+    if isinstance(value, _SparseState):
+        return sparse_state_to_dense(value, path, where.lstrip("."))
+    if isinstance(value, dict):
+        return {k: _plain(v, path, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_plain(v, path, f"{where}[{i}]") for i, v in enumerate(value))
+    return value
+
+
+def sparse_state_to_dense(state, path, field):
+    """(rows, cols) float64 of a pickled CSC/CSR matrix's state, every part checked first: 1-D
+    data/indices/indptr of numeric/integer dtypes, indptr from 0 to nnz without decreasing, its
+    length the major axis + 1, every index inside the minor axis, a shape of at most
+    MAX_SPARSE_ELEMENTS. Built by numpy alone (no scipy C code runs on unchecked arrays)."""
+    kind = type(state).format  # the class the pickle named, not a `format` its state may claim
+
+    def bad(message):
+        raise InputError(f"a {kind.upper()} sparse matrix {message}", file=path, field=field or None)
+
+    attrs = vars(state)
+    shape = attrs.get("_shape", attrs.get("shape"))
+    if not (isinstance(shape, (tuple, list)) and len(shape) == 2
+            and all(isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 0 for n in shape)):
+        bad(f"has no valid shape ({shape!r})")
+    rows, cols = int(shape[0]), int(shape[1])
+    if rows * cols > MAX_SPARSE_ELEMENTS:
+        bad(f"of shape {rows} x {cols} is larger than any body model's ({MAX_SPARSE_ELEMENTS} elements at most)")
+    parts = {}
+    for name, kinds in (("data", "fiub"), ("indices", "iu"), ("indptr", "iu")):
+        array = attrs.get(name)
+        if not isinstance(array, np.ndarray) or array.ndim != 1 or array.dtype.kind not in kinds:
+            bad(f"has no valid `{name}` (a 1-D {'numeric' if name == 'data' else 'integer'} array)")
+        parts[name] = array
+    data, indices, indptr = parts["data"], parts["indices"].astype(np.int64), parts["indptr"].astype(np.int64)
+    major, minor = (cols, rows) if kind == "csc" else (rows, cols)
+    nnz = len(indices)
+    if len(indptr) != major + 1 or indptr[0] != 0 or indptr[-1] != nnz or len(data) != nnz \
+            or (np.diff(indptr) < 0).any():
+        bad("has an inconsistent `indptr` (not 0 .. nnz without decreasing, one per major index + 1)")
+    if nnz and (indices.min() < 0 or indices.max() >= minor):
+        bad(f"has `indices` outside 0..{minor - 1}")
+    if data.dtype.kind == "f" and not np.isfinite(data).all():
+        bad("holds NaN or inf")
+    dense = np.zeros((rows, cols), np.float64)
+    major_index = np.repeat(np.arange(major), np.diff(indptr))
+    target = (indices, major_index) if kind == "csc" else (major_index, indices)
+    np.add.at(dense, target, data.astype(np.float64))
+    return dense
+
+
+def sparse_to_dense(matrix):  # a scipy matrix made in this process (not one from a pickle)
     """A scipy sparse matrix as a dense array, also one unpickled from an old scipy (its state
     is `data`, `indices`, `indptr`, `_shape`, which today's methods may not all accept)."""
     try:
