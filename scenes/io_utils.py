@@ -135,6 +135,33 @@ def inside(root, path, *, file=None, field=None):
     return path_r
 
 
+def readable_inside(root, path):
+    """`path` if it is a regular file of the output folder `root`: no link on the way from root
+    to it, and its resolved path inside root (InputError otherwise). Readers of an output from
+    elsewhere open files through this, so a link to a system file is never read, copied or served."""
+    root, path = Path(root), Path(path)
+    try:
+        relative = path.relative_to(root)
+    except ValueError:
+        raise InputError(f"lies outside the output folder {root}", file=path) from None
+    current = root
+    for part in relative.parts:
+        current = current / part
+        if current.is_symlink():
+            raise InputError("is a symbolic link: an output's readers follow none", file=current)
+    inside(root, path, file=path)
+    return path
+
+
+def confined(root, *parts, what="name", file=None, field=None):
+    """root/part/... where every part is one safe path component (safe_name) and the result
+    lies inside root: how a name read from a file (a split, a sequence or instance name in
+    meta.json or a manifest) becomes a path."""
+    path = Path(root).joinpath(*(safe_name(p, what=what, file=file, field=field) for p in parts))
+    inside(root, path, file=file, field=field)
+    return path
+
+
 def remove_if_holds_no_files(path):
     """Remove a folder this command created if bad input stopped it before any file was written
     (empty sub-folders aside): a failed command leaves nothing behind."""

@@ -666,3 +666,56 @@ def test_a_forged_amodal_mask_is_refused_before_pycocotools_decodes_it(amodal_re
     for command in (["view", out, "--out", tmp_path / "site", "--quiet"], ["export-bop", out, "--out", tmp_path / "bop"]):
         status, err = _cli(capsys, *command)
         _assert_one_line(status, err, needle, "000030.json")
+
+
+def _tampered_copy(render, tmp_path):
+    import shutil
+
+    out = tmp_path / "downloaded"
+    shutil.copytree(render, out)
+    return out
+
+
+def test_names_from_a_downloaded_output_never_leave_the_output_folder(amodal_render, tmp_path, capsys):
+    """A split or sequence name in meta.json that would make a path outside --out (absolute,
+    `..`) is refused in one line by every exporter that makes paths of it; nothing is written
+    outside --out."""
+    for i, split in enumerate(("../../escaped", "/tmp/escaped-abs")):
+        out = _tampered_copy(amodal_render, tmp_path / f"copy{i}")
+        meta = json.loads((out / "meta.json").read_text())
+        (out / "meta.json").write_text(json.dumps({**meta, "split": split}))
+        for command in ("export-hmr", "export-bop"):
+            status, err = _cli(capsys, command, out, "--out", tmp_path / "exports" / command)
+            _assert_one_line(status, err, "cannot be used as a file name")
+    assert not (tmp_path / "escaped").exists() and not Path("/tmp/escaped-abs").exists()
+    assert not [p for p in (tmp_path / "exports").rglob("*") if p.is_file()]
+
+
+def test_a_manifest_instance_named_as_a_path_is_refused(tmp_path, capsys):
+    d, data = _base(tmp_path)
+    data["rigid"][0]["name"] = "/etc/cron.d/evil"
+    write_yaml(d / "s.yaml", data)
+    status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out")
+    _assert_one_line(status, err, "instance name", "cannot be used as a file name")
+
+
+@pytest.mark.parametrize("linked, command", [
+    ("preview/depth_legend.png", "view"), ("rgb/000030.png", "export-bop"), ("meta.json", "export-bop"),
+    ("exr/000031.exr", "index"), ("labels.json", "view"),
+])
+def test_readers_of_an_output_follow_no_link(amodal_render, tmp_path, capsys, linked, command):
+    """A file of a downloaded output that is a link (here to a system file) is never read,
+    copied or served: one line naming it (before: /etc/passwd ended up in the site and exports)."""
+    out = _tampered_copy(amodal_render, tmp_path)
+    target = out / linked
+    if target.exists():
+        target.unlink()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.symlink_to("/etc/passwd")
+    args = [command, out] + (["--out", tmp_path / "x"] if command != "index" else []) + \
+        (["--quiet"] if command in ("index", "view") else [])
+    status, err = _cli(capsys, *args)
+    _assert_one_line(status, err, "symbolic link")
+    site_or_export = tmp_path / "x"
+    passwd = Path("/etc/passwd").read_bytes()
+    assert not [p for p in site_or_export.rglob("*") if p.is_file() and p.read_bytes() == passwd]

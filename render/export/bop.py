@@ -38,7 +38,7 @@ from camera.pinhole import PinholeCamera
 from scenes import exact_math
 from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT, init_mitsuba, make_mesh, set_mesh_vertices
 from scenes.errors import InputError
-from scenes.io_utils import atomic_path, write_json
+from scenes.io_utils import atomic_path, confined, write_json
 from scenes.sequence.manifest import load_sequence
 
 from ..output.dataset import RenderedSequence
@@ -160,7 +160,7 @@ def _scene(seq, scene_dir, models, silhouettes):
         write_png(scene_dir / "depth" / f"{stem}.png", depth_png)
         if seq.files.rgb(t).is_file():
             with atomic_path(scene_dir / "rgb" / f"{stem}.png") as tmp:
-                Path(tmp).write_bytes(seq.files.rgb(t).read_bytes())
+                Path(tmp).write_bytes(seq.readable(seq.files.rgb(t)).read_bytes())
         gts[str(t)], infos[str(t)] = [], []
         for k, iid in enumerate(present):
             inst = objects[iid]
@@ -211,7 +211,8 @@ def export_bop(root, out_dir):
         if "amodal" not in seq.meta.get("passes", []) or "instance" not in seq.meta["passes"]:
             raise InputError("BOP needs the amodal and instance passes (mask/, px_count_all): render with "
                              "--passes ...,instance,amodal", file=seq.files.meta_json, field="passes")
-        scene_dir = out_dir / f"{seq.meta.get('split', 'none')}_pbr" / f"{scene_id:06d}"
+        scene_dir = confined(out_dir, f"{seq.meta.get('split', 'none')}_pbr", f"{scene_id:06d}", what="split",
+                             file=seq.files.meta_json, field="split")
         silhouettes = silhouettes or WholeSilhouettes(seq.meta.get("variant") or DEFAULT_VARIANT)
         written[scene_dir] = _scene(seq, scene_dir, models, silhouettes)
     if not models.ids:

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes.errors import InputError
-from scenes.io_utils import save_npz
+from scenes.io_utils import confined, save_npz
 
 from ..output.dataset import RenderedSequence
 from ..output.layout import rendered_folders
@@ -118,7 +118,7 @@ def _write_crop(image_path, center, scale, size, out_dir, name, t):
                                    center[1] + side / 2))
     with Image.open(image_path) as img:
         crop = img.convert("RGB").transform((size, size), Image.Transform.EXTENT, box, Image.Resampling.BILINEAR)
-    path = Path(out_dir) / "crops" / name / f"{t:06d}.png"
+    path = confined(out_dir, "crops", name, f"{t:06d}.png", what="sequence name")
     write_png(path, np.asarray(crop))
     return str(path.relative_to(out_dir))
 
@@ -134,11 +134,12 @@ def export_hmr(root, out_dir, fps=None, crop=None, min_joints_inside=MIN_JOINTS_
     for folder in folders:
         seq = RenderedSequence(folder)
         stride = 1 if fps is None else max(1, int(round(float(seq.meta.get("fps", 30.0)) / fps)))
+        name = "__".join(folder.relative_to(root).parts) or seq.name
+        path = confined(out_dir, seq.meta.get("split", "none"), f"{name}.npz", what="split or sequence name",
+                        file=seq.files.meta_json)  # checked before any work: a name from a downloaded file
         labels = _sequence_labels(seq, root, stride, crop, out_dir, min_joints_inside, min_joints_visible)
         if labels is None or not labels["imgname"]:
             continue
-        name = "__".join(folder.relative_to(root).parts) or seq.name
-        path = out_dir / seq.meta.get("split", "none") / f"{name}.npz"
         save_npz(path, **{k: np.asarray(v) for k, v in labels.items()})
         written[path] = len(labels["imgname"])
     if not written:

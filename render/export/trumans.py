@@ -40,7 +40,7 @@ from scenes.engines.geometry_queries import MeshQuery
 from scenes.engines.mitsuba_runtime import concatenate_meshes
 from scenes.errors import InputError
 from scenes.importers.trumans import TRUMANS_ACTIONS
-from scenes.io_utils import atomic_path, write_json
+from scenes.io_utils import atomic_path, confined, write_json
 from scenes.sequence.manifest import load_sequence
 
 from ..output.dataset import RenderedSequence
@@ -398,10 +398,10 @@ def _write_arrays(out_dir, arrays, scene_list, object_list):
 def _segment_files(seg, name, out_dir, human, poses, count, spans):
     """Object_pose, Actions (every action's spans, by its own name), smplx_result{,_in_cam} and
     the video of one segment."""
-    write_object_npy(out_dir / "Object_all" / "Object_pose" / f"{name}.npy",
+    write_object_npy(confined(out_dir, "Object_all", "Object_pose", f"{name}.npy", what="segment name"),
                 {obj: {"location": pose[:count, :3, 3], "rotation": Rotation.from_matrix(pose[:count, :3, :3]).as_euler("xyz")}
                  for obj, pose in poses.items()})
-    with atomic_path(out_dir / "Actions" / f"{name}.txt") as tmp:
+    with atomic_path(confined(out_dir, "Actions", f"{name}.txt", what="segment name")) as tmp:
         Path(tmp).write_text("".join(f"{a}\t{b}\t{text}\n" for a, b, text in spans))
     params = {"global_orient": human["human_orient"], "body_pose": human["human_pose"],
               "left_hand_pose": human["left_hand_pose"], "right_hand_pose": human["right_hand_pose"],
@@ -409,16 +409,16 @@ def _segment_files(seg, name, out_dir, human, poses, count, spans):
     for key in ("jaw_pose", "leye_pose", "reye_pose", "expression"):
         if key in seg.world:
             params[key] = _resampled(seg.world[key], seg.fps, rotations=key != "expression")[:count]
-    write_pickle(out_dir / "smplx_result" / f"{name}_smplx_results.pkl", params)
+    write_pickle(confined(out_dir, "smplx_result", f"{name}_smplx_results.pkl", what="segment name"), params)
     camera = seg.rendered.annotation("smplx_camera")
     if camera is not None:
-        write_pickle(out_dir / "smplx_result_in_cam" / f"{name}_smplx_results.pkl",
+        write_pickle(confined(out_dir, "smplx_result_in_cam", f"{name}_smplx_results.pkl", what="segment name"),
                 {**{k: np.asarray(v) for k, v in camera.items() if k not in ("use_pca", "flat_hand_mean", "gender")},
                       "gender": seg.gender})
     video = seg.rendered.files.video
     if video.is_file():
-        with atomic_path(out_dir / "video_render" / f"{name}.mp4") as tmp:
-            Path(tmp).write_bytes(video.read_bytes())
+        with atomic_path(confined(out_dir, "video_render", f"{name}.mp4", what="segment name")) as tmp:
+            Path(tmp).write_bytes(seg.rendered.readable(video).read_bytes())
 
 
 def _scene_files(segments, scene_names, out_dir):
@@ -430,9 +430,9 @@ def _scene_files(segments, scene_names, out_dir):
         done.add(name)
         mesh = seg.static_meshes()
         vertices, faces = mesh if mesh is not None else (np.zeros((0, 3)), np.zeros((0, 3), int))
-        _save(out_dir / "Scene" / f"{name}.npy", occupancy(vertices, faces))
+        _save(confined(out_dir, "Scene", f"{name}.npy", what="scene name"), occupancy(vertices, faces))
         if len(faces):
-            _obj(out_dir / "Scene_mesh" / f"{name}.obj", vertices, faces)
+            _obj(confined(out_dir, "Scene_mesh", f"{name}.obj", what="scene name"), vertices, faces)
 
 
 def _object_files(segments, out_dir):
@@ -445,7 +445,8 @@ def _object_files(segments, out_dir):
                 continue
             vertices, faces = inst.object_mesh()
             vertices = vertices @ Z_UP_TO_Y_UP[:3, :3].T
-            _obj(out_dir / "Object_all" / "Object_mesh" / f"{inst.name}.obj", vertices, faces)
+            _obj(confined(out_dir, "Object_all", "Object_mesh", f"{inst.name}.obj", what="object name"), vertices, faces)
             points, _ = trimesh.sample.sample_surface(trimesh.Trimesh(vertices, faces, process=False),
                                                       POINTS_PER_OBJECT, seed=0)
-            _save(out_dir / "Object_chairs" / "Object" / f"{inst.name}.npy", points.astype(np.float32))
+            _save(confined(out_dir, "Object_chairs", "Object", f"{inst.name}.npy", what="object name"),
+                  points.astype(np.float32))

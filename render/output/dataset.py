@@ -16,9 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from scenes.errors import InputError
+from scenes.io_utils import readable_inside
 from scenes.output_names import ANNOTATION_FILES
 
-from .layout import CHANNELS, SequenceFiles, annotation_folders, index_path, rendered_folders
+from .layout import CHANNELS, VIEWS_DIR, SequenceFiles, annotation_folders, index_path, rendered_folders
 from .writers import decode_rle, read_exr
 
 # what ds[i] returns by default (those the frame has): fixed shapes per sequence, so PyTorch's
@@ -46,17 +47,24 @@ class RenderedSequence:
     def __init__(self, root):
         self.files = SequenceFiles(root)
         self.root = self.files.root
+        # the folder its files must lie in (links followed by none): a view's render holds its
+        # scene-level annotations
+        self.confine = self.root.parent.parent if self.root.parent.name == VIEWS_DIR else self.root
 
     def __getstate__(self):  # paths only: each process reads for itself
-        return {"files": self.files, "root": self.root}
+        return {"files": self.files, "root": self.root, "confine": self.confine}
+
+    def readable(self, path):
+        """`path` checked to be a regular file of this output, no link on the way (InputError)."""
+        return readable_inside(self.confine, path)
 
     @cached_property
     def meta(self):
-        return _read_json(self.files.meta_json)
+        return _read_json(self.readable(self.files.meta_json))
 
     @cached_property
     def labels(self):
-        return _read_json(self.files.labels_json)
+        return _read_json(self.readable(self.files.labels_json))
 
     @property
     def name(self):
@@ -70,7 +78,7 @@ class RenderedSequence:
     @cached_property
     def camera_file(self):
         """camera.json's content, read once."""
-        return _read_json(self.files.camera_json)
+        return _read_json(self.readable(self.files.camera_json))
 
     @cached_property
     def cameras(self):
@@ -102,7 +110,7 @@ class RenderedSequence:
             file_name = ANNOTATION_FILES[name]
             path = next((p for p in (d / file_name for d in annotation_folders(self.root)) if p.is_file()), None)
             if path is not None:
-                with np.load(path, allow_pickle=False) as data:
+                with np.load(self.readable(path), allow_pickle=False) as data:
                     cache[name] = {k: data[k] for k in data.files}
             else:
                 cache[name] = None
@@ -131,7 +139,7 @@ class Frame:
 
     @cached_property
     def exr(self):
-        path = self.sequence.files.exr(self.t)
+        path = self.sequence.readable(self.sequence.files.exr(self.t))
         try:
             return read_exr(path)
         except Exception as exc:  # noqa: BLE001  (any decoder failure is a corrupt file)
@@ -152,9 +160,9 @@ class Frame:
         from PIL import Image
 
         path = self.sequence.files.rgb(self.t)
-        if not path.is_file():
+        if not path.is_file() and not path.is_symlink():
             return None
-        with Image.open(path) as image:
+        with Image.open(self.sequence.readable(path)) as image:
             return np.asarray(image.convert("RGB"))
 
     @property
@@ -163,7 +171,7 @@ class Frame:
         path = self.sequence.files.amodal(self.t)
         if not path.is_file():
             return None
-        data = _read_json(path)
+        data = _read_json(self.sequence.readable(path))
         masks = data.get("masks") if isinstance(data, dict) else None
         if not isinstance(masks, dict):
             raise InputError("no `masks` mapping", file=path)

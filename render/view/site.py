@@ -121,7 +121,7 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
         boxes = dict(zip(frames, tqdm(pool.map(encode_frame, frames), total=len(frames), desc=f"view {key}",
                                       unit="frame", disable=not progress)))
     if seq.files.depth_legend.is_file():
-        shutil.copyfile(seq.files.depth_legend, site.legend(key))
+        shutil.copyfile(seq.readable(seq.files.depth_legend), site.legend(key))
     data = sequence_data(seq, frames, channels, size, fmt, depth_range, boxes)
     for line in data["missing"]:
         log.warning("%s: %s", seq.root, line)

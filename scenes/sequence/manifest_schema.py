@@ -24,8 +24,18 @@ class MaterialSpec(_Strict):
     metallic: float | None = Field(None, ge=0, le=1)
 
 
-class StaticSpec(_Strict):
+class _Named(_Strict):
+    """An instance's `name` becomes file names (export-trumans' Object_mesh/<name>.obj, ...) and
+    labels: the project's one safe-name rule, at load time (and again where a path is made)."""
     name: str
+
+    @field_validator("name")
+    @classmethod
+    def _name_is_a_file_name(cls, value):
+        return safe_name(value, what="instance name")
+
+
+class StaticSpec(_Named):
     mesh: str
     # Class of the instance; with `expand`, the default for nodes no entry of `node_classes` matches.
     class_: str = Field("other", alias="class")
@@ -38,8 +48,7 @@ class StaticSpec(_Strict):
     face_normals: bool = True            # flat shading: safe for hard edges on shared vertices
 
 
-class RigidSpec(_Strict):
-    name: str
+class RigidSpec(_Named):
     mesh: str
     class_: str = Field(alias="class")
     poses: str                           # see scenes/pose_tracks.py for the accepted encodings
@@ -48,8 +57,7 @@ class RigidSpec(_Strict):
     face_normals: bool = True
 
 
-class ArticulatedSpec(_Strict):
-    name: str
+class ArticulatedSpec(_Named):
     urdf: str
     class_: str = Field(alias="class")
     joints: str | None = None            # npz: one (T,) array per URDF joint name
@@ -58,7 +66,7 @@ class ArticulatedSpec(_Strict):
     up: Literal["z", "y"] = "z"
 
 
-class HumanSpec(_Strict):
+class HumanSpec(_Named):
     name: str = "human"
     model: str                           # SMPLX_{NEUTRAL,MALE,FEMALE}.npz / .pkl
     gender: Literal["neutral", "male", "female"] = "neutral"
