@@ -719,3 +719,52 @@ def test_readers_of_an_output_follow_no_link(amodal_render, tmp_path, capsys, li
     site_or_export = tmp_path / "x"
     passwd = Path("/etc/passwd").read_bytes()
     assert not [p for p in site_or_export.rglob("*") if p.is_file() and p.read_bytes() == passwd]
+
+
+@pytest.mark.parametrize("flag", [None, "--effects", "--variation", "--views"])
+def test_yaml_nested_20000_deep_is_one_line(tmp_path, capsys, flag):
+    """A YAML nested 20,000 deep: one line naming the file (before: RecursionError tracebacks)."""
+    d, data = _base(tmp_path)
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("[" * 20000 + "]" * 20000 + "\n")
+    if flag is None:
+        status, err = _cli(capsys, "render", deep, "--out", tmp_path / "out")
+    else:
+        write_yaml(d / "s.yaml", data)
+        status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", flag, deep)
+    _assert_one_line(status, err, "deep.yaml")
+
+
+def test_forged_array_sizes_are_refused_before_allocating(body_model, tmp_path, capsys):
+    """An npz member whose header declares 1 TiB, a model npz with a huge unused member (only
+    the model's members are read), a pickle whose _reconstruct asks for 10^12 elements: one
+    line each, nothing allocated."""
+    import io
+    import zipfile
+
+    from scenes.body.body_model import BodyModel
+    from scenes.errors import InputError
+    from scenes.importers.safe_pickle import load_numpy_pickle
+
+    raw = {k: v for k, v in np.load(body_model.path).items()}
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (2 ** 37,)})
+    forged = tmp_path / "forged.npz"
+    np.savez(forged, **raw)
+    with zipfile.ZipFile(forged, "a") as archive:
+        archive.writestr("landmarks_unused.npy", header.getvalue() + b"\0" * 64)
+    assert BodyModel.load(forged).num_vertices == body_model.num_vertices  # the unused member is never read
+    with zipfile.ZipFile(tmp_path / "terabyte.npz", "w") as archive:
+        for key, value in raw.items():
+            if key != "v_template":
+                buf = io.BytesIO()
+                np.save(buf, value)
+                archive.writestr(f"{key}.npy", buf.getvalue())
+        archive.writestr("v_template.npy", header.getvalue() + b"\0" * 64)
+    with pytest.raises(InputError, match="v_template.*declares 1099511627776 bytes"):
+        BodyModel.load(tmp_path / "terabyte.npz")
+    big = tmp_path / "big.pkl"
+    big.write_bytes(b"\x80\x02cnumpy.core.multiarray\n_reconstruct\ncnumpy\nndarray\n\x8a\x06\x00\x10\xa5\xd4\xe8\x00"
+                    b"\x85U\x01b\x87R.")
+    with pytest.raises(InputError, match="larger than"):
+        load_numpy_pickle(big)

@@ -76,7 +76,7 @@ def read_action_map(path):
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
         raise InputError(f"cannot read the action map ({type(exc).__name__})", file=path) from None
     if not isinstance(data, dict):
         raise InputError("an action map is a mapping {action name: TRUMANS label or null}", file=path)

@@ -90,8 +90,9 @@ def discover(dataset, split="all"):
             continue
         try:
             data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
-        except (json.JSONDecodeError, yaml.YAMLError) as exc:
-            invalid.append((path, "manifest does not parse: " + " ".join(str(exc).split())))
+        except (json.JSONDecodeError, yaml.YAMLError, RecursionError) as exc:
+            invalid.append((path, "manifest does not parse: " + (" ".join(str(exc).split()) if not isinstance(
+                exc, RecursionError) else "nested too deeply")))
             continue
         if not isinstance(data, dict) or data.get("format") != "hsi-render/sequence-1":
             continue  # another kind of file (a config, an index): not a sequence

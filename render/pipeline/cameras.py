@@ -98,7 +98,7 @@ def load_views(assembler, settings):
     path = Path(settings.views)
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
         raise InputError(f"cannot read the views file ({type(exc).__name__})", file=path) from None
     try:
         return TypeAdapter(list[ViewSpec]).validate_python(data.get("views", data) if isinstance(data, dict) else data)

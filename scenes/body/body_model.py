@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from scenes import exact_math
 from scenes.errors import InputError, check_finite
+from scenes.importers.safe_arrays import load_npz
 from scenes.importers.safe_pickle import load_numpy_pickle, sparse_to_dense
 from scenes.body.smplx_layout import JOINT_TO_PART, NUM_BODY_JOINTS, NUM_JOINTS, PARENTS
 
@@ -30,25 +31,21 @@ EXPRESSION_SCALE = EXPRESSION_BOUND / POSE_FEATURE_BOUND  # a power of two
 NUM_POSE_FEATURES = (NUM_JOINTS - 1) * 9
 
 
+# Every member BodyModel reads; an npz's others (landmarks, joint2num, ...) are never decompressed.
+MODEL_KEYS = REQUIRED_KEYS + ("hands_componentsl", "hands_componentsr", "hands_meanl", "hands_meanr", "vt", "ft")
+
+
 def _read_npz_numeric(path):
-    """Every numeric array of a model npz. The released SMPL-X files also hold `joint2num` and
-    `part2num` as object arrays (pickled dicts the model does not need): those are skipped, not
-    unpickled; a required key stored as an object array is an error naming it."""
-    data = {}
+    """The model's members of an npz (MODEL_KEYS), each header checked against its bytes before
+    it is read (scenes/importers/safe_arrays.py). A required key stored as an object array is an
+    error naming it; the released files' other object arrays are not among the members read."""
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            for key in npz.files:
-                try:
-                    data[key] = npz[key]
-                except ValueError as exc:
-                    if "Object arrays" not in str(exc):
-                        raise
-                    if key in REQUIRED_KEYS:
-                        raise InputError("is stored as a pickled object array, which is not read "
-                                         "(resave it as a numeric array)", file=path, field=key) from None
-    except (ValueError, OSError, EOFError) as exc:  # not a zip, truncated, bad member
-        raise InputError(f"cannot read model npz ({exc})", file=path) from None
-    return data
+        return load_npz(path, MODEL_KEYS)
+    except InputError as exc:
+        if "object array" in str(exc) and exc.field in REQUIRED_KEYS:
+            raise InputError("is stored as a pickled object array, which is not read (resave it as a numeric array)",
+                             file=path, field=exc.field) from None
+        raise
 
 
 def _numeric(data, key, path, dtype=None):

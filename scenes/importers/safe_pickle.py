@@ -48,6 +48,35 @@ _MODULES = {
 MAX_SPARSE_ELEMENTS = 2 ** 26  # a dense SMPL-X J_regressor is 55 x 10,475 (576k); 64M is far past any model
 
 
+MAX_ARRAY_BYTES = 8 * 2 ** 30  # an array a pickle asks to allocate: far past any model or motion
+
+
+def _checked_size(shape, dtype):
+    try:
+        dims = (int(shape),) if isinstance(shape, (int, np.integer)) else tuple(int(n) for n in shape)
+        itemsize = np.dtype(dtype).itemsize
+    except (TypeError, ValueError):
+        raise pickle.UnpicklingError(f"an array of shape {shape!r} and dtype {dtype!r}") from None
+    if any(n < 0 for n in dims) or int(np.prod(dims, dtype=object)) * itemsize > MAX_ARRAY_BYTES:
+        raise pickle.UnpicklingError(f"an array of shape {dims} ({dtype}) is larger than {MAX_ARRAY_BYTES} bytes")
+    return dims
+
+
+class _BoundedArray(np.ndarray):
+    """What `numpy.ndarray` means inside a pickle read here: the same array, its size checked
+    before the allocation (a forged shape asked for a terabyte); a plain ndarray once loaded."""
+
+    def __new__(cls, shape, dtype=float, *args, **kwargs):
+        return np.ndarray.__new__(cls, _checked_size(shape, dtype), dtype, *args, **kwargs)
+
+
+def _bounded_reconstruct(subtype, shape, dtype):
+    """numpy's array rebuilder with its shape checked first (pickles call it with (0,) and set
+    the real shape with its bytes; a forged shape would allocate before that)."""
+    _checked_size(shape, dtype)
+    return _RECONSTRUCT(subtype, shape, dtype)
+
+
 class _SparseState:
     """What a pickled scipy sparse matrix's state rebuilds into here: its attributes, nothing run."""
     format = None
@@ -60,6 +89,8 @@ class NumpyOnlyUnpickler(pickle.Unpickler):
             "csc_matrix": type("csc_matrix", (_SparseState,), {"format": "csc"}),
             "csr_matrix": type("csr_matrix", (_SparseState,), {"format": "csr"}),
             "_reconstructor": lambda cls, base, state: copyreg._reconstructor(cls, base, state),
+            "ndarray": type("ndarray", (_BoundedArray,), {}),
+            "_reconstruct": lambda subtype, shape, dtype: _bounded_reconstruct(subtype, shape, dtype),
         }
 
     def find_class(self, module, name):
@@ -88,6 +119,8 @@ def _plain(value, path, where):
     """Sparse stand-ins inside dicts, lists and tuples replaced by their checked dense arrays."""
     if isinstance(value, _SparseState):
         return sparse_state_to_dense(value, path, where.lstrip("."))
+    if isinstance(value, np.ndarray) and type(value) is not np.ndarray:
+        return value.view(np.ndarray)  # a _BoundedArray: the plain array it holds
     if isinstance(value, dict):
         return {k: _plain(v, path, f"{where}.{k}") for k, v in value.items()}
     if isinstance(value, (list, tuple)):

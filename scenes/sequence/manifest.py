@@ -139,6 +139,8 @@ def _read_manifest(path: Path) -> dict:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise InputError(f"not valid YAML{where}: {problem}", file=path) from None
+    except RecursionError:  # yaml's composer and json recurse per nesting level
+        raise InputError("nested too deeply to be a manifest", file=path) from None
     if not isinstance(data, dict):
         raise InputError("manifest must be a mapping", file=path)
     return data
@@ -158,7 +160,7 @@ def read_spec_file(path, model, what, key=None):
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
         raise InputError(f"cannot read the {what} file ({type(exc).__name__})", file=path) from None
     if key is not None and isinstance(data, dict) and key in data:
         data = data[key]
