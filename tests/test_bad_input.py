@@ -768,3 +768,31 @@ def test_forged_array_sizes_are_refused_before_allocating(body_model, tmp_path, 
                     b"\x85U\x01b\x87R.")
     with pytest.raises(InputError, match="larger than"):
         load_numpy_pickle(big)
+
+
+def test_huge_ids_cost_what_their_pixels_cost(amodal_render, tmp_path):
+    """One pixel with instance id 2^32 - 1 and a labels.json id 10^10: view and index finish in
+    bounded time and memory (before: a palette and find_objects up to the id, 32 GiB asked)."""
+    import subprocess
+    import sys
+
+    from render import read_exr, write_exr
+
+    out = _tampered_copy(amodal_render, tmp_path)
+    path = out / "exr" / "000030.exr"
+    channels = read_exr(path)
+    channels["instance"] = channels["instance"].copy()
+    channels["instance"][0, 0] = 2 ** 32 - 1
+    write_exr(path, channels)
+    labels = json.loads((out / "labels.json").read_text())
+    labels["instances"]["10000000000"] = {"name": "far", "class": "other"}
+    (out / "labels.json").write_text(json.dumps(labels))
+    root = Path(__file__).resolve().parents[1]
+    for command in (["view", str(out), "--quiet", "--format", "png"], ["index", str(out), "--quiet"]):
+        result = subprocess.run([sys.executable, "-m", "render.cli", *command], cwd=root, capture_output=True,
+                                text=True, timeout=180)
+        assert result.returncode == 0, result.stderr[-400:]
+    import pyarrow.parquet as pq
+
+    rows = pq.read_table(out / "index.parquet").to_pylist()
+    assert 2 ** 32 - 1 in next(r for r in rows if r["frame"] == 30)["visible_instances"]

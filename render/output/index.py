@@ -38,7 +38,7 @@ def _schema():
         ("folder", pa.string()), ("sequence", pa.string()), ("split", pa.string()), ("frame", pa.int32()),
         ("spp", pa.int32()), ("seed", pa.int64()), ("variation_drawn", pa.string()),
         ("actions", pa.list_(pa.string())),
-        ("visible_instances", pa.list_(pa.int32())), ("visible_pixels", pa.list_(pa.int64())),
+        ("visible_instances", pa.list_(pa.uint32())), ("visible_pixels", pa.list_(pa.int64())),  # ids: the EXR's uint32
         ("visible_classes", pa.list_(pa.string())),
         ("hand_visible_left", pa.float32()), ("hand_visible_right", pa.float32()),
         ("contact_instances", pa.list_(pa.int32())), ("contact_classes", pa.list_(pa.string())),
@@ -74,9 +74,8 @@ def _visible(frame, exr_path):
     ids = frame.channel("instance")
     if ids is None:
         raise InputError("has no `instance` channel: render with the instance pass to index it", file=exr_path)
-    counts = np.bincount(ids.ravel())
-    present = np.flatnonzero(counts[1:]) + 1
-    return present.astype(int).tolist(), counts[present].astype(int).tolist()
+    present, counts = np.unique(ids[ids > 0], return_counts=True)  # the cost follows the pixels, not the ids' values
+    return present.astype(int).tolist(), counts.astype(int).tolist()
 
 
 def _actions(seq, actions, t):

@@ -34,19 +34,22 @@ def _hex(i):
 
 def visible_boxes(frame, names):
     """[[id, name, x0, y0, x1, y1]] of each visible instance (pixel edges, render pixels), from
-    the frame's instance channel in one pass (scipy's find_objects)."""
-    from scipy import ndimage
-
+    the frame's instance channel in one sort: the cost follows the pixels, never the ids'
+    values (scipy's find_objects made a list as long as the largest id: 2^32 - 1 in a forged EXR)."""
     instance = frame.channel("instance")
     if instance is None:
         return []
-    out = []
-    for index, box in enumerate(ndimage.find_objects(instance.astype(np.int64))):
-        if box is not None:
-            rows, cols = box
-            out.append([index + 1, names.get(index + 1, str(index + 1)), float(cols.start - 0.5),
-                        float(rows.start - 0.5), float(cols.stop - 0.5), float(rows.stop - 0.5)])
-    return out
+    ids = instance.ravel().astype(np.int64)
+    hit = np.flatnonzero(ids > 0)
+    if not len(hit):
+        return []
+    order = hit[np.argsort(ids[hit], kind="stable")]
+    present, starts = np.unique(ids[order], return_index=True)
+    rows, cols = np.divmod(order, instance.shape[1])
+    boxes = zip(present, np.minimum.reduceat(cols, starts), np.minimum.reduceat(rows, starts),
+                np.maximum.reduceat(cols, starts), np.maximum.reduceat(rows, starts))
+    return [[int(i), names.get(int(i), str(int(i))), float(c0 - 0.5), float(r0 - 0.5), float(c1 + 0.5), float(r1 + 0.5)]
+            for i, c0, r0, c1, r1 in boxes]
 
 
 def _keypoints(seq, t):
