@@ -796,3 +796,80 @@ def test_huge_ids_cost_what_their_pixels_cost(amodal_render, tmp_path):
 
     rows = pq.read_table(out / "index.parquet").to_pylist()
     assert 2 ** 32 - 1 in next(r for r in rows if r["frame"] == 30)["visible_instances"]
+
+
+@pytest.mark.parametrize("case", ["faces past the last vertex", "negative face", "texture face past the end",
+                                  "NaN v_template", "truncated npz"])
+def test_a_broken_model_file_is_one_line_and_leaves_nothing(body_model, tmp_path, capsys, case):
+    """Model files a download can break: one line naming the file and field, and the render
+    that used it leaves no file behind (before: tracebacks, 13-17 files)."""
+    raw = {k: v for k, v in np.load(body_model.path).items()}
+    model = tmp_path / "model" / "SMPLX_NEUTRAL.npz"
+    model.parent.mkdir()
+    if case == "faces past the last vertex":
+        raw["f"] = raw["f"].copy()
+        raw["f"][0, 0] = len(raw["v_template"])
+    elif case == "negative face":
+        raw["f"] = raw["f"].astype(np.int64)
+        raw["f"][3, 1] = -1
+    elif case == "texture face past the end":
+        raw["ft"] = raw["ft"].copy()
+        raw["ft"][0, 0] = len(raw["vt"]) + 7
+    elif case == "NaN v_template":
+        raw["v_template"] = raw["v_template"].copy()
+        raw["v_template"][5, 1] = np.nan
+    np.savez(model, **raw)
+    if case == "truncated npz":
+        model.write_bytes(model.read_bytes()[: model.stat().st_size // 2])
+    d, data = _base(tmp_path, model)
+    write_yaml(d / "s.yaml", data)
+    status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", "--res", "32x24", "--spp", "1",
+                       "--quiet")
+    _assert_one_line(status, err, "SMPLX_NEUTRAL.npz")
+    assert not (tmp_path / "out").exists() or not [p for p in (tmp_path / "out").rglob("*") if p.is_file()]
+
+
+@pytest.mark.parametrize("tamper, needle, command", [
+    (lambda out: (out / "meta.json").write_text("[1, 2]"), "not an object", "view"),
+    (lambda out: (out / "camera.json").write_text(json.dumps({"width": 32, "height": 24})), "frames", "index"),
+    (lambda out: (out / "labels.json").write_text(json.dumps({"instances": {"abc": {"name": "x", "class": "y"}}})),
+     "integer ids", "view"),
+    (lambda out: _json_edit(out / "meta.json", fps=float("nan")), "fps", "view"),
+    (lambda out: _json_edit(out / "meta.json", fps=0), "fps", "view"),
+    (lambda out: _json_edit(out / "camera.json", frames=[{"frame": 30, "K": [[float("inf")] * 3] * 3,
+                                                           "world_to_camera": np.eye(4).tolist()}]), "finite", "index"),
+])
+def test_a_tampered_output_is_one_line_from_its_readers(amodal_render, tmp_path, capsys, tamper, needle, command):
+    """meta.json a list, camera.json without frames, labels.json id "abc", NaN or zero fps,
+    infinite K: open_dataset raises the project's one error naming the file, and a command that
+    reads that file says so in one line; `check` names the infinite K too."""
+    from render import check_output, open_dataset
+    from scenes.errors import InputError
+
+    out = _tampered_copy(amodal_render, tmp_path)
+    tamper(out)
+    with pytest.raises(InputError, match=needle):
+        ds = open_dataset(out, fields=("instance", "K"))
+        ds.sequences[0].labels, ds.sequences[0].cameras, ds.sequences[0].meta
+        ds[0]
+    args = [command, out, "--quiet"] + (["--out", tmp_path / "site"] if command == "view" else [])
+    status, err = _cli(capsys, *args)
+    _assert_one_line(status, err, needle)
+    if needle == "finite":
+        assert any("no finite K" in p for p in check_output(out)[1])
+
+
+def _json_edit(path, **changes):
+    data = json.loads(path.read_text())
+    data.update(changes)
+    path.write_text(json.dumps(data))
+
+
+@pytest.mark.parametrize("flags", [["--shake", "inf,inf"], ["--shake-band", "0.5,inf"], ["--focus", "inf", "--f-number", "2"],
+                                   ["--f-number", "1e-30"]])
+def test_infinite_or_absurd_effects_are_refused(tmp_path, capsys, flags):
+    d, data = _base(tmp_path)
+    write_yaml(d / "s.yaml", data)
+    status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", *flags)
+    _assert_one_line(status, err)
+    assert not (tmp_path / "out").exists() or not [p for p in (tmp_path / "out").rglob("*") if p.is_file()]

@@ -3,6 +3,8 @@ size. Works on one sequence's output folder or on a batch folder of them."""
 import json
 from pathlib import Path
 
+import numpy as np
+
 from scenes.errors import InputError
 
 from .layout import BatchFiles, SequenceFiles, channels_for, sequence_folders
@@ -21,13 +23,24 @@ def check_sequence(seq_dir):
     try:
         cams = json.loads(files.camera_json.read_text())
         meta = json.loads(files.meta_json.read_text())
+        if not isinstance(cams, dict) or not isinstance(meta, dict):
+            raise TypeError("camera.json and meta.json must hold JSON objects")
         width, height = int(cams["width"]), int(cams["height"])
         denoised = (meta.get("denoise") or {}).get("denoiser", "none") != "none"
         want = set(channels_for(meta["passes"], denoised))
         lo, hi = meta["frames"]  # the rendered range; camera.json may hold the neighbours' cameras too
         frames = [int(f["frame"]) for f in cams["frames"] if lo <= int(f["frame"]) <= hi]
-    except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
-        return [f"{seq_dir.name}: corrupt camera.json or meta.json ({type(exc).__name__}: {exc})"]
+    except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError, RecursionError) as exc:
+        return [f"{seq_dir.name}: corrupt {files.camera_json.name} or {files.meta_json.name} ({type(exc).__name__}: {exc})"]
+    for entry in cams["frames"]:  # NaN or inf would reach strict JSON readers (export-bop) and the index
+        try:
+            finite = np.isfinite(np.asarray(entry["K"], float)).all() and \
+                np.isfinite(np.asarray(entry["world_to_camera"], float)).all()
+        except (KeyError, TypeError, ValueError):
+            finite = False
+        if not finite:
+            problems.append(f"{seq_dir.name}: frame {entry.get('frame') if isinstance(entry, dict) else '?'}: "
+                            f"{files.camera_json.name} has no finite K and world_to_camera")
     for t in frames:
         path = files.exr(t)
         if not path.is_file():

@@ -60,11 +60,25 @@ class RenderedSequence:
 
     @cached_property
     def meta(self):
-        return _read_json(self.readable(self.files.meta_json))
+        """meta.json: a mapping (checked), with its fps and resolution valid where present."""
+        path = self.files.meta_json
+        meta = _read_mapping(self.readable(path))
+        fps = meta.get("fps", 30.0)
+        if not isinstance(fps, (int, float)) or isinstance(fps, bool) or not np.isfinite(fps) or fps <= 0:
+            raise InputError(f"fps must be a positive number, got {fps!r}", file=path, field="fps")
+        return meta
 
     @cached_property
     def labels(self):
-        return _read_json(self.readable(self.files.labels_json))
+        """labels.json: {"instances": {id: {name, class}}, ...}, ids checked to be integers."""
+        path = self.files.labels_json
+        labels = _read_mapping(self.readable(path))
+        instances = labels.get("instances")
+        if not isinstance(instances, dict) or not all(
+                str(k).isdigit() and isinstance(v, dict) and isinstance(v.get("name"), str)
+                and isinstance(v.get("class"), str) for k, v in instances.items()):
+            raise InputError("`instances` must map integer ids to {name, class}", file=path, field="instances")
+        return labels
 
     @property
     def name(self):
@@ -77,14 +91,29 @@ class RenderedSequence:
 
     @cached_property
     def camera_file(self):
-        """camera.json's content, read once."""
-        return _read_json(self.readable(self.files.camera_json))
+        """camera.json's content, read once: a mapping with a `frames` list (checked)."""
+        content = _read_mapping(self.readable(self.files.camera_json))
+        if not isinstance(content.get("frames"), list):
+            raise InputError("no `frames` list", file=self.files.camera_json, field="frames")
+        return content
 
     @cached_property
     def cameras(self):
-        """{frame: (K (3, 3), world_to_camera (4, 4))} from camera.json."""
-        return {int(c["frame"]): (np.asarray(c["K"], np.float64), np.asarray(c["world_to_camera"], np.float64))
-                for c in self.camera_file["frames"]}
+        """{frame: (K (3, 3), world_to_camera (4, 4))} from camera.json, each finite and of its
+        shape (InputError naming the frame otherwise)."""
+        out, path = {}, self.files.camera_json
+        for entry in self.camera_file["frames"]:
+            try:
+                t = int(entry["frame"])
+                K, w2c = np.asarray(entry["K"], np.float64), np.asarray(entry["world_to_camera"], np.float64)
+            except (KeyError, TypeError, ValueError) as exc:
+                raise InputError(f"a frame entry without a valid frame, K and world_to_camera ({exc})",
+                                 file=path, field="frames") from None
+            if K.shape != (3, 3) or w2c.shape != (4, 4) or not (np.isfinite(K).all() and np.isfinite(w2c).all()):
+                raise InputError("K must be a finite 3x3 and world_to_camera a finite 4x4", file=path,
+                                 field="frames", frame=t)
+            out[t] = (K, w2c)
+        return out
 
     @cached_property
     def distortion(self):
@@ -293,10 +322,18 @@ def read_index(root):
     return pq.read_table(path).to_pylist()
 
 
+def _read_mapping(path):
+    """A JSON file that must hold an object (a list or a number is a one-line error)."""
+    data = _read_json(path)
+    if not isinstance(data, dict):
+        raise InputError(f"holds a JSON {type(data).__name__}, not an object", file=path)
+    return data
+
+
 def _read_json(path):
     try:
         return json.loads(Path(path).read_text())
     except FileNotFoundError:
         raise InputError("missing", file=path) from None
-    except (OSError, ValueError) as exc:
-        raise InputError(f"cannot read the JSON ({exc})", file=path) from None
+    except (OSError, ValueError, RecursionError) as exc:
+        raise InputError(f"cannot read the JSON ({type(exc).__name__}: {exc})", file=path) from None

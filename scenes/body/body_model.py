@@ -137,6 +137,7 @@ class BodyModel:
                           for side in ("left", "right")}
         self.texcoords = _numeric(data, "vt", path, np.float32) if "vt" in data else None
         self.texcoord_faces = _numeric(data, "ft", path, np.int32) if "ft" in data else None
+        self._check_indices_and_values(path)
         self.vertex_part = JOINT_TO_PART[np.argmax(self.weights, axis=1)]
         # Every product below is machine-independent (scenes/exact_math.py): sparse rows for the
         # regressor, the skinning weights and the normals' incidence, fixed point for the dense
@@ -150,6 +151,25 @@ class BodyModel:
         self._incidence = scipy.sparse.csr_matrix(
             (np.ones(len(rows), np.float32), (rows, cols)), shape=(num_verts, len(self.faces))
         )
+
+    def _check_indices_and_values(self, path):
+        """Faces and texture faces index what exists; every array the body is made of is finite
+        (a downloaded model with a face past the last vertex would crash the skinning or the BVH)."""
+        num_verts = self.v_template.shape[0]
+        if self.faces.ndim != 2 or self.faces.shape[1] != 3 or self.faces.min(initial=0) < 0 \
+                or self.faces.max(initial=0) >= num_verts:
+            raise InputError(f"faces must be (F, 3) indices into the {num_verts} vertices", file=path, field="f")
+        if self.texcoord_faces is not None:
+            uv_count = 0 if self.texcoords is None else len(self.texcoords)
+            if self.texcoord_faces.shape != self.faces.shape or self.texcoord_faces.min(initial=0) < 0 \
+                    or self.texcoord_faces.max(initial=0) >= uv_count:
+                raise InputError(f"texture faces must be (F, 3) indices into the {uv_count} texture vertices",
+                                 file=path, field="ft")
+        for name, array in (("v_template", self.v_template), ("shapedirs", self.shape_dirs),
+                            ("posedirs", self.pose_dirs), ("J_regressor", self.joint_regressor),
+                            ("weights", self.weights), ("vt", self.texcoords)):
+            if array is not None and not np.isfinite(array).all():
+                raise InputError("contains NaN or inf", file=path, field=name)
 
     @classmethod
     def load(cls, path):

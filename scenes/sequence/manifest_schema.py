@@ -13,7 +13,8 @@ FORMAT = "hsi-render/sequence-1"
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # No NaN or inf anywhere in a manifest, effects, variation or views file: every number is finite
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class MaterialSpec(_Strict):
@@ -166,9 +167,9 @@ class MotionBlurSpec(_Strict):
 class DepthOfFieldSpec(_Strict):
     """A thin lens: its aperture by f-number (with the sensor width that gives the focal length
     in metres from K) or radius; focus a planar distance (m) or hand | body | <instance name>."""
-    f_number: float | None = Field(None, gt=0)
-    aperture_radius_m: float | None = Field(None, ge=0)
-    sensor_width_mm: float = Field(36.0, gt=0)
+    f_number: float | None = Field(None, ge=0.5, le=1000)   # f/0.5: faster than any lens made
+    aperture_radius_m: float | None = Field(None, ge=0, le=1)
+    sensor_width_mm: float = Field(36.0, gt=0, le=1000)
     focus: float | str = "hand"
 
     @field_validator("aperture_radius_m")
@@ -190,10 +191,17 @@ class SensorSpec(_Strict):
     photon_scale x exposure, Poisson shot noise, gain = iso / 100 (DN per electron), Gaussian
     read noise (electrons), white balance, vignetting, tone curve, JPEG."""
     photon_scale: float = Field(4000.0, gt=0)   # electrons per unit linear radiance at the full exposure
-    iso: float = Field(100.0, gt=0)
+    iso: float = Field(100.0, gt=0, le=1e7)
     read_noise: float = Field(2.0, ge=0)        # electrons RMS
     full_well: float = Field(20000.0, gt=0)     # DN that map to white (1.0) before the tone curve
     white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    @field_validator("white_balance")
+    @classmethod
+    def _gains(cls, value):
+        if not all(g > 0 for g in value):
+            raise ValueError(f"white_balance gains must be positive, got {list(value)}")
+        return value
     vignetting: float = Field(0.0, ge=0, le=1)  # 0: none; 1: the full cos^4 fall-off
     tone: Literal["srgb", "filmic"] = "srgb"
     jpeg_quality: int | None = Field(90, ge=1, le=100)  # None: a PNG
