@@ -289,3 +289,27 @@ def test_a_damaged_output_is_said_to_be_damaged(rendered, browser, tmp_path, cap
     rows = json.loads(re.search(r"= (.*);\s*$", (site / "dataset.js").read_text(), re.S)[1])["sequences"]
     assert all(r["contact_frames"] is None and r["missing"] for r in rows)
     assert page.errors == []
+
+
+def test_serve_answers_a_nul_byte_with_400_not_a_traceback(site, rendered):
+    """`%00` in a request: 400, and nothing on the server's stderr."""
+    import http.client
+
+    proc = subprocess.Popen([sys.executable, "-m", "render.cli", "view", str(rendered), "--out", str(site),
+                             "--format", "png", "--serve", "0", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        while True:
+            line = proc.stdout.readline()
+            assert line, proc.stderr.read()
+            match = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
+            if match:
+                break
+        connection = http.client.HTTPConnection("127.0.0.1", int(match[1]), timeout=30)
+        connection.request("GET", "/seq/%00/index.html")
+        assert connection.getresponse().status == 400
+        connection.close()
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=20)
+    assert "Traceback" not in err, err

@@ -13,6 +13,15 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
     def log_message(self, format, *args):  # noqa: A002  (the stdlib's name)
         pass
 
+    def send_head(self):
+        """A path the file system cannot name (a NUL byte: `%00`) is a 400, not a traceback on
+        the server's stderr."""
+        try:
+            return super().send_head()
+        except ValueError:
+            self.send_error(400, "bad path")
+            return None
+
 
 def bind(site_dir, port, host="127.0.0.1"):
     """The server, bound (before the site is built, so a port in use is said at once); InputError
