@@ -3,6 +3,7 @@ render of the demo. The pages load without console errors (from file:// and over
 slider shows the frame it is moved to (the screenshot equals the encoded image); the instance
 channel shows each label's colour where the EXR has its id; keypoints land on keypoints.npz;
 the dataset page's filter finds what it should."""
+import contextlib
 import io
 import json
 import os
@@ -212,8 +213,10 @@ def test_dataset_rows_come_from_the_index_when_it_is_there(site, rendered):
     (rendered / "index.parquet").unlink()
 
 
-def test_serve_answers_over_http_and_stops(site, rendered, browser):
-    """--serve PORT: the same pages over HTTP; the server stops on SIGTERM, nothing left behind."""
+@contextlib.contextmanager
+def _serving(site, rendered):
+    """`hsi-render view --serve 0` in a subprocess: yields (its port, the process); stopped by
+    SIGTERM on the way out (its stderr then in proc.stderr_text)."""
     proc = subprocess.Popen([sys.executable, "-m", "render.cli", "view", str(rendered), "--out", str(site),
                              "--format", "png", "--serve", "0", "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -224,12 +227,18 @@ def test_serve_answers_over_http_and_stops(site, rendered, browser):
             match = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
             if match:
                 break
-        page = Page(browser, f"http://127.0.0.1:{match[1]}/seq/views__left/index.html#frame=14&channel=depth")
-        page.wait_shown(14, "depth")
-        assert page.errors == []
+        yield int(match[1]), proc
     finally:
         proc.terminate()
-        proc.wait(timeout=20)
+        _, proc.stderr_text = proc.communicate(timeout=20)
+
+
+def test_serve_answers_over_http_and_stops(site, rendered, browser):
+    """--serve PORT: the same pages over HTTP; the server stops on SIGTERM, nothing left behind."""
+    with _serving(site, rendered) as (port, proc):
+        page = Page(browser, f"http://127.0.0.1:{port}/seq/views__left/index.html#frame=14&channel=depth")
+        page.wait_shown(14, "depth")
+        assert page.errors == []
     assert proc.returncode is not None
 
 
@@ -295,21 +304,9 @@ def test_serve_answers_a_nul_byte_with_400_not_a_traceback(site, rendered):
     """`%00` in a request: 400, and nothing on the server's stderr."""
     import http.client
 
-    proc = subprocess.Popen([sys.executable, "-m", "render.cli", "view", str(rendered), "--out", str(site),
-                             "--format", "png", "--serve", "0", "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        while True:
-            line = proc.stdout.readline()
-            assert line, proc.stderr.read()
-            match = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
-            if match:
-                break
-        connection = http.client.HTTPConnection("127.0.0.1", int(match[1]), timeout=30)
+    with _serving(site, rendered) as (port, proc):
+        connection = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
         connection.request("GET", "/seq/%00/index.html")
         assert connection.getresponse().status == 400
         connection.close()
-    finally:
-        proc.terminate()
-        _, err = proc.communicate(timeout=20)
-    assert "Traceback" not in err, err
+    assert "Traceback" not in proc.stderr_text, proc.stderr_text

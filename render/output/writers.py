@@ -78,9 +78,7 @@ def palette_colours(count):
     """Stable colours for ids 0..count-1: 0 is black, ids 1..PALETTE_SIZE each their own colour,
     and past that the colours repeat: id i > 0 has the colour of id 1 + (i - 1) % PALETTE_SIZE.
     The same table serves the instance previews and the viewer."""
-    table = _palette()
-    ids = np.arange(count)
-    return table[np.where(ids > 0, 1 + (ids - 1) % PALETTE_SIZE, 0)]
+    return id_palette(np.arange(count))
 
 
 def _palette():

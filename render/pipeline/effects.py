@@ -94,10 +94,8 @@ def check_for_sequence(effects, fps, spp=None):
     if effects.shake is not None and effects.shake.band_hz[1] > fps / 2:
         raise InputError(f"the shake band's high end {effects.shake.band_hz[1]:g} Hz is above the Nyquist limit "
                          f"{fps / 2:g} Hz of this {fps:g}-fps sequence", field="camera_effects.shake.band_hz")
-    blur = effects.motion_blur
-    if blur is not None and spp is not None and spp < blur.samples:
-        raise InputError(f"motion blur with {blur.samples} sub-frames needs at least {blur.samples} spp (have {spp})",
-                         field="--spp")
+    if effects.motion_blur is not None and spp is not None:
+        split_spp(spp, effects.motion_blur.samples)  # its refusal, before any work rather than at the first frame
 
 
 def emitters_apart(effects):

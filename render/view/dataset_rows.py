@@ -10,7 +10,6 @@ import numpy as np
 from ..output.dataset import RenderedSequence
 from ..output.index import hand_visibility
 from ..output.layout import INDEX_FILE
-from .missing import missing_outputs
 
 
 def _from_index(rows):
@@ -48,8 +47,9 @@ def visible_classes(seq, instance_ids):
     return sorted({labels[str(i)]["class"] for i in instance_ids if str(i) in labels} - {"unknown"})
 
 
-def dataset_rows(root, folders, keys, index_file, failures_file, visible):
-    """visible: {folder: instance ids seen in its frames}."""
+def dataset_rows(root, folders, keys, index_file, failures_file, built):
+    """built: {folder: (instance ids seen in its frames, its missing outputs' lines)}, as the
+    site's build found them."""
     index = None
     if index_file.is_file():
         import pyarrow.parquet as pq
@@ -66,7 +66,7 @@ def dataset_rows(root, folders, keys, index_file, failures_file, visible):
         row = (_from_index(index.get(folder_name)) if index is not None else None) or _from_outputs(seq)
         meta = seq.meta
         row.update(key=keys[str(folder)], sequence=seq.name, view=meta.get("view"),
-                   classes=visible_classes(seq, visible.get(str(folder), ())), missing=missing_outputs(seq),
+                   classes=visible_classes(seq, built[str(folder)][0]), missing=built[str(folder)][1],
                    split=meta.get("split", "none"), spp=meta.get("spp"),
                    failures=failures.get(seq.name, []), url=f"seq/{keys[str(folder)]}/index.html")
         rows.append(row)

@@ -34,6 +34,11 @@ def missing_frames(seq):
     return out
 
 
+def plan_missing(seq):
+    """The camera was planned (meta.json `camera_planned`) but no camera_plan.json is there."""
+    return bool(seq.meta.get("camera_planned")) and not any(p.is_file() for p in plan_files(seq.root))
+
+
 def missing_outputs(seq):
     """One line per missing thing, each naming the file and what the page cannot show."""
     meta, files, lines = seq.meta, seq.files, []
@@ -44,9 +49,8 @@ def missing_outputs(seq):
     if frames["rgb"]:
         lines.append(f"{files.rgb(0).parent.name}/: the RGB PNG of {len(frames['rgb'])} frame(s) missing "
                      f"({frame_ranges(frames['rgb'])})")
-    plans = plan_files(seq.root)
-    if meta.get("camera_planned") and not any(p.is_file() for p in plans):
-        lines.append(f"{plans[0].name} missing: the camera was planned, its plan cannot be shown")
+    if plan_missing(seq):
+        lines.append(f"{plan_files(seq.root)[0].name} missing: the camera was planned, its plan cannot be shown")
     has_human = any(v.get("class") == "human" for v in seq.labels.get("instances", {}).values())
     if has_human:
         for name, what in HUMAN_ANNOTATIONS.items():

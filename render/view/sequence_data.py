@@ -11,7 +11,7 @@ import numpy as np
 from ..output import writers
 from ..output.index import hand_visibility
 from ..output.layout import plan_files
-from .missing import missing_frames, missing_outputs
+from .missing import missing_frames, missing_outputs, plan_missing
 
 log = logging.getLogger(__name__)
 CONTACT_VERTEX_STRIDE = 4  # a quarter of the touching vertices is enough to see where a hand rests
@@ -136,7 +136,7 @@ def sequence_data(seq, frames, channels, site_size, ext, depth_range, boxes):
         "depth_range_m": None if depth_range is None else [float(depth_range[0]), float(depth_range[1])],
         "overlays": per_frame, "plan": camera_plan(seq),
         "missing": missing_outputs(seq), "missing_frames": {"rgb": missing_frames(seq)["rgb"]},
-        "plan_missing": bool(meta.get("camera_planned")) and not any(p.is_file() for p in plan_files(seq.root)),
+        "plan_missing": plan_missing(seq),
         "meta": {k: meta.get(k) for k in ("spp", "seed", "variant", "resolution", "passes", "variation_drawn",
                                           "camera_effects", "spp_auto", "denoise", "timings", "frames")},
     }

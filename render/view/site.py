@@ -60,13 +60,13 @@ def build_site(root, out=None, max_width=640, fmt="webp", quality=85, workers=4,
     folders = rendered_folders(root)
     site = SiteFiles(out if out is not None else root / SITE_DIR)
     _copy_assets(site)
-    keys, visible = {}, {}
+    keys, built = {}, {}
     for folder in folders:
         key = sequence_key(folder, root)
         keys[str(folder)] = key
-        visible[str(folder)] = _build_sequence(RenderedSequence(folder), key, site, max_width, fmt, quality, workers,
-                                               progress)
-    rows = dataset_rows(root, folders, keys, index_path(root), BatchFiles(root).failures, visible)
+        built[str(folder)] = _build_sequence(RenderedSequence(folder), key, site, max_width, fmt, quality, workers,
+                                             progress)
+    rows = dataset_rows(root, folders, keys, index_path(root), BatchFiles(root).failures, built)
     _write_text(site.dataset_js, _script("HSI_DATASET", {"root": str(root), "sequences": rows}))
     _write_text(site.index_html, _page("dataset.html", title=f"hsi-render: {root.name}", depth=""))
     return site.index_html
@@ -87,7 +87,8 @@ def _page(template, title, depth):
 
 
 def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
-    """The sequence's page and images; -> the instance ids visible in its frames."""
+    """The sequence's page and images; -> (the instance ids visible in its frames, its missing
+    outputs' lines)."""
     frames = seq.frames
     if not frames:
         raise InputError("no frames rendered in this folder", file=seq.files.exr_dir)
@@ -129,4 +130,4 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
     data["key"] = key
     _write_text(site.sequence_js(key), _script("HSI_SEQUENCE", data))
     _write_text(site.sequence_html(key), _page("sequence.html", title=f"{seq.name} ({key})", depth="../../"))
-    return {box[0] for frame_boxes in boxes.values() for box in frame_boxes}
+    return {box[0] for frame_boxes in boxes.values() for box in frame_boxes}, data["missing"]

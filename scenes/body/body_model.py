@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 from scenes import exact_math
 from scenes.errors import InputError, check_finite
 from scenes.importers.safe_arrays import load_npz
-from scenes.importers.safe_pickle import load_numpy_pickle, sparse_to_dense
+from scenes.importers.safe_pickle import load_numpy_pickle
 from scenes.body.smplx_layout import JOINT_TO_PART, NUM_BODY_JOINTS, NUM_JOINTS, PARENTS
 
 REQUIRED_KEYS = ("v_template", "f", "shapedirs", "posedirs", "J_regressor", "weights", "kintree_table")
@@ -119,9 +119,8 @@ class BodyModel:
         self.shape_dirs, self.expr_dirs = _shape_and_expression_dirs(_numeric(data, "shapedirs", path, np.float32),
                                                                       num_verts, path)
         self.pose_dirs = _pose_dirs(_numeric(data, "posedirs", path, np.float32), num_verts, path)  # (486, V*3)
-        regressor = data["J_regressor"]  # dense: load_numpy_pickle checked and expanded a sparse one
-        regressor = sparse_to_dense(regressor) if scipy.sparse.issparse(regressor) else _numeric(data, "J_regressor", path)
-        self.joint_regressor = np.asarray(regressor, np.float32)
+        # dense: load_numpy_pickle checked and expanded a pickled sparse one (npz holds no sparse)
+        self.joint_regressor = _numeric(data, "J_regressor", path, np.float32)
         self.weights = _numeric(data, "weights", path, np.float32)
         kintree = _numeric(data, "kintree_table", path, np.int64)
         parents = kintree[0].copy()

@@ -18,7 +18,6 @@ import copyreg
 import pickle
 
 import numpy as np
-import scipy.sparse
 
 from scenes.errors import InputError
 
@@ -26,13 +25,12 @@ _RECONSTRUCT = np.ndarray.__reduce__(np.zeros(1))[0]   # numpy's array rebuilder
 _SCALAR = np.float64(0).__reduce__()[0]
 
 _ALLOWED = {
-    "ndarray": np.ndarray, "dtype": np.dtype, "_reconstruct": _RECONSTRUCT, "scalar": _SCALAR,
+    "dtype": np.dtype, "scalar": _SCALAR,  # ndarray, _reconstruct, _reconstructor, sparse: per load (below)
     "array": np.array,  # hsi-render's own portable pickles (render/export/portable_pickle.py)
     "float64": np.float64, "float32": np.float32, "int64": np.int64, "int32": np.int32,
     "uint32": np.uint32, "bool_": np.bool_, "set": set, "frozenset": frozenset,
     "OrderedDict": __import__("collections").OrderedDict,
-    "csc_matrix": scipy.sparse.csc_matrix, "csr_matrix": scipy.sparse.csr_matrix,
-    "_reconstructor": copyreg._reconstructor, "object": object,  # protocol 0/1 objects
+    "object": object,  # protocol 0/1 objects
 }
 _MODULES = {
     "numpy": {"ndarray", "array", "dtype", "float64", "float32", "int64", "int32", "uint32", "bool_"},
@@ -167,14 +165,3 @@ def sparse_state_to_dense(state, path, field):
     target = (indices, major_index) if kind == "csc" else (major_index, indices)
     np.add.at(dense, target, data.astype(np.float64))
     return dense
-
-
-def sparse_to_dense(matrix):  # a scipy matrix made in this process (not one from a pickle)
-    """A scipy sparse matrix as a dense array, also one unpickled from an old scipy (its state
-    is `data`, `indices`, `indptr`, `_shape`, which today's methods may not all accept)."""
-    try:
-        return np.asarray(matrix.toarray())
-    except AttributeError:
-        kind = scipy.sparse.csc_matrix if isinstance(matrix, scipy.sparse.csc_matrix) else scipy.sparse.csr_matrix
-        state = matrix.__dict__
-        return kind((state["data"], state["indices"], state["indptr"]), shape=tuple(state["_shape"])).toarray()
