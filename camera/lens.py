@@ -146,7 +146,9 @@ class ThinLens:
     focus_distance: float
 
     def to_json(self):
-        return {"aperture_radius_m": self.aperture_radius, "focus_distance_m": self.focus_distance}
+        # strict JSON has no Infinity: a lens focused at infinity says so in a word (float() reads it)
+        focus = self.focus_distance if np.isfinite(self.focus_distance) else "infinity"
+        return {"aperture_radius_m": self.aperture_radius, "focus_distance_m": focus}
 
     @classmethod
     def from_json(cls, entry):

@@ -170,6 +170,14 @@ def remove_if_holds_no_files(path):
         shutil.rmtree(path, ignore_errors=True)
 
 
+def remove_written_folder(path):
+    """Remove a folder this command created, with what it wrote, when bad input stopped it: a
+    site or an export is whole or absent (a render keeps its finished frames instead)."""
+    path = Path(path)
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+
+
 def check_output_folder(path, field="--out"):
     """The output folder can be created and written (checked before any work)."""
     path = Path(path)

@@ -439,7 +439,7 @@ def test_check_refuses_a_missing_folder_and_reports_corrupt_files(tmp_path, caps
     assert any("rgb/000000.png corrupt" in p for p in problems) and any("depth/000001.png corrupt" in p for p in problems)
     (out / "camera.json").write_text("{ not json")
     _, problems = check_output(out)
-    assert problems and "corrupt camera.json" in problems[0]
+    assert problems and "camera.json: cannot read the JSON" in problems[0]
 
 
 def test_odd_resolution_writes_a_real_mp4(tmp_path, capsys, demo_manifest):
@@ -856,7 +856,7 @@ def test_a_tampered_output_is_one_line_from_its_readers(amodal_render, tmp_path,
     status, err = _cli(capsys, *args)
     _assert_one_line(status, err, needle)
     if needle == "finite":
-        assert any("no finite K" in p for p in check_output(out)[1])
+        assert any("camera.json" in p and "finite" in p and "frame 30" in p for p in check_output(out)[1])
 
 
 def _json_edit(path, **changes):
@@ -865,11 +865,28 @@ def _json_edit(path, **changes):
     path.write_text(json.dumps(data))
 
 
-@pytest.mark.parametrize("flags", [["--shake", "inf,inf"], ["--shake-band", "0.5,inf"], ["--focus", "inf", "--f-number", "2"],
-                                   ["--f-number", "1e-30"]])
+@pytest.mark.parametrize("flags", [["--shake", "inf,inf"], ["--shake-band", "0.5,inf"], ["--aperture-radius", "inf"],
+                                   ["--f-number", "1e-30"], ["--iso", "inf"], ["--focus", "nan", "--f-number", "2"]])
 def test_infinite_or_absurd_effects_are_refused(tmp_path, capsys, flags):
     d, data = _base(tmp_path)
     write_yaml(d / "s.yaml", data)
     status, err = _cli(capsys, "render", d / "s.yaml", "--out", tmp_path / "out", *flags)
     _assert_one_line(status, err)
     assert not (tmp_path / "out").exists() or not [p for p in (tmp_path / "out").rglob("*") if p.is_file()]
+
+
+def test_focus_at_infinity_is_a_lens_not_an_error(tmp_path, capsys, demo_manifest):
+    """`--focus inf` (focused at infinity, legitimate) renders through the thin lens and is
+    written as the word "infinity", which strict JSON parsers read (before: refused, and
+    earlier a uniform grey frame with `Infinity` in camera.json)."""
+    out = tmp_path / "out"
+    status, err = _cli(capsys, "render", demo_manifest, "--out", out, "--res", "32x24", "--spp", "2",
+                       "--frames", "30:31", "--passes", "rgb", "--f-number", "2", "--focus", "inf", "--quiet")
+    assert status == 0, err
+    text = (out / "camera.json").read_text()
+    frame = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))["frames"][0]
+    assert frame["focus_distance_m"] == "infinity" and frame["aperture_radius_m"] > 0
+    from render import read_exr
+
+    rgb = np.stack([read_exr(out / "exr" / "000030.exr")[c] for c in "RGB"], -1)
+    assert np.isfinite(rgb).all() and rgb.std() > 0.01  # an image, not a uniform frame

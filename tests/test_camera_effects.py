@@ -168,7 +168,7 @@ def _fit_disk_blur(profile):
     return fit.x[0], 2 * fit.x[1]
 
 
-@pytest.mark.parametrize("focus", [2.0, 1.0, 4.0])
+@pytest.mark.parametrize("focus", [2.0, 1.0, 4.0, float("inf")])  # at infinity: blurred as focused at 1 m
 def test_out_of_focus_edge_blurs_by_the_thin_lens_circle_of_confusion(tmp_path, focus):
     depth, radius, w, h = 2.0, 0.05, 160, 48
     assembler = _edge_scene(tmp_path, depth)

@@ -107,6 +107,8 @@ def _given(**values):
 def _focus(text):
     if text is None:
         return None
+    if text.strip().lower() in ("inf", "infinity"):  # focus at infinity, a word in the manifest too
+        return "infinity"
     try:
         return float(text)
     except ValueError:

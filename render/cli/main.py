@@ -11,13 +11,15 @@ from camera.config import PlannerConfig
 from scenes.errors import InputError
 from scenes.io_utils import write_json
 
-from ..output.layout import ALL_PASSES, DEFAULT_PASSES, SequenceFiles
+from ..output.layout import ALL_PASSES, DEFAULT_PASSES, SITE_DIR, SequenceFiles
 from ..pathtrace.denoise import DENOISERS, QUALITIES
 from ..pipeline.settings import FILMS, RenderSettings, parse_passes
 from . import values as v
 from .effects_flags import add_effect_options, effects_from_args, joined_values
 
 EXIT_BAD_INPUT = 2
+# commands whose output is whole or absent: a folder one of them made is removed when it fails
+WHOLE_OUTPUT_COMMANDS = ("view", "export-hmr", "export-bop", "export-trumans", "export-coco", "export")
 EXIT_SIGTERM, EXIT_SIGINT = 143, 130
 
 
@@ -187,7 +189,6 @@ def cmd_index(args):
 
 
 def cmd_view(args):
-    from ..output.layout import SITE_DIR
     from ..view.serve import bind, serve
     from ..view.site import build_site
 
@@ -495,7 +496,8 @@ def main(argv=None):
     import errno
     import signal
 
-    from scenes.io_utils import check_output_folder, remove_active_temporaries, remove_if_holds_no_files
+    from scenes.io_utils import (check_output_folder, remove_active_temporaries, remove_if_holds_no_files,
+                                  remove_written_folder)
     from scenes.engines.mitsuba_runtime import BackendError
 
     args = build_parser().parse_args(joined_values(sys.argv[1:] if argv is None else argv))
@@ -505,7 +507,8 @@ def main(argv=None):
     previous = {sig: signal.signal(sig, _on_stop_signal) for sig in (signal.SIGTERM, signal.SIGINT)} \
         if _main_thread() else {}
     out = getattr(args, "out", None)
-    created = out is not None and not Path(out).exists()  # a folder this command makes, and may remove
+    written = Path(args.dir) / SITE_DIR if args.command == "view" and out is None else out  # view's default site
+    created = written is not None and not Path(written).exists()  # a folder this command makes, and may remove
     try:
         if out is not None and args.command not in ("check", "preview", "export", "export-coco"):
             check_output_folder(out)
@@ -513,12 +516,14 @@ def main(argv=None):
     except (InputError, BackendError) as exc:
         print(f"hsi-render: error: {exc}", file=sys.stderr)
         if created:
-            remove_if_holds_no_files(out)
+            (remove_written_folder if args.command in WHOLE_OUTPUT_COMMANDS else remove_if_holds_no_files)(written)
         return EXIT_BAD_INPUT
     except OSError as exc:  # full disk, permissions, a path that is a folder: one line, no traceback
         where = f" ({exc.filename})" if exc.filename else ""
         reason = "no space left on the device" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
         print(f"hsi-render: error: {reason}{where}; nothing half-written was kept", file=sys.stderr)
+        if created:
+            (remove_written_folder if args.command in WHOLE_OUTPUT_COMMANDS else remove_if_holds_no_files)(written)
         return EXIT_BAD_INPUT
     except (Stopped, KeyboardInterrupt) as exc:
         removed = remove_active_temporaries()

@@ -43,7 +43,7 @@ from scenes.sequence.manifest import load_sequence
 
 from ..output.dataset import RenderedSequence
 from ..output.layout import rendered_folders
-from ..output.writers import write_png
+from ..output.writers import open_image, write_png
 
 DEPTH_SCALE = 1.0  # mm per depth PNG unit: 1 mm steps up to 65.5 m
 NOT_OBJECTS = ("human", "floor", "wall", "ceiling", "light")
@@ -158,9 +158,11 @@ def _scene(seq, scene_dir, models, silhouettes):
         depth_png = np.where(depth_png > 65535, 0, depth_png).astype(np.uint16)
         stem = f"{t:06d}"
         write_png(scene_dir / "depth" / f"{stem}.png", depth_png)
-        if seq.files.rgb(t).is_file():
+        if seq.files.rgb(t).is_file() or seq.files.rgb(t).is_symlink():
+            source = seq.readable(seq.files.rgb(t))
+            open_image(source, ids.shape[::-1]).close()  # a forged header is not passed on to BOP's readers
             with atomic_path(scene_dir / "rgb" / f"{stem}.png") as tmp:
-                Path(tmp).write_bytes(seq.readable(seq.files.rgb(t)).read_bytes())
+                Path(tmp).write_bytes(source.read_bytes())
         gts[str(t)], infos[str(t)] = [], []
         for k, iid in enumerate(present):
             inst = objects[iid]

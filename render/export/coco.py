@@ -10,7 +10,6 @@ labelled or outside the image, 1 occluded, 2 visible). SMPL-X's 55 joints have n
 those three are 0 (not labelled). Coordinates are COCO's: pixel corners at integers, so an
 OpenCV pixel centre x is x + 0.5.
 """
-import json
 from pathlib import Path
 
 import numpy as np
@@ -21,8 +20,8 @@ from scenes.errors import InputError
 from scenes.io_utils import write_json
 
 from ..output.dataset import RenderedSequence
-from ..output.layout import SequenceFiles, rendered_folders
-from ..output.writers import read_exr, rle_json
+from ..output.layout import rendered_folders
+from ..output.writers import rle_json
 
 COCO_KEYPOINTS = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
                   "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip", "left_knee",
@@ -35,16 +34,11 @@ COCO_SKELETON = [[16, 14], [14, 12], [17, 15], [15, 13], [12, 13], [6, 12], [7, 
                  [8, 10], [9, 11], [2, 3], [1, 2], [1, 3], [2, 4], [3, 5], [4, 6], [5, 7]]
 
 
-def _sequences(root):
-    return [SequenceFiles(p) for p in rendered_folders(root)]
-
-
-def _keypoints(files):
-    path = files.keypoints
-    if not path.is_file():
+def _keypoints(seq):
+    data = seq.annotation("keypoints")
+    if data is None:
         return {}
-    with np.load(path) as data:
-        frames, uv, vis = data["frames"], data["joints_2d"], data["visibility"]
+    frames, uv, vis = data["frames"], data["joints_2d"], data["visibility"]
     out = {}
     for i, t in enumerate(frames):
         row = []
@@ -69,31 +63,26 @@ def export_coco(root, out_json):
         if name == "human":
             category.update(keypoints=list(COCO_KEYPOINTS), skeleton=COCO_SKELETON)
         categories.append(category)
-    for files in _sequences(root):
-        try:
-            labels = json.loads(files.labels_json.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(f"cannot read labels.json ({exc})", file=files.labels_json) from None
-        class_of = {int(k): v["class"] for k, v in labels["instances"].items()}
-
-        keypoints = _keypoints(files)
-        for t, exr in files.exr_frames():
-            try:
-                ids = read_exr(exr)["instance"]
-            except Exception as exc:  # noqa: BLE001  (any decoder failure is a corrupt file)
-                raise InputError(f"cannot read the instance channel ({exc})", file=exr) from None
+    for seq in (RenderedSequence(p) for p in rendered_folders(root)):
+        files = seq.files
+        class_of = {int(k): v["class"] for k, v in seq.labels["instances"].items()}
+        keypoints = _keypoints(seq)
+        for t in seq.frames:
+            frame, exr = seq.frame(t), files.exr(t)
+            ids = frame.channel("instance")
+            if ids is None:
+                raise InputError("no instance channel (render with the instance pass)", file=exr)
             h, w = ids.shape
             image_id = len(images) + 1
             rgb = files.rgb(t)
             images.append({"id": image_id, "width": int(w), "height": int(h), "frame": t,
-                           "sequence": RenderedSequence(files.root).name,  # meta.json's, as the index says
+                           "sequence": seq.name,  # meta.json's, as the index says
                            "folder": str(files.root.relative_to(Path(root))) if files.root != Path(root) else ".",
                            "file_name": str((rgb if rgb.is_file() else exr).relative_to(Path(root)))})
-            amodal = {}
-            amodal_file = files.amodal(t)
-            if amodal_file.is_file():
-                amodal = {int(k): {"size": v["size"], "counts": v["counts"].encode("ascii")}
-                          for k, v in json.loads(amodal_file.read_text())["masks"].items()}
+            amodal = {}  # decoded through the frame (its records checked before pycocotools sees them)
+            for iid, mask in (frame.amodal or {}).items():
+                record = rle_json(mask)
+                amodal[iid] = {"size": record["size"], "counts": record["counts"].encode("ascii")}
             for iid in np.unique(ids[ids > 0]):
                 iid = int(iid)
                 if iid not in class_of:

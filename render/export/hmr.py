@@ -33,7 +33,7 @@ from scenes.io_utils import confined, save_npz
 
 from ..output.dataset import RenderedSequence
 from ..output.layout import rendered_folders
-from ..output.writers import write_png
+from ..output.writers import open_image, write_png
 
 BODY_JOINTS = 22
 MIN_JOINTS_INSIDE = 8   # BEDLAM's label writer (module docstring)
@@ -105,18 +105,19 @@ def _sequence_labels(seq, root, stride, crop, out_dir, min_inside, min_visible):
         labels["expression"].append(cam["expression"][r_cam] if "expression" in cam else np.zeros(0))
         labels["frame"].append(t)
         if crop:
-            labels["crop_imgname"].append(_write_crop(image, center, scale, crop, out_dir, seq.name, t))
+            labels["crop_imgname"].append(_write_crop(seq.readable(image), (width, height), center, scale, crop,
+                                                      out_dir, seq.name, t))
     return labels
 
 
-def _write_crop(image_path, center, scale, size, out_dir, name, t):
+def _write_crop(image_path, image_size, center, scale, size, out_dir, name, t):
     """The person's square box (side 200 x scale, outside the image black), resized to size x size."""
     from PIL import Image
 
     side = 200.0 * scale
     box = tuple(float(v) for v in (center[0] - side / 2, center[1] - side / 2, center[0] + side / 2,
                                    center[1] + side / 2))
-    with Image.open(image_path) as img:
+    with open_image(image_path, image_size) as img:
         crop = img.convert("RGB").transform((size, size), Image.Transform.EXTENT, box, Image.Resampling.BILINEAR)
     path = confined(out_dir, "crops", name, f"{t:06d}.png", what="sequence name")
     write_png(path, np.asarray(crop))

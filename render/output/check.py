@@ -1,90 +1,76 @@
 """`hsi-render check DIR`: every expected output exists, opens, and has the right channels and
 size. Works on one sequence's output folder or on a batch folder of them."""
-import json
 from pathlib import Path
-
-import numpy as np
 
 from scenes.errors import InputError
 
-from .layout import BatchFiles, SequenceFiles, channels_for, sequence_folders
+from .dataset import RenderedSequence, read_failures
+from .layout import BatchFiles, sequence_folders
 
 
 def check_sequence(seq_dir):
-    """-> list of problems (strings) for one sequence output folder."""
-    import OpenEXR
-
-    files = SequenceFiles(seq_dir)
-    seq_dir = files.root
+    """-> list of problems (strings) for one sequence output folder. It reads the output as every
+    reader does (render/output/dataset.py: no link followed, headers checked before decoding)."""
+    seq = RenderedSequence(seq_dir)
+    files, seq_dir = seq.files, seq.files.root
     problems = [f"{seq_dir.name}: missing {path.name}" for path in (files.camera_json, files.labels_json, files.meta_json)
                 if not path.is_file()]
     if problems:
         return problems
     try:
-        cams = json.loads(files.camera_json.read_text())
-        meta = json.loads(files.meta_json.read_text())
-        if not isinstance(cams, dict) or not isinstance(meta, dict):
-            raise TypeError("camera.json and meta.json must hold JSON objects")
+        meta, cams = seq.meta, seq.camera_file
         width, height = int(cams["width"]), int(cams["height"])
-        denoised = (meta.get("denoise") or {}).get("denoiser", "none") != "none"
-        want = set(channels_for(meta["passes"], denoised))
+        if [width, height] != meta.get("resolution", [width, height]):
+            raise InputError(f"is {width}x{height}, meta.json's resolution {meta['resolution']}", file=files.camera_json)
+        seq.cameras  # every K and world_to_camera finite: NaN or inf would reach strict JSON readers (export-bop)
         lo, hi = meta["frames"]  # the rendered range; camera.json may hold the neighbours' cameras too
         frames = [int(f["frame"]) for f in cams["frames"] if lo <= int(f["frame"]) <= hi]
-    except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError, RecursionError) as exc:
+        passes = meta["passes"]
+    except InputError as exc:
+        return [f"{seq_dir.name}: {exc}"]
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
         return [f"{seq_dir.name}: corrupt {files.camera_json.name} or {files.meta_json.name} ({type(exc).__name__}: {exc})"]
-    for entry in cams["frames"]:  # NaN or inf would reach strict JSON readers (export-bop) and the index
-        try:
-            finite = np.isfinite(np.asarray(entry["K"], float)).all() and \
-                np.isfinite(np.asarray(entry["world_to_camera"], float)).all()
-        except (KeyError, TypeError, ValueError):
-            finite = False
-        if not finite:
-            problems.append(f"{seq_dir.name}: frame {entry.get('frame') if isinstance(entry, dict) else '?'}: "
-                            f"{files.camera_json.name} has no finite K and world_to_camera")
     for t in frames:
         path = files.exr(t)
-        if not path.is_file():
+        if not path.is_file() and not path.is_symlink():
             problems.append(f"{seq_dir.name}: frame {t}: missing {path.name}")
             continue
         try:
-            with OpenEXR.File(str(path), separate_channels=True) as exr:
-                channels = exr.channels()
-                missing = want - set(channels)
-                if missing:
-                    problems.append(f"{seq_dir.name}: frame {t}: channels {sorted(missing)} missing")
-                for name, ch in channels.items():
-                    if ch.pixels.shape[:2] != (height, width):
-                        problems.append(f"{seq_dir.name}: frame {t}: channel {name} is {ch.pixels.shape[:2]}, "
-                                        f"expected {(height, width)}")
-                        break
-        except Exception as exc:
-            problems.append(f"{seq_dir.name}: frame {t}: corrupt {path.name} ({exc})")
-        if "amodal" in meta["passes"] and not files.amodal(t).is_file():
+            seq.frame(t).exr
+        except InputError as exc:  # damaged, or another size or channels than meta.json says
+            reason = str(exc).split(": ", 1)[-1]
+            damaged = "corrupt " if reason.startswith("cannot read") else ""
+            problems.append(f"{seq_dir.name}: frame {t}: {damaged}{path.name}: {reason}")
+        if "amodal" in passes and not files.amodal(t).is_file():
             problems.append(f"{seq_dir.name}: frame {t}: missing {files.amodal(t).relative_to(seq_dir)}")
-        images = list(files.pngs(meta["passes"], t))
+        images = list(files.pngs(passes, t))
         sensor = (meta.get("camera_effects") or {}).get("sensor")
-        if sensor is not None and "rgb" in meta["passes"]:  # the camera image beside the linear one
+        if sensor is not None and "rgb" in passes:  # the camera image beside the linear one
             images.append(files.camera_image(t, sensor.get("jpeg_quality") is not None))
         for image in images:
-            problem = _image_problem(image, width, height)
+            problem = _image_problem(seq, image, width, height)
             if problem:
                 problems.append(f"{seq_dir.name}: frame {t}: {image.relative_to(seq_dir)} {problem}")
     return problems
 
 
-def _image_problem(path, width, height):
+def _image_problem(seq, path, width, height):
     """None if the PNG or JPEG decodes completely at the frame's size (verify() alone misses
-    truncation)."""
+    truncation); its header's size is checked before it is decoded, and a link is not opened."""
     from PIL import Image
 
-    if not path.is_file():
+    if not path.is_file() and not path.is_symlink():
         return "missing"
     try:
-        with Image.open(path) as image:
-            image.load()
+        source = seq.readable(path)
+    except InputError as exc:
+        return str(exc).split(": ", 1)[-1]
+    try:
+        with Image.open(source) as image:
             if image.size != (width, height):
                 return f"is {image.size[0]}x{image.size[1]}, expected {width}x{height}"
-    except Exception as exc:  # PIL raises many kinds for damaged files
+            image.load()
+    except Exception as exc:  # PIL raises many kinds for damaged files (a forged size: DecompressionBombError)
         return f"corrupt ({type(exc).__name__})"
     return None
 
@@ -96,12 +82,12 @@ def batch_failures(out_dir):
     if not path.is_file():
         return []
     try:
-        failures = json.loads(path.read_text())
-        return [f"{f['unit']['name']}: batch unit {f['unit']['kind']}"
-                + (f" [{f['unit']['start']}:{f['unit']['stop']}]" if f["unit"]["kind"] == "chunk" else "")
-                + f" failed: {f.get('error', 'unknown error')}" for f in failures]
-    except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
-        return [f"{path.name}: corrupt ({type(exc).__name__})"]
+        failures = read_failures(path)
+    except InputError as exc:
+        return [str(exc)]
+    return [f"{f['unit']['name']}: batch unit {f['unit']['kind']}"
+            + (f" [{f['unit'].get('start', '?')}:{f['unit'].get('stop', '?')}]" if f["unit"]["kind"] == "chunk" else "")
+            + f" failed: {f['error']}" for f in failures]
 
 
 def check_output(out_dir):

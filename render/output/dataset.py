@@ -16,17 +16,19 @@ from pathlib import Path
 import numpy as np
 
 from scenes.errors import InputError
+from scenes.importers.safe_arrays import load_npz
 from scenes.io_utils import readable_inside
 from scenes.output_names import ANNOTATION_FILES
 
-from .layout import CHANNELS, VIEWS_DIR, SequenceFiles, annotation_folders, index_path, rendered_folders
-from .writers import decode_rle, read_exr
+from .layout import CHANNELS, VIEWS_DIR, SequenceFiles, annotation_folders, channels_for, index_path, rendered_folders
+from .writers import decode_image, decode_rle, read_exr
 
 # what ds[i] returns by default (those the frame has): fixed shapes per sequence, so PyTorch's
 # default collate batches them
 DEFAULT_FIELDS = ("rgb", "depth", "normal", "instance", "semantic", "part", "contact", "alpha", "flow_fw",
                   "flow_bw", "keypoints_2d", "keypoints_visibility", "smplx", "K", "world_to_camera")
-FIELDS = DEFAULT_FIELDS + ("amodal",)  # amodal: {instance id: (H, W) bool}, as many as the frame has
+FIELDS = DEFAULT_FIELDS + ("amodal",)
+MAX_SIDE = 65536  # pixels per side of a frame: what meta.json may claim  # amodal: {instance id: (H, W) bool}, as many as the frame has
 
 
 def _channel_groups():
@@ -66,7 +68,22 @@ class RenderedSequence:
         fps = meta.get("fps", 30.0)
         if not isinstance(fps, (int, float)) or isinstance(fps, bool) or not np.isfinite(fps) or fps <= 0:
             raise InputError(f"fps must be a positive number, got {fps!r}", file=path, field="fps")
+        resolution = meta.get("resolution", [1, 1])
+        if not (isinstance(resolution, list) and len(resolution) == 2 and
+                all(isinstance(v, int) and not isinstance(v, bool) and 0 < v <= MAX_SIDE for v in resolution)):
+            raise InputError(f"resolution must be [width, height] of integers 1..{MAX_SIDE}, got {resolution!r}",
+                             file=path, field="resolution")
+        passes = meta.get("passes", [])
+        if not (isinstance(passes, list) and all(isinstance(p, str) for p in passes)):
+            raise InputError(f"passes must be a list of pass names, got {passes!r}", file=path, field="passes")
         return meta
+
+    @cached_property
+    def exr_channels(self):
+        """The channels every frame's EXR holds by meta.json's passes (checked before decoding)."""
+        denoised = (self.meta.get("denoise") or {}).get("denoiser", "none") != "none" \
+            if isinstance(self.meta.get("denoise"), dict) else False
+        return tuple(channels_for(self.meta.get("passes", []), denoised))
 
     @cached_property
     def labels(self):
@@ -139,8 +156,7 @@ class RenderedSequence:
             file_name = ANNOTATION_FILES[name]
             path = next((p for p in (d / file_name for d in annotation_folders(self.root)) if p.is_file()), None)
             if path is not None:
-                with np.load(self.readable(path), allow_pickle=False) as data:
-                    cache[name] = {k: data[k] for k in data.files}
+                cache[name] = _Annotation(load_npz(self.readable(path)), path)
             else:
                 cache[name] = None
         return cache[name]
@@ -169,10 +185,7 @@ class Frame:
     @cached_property
     def exr(self):
         path = self.sequence.readable(self.sequence.files.exr(self.t))
-        try:
-            return read_exr(path)
-        except Exception as exc:  # noqa: BLE001  (any decoder failure is a corrupt file)
-            raise InputError(f"cannot read the EXR ({exc})", file=path) from None
+        return read_exr(path, self.size, self.sequence.exr_channels)
 
     def channel(self, field):
         """(H, W) or (H, W, C) array of a channel group of the frame's EXR (depth, normal,
@@ -185,14 +198,13 @@ class Frame:
 
     @cached_property
     def rgb(self):
-        """(H, W, 3) uint8 sRGB from rgb/<frame>.png (None without RGB), decoded once."""
-        from PIL import Image
-
+        """(H, W, 3) uint8 sRGB from rgb/<frame>.png (None without RGB), decoded once, its size
+        checked first."""
         path = self.sequence.files.rgb(self.t)
         if not path.is_file() and not path.is_symlink():
             return None
-        with Image.open(self.sequence.readable(path)) as image:
-            return np.asarray(image.convert("RGB"))
+        height, width = self.size
+        return decode_image(self.sequence.readable(path), (width, height))
 
     @property
     def amodal(self):
@@ -214,13 +226,11 @@ class Frame:
 
     @property
     def size(self):
-        """(height, width) of the frame, by meta.json's resolution (checked)."""
-        resolution = self.sequence.meta.get("resolution")
-        if not (isinstance(resolution, list) and len(resolution) == 2 and all(isinstance(v, int) and 0 < v <= 65536
-                                                                               for v in resolution)):
-            raise InputError(f"resolution must be [width, height] of positive integers, got {resolution!r}",
-                             file=self.sequence.files.meta_json, field="resolution")
-        return resolution[1], resolution[0]
+        """(height, width) of the frame, by meta.json's resolution (checked when read)."""
+        if "resolution" not in self.sequence.meta:
+            raise InputError("no resolution", file=self.sequence.files.meta_json, field="resolution")
+        width, height = self.sequence.meta["resolution"]
+        return height, width
 
     def _keypoints(self, key):
         row = self.sequence.row_of("keypoints", self.t)
@@ -299,8 +309,12 @@ class RenderedDataset:
     def select(self, where=None, **equals):
         """The frames whose index row passes: `equals` (column == value, or value in a list or
         set), then `where` (a function of the row dict). Needs index.parquet."""
-        kept = []
+        kept, known = [], {s.root for s in self.sequences}
         for row in read_index(self.root):
+            if not isinstance(row.get("folder"), str) or self.root / row["folder"] not in known or \
+                    not isinstance(row.get("frame"), int):
+                raise InputError(f"a row names folder {row.get('folder')!r}, frame {row.get('frame')!r}: no rendered "
+                                 f"frame of this dataset (an index of another folder?)", file=index_path(self.root))
             if all((row[k] in v) if isinstance(v, (list, tuple, set)) else row[k] == v for k, v in equals.items()) \
                     and (where is None or where(row)):
                 kept.append((self.root / row["folder"], row["frame"]))
@@ -314,12 +328,50 @@ def open_dataset(root, fields=DEFAULT_FIELDS):
 
 def read_index(root):
     """The rows of root/index.parquet (`hsi-render index`) as dicts."""
-    import pyarrow.parquet as pq
-
     path = index_path(root)
     if not path.is_file():
         raise InputError("no index.parquet here: run `hsi-render index` on this folder first", file=path)
-    return pq.read_table(path).to_pylist()
+    return read_index_file(path)
+
+
+def read_index_file(path, columns=None):
+    """The rows of an index.parquet (those columns), a corrupt or foreign file one InputError."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(readable_inside(Path(path).parent, path), columns=columns)
+    except (pa.ArrowException, OSError, ValueError) as exc:  # ArrowInvalid, a missing column, not parquet
+        raise InputError(f"cannot read the index ({type(exc).__name__}: {exc})", file=path) from None
+    if not {"folder", "frame"} <= set(table.column_names) and columns is None:
+        raise InputError("is not an hsi-render index (no folder and frame columns)", file=path)
+    return table.to_pylist()
+
+
+def read_failures(path):
+    """A batch's failures.json: [{unit: {name, kind, ...}, error}], each entry checked (one
+    InputError naming the file otherwise)."""
+    entries = _read_json(readable_inside(Path(path).parent, path))
+
+    def valid(entry):
+        unit = entry.get("unit") if isinstance(entry, dict) else None
+        return isinstance(unit, dict) and isinstance(unit.get("name"), str) and unit.get("kind") in ("prepare", "chunk") \
+            and all(isinstance(unit.get(k, 0), int) for k in ("start", "stop")) \
+            and isinstance(entry.get("error", ""), str)
+    if not isinstance(entries, list) or not all(valid(e) for e in entries):
+        raise InputError("must be a list of {unit: {name, kind}, error} entries", file=path)
+    return [{**e, "error": e.get("error", "unknown error")} for e in entries]
+
+
+class _Annotation(dict):
+    """An annotation's arrays; a missing one is InputError naming the file, not a KeyError."""
+
+    def __init__(self, arrays, path):
+        super().__init__(arrays)
+        self.path = path
+
+    def __missing__(self, key):
+        raise InputError(f"has no '{key}' array", file=self.path, field=key)
 
 
 def _read_mapping(path):

@@ -1,5 +1,10 @@
 """File formats of render/'s outputs: multi-channel EXR, PNG previews, MP4, COCO RLE JSON.
 Atomic writes only; which file goes where is render/output/layout.py's."""
+import contextlib
+import os
+import sys
+import tempfile
+import threading
 import warnings
 
 import numpy as np
@@ -37,13 +42,99 @@ def write_exr(path, channels: dict):
             exr.write(str(tmp))
 
 
-def read_exr(path) -> dict:
+def read_exr(path, size=None, channels=()) -> dict:
     """{channel name: (H, W) array}. The binding's arrays own their pixels, so they are kept as
-    they are: a copy cost a fifth of the read (the loader's floor)."""
+    they are: a copy cost a fifth of the read (the loader's floor). size (height, width) and
+    channels: what the file must hold, checked from its header before a pixel is decoded (a
+    forged header may claim 10^10 pixels); InputError naming the file otherwise."""
     import OpenEXR
 
-    with OpenEXR.File(str(path), separate_channels=True) as exr:
-        return {name: ch.pixels for name, ch in exr.channels().items()}
+    if size is not None or channels:
+        check_exr_header(path, size, channels)
+    with _library_messages() as messages:
+        try:
+            with OpenEXR.File(str(path), separate_channels=True) as exr:
+                return {name: ch.pixels for name, ch in exr.channels().items()}
+        except Exception as exc:  # noqa: BLE001  (the decoder raises many kinds for damaged files)
+            failure = exc
+    said = "".join(messages).strip().splitlines()
+    reason = ([line for line in said if "EXR_ERR" in line] or said or [str(failure)])[-1]
+    raise InputError(f"cannot read the EXR ({reason.replace(str(path) + ': ', '')})", file=path) from None
+
+
+_CAPTURE_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _library_messages():
+    """OpenEXR writes its own complaints about a damaged file to the process's stdout and stderr
+    (its C library and its binding), beside the one line the user gets: catch them (file
+    descriptors 1 and 2, one decode at a time) into the yielded list, to be folded into that line."""
+    said = []
+    with _CAPTURE_LOCK, tempfile.TemporaryFile("w+") as captured:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        saved = [os.dup(1), os.dup(2)]
+        os.dup2(captured.fileno(), 1)
+        os.dup2(captured.fileno(), 2)
+        try:
+            yield said
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            for fd, original in zip((1, 2), saved):
+                os.dup2(original, fd)
+                os.close(original)
+            captured.seek(0)
+            said.append(captured.read())
+
+
+def check_exr_header(path, size=None, channels=()):
+    """The EXR's header alone: its pixel size equals `size` (height, width), each channel is
+    full resolution, and it holds `channels` (InputError naming the file otherwise)."""
+    import OpenEXR
+
+    try:
+        with OpenEXR.File(str(path), header_only=True) as exr:  # the header lives as long as the file
+            header = exr.header()
+            (x0, y0), (x1, y1) = (tuple(int(v) for v in corner) for corner in header["dataWindow"])
+            found = {c.name: (c.xSampling, c.ySampling) for c in header["channels"]}
+    except Exception as exc:  # noqa: BLE001  (the decoder raises many kinds for damaged files)
+        raise InputError(f"cannot read the EXR header ({exc})", file=path) from None
+    shape = (y1 - y0 + 1, x1 - x0 + 1)
+    if size is not None and shape != tuple(size):
+        raise InputError(f"is {shape[1]}x{shape[0]} pixels; the output's resolution is {size[1]}x{size[0]}", file=path)
+    subsampled = sorted(name for name, sampling in found.items() if sampling != (1, 1))
+    missing = sorted(set(channels) - set(found))
+    if subsampled or missing:
+        raise InputError(f"channels {missing} missing (the passes meta.json lists)" if missing else
+                         f"channels {subsampled} are subsampled; an output's are full resolution", file=path)
+
+
+def open_image(path, size):
+    """The PNG or JPEG at path opened (not decoded) after its header's size is checked against
+    `size` (width, height): a forged header may claim 100000^2 pixels. InputError otherwise."""
+    from PIL import Image
+
+    try:
+        image = Image.open(path)
+    except (OSError, ValueError, Image.DecompressionBombError, SyntaxError) as exc:
+        raise InputError(f"cannot read the image ({type(exc).__name__}: {exc})", file=path) from None
+    if image.size != tuple(size):
+        image.close()
+        raise InputError(f"is {image.size[0]}x{image.size[1]} pixels; the output's resolution is "
+                         f"{size[0]}x{size[1]}", file=path)
+    return image
+
+
+def decode_image(path, size, mode="RGB"):
+    """(H, W, C) uint8 of the image at path, its size checked before decoding (open_image)."""
+    image = open_image(path, size)
+    try:
+        with image:
+            return np.asarray(image.convert(mode))
+    except (OSError, ValueError, SyntaxError) as exc:  # truncated or corrupt after the header
+        raise InputError(f"cannot decode the image ({type(exc).__name__}: {exc})", file=path) from None
 
 
 def srgb_oetf(linear):

@@ -36,7 +36,7 @@ def register(mi):
                 raise ValueError("a lens sensor keeps its distortion model (kernels are traced with it)")
             self.distortion, self._placed = distortion, True
             values = {"fx": K[0, 0], "s": K[0, 1], "cx": K[0, 2], "fy": K[1, 1], "cy": K[1, 2],
-                      "aperture": aperture_radius, "focus": focus_distance}
+                      "aperture": aperture_radius, "inv_focus": 1.0 / focus_distance}  # 0: focused at infinity
             for r in range(3):
                 for c in range(4):
                     values[f"m{r}{c}"] = camera_to_world[r, c]
@@ -54,8 +54,9 @@ def register(mi):
             else:
                 x, y = xd, yd
             lens = mi.warp.square_to_uniform_disk_concentric(sample3) * v["aperture"]
-            # the pinhole ray's point on the focus plane, seen from the lens point
-            d = mi.Vector3f(x * v["focus"] - lens.x, y * v["focus"] - lens.y, v["focus"])
+            # towards the pinhole ray's point on the focus plane z = F, seen from the lens point,
+            # divided by F (so F = infinity, every lens point's ray parallel to the pinhole's, is 0)
+            d = mi.Vector3f(x - lens.x * v["inv_focus"], y - lens.y * v["inv_focus"], 1.0)
             d = dr.normalize(d)
             m = [[v[f"m{r}{c}"] for c in range(4)] for r in range(3)]
             origin = mi.Point3f(*(m[r][0] * lens.x + m[r][1] * lens.y + m[r][3] for r in range(3)))

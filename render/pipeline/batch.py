@@ -34,6 +34,7 @@ from scenes.engines.mitsuba_runtime import init_mitsuba
 from scenes.errors import InputError
 from scenes.io_utils import check_stop, safe_name, sweep_temporaries, write_json
 
+from ..output.dataset import read_failures
 from ..output.frame_writer import FrameWriter
 from ..output.layout import BatchFiles, SequenceFiles
 from ..output.records import merge_instance_records
@@ -600,9 +601,9 @@ def merge_timings(parts):
 def _record_failures(files, results):
     """failures.json keeps earlier failures of sequences that did not succeed since."""
     path = files.failures
-    previous = json.loads(path.read_text()) if path.is_file() else []
+    previous = read_failures(path) if path.is_file() else []
     fixed = {(r["unit"]["name"], r["unit"]["kind"], r["unit"]["start"]) for r in results if r["ok"]}
-    keep = [f for f in previous if (f["unit"]["name"], f["unit"]["kind"], f["unit"]["start"]) not in fixed]
+    keep = [f for f in previous if (f["unit"]["name"], f["unit"]["kind"], f["unit"].get("start")) not in fixed]
     new = [{"unit": r["unit"], "error": r["error"], "traceback": r["traceback"]} for r in results if not r["ok"]]
     write_json(path, keep + new)
 

@@ -152,6 +152,8 @@ def _focus_distances(cameras, dof, assembler):
     """{frame: planar focus distance (m)}: fixed, or the target's camera-z at each frame."""
     frames = sorted(cameras)
     focus = dof.focus
+    if focus == "infinity":  # a legitimate focus: distant scenery sharp, the near scene blurred
+        return {t: float("inf") for t in frames}
     if not isinstance(focus, str):
         if not focus > 0:
             raise InputError(f"focus distance must be positive, got {focus}", field="camera_effects.depth_of_field.focus")
@@ -199,8 +201,8 @@ def camera_between(cameras, time, fallback=None):
         return a
     b = cameras[t0 + 1]
     c2w = screw_interpolate(a.camera_to_world, b.camera_to_world, alpha)
-    lens = a.lens if a.lens is None else ThinLens(a.lens.aperture_radius, (1 - alpha) * a.lens.focus_distance +
-                                                  alpha * b.lens.focus_distance)
+    lens = a.lens if a.lens is None else ThinLens(a.lens.aperture_radius, _between(a.lens.focus_distance,
+                                                                                    b.lens.focus_distance, alpha))
     return dataclasses.replace(a, K=(1 - alpha) * a.K + alpha * b.K, world_to_camera=exact_math.inverse_rigid(c2w),
                                lens=lens)
 
@@ -219,3 +221,8 @@ def describe(effects, spp=None):
     if effects.depth_of_field is not None:
         out["depth_of_field"]["ground_truth"] = "pinhole through the lens centre"
     return out
+
+
+def _between(a, b, alpha):
+    """a..b linearly (a focus at infinity stays there: inf - inf is no distance)."""
+    return a if a == b else (1 - alpha) * a + alpha * b

@@ -3,11 +3,9 @@ contact frames, hand visibility, spp, failures, missing outputs — from index.p
 (`hsi-render index`) when it is there, else from the outputs themselves. The classes are one
 definition either way: the classes of the instances visible in some rendered frame (the site
 build finds them in each frame's instance channel, as the index does)."""
-import json
-
 import numpy as np
 
-from ..output.dataset import RenderedSequence
+from ..output.dataset import RenderedSequence, read_failures, read_index_file
 from ..output.index import hand_visibility
 from ..output.layout import INDEX_FILE
 
@@ -33,10 +31,10 @@ def _from_outputs(seq):
 
 
 def _failures(failures_file):
-    if not failures_file.is_file():
+    if not failures_file.is_file() and not failures_file.is_symlink():
         return {}
     out = {}
-    for entry in json.loads(failures_file.read_text()):
+    for entry in read_failures(failures_file):
         out.setdefault(entry["unit"]["name"], []).append(entry["error"])
     return out
 
@@ -51,12 +49,10 @@ def dataset_rows(root, folders, keys, index_file, failures_file, built):
     """built: {folder: (instance ids seen in its frames, its missing outputs' lines)}, as the
     site's build found them."""
     index = None
-    if index_file.is_file():
-        import pyarrow.parquet as pq
-
+    if index_file.is_file() or index_file.is_symlink():
         index = {}  # folder -> its frames' rows, grouped in one pass
-        for r in pq.read_table(index_file, columns=["folder", "visible_classes", "contact_instances",
-                                                    "hand_visible_left", "hand_visible_right"]).to_pylist():
+        for r in read_index_file(index_file, columns=["folder", "visible_classes", "contact_instances",
+                                                      "hand_visible_left", "hand_visible_right"]):
             index.setdefault(r["folder"], []).append(r)
     failures = _failures(failures_file)
     rows = []

@@ -71,6 +71,7 @@ class ContactProjector:
         manifest = seq.meta.get("manifest")
         if contact is None or not manifest:
             return
+        seq.cameras  # camera.json is the output's own: a corrupt one is an error, not a missing overlay
         try:
             from scenes.assembler import SceneAssembler
             from camera.pinhole import load_cameras

@@ -24,14 +24,44 @@ from scenes.body.standin_model import write_standin
 from scenes.classes import OBJECT_CLASSES
 from scenes.conventions import Y_UP_TO_Z_UP
 from scenes.errors import InputError, check_finite
+from scenes.importers.safe_arrays import load_npy
 from scenes.importers.safe_pickle import NumpyOnlyUnpickler, load_numpy_pickle
-from scenes.io_utils import atomic_path, inside, safe_name, write_text
-from scenes.sequence.motion import save_motion
+from scenes.io_utils import atomic_path, inside, readable_inside, safe_name, write_text
+from scenes.sequence.motion import checked_params, save_motion
 from scenes.sequence.pose_tracks import save_pose_track
 
 DEFAULT_SPLITS = {"train": (1, 70), "val": (71, 80), "test": (91, 100)}
 TRUMANS_ACTIONS = ["lie down", "squat", "mouse", "keyboard", "laptop", "phone", "book", "bottle", "pen", "vase"]
 FPS = 30
+
+
+# each released array: its width per row (a tuple), or "text" / "integer" for one value per row
+RELEASE_ARRAYS = {"human_pose": (63,), "human_orient": (3,), "human_transl": (3,), "left_hand_pose": (45,),
+                  "right_hand_pose": (45,), "seg_name": "text", "frame_id": "integer", "scene_flag": "integer",
+                  "scene_list": "text", "action_label": (len(TRUMANS_ACTIONS),)}
+SEGMENT_KEYS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression", "transl",
+                "betas")
+
+
+def _release_array(root, key, kind):
+    """One released array, read as data (no link, no pickle, its header checked before it is
+    read) and checked to be what RELEASE_ARRAYS says: InputError naming the file otherwise."""
+    path = root / f"{key}.npy"
+    if not path.exists() and not path.is_symlink():
+        raise InputError("missing TRUMANS array", file=path)
+    arr = load_npy(readable_inside(root, path))
+    if kind == "text":
+        ok = arr.ndim == 1 and arr.dtype.kind in "US"
+        want = "one text value per row"
+    elif kind == "integer":
+        ok = arr.ndim == 1 and arr.dtype.kind in "iu"
+        want = "one integer per row"
+    else:
+        ok = arr.ndim == 2 and arr.shape[1:] == kind and arr.dtype.kind in "fiub"
+        want = f"(N, {kind[0]}) numbers"
+    if not ok:
+        raise InputError(f"has shape {arr.shape} ({arr.dtype}), expected {want}", file=path)
+    return check_finite(arr, file=path) if arr.dtype.kind == "f" else arr
 
 
 def split_for(scene_id, splits=None):
@@ -98,14 +128,14 @@ def import_segment_pickle(pkl, out_dir, model, scene_mesh=None, scene_id=None, s
     """One `*_smplx_results.pkl` segment -> OUT/<segment>/sequence.yaml."""
     pkl = Path(pkl)
     data = load_numpy_pickle(pkl)
+    if not isinstance(data, dict):
+        raise InputError(f"holds a {type(data).__name__}, expected a dict of SMPL-X parameter arrays", file=pkl)
     name = safe_name(pkl.name.replace("_smplx_results.pkl", ""), what="segment name", file=pkl)
     seq_dir = inside(out_dir, Path(out_dir) / name, file=pkl)
-    frames = len(data["global_orient"])
-    params = {k: np.asarray(data[k], np.float64) for k in
-              ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression", "transl")
-              if k in data}
-    betas = np.asarray(data.get("betas", np.zeros(10))).reshape(-1)
-    params["betas"] = betas if betas.size else np.zeros(10)
+    params = checked_params({k: data[k] for k in SEGMENT_KEYS if k in data}, pkl)
+    frames = len(params["global_orient"])
+    if frames == 0:
+        raise InputError("holds no frames", file=pkl, field="global_orient")
     save_motion(seq_dir / "motion.npz", params)
     manifest = {
         "format": "hsi-render/sequence-1", "name": name, "fps": FPS, "frames": frames,
@@ -123,20 +153,20 @@ def import_segment_pickle(pkl, out_dir, model, scene_mesh=None, scene_id=None, s
 def import_release(root, out_dir, model, segment=None, splits=None):
     """The released layout -> one manifest per segment. Returns the manifest paths."""
     root, out_dir = Path(root), Path(out_dir)
-    arrays = {}
-    for key in ("human_pose", "human_orient", "human_transl", "left_hand_pose", "right_hand_pose",
-                "seg_name", "frame_id", "scene_flag", "scene_list", "action_label"):
-        path = root / f"{key}.npy"
-        if not path.is_file():
-            if key == "action_label":
-                continue
-            raise InputError("missing TRUMANS array", file=path)
-        arrays[key] = np.load(path, allow_pickle=False)
+    arrays = {key: _release_array(root, key, kind) for key, kind in RELEASE_ARRAYS.items()
+              if key != "action_label" or (root / f"{key}.npy").exists() or (root / f"{key}.npy").is_symlink()}
     seg_names = arrays["seg_name"].astype(str)
     total = len(seg_names)
+    if total == 0:
+        raise InputError("holds no frames: an empty release", file=root / "seg_name.npy", field="seg_name")
     for key, arr in arrays.items():
         if key != "scene_list" and len(arr) != total:
             raise InputError(f"has {len(arr)} rows, seg_name has {total}", file=root / f"{key}.npy", frame=min(len(arr), total))
+    flags = arrays["scene_flag"]
+    outside = np.flatnonzero((flags < 0) | (flags >= len(arrays["scene_list"])))
+    if len(outside):
+        raise InputError(f"flag {int(flags[outside[0]])} is not an index into scene_list.npy's "
+                         f"{len(arrays['scene_list'])} scene(s)", file=root / "scene_flag.npy", frame=int(outside[0]))
     written = []
     for seg in map(str, dict.fromkeys(seg_names)):
         if segment is not None and seg != segment:
@@ -162,7 +192,7 @@ def import_release(root, out_dir, model, segment=None, splits=None):
                                        "up": "y"})
         pose_file = root / "Object_all" / "Object_pose" / f"{seg}.npy"
         if pose_file.is_file():
-            for obj_name, track in load_object_npy(pose_file).items():
+            for obj_name, track in load_object_npy(readable_inside(root, pose_file)).items():
                 safe_name(obj_name, what="object name", file=pose_file)
                 if not isinstance(track, dict) or not {"location", "rotation"} <= set(track):
                     raise InputError("needs a dict with 'location' (T, 3) and 'rotation' (T, 3)", file=pose_file,

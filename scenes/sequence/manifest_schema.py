@@ -166,7 +166,7 @@ class MotionBlurSpec(_Strict):
 
 class DepthOfFieldSpec(_Strict):
     """A thin lens: its aperture by f-number (with the sensor width that gives the focal length
-    in metres from K) or radius; focus a planar distance (m) or hand | body | <instance name>."""
+    in metres from K) or radius; focus a planar distance (m), infinity, or hand | body | <instance name>."""
     f_number: float | None = Field(None, ge=0.5, le=1000)   # f/0.5: faster than any lens made
     aperture_radius_m: float | None = Field(None, ge=0, le=1)
     sensor_width_mm: float = Field(36.0, gt=0, le=1000)

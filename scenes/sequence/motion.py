@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes.errors import InputError, check_finite
+from scenes.importers.safe_arrays import load_npz
 from scenes.importers.safe_pickle import load_numpy_pickle
 from scenes.io_utils import atomic_path
 
@@ -60,6 +61,42 @@ def _from_amass(data, path=None, betas_given=False):
         if key in data:
             out[key] = np.asarray(data[key])
     return out
+
+
+def checked_params(params, path):
+    """The motion parameters with the required ones present, every array numeric of its width
+    and frame count and finite (float64), missing hands at rest and betas one vector (zeros when
+    empty): InputError naming the file and field otherwise. Every motion reader (the motion
+    loader, import-trumans) checks through here."""
+    for key in REQUIRED:
+        if key not in params:
+            raise InputError("missing motion parameter", file=path, field=key)
+    orient = np.asarray(params["global_orient"])
+    total = len(orient) if orient.ndim else 0
+    params = dict(params)
+    for side in ("left_hand_pose", "right_hand_pose"):
+        if side not in params:
+            params[side] = np.zeros((total, 45))
+    for key, width in PARAM_WIDTHS.items():
+        if key not in params:
+            continue
+        arr = np.asarray(params[key])
+        if arr.dtype.kind not in "fiub" or arr.ndim != 2 or len(arr) != total or \
+                (width is not None and arr.shape[1] != width):
+            want = f"({total}, {width if width else 'K'})"
+            raise InputError(f"has shape {arr.shape} ({arr.dtype}), expected {want} numbers", file=path, field=key)
+        params[key] = check_finite(arr.astype(np.float64), file=path, field=key)
+    betas = np.asarray(params.get("betas", np.zeros(10)))
+    if betas.ndim == 2 and betas.shape[0] == 1:
+        betas = betas[0]
+    if betas.dtype.kind not in "fiub" or betas.ndim != 1:
+        raise InputError(f"has shape {betas.shape} ({betas.dtype}); betas are one shape vector (B,) of numbers "
+                         f"per sequence", file=path, field="betas")
+    betas = check_finite(betas.astype(np.float64), file=path, field="betas")
+    if betas.size == 0:  # TRUMANS stores an empty array: the mean shape
+        betas = np.zeros(10)
+    params["betas"] = betas[:300]
+    return params
 
 
 def check_hand_widths(params, use_pca, file=None):
@@ -139,11 +176,7 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
         if not isinstance(data, dict):
             raise InputError("TRUMANS pickle must hold a dict of arrays", file=path)
     else:
-        try:
-            with np.load(path, allow_pickle=False) as npz:
-                data = {k: npz[k] for k in npz.files}
-        except (ValueError, OSError) as exc:
-            raise InputError(f"cannot read motion npz ({exc})", file=path) from None
+        data = load_npz(path)
     if motion_format == "auto":
         motion_format = "amass" if "poses" in data else "smplx"
     try:
@@ -152,33 +185,8 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
         }
     except InputError as exc:
         raise InputError(str(exc), file=path) from None
-    for key in REQUIRED:
-        if key not in params:
-            raise InputError("missing motion parameter", file=path, field=key)
+    params = checked_params(params, path)
     total = len(params["global_orient"])
-    hand_width = 45
-    for side in ("left_hand_pose", "right_hand_pose"):
-        if side not in params:
-            params[side] = np.zeros((total, hand_width))
-    for key, width in PARAM_WIDTHS.items():
-        if key not in params:
-            continue
-        arr = np.asarray(params[key], np.float64)
-        if arr.ndim != 2 or len(arr) != total or (width is not None and arr.shape[1] != width):
-            want = f"({total}, {width if width else 'K'})"
-            raise InputError(f"has shape {arr.shape}, expected {want}", file=path, field=key)
-        check_finite(arr, file=path, field=key)
-        params[key] = arr
-    betas = np.asarray(params.get("betas", np.zeros(10)), np.float64)
-    if betas.ndim == 2 and betas.shape[0] == 1:
-        betas = betas[0]
-    if betas.ndim != 1:
-        raise InputError(f"has shape {betas.shape}; betas are one shape vector (B,) per sequence", file=path,
-                         field="betas")
-    check_finite(betas, file=path, field="betas")
-    if betas.size == 0:  # TRUMANS stores an empty array: the mean shape
-        betas = np.zeros(10)
-    params["betas"] = betas[:300] if betas.ndim == 1 else betas
     rate = source_fps(data)
     if fps is not None and rate is not None and abs(rate - fps) > 1e-6 * fps:
         if not resample_fps:

@@ -1,0 +1,476 @@
+"""Fuzzing every reader of files from elsewhere with hostile files built here: a small real render
+tampered with (forged JSON, npz and npy headers, EXR headers and channels, PNG headers, links,
+names), model pickles by opcode and forged sparse matrices, and a TRUMANS release built from the
+real segment then broken array by array. Each reader runs in its own subprocess under a memory
+limit and a time bound, and for each the test asserts: exit status 2 and one line on stderr naming
+the file (`check` reports the file in its problem list instead), no signal, no file written outside
+its output folder, nothing half-written (no temporary left, no output file at all)."""
+import io
+import json
+import os
+import pickle
+import shutil
+import struct
+import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import FIXTURES, CodeInPickle, write_yaml
+from tests.py2_pickle import dumps_python2
+
+ROOT = Path(__file__).resolve().parents[1]
+MEMORY_LIMIT = 3 * 2 ** 30   # address space per reader: a forged size that is allocated fails under it
+TIME_LIMIT = 120             # seconds per reader: a reader that loops on a forged id is killed, and fails
+SEGMENT = FIXTURES / "trumans" / "2023-02-12@22-16-01_smplx_results.pkl"
+
+OPEN_DATASET = """
+import sys
+from render import open_dataset
+from render.output.dataset import FIELDS
+from scenes.errors import InputError
+try:
+    ds = open_dataset(sys.argv[1], fields=FIELDS)
+    for i in range(len(ds)):
+        ds[i]
+    if (ds.root / "index.parquet").exists():
+        ds.select(frame=30)
+except InputError as exc:
+    print(f"open_dataset: error: {exc}", file=sys.stderr)
+    sys.exit(2)
+"""
+
+
+def _argv(reader, target, out):
+    """The reader's command line (render.cli's arguments, or the open_dataset script's)."""
+    if reader == "open_dataset":
+        return ["-c", OPEN_DATASET, target]
+    cli = [reader, target]
+    if reader in ("index", "check"):
+        return cli + (["--quiet"] if reader == "index" else [])
+    if reader == "view":
+        return cli + ["--out", out, "--quiet", "--format", "png"]
+    if reader == "export-coco":
+        return cli + ["--out", out / "coco.json"]
+    return cli + ["--out", out] + (["--quiet"] if reader == "export-trumans" else [])
+
+
+def _files(folder):
+    return {p for p in Path(folder).rglob("*") if p.is_file() or p.is_symlink()}
+
+
+def _assert_refused(reader, result, needle):
+    """What every reader owes a hostile file: exit 2 and one line naming it (see the module
+    docstring), no signal, within its time."""
+    where = f"{reader}: {result.returncode}\n{result.stdout[-600:]}\n{result.stderr[-1500:]}"
+    assert not result.timed_out, f"still running after {TIME_LIMIT} s: " + where
+    assert result.returncode >= 0, f"killed by signal {-result.returncode}: " + where
+    err = [line for line in result.stderr.splitlines() if line.strip()]
+    if reader == "check":  # its report lists the problem, naming the file
+        assert result.returncode in (1, 2) and "Traceback" not in result.stderr, where
+        assert needle in result.stdout + result.stderr, where
+    else:
+        assert result.returncode == 2, where
+        assert len(err) == 1 and "Traceback" not in err[0], where
+        assert needle in err[0], where
+
+
+class Case:
+    """A folder of hostile files, the readers to run on them, and the file each must name. The
+    readers run in the case's folder (a pickle that ran `touch ran` would leave its file there);
+    together they must write nothing in it: no output, no temporary, nothing outside (an
+    escaping name resolves inside it, where the output folders are)."""
+
+    def __init__(self, folder, runs, needle):
+        self.folder, self.runs, self.needle = folder, runs, needle
+
+    def run(self, runner, pool):
+        self.before = _files(self.folder)
+        self.pending = [(reader, pool.submit(runner.run, argv, self.folder, self.folder.parent / "logs"))
+                        for reader, argv in self.runs]
+
+    def check(self):
+        for reader, result in self.pending:
+            _assert_refused(reader, result.result(), self.needle)
+        written = sorted(_files(self.folder) - self.before)
+        assert not written, f"{', '.join(r for r, _ in self.runs)} wrote {written}"
+
+
+def _output_case(folder, readers, needle):
+    target = folder / "downloaded"
+    return Case(folder, [(r, _argv(r, target, folder / "runs" / r)) for r in readers], needle)
+
+
+# ---- a small real render, tampered with -----------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def small_render(demo_manifest, tmp_path_factory):
+    """Two demo frames with RGB, depth, instance, part and amodal masks, and the annotations."""
+    from render import RenderSettings, render_sequence
+
+    out = tmp_path_factory.mktemp("untrusted") / "out"
+    render_sequence(demo_manifest, out, RenderSettings(width=32, height=24, spp=1, progress=False, video=False,
+                                                       passes=("rgb", "depth", "instance", "part", "amodal")),
+                    frames=range(30, 32))
+    return out
+
+
+def _edit_json(path, change):
+    data = json.loads(path.read_text())
+    change(data)
+    path.write_text(json.dumps(data))
+
+
+def _forged_npy_header(shape, descr="<f8"):
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": descr, "fortran_order": False, "shape": shape})
+    return header.getvalue()
+
+
+def _replace_npz_member(path, member, payload):
+    kept = {}
+    with zipfile.ZipFile(path) as archive:
+        for info in archive.infolist():
+            kept[info.filename] = archive.read(info)
+    kept[f"{member}.npy"] = payload
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in kept.items():
+            archive.writestr(name, data)
+
+
+def _object_member(path, member):
+    buffer = io.BytesIO()
+    np.save(buffer, np.array([{"a": 1}, None], dtype=object), allow_pickle=True)
+    _replace_npz_member(path, member, buffer.getvalue())
+
+
+def _exr_edit(path, change):
+    from render import read_exr, write_exr
+
+    channels = read_exr(path)
+    write_exr(path, change(dict(channels)))
+
+
+def _exr_forged_window(path, width, height):
+    """The EXR's dataWindow attribute rewritten in place to claim width x height pixels."""
+    data = bytearray(path.read_bytes())
+    at = data.index(b"dataWindow\0box2i\0") + len(b"dataWindow\0box2i\0") + 4
+    data[at:at + 16] = struct.pack("<iiii", 0, 0, width - 1, height - 1)
+    path.write_bytes(bytes(data))
+
+
+def _png_forged_size(path, width, height):
+    """The PNG's IHDR rewritten to claim width x height (its CRC fixed, so only the size lies)."""
+    import zlib
+
+    data = bytearray(path.read_bytes())
+    at = data.index(b"IHDR")
+    data[at + 4:at + 12] = struct.pack(">II", width, height)
+    data[at + 17:at + 21] = struct.pack(">I", zlib.crc32(bytes(data[at:at + 17])))
+    path.write_bytes(bytes(data))
+
+
+def _link(path, target="/etc/passwd"):
+    path.unlink()
+    path.symlink_to(target)
+
+
+def _truncate(path):
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def _amodal_size(path):
+    _edit_json(path, lambda d: d["masks"].__setitem__(next(iter(d["masks"])),
+                                                      {**next(iter(d["masks"].values())), "size": [300000, 300000]}))
+
+
+def _forged_sparse_model(out):
+    """meta.json's manifest -> a copy of its sequence whose model is a .pkl with a J_regressor
+    whose indices point past its rows (scipy's C code would read and write outside its buffers)."""
+    import scipy.sparse
+    import yaml
+
+    meta = json.loads((out / "meta.json").read_text())
+    source = Path(meta["manifest"]).parent
+    copy = out.parent / "sequence_from_elsewhere"
+    shutil.copytree(source, copy, ignore=shutil.ignore_patterns("SMPLX_*.npz"))
+    data = yaml.safe_load((copy / "sequence.yaml").read_text())
+    raw = {k: v for k, v in np.load(source / data["human"]["model"]).items()}
+    regressor = scipy.sparse.csc_matrix(raw["J_regressor"])
+    regressor.indices = regressor.indices.copy()
+    regressor.indices[-1] = 10 ** 6
+    raw["J_regressor"] = regressor
+    (copy / "SMPLX_NEUTRAL.pkl").write_bytes(dumps_python2(raw))  # as the released .pkl files are
+    data["human"]["model"] = "SMPLX_NEUTRAL.pkl"
+    write_yaml(copy / "sequence.yaml", data)
+    _edit_json(out / "meta.json", lambda d: d.__setitem__("manifest", str(copy / "sequence.yaml")))
+
+
+EVERY_READER = ("view", "index", "check", "export-bop", "export-hmr", "export-coco", "open_dataset")
+FRAME_READERS = ("view", "index", "check", "export-bop", "export-coco", "open_dataset")
+
+# case -> (tamper(out), the file the line names, readers that open it)
+OUTPUT_CASES = {
+    "meta.json a list": (lambda o: (o / "meta.json").write_text("[1, 2]"), "meta.json", EVERY_READER),
+    "meta.json resolution [0, 0]": (lambda o: _edit_json(o / "meta.json", lambda d: d.__setitem__("resolution", [0, 0])),
+                                    "meta.json", ("view", "index", "export-bop", "export-coco", "open_dataset")),
+    "meta.json fps NaN": (lambda o: _edit_json(o / "meta.json", lambda d: d.__setitem__("fps", float("nan"))),
+                          "meta.json", ("view", "export-hmr", "open_dataset")),
+    "camera.json without frames": (lambda o: _edit_json(o / "camera.json", lambda d: d.pop("frames")),
+                                   "camera.json", ("view", "index", "check", "export-bop", "export-hmr", "open_dataset")),
+    "camera.json infinite K": (lambda o: _edit_json(o / "camera.json",
+                                                    lambda d: d["frames"][0]["K"][0].__setitem__(0, float("inf"))),
+                               "camera.json", ("index", "check", "export-bop", "open_dataset")),
+    "labels.json id abc": (lambda o: _edit_json(o / "labels.json", lambda d: d["instances"].__setitem__("abc", {})),
+                           "labels.json", ("view", "index", "export-coco")),
+    "contact.npz truncated": (lambda o: _truncate(o / "annotations" / "contact.npz"), "contact.npz",
+                              ("view", "index")),
+    "keypoints.npz object array": (lambda o: _object_member(o / "annotations" / "keypoints.npz", "joints_2d"),
+                                   "keypoints.npz", ("view", "export-hmr", "export-coco", "open_dataset")),
+    "keypoints.npz 1 TiB header": (lambda o: _replace_npz_member(o / "annotations" / "keypoints.npz", "visibility",
+                                                                 _forged_npy_header((2 ** 37,)) + b"\0" * 64),
+                                   "keypoints.npz", ("view", "export-hmr", "export-coco", "open_dataset")),
+    "EXR without instance": (lambda o: _exr_edit(o / "exr" / "000030.exr",
+                                                 lambda c: {k: v for k, v in c.items() if k != "instance"}),
+                             "000030.exr", FRAME_READERS),
+    "EXR of another size": (lambda o: _exr_edit(o / "exr" / "000031.exr",
+                                                lambda c: {k: v[:12, :16].copy() for k, v in c.items()}),
+                            "000031.exr", FRAME_READERS),
+    "EXR claiming 100000x100000": (lambda o: _exr_forged_window(o / "exr" / "000030.exr", 100000, 100000),
+                                   "000030.exr", FRAME_READERS),
+    "EXR truncated": (lambda o: _truncate(o / "exr" / "000031.exr"), "000031.exr", FRAME_READERS),
+    "PNG claiming 100000x100000": (lambda o: _png_forged_size(o / "rgb" / "000030.png", 100000, 100000),
+                                   "000030.png", ("view", "check", "export-bop", "open_dataset")),
+    "rgb PNG a link": (lambda o: _link(o / "rgb" / "000031.png"), "000031.png",
+                       ("view", "check", "export-bop", "open_dataset")),
+    "amodal size 300000": (lambda o: _amodal_size(o / "amodal" / "000030.json"), "000030.json",
+                           ("view", "export-bop", "export-coco", "open_dataset")),
+    "split ../../escaped": (lambda o: _edit_json(o / "meta.json", lambda d: d.__setitem__("split", "../../escaped")),
+                            "meta.json", ("export-hmr", "export-bop")),
+    "index.parquet garbage": (lambda o: (o / "index.parquet").write_bytes(b"PAR1" + os.urandom(300) + b"PAR1"),
+                              "index.parquet", ("view", "open_dataset")),
+    "failures.json garbage": (lambda o: (o / "failures.json").write_text('[{"unit": 3}, "x"]'), "failures.json",
+                              ("view", "check")),
+    "manifest -> forged sparse model": (_forged_sparse_model, "SMPLX_NEUTRAL.pkl", ("view", "export-trumans")),
+}
+
+
+def _build_output_case(name, small_render, folder):
+    tamper, needle, readers = OUTPUT_CASES[name]
+    shutil.copytree(small_render, folder / "downloaded", symlinks=True)
+    tamper(folder / "downloaded")
+    return _output_case(folder, readers, needle)
+
+
+# ---- TRUMANS data from elsewhere: the real segment, then a release built from it, broken -----------
+
+def _segment_arrays():
+    from scenes.importers.safe_pickle import load_numpy_pickle
+
+    return load_numpy_pickle(SEGMENT)
+
+
+def _write_release(root, seg):
+    frames = len(seg["global_orient"])
+    arrays = {"human_pose": seg["body_pose"].reshape(frames, -1)[:, :63], "human_orient": seg["global_orient"],
+              "human_transl": seg["transl"], "left_hand_pose": seg["left_hand_pose"],
+              "right_hand_pose": seg["right_hand_pose"], "seg_name": np.array(["2023-02-12@22-16-01"] * frames),
+              "frame_id": np.arange(frames), "scene_flag": np.zeros(frames, np.int64),
+              "scene_list": np.array(["scene_005"]), "action_label": np.zeros((frames, 10), bool)}
+    root.mkdir(parents=True)
+    for key, value in arrays.items():
+        np.save(root / f"{key}.npy", np.asarray(value))
+    return arrays
+
+
+def _array_case(key, make):
+    return lambda root, arrays: np.save(root / f"{key}.npy", make(arrays[key]), allow_pickle=True)
+
+
+def _raw_case(key, make):
+    return lambda root, arrays: (root / f"{key}.npy").write_bytes(make(root / f"{key}.npy"))
+
+
+def _empty_release(root, arrays):
+    for key, value in arrays.items():
+        np.save(root / f"{key}.npy", value[:0] if key != "scene_list" else value)
+
+
+RELEASE_CASES = {
+    "seg_name a link": (lambda root, a: _link(root / "seg_name.npy"), "seg_name.npy"),
+    "human_pose random bytes": (_raw_case("human_pose", lambda p: os.urandom(4000)), "human_pose.npy"),
+    "human_pose truncated": (_raw_case("human_pose", lambda p: p.read_bytes()[: p.stat().st_size // 2]),
+                             "human_pose.npy"),
+    "human_pose 1 TiB header": (_raw_case("human_pose", lambda p: _forged_npy_header((2 ** 37,)) + b"\0" * 64),
+                                "human_pose.npy"),
+    "human_pose object array": (_array_case("human_pose", lambda v: v.astype(object)), "human_pose.npy"),
+    "human_pose strings": (_array_case("human_pose", lambda v: v.astype(str)), "human_pose.npy"),
+    "human_pose complex": (_array_case("human_pose", lambda v: v.astype(np.complex128)), "human_pose.npy"),
+    "human_pose 60 wide": (_array_case("human_pose", lambda v: v[:, :60]), "human_pose.npy"),
+    "human_transl NaN": (_array_case("human_transl", lambda v: np.where(np.arange(len(v))[:, None] == 3, np.nan, v)),
+                         "human_transl.npy"),
+    "human_orient (N, 3, 3)": (_array_case("human_orient", lambda v: np.tile(np.eye(3), (len(v), 1, 1))),
+                               "human_orient.npy"),
+    "scene_flag out of range": (_array_case("scene_flag", lambda v: v + 5), "scene_flag.npy"),
+    "scene_flag negative": (_array_case("scene_flag", lambda v: v - 1), "scene_flag.npy"),
+    "scene_flag strings": (_array_case("scene_flag", lambda v: v.astype(str)), "scene_flag.npy"),
+    "scene_flag NaN": (_array_case("scene_flag", lambda v: np.full(len(v), np.nan)), "scene_flag.npy"),
+    "seg_name 2-D": (_array_case("seg_name", lambda v: np.stack([v, v], 1)), "seg_name.npy"),
+    "frame_id floats": (_array_case("frame_id", lambda v: v + 0.5), "frame_id.npy"),
+    "action_label 3 wide": (_array_case("action_label", lambda v: v[:, :3]), "action_label.npy"),
+    "an empty release": (_empty_release, "seg_name.npy"),
+}
+
+SEGMENT_PICKLES = {  # built object by object, or opcode by opcode where no Python object pickles so
+    "an empty dict": pickle.dumps({}, protocol=2),
+    "a list": pickle.dumps([1, 2, 3], protocol=2),
+    "a string": pickle.dumps("hello", protocol=2),
+    "code": pickle.dumps({"global_orient": CodeInPickle()}, protocol=2),
+    "os.system by opcode": b"cos\nsystem\n(S'touch ran'\ntR.",
+    "posix.system by opcode": b"\x80\x02cposix\nsystem\nX\x08\x00\x00\x00touch ran\x85R.",
+    "eval by opcode": b"c__builtin__\neval\n(S'open(\"ran\", \"w\")'\ntR.",
+    "subprocess by opcode": b"csubprocess\ncall\n((S'touch'\nS'ran'\nltR.",
+    "attributes set on an allowed class": b"\x80\x02cnumpy\nndarray\nN}S'tofile'\nS'x'\ns\x86b.",
+    "_reconstruct of 10^12 elements": b"\x80\x02cnumpy.core.multiarray\n_reconstruct\ncnumpy\nndarray\n"
+                                      b"\x8a\x06\x00\x10\xa5\xd4\xe8\x00\x85U\x01b\x87R.",
+    "truncated": None,
+    "(N, 3, 3) orientations": None,
+}
+
+
+def _import_case(folder, source, needle):
+    return Case(folder, [("import-trumans", ["import-trumans", source, "--out", folder / "runs" / "import",
+                                             "--model", "standin"])], needle)
+
+
+def _build_release_case(name, folder):
+    break_it, needle = RELEASE_CASES[name]
+    arrays = _write_release(folder / "release", _segment_arrays())
+    break_it(folder / "release", arrays)
+    return _import_case(folder, folder / "release", needle)
+
+
+def _build_pickle_case(name, folder):
+    pkl = folder / "seg" / SEGMENT.name
+    pkl.parent.mkdir(parents=True)
+    if name == "truncated":
+        pkl.write_bytes(SEGMENT.read_bytes()[: SEGMENT.stat().st_size // 3])
+    elif name == "(N, 3, 3) orientations":
+        data = _segment_arrays()
+        data["global_orient"] = np.tile(np.eye(3), (len(data["global_orient"]), 1, 1))
+        pkl.write_bytes(pickle.dumps(data, protocol=2))
+    else:
+        pkl.write_bytes(SEGMENT_PICKLES[name])
+    return _import_case(folder, pkl, SEGMENT.name)
+
+
+# ---- body model files from a mirror -------------------------------------------------------------
+
+def _sparse_regressor(raw, forge):
+    import scipy.sparse
+
+    regressor = scipy.sparse.csc_matrix(raw["J_regressor"])
+    forge(regressor)
+    return dumps_python2({**raw, "J_regressor": regressor})
+
+
+def _forged_indptr(m):
+    m.indptr = m.indptr.copy()
+    m.indptr[5] = m.indptr[6] + 3
+
+
+def _forged_shape(m):
+    m._shape = (2 ** 20, 2 ** 20)
+
+
+MODEL_CASES = {  # name -> (model file name, its bytes from the stand-in's arrays)
+    "J_regressor indices past the rows": ("SMPLX_NEUTRAL.pkl", lambda raw: _sparse_regressor(
+        raw, lambda m: m.indices.__setitem__(-1, 10 ** 6))),
+    "J_regressor indptr not monotone": ("SMPLX_NEUTRAL.pkl", lambda raw: _sparse_regressor(raw, _forged_indptr)),
+    "J_regressor 2^20 x 2^20": ("SMPLX_NEUTRAL.pkl", lambda raw: _sparse_regressor(raw, _forged_shape)),
+    "a model pickle calling os.system": ("SMPLX_NEUTRAL.pkl", lambda raw: b"cos\nsystem\n(S'touch ran'\ntR."),
+    "v_template declaring 1 TiB": ("SMPLX_NEUTRAL.npz", lambda raw: _npz_bytes(
+        {**raw, "v_template": None}, forged={"v_template": _forged_npy_header((2 ** 37,)) + b"\0" * 64})),
+    "a truncated npz": ("SMPLX_NEUTRAL.npz", lambda raw: _npz_bytes(raw)[:2 ** 16]),
+}
+
+
+def _npz_bytes(arrays, forged=None):
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for key, value in arrays.items():
+            if value is not None:
+                member = io.BytesIO()
+                np.save(member, value)
+                archive.writestr(f"{key}.npy", member.getvalue())
+        for key, payload in (forged or {}).items():
+            archive.writestr(f"{key}.npy", payload)
+    return buffer.getvalue()
+
+
+def _build_model_case(name, demo_manifest, folder):
+    """The demo sequence with its model replaced (`hsi-render export` poses it: the lightest
+    command that loads a model)."""
+    import yaml
+
+    file_name, make = MODEL_CASES[name]
+    sequence = folder / "sequence"
+    shutil.copytree(demo_manifest.parent, sequence, ignore=shutil.ignore_patterns("SMPLX_*.npz"))
+    data = yaml.safe_load((sequence / "sequence.yaml").read_text())
+    raw = {k: v for k, v in np.load(demo_manifest.parent / data["human"]["model"]).items()}
+    (sequence / file_name).write_bytes(make(raw))
+    data["human"]["model"] = file_name
+    write_yaml(sequence / "sequence.yaml", data)
+    return Case(folder, [("export", ["export", sequence / "sequence.yaml", "--frame", "3",
+                                     "--out", folder / "runs" / "posed.glb"])], file_name)
+
+
+GROUPS = {"output": OUTPUT_CASES, "release": RELEASE_CASES, "segment pickle": SEGMENT_PICKLES, "model": MODEL_CASES}
+ALL_CASES = [f"{group}: {name}" for group, cases in GROUPS.items() for name in sorted(cases)]
+
+
+@pytest.fixture(scope="module")
+def runner():
+    from tests.fork_runner import ForkRunner
+
+    forks = ForkRunner(MEMORY_LIMIT, TIME_LIMIT)
+    yield forks
+    forks.close()
+
+
+@pytest.fixture(scope="module")
+def cases(small_render, demo_manifest, runner, tmp_path_factory):
+    """Every case built, then every reader run, two at a time (the machine's two cores)."""
+    built = {}
+    for key in ALL_CASES:
+        group, name = key.split(": ", 1)
+        folder = tmp_path_factory.mktemp("case") / "case"
+        folder.mkdir()
+        built[key] = (_build_output_case(name, small_render, folder) if group == "output" else
+                      _build_release_case(name, folder) if group == "release" else
+                      _build_pickle_case(name, folder) if group == "segment pickle" else
+                      _build_model_case(name, demo_manifest, folder))
+    with ThreadPoolExecutor(2) as pool:
+        for case in built.values():
+            case.run(runner, pool)
+        for case in built.values():
+            for _, result in case.pending:
+                result.exception()  # wait for all before any is checked
+    return built
+
+
+@pytest.mark.parametrize("case", ALL_CASES)
+def test_a_hostile_file_is_refused_by_every_reader_in_one_line(cases, case):
+    cases[case].check()
+
+
+def test_the_real_segment_and_its_release_still_import(runner, tmp_path):
+    """The same reader accepts the untampered files (the fuzz's cases fail for their tampering)."""
+    _write_release(tmp_path / "release", _segment_arrays())
+    for source in (tmp_path / "release", SEGMENT):
+        result = runner.run(["import-trumans", source, "--out", tmp_path / source.name, "--model", "standin"],
+                            tmp_path, tmp_path / "logs")
+        assert result.returncode == 0, result.stderr[-800:]
+        assert list((tmp_path / source.name).glob("*/sequence.yaml"))
