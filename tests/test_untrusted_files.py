@@ -140,6 +140,12 @@ def _replace_npz_member(path, member, payload):
             archive.writestr(name, data)
 
 
+def _npy_bytes(array):
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
+
+
 def _object_member(path, member):
     buffer = io.BytesIO()
     np.save(buffer, np.array([{"a": 1}, None], dtype=object), allow_pickle=True)
@@ -232,6 +238,9 @@ OUTPUT_CASES = {
     "keypoints.npz 1 TiB header": (lambda o: _replace_npz_member(o / "annotations" / "keypoints.npz", "visibility",
                                                                  _forged_npy_header((2 ** 37,)) + b"\0" * 64),
                                    "keypoints.npz", ("view", "export-hmr", "export-coco", "open_dataset")),
+    "keypoints.npz one row short": (lambda o: _replace_npz_member(o / "annotations" / "keypoints.npz", "joints_2d",
+                                                                  _npy_bytes(np.zeros((1, 55, 2), np.float32))),
+                                    "keypoints.npz", ("view", "export-hmr", "export-coco", "open_dataset")),
     "EXR without instance": (lambda o: _exr_edit(o / "exr" / "000030.exr",
                                                  lambda c: {k: v for k, v in c.items() if k != "instance"}),
                              "000030.exr", FRAME_READERS),

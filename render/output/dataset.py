@@ -156,7 +156,7 @@ class RenderedSequence:
             file_name = ANNOTATION_FILES[name]
             path = next((p for p in (d / file_name for d in annotation_folders(self.root)) if p.is_file()), None)
             if path is not None:
-                cache[name] = _Annotation(load_npz(self.readable(path)), path)
+                cache[name] = _checked_rows(name, _Annotation(load_npz(self.readable(path)), path))
             else:
                 cache[name] = None
         return cache[name]
@@ -361,6 +361,29 @@ def read_failures(path):
     if not isinstance(entries, list) or not all(valid(e) for e in entries):
         raise InputError("must be a list of {unit: {name, kind}, error} entries", file=path)
     return [{**e, "error": e.get("error", "unknown error")} for e in entries]
+
+
+_SMPLX_PER_FRAME = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "leye_pose",
+                    "reye_pose", "expression", "transl")
+# an annotation's per-frame arrays: one row per entry of its `frames`
+PER_FRAME_ARRAYS = {"contact": ("contact", "contact_instance", "signed_distance"),
+                    "keypoints": ("joints_2d", "depth", "visibility"),
+                    "smplx_world": _SMPLX_PER_FRAME, "smplx_camera": _SMPLX_PER_FRAME + ("K", "world_to_camera")}
+
+
+def _checked_rows(name, data):
+    """The annotation with `frames` integers and each per-frame array one row per frame (a
+    forged row count would index past an array in a reader)."""
+    if name not in PER_FRAME_ARRAYS:
+        return data
+    frames = data["frames"]
+    if frames.ndim != 1 or frames.dtype.kind not in "iu":
+        raise InputError(f"`frames` has shape {frames.shape} ({frames.dtype}), expected one integer per row",
+                         file=data.path, field="frames")
+    for key in PER_FRAME_ARRAYS[name]:
+        if key in data and (data[key].ndim == 0 or len(data[key]) != len(frames)):
+            raise InputError(f"has {data[key].shape[:1]} rows, `frames` {len(frames)}", file=data.path, field=key)
+    return data
 
 
 class _Annotation(dict):
