@@ -44,7 +44,29 @@ def world_and_truth(manifest, out_dir):
     return digests
 
 
+def character():
+    """The Character Creator rig of TRUMANS' test.glb driven by the real TRUMANS segment: its
+    skinning matrices and skinned vertices (scenes/character/)."""
+    from scenes.body.body_model import BodyModel
+    from scenes.body.standin_model import write_standin
+    from scenes.character.bone_maps import detect_bone_map
+    from scenes.character.gltf_skin import load_skin
+    from scenes.character.retarget import Retarget
+    from scenes.character.skinning import skin_vertices
+    from scenes.sequence.motion import load_motion
+    from tests.conftest import FIXTURES
+
+    model = BodyModel.load(write_standin(Path(sys.argv[1]) / "standin" / "SMPLX_NEUTRAL.npz"))
+    m = load_motion(FIXTURES / "trumans" / "2023-02-12@22-16-01_smplx_results.pkl", frames=20)
+    world_rot, joints = model.joint_frames(m["global_orient"], m["body_pose"], m["left_hand_pose"],
+                                           m["right_hand_pose"], m["transl"], m["betas"])
+    skin = load_skin(FIXTURES / "trumans" / "test.glb")
+    matrices, _ = Retarget(skin, detect_bone_map(skin)[0], model.rest_joints(m["betas"])).pose(world_rot, joints)
+    return {"matrices": _digest(matrices), "vertices": _digest(skin_vertices(skin.meshes[0], matrices))}
+
+
 if __name__ == "__main__":
     out_root = Path(sys.argv[1])
     result = {Path(m).parent.name: world_and_truth(m, out_root / Path(m).parent.name) for m in sys.argv[2:]}
+    result["character"] = character()
     print(json.dumps(result))

@@ -104,8 +104,9 @@ def test_world_state_and_ground_truth_are_identical_under_every_blas_configurati
         results = {cfg: f.result() for cfg, f in futures.items()}
     reference_cfg = configs[0]
     reference = results[reference_cfg]
-    assert set(reference) == {Path(m).parent.name for m in sequences}
-    for name, digests in reference.items():
+    assert set(reference) == {Path(m).parent.name for m in sequences} | {"character"}
+    assert reference["character"].keys() == {"matrices", "vertices"}  # a rig driven by the motion too
+    for name, digests in ((n, d) for n, d in reference.items() if n != "character"):
         assert {"vertices", "joints", "normals", "object_poses", "camera.json"} <= digests.keys()
         assert any(k.endswith("/depth.Z") for k in digests) and any(k.endswith("/instance") for k in digests)
         assert any(k.startswith("contact.npz/") for k in digests)

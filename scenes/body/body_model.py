@@ -263,14 +263,22 @@ class BodyModel:
                jaw_pose=None, leye_pose=None, reye_pose=None, expression=None, use_pca=False,
                flat_hand_mean=True):
         """Posed joints only (T, 55, 3), without skinning the mesh: cheap for long sequences."""
+        return self.joint_frames(global_orient, body_pose, left_hand_pose, right_hand_pose, transl, betas, jaw_pose,
+                                 leye_pose, reye_pose, expression, use_pca, flat_hand_mean)[1]
+
+    def joint_frames(self, global_orient, body_pose, left_hand_pose, right_hand_pose, transl, betas=None,
+                     jaw_pose=None, leye_pose=None, reye_pose=None, expression=None, use_pca=False,
+                     flat_hand_mean=True):
+        """(world rotations (T, 55, 3, 3) of the joints' frames — identity at the rest pose —,
+        posed joints (T, 55, 3)): what a rig is driven by (scenes/character/retarget.py)."""
         full_pose = self._full_pose(global_orient, body_pose, left_hand_pose, right_hand_pose, jaw_pose,
                                     leye_pose, reye_pose, use_pca, flat_hand_mean)
         frames = len(full_pose)
         joints_rest = np.broadcast_to(self.rest_joints(betas), (frames, NUM_JOINTS, 3))
         if expression is not None and np.asarray(expression).shape[1] > 0:
             joints_rest = joints_rest + self._expression_joints(self._expression_rows(np.asarray(expression, np.float32)))
-        _, posed = self.chain_transforms(self._rotations(full_pose), np.ascontiguousarray(joints_rest))
-        return posed + np.asarray(transl, np.float32).reshape(frames, 1, 3)
+        transforms, posed = self.chain_transforms(self._rotations(full_pose), np.ascontiguousarray(joints_rest))
+        return transforms[..., :3], posed + np.asarray(transl, np.float32).reshape(frames, 1, 3)
 
     def forward(self, global_orient, body_pose, left_hand_pose, right_hand_pose, transl,
                 betas=None, jaw_pose=None, leye_pose=None, reye_pose=None, expression=None,

@@ -1,0 +1,239 @@
+"""A glTF 2.0 / GLB character's skin as plain arrays: its joints (names, parents, bind matrices)
+and every mesh it skins (bind-pose vertices, faces, up to 8 influences per vertex, UVs, PBR
+material), Draco-compressed or not. pygltflib parses the document; accessors are decoded here
+with numpy, Draco primitives with DracoPy (joints and weights by the extension's unique ids)."""
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from scenes import exact_math
+from scenes.errors import InputError
+
+_COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+_NORMALISED_MAX = {np.uint8: 255.0, np.uint16: 65535.0}
+
+
+@dataclass
+class CharacterMaterial:
+    """PBR parameters of a skinned primitive: base colour factor (linear RGBA), its texture as
+    encoded image bytes (PNG/JPEG; sRGB), alpha mode and cutoff, roughness, metallic."""
+    name: str = ""
+    base_color: tuple = (1.0, 1.0, 1.0, 1.0)
+    texture: bytes | None = None
+    alpha_mode: str = "OPAQUE"
+    alpha_cutoff: float = 0.5
+    roughness: float = 1.0
+    metallic: float = 1.0
+
+
+@dataclass
+class SkinnedMesh:
+    """One skinned primitive in the skin's bind space: vertices (V, 3), faces (F, 3), joints
+    (V, K) indices into the skin's joints, weights (V, K) summing to 1, uv (V, 2) or None."""
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    joints: np.ndarray
+    weights: np.ndarray
+    uv: np.ndarray | None = None
+    material: CharacterMaterial = field(default_factory=CharacterMaterial)
+
+
+@dataclass
+class CharacterSkin:
+    """The skin: joint names, parents (index into the joints, -1 for a root), inverse bind
+    matrices (J, 4, 4) and the meshes it deforms; `file` for messages; `vrm_bones`: the VRM
+    humanoid extension's {bone: joint index} where the file has one."""
+    file: Path
+    joint_names: list
+    parents: np.ndarray
+    inverse_bind: np.ndarray
+    meshes: list
+    vrm_bones: dict | None = None
+
+    @property
+    def bind(self):
+        """(J, 4, 4) joint matrices of the bind pose (the inverse bind matrices inverted, by
+        exact_math: LAPACK's inverse depends on the CPU kernel)."""
+        return exact_math.inverse_affine(self.inverse_bind)
+
+
+def _accessor(doc, blob, index, file, what):
+    acc = doc.accessors[index]
+    if acc.bufferView is None:
+        return np.zeros((acc.count, _WIDTH[acc.type]), _COMPONENT[acc.componentType])
+    view = doc.bufferViews[acc.bufferView]
+    dtype = np.dtype(_COMPONENT[acc.componentType])
+    width = _WIDTH[acc.type]
+    stride = view.byteStride or dtype.itemsize * width
+    start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+    end = start + stride * (acc.count - 1) + dtype.itemsize * width if acc.count else start
+    if end > len(blob) or end > (view.byteOffset or 0) + view.byteLength:
+        raise InputError(f"accessor {index} ({what}) reaches past its buffer", file=file, field=what)
+    raw = np.frombuffer(blob, np.uint8, end - start, start)
+    rows = np.lib.stride_tricks.as_strided(raw, (acc.count, dtype.itemsize * width), (stride, 1))
+    out = np.ascontiguousarray(rows).view(dtype).reshape(acc.count, width)
+    if acc.normalized and dtype.type in _NORMALISED_MAX:
+        out = out.astype(np.float32) / _NORMALISED_MAX[dtype.type]
+    return out
+
+
+def _draco(doc, blob, primitive, file):
+    """{attribute name: array} and faces of a KHR_draco_mesh_compression primitive."""
+    import DracoPy
+
+    ext = primitive.extensions["KHR_draco_mesh_compression"]
+    view = doc.bufferViews[ext["bufferView"]]
+    data = blob[(view.byteOffset or 0):(view.byteOffset or 0) + view.byteLength]
+    try:
+        mesh = DracoPy.decode(data)
+    except Exception as exc:  # noqa: BLE001  (DracoPy raises its own kinds for corrupt data)
+        raise InputError(f"cannot decode a Draco primitive ({exc})", file=file) from None
+    out = {}
+    for name, unique_id in ext["attributes"].items():
+        if name == "POSITION":
+            out[name] = np.asarray(mesh.points, np.float32).reshape(-1, 3)
+        else:
+            attribute = mesh.get_attribute_by_unique_id(unique_id)
+            out[name] = np.asarray(attribute["data"]).reshape(len(mesh.points), -1)
+    return out, np.asarray(mesh.faces, np.int64).reshape(-1, 3)
+
+
+def _material(doc, blob, index):
+    if index is None:
+        return CharacterMaterial()
+    m = doc.materials[index]
+    pbr = m.pbrMetallicRoughness
+    texture = None
+    if pbr is not None and pbr.baseColorTexture is not None:
+        image = doc.images[doc.textures[pbr.baseColorTexture.index].source]
+        if image.bufferView is not None:
+            view = doc.bufferViews[image.bufferView]
+            texture = bytes(blob[(view.byteOffset or 0):(view.byteOffset or 0) + view.byteLength])
+    return CharacterMaterial(
+        name=m.name or "", base_color=tuple(pbr.baseColorFactor) if pbr and pbr.baseColorFactor else (1, 1, 1, 1),
+        texture=texture, alpha_mode=m.alphaMode or "OPAQUE",
+        alpha_cutoff=0.5 if m.alphaCutoff is None else float(m.alphaCutoff),
+        roughness=1.0 if pbr is None or pbr.roughnessFactor is None else float(pbr.roughnessFactor),
+        metallic=1.0 if pbr is None or pbr.metallicFactor is None else float(pbr.metallicFactor))
+
+
+def _parents(doc, joints):
+    position = {node: i for i, node in enumerate(joints)}
+    parents = np.full(len(joints), -1, np.int64)
+    for node_index, node in enumerate(doc.nodes):
+        for child in node.children or []:
+            if child in position and node_index in position:
+                parents[position[child]] = position[node_index]
+    return parents
+
+
+def _vrm_bones(doc, joints):
+    """VRM 0.x (`VRM.humanoid.humanBones` list) or 1.0 (`VRMC_vrm.humanoid.humanBones` map)."""
+    position = {node: i for i, node in enumerate(joints)}
+    ext = doc.extensions or {}
+    if "VRMC_vrm" in ext:
+        bones = ext["VRMC_vrm"].get("humanoid", {}).get("humanBones", {})
+        pairs = [(name, entry.get("node")) for name, entry in bones.items()]
+    elif "VRM" in ext:
+        pairs = [(entry.get("bone"), entry.get("node")) for entry in ext["VRM"].get("humanoid", {}).get("humanBones", [])]
+    else:
+        return None
+    return {name: position[node] for name, node in pairs if node in position}
+
+
+def load_skin(path, skin=None):
+    """The character's skin (CharacterSkin). `skin`: which one, by index or by the name of a
+    node it skins, when the file has several; one line naming the file otherwise."""
+    import pygltflib
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("character file not found", file=path, field="character")
+    try:
+        doc = pygltflib.GLTF2().load(str(path))
+        blob = doc.binary_blob() or b""
+    except Exception as exc:  # noqa: BLE001  (pygltflib raises many kinds for damaged files)
+        raise InputError(f"not a readable glTF/GLB ({type(exc).__name__}: {exc})", file=path) from None
+    if doc is None or not doc.skins:
+        raise InputError("has no skin: a character must be a rigged (skinned) glTF", file=path, field="skins")
+    skinned_nodes = [(i, n) for i, n in enumerate(doc.nodes) if n.skin is not None and n.mesh is not None]
+    if skin is None:
+        if len(doc.skins) > 1:
+            names = ", ".join(sorted({n.name or f"#{i}" for i, n in skinned_nodes}))
+            raise InputError(f"has {len(doc.skins)} skins; choose one with `character_skin:` (an index or one of "
+                             f"the nodes they skin: {names})", file=path, field="skins")
+        chosen = 0
+    elif isinstance(skin, int):
+        chosen = skin
+    else:
+        chosen = next((n.skin for _, n in skinned_nodes if n.name == skin), None)
+        if chosen is None:
+            raise InputError(f"no node named {skin!r} is skinned", file=path, field="character_skin")
+    if not 0 <= chosen < len(doc.skins):
+        raise InputError(f"has no skin {chosen}", file=path, field="character_skin")
+    gltf_skin = doc.skins[chosen]
+    joints = list(gltf_skin.joints)
+    if gltf_skin.inverseBindMatrices is None:
+        inverse_bind = np.tile(np.eye(4), (len(joints), 1, 1))
+    else:  # column-major 4x4s
+        inverse_bind = _accessor(doc, blob, gltf_skin.inverseBindMatrices, path, "inverseBindMatrices")
+        inverse_bind = inverse_bind.reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)
+    if len(inverse_bind) != len(joints) or not np.isfinite(inverse_bind).all() or \
+            np.any(np.abs(exact_math.determinant_3x3(inverse_bind[:, :3, :3])) < 1e-12):
+        raise InputError("inverseBindMatrices are not one invertible matrix per joint", file=path,
+                         field="inverseBindMatrices")
+    meshes = []
+    for node_index, node in skinned_nodes:
+        if node.skin != chosen:
+            continue
+        for k, primitive in enumerate(doc.meshes[node.mesh].primitives):
+            meshes.append(_skinned_primitive(doc, blob, primitive, f"{node.name or node_index}.{k}", len(joints), path))
+    if not meshes:
+        raise InputError("its skin deforms no mesh", file=path, field="skins")
+    return CharacterSkin(path, [doc.nodes[j].name or f"node{j}" for j in joints], _parents(doc, joints),
+                         inverse_bind, meshes, _vrm_bones(doc, joints))
+
+
+def _skinned_primitive(doc, blob, primitive, name, joint_count, path):
+    attrs = primitive.attributes
+    if primitive.extensions and "KHR_draco_mesh_compression" in primitive.extensions:
+        arrays, faces = _draco(doc, blob, primitive, path)
+    else:
+        arrays = {key: _accessor(doc, blob, getattr(attrs, key), path, f"{name}.{key}")
+                  for key in ("POSITION", "TEXCOORD_0", "JOINTS_0", "JOINTS_1", "WEIGHTS_0", "WEIGHTS_1")
+                  if getattr(attrs, key, None) is not None}
+        count = len(arrays["POSITION"])
+        faces = (_accessor(doc, blob, primitive.indices, path, f"{name}.indices").reshape(-1, 3).astype(np.int64)
+                 if primitive.indices is not None else np.arange(count).reshape(-1, 3))
+        extra = getattr(attrs, "_extra", None) or {}
+        for key in ("JOINTS_1", "WEIGHTS_1"):  # pygltflib keeps attributes it does not name as extras
+            if key not in arrays and key in extra:
+                arrays[key] = _accessor(doc, blob, extra[key], path, f"{name}.{key}")
+    if primitive.mode not in (None, 4):
+        raise InputError(f"primitive {name} is not a triangle list (mode {primitive.mode})", file=path)
+    if "JOINTS_0" not in arrays or "WEIGHTS_0" not in arrays:
+        raise InputError(f"skinned primitive {name} has no JOINTS_0/WEIGHTS_0: a skin with no weights", file=path,
+                         field="WEIGHTS_0")
+    vertices = np.asarray(arrays["POSITION"], np.float64)
+    joints = np.concatenate([arrays[k] for k in ("JOINTS_0", "JOINTS_1") if k in arrays], 1).astype(np.int64)
+    weights = np.concatenate([arrays[k] for k in ("WEIGHTS_0", "WEIGHTS_1") if k in arrays], 1).astype(np.float64)
+    if joints.shape != weights.shape or len(joints) != len(vertices):
+        raise InputError(f"primitive {name}: joints {joints.shape} and weights {weights.shape} do not match its "
+                         f"{len(vertices)} vertices", file=path, field="JOINTS_0")
+    total = weights.sum(1)
+    if not np.isfinite(weights).all() or (weights < 0).any() or np.any(total <= 1e-6):
+        raise InputError(f"primitive {name}: {int(np.sum(total <= 1e-6))} vertices have no skin weight (or weights "
+                         f"are negative or not finite)", file=path, field="WEIGHTS_0")
+    if ((joints < 0) | (joints >= joint_count))[weights > 0].any():
+        raise InputError(f"primitive {name}: a joint index outside the skin's {joint_count} joints", file=path,
+                         field="JOINTS_0")
+    if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise InputError(f"primitive {name}: a face index outside its {len(vertices)} vertices", file=path)
+    if not np.isfinite(vertices).all():
+        raise InputError(f"primitive {name}: NaN or inf positions", file=path, field="POSITION")
+    uv = np.asarray(arrays["TEXCOORD_0"], np.float64) if "TEXCOORD_0" in arrays else None
+    return SkinnedMesh(name, vertices, faces, np.where(weights > 0, joints, 0), weights / total[:, None], uv,
+                       _material(doc, blob, primitive.material))

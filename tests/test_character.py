@@ -1,0 +1,203 @@
+"""Rigged characters driven by the SMPL-X motion (scenes/character/): the fixture rigs (Mixamo's
+Soldier.glb, the Character Creator 4 rig in TRUMANS' test.glb), each naming convention on a
+synthetic rig, retargeting against the SMPL-X joints on real motions (AMASS, the TRUMANS
+segment), skinning against an independent glTF skinning, and bad rigs."""
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from scenes.body.smplx_layout import JOINT_INDEX, JOINT_NAMES, PARENTS
+from scenes.character.bone_maps import CHARACTER_CREATOR, MIXAMO, UNREAL, VRM, VRM_1_THUMB, detect_bone_map
+from scenes.character.gltf_skin import load_skin
+from scenes.character.retarget import Retarget
+from scenes.character.skinning import skin_vertices
+from scenes.errors import InputError
+from scenes.sequence.motion import load_motion
+from tests.conftest import FIXTURES
+from tests.rig_builder import write_rig
+
+SOLDIER = FIXTURES / "characters" / "Soldier.glb"
+CC_RIG = FIXTURES / "trumans" / "test.glb"
+MOTIONS = {"amass": FIXTURES / "amass" / "amass_sample.npz",
+           "trumans": FIXTURES / "trumans" / "2023-02-12@22-16-01_smplx_results.pkl"}
+
+
+@pytest.fixture(scope="module")
+def rest(body_model):
+    return body_model.rest_joints(np.zeros(10)).astype(np.float64)
+
+
+@pytest.fixture(scope="module", params=sorted(MOTIONS))
+def motion(request, body_model):
+    """(world rotations, joints) of a real motion on the stand-in body, 30 fps (the AMASS one
+    every 4th frame: 125 frames)."""
+    m = load_motion(MOTIONS[request.param], fps=30)
+    return body_model.joint_frames(m["global_orient"], m["body_pose"], m["left_hand_pose"], m["right_hand_pose"],
+                                   m["transl"], np.zeros(10))
+
+
+@pytest.mark.parametrize("path, convention, mapped", [(SOLDIER, "mixamo", 49), (CC_RIG, "character_creator", 55)])
+def test_the_fixture_rigs_conventions_are_detected(path, convention, mapped):
+    skin = load_skin(path)
+    bone_map, found = detect_bone_map(skin)
+    assert found == convention and len(bone_map) == mapped
+    assert skin.joint_names[bone_map[JOINT_INDEX["left_wrist"]]] in ("mixamorig:LeftHand", "CC_Base_L_Hand")
+
+
+def _names(table, prefix=""):
+    return {JOINT_INDEX[joint]: prefix + bone for joint, bone in table.items()}
+
+
+@pytest.mark.parametrize("case", ["mixamo unprefixed", "mixamo numbered prefix", "character creator", "unreal",
+                                  "vrm 0.x", "vrm 1.0"])
+def test_each_convention_maps_every_bone_it_names(tmp_path, rest, case):
+    """A synthetic rig named by each convention: every SMPL-X joint the table names maps to
+    the bone of that name, and nothing else."""
+    table = {"mixamo unprefixed": MIXAMO, "mixamo numbered prefix": MIXAMO, "character creator": CHARACTER_CREATOR,
+             "unreal": UNREAL, "vrm 0.x": VRM, "vrm 1.0": {**VRM, **VRM_1_THUMB}}[case]
+    names = _names(table, "mixamorig7:" if case == "mixamo numbered prefix" else "")
+    if case.startswith("vrm"):  # VRM names bones in its extension; the nodes' own names are arbitrary
+        order = sorted(names)
+        bones = {table[JOINT_NAMES[j]]: order.index(j) for j in order}
+        extensions = ({"VRM": {"humanoid": {"humanBones": [{"bone": b, "node": n} for b, n in bones.items()]}}}
+                      if case == "vrm 0.x" else {"VRMC_vrm": {"humanoid": {"humanBones": {b: {"node": n}
+                                                                                         for b, n in bones.items()}}}})
+        names = {j: f"node_{j}" for j in names}
+        path = write_rig(tmp_path / "rig.glb", rest, names, extensions=extensions)
+    else:
+        path = write_rig(tmp_path / "rig.glb", rest, names)
+    skin = load_skin(path)
+    bone_map, _ = detect_bone_map(skin)
+    assert {j: skin.joint_names[k] for j, k in bone_map.items()} == names
+
+
+def test_an_explicit_bones_map_overrides_what_is_detected(tmp_path, rest):
+    names = _names(MIXAMO)
+    names[JOINT_INDEX["head"]] = "HeadTop_Custom"
+    skin = load_skin(write_rig(tmp_path / "rig.glb", rest, names))
+    with pytest.raises(InputError, match="lacks the bone for SMPL-X 'head'"):
+        detect_bone_map(skin)
+    bone_map, _ = detect_bone_map(skin, {"head": "HeadTop_Custom"})
+    assert skin.joint_names[bone_map[JOINT_INDEX["head"]]] == "HeadTop_Custom"
+
+
+def _bone_angles_deg(x, joints, bone_map):
+    """Per mapped bone (joint and mapped parent), the largest angle over frames between the rig's
+    bone and SMPL-X's."""
+    out = {}
+    for j, k in bone_map.items():
+        if PARENTS[j] >= 0 and PARENTS[j] in bone_map:
+            a, b = x[:, k] - x[:, bone_map[PARENTS[j]]], joints[:, j] - joints[:, PARENTS[j]]
+            cos = np.sum(a * b, 1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1)
+            out[JOINT_NAMES[j]] = float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max())
+    return out
+
+
+@pytest.mark.parametrize("path", [SOLDIER, CC_RIG], ids=["mixamo", "character_creator"])
+def test_retargeted_rig_follows_the_smplx_joints(path, rest, motion):
+    """After the fit every mapped joint is on the SMPL-X joint (mean ≤ 1 cm, max ≤ 3 cm, wrists
+    ≤ 5 mm) and every mapped bone points along SMPL-X's (≤ 3°); without the fit the bones still
+    point along SMPL-X's, at the rig's own lengths."""
+    world_rot, joints = motion
+    skin = load_skin(path)
+    bone_map, _ = detect_bone_map(skin)
+    _, x = Retarget(skin, bone_map, rest, "skeleton").pose(world_rot, joints)
+    error = np.stack([np.linalg.norm(x[:, k] - joints[:, j], axis=1) for j, k in bone_map.items()])
+    assert error.mean(1).max() <= 0.01 and error.max() <= 0.03
+    for wrist in ("left_wrist", "right_wrist"):
+        assert np.linalg.norm(x[:, bone_map[JOINT_INDEX[wrist]]] - joints[:, JOINT_INDEX[wrist]], axis=1).mean() <= 0.005
+    assert max(_bone_angles_deg(x, joints, bone_map).values()) <= 3.0
+    _, kept = Retarget(skin, bone_map, rest, "none").pose(world_rot, joints)
+    assert max(_bone_angles_deg(kept, joints, bone_map).values()) <= 3.0
+    assert np.linalg.norm(kept - x, axis=2).max() > 0.02  # its own proportions: not the fitted skeleton
+
+
+def _glb_accessor(doc, blob, index):
+    """An accessor decoded the plain way (struct offsets, numpy), independent of gltf_skin.py."""
+    accessor = doc["accessors"][index]
+    view = doc["bufferViews"][accessor["bufferView"]]
+    dtype = {5126: "<f4", 5123: "<u2", 5121: "u1", 5125: "<u4"}[accessor["componentType"]]
+    width = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[accessor["type"]]
+    start = view.get("byteOffset", 0) + accessor.get("byteOffset", 0)
+    stride = view.get("byteStride", np.dtype(dtype).itemsize * width)
+    return np.stack([np.frombuffer(blob, dtype, width, start + i * stride) for i in range(accessor["count"])])
+
+
+def test_skinning_equals_an_independent_gltf_skinning():
+    """The Soldier's body under random joint world matrices G: sum of w x G x IBM x v computed
+    from the file's bytes here equals skin_vertices within 1e-6 m."""
+    data = SOLDIER.read_bytes()
+    json_length = struct.unpack("<I", data[12:16])[0]
+    doc = json.loads(data[20:20 + json_length])
+    blob = data[20 + json_length + 8:]
+    primitive = doc["meshes"][0]["primitives"][0]
+    v = _glb_accessor(doc, blob, primitive["attributes"]["POSITION"]).astype(np.float64)
+    j = _glb_accessor(doc, blob, primitive["attributes"]["JOINTS_0"]).astype(np.int64)
+    w = _glb_accessor(doc, blob, primitive["attributes"]["WEIGHTS_0"]).astype(np.float64)
+    w /= w.sum(1, keepdims=True)
+    ibm = _glb_accessor(doc, blob, doc["skins"][0]["inverseBindMatrices"]).reshape(-1, 4, 4).transpose(0, 2, 1)
+    rng = np.random.default_rng(3)
+    from scipy.spatial.transform import Rotation
+
+    world = np.tile(np.eye(4), (len(ibm), 1, 1))
+    world[:, :3, :3] = Rotation.random(len(ibm), random_state=4).as_matrix() * 0.01
+    world[:, :3, 3] = rng.normal(size=(len(ibm), 3))
+    expected = np.einsum("vk,vkab,vb->va", w, (world @ ibm)[j], np.c_[v, np.ones(len(v))])[:, :3]
+    skin = load_skin(SOLDIER)
+    got = skin_vertices(skin.meshes[0], (world @ skin.inverse_bind)[None, :, :3])[0]
+    assert np.abs(got - expected).max() <= 1e-6
+
+
+def test_the_rest_pose_turns_an_a_pose_rig_into_the_t_pose(rest):
+    """At SMPL-X's rest pose the fitted Soldier's arm bones point along SMPL-X's T-pose arms,
+    whatever its bind pose (the rest correction)."""
+    skin = load_skin(SOLDIER)
+    bone_map, _ = detect_bone_map(skin)
+    _, x = Retarget(skin, bone_map, rest, "none").pose(np.tile(np.eye(3), (1, 55, 1, 1)), rest[None])
+    angles = _bone_angles_deg(x, rest[None], bone_map)
+    assert angles["left_elbow"] <= 0.1 and angles["right_wrist"] <= 0.1
+
+
+@pytest.mark.parametrize("case, needle", [
+    ("non-humanoid", "not a humanoid rig"), ("no weights", "a skin with no weights"), ("missing bone", "names bone"),
+    ("no skin", "has no skin"), ("two skins", "choose one"),
+])
+def test_a_bad_rig_is_one_error_naming_the_file(tmp_path, rest, case, needle):
+    if case == "no skin":
+        path = FIXTURES / "trumans" / "room.glb"
+    else:
+        names = {j: f"bone{j}" for j in range(55)} if case == "non-humanoid" else _names(MIXAMO)
+        path = write_rig(tmp_path / "rig.glb", rest, names, weights=case != "no weights",
+                         skins=2 if case == "two skins" else 1)
+    with pytest.raises(InputError, match=needle) as info:
+        skin = load_skin(path)
+        detect_bone_map(skin, {"head": "NoSuchBone"} if case == "missing bone" else None)
+    assert path.name in str(info.value)
+
+
+def test_twist_bones_share_the_forearm_twist_by_where_they_sit(rest, motion):
+    """CC's forearm twist bones turn about the forearm by their share of the hand's twist (none
+    at the elbow, all at the wrist), not left at rest with the forearm."""
+    from scenes.character.retarget import twist_angle
+
+    world_rot, _ = motion
+    skin = load_skin(CC_RIG)
+    bone_map, _ = detect_bone_map(skin)
+    retarget = Retarget(skin, bone_map, rest)
+    delta = retarget.rotations(world_rot)
+    index = {name: k for k, name in enumerate(skin.joint_names)}
+    forearm, hand = index["CC_Base_L_Forearm"], index["CC_Base_L_Hand"]
+    axis = retarget.twists[index["CC_Base_L_ForearmTwist01"]][2]
+    hand_twist = twist_angle(np.swapaxes(delta[:, forearm], 1, 2) @ delta[:, hand], axis)
+    assert np.abs(hand_twist).max() > np.radians(5)  # the motion twists the wrist
+    fractions = []
+    for name in ("CC_Base_L_ForearmTwist01", "CC_Base_L_ForearmTwist02"):
+        k = index[name]
+        parent, child, _, fraction = retarget.twists[k]
+        assert (parent, child) == (forearm, hand) and 0 <= fraction <= 1
+        own = twist_angle(np.swapaxes(delta[:, forearm], 1, 2) @ delta[:, k], axis)
+        np.testing.assert_allclose(own, fraction * hand_twist, atol=1e-6)  # R is float32: orthonormal to 1e-7
+        fractions.append(fraction)
+    assert fractions[0] != fractions[1]
