@@ -31,6 +31,7 @@ BENCHMARKS = {
     "camera_effects": ("bench.bench_camera_effects", "#24: motion blur (K=7) vs a sharp frame at the same spp (<= 1.3x), distortion vs the perspective sensor (<= 5 %), depth of field, the ISP image (<= 20 ms), 640x480, demo and ~1M triangles"),
     "viewer": ("bench.bench_viewer", "#25: hsi-render view on a 1,000-frame sequence in Debian's chromium: first frame shown (<= 2 s), scrubbing (>= 20 frames/s), site build rate"),
     "startup": ("bench.bench_startup", "#30: hsi-render --help, the imports of a preview before its first frame, and colour-science's import (fresh interpreters, median of 5)"),
+    "character": ("bench.bench_character", "#32: rigged character per frame (retarget + skin, Mixamo 7.4k and CC 14k vertices) vs the SMPL-X body's forward pass (<= 1x)"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 

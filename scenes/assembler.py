@@ -149,6 +149,27 @@ class SceneAssembler:
         return [BodyState(v[i].astype(np.float32), j[i].astype(np.float32), n[i].astype(np.float32))
                 for i in range(len(frames))]
 
+    @cached_property
+    def character(self):
+        """The human's rigged character (scenes/character/driver.py), or None: the SMPL-X body is
+        what is rendered."""
+        human = self.sequence.human
+        if human is None or human.character is None:
+            return None
+        from scenes.character.driver import CharacterDriver
+
+        return CharacterDriver(human.character, self.body_model.rest_joints(human.params["betas"]))
+
+    def posed_character(self, frames):
+        """[(list of mesh vertices (V, 3), rig joints (K, 3))] in the world frame, float32, at
+        these frames: the character the motion drives (labels stay the SMPL-X body's)."""
+        frames = np.asarray(list(frames))
+        world_rot, joints = self.body_model.joint_frames(**self._model_kwargs(self._params(frames)))
+        m = self.sequence.human.model_to_world
+        return [([transform_points(m, v).astype(np.float32) for v in posed.vertices],
+                 transform_points(m, posed.joints).astype(np.float32))
+                for posed in self.character.pose(world_rot, joints)]
+
     def frame(self, t: int) -> FrameState:
         """Frame t's scene state: every instance's part transforms and the body."""
         if not 0 <= t < self.frames:

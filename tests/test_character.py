@@ -201,3 +201,75 @@ def test_twist_bones_share_the_forearm_twist_by_where_they_sit(rest, motion):
         np.testing.assert_allclose(own, fraction * hand_twist, atol=1e-6)  # R is float32: orthonormal to 1e-7
         fractions.append(fraction)
     assert fractions[0] != fractions[1]
+
+
+def _demo_with_character(demo_manifest, tmp_path, character, **extra):
+    import shutil
+
+    import yaml
+
+    sequence = tmp_path / "sequence"
+    shutil.copytree(demo_manifest.parent, sequence, ignore=shutil.ignore_patterns("SMPLX_*.npz"))
+    data = yaml.safe_load((sequence / "sequence.yaml").read_text())
+    data["human"]["model"] = str(demo_manifest.parent / data["human"]["model"])
+    data["human"]["character"] = {"file": str(character), **extra}
+    (sequence / "sequence.yaml").write_text(yaml.safe_dump(data))
+    return sequence / "sequence.yaml"
+
+
+def _cli(*args):
+    """The CLI in a subprocess (the stage's one line on stderr, its exit status)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    return subprocess.run([sys.executable, "-m", "render.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=300, cwd=Path(__file__).resolve().parents[1])
+
+
+def test_export_writes_the_posed_character_and_render_refuses_to_draw_the_bare_body(demo_manifest, tmp_path):
+    """`hsi-render export` poses the manifest's character (node `human`) beside the SMPL-X body
+    of its labels (`human.smplx`), equal to the assembler's posed character; its fitted joints
+    are the SMPL-X body's. `render` refuses a character in one line until it can draw it."""
+    import trimesh
+
+    from scenes.assembler import SceneAssembler
+    from scenes.conventions import Y_UP_TO_Z_UP, transform_points
+    from scenes.sequence.manifest import load_sequence
+
+    manifest = _demo_with_character(demo_manifest, tmp_path, CC_RIG)
+    result = _cli("export", manifest, "--frame", 30, "--out", tmp_path / "posed.glb")
+    assert result.returncode == 0, result.stderr[-800:]
+    scene = trimesh.load(tmp_path / "posed.glb", process=False)
+    assert {"human", "human.smplx"} <= set(scene.geometry)
+    assembler = SceneAssembler(load_sequence(manifest))
+    (vertices, rig_joints), = assembler.posed_character([30])
+    exported = transform_points(Y_UP_TO_Z_UP, scene.geometry["human"].vertices)
+    assert np.abs(exported - vertices[0]).max() <= 1e-5
+    joints = assembler.body(30).joints
+    mapped = assembler.character.bone_map
+    assert max(np.linalg.norm(rig_joints[k] - joints[j]) for j, k in mapped.items()) <= 1e-5
+    result = _cli("render", manifest, "--out", tmp_path / "render", "--res", "32x24", "--spp", "1", "--quiet")
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 2 and len(lines) == 1 and "human.character" in lines[0]
+    assert not (tmp_path / "render").exists() or not [p for p in (tmp_path / "render").rglob("*") if p.is_file()]
+
+
+@pytest.mark.parametrize("case, needle", [
+    ("non-humanoid", "not a humanoid rig"), ("no weights", "a skin with no weights"),
+    ("missing bone", "names bone 'NoSuchBone'"), ("no skin", "has no skin"), ("two skins", "choose one"),
+])
+def test_a_bad_character_is_one_line_and_writes_nothing(demo_manifest, tmp_path, rest, case, needle):
+    extra = {}
+    if case == "no skin":
+        rig = FIXTURES / "trumans" / "room.glb"
+    else:
+        names = {j: f"bone{j}" for j in range(55)} if case == "non-humanoid" else _names(MIXAMO)
+        rig = write_rig(tmp_path / "rig.glb", rest, names, weights=case != "no weights",
+                        skins=2 if case == "two skins" else 1)
+        extra = {"bones": {"head": "NoSuchBone"}} if case == "missing bone" else {}
+    manifest = _demo_with_character(demo_manifest, tmp_path, rig, **extra)
+    result = _cli("export", manifest, "--frame", 3, "--out", tmp_path / "out" / "posed.glb")
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 2 and len(lines) == 1 and needle in lines[0] and rig.name in lines[0], result.stderr
+    assert not (tmp_path / "out").exists() or not list((tmp_path / "out").rglob("*.glb"))

@@ -1,5 +1,6 @@
 """`hsi-render export`: one assembled frame as a .glb, one node per instance named as in
-labels.json, in glTF's own convention (+Y up: world (x, y, z) -> (x, z, −y)), metres."""
+labels.json, in glTF's own convention (+Y up: world (x, y, z) -> (x, z, −y)), metres. A human
+with a `character` is its posed character; the SMPL-X body of its labels is `<name>.smplx`."""
 import numpy as np
 import trimesh
 
@@ -32,7 +33,15 @@ def frame_scene(assembler, frame) -> trimesh.Scene:
         human = assembler.sequence.human
         mesh = trimesh.Trimesh(transform_points(Z_UP_TO_Y_UP, body.vertices), assembler.body_model.faces,
                                process=False)
-        scene.add_geometry(mesh, node_name=human.name, geom_name=human.name)
+        if assembler.character is None:
+            scene.add_geometry(mesh, node_name=human.name, geom_name=human.name)
+        else:  # the character is the human; the SMPL-X body its labels come from beside it
+            scene.add_geometry(mesh, node_name=f"{human.name}.smplx", geom_name=f"{human.name}.smplx")
+            (vertices, _), = assembler.posed_character([frame])
+            pieces = [trimesh.Trimesh(transform_points(Z_UP_TO_Y_UP, v), m.faces, process=False)
+                      for v, m in zip(vertices, assembler.character.meshes)]
+            character = pieces[0] if len(pieces) == 1 else trimesh.util.concatenate(pieces)
+            scene.add_geometry(character, node_name=human.name, geom_name=human.name)
     return scene
 
 

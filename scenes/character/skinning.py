@@ -1,21 +1,36 @@
-"""Linear blend skinning of a character's meshes, in a fixed order of operations (no BLAS), so a
-frame's vertices have the same bits under any thread count and CPU kernel, as the SMPL-X body's."""
+"""Linear blend skinning of a character's meshes, as the SMPL-X body's (scenes/body/body_model.py):
+the per-vertex blended transform is a sparse (V, J) weights x (J, 3·4·T) product (exact_math's
+sparse rows: each row's entries summed in column order, no BLAS), then applied term by term, so
+a frame's vertices have the same bits under any thread count and CPU kernel."""
 import numpy as np
+import scipy.sparse
+
+from scenes import exact_math
+
+
+def weight_matrix(mesh, joint_count):
+    """The mesh's (V, J) skin weights as exact_math's sparse rows (cached on the mesh)."""
+    cached = getattr(mesh, "_weight_matrix", None)
+    if cached is None or cached.shape[1] != joint_count:
+        rows = np.repeat(np.arange(len(mesh.vertices)), mesh.joints.shape[1])
+        dense = scipy.sparse.coo_matrix((mesh.weights.ravel(), (rows, mesh.joints.ravel())),
+                                        shape=(len(mesh.vertices), joint_count))
+        cached = exact_math.sparse_rows(dense.tocsr())  # duplicate (vertex, joint) pairs summed once
+        mesh._weight_matrix = cached
+    return cached
 
 
 def skin_vertices(mesh, matrices):
     """(T, V, 3) vertices of a SkinnedMesh under skinning matrices (T, J, 3, 4) (the glTF rule's
-    joint world matrix x inverse bind matrix, or retarget.py's): sum over the influences of
-    weight x (M v + m)."""
+    joint world matrix x inverse bind matrix, or retarget.py's): Σ weight x (M v + m)."""
+    frames, joints = matrices.shape[:2]
+    blended = weight_matrix(mesh, joints) @ np.ascontiguousarray(matrices.transpose(1, 2, 3, 0)).reshape(joints, -1)
+    blended = np.asarray(blended).reshape(len(mesh.vertices), 3, 4, frames)
     v = mesh.vertices
-    out = np.zeros((len(matrices), len(v), 3))
-    for slot in range(mesh.joints.shape[1]):
-        m = matrices[:, mesh.joints[:, slot]]                     # (T, V, 3, 4)
-        w = mesh.weights[:, slot][None, :, None]
-        moved = m[..., 0] * v[None, :, 0, None] + m[..., 1] * v[None, :, 1, None] + m[..., 2] * v[None, :, 2, None] \
-            + m[..., 3]
-        out += w * moved
-    return out
+    out = blended[:, :, 3].copy()
+    for k in range(3):
+        out += blended[:, :, k] * v[:, k, None, None]
+    return out.transpose(2, 0, 1)
 
 
 def dominant_joint(mesh):

@@ -89,6 +89,7 @@ class Human:
     flat_hand_mean: bool
     model_to_world: np.ndarray     # (4, 4)
     appearance: dict = field(default_factory=dict)  # texture / normal_map / roughness_map / uv: resolved paths
+    character: dict | None = None  # {file (resolved), skin, bones, fit}: scenes/character/, or None
 
 
 @dataclass
@@ -279,7 +280,13 @@ def load_sequence(path) -> Sequence:
         if appearance and "texture" not in appearance:
             raise InputError("normal_map, roughness_map and uv describe a texture: give human.texture too",
                              file=path, field="human.texture")
-        human = Human(next_id, spec.name, model_path, params, spec.use_pca, spec.flat_hand_mean, to_world, appearance)
+        character = None
+        if spec.character is not None:
+            if not (root / spec.character.file).is_file():
+                raise InputError("character file not found", file=root / spec.character.file, field="human.character")
+            character = {**spec.character.model_dump(), "file": root / spec.character.file}
+        human = Human(next_id, spec.name, model_path, params, spec.use_pca, spec.flat_hand_mean, to_world, appearance,
+                      character)
         next_id += 1
 
     for i, light in enumerate(manifest.lights):

@@ -67,6 +67,17 @@ class ArticulatedSpec(_Named):
     up: Literal["z", "y"] = "z"
 
 
+class CharacterSpec(_Strict):
+    """A rigged glTF/GLB character the SMPL-X motion drives (scenes/character/): which skin when
+    the file has several, an explicit `bones:` map (SMPL-X joint -> bone name) over what its
+    joint names say, and the fit of its skeleton to the SMPL-X body's (`none`: its own bone
+    lengths)."""
+    file: str
+    skin: int | str | None = None
+    bones: dict[str, str] | None = None
+    fit: Literal["skeleton", "none"] = "skeleton"
+
+
 class HumanSpec(_Named):
     name: str = "human"
     model: str                           # SMPLX_{NEUTRAL,MALE,FEMALE}.npz / .pkl
@@ -83,6 +94,12 @@ class HumanSpec(_Named):
     normal_map: str | None = None        # tangent-space normal map, same layout
     roughness_map: str | None = None     # grey image, same layout
     uv: str | None = None                # OBJ with the UV layout (e.g. SMPL-X's smplx_uv.obj); else the model's vt/ft
+    character: CharacterSpec | None = None  # a rigged glTF the motion drives; labels stay the SMPL-X body's
+
+    @field_validator("character", mode="before")
+    @classmethod
+    def _character_file(cls, value):
+        return {"file": value} if isinstance(value, str) else value  # `character: FILE.glb` for short
 
 
 class ActionsSpec(_Strict):
