@@ -142,7 +142,7 @@ def plan_sequence(assembler, cfg: PlannerConfig | None = None, variant=DEFAULT_V
     frames = assembler.frames
     joints = assembler.body_joints()
     keyframes = keyframe_indices(frames, cfg.keyframe_interval)
-    key_bodies = [b.vertices for b in assembler.bodies(keyframes)]
+    key_bodies = [s.vertices for s in assembler.surfaces(keyframes)]  # the human as rendered occludes
     timings["body_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     origin, facing = human_frames(joints, cfg.facing_sigma)

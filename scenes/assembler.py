@@ -16,6 +16,7 @@ from scenes.sequence.manifest import Instance, Sequence
 from scenes.sequence.motion import params_at
 
 from .engines.ray_scenes import RayScenes
+from .human_surface import SurfaceState, body_surface, character_surface
 
 BODY_BLOCK = 16  # frames evaluated together (and cached, two blocks) by the body model
 
@@ -32,7 +33,8 @@ class BodyState:
 class FrameState:
     frame: int
     part_transforms: dict      # instance id -> (P, 4, 4) world-from-part
-    body: BodyState | None
+    body: BodyState | None     # the SMPL-X body: what the labels are of
+    surface: SurfaceState | None = None  # the human as rendered (the body, or its character)
 
 
 class SceneAssembler:
@@ -160,6 +162,40 @@ class SceneAssembler:
 
         return CharacterDriver(human.character, self.body_model.rest_joints(human.params["betas"]))
 
+    @cached_property
+    def human_surface(self):
+        """What is rendered as the human (scenes/human_surface.py), or None without one."""
+        if self.sequence.human is None:
+            return None
+        if self.character is None:
+            return body_surface(self.body_model)
+        return character_surface(self.character, self.body_model, self.sequence.human.params["betas"])
+
+    def surface(self, t: int) -> SurfaceState | None:
+        """The human as rendered at frame t (world, float32), or None without one."""
+        if self.sequence.human is None:
+            return None
+        if self.character is None:
+            body = self.body(t)
+            return SurfaceState(body.vertices, body.normals)
+        return self.surfaces([t])[0]
+
+    def surfaces(self, frames) -> list:
+        """SurfaceState for a set of frames, evaluated in one batch (the planner's keyframes)."""
+        if self.character is None:
+            return [SurfaceState(b.vertices, b.normals) for b in self.bodies(frames)]
+        posed = np.stack([np.concatenate(vertices) for vertices, _ in self.posed_character(frames)])
+        normals = self.human_surface.normals(posed)
+        return [SurfaceState(v, n) for v, n in zip(posed, normals)]
+
+    def _surface_between(self, params):
+        """The character at interpolated parameters (motion blur's sub-frames)."""
+        world_rot, joints = self.body_model.joint_frames(**self._model_kwargs(params))
+        m = self.sequence.human.model_to_world
+        posed, = self.character.pose(world_rot, joints)
+        vertices = transform_points(m, np.concatenate(posed.vertices)).astype(np.float32)
+        return SurfaceState(vertices, self.human_surface.normals(vertices[None])[0])
+
     def posed_character(self, frames):
         """[(list of mesh vertices (V, 3), rig joints (K, 3))] in the world frame, float32, at
         these frames: the character the motion drives (labels stay the SMPL-X body's)."""
@@ -175,7 +211,10 @@ class SceneAssembler:
         if not 0 <= t < self.frames:
             raise IndexError(f"frame {t} outside 0..{self.frames - 1}")
         transforms = {inst.id: inst.part_transforms(t) for inst in self.instances}
-        return FrameState(t, transforms, self.body(t))
+        body = self.body(t)
+        surface = None if body is None else (SurfaceState(body.vertices, body.normals) if self.character is None
+                                              else self.surface(t))
+        return FrameState(t, transforms, body, surface)
 
     def frame_at(self, time: float) -> FrameState:
         """The world at a time between frames (motion blur's sub-frames), in frame units; an
@@ -187,7 +226,7 @@ class SceneAssembler:
         if not 0 <= t0 < self.frames - 1:
             raise IndexError(f"time {time} outside 0..{self.frames - 1}")
         transforms = {inst.id: inst.part_transforms_between(t0, alpha) for inst in self.instances}
-        body = None
+        body = surface = None
         if self.sequence.human is not None:
             params = params_at(self.sequence.human.params, [time], self.sequence.human.use_pca)
             out = self.body_model.forward(**self._model_kwargs(params))
@@ -195,7 +234,9 @@ class SceneAssembler:
             body = BodyState(transform_points(m, out.vertices)[0].astype(np.float32),
                              transform_points(m, out.joints)[0].astype(np.float32),
                              transform_vectors(m, out.normals)[0].astype(np.float32))
-        return FrameState(t0, transforms, body)
+            surface = SurfaceState(body.vertices, body.normals) if self.character is None else \
+                self._surface_between(params)
+        return FrameState(t0, transforms, body, surface)
 
     def world_parts(self, t: int):
         """Yield (instance, part, world vertices (V, 3)) at frame t — for exporters and tests."""

@@ -273,3 +273,109 @@ def test_a_bad_character_is_one_line_and_writes_nothing(demo_manifest, tmp_path,
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert result.returncode == 2 and len(lines) == 1 and needle in lines[0] and rig.name in lines[0], result.stderr
     assert not (tmp_path / "out").exists() or not list((tmp_path / "out").rglob("*.glb"))
+
+
+@pytest.fixture(scope="module")
+def character_render(demo_manifest, tmp_path_factory):
+    """The demo with the Character Creator rig of TRUMANS as its human: frame 30 at 160x120 with
+    RGB and ground truth, and the same frame exported by `hsi-render export`."""
+    from render import RenderSettings, render_sequence
+
+    folder = tmp_path_factory.mktemp("character")
+    manifest = _demo_with_character(demo_manifest, folder, CC_RIG)
+    out = folder / "out"
+    render_sequence(manifest, out, RenderSettings(width=160, height=120, spp=2, progress=False, video=False,
+                                                  passes=("rgb", "depth", "instance", "part", "contact")),
+                    frames=range(30, 31))
+    result = _cli("export", manifest, "--frame", 30, "--out", folder / "posed.glb")
+    assert result.returncode == 0, result.stderr[-800:]
+    return manifest, out, folder / "posed.glb"
+
+
+def test_character_ground_truth_equals_an_independent_cast_of_the_exported_character(character_render):
+    """ids and depth of every pixel against trimesh/Embree rays through the exported posed
+    character and scene (>= 99.99 % equal, depth within float32), and the part channel equal to
+    the skin-weight rule (each vertex's largest-weight bone -> its SMPL-X part) at the hit's
+    nearest corner."""
+    import trimesh
+
+    from camera.pinhole import load_cameras
+    from render import read_exr
+    from scenes.body.smplx_layout import JOINT_TO_PART
+    from scenes.conventions import Y_UP_TO_Z_UP, transform_points
+    from tests.test_camera_effects_truth import opencv_pixel_rays
+
+    manifest, out, glb = character_render
+    labels = json.loads((out / "labels.json").read_text())["instances"]
+    id_of = {v["name"]: int(k) for k, v in labels.items()}
+    scene = trimesh.load(glb, process=False)
+    meshes, face_ids = [], []
+    for name, geometry in scene.geometry.items():
+        if name.endswith(".smplx"):
+            continue  # the labels' body is not what is rendered
+        world = transform_points(Y_UP_TO_Z_UP, geometry.vertices)
+        meshes.append(trimesh.Trimesh(world, geometry.faces, process=False))
+        face_ids.append(np.full(len(geometry.faces), id_of[name]))
+    human_faces = np.concatenate(face_ids) == id_of["human"]
+    mesh, face_ids = trimesh.util.concatenate(meshes), np.concatenate(face_ids)
+    cams, frames = load_cameras(out / "camera.json")
+    camera = dict(zip(frames, cams))[30]
+    origin, dirs = opencv_pixel_rays(camera)
+    tri, ray, loc = trimesh.ray.ray_pyembree.RayMeshIntersector(mesh).intersects_id(
+        np.repeat(origin[None], len(dirs), 0), dirs, multiple_hits=False, return_locations=True)
+    ids = np.zeros(len(dirs), np.int64)
+    depth = np.full(len(dirs), np.inf)
+    ids[ray], depth[ray] = face_ids[tri], (loc - origin) @ camera.world_to_camera[2, :3]
+    gt = read_exr(out / "exr" / "000030.exr")
+    agree = gt["instance"].astype(np.int64).ravel() == ids
+    assert agree.mean() >= 0.9999 and (ids == id_of["human"]).sum() > 500
+    hit = agree & np.isfinite(depth)
+    np.testing.assert_allclose(gt["depth.Z"].ravel()[hit], depth[hit], rtol=2e-4)
+    # the part rule, from the file's weights: largest-weight bone -> nearest mapped ancestor -> part
+    skin = load_skin(CC_RIG)
+    bone_map, _ = detect_bone_map(skin)
+    joint_of = {k: j for j, k in bone_map.items()}
+    mesh0 = skin.meshes[0]
+    dominant = mesh0.joints[np.arange(len(mesh0.joints)), mesh0.weights.argmax(1)]
+
+    def part_of_bone(k):
+        while k not in joint_of:
+            k = skin.parents[k]
+        return JOINT_TO_PART[joint_of[k]]
+
+    vertex_part = np.array([part_of_bone(k) for k in dominant])
+    on_human = np.flatnonzero(agree & (ids == id_of["human"]))
+    local = np.searchsorted(ray, on_human)
+    face = tri[local] - np.flatnonzero(human_faces)[0]
+    corners = mesh.vertices[mesh.faces[tri[local]]]
+    nearest = np.argmax(trimesh.triangles.points_to_barycentric(corners, loc[local]), axis=1)  # as the GT's
+    expected = vertex_part[mesh0.faces[face, nearest]]
+    got = gt["part"].ravel()[on_human]
+    assert (got == expected).mean() >= 0.999
+
+
+def test_character_renders_and_its_labels_stay_the_smplx_bodys(character_render, demo_manifest, tmp_path):
+    """The RGB shows the character where the ground truth has the human; keypoints and the
+    SMPL-X parameters are the body's: equal to a render of the same sequence without it."""
+    from PIL import Image
+
+    manifest, out, _ = character_render
+    rgb = np.asarray(Image.open(out / "rgb" / "000030.png"), np.float64)
+    from render import read_exr
+
+    gt = read_exr(out / "exr" / "000030.exr")
+    labels = json.loads((out / "labels.json").read_text())["instances"]
+    human = next(int(k) for k, v in labels.items() if v["name"] == "human")
+    assert (gt["instance"] == human).sum() > 500 and rgb[gt["instance"] == human].std() > 1
+    from render import RenderSettings, render_sequence
+
+    bare = tmp_path / "bare"
+    render_sequence(demo_manifest, bare, RenderSettings(width=160, height=120, spp=1, progress=False, video=False,
+                                                        passes=("depth",)), frames=range(30, 31),
+                    camera_file=out / "camera.json")
+    for name in ("smplx_world.npz", "smplx_camera.npz"):
+        with np.load(out / "annotations" / name) as a, np.load(bare / "annotations" / name) as b:
+            for key in a.files:
+                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{name}:{key}")
+    with np.load(out / "annotations" / "keypoints.npz") as a, np.load(bare / "annotations" / "keypoints.npz") as b:
+        np.testing.assert_array_equal(a["joints_2d"], b["joints_2d"])

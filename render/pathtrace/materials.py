@@ -71,3 +71,24 @@ def textured_body_bsdf(mi, model, appearance):
         bsdf = {"type": "normalmap", "normalmap": {"type": "bitmap", "bitmap": mi.Bitmap(normal), "raw": True},
                 "bsdf": bsdf}
     return bsdf, vertex_index, faces, uv.astype(np.float32)
+
+
+def character_bsdf(mi, material, has_uv):
+    """A `principled` BSDF of a character mesh's glTF material: its base colour texture (sRGB,
+    decoded from the file's image bytes) or factor, roughness and metallic factors. Alpha is
+    not honoured yet (opaque): the ground truth casts against the whole mesh too."""
+    import io
+
+    from PIL import Image
+
+    if material.texture is not None and has_uv:
+        try:
+            image = np.array(Image.open(io.BytesIO(material.texture)).convert("RGB"), np.uint8, order="C")
+        except OSError as exc:
+            raise InputError(f"cannot read the base colour texture of material '{material.name}' ({exc})",
+                             field="human.character") from None
+        base = {"type": "bitmap", "bitmap": mi.Bitmap(image), "raw": False, "filter_type": "bilinear"}
+    else:
+        base = {"type": "rgb", "value": [float(c) for c in np.clip(material.base_color[:3], 0, 1)]}
+    return {"type": "principled", "base_color": base, "roughness": float(np.clip(material.roughness, 0, 1)),
+            "metallic": float(np.clip(material.metallic, 0, 1))}

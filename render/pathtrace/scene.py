@@ -21,7 +21,7 @@ from scenes.engines.mitsuba_runtime import (DEFAULT_VARIANT, concatenate_meshes,
 
 from . import lens_sensor
 from .lights import emitter_dicts
-from .materials import bsdf_for, material_key, textured_body_bsdf
+from .materials import bsdf_for, character_bsdf, material_key, textured_body_bsdf
 
 SENSOR_KEY = "sensor"
 STATIC_GROUP = "static_group"
@@ -214,6 +214,8 @@ class MitsubaScene:
         if model is None:
             return {}
         mi, body = self.mi, frame0.body
+        if self.assembler.character is not None:
+            return self._character_shapes(frame0.surface)
         props = mi.Properties()
         appearance = self.sequence.human.appearance
         if appearance.get("texture") is not None:
@@ -224,6 +226,17 @@ class MitsubaScene:
                                        props=props)}
         props["bsdf"] = mi.load_dict(bsdf_for(mi, None, "human", False))
         return {"human": make_mesh(mi, "human", body.vertices, model.faces, normals=body.normals, props=props)}
+
+    def _character_shapes(self, surface):
+        """{"human_<k>": mesh} per character mesh, each with its own material (base colour
+        texture on the file's UVs, v down as Mitsuba's), from the surface the ground truth uses."""
+        mi, shapes = self.mi, {}
+        for k, (mesh, vertices, faces) in enumerate(self.assembler.human_surface.pieces):
+            props = mi.Properties()
+            props["bsdf"] = mi.load_dict(character_bsdf(mi, mesh.material, mesh.uv is not None))
+            shapes[f"human_{k}"] = make_mesh(mi, f"human_{k}", surface.vertices[vertices], mesh.faces,
+                                             normals=surface.normals[vertices], uv=mesh.uv, props=props)
+        return shapes
 
     def _sensor_dicts(self, view_cameras):
         """Two sensors per view: stratified in pixel position (multijitter: at 8 spp it halves
@@ -267,7 +280,11 @@ class MitsubaScene:
             self.params[f"{key}_inst.to_world"] = transform_param(mi, frame_state.part_transforms[inst.id][p])
         for key, inst, p, vertices in self._rewritten:
             set_mesh_vertices(mi, self.params, key, transform_points(frame_state.part_transforms[inst.id][p], vertices))
-        if frame_state.body is not None:
+        if frame_state.body is not None and self.assembler.character is not None:
+            surface = frame_state.surface
+            for k, (_, vertices, _) in enumerate(self.assembler.human_surface.pieces):
+                set_mesh_vertices(mi, self.params, f"human_{k}", surface.vertices[vertices], surface.normals[vertices])
+        elif frame_state.body is not None:
             index = self._body_vertex_index
             vertices, normals = frame_state.body.vertices, frame_state.body.normals
             if index is not None:

@@ -54,7 +54,8 @@ class FrameRenderer:
         init_mitsuba(pt.variant, pt.threads)  # threads take effect before the first scene only
         self.ray_scenes = assembler.ray_scenes(pt.variant)
         model = assembler.body_model
-        self.vertex_part = None if model is None else model.vertex_part.astype(np.uint32)
+        surface = assembler.human_surface  # the human as rendered: the body, or its character
+        self.vertex_part = None if model is None else surface.vertex_part
         self.timings = Timings()
         self._cameras_of_view = {}  # view -> {frame: camera}: flow projects into the neighbours' (set_cameras)
         self._rgb_frame = None  # the frame the path-tracing scene was last updated to
@@ -99,12 +100,13 @@ class FrameRenderer:
         t0 = time.perf_counter()
         self._frame_cameras = list(frame_cameras) if frame_cameras is not None else [camera]
         state = self.assembler.frame(t)
-        body = state.body
-        self.ray_scenes.set_frame(t, None if body is None else body.vertices, state.part_transforms)
+        surface = state.surface
+        self.ray_scenes.set_frame(t, None if surface is None else surface.vertices, state.part_transforms)
+        vertex_contact = self._on_surface(vertex_contact)
         t_rgb_update = self._update_rgb_scene(t, state, camera, frame_cameras)
         t1 = time.perf_counter()
         gt = cast_ground_truth(self.ray_scenes, camera, self.vertex_part, vertex_contact,
-                               None if body is None else body.normals,
+                               None if surface is None else surface.normals,
                                self.rgb_scene if "albedo" in s.passes else None,
                                motion=self._flow)
         if self.motion or "body_correspondence" in s.passes:
@@ -119,6 +121,14 @@ class FrameRenderer:
         self.timings.rgb.append(t3 - t2)
         self.timings.rgb_update.append(t_rgb_update)
         return rgb, gt
+
+    def _on_surface(self, vertex_contact):
+        """Per-SMPL-X-vertex labels on the rendered surface's vertices: a character's through
+        the SMPL-X vertex under each (scenes/human_surface.py)."""
+        surface = self.assembler.human_surface
+        if vertex_contact is None or surface is None or surface.is_body:
+            return vertex_contact
+        return vertex_contact[surface.smplx_vertex]
 
     def _update_rgb_scene(self, t, state, camera, frame_cameras):
         """Build (first frame) or update the path-tracing scene to frame t; its seconds."""

@@ -94,11 +94,6 @@ def prepare_sequence(source, out_dir, settings, frames=None, camera_file=None, a
     out_dir = Path(out_dir)
     plan = settings_for_camera_file(settings, camera_file)  # checks the file before any work
     assembler, plan, drawn = load_varied(source, plan, assembler)
-    human = assembler.sequence.human
-    if human is not None and human.character is not None:  # never the bare body where a character was asked for
-        raise InputError("rendering a rigged character is not built yet (issue #32: the character is posed by "
-                         "`hsi-render export`; its renderer and ground truth come next); remove `human.character` "
-                         "to render the SMPL-X body", file=source, field="human.character")
     frames = _checked_frames(assembler, frames, source)
     views = load_views(assembler, plan)
     if views and not views_allowed:

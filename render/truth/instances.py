@@ -48,9 +48,10 @@ class InstanceRecorder:
         self.part_leaves = set(self.part_leaf)
         model = assembler.body_model
         self.hand_vertices = []
-        if model is not None:
+        if model is not None:  # the rendered human's hands (a character's: its hand-weighted vertices)
             for side in ("left_hand", "right_hand"):
-                self.hand_vertices.append(np.flatnonzero(model.vertex_part == PART_NAMES.index(side) + 1))
+                self.hand_vertices.append(np.flatnonzero(assembler.human_surface.vertex_part ==
+                                                         PART_NAMES.index(side) + 1))
 
     def _object_extent(self, inst, t):
         if inst.kind != "articulated" and inst.id in self._extents:
@@ -106,11 +107,11 @@ class InstanceRecorder:
             extent[k] = (lo, hi)
             corners[k] = _corners(lo, hi, to_camera[k])
         if self.human is not None:  # the body's frame: the world axes at the pelvis
-            body = self.assembler.body(t)
+            body, surface = self.assembler.body(t), self.assembler.surface(t)
             pelvis = np.eye(4)
             pelvis[:3, 3] = body.joints[0]
             to_camera[-1] = exact_math.matmul(w2c, pelvis)
-            lo, hi = body.vertices.min(0) - body.joints[0], body.vertices.max(0) - body.joints[0]
+            lo, hi = surface.vertices.min(0) - body.joints[0], surface.vertices.max(0) - body.joints[0]
             extent[-1] = (lo, hi)
             corners[-1] = _corners(lo, hi, to_camera[-1])
         return {"object_to_camera": to_camera.astype(np.float32), "box3d_extent": extent.astype(np.float32),
@@ -151,7 +152,7 @@ class InstanceRecorder:
     def _hands(self, t, camera, vertex_contact):
         """Per hand (left, right): fraction of its vertices seen (inside the image, nothing
         nearer along the ray from the camera), and the instance it touches (-1 none)."""
-        vertices = self.assembler.body(t).vertices.astype(np.float64)
+        vertices = self.assembler.surface(t).vertices.astype(np.float64)
         fraction = np.zeros(2, np.float32)
         touched = np.full(2, -1, np.int32)
         self.rays.set_frame(t)

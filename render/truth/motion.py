@@ -168,10 +168,13 @@ def body_correspondence(rays, hits: Hits, camera):
     h, w = camera.height, camera.width
     vertex = np.zeros(h * w, np.uint32)
     uv = np.full((h * w, 2), np.nan, np.float32)
-    model = rays.assembler.body_model
+    model, surface = rays.assembler.body_model, rays.assembler.human_surface
     if model is not None and hits.body_corner is not None:
-        vertex[hits.on_body] = hits.body_corner + 1
-        if model.texcoords is not None:
+        if not surface.is_body:  # a character: the SMPL-X vertex under its nearest corner
+            vertex[hits.on_body] = surface.smplx_vertex[hits.body_corner] + 1
+        else:
+            vertex[hits.on_body] = hits.body_corner + 1
+        if model.texcoords is not None and surface.is_body:
             corners = model.texcoords[model.texcoord_faces[hits.prim[hits.on_body]]]
             uv[hits.on_body] = np.einsum("nk,nkc->nc", hits.body_weights, corners)
     return vertex.reshape(h, w), uv.reshape(h, w, 2)

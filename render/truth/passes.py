@@ -58,11 +58,11 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
     hit = leaf >= 0
     part = np.zeros(h * w, np.uint32)
     contact = np.zeros(h * w, np.uint32)
-    body_model = scenes.assembler.body_model
+    surface = scenes.assembler.human_surface  # the human as rendered: the body or its character
     on_body = hit & (leaf == scenes.body_leaf)
     weights = corner = None
-    if on_body.any() and body_model is not None:
-        faces = body_model.faces[prim[on_body]]
+    if on_body.any() and surface is not None:
+        faces = surface.faces[prim[on_body]]
         b = bary[on_body]
         weights = np.stack([1 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]], 1)
         corner = faces[np.arange(len(faces)), np.argmax(weights, axis=1)]  # the nearest vertex

@@ -68,7 +68,7 @@ class RayScenes:
                     leaf_class.append(inst.class_id)
                 v, f, _ = concatenate_meshes([(inst.parts[p].vertices, inst.parts[p].faces) for p in members])
                 dynamic_parts.append((v, f))
-        self.has_body = assembler.body_model is not None
+        self.has_body = assembler.sequence.human is not None  # "body": the human as rendered (human_surface)
         self.body_leaf = -1
         if self.has_body:
             self.body_leaf = len(leaf_instance)
@@ -90,10 +90,10 @@ class RayScenes:
         self._max_slots = 1
         self._slot = None     # the slot of the last set_frame()
         self.dynamic_triangles = sum(len(f) for _, f in dynamic_parts) + (
-            len(assembler.body_model.faces) if self.has_body else 0)
+            len(assembler.human_surface.faces) if self.has_body else 0)
         self._build_device_tables(static_v, static_f, static_face_leaf, dynamic_parts, dynamic_face_leaf)
         if self._groups or self.has_body:
-            self._slot = self._new_slot(0, frame0.part_transforms, frame0.body.vertices if self.has_body else None)
+            self._slot = self._new_slot(0, frame0.part_transforms, frame0.surface.vertices if self.has_body else None)
         self._directions = {}  # intrinsics -> camera-space pixel directions on the device
 
     # -- per-frame state ------------------------------------------------------------------------
@@ -198,7 +198,7 @@ class RayScenes:
         self._dyn_f = mi.UInt32(f.ravel()) if len(f) else mi.UInt32(0)
         self._dyn_face_offset = mi.UInt32(group_offsets if len(group_offsets) else [0])
         self._dyn_face_leaf = mi.Int32(np.concatenate(dynamic_face_leaf) if dynamic_face_leaf else [0])
-        self._body_faces = mi.UInt32(np.ascontiguousarray(self.assembler.body_model.faces, np.uint32).ravel()) \
+        self._body_faces = mi.UInt32(np.ascontiguousarray(self.assembler.human_surface.faces, np.uint32).ravel()) \
             if self.has_body else mi.UInt32(0)
         self._registry_group = mi.Int32([-2])
 
@@ -287,11 +287,11 @@ class _DynamicSlot:
                                     "to_world": scalar_transform(mi, transforms[inst.id][members[0]])}
         vertices = None
         if rays.has_body:
-            vertices = rays.assembler.body(t).vertices if body_vertices is None else body_vertices
+            vertices = rays.assembler.surface(t).vertices if body_vertices is None else body_vertices
             # In a group too: a group's BVH is rebuilt at Embree's medium quality, faster than the
             # top level's high-quality build of a plain mesh (bench/RESULTS.md).
             scene[f"{rays.BODY_KEY}_group"] = {"type": "shapegroup", rays.BODY_KEY: make_mesh(
-                mi, rays.BODY_KEY, vertices, rays.assembler.body_model.faces)}
+                mi, rays.BODY_KEY, vertices, rays.assembler.human_surface.faces)}
             scene[f"{rays.BODY_KEY}_inst"] = {"type": "instance",
                                               "shapegroup": {"type": "ref", "id": f"{rays.BODY_KEY}_group"}}
         self.scene = mi.load_dict(scene)
@@ -306,7 +306,7 @@ class _DynamicSlot:
             self.params[f"{key}_inst.to_world"] = transform_param(mi, transforms[inst.id][members[0]])
         vertices = None
         if rays.has_body:
-            vertices = rays.assembler.body(t).vertices if body_vertices is None else body_vertices
+            vertices = rays.assembler.surface(t).vertices if body_vertices is None else body_vertices
             set_mesh_vertices(mi, self.params, f"{rays.BODY_KEY}_group.{rays.BODY_KEY}", vertices)
         self.params.update()
         self.frame = t

@@ -1,0 +1,86 @@
+"""What is rendered as the human: the SMPL-X body itself, or the rigged character its motion
+drives (scenes/character/). Every renderer and ground-truth pass reads the human's geometry
+from here; the labels (keypoints, SMPL-X parameters, contact) stay the SMPL-X body's.
+
+A character's meshes are one surface here (their faces offset into one vertex array, in the
+file's mesh order): `pieces` says which vertices and faces each mesh holds, for its material.
+Each surface vertex carries its SMPL-X body part (the body: its skinning's; a character: its
+largest skin weight's bone, through the bone map) and the SMPL-X vertex under it (a character:
+the nearest body vertex with both in the rest pose), through which per-body-vertex labels
+(contact) reach the character's pixels."""
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+
+
+@dataclass
+class SurfaceState:
+    """The human as rendered at one frame: world frame, float32."""
+    vertices: np.ndarray
+    normals: np.ndarray
+
+
+@dataclass
+class HumanSurface:
+    faces: np.ndarray          # (F, 3) into the surface's vertices
+    vertex_part: np.ndarray    # (V,) SMPL-X part id (1-based, as BodyModel.vertex_part)
+    smplx_vertex: np.ndarray | None  # (V,) the SMPL-X vertex under each (None: the body itself)
+    pieces: list               # [(mesh, vertex slice, face slice)] of a character; [] for the body
+
+    @property
+    def is_body(self):
+        return self.smplx_vertex is None
+
+    @property
+    def vertex_count(self):
+        return len(self.vertex_part)
+
+    def incidence(self):
+        """(V, F) sparse vertex-face incidence: vertex normals as one sparse product."""
+        cached = getattr(self, "_incidence", None)
+        if cached is None:
+            rows = self.faces.ravel()
+            cols = np.repeat(np.arange(len(self.faces)), 3)
+            cached = scipy.sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(self.vertex_count, len(self.faces)))
+            self._incidence = cached
+        return cached
+
+    def normals(self, vertices):
+        """(T, V, 3) area-weighted unit vertex normals of (T, V, 3) vertices, as the body's."""
+        frames = vertices.shape[0]
+        flat = vertices.transpose(1, 0, 2)
+        p0, p1, p2 = (flat[self.faces[:, c]] for c in range(3))
+        a, b = p1 - p0, p2 - p0
+        face_n = np.empty_like(a)
+        face_n[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+        face_n[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+        face_n[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+        acc = (self.incidence() @ face_n.reshape(len(self.faces), -1)).reshape(-1, frames, 3)
+        inv = 1.0 / np.maximum(np.sqrt((acc * acc).sum(axis=2, keepdims=True)), 1e-12)
+        return (acc * inv).transpose(1, 0, 2).astype(np.float32)
+
+
+def body_surface(body_model):
+    return HumanSurface(np.asarray(body_model.faces), body_model.vertex_part.astype(np.uint32), None, [])
+
+
+def character_surface(driver, body_model, betas):
+    """The character's meshes as one surface, with each vertex's part and SMPL-X vertex."""
+    from scipy.spatial import cKDTree
+
+    faces, parts, pieces, start, face_start = [], [], [], 0, 0
+    for mesh, part in zip(driver.meshes, driver.parts):
+        count = len(mesh.vertices)
+        faces.append(mesh.faces + start)
+        parts.append(part)
+        pieces.append((mesh, slice(start, start + count), slice(face_start, face_start + len(mesh.faces))))
+        start += count
+        face_start += len(mesh.faces)
+    rest_body = body_model.forward(global_orient=np.zeros((1, 3)), body_pose=np.zeros((1, 63)),
+                                   left_hand_pose=np.zeros((1, 45)), right_hand_pose=np.zeros((1, 45)),
+                                   transl=np.zeros((1, 3)), betas=betas, with_normals=False).vertices[0]
+    rest = driver.pose(np.tile(np.eye(3), (1, 55, 1, 1)), body_model.rest_joints(betas)[None])[0]
+    _, nearest = cKDTree(rest_body).query(np.concatenate(rest.vertices))
+    return HumanSurface(np.concatenate(faces).astype(np.int64), np.concatenate(parts).astype(np.uint32),
+                        nearest.astype(np.int64), pieces)
