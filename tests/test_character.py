@@ -379,3 +379,48 @@ def test_character_renders_and_its_labels_stay_the_smplx_bodys(character_render,
                 np.testing.assert_array_equal(a[key], b[key], err_msg=f"{name}:{key}")
     with np.load(out / "annotations" / "keypoints.npz") as a, np.load(bare / "annotations" / "keypoints.npz") as b:
         np.testing.assert_array_equal(a["joints_2d"], b["joints_2d"])
+    record = json.loads((out / "meta.json").read_text())["character"]  # which character, its fit, its QC
+    assert record["file"] == str(CC_RIG) and record["convention"] == "character_creator" and record["fit"] == "skeleton"
+    assert record["qc"]["joint_error_m"]["max"] <= 1e-5  # fitted: every mapped joint on SMPL-X's
+    assert 0.5 < record["qc"]["silhouette_iou"]["mean"] < 1.0  # the same person, in other clothes
+
+
+def test_the_fitted_characters_hand_stays_on_the_carried_chair_and_its_feet_on_the_floor(demo_manifest, tmp_path):
+    """A real TRUMANS chair carried on the SMPL-X right hand (B.6 contact in every frame): the
+    fitted CC character's right-hand vertices (largest weight on a hand bone) come within 1 cm
+    of the chair's surface in >= 95 % of the frames and enter it by at most 2 cm; where the
+    SMPL-X feet are on the floor, the character's are within 1 cm of it and at most 2 cm below.
+    Distances by trimesh (independent of the project's own queries)."""
+    import trimesh
+    import yaml
+
+    from scenes.assembler import SceneAssembler
+    from scenes.body.smplx_layout import PART_NAMES
+    from scenes.sequence.manifest import load_sequence
+    from tests.carried_chair import write_carried_chair
+
+    manifest = write_carried_chair(demo_manifest, FIXTURES / "trumans" / "objects" / "kitchen_chair_1.obj",
+                                   tmp_path / "seq", frames=12, start=24)
+    data = yaml.safe_load(manifest.read_text())
+    data["human"]["character"] = str(CC_RIG)
+    manifest.write_text(yaml.safe_dump(data))
+    assembler = SceneAssembler(load_sequence(manifest))
+    surface = assembler.human_surface
+    hand = surface.vertex_part == PART_NAMES.index("right_hand") + 1
+    feet = np.isin(surface.vertex_part, [PART_NAMES.index(f) + 1 for f in ("left_foot", "right_foot")])
+    body_feet = np.isin(assembler.body_model.vertex_part, [PART_NAMES.index(f) + 1 for f in ("left_foot", "right_foot")])
+    chair = assembler.instance("chair")
+    floor_z = max(v[:, 2].max() for inst, _, v in assembler.world_parts(0) if inst.class_name == "floor")
+    near, deepest, floor_checks = [], 0.0, []
+    for t in range(assembler.frames):
+        mesh = trimesh.Trimesh(*next((v, p.faces) for inst, p, v in assembler.world_parts(t) if inst is chair),
+                               process=False)
+        points = assembler.surface(t).vertices[hand].astype(np.float64)
+        close = points[np.all((points > mesh.bounds[0] - 0.03) & (points < mesh.bounds[1] + 0.03), axis=1)]
+        distance = trimesh.proximity.signed_distance(mesh, close) if len(close) else np.array([-np.inf])
+        near.append(len(close) > 0 and np.abs(distance).min() <= 0.01)
+        deepest = max(deepest, float(distance.max()))  # trimesh: positive inside
+        if assembler.body(t).vertices[body_feet, 2].min() - floor_z <= 0.01:  # SMPL-X feet on the floor
+            floor_checks.append(assembler.surface(t).vertices[feet, 2].min() - floor_z)
+    assert np.mean(near) >= 0.95 and deepest <= 0.02, (near, deepest)
+    assert floor_checks and all(-0.02 <= z <= 0.01 for z in floor_checks), floor_checks

@@ -27,6 +27,7 @@ from ..pathtrace.denoise import Denoiser
 from ..pathtrace.spp_pilot import choose_spp
 from ..truth.depth_range import sequence_depth_range
 from .cameras import frames_to_plan, load_views, settings_for_camera_file, single_view, view_cameras
+from .character_qc import character_record
 from .effects import check_for_sequence as check_effects
 from .effects import describe as describe_effects
 from .effects import emitters_apart
@@ -52,6 +53,7 @@ class PreparedSequence:
     plan_s: float = 0.0
     depth_range: dict | None = None  # view name -> (near, far) metres of its depth previews
     planned: bool = False        # the B.7 planner made the first view's cameras (camera_plan.json)
+    character: dict | None = None  # meta.json's `character`: the rigged character and its QC
 
     def root(self, out_dir, view):
         return view_root(out_dir, view, self.multi_view)
@@ -106,6 +108,7 @@ def prepare_sequence(source, out_dir, settings, frames=None, camera_file=None, a
                                                  frames_to_plan(plan, frames, assembler.frames))
     prepared.plan_s = time.perf_counter() - t_plan
     prepared.plan, prepared.spp_auto = _auto_spp(assembler, plan, prepared.cameras[prepared.views[0].name], frames)
+    prepared.character = character_record(assembler, prepared.cameras[prepared.views[0].name], frames)
     if camera_plan is not None:
         write_plan(out_dir, camera_plan, assembler, plot=True)
         prepared.planned = True
@@ -188,6 +191,7 @@ def sequence_meta(prepared, timings=None, **extra):
         "variation_drawn": prepared.drawn, "spp_auto": prepared.spp_auto,
         "camera_effects": describe_effects(s.camera_effects, s.spp),
         "rgb_reproducibility": RGB_REPRODUCIBILITY,
+        "character": prepared.character,
     }
 
 
@@ -217,7 +221,7 @@ def reopen_prepared(manifest, seq_dir, settings):
     prepared = PreparedSequence(assembler, plan, drawn, meta.get("spp_auto"), [view], False,
                                 {view.name: cameras_for_frames(files.camera_json, frames)}, frames,
                                 depth_range=None if depth is None else {view.name: tuple(depth)},
-                                planned=bool(meta.get("camera_planned")))
+                                planned=bool(meta.get("camera_planned")), character=meta.get("character"))
     contacts = read_contact_labels(seq_dir) if "contact" in plan.passes else None
     return prepared, contacts
 
