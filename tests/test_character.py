@@ -424,3 +424,24 @@ def test_the_fitted_characters_hand_stays_on_the_carried_chair_and_its_feet_on_t
             floor_checks.append(assembler.surface(t).vertices[feet, 2].min() - floor_z)
     assert np.mean(near) >= 0.95 and deepest <= 0.02, (near, deepest)
     assert floor_checks and all(-0.02 <= z <= 0.01 for z in floor_checks), floor_checks
+
+
+def test_variation_draws_a_character_per_sequence_and_tints_its_clothes(demo_manifest, tmp_path):
+    """`variation.characters`: one of the files per sequence, by the seed (the same seed, the
+    same draw), recorded in the draw; its clothing colours jittered in LCh as scene materials'."""
+    from scenes.sequence.manifest import load_sequence
+    from scenes.sequence.manifest_schema import VariationSpec
+    from scenes.sequence.variation import vary
+    from render.pathtrace.materials import tinted_image
+
+    sequence = load_sequence(demo_manifest)
+    spec = VariationSpec.model_validate({"characters": {"files": [str(SOLDIER), str(CC_RIG)], "hue_deg": [20, 40]}})
+    draws = {seed: vary(sequence, spec, seed) for seed in range(8)}
+    chosen = {seed: varied.human.character["file"] for seed, (varied, _) in draws.items()}
+    assert set(map(str, chosen.values())) == {str(SOLDIER), str(CC_RIG)}
+    again, drawn = vary(sequence, spec, 3)
+    assert again.human.character["file"] == chosen[3] and drawn["character"]["file"] == str(chosen[3])
+    assert 20 <= drawn["character"]["tint"]["hue_deg"] <= 40 and sequence.human.character is None
+    red = np.full((2, 2, 3), (200, 40, 40), np.uint8)
+    shifted = tinted_image(red, {"hue_deg": 120.0, "chroma_scale": 1.0, "lightness_scale": 1.0})
+    assert shifted[0, 0, 1] > shifted[0, 0, 0]  # red turned towards green

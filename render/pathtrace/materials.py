@@ -73,7 +73,27 @@ def textured_body_bsdf(mi, model, appearance):
     return bsdf, vertex_index, faces, uv.astype(np.float32)
 
 
-def character_bsdf(mi, material, has_uv):
+def tinted_colors(linear, tint):
+    """(..., 3) linear sRGB jittered in CIE LCh(ab) by variation's tint {hue_deg, chroma_scale,
+    lightness_scale}: scene materials' jitter_color (scenes/sequence/variation.py), vectorised."""
+    import colour
+
+    lch = colour.Lab_to_LCHab(colour.XYZ_to_Lab(colour.sRGB_to_XYZ(np.asarray(linear, float), apply_cctf_decoding=False)))
+    lch = np.stack([lch[..., 0] * tint["lightness_scale"], lch[..., 1] * tint["chroma_scale"],
+                    (lch[..., 2] + tint["hue_deg"]) % 360.0], -1)
+    return np.clip(colour.XYZ_to_sRGB(colour.Lab_to_XYZ(colour.LCHab_to_Lab(lch)), apply_cctf_encoding=False), 0, 1)
+
+
+def tinted_image(image, tint):
+    """An sRGB-encoded uint8 image with its colours jittered (tinted_colors), texel by texel."""
+    import colour
+
+    linear = colour.cctf_decoding(image[..., :3] / 255.0, function="sRGB")
+    return np.round(np.clip(colour.cctf_encoding(tinted_colors(linear, tint), function="sRGB"), 0, 1) * 255
+                    ).astype(np.uint8)
+
+
+def character_bsdf(mi, material, has_uv, has_colors=False, tint=None):
     """A `principled` BSDF of a character mesh's glTF material: its base colour texture (sRGB,
     decoded from the file's image bytes) or factor, roughness and metallic factors. Alpha is
     not honoured yet (opaque): the ground truth casts against the whole mesh too."""
@@ -87,8 +107,13 @@ def character_bsdf(mi, material, has_uv):
         except OSError as exc:
             raise InputError(f"cannot read the base colour texture of material '{material.name}' ({exc})",
                              field="human.character") from None
+        if tint is not None:
+            image = np.ascontiguousarray(tinted_image(image, tint))
         base = {"type": "bitmap", "bitmap": mi.Bitmap(image), "raw": False, "filter_type": "bilinear"}
+    elif has_colors:  # glTF: COLOR_0 times the base colour factor (a white factor: the colours)
+        base = {"type": "mesh_attribute", "name": "vertex_color"}
     else:
-        base = {"type": "rgb", "value": [float(c) for c in np.clip(material.base_color[:3], 0, 1)]}
+        color = material.base_color[:3] if tint is None else tinted_colors(material.base_color[:3], tint)
+        base = {"type": "rgb", "value": [float(c) for c in np.clip(color, 0, 1)]}
     return {"type": "principled", "base_color": base, "roughness": float(np.clip(material.roughness, 0, 1)),
             "metallic": float(np.clip(material.metallic, 0, 1))}

@@ -21,7 +21,7 @@ from scenes.engines.mitsuba_runtime import (DEFAULT_VARIANT, concatenate_meshes,
 
 from . import lens_sensor
 from .lights import emitter_dicts
-from .materials import bsdf_for, character_bsdf, material_key, textured_body_bsdf
+from .materials import bsdf_for, character_bsdf, material_key, textured_body_bsdf, tinted_colors
 
 SENSOR_KEY = "sensor"
 STATIC_GROUP = "static_group"
@@ -233,9 +233,16 @@ class MitsubaScene:
         mi, shapes = self.mi, {}
         for k, (mesh, vertices, faces) in enumerate(self.assembler.human_surface.pieces):
             props = mi.Properties()
-            props["bsdf"] = mi.load_dict(character_bsdf(mi, mesh.material, mesh.uv is not None))
+            colors = None if mesh.colors is None else mesh.colors * np.asarray(mesh.material.base_color[:3])
+            tint = self.sequence.human.character.get("tint")  # variation.characters' clothing jitter
+            if colors is not None and tint is not None:
+                colors = tinted_colors(colors, tint)
+            props["bsdf"] = mi.load_dict(character_bsdf(mi, mesh.material, mesh.uv is not None, colors is not None,
+                                                        tint))
             shapes[f"human_{k}"] = make_mesh(mi, f"human_{k}", surface.vertices[vertices], mesh.faces,
                                              normals=surface.normals[vertices], uv=mesh.uv, props=props)
+            if colors is not None:
+                shapes[f"human_{k}"].add_attribute("vertex_color", 3, np.ascontiguousarray(colors, np.float32).ravel())
         return shapes
 
     def _sensor_dicts(self, view_cameras):

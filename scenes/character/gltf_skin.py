@@ -39,6 +39,7 @@ class SkinnedMesh:
     weights: np.ndarray
     uv: np.ndarray | None = None
     material: CharacterMaterial = field(default_factory=CharacterMaterial)
+    colors: np.ndarray | None = None  # (V, 3) linear vertex colours (COLOR_0), multiplying the base colour
 
 
 @dataclass
@@ -203,7 +204,7 @@ def _skinned_primitive(doc, blob, primitive, name, joint_count, path):
         arrays, faces = _draco(doc, blob, primitive, path)
     else:
         arrays = {key: _accessor(doc, blob, getattr(attrs, key), path, f"{name}.{key}")
-                  for key in ("POSITION", "TEXCOORD_0", "JOINTS_0", "JOINTS_1", "WEIGHTS_0", "WEIGHTS_1")
+                  for key in ("POSITION", "TEXCOORD_0", "COLOR_0", "JOINTS_0", "JOINTS_1", "WEIGHTS_0", "WEIGHTS_1")
                   if getattr(attrs, key, None) is not None}
         count = len(arrays["POSITION"])
         faces = (_accessor(doc, blob, primitive.indices, path, f"{name}.indices").reshape(-1, 3).astype(np.int64)
@@ -236,4 +237,15 @@ def _skinned_primitive(doc, blob, primitive, name, joint_count, path):
         raise InputError(f"primitive {name}: NaN or inf positions", file=path, field="POSITION")
     uv = np.asarray(arrays["TEXCOORD_0"], np.float64) if "TEXCOORD_0" in arrays else None
     return SkinnedMesh(name, vertices, faces, np.where(weights > 0, joints, 0), weights / total[:, None], uv,
-                       _material(doc, blob, primitive.material))
+                       _material(doc, blob, primitive.material), _colors(arrays.get("COLOR_0"), len(vertices)))
+
+
+def _colors(values, count):
+    """COLOR_0 as (V, 3) linear RGB in [0, 1] (normalised integers scaled; glTF's are linear)."""
+    if values is None or len(values) != count:
+        return None
+    values = np.asarray(values)
+    if values.dtype.kind in "ui":  # Draco hands back the stored integers
+        values = values / float(np.iinfo(values.dtype).max)
+    colors = np.asarray(values, np.float64)[:, :3]
+    return np.clip(colors, 0.0, 1.0) if np.isfinite(colors).all() else None

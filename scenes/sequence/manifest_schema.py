@@ -157,6 +157,16 @@ class MaterialVariation(_Ranges):
     textures: str | None = None          # folder of images: a textured part gets one of them
 
 
+class CharacterVariation(_Ranges):
+    """A character per sequence, drawn from `files` (rigged glTF/GLB), with its clothing's colours
+    jittered in CIE LCh(ab) as scene materials are."""
+    files: list[str] = Field(min_length=1)
+    fit: Literal["skeleton", "none"] = "skeleton"
+    hue_deg: Range = (0.0, 0.0)
+    chroma_scale: Range = (1.0, 1.0)
+    lightness_scale: Range = (1.0, 1.0)
+
+
 class CameraVariation(_Ranges):
     focal_mm: Range | None = None        # with sensor_width_mm; or fov_deg (horizontal)
     sensor_width_mm: float = Field(36.0, gt=0)
@@ -301,6 +311,7 @@ class VariationSpec(_Strict):
     materials: list[MaterialVariation] = []
     camera: CameraVariation | None = None
     camera_effects: EffectsVariation | None = None
+    characters: CharacterVariation | None = None
 
 
 class ViewSpec(_Strict):

@@ -93,7 +93,22 @@ def draw(spec, sequence, seed, root):
     if spec.camera_effects is not None:  # last: adding it leaves the other draws as they were
         drawn["camera_effects"] = {name: _uniform(rng, bounds) for name, bounds in spec.camera_effects
                                    if bounds is not None}
+    if spec.characters is not None:  # after every other draw: adding it leaves theirs as they were
+        drawn["character"] = _draw_character(spec.characters, sequence, rng, root)
     return drawn
+
+
+def _draw_character(c, sequence, rng, root):
+    if sequence.human is None:
+        raise InputError("variation.characters needs a human in the sequence", field="variation.characters")
+    files = [root / f for f in c.files]
+    for i, path in enumerate(files):
+        if not path.is_file():
+            raise InputError("character file not found", file=path, field=f"variation.characters.files[{i}]")
+    chosen = files[int(rng.integers(len(files)))]
+    return {"file": str(chosen), "fit": c.fit, "tint": {"hue_deg": _uniform(rng, c.hue_deg),
+                                                        "chroma_scale": _uniform(rng, c.chroma_scale),
+                                                        "lightness_scale": _uniform(rng, c.lightness_scale)}}
 
 
 def _draw_camera(c, rng):
@@ -183,7 +198,12 @@ def apply(sequence, drawn):
     instances = [_varied_instance(inst, drawn.get("materials", {}).get(inst.name), gains.get(inst.name))
                  for inst in sequence.instances]
     manifest = sequence.manifest.model_copy(update={"lights": _varied_lights(sequence, drawn, gains)})
-    return dataclasses.replace(sequence, instances=instances, manifest=manifest, variation_drawn=drawn)
+    human = sequence.human
+    if "character" in drawn:  # the drawn character replaces the manifest's (its bones map was the other rig's)
+        c = drawn["character"]
+        human = dataclasses.replace(human, character={"file": Path(c["file"]), "skin": None, "bones": None,
+                                                      "fit": c["fit"], "tint": c["tint"]})
+    return dataclasses.replace(sequence, instances=instances, manifest=manifest, human=human, variation_drawn=drawn)
 
 
 def _varied_instance(inst, entry, gain):
