@@ -79,8 +79,9 @@ class SceneAssembler:
                                  file=where, field=key)
 
     def forget_bodies(self):
-        """Drop the cached body blocks; the next access evaluates them again."""
+        """Drop the cached body (and character) blocks; the next access evaluates them again."""
         self._cache.clear()
+        self.__dict__.pop("_surface_cache", None)
 
     def ray_scenes(self, variant=DEFAULT_VARIANT):
         """The exact-ray scenes of this sequence (scenes.engines.ray_scenes), built once per
@@ -178,7 +179,13 @@ class SceneAssembler:
         if self.character is None:
             body = self.body(t)
             return SurfaceState(body.vertices, body.normals)
-        return self.surfaces([t])[0]
+        index = t // BODY_BLOCK  # posed a block of frames at a time, as the body is
+        cache = self.__dict__.setdefault("_surface_cache", {})
+        if index not in cache:
+            if len(cache) >= 2:
+                cache.pop(next(iter(cache)))
+            cache[index] = self.surfaces(range(index * BODY_BLOCK, min((index + 1) * BODY_BLOCK, self.frames)))
+        return cache[index][t % BODY_BLOCK]
 
     def surfaces(self, frames) -> list:
         """SurfaceState for a set of frames, evaluated in one batch (the planner's keyframes)."""

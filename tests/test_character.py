@@ -227,10 +227,10 @@ def _cli(*args):
                           timeout=300, cwd=Path(__file__).resolve().parents[1])
 
 
-def test_export_writes_the_posed_character_and_render_refuses_to_draw_the_bare_body(demo_manifest, tmp_path):
+def test_export_writes_the_posed_character_beside_the_smplx_body(demo_manifest, tmp_path):
     """`hsi-render export` poses the manifest's character (node `human`) beside the SMPL-X body
     of its labels (`human.smplx`), equal to the assembler's posed character; its fitted joints
-    are the SMPL-X body's. `render` refuses a character in one line until it can draw it."""
+    are the SMPL-X body's."""
     import trimesh
 
     from scenes.assembler import SceneAssembler
@@ -249,10 +249,6 @@ def test_export_writes_the_posed_character_and_render_refuses_to_draw_the_bare_b
     joints = assembler.body(30).joints
     mapped = assembler.character.bone_map
     assert max(np.linalg.norm(rig_joints[k] - joints[j]) for j, k in mapped.items()) <= 1e-5
-    result = _cli("render", manifest, "--out", tmp_path / "render", "--res", "32x24", "--spp", "1", "--quiet")
-    lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert result.returncode == 2 and len(lines) == 1 and "human.character" in lines[0]
-    assert not (tmp_path / "render").exists() or not [p for p in (tmp_path / "render").rglob("*") if p.is_file()]
 
 
 @pytest.mark.parametrize("case, needle", [
