@@ -441,3 +441,27 @@ def test_variation_draws_a_character_per_sequence_and_tints_its_clothes(demo_man
     red = np.full((2, 2, 3), (200, 40, 40), np.uint8)
     shifted = tinted_image(red, {"hue_deg": 120.0, "chroma_scale": 1.0, "lightness_scale": 1.0})
     assert shifted[0, 0, 1] > shifted[0, 0, 0]  # red turned towards green
+
+
+def test_a_character_material_keeps_the_files_textures_and_factors():
+    """The Soldier's body material: its base colour texture times the file's 0.8 factor (in
+    linear), its normal map around the principled BSDF, its roughness factor."""
+    import io
+
+    from PIL import Image
+
+    from render.pathtrace.materials import character_bsdf
+    from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT, init_mitsuba
+
+    mi = init_mitsuba(DEFAULT_VARIANT)
+    material = load_skin(SOLDIER).meshes[0].material
+    assert material.texture is not None and material.normal_texture is not None
+    bsdf = character_bsdf(mi, material, has_uv=True)
+    assert bsdf["type"] == "normalmap" and bsdf["bsdf"]["roughness"] == 1.0
+    got = np.asarray(bsdf["bsdf"]["base_color"]["bitmap"], np.float64)
+    raw = np.asarray(Image.open(io.BytesIO(material.texture)).convert("RGB"), np.float64)
+    bright = raw > 128
+    expected = np.where(raw / 255 > 0.04045, ((raw / 255 + 0.055) / 1.055) ** 2.4, raw / 255 / 12.92) * 0.8
+    encoded = np.where(expected <= 0.0031308, expected * 12.92, 1.055 * expected ** (1 / 2.4) - 0.055) * 255
+    assert np.abs(got[bright] - encoded[bright]).max() <= 1.0 and (got[bright] < raw[bright]).all()
+    mi.load_dict(bsdf)  # a BSDF Mitsuba builds

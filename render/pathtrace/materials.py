@@ -93,27 +93,49 @@ def tinted_image(image, tint):
                     ).astype(np.uint8)
 
 
-def character_bsdf(mi, material, has_uv, has_colors=False, tint=None):
-    """A `principled` BSDF of a character mesh's glTF material: its base colour texture (sRGB,
-    decoded from the file's image bytes) or factor, roughness and metallic factors. Alpha is
-    not honoured yet (opaque): the ground truth casts against the whole mesh too."""
+def _decoded(data, mode, material, what):
     import io
 
     from PIL import Image
 
+    try:
+        return np.array(Image.open(io.BytesIO(data)).convert(mode), np.uint8, order="C")
+    except OSError as exc:
+        raise InputError(f"cannot read the {what} texture of material '{material.name}' ({exc})",
+                         field="human.character") from None
+
+
+def character_bsdf(mi, material, has_uv, has_colors=False, tint=None):
+    """A `principled` BSDF of a character mesh's glTF material: base colour texture (sRGB, times
+    its factor) or factor or vertex colours; roughness and metallic from the metallic-roughness
+    texture's G and B channels times their factors; the tangent-space normal map. Alpha is not
+    honoured yet (opaque): the ground truth casts against the whole mesh too."""
+    import colour
+
     if material.texture is not None and has_uv:
-        try:
-            image = np.array(Image.open(io.BytesIO(material.texture)).convert("RGB"), np.uint8, order="C")
-        except OSError as exc:
-            raise InputError(f"cannot read the base colour texture of material '{material.name}' ({exc})",
-                             field="human.character") from None
+        image = _decoded(material.texture, "RGB", material, "base colour")
+        factor = np.asarray(material.base_color[:3], np.float64)
+        if np.any(factor != 1.0):  # glTF multiplies the factor in linear
+            linear = colour.cctf_decoding(image / 255.0, function="sRGB") * factor
+            image = np.round(np.clip(colour.cctf_encoding(linear, function="sRGB"), 0, 1) * 255).astype(np.uint8)
         if tint is not None:
-            image = np.ascontiguousarray(tinted_image(image, tint))
-        base = {"type": "bitmap", "bitmap": mi.Bitmap(image), "raw": False, "filter_type": "bilinear"}
+            image = tinted_image(image, tint)
+        base = {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(image)), "raw": False,
+                "filter_type": "bilinear"}
     elif has_colors:  # glTF: COLOR_0 times the base colour factor (a white factor: the colours)
         base = {"type": "mesh_attribute", "name": "vertex_color"}
     else:
         color = material.base_color[:3] if tint is None else tinted_colors(material.base_color[:3], tint)
         base = {"type": "rgb", "value": [float(c) for c in np.clip(color, 0, 1)]}
-    return {"type": "principled", "base_color": base, "roughness": float(np.clip(material.roughness, 0, 1)),
+    bsdf = {"type": "principled", "base_color": base, "roughness": float(np.clip(material.roughness, 0, 1)),
             "metallic": float(np.clip(material.metallic, 0, 1))}
+    if material.metallic_roughness_texture is not None and has_uv:
+        channels = _decoded(material.metallic_roughness_texture, "RGB", material, "metallic-roughness") / 255.0
+        for key, channel, factor in (("roughness", 1, material.roughness), ("metallic", 2, material.metallic)):
+            values = np.ascontiguousarray(channels[..., channel:channel + 1] * factor, np.float32)
+            bsdf[key] = {"type": "bitmap", "bitmap": mi.Bitmap(values), "raw": True}
+    if material.normal_texture is not None and has_uv:
+        normal = np.ascontiguousarray(_decoded(material.normal_texture, "RGB", material, "normal"), np.float32) / 255.0
+        bsdf = {"type": "normalmap", "normalmap": {"type": "bitmap", "bitmap": mi.Bitmap(normal), "raw": True},
+                "bsdf": bsdf}
+    return bsdf

@@ -18,10 +18,13 @@ _NORMALISED_MAX = {np.uint8: 255.0, np.uint16: 65535.0}
 @dataclass
 class CharacterMaterial:
     """PBR parameters of a skinned primitive: base colour factor (linear RGBA), its texture as
-    encoded image bytes (PNG/JPEG; sRGB), alpha mode and cutoff, roughness, metallic."""
+    encoded image bytes (PNG/JPEG; sRGB), alpha mode and cutoff, roughness, metallic, and the
+    normal (tangent space) and metallic-roughness (G roughness, B metallic) textures' bytes."""
     name: str = ""
     base_color: tuple = (1.0, 1.0, 1.0, 1.0)
     texture: bytes | None = None
+    normal_texture: bytes | None = None
+    metallic_roughness_texture: bytes | None = None
     alpha_mode: str = "OPAQUE"
     alpha_cutoff: float = 0.5
     roughness: float = 1.0
@@ -107,15 +110,21 @@ def _material(doc, blob, index):
         return CharacterMaterial()
     m = doc.materials[index]
     pbr = m.pbrMetallicRoughness
-    texture = None
-    if pbr is not None and pbr.baseColorTexture is not None:
-        image = doc.images[doc.textures[pbr.baseColorTexture.index].source]
-        if image.bufferView is not None:
-            view = doc.bufferViews[image.bufferView]
-            texture = bytes(blob[(view.byteOffset or 0):(view.byteOffset or 0) + view.byteLength])
+
+    def image_bytes(info):
+        """The encoded image a textureInfo names, when the file holds it (GLB buffer views)."""
+        if info is None:
+            return None
+        image = doc.images[doc.textures[info.index].source]
+        if image.bufferView is None:
+            return None
+        view = doc.bufferViews[image.bufferView]
+        return bytes(blob[(view.byteOffset or 0):(view.byteOffset or 0) + view.byteLength])
     return CharacterMaterial(
         name=m.name or "", base_color=tuple(pbr.baseColorFactor) if pbr and pbr.baseColorFactor else (1, 1, 1, 1),
-        texture=texture, alpha_mode=m.alphaMode or "OPAQUE",
+        texture=image_bytes(pbr.baseColorTexture if pbr else None), normal_texture=image_bytes(m.normalTexture),
+        metallic_roughness_texture=image_bytes(pbr.metallicRoughnessTexture if pbr else None),
+        alpha_mode=m.alphaMode or "OPAQUE",
         alpha_cutoff=0.5 if m.alphaCutoff is None else float(m.alphaCutoff),
         roughness=1.0 if pbr is None or pbr.roughnessFactor is None else float(pbr.roughnessFactor),
         metallic=1.0 if pbr is None or pbr.metallicFactor is None else float(pbr.metallicFactor))
