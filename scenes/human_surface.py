@@ -27,6 +27,29 @@ class HumanSurface:
     vertex_part: np.ndarray    # (V,) SMPL-X part id (1-based, as BodyModel.vertex_part)
     smplx_vertex: np.ndarray | None  # (V,) the SMPL-X vertex under each (None: the body itself)
     pieces: list               # [(mesh, vertex slice, face slice)] of a character; [] for the body
+    uv: np.ndarray | None = None          # (V, 2) the character's texture coordinates (v down), where it has them
+    face_piece: np.ndarray | None = None  # (F,) which piece each face is of
+    opaque: dict | None = None            # {piece: (H, W) bool}: alpha-tested pieces' opaque texels
+
+    def holes(self, prim, bary):
+        """Whether hits (face, Mitsuba barycentrics (u, v)) fall on a transparent texel of an
+        alpha-tested piece (glTF MASK: alpha below its cutoff; BLEND: below one half)."""
+        out = np.zeros(len(prim), bool)
+        if not self.opaque:
+            return out
+        pieces = self.face_piece[prim]
+        for piece, opaque in self.opaque.items():
+            on = np.flatnonzero(pieces == piece)
+            if not len(on):
+                continue
+            corners = self.uv[self.faces[prim[on]]]                      # (n, 3, 2)
+            u, v = bary[on, 0], bary[on, 1]
+            uv = corners[:, 0] * (1 - u - v)[:, None] + corners[:, 1] * u[:, None] + corners[:, 2] * v[:, None]
+            h, w = opaque.shape
+            x = np.floor(np.mod(uv[:, 0], 1.0) * w).astype(np.int64).clip(0, w - 1)  # glTF's REPEAT wrap
+            y = np.floor(np.mod(uv[:, 1], 1.0) * h).astype(np.int64).clip(0, h - 1)
+            out[on] = ~opaque[y, x]
+        return out
 
     @property
     def is_body(self):
@@ -70,11 +93,17 @@ def character_surface(driver, body_model, betas):
     from scipy.spatial import cKDTree
 
     faces, parts, pieces, start, face_start = [], [], [], 0, 0
-    for mesh, part in zip(driver.meshes, driver.parts):
+    uv, face_piece, opaque = [], [], {}
+    for k, (mesh, part) in enumerate(zip(driver.meshes, driver.parts)):
         count = len(mesh.vertices)
         faces.append(mesh.faces + start)
         parts.append(part)
         pieces.append((mesh, slice(start, start + count), slice(face_start, face_start + len(mesh.faces))))
+        uv.append(mesh.uv if mesh.uv is not None else np.zeros((count, 2)))
+        face_piece.append(np.full(len(mesh.faces), k))
+        mask = alpha_opaque(mesh.material) if mesh.uv is not None else None
+        if mask is not None:
+            opaque[k] = mask
         start += count
         face_start += len(mesh.faces)
     rest_body = body_model.forward(global_orient=np.zeros((1, 3)), body_pose=np.zeros((1, 63)),
@@ -83,4 +112,20 @@ def character_surface(driver, body_model, betas):
     rest = driver.pose(np.tile(np.eye(3), (1, 55, 1, 1)), body_model.rest_joints(betas)[None])[0]
     _, nearest = cKDTree(rest_body).query(np.concatenate(rest.vertices))
     return HumanSurface(np.concatenate(faces).astype(np.int64), np.concatenate(parts).astype(np.uint32),
-                        nearest.astype(np.int64), pieces)
+                        nearest.astype(np.int64), pieces, np.concatenate(uv), np.concatenate(face_piece), opaque)
+
+
+def alpha_opaque(material):
+    """(H, W) bool of the texels an alpha-tested material keeps (MASK: alpha >= its cutoff;
+    BLEND: alpha >= 0.5, the one rule the exact ground truth can follow), or None when opaque."""
+    import io
+
+    from PIL import Image
+
+    if material.alpha_mode not in ("MASK", "BLEND") or material.texture is None:
+        return None
+    image = Image.open(io.BytesIO(material.texture))
+    if "A" not in image.getbands():
+        return None
+    alpha = np.asarray(image.getchannel("A"), np.float64) / 255.0 * float(material.base_color[3])
+    return alpha >= (material.alpha_cutoff if material.alpha_mode == "MASK" else 0.5)

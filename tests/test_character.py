@@ -327,6 +327,14 @@ def test_character_ground_truth_equals_an_independent_cast_of_the_exported_chara
     assert agree.mean() >= 0.9999 and (ids == id_of["human"]).sum() > 500
     hit = agree & np.isfinite(depth)
     np.testing.assert_allclose(gt["depth.Z"].ravel()[hit], depth[hit], rtol=2e-4)
+    from render.pathtrace.materials import character_bsdf
+    from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT, init_mitsuba
+
+    opaque = assembler.human_surface.opaque[0]  # the path tracer's mask is the same texels
+    bsdf = character_bsdf(init_mitsuba(DEFAULT_VARIANT), skin.meshes[0].material, True, opaque=opaque)
+    assert bsdf["type"] == "mask"
+    np.testing.assert_array_equal(np.asarray(bsdf["opacity"]["bitmap"])[..., 0] > 0.5, opaque)
+    assert not opaque[:, : opaque.shape[1] // 2].any() and opaque[:, opaque.shape[1] // 2:].all()
     # the part rule, from the file's weights: largest-weight bone -> nearest mapped ancestor -> part
     skin = load_skin(CC_RIG)
     bone_map, _ = detect_bone_map(skin)
@@ -465,3 +473,96 @@ def test_a_character_material_keeps_the_files_textures_and_factors():
     encoded = np.where(expected <= 0.0031308, expected * 12.92, 1.055 * expected ** (1 / 2.4) - 0.055) * 255
     assert np.abs(got[bright] - encoded[bright]).max() <= 1.0 and (got[bright] < raw[bright]).all()
     mi.load_dict(bsdf)  # a BSDF Mitsuba builds
+
+
+def _alpha_tested_soldier(path):
+    """The Soldier with its body's base colour texture given an alpha channel that is 0 where
+    u mod 1 < 0.5 (glTF MASK, cutoff 0.5): half its body is hair-card-like holes."""
+    import io
+
+    import pygltflib
+    from PIL import Image
+
+    doc = pygltflib.GLTF2().load(str(SOLDIER))
+    blob = bytearray(doc.binary_blob())
+    material = doc.materials[0]
+    image = doc.images[doc.textures[material.pbrMetallicRoughness.baseColorTexture.index].source]
+    view = doc.bufferViews[image.bufferView]
+    rgb = Image.open(io.BytesIO(bytes(blob[view.byteOffset:view.byteOffset + view.byteLength]))).convert("RGB")
+    alpha = np.where(np.arange(rgb.width)[None, :] < rgb.width // 2, 0, 255).astype(np.uint8)
+    rgba = np.dstack([np.asarray(rgb), np.repeat(alpha, rgb.height, 0)])
+    png = io.BytesIO()
+    Image.fromarray(rgba, "RGBA").save(png, format="PNG")
+    while len(blob) % 4:
+        blob.append(0)
+    doc.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(png.getvalue())))
+    blob += png.getvalue()
+    image.bufferView, image.mimeType = len(doc.bufferViews) - 1, "image/png"
+    material.alphaMode, material.alphaCutoff = "MASK", 0.5
+    doc.buffers[0].byteLength = len(blob)
+    doc.set_binary_blob(bytes(blob))
+    doc.save_binary(str(path))
+    return path
+
+
+def test_alpha_tested_pieces_are_holes_in_the_ground_truth_and_the_rgb(demo_manifest, tmp_path):
+    """A MASK material's transparent texels let the pixel-centre ray through, in the ground truth
+    (ids and depth equal an independent trimesh cast that skips hits whose u mod 1 < 0.5), and
+    the path tracer's mask BSDF holds exactly those texels."""
+    import trimesh
+
+    from camera.pinhole import load_cameras
+    from render import RenderSettings, read_exr, render_sequence
+    from scenes.assembler import SceneAssembler
+    from scenes.sequence.manifest import load_sequence
+    from tests.test_camera_effects_truth import opencv_pixel_rays
+
+    manifest = _demo_with_character(demo_manifest, tmp_path, _alpha_tested_soldier(tmp_path / "masked.glb"))
+    out = tmp_path / "out"
+    render_sequence(manifest, out, RenderSettings(width=160, height=120, spp=2, progress=False, video=False,
+                                                  passes=("rgb", "depth", "instance")), frames=range(30, 31))
+    assembler = SceneAssembler(load_sequence(manifest))
+    human = assembler.sequence.human.id
+    meshes, face_ids, hole_faces_uv = [], [], []
+    for inst, part, vertices in assembler.world_parts(30):
+        meshes.append(trimesh.Trimesh(vertices, part.faces, process=False))
+        face_ids.append(np.full(len(part.faces), inst.id))
+    skin = load_skin(tmp_path / "masked.glb")
+    (posed, _), = assembler.posed_character([30])
+    start = sum(len(m.faces) for m in meshes)
+    for mesh, vertices in zip(skin.meshes, posed):
+        meshes.append(trimesh.Trimesh(vertices, mesh.faces, process=False))
+        face_ids.append(np.full(len(mesh.faces), human))
+    mesh, face_ids = trimesh.util.concatenate(meshes), np.concatenate(face_ids)
+    scene_vertices = sum(len(m.vertices) for m in meshes[:-len(skin.meshes)])
+    uv = np.concatenate([np.zeros((scene_vertices, 2))] + [m.uv for m in skin.meshes])  # concatenate's order
+    masked_faces = np.zeros(len(mesh.faces), bool)
+    masked_faces[start:start + len(skin.meshes[0].faces)] = True  # the body mesh has the MASK material
+    camera = dict(zip(*load_cameras(out / "camera.json")[::-1]))[30]
+    origin, dirs = opencv_pixel_rays(camera)
+    tri, ray, loc = trimesh.ray.ray_pyembree.RayMeshIntersector(mesh).intersects_id(
+        np.repeat(origin[None], len(dirs), 0), dirs, multiple_hits=True, return_locations=True)
+    distance = np.linalg.norm(loc - origin, axis=1)
+    corners = mesh.vertices[mesh.faces[tri]]
+    weights = trimesh.triangles.points_to_barycentric(corners, loc)
+    hit_u = np.einsum("nk,nk->n", weights, uv[mesh.faces[tri], 0])
+    hole = masked_faces[tri] & (np.mod(hit_u, 1.0) < 0.5)
+    ids = np.zeros(len(dirs), np.int64)
+    depth = np.full(len(dirs), np.inf)
+    best = np.full(len(dirs), np.inf)
+    naive = np.zeros(len(dirs), np.int64)
+    naive_best = np.full(len(dirs), np.inf)
+    for i in np.argsort(distance):
+        r = ray[i]
+        if distance[i] < naive_best[r]:
+            naive_best[r], naive[r] = distance[i], face_ids[tri[i]]
+        if not hole[i] and distance[i] < best[r]:
+            best[r], ids[r] = distance[i], face_ids[tri[i]]
+            depth[r] = (loc[i] - origin) @ camera.world_to_camera[2, :3]
+    gt = read_exr(out / "exr" / "000030.exr")
+    through = (naive == human) & (ids != human)  # where the holes show what is behind
+    assert through.sum() > 50
+    agree = gt["instance"].astype(np.int64).ravel() == ids
+    assert agree.mean() >= 0.995 and agree[through].mean() >= 0.95
+    hit = agree & np.isfinite(depth)
+    np.testing.assert_allclose(gt["depth.Z"].ravel()[hit], depth[hit], rtol=2e-4)

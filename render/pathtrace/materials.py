@@ -105,11 +105,12 @@ def _decoded(data, mode, material, what):
                          field="human.character") from None
 
 
-def character_bsdf(mi, material, has_uv, has_colors=False, tint=None):
+def character_bsdf(mi, material, has_uv, has_colors=False, tint=None, opaque=None):
     """A `principled` BSDF of a character mesh's glTF material: base colour texture (sRGB, times
     its factor) or factor or vertex colours; roughness and metallic from the metallic-roughness
-    texture's G and B channels times their factors; the tangent-space normal map. Alpha is not
-    honoured yet (opaque): the ground truth casts against the whole mesh too."""
+    texture's G and B channels times their factors; the tangent-space normal map; `opaque` (H, W)
+    bool: an alpha-tested piece's kept texels (scenes/human_surface.py), the same the ground
+    truth casts through."""
     import colour
 
     if material.texture is not None and has_uv:
@@ -138,4 +139,8 @@ def character_bsdf(mi, material, has_uv, has_colors=False, tint=None):
         normal = np.ascontiguousarray(_decoded(material.normal_texture, "RGB", material, "normal"), np.float32) / 255.0
         bsdf = {"type": "normalmap", "normalmap": {"type": "bitmap", "bitmap": mi.Bitmap(normal), "raw": True},
                 "bsdf": bsdf}
+    if opaque is not None:  # alpha-tested (hair cards): the texels the ground truth keeps, and no others
+        mask = np.ascontiguousarray(opaque[..., None], np.float32)
+        bsdf = {"type": "mask", "opacity": {"type": "bitmap", "bitmap": mi.Bitmap(mask), "raw": True,
+                                            "filter_type": "nearest"}, "bsdf": bsdf}
     return bsdf

@@ -237,8 +237,9 @@ class MitsubaScene:
             tint = self.sequence.human.character.get("tint")  # variation.characters' clothing jitter
             if colors is not None and tint is not None:
                 colors = tinted_colors(colors, tint)
+            opaque = (self.assembler.human_surface.opaque or {}).get(k)
             props["bsdf"] = mi.load_dict(character_bsdf(mi, mesh.material, mesh.uv is not None, colors is not None,
-                                                        tint))
+                                                        tint, opaque))
             shapes[f"human_{k}"] = make_mesh(mi, f"human_{k}", surface.vertices[vertices], mesh.faces,
                                              normals=surface.normals[vertices], uv=mesh.uv, props=props)
             if colors is not None:

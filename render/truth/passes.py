@@ -53,8 +53,19 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
     h, w = camera.height, camera.width
     R = camera.world_to_camera[:3, :3]
     dirs_cam = camera.camera_directions()
-    depth, distance, n_cam, instance, semantic, leaf, prim, bary, albedo_rgb, device = _cast_vectorised(
-        scenes, camera, R, albedo_scene, motion)
+    cast = _cast_vectorised(scenes, camera, R, albedo_scene, motion)
+    surface = scenes.assembler.human_surface
+    if surface is not None and surface.opaque:  # alpha-tested character pieces (hair cards): cast on through holes
+        offset = np.zeros(h * w)
+        for _ in range(MAX_ALPHA_LAYERS):
+            leaf, prim, bary = cast[5], cast[6], cast[7]
+            on_body = np.flatnonzero(leaf == scenes.body_leaf)
+            holes = on_body[surface.holes(prim[on_body], bary[on_body])]
+            if not len(holes):
+                break
+            offset[holes] = cast[1][holes] + ALPHA_STEP  # distance so far, past the transparent texel
+            cast = _cast_vectorised(scenes, camera, R, albedo_scene, motion, offset)
+    depth, distance, n_cam, instance, semantic, leaf, prim, bary, albedo_rgb, device = cast
     hit = leaf >= 0
     part = np.zeros(h * w, np.uint32)
     contact = np.zeros(h * w, np.uint32)
@@ -83,9 +94,15 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
                        hits=Hits(hit, leaf, prim, bary, on_body, device, weights, corner))
 
 
-def _cast_vectorised(scenes, camera, R, albedo_scene=None, motion=False):
+MAX_ALPHA_LAYERS = 8   # transparent texels a pixel-centre ray passes before it counts as a hit anyway
+ALPHA_STEP = 1e-5      # metres past a transparent texel where the ray goes on
+
+
+def _cast_vectorised(scenes, camera, R, albedo_scene=None, motion=False, offset=None):
     """One Dr.Jit kernel: nearest hit of the static and dynamic scenes, ids by table lookup,
-    planar depth, camera-space normals turned towards the camera (rays also hit back faces)."""
+    planar depth, camera-space normals turned towards the camera (rays also hit back faces).
+    offset (N,): metres along each ray where it starts (past alpha-tested holes); distances and
+    depths count from the camera all the same."""
     import drjit as dr
 
     mi = scenes.mi
@@ -95,8 +112,14 @@ def _cast_vectorised(scenes, camera, R, albedo_scene=None, motion=False):
     # and each change recompiles it.
     rows = [[dr.opaque(mi.Float, float(x)) for x in row] for row in R]  # world -> camera
     d = mi.Vector3f(*(rows[0][k] * d_cam[0] + rows[1][k] * d_cam[1] + rows[2][k] * d_cam[2] for k in range(3)))
-    ray = mi.Ray3f(mi.Point3f(*(dr.opaque(mi.Float, float(c), n) for c in camera.center)), d)
+    origin = [dr.opaque(mi.Float, float(c), n) for c in camera.center]
+    if offset is not None:  # rays that pass alpha-tested holes start past them
+        start = mi.Float(np.asarray(offset, np.float32))
+        origin = [origin[k] + d[k] * start for k in range(3)]
+    ray = mi.Ray3f(mi.Point3f(*origin), d)
     use_d, valid, t, leaf, prim, (bu, bv), normal = scenes.intersect(ray)
+    if offset is not None:
+        t = t + start  # from the camera
     instance, semantic = scenes.ids(leaf)
     distance = dr.select(valid, t, dr.inf)
     depth = dr.select(valid, t * d_cam[2], dr.inf)  # planar depth: the ray's camera-z component
