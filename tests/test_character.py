@@ -327,14 +327,6 @@ def test_character_ground_truth_equals_an_independent_cast_of_the_exported_chara
     assert agree.mean() >= 0.9999 and (ids == id_of["human"]).sum() > 500
     hit = agree & np.isfinite(depth)
     np.testing.assert_allclose(gt["depth.Z"].ravel()[hit], depth[hit], rtol=2e-4)
-    from render.pathtrace.materials import character_bsdf
-    from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT, init_mitsuba
-
-    opaque = assembler.human_surface.opaque[0]  # the path tracer's mask is the same texels
-    bsdf = character_bsdf(init_mitsuba(DEFAULT_VARIANT), skin.meshes[0].material, True, opaque=opaque)
-    assert bsdf["type"] == "mask"
-    np.testing.assert_array_equal(np.asarray(bsdf["opacity"]["bitmap"])[..., 0] > 0.5, opaque)
-    assert not opaque[:, : opaque.shape[1] // 2].any() and opaque[:, opaque.shape[1] // 2:].all()
     # the part rule, from the file's weights: largest-weight bone -> nearest mapped ancestor -> part
     skin = load_skin(CC_RIG)
     bone_map, _ = detect_bone_map(skin)
@@ -523,7 +515,7 @@ def test_alpha_tested_pieces_are_holes_in_the_ground_truth_and_the_rgb(demo_mani
                                                   passes=("rgb", "depth", "instance")), frames=range(30, 31))
     assembler = SceneAssembler(load_sequence(manifest))
     human = assembler.sequence.human.id
-    meshes, face_ids, hole_faces_uv = [], [], []
+    meshes, face_ids = [], []
     for inst, part, vertices in assembler.world_parts(30):
         meshes.append(trimesh.Trimesh(vertices, part.faces, process=False))
         face_ids.append(np.full(len(part.faces), inst.id))
@@ -566,3 +558,11 @@ def test_alpha_tested_pieces_are_holes_in_the_ground_truth_and_the_rgb(demo_mani
     assert agree.mean() >= 0.995 and agree[through].mean() >= 0.95
     hit = agree & np.isfinite(depth)
     np.testing.assert_allclose(gt["depth.Z"].ravel()[hit], depth[hit], rtol=2e-4)
+    from render.pathtrace.materials import character_bsdf
+    from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT, init_mitsuba
+
+    opaque = assembler.human_surface.opaque[0]  # the path tracer's mask is the same texels
+    bsdf = character_bsdf(init_mitsuba(DEFAULT_VARIANT), skin.meshes[0].material, True, opaque=opaque)
+    assert bsdf["type"] == "mask"
+    np.testing.assert_array_equal(np.asarray(bsdf["opacity"]["bitmap"]).reshape(opaque.shape) > 0.5, opaque)
+    assert not opaque[:, : opaque.shape[1] // 2].any() and opaque[:, opaque.shape[1] // 2:].all()
