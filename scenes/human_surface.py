@@ -13,6 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse
 
+from scenes import exact_math
+from scenes.body.body_model import area_weighted_normals
+
 
 @dataclass
 class SurfaceState:
@@ -60,28 +63,19 @@ class HumanSurface:
         return len(self.vertex_part)
 
     def incidence(self):
-        """(V, F) sparse vertex-face incidence: vertex normals as one sparse product."""
+        """(V, F) sparse vertex-face incidence (exact_math's sparse rows), built once."""
         cached = getattr(self, "_incidence", None)
         if cached is None:
             rows = self.faces.ravel()
             cols = np.repeat(np.arange(len(self.faces)), 3)
-            cached = scipy.sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(self.vertex_count, len(self.faces)))
+            cached = exact_math.sparse_rows(scipy.sparse.csr_matrix((np.ones(len(rows), np.float32), (rows, cols)),
+                                                                    shape=(self.vertex_count, len(self.faces))))
             self._incidence = cached
         return cached
 
     def normals(self, vertices):
         """(T, V, 3) area-weighted unit vertex normals of (T, V, 3) vertices, as the body's."""
-        frames = vertices.shape[0]
-        flat = vertices.transpose(1, 0, 2)
-        p0, p1, p2 = (flat[self.faces[:, c]] for c in range(3))
-        a, b = p1 - p0, p2 - p0
-        face_n = np.empty_like(a)
-        face_n[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-        face_n[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-        face_n[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-        acc = (self.incidence() @ face_n.reshape(len(self.faces), -1)).reshape(-1, frames, 3)
-        inv = 1.0 / np.maximum(np.sqrt((acc * acc).sum(axis=2, keepdims=True)), 1e-12)
-        return (acc * inv).transpose(1, 0, 2).astype(np.float32)
+        return area_weighted_normals(self.faces, self.incidence(), vertices)
 
 
 def body_surface(body_model):

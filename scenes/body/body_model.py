@@ -352,14 +352,21 @@ class BodyModel:
 
     def vertex_normals(self, vertices):
         """vertices (T, V, 3) -> area-weighted unit vertex normals (T, V, 3)."""
-        frames = vertices.shape[0]
-        flat = vertices.transpose(1, 0, 2)  # (V, T, 3): gathers below read contiguous rows
-        p0, p1, p2 = (flat[self.faces[:, c]] for c in range(3))
-        a, b = p1 - p0, p2 - p0
-        face_n = np.empty_like(a)  # the cross product, by components (np.cross is slow here)
-        face_n[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-        face_n[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-        face_n[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-        acc = (self._incidence @ face_n.reshape(len(self.faces), -1)).reshape(-1, frames, 3)
-        inv = 1.0 / np.maximum(np.sqrt((acc * acc).sum(axis=2, keepdims=True)), 1e-12)
-        return (acc * inv).transpose(1, 0, 2).astype(np.float32)
+        return area_weighted_normals(self.faces, self._incidence, vertices)
+
+
+def area_weighted_normals(faces, incidence, vertices):
+    """(T, V, 3) area-weighted unit vertex normals of (T, V, 3) vertices: each face's cross
+    product summed onto its corners by the sparse (V, F) `incidence` (exact_math's sparse rows:
+    no BLAS), then normalised. The body's and a character's (scenes/human_surface.py)."""
+    frames = vertices.shape[0]
+    flat = vertices.transpose(1, 0, 2)  # (V, T, 3): gathers below read contiguous rows
+    p0, p1, p2 = (flat[faces[:, c]] for c in range(3))
+    a, b = p1 - p0, p2 - p0
+    face_n = np.empty_like(a)  # the cross product, by components (np.cross is slow here)
+    face_n[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    face_n[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    face_n[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    acc = (incidence @ face_n.reshape(len(faces), -1)).reshape(-1, frames, 3)
+    inv = 1.0 / np.maximum(np.sqrt((acc * acc).sum(axis=2, keepdims=True)), 1e-12)
+    return (acc * inv).transpose(1, 0, 2).astype(np.float32)
