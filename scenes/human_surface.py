@@ -15,6 +15,7 @@ import scipy.sparse
 
 from scenes import exact_math
 from scenes.body.body_model import area_weighted_normals
+from scenes.importers.safe_images import decode_image_bytes, open_image_bytes
 
 
 @dataclass
@@ -112,14 +113,10 @@ def character_surface(driver, body_model, betas):
 def alpha_opaque(material):
     """(H, W) bool of the texels an alpha-tested material keeps (MASK: alpha >= its cutoff;
     BLEND: alpha >= 0.5, the one rule the exact ground truth can follow), or None when opaque."""
-    import io
-
-    from PIL import Image
-
     if material.alpha_mode not in ("MASK", "BLEND") or material.texture is None:
         return None
-    image = Image.open(io.BytesIO(material.texture))
-    if "A" not in image.getbands():
+    field = f"human.character: base colour texture of material '{material.name}'"
+    if "A" not in open_image_bytes(material.texture, field=field).getbands():
         return None
-    alpha = np.asarray(image.getchannel("A"), np.float64) / 255.0 * float(material.base_color[3])
+    alpha = decode_image_bytes(material.texture, "RGBA", field=field)[..., 3] / 255.0 * float(material.base_color[3])
     return alpha >= (material.alpha_cutoff if material.alpha_mode == "MASK" else 0.5)

@@ -566,3 +566,72 @@ def test_alpha_tested_pieces_are_holes_in_the_ground_truth_and_the_rgb(demo_mani
     assert bsdf["type"] == "mask"
     np.testing.assert_array_equal(np.asarray(bsdf["opacity"]["bitmap"]).reshape(opaque.shape) > 0.5, opaque)
     assert not opaque[:, : opaque.shape[1] // 2].any() and opaque[:, opaque.shape[1] // 2:].all()
+
+
+def _forge_rig(doc, case):
+    if case == "zero rows declared":
+        doc.accessors.append(pygltflib_accessor(count=10 ** 10))
+        doc.meshes[0].primitives[0].attributes.TEXCOORD_0 = len(doc.accessors) - 1
+    elif case == "accessor past the file":
+        doc.meshes[0].primitives[0].attributes.POSITION = 999
+    elif case == "joint past the nodes":
+        doc.skins[0].joints[0] = 10 ** 6
+    elif case == "skeleton cycle":
+        leaf = next(i for i, n in enumerate(doc.nodes) if not n.children and n.mesh is None)
+        root = next(i for i, n in enumerate(doc.nodes) if n.name == "Hips")
+        doc.nodes[leaf].children.append(root)
+
+
+def pygltflib_accessor(count):
+    import pygltflib
+
+    return pygltflib.Accessor(componentType=5126, count=count, type="VEC2")
+
+
+@pytest.mark.parametrize("case, needle", [
+    ("zero rows declared", "declares 10000000000 rows"), ("accessor past the file", "names accessor 999"),
+    ("joint past the nodes", "distinct nodes"), ("skeleton cycle", "cycle"),
+])
+def test_a_forged_character_file_is_one_error_before_any_allocation(tmp_path, rest, case, needle):
+    """A character from elsewhere: declared sizes checked before allocating, every index into
+    the file's lists checked, a skeleton that is not a tree refused (its walks would not end)."""
+    import pygltflib
+
+    path = write_rig(tmp_path / "rig.glb", rest, _names(MIXAMO))
+    doc = pygltflib.GLTF2().load(str(path))
+    _forge_rig(doc, case)
+    doc.save_binary(str(path))
+    with pytest.raises(InputError, match=needle) as info:
+        detect_bone_map(load_skin(path))
+    assert path.name in str(info.value)
+
+
+def test_an_embedded_texture_claiming_100000_squared_pixels_is_refused_before_decoding():
+    """A texture inside a character whose PNG header claims 100000² pixels: one InputError from
+    the material and from the alpha test, before PIL decodes (or refuses as a bomb) anything."""
+    import io
+    import struct
+    import zlib
+
+    from PIL import Image
+
+    from render.pathtrace.materials import character_bsdf
+    from scenes.character.gltf_skin import CharacterMaterial
+    from scenes.engines.mitsuba_runtime import DEFAULT_VARIANT, init_mitsuba
+    from scenes.human_surface import alpha_opaque
+
+    png = io.BytesIO()
+    Image.new("RGBA", (4, 4)).save(png, format="PNG")
+    data = bytearray(png.getvalue())
+    at = data.index(b"IHDR")
+    data[at + 4:at + 12] = struct.pack(">II", 100000, 100000)
+    data[at + 17:at + 21] = struct.pack(">I", zlib.crc32(bytes(data[at:at + 17])))
+    material = CharacterMaterial(name="forged", texture=bytes(data), alpha_mode="MASK")
+    with pytest.raises(InputError, match="claims"):
+        character_bsdf(init_mitsuba(DEFAULT_VARIANT), material, has_uv=True)
+    with pytest.raises(InputError, match="claims"):
+        alpha_opaque(material)
+    data[at + 4:at + 12] = struct.pack(">II", 12000, 12000)  # under PIL's bomb limit, over the project's
+    data[at + 17:at + 21] = struct.pack(">I", zlib.crc32(bytes(data[at:at + 17])))
+    with pytest.raises(InputError, match="claims 12000x12000"):
+        alpha_opaque(CharacterMaterial(name="forged", texture=bytes(data), alpha_mode="MASK"))

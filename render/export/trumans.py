@@ -39,8 +39,9 @@ from scenes.conventions import Y_UP_TO_Z_UP
 from scenes.engines.geometry_queries import MeshQuery
 from scenes.engines.mitsuba_runtime import concatenate_meshes
 from scenes.errors import InputError
+from scenes.importers.safe_arrays import load_npy
 from scenes.importers.trumans import TRUMANS_ACTIONS
-from scenes.io_utils import atomic_path, confined, write_json
+from scenes.io_utils import atomic_path, confined, readable_inside, write_json
 from scenes.sequence.manifest import load_sequence
 
 from ..output.dataset import RenderedSequence
@@ -286,7 +287,7 @@ def _read_release(out_dir):
         path = out_dir / f"{key}.npy"
         if not path.is_file():
             raise InputError("--append needs an existing release: missing", file=path)
-        arrays[key] = np.load(path, allow_pickle=False)
+        arrays[key] = load_npy(readable_inside(out_dir, path))  # a release from elsewhere: headers checked, no link
     return arrays
 
 

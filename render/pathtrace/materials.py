@@ -7,6 +7,7 @@ import numpy as np
 from scenes.body.appearance import read_uv_obj, split_at_seams
 from scenes.default_materials import effective_material
 from scenes.errors import InputError
+from scenes.importers.safe_images import decode_image_bytes
 
 
 def material_key(material, class_name, has_uv):
@@ -94,15 +95,7 @@ def tinted_image(image, tint):
 
 
 def _decoded(data, mode, material, what):
-    import io
-
-    from PIL import Image
-
-    try:
-        return np.array(Image.open(io.BytesIO(data)).convert(mode), np.uint8, order="C")
-    except OSError as exc:
-        raise InputError(f"cannot read the {what} texture of material '{material.name}' ({exc})",
-                         field="human.character") from None
+    return decode_image_bytes(data, mode, field=f"human.character: {what} texture of material '{material.name}'")
 
 
 def character_bsdf(mi, material, has_uv, has_colors=False, tint=None, opaque=None):

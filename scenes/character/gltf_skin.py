@@ -13,6 +13,7 @@ from scenes.errors import InputError
 _COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 _NORMALISED_MAX = {np.uint8: 255.0, np.uint16: 65535.0}
+MAX_ACCESSOR_ROWS = 2 ** 24  # rows an accessor without data (zeros) may declare: far past any character
 
 
 @dataclass
@@ -65,9 +66,21 @@ class CharacterSkin:
 
 
 def _accessor(doc, blob, index, file, what):
+    """An accessor's rows, each declared size checked against the bytes its buffer view holds
+    before anything is allocated (a file from elsewhere may declare any count)."""
+    if not isinstance(index, int) or not 0 <= index < len(doc.accessors):
+        raise InputError(f"names accessor {index!r}, which the file does not have", file=file, field=what)
     acc = doc.accessors[index]
+    if acc.componentType not in _COMPONENT or acc.type not in _WIDTH or not isinstance(acc.count, int) or acc.count < 0:
+        raise InputError(f"accessor {index} has componentType {acc.componentType!r}, type {acc.type!r}, count "
+                         f"{acc.count!r}", file=file, field=what)
     if acc.bufferView is None:
+        if acc.count > MAX_ACCESSOR_ROWS:
+            raise InputError(f"accessor {index} declares {acc.count} rows of zeros", file=file, field=what)
         return np.zeros((acc.count, _WIDTH[acc.type]), _COMPONENT[acc.componentType])
+    if not 0 <= acc.bufferView < len(doc.bufferViews):
+        raise InputError(f"accessor {index} names buffer view {acc.bufferView}, which the file does not have",
+                         file=file, field=what)
     view = doc.bufferViews[acc.bufferView]
     dtype = np.dtype(_COMPONENT[acc.componentType])
     width = _WIDTH[acc.type]
@@ -130,13 +143,24 @@ def _material(doc, blob, index):
         metallic=1.0 if pbr is None or pbr.metallicFactor is None else float(pbr.metallicFactor))
 
 
-def _parents(doc, joints):
+def _parents(doc, joints, path):
+    """Each joint's parent joint (-1 for a root): a forest, else one line (the walks up the
+    skeleton would never end on a cycle)."""
     position = {node: i for i, node in enumerate(joints)}
     parents = np.full(len(joints), -1, np.int64)
     for node_index, node in enumerate(doc.nodes):
         for child in node.children or []:
             if child in position and node_index in position:
+                if parents[position[child]] >= 0:
+                    raise InputError(f"node {child} has two parents", file=path, field="nodes.children")
                 parents[position[child]] = position[node_index]
+    for k in range(len(joints)):
+        a, steps = k, 0
+        while a >= 0:
+            a, steps = parents[a], steps + 1
+            if steps > len(joints):
+                raise InputError(f"the skeleton has a cycle through node {joints[k]}", file=path,
+                                 field="nodes.children")
     return parents
 
 
@@ -169,6 +193,16 @@ def load_skin(path, skin=None):
         raise InputError(f"not a readable glTF/GLB ({type(exc).__name__}: {exc})", file=path) from None
     if doc is None or not doc.skins:
         raise InputError("has no skin: a character must be a rigged (skinned) glTF", file=path, field="skins")
+    try:
+        return _read_skin(doc, blob, path, skin)
+    except (KeyError, IndexError, TypeError, AttributeError, ValueError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        # a structure pygltflib parsed but that does not hold together (an index past a list, a missing field)
+        raise InputError(f"malformed glTF ({type(exc).__name__}: {exc})", file=path) from None
+
+
+def _read_skin(doc, blob, path, skin):
     skinned_nodes = [(i, n) for i, n in enumerate(doc.nodes) if n.skin is not None and n.mesh is not None]
     if skin is None:
         if len(doc.skins) > 1:
@@ -185,7 +219,10 @@ def load_skin(path, skin=None):
     if not 0 <= chosen < len(doc.skins):
         raise InputError(f"has no skin {chosen}", file=path, field="character_skin")
     gltf_skin = doc.skins[chosen]
-    joints = list(gltf_skin.joints)
+    joints = list(gltf_skin.joints or [])
+    if not joints or any(not isinstance(j, int) or not 0 <= j < len(doc.nodes) for j in joints) or \
+            len(set(joints)) != len(joints):
+        raise InputError("the skin's joints must be distinct nodes of the file", file=path, field="skins.joints")
     if gltf_skin.inverseBindMatrices is None:
         inverse_bind = np.tile(np.eye(4), (len(joints), 1, 1))
     else:  # column-major 4x4s
@@ -203,7 +240,7 @@ def load_skin(path, skin=None):
             meshes.append(_skinned_primitive(doc, blob, primitive, f"{node.name or node_index}.{k}", len(joints), path))
     if not meshes:
         raise InputError("its skin deforms no mesh", file=path, field="skins")
-    return CharacterSkin(path, [doc.nodes[j].name or f"node{j}" for j in joints], _parents(doc, joints),
+    return CharacterSkin(path, [doc.nodes[j].name or f"node{j}" for j in joints], _parents(doc, joints, path),
                          inverse_bind, meshes, _vrm_bones(doc, joints))
 
 
