@@ -203,6 +203,13 @@ class SceneAssembler:
         vertices = transform_points(m, np.concatenate(posed.vertices)).astype(np.float32)
         return SurfaceState(vertices, self.human_surface.normals(vertices[None])[0])
 
+    def character_joints(self, frames):
+        """(T, K, 3) world positions of the character's joints at these frames (no skinning)."""
+        frames = np.asarray(list(frames))
+        world_rot, joints = self.body_model.joint_frames(**self._model_kwargs(self._params(frames)))
+        _, rig = self.character.retarget.pose(world_rot, joints)
+        return transform_points(self.sequence.human.model_to_world, rig).astype(np.float32)
+
     def posed_character(self, frames):
         """[(list of mesh vertices (V, 3), rig joints (K, 3))] in the world frame, float32, at
         these frames: the character the motion drives (labels stay the SMPL-X body's)."""

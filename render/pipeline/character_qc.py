@@ -18,7 +18,7 @@ def character_record(assembler, cameras, frames):
         return None
     everything = range(assembler.frames)
     joints = assembler.body_joints(everything)
-    rig = np.stack([rig_joints for _, rig_joints in assembler.posed_character(everything)])
+    rig = assembler.character_joints(everything)
     mapped = sorted(driver.bone_map)
     error = np.linalg.norm(rig[:, [driver.bone_map[j] for j in mapped]] - joints[:, mapped], axis=2)
     sample = [frames[i] for i in np.unique(np.linspace(0, len(frames) - 1, min(QC_FRAMES, len(frames))).astype(int))] \

@@ -113,10 +113,11 @@ class Retarget:
         self.corrections = self._corrections(smplx)
         self.rest = self._rest_positions(smplx)
         self.twists = self._twists()
+        self.anchors = [self._anchor(k) for k in range(len(self.order))]  # walked once, read per frame block
         # each bone's rest offset from its anchor in the anchor's bind-aligned frame (Δ applies to it)
         self.offsets = np.zeros_like(self.rest)
         for k in self.placement[1:]:
-            anchor = self._anchor(k)
+            anchor = self.anchors[k]
             self.offsets[k] = exact_math.matrix_vector(self.corrections[anchor].T, self.rest[k] - self.rest[anchor])
 
     @staticmethod
@@ -219,7 +220,7 @@ class Retarget:
         frames = len(world_rot)
         delta = np.empty((frames, len(self.order), 3, 3))
         for k in self.placement:
-            joint, anchor = self.joint_of.get(k), self._anchor(k)
+            joint, anchor = self.joint_of.get(k), self.anchors[k]
             if joint is not None:
                 delta[:, k] = exact_math.matmul(world_rot[:, joint], np.broadcast_to(self.corrections[k], (frames, 3, 3)))
             else:
@@ -238,7 +239,7 @@ class Retarget:
         frames = len(joints)
         x = np.empty((frames, len(self.order), 3))
         for k in self.placement:
-            joint, anchor = self.joint_of.get(k), self._anchor(k)
+            joint, anchor = self.joint_of.get(k), self.anchors[k]
             if anchor is None or (joint is not None and self.fit == "skeleton"):
                 x[:, k] = joints[:, joint]
             else:
