@@ -109,9 +109,43 @@ class ContactAnnotator:
             log.info("%s: %d of %d part(s) not watertight (inside tests use winding numbers, robust to holes)",
                         name, bad, total)
 
-    def frame(self, t) -> ContactFrame:
-        body = self.assembler.body(t)
-        return self.label(body.vertices, body.normals, t)
+    def frame(self, t, person=None) -> ContactFrame:
+        """B.6 contact of a person's body vertices at frame t (person: a scenes.people.Person,
+        default the only one): the scene's objects, and every other person as an object
+        (vertex to nearest vertex within the same distance threshold), labelled with its id."""
+        people = self.assembler.people
+        if person is None:
+            if len(people) != 1:
+                raise ValueError("several people: name the person whose contact to label")
+            person = people[0]
+        body = person.body(t)
+        result = self.label(body.vertices, body.normals, t)
+        others = [p for p in people if p.id != person.id]
+        return self.people_contact(body.vertices, [(p.id, p.body(t).vertices) for p in others], result)
+
+    def people_contact(self, vertices, others, result) -> ContactFrame:
+        """Merge person–person contact into a frame's labels: a vertex within the threshold of
+        another person's nearest vertex touches that person where it is nearer than the object
+        it touches. others: [(instance id, (V, 3) vertices)]."""
+        from scipy.spatial import cKDTree
+
+        band = self.config.distance_threshold
+        contact, instance, signed = result.contact.copy(), result.instance.copy(), result.signed_distance.copy()
+        touched_at = np.where(contact, signed, np.inf)
+        for other_id, other in others:
+            lo, hi = other.min(0) - band, other.max(0) + band
+            near = np.flatnonzero(np.all((vertices >= lo) & (vertices <= hi), axis=1))
+            if not len(near):
+                continue
+            gap, _ = cKDTree(other).query(vertices[near], distance_upper_bound=band)
+            hit = np.isfinite(gap)
+            gap = gap.astype(np.float32)
+            signed[near[hit]] = np.minimum(signed[near[hit]], gap[hit])
+            take = hit & (gap < touched_at[near])
+            instance[near[take]] = other_id
+            contact[near[take]] = True
+            touched_at[near[take]] = gap[take]
+        return ContactFrame(contact, instance, signed)
 
     def label(self, vertices, normals, t) -> ContactFrame:
         """B.6 per object: the closest point and the inside test span all pieces of an instance,

@@ -1,4 +1,8 @@
 """`hsi-render annotate`: every label a dataset ships beside its images, under DIR/annotations/.
+A file per person for the per-person labels (contact, penetration, keypoints, SMPL-X): the
+first person's in annotations/, every other person's in annotations/people/<name>/ (a one-person
+sequence's files are where they always were). Person–person contact: another person is an
+object to B.6, its instance id in contact_instance.
 
   contact.npz        frames (T,), contact (T, V) bool, contact_instance (T, V) int32 (−1 none,
                      else a labels.json instance id), signed_distance (T, V) float32 (negative
@@ -24,56 +28,45 @@ from scenes.output_names import ANNOTATE_META, PENETRATION_JSON, PENETRATION_PLO
 
 from . import penetration
 from .contact import ContactAnnotator, ContactConfig
-from .files import annotation_path, touched_ids
+from .files import annotation_path, person_folder, touched_ids
 from .keypoints import project_keypoints
 from .smplx_params import world_and_camera_params, world_params
 
 
 def annotate_view(assembler, out_dir, cameras, frames, variant=DEFAULT_VARIANT):
-    """What depends on the camera: keypoints.npz and smplx_camera.npz under out_dir/annotations."""
-    kp = project_keypoints(assembler.ray_scenes(variant), assembler, cameras, frames)
-    save_npz(annotation_path(out_dir, "keypoints"), **kp)
-    _, camera = world_and_camera_params(assembler, cameras, frames)
-    save_npz(annotation_path(out_dir, "smplx_camera"), **camera)
+    """What depends on the camera, per person: keypoints.npz and smplx_camera.npz."""
+    rays = assembler.ray_scenes(variant)
+    for k, person in enumerate(assembler.people):
+        kp = project_keypoints(rays, person, cameras, frames)
+        save_npz(annotation_path(out_dir, "keypoints", k, person.name), **kp)
+        _, camera = world_and_camera_params(person, cameras, frames)
+        save_npz(annotation_path(out_dir, "smplx_camera", k, person.name), **camera)
 
 
 def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactConfig | None = None,
                       variant=DEFAULT_VARIANT, progress=True, camera_level=True):
-    """Write all annotations; returns {frame: (V,) uint32 touched instance id (0 none)} for render.
-    camera_level=False: only the scene-level ones (cameras are then used for nothing else).
-    labels.json, which names the contact ids, is the caller's (render's prepare, the CLI)."""
+    """Write all annotations; returns {frame: (V,) uint32 touched instance id (0 none)} for
+    render, the people's SMPL-X vertices concatenated in person order. camera_level=False: only
+    the scene-level ones (cameras are then used for nothing else). labels.json, which names the
+    contact ids, is the caller's (render's prepare, the CLI)."""
     out = annotation_path(out_dir, "contact").parent
     frames = list(range(assembler.frames)) if frames is None else list(frames)
     seq = assembler.sequence
     timings = {}
     contact_labels = {}
-    if seq.human is not None:
+    if assembler.people:
         annotator = ContactAnnotator(assembler, config)
-        cfg = annotator.config
-        count, verts = len(frames), assembler.body_model.num_vertices
-        contact = np.zeros((count, verts), bool)
-        instance = np.full((count, verts), -1, np.int32)
-        signed = np.zeros((count, verts), np.float32)
+        per_person = []
         t0 = time.perf_counter()
-
-        for i, t in enumerate(tqdm(frames, desc="contact", unit="frame", disable=not progress)):
-            check_stop()
-            result = annotator.frame(t)
-            contact[i], instance[i], signed[i] = result.contact, result.instance, result.signed_distance
-            contact_labels[t] = touched_ids(result.instance)
+        for k, person in enumerate(assembler.people):
+            per_person.append(_person_contact(annotator, person, k, out_dir, frames, progress))
         timings["contact_s"] = time.perf_counter() - t0
-        save_npz(annotation_path(out_dir, "contact"), frames=np.asarray(frames, np.int32), contact=contact,
-                  contact_instance=instance, signed_distance=signed,
-                  vertex_part=assembler.body_model.vertex_part.astype(np.uint8), part_names=np.array(PART_NAMES),
-                  distance_threshold=np.float32(cfg.distance_threshold),
-                  angle_threshold_deg=np.float32(cfg.angle_threshold_deg))
-        per_frame = [dict(frame=int(t), **penetration.frame_stats(signed[i])) for i, t in enumerate(frames)]
-        summary = penetration.summary(per_frame)
-        write_json(out / PENETRATION_JSON, {"per_frame": per_frame, "summary": summary,
-                                            "non_watertight": annotator.non_watertight})
-        penetration.plot(summary, out / PLOTS_DIR / PENETRATION_PLOTS)
+        for i, t in enumerate(frames):
+            rows = [touched_ids(instance[i]) for instance in per_person]
+            contact_labels[t] = rows[0] if len(rows) == 1 else np.concatenate(rows)
         t0 = time.perf_counter()
-        save_npz(annotation_path(out_dir, "smplx_world"), **world_params(assembler, frames))  # needs no camera
+        for k, person in enumerate(assembler.people):  # needs no camera
+            save_npz(annotation_path(out_dir, "smplx_world", k, person.name), **world_params(person, frames))
         if cameras is not None and camera_level:  # multi-view renders write these per view (annotate_view)
             annotate_view(assembler, out_dir, cameras, frames, variant)
         timings["keypoints_params_s"] = time.perf_counter() - t0
@@ -92,3 +85,29 @@ def annotate_sequence(assembler, out_dir, cameras, frames=None, config: ContactC
     write_json(out / ANNOTATE_META, {"frames": [frames[0], frames[-1]] if frames else [], "timings": timings})
     return contact_labels
 
+
+
+def _person_contact(annotator, person, k, out_dir, frames, progress):
+    """One person's contact.npz, penetration.json and plots; -> its (T, V) contact instances."""
+    cfg = annotator.config
+    count, verts = len(frames), person.body_model.num_vertices
+    contact = np.zeros((count, verts), bool)
+    instance = np.full((count, verts), -1, np.int32)
+    signed = np.zeros((count, verts), np.float32)
+    label = "contact" if k == 0 else f"contact {person.name}"
+    for i, t in enumerate(tqdm(frames, desc=label, unit="frame", disable=not progress)):
+        check_stop()
+        result = annotator.frame(t, person)
+        contact[i], instance[i], signed[i] = result.contact, result.instance, result.signed_distance
+    save_npz(annotation_path(out_dir, "contact", k, person.name), frames=np.asarray(frames, np.int32), contact=contact,
+             contact_instance=instance, signed_distance=signed,
+             vertex_part=person.body_model.vertex_part.astype(np.uint8), part_names=np.array(PART_NAMES),
+             distance_threshold=np.float32(cfg.distance_threshold),
+             angle_threshold_deg=np.float32(cfg.angle_threshold_deg))
+    folder = person_folder(out_dir, k, person.name)
+    per_frame = [dict(frame=int(t), **penetration.frame_stats(signed[i])) for i, t in enumerate(frames)]
+    summary = penetration.summary(per_frame)
+    write_json(folder / PENETRATION_JSON, {"per_frame": per_frame, "summary": summary,
+                                           "non_watertight": annotator.non_watertight})
+    penetration.plot(summary, folder / PLOTS_DIR / PENETRATION_PLOTS)
+    return instance

@@ -6,16 +6,17 @@ import numpy as np
 OUTSIDE, OCCLUDED, VISIBLE = 0, 1, 2
 
 
-def project_keypoints(ray_scenes, assembler, cameras, frames, visible_distance=0.10):
-    """-> dict: frames (T,), joints_2d (T, 55, 2) pixels (OpenCV), depth (T, 55) camera z (m),
-    visibility (T, 55) int8 (0 outside the image, 1 occluded, 2 visible)."""
+def project_keypoints(ray_scenes, person, cameras, frames, visible_distance=0.10):
+    """A person's (scenes.people.Person) keypoints -> dict: frames (T,), joints_2d (T, 55, 2)
+    pixels (OpenCV), depth (T, 55) camera z (m), visibility (T, 55) int8 (0 outside the image,
+    1 occluded, 2 visible). Everything in the scene occludes, the other people too."""
     count = len(frames)
     uv = np.zeros((count, 55, 2), np.float32)
     depth = np.zeros((count, 55), np.float32)
     vis = np.zeros((count, 55), np.int8)
     for i, t in enumerate(frames):
         cam = cameras[t]
-        joints = assembler.body(t).joints.astype(np.float64)
+        joints = person.body(t).joints.astype(np.float64)
         pix, z = cam.project(joints)
         uv[i], depth[i] = pix, z
         inside = (z > 0) & (pix[:, 0] >= -0.5) & (pix[:, 0] <= cam.width - 0.5) & \

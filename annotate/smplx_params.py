@@ -20,17 +20,18 @@ def rigid_reparameterise(global_orient, transl, pelvis_rest, A, b):
     return Rotation.from_matrix(new_R).as_rotvec(), new_t
 
 
-def world_params(assembler, frames):
-    """The SMPL-X parameters in the z-up world frame: what smplx_world.npz holds (no camera)."""
-    return _world(assembler, frames)[0]
+def world_params(person, frames):
+    """A person's (scenes.people.Person) SMPL-X parameters in the z-up world frame: what its
+    smplx_world.npz holds (no camera)."""
+    return _world(person, frames)[0]
 
 
-def _world(assembler, frames):
+def _world(person, frames):
     """Hand poses are written as the full 45-d axis-angle the model applies (PCA expanded, the
     hand mean added), so that the files hold `use_pca: False, flat_hand_mean: True` whatever
     the motion file used: what smplx.create(..., use_pca=False, flat_hand_mean=True) takes."""
-    human = assembler.sequence.human
-    model = assembler.body_model
+    human = person.human
+    model = person.body_model
     p = {k: (v if k == "betas" else v[frames]) for k, v in human.params.items()}
     for side in ("left", "right"):
         key = f"{side}_hand_pose"
@@ -41,13 +42,13 @@ def _world(assembler, frames):
     go_w, tr_w = rigid_reparameterise(p["global_orient"], p["transl"], pelvis, M[:3, :3], M[:3, 3])
     shared = {k: v for k, v in p.items() if k not in ("global_orient", "transl")}
     shared.update(use_pca=np.bool_(False), flat_hand_mean=np.bool_(True),
-                  gender=np.array(assembler.sequence.manifest.human.gender))
+                  gender=np.array(human.gender))
     world = {**shared, "global_orient": go_w, "transl": tr_w, "frames": np.asarray(frames)}
     return world, pelvis, shared
 
 
-def world_and_camera_params(assembler, cameras, frames):
-    world, pelvis, shared = _world(assembler, frames)
+def world_and_camera_params(person, cameras, frames):
+    world, pelvis, shared = _world(person, frames)
     go_w, tr_w = world["global_orient"], world["transl"]
     W = np.stack([cameras[t].world_to_camera for t in frames])
     go_c, tr_c = rigid_reparameterise(go_w, tr_w, pelvis, W[:, :3, :3], W[:, :3, 3])

@@ -140,7 +140,7 @@ def plan_sequence(assembler, cfg: PlannerConfig | None = None, variant=DEFAULT_V
     timings = {}
     t0 = time.perf_counter()
     frames = assembler.frames
-    joints = assembler.body_joints()
+    joints = assembler.followed.body_joints()  # B.7 follows one person; the others occlude, as scene content
     keyframes = keyframe_indices(frames, cfg.keyframe_interval)
     key_bodies = [s.vertices for s in assembler.surfaces(keyframes)]  # the human as rendered occludes
     timings["body_s"] = time.perf_counter() - t0

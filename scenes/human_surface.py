@@ -34,6 +34,22 @@ class HumanSurface:
     uv: np.ndarray | None = None          # (V, 2) the character's texture coordinates (v down), where it has them
     face_piece: np.ndarray | None = None  # (F,) which piece each face is of
     opaque: dict | None = None            # {piece: (H, W) bool}: alpha-tested pieces' opaque texels
+    # Several people are one surface (crowd_surface): which person each vertex and face is of,
+    # and each person's vertex and face ranges. One person: all zeros, one range each.
+    vertex_person: np.ndarray | None = None
+    face_person: np.ndarray | None = None
+    person_vertices: list | None = None   # [slice] per person
+    person_faces: list | None = None
+
+    def label_index(self, label_counts):
+        """(V,) index into the people's per-SMPL-X-vertex labels concatenated in person order
+        (label_counts: each person's SMPL-X vertex count): a surface vertex's own body vertex."""
+        offsets = np.concatenate([[0], np.cumsum(label_counts)[:-1]]).astype(np.int64)
+        local = np.arange(self.vertex_count) if self.smplx_vertex is None else self.smplx_vertex
+        if self.person_vertices is not None and self.smplx_vertex is None:
+            local = local - np.repeat([sl.start for sl in self.person_vertices],
+                                      [sl.stop - sl.start for sl in self.person_vertices])
+        return local + offsets[self.vertex_person]
 
     def holes(self, prim, bary):
         """Whether hits (face, Mitsuba barycentrics (u, v)) fall on a transparent texel of an
@@ -80,7 +96,52 @@ class HumanSurface:
 
 
 def body_surface(body_model):
-    return HumanSurface(np.asarray(body_model.faces), body_model.vertex_part.astype(np.uint32), None, [])
+    return _one_person(HumanSurface(np.asarray(body_model.faces), body_model.vertex_part.astype(np.uint32), None, []))
+
+
+def _one_person(surface):
+    surface.vertex_person = np.zeros(surface.vertex_count, np.int64)
+    surface.face_person = np.zeros(len(surface.faces), np.int64)
+    surface.person_vertices = [slice(0, surface.vertex_count)]
+    surface.person_faces = [slice(0, len(surface.faces))]
+    return surface
+
+
+def crowd_surface(surfaces):
+    """Several people's surfaces as one (faces offset into one vertex array, in person order):
+    what the ray scenes trace. One person: its own surface, unchanged."""
+    if len(surfaces) == 1:
+        return surfaces[0]
+    v_start = np.concatenate([[0], np.cumsum([s.vertex_count for s in surfaces])]).astype(np.int64)
+    f_start = np.concatenate([[0], np.cumsum([len(s.faces) for s in surfaces])]).astype(np.int64)
+    bodies = all(s.is_body for s in surfaces)
+    uv, face_piece, opaque, pieces, piece_base = [], [], {}, [], 0
+    for k, s in enumerate(surfaces):
+        uv.append(s.uv if s.uv is not None else np.zeros((s.vertex_count, 2)))
+        face_piece.append(np.full(len(s.faces), -1) if s.face_piece is None else s.face_piece + piece_base)
+        for piece, mask in (s.opaque or {}).items():
+            opaque[piece + piece_base] = mask
+        for mesh, vs, fs in s.pieces:
+            pieces.append((mesh, slice(vs.start + v_start[k], vs.stop + v_start[k]),
+                           slice(fs.start + f_start[k], fs.stop + f_start[k])))
+        piece_base += len(s.pieces)
+    return HumanSurface(
+        faces=np.concatenate([s.faces + v_start[k] for k, s in enumerate(surfaces)]).astype(np.int64),
+        vertex_part=np.concatenate([s.vertex_part for s in surfaces]).astype(np.uint32),
+        smplx_vertex=None if bodies else np.concatenate(
+            [np.arange(s.vertex_count) if s.is_body else s.smplx_vertex for s in surfaces]).astype(np.int64),
+        pieces=pieces, uv=np.concatenate(uv), face_piece=np.concatenate(face_piece), opaque=opaque or None,
+        vertex_person=np.repeat(np.arange(len(surfaces)), [s.vertex_count for s in surfaces]),
+        face_person=np.repeat(np.arange(len(surfaces)), [len(s.faces) for s in surfaces]),
+        person_vertices=[slice(int(v_start[k]), int(v_start[k + 1])) for k in range(len(surfaces))],
+        person_faces=[slice(int(f_start[k]), int(f_start[k + 1])) for k in range(len(surfaces))])
+
+
+def crowd_state(states):
+    """The people's SurfaceStates at one frame as the crowd surface's (one person: its own)."""
+    if len(states) == 1:
+        return states[0]
+    return SurfaceState(np.concatenate([s.vertices for s in states]), np.concatenate([s.normals for s in states]))
 
 
 def character_surface(driver, body_model, betas):
@@ -106,8 +167,9 @@ def character_surface(driver, body_model, betas):
                                    transl=np.zeros((1, 3)), betas=betas, with_normals=False).vertices[0]
     rest = driver.pose(np.tile(np.eye(3), (1, 55, 1, 1)), body_model.rest_joints(betas)[None])[0]
     _, nearest = cKDTree(rest_body).query(np.concatenate(rest.vertices))
-    return HumanSurface(np.concatenate(faces).astype(np.int64), np.concatenate(parts).astype(np.uint32),
-                        nearest.astype(np.int64), pieces, np.concatenate(uv), np.concatenate(face_piece), opaque)
+    return _one_person(HumanSurface(np.concatenate(faces).astype(np.int64), np.concatenate(parts).astype(np.uint32),
+                                    nearest.astype(np.int64), pieces, np.concatenate(uv), np.concatenate(face_piece),
+                                    opaque))
 
 
 def alpha_opaque(material):

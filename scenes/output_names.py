@@ -34,6 +34,15 @@ ANNOTATION_FILES = {  # readers ask for an annotation by its key (RenderedSequen
     "smplx_camera": "smplx_camera.npz", "actions": "actions.npz", "object_poses": "object_poses.npz",
     "instances": "instances.npz",
 }
+PEOPLE_DIR = "people"                  # annotations/people/<name>/: each person after the first
+
+
+def person_parts(index, name):
+    """Where person `index` (named `name`) has its own annotation files, under annotations/:
+    the first person where a one-person sequence has them, every other in people/<name>/."""
+    return () if index == 0 else (PEOPLE_DIR, name)
+
+
 PENETRATION_JSON = "penetration.json"
 PENETRATION_PLOTS = "penetration"      # plots/penetration_{curve,bars}.png
 ANNOTATE_META = "annotate_meta.json"

@@ -55,8 +55,8 @@ def _object_annotator(assembler, instance):
     return ContactAnnotator(assembler, ContactConfig(classes=(instance.class_name,)), instance_ids={instance.id})
 
 
-def _effector_vertices(assembler, joint):
-    return assembler.body_model.vertex_part == PART_NAMES.index(EFFECTOR_PARTS[joint]) + 1
+def _effector_vertices(person, joint):
+    return person.body_model.vertex_part == PART_NAMES.index(EFFECTOR_PARTS[joint]) + 1
 
 
 def _intervals(frames):
@@ -72,18 +72,20 @@ def _intervals(frames):
 
 
 def contact_events(assembler, instance, varied_point, effectors=("left_wrist", "right_wrist"), min_vertices=3,
-                   varied_mesh=None):
-    """Contact events of each effector with `instance`; varied_point maps object-space points
-    (N, 3) on the original mesh to their counterparts on the varied object; varied_mesh (the
-    varied object in object space): refine each offset so the contact vertices sit on it as
-    they sat on the original (see _refine_offset)."""
+                   varied_mesh=None, person=None):
+    """Contact events of each effector of `person` (default: the only one) with `instance`;
+    varied_point maps object-space points (N, 3) on the original mesh to their counterparts on
+    the varied object; varied_mesh (the varied object in object space): refine each offset so
+    the contact vertices sit on it as they sat on the original (see _refine_offset)."""
+    person = person or assembler.people[0]
     annotator = _object_annotator(assembler, instance)
-    effector_parts = {e: _effector_vertices(assembler, e) for e in effectors}
+    effector_parts = {e: _effector_vertices(person, e) for e in effectors}
     mesh = object_space_mesh(instance.parts, instance.object_from_part)
     per_joint = {e: [] for e in effectors}
     touched = {}  # (effector, frame) -> indices of the effector part's contact vertices
     for t in range(assembler.frames):
-        touching = annotator.frame(t).instance == instance.id
+        body = person.body(t)
+        touching = annotator.label(body.vertices, body.normals, t).instance == instance.id
         for e in effectors:
             index = np.flatnonzero(touching & effector_parts[e])
             if len(index) >= min_vertices:
@@ -94,7 +96,7 @@ def contact_events(assembler, instance, varied_point, effectors=("left_wrist", "
         for run in _intervals(frames):
             world = np.stack([instance.world_from_object[t] if instance.world_from_object.ndim == 3
                               else instance.world_from_object for t in run])
-            points = [assembler.body(t).vertices[touched[e, t]].astype(np.float64) for t in run]
+            points = [person.body(t).vertices[touched[e, t]].astype(np.float64) for t in run]
             v_m = np.stack([_contact_point(mesh, world[i], points[i]) for i in range(len(run))])
             delta = varied_point(v_m) - v_m
             if varied_mesh is not None:
@@ -173,7 +175,7 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
     default; switches for measuring what each contributes)."""
     seq_path, out_dir = Path(seq_path).resolve(), Path(out_dir)
     sequence = load_sequence(seq_path)
-    if sequence.human is None:
+    if not sequence.humans:
         raise InputError("augmentation needs a human", file=seq_path, field="human")
     assembler = SceneAssembler(sequence)
     try:
@@ -186,12 +188,16 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
                          field=object_name)
     replace_parts = load_mesh_parts(replace) if replace is not None else None
     varied_point, varied_mesh = _varied_object(instance, scale, replace_parts)
-    events = contact_events(assembler, instance, varied_point, effectors, varied_mesh=varied_mesh if refine else None)
+    # B.5 re-targets the person who interacts with the object: of several, the one with the most
+    # contact frames with it (the first on a tie)
+    candidates = [(p, contact_events(assembler, instance, varied_point, effectors,
+                                     varied_mesh=varied_mesh if refine else None, person=p)) for p in assembler.people]
+    person, events = max(candidates, key=lambda c: sum(len(e.frames) for e in c[1]))
     tracks = offset_tracks(events, assembler.frames, window)
-    human = sequence.human
+    human = person.human
     params = {k: np.array(v, copy=True) for k, v in human.params.items()}
     new_params = {k: np.array(v, copy=True) for k, v in params.items()}
-    model = assembler.body_model
+    model = person.body_model
     to_model = np.linalg.inv(human.model_to_world)
     original = effector_positions(model, params)                     # model frame
     targets, weights = {}, {}
@@ -224,13 +230,15 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
         entry.pop("up", None)  # the written file is z-up glTF converted back: see _write_scaled
     motion_out = out_dir / "motion_augmented.npz"
     save_motion(motion_out, new_params)
-    manifest["human"]["motion"] = str(motion_out.resolve())
-    manifest["human"]["motion_format"] = "smplx"
-    manifest["human"]["frame_start"] = 0
+    person_entry = manifest["humans"][assembler.people.index(person)] if manifest.get("humans") else manifest["human"]
+    person_entry["motion"] = str(motion_out.resolve())
+    person_entry["motion_format"] = "smplx"
+    person_entry["frame_start"] = 0
+    report["person"] = person.name
     manifest["name"] = f"{manifest['name']}_aug_{object_name}"
     manifest_path = out_dir / "sequence.yaml"
     write_text(manifest_path, yaml.safe_dump(manifest, sort_keys=False))
-    report["contact_kept"] = contact_kept(manifest_path, object_name, events)
+    report["contact_kept"] = contact_kept(manifest_path, object_name, events, person=person.name)
     kept = report["contact_kept"]["kept_fraction"]
     if kept < KEPT_WARNING:
         log.warning("augment %s: %.0f %% of the original hand-contact vertices are still in contact", object_name,
@@ -261,7 +269,7 @@ def _frame_ranges(frames):
     return ", ".join(f"{r[0]}" if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in _intervals(frames))
 
 
-def contact_kept(augmented_manifest, object_name, events, min_vertices=3):
+def contact_kept(augmented_manifest, object_name, events, min_vertices=3, person=None):
     """Per event, from a re-annotation of the augmented sequence (not from wrist distances):
     the fraction of the original hand-contact vertices (found by contact_events) still in
     contact with the varied object, and how many event frames still meet the >= min_vertices
@@ -269,13 +277,17 @@ def contact_kept(augmented_manifest, object_name, events, min_vertices=3):
     augmented = SceneAssembler(load_sequence(augmented_manifest))
     varied = augmented.instance(object_name)
     annotator = _object_annotator(augmented, varied)
+    person = augmented.person(person) if person is not None else augmented.people[0]
     out = []
     total_before = total_kept = 0
     for event in events:
-        part = _effector_vertices(augmented, event.joint)
+        part = _effector_vertices(person, event.joint)
         before = {t: set(index.tolist()) for t, index in zip(event.frames, event.contact_vertices)}
-        after = {t: set(np.flatnonzero(part & (annotator.frame(t).instance == varied.id)).tolist())
-                 for t in event.frames}
+        after = {}
+        for t in event.frames:
+            body = person.body(t)
+            after[t] = set(np.flatnonzero(part & (annotator.label(body.vertices, body.normals, t).instance ==
+                                                  varied.id)).tolist())
         n_before = sum(len(v) for v in before.values())
         n_kept = sum(len(before[t] & after[t]) for t in event.frames)
         total_before += n_before

@@ -28,18 +28,17 @@ def frame_scene(assembler, frame) -> trimesh.Scene:
             pieces.append(mesh)
         merged = pieces[0] if len(pieces) == 1 else trimesh.util.concatenate(pieces)
         scene.add_geometry(merged, node_name=inst.name, geom_name=inst.name)
-    body = assembler.body(frame)
-    if body is not None:
-        human = assembler.sequence.human
-        mesh = trimesh.Trimesh(transform_points(Z_UP_TO_Y_UP, body.vertices), assembler.body_model.faces,
+    for person in assembler.people:
+        body, human = person.body(frame), person.human
+        mesh = trimesh.Trimesh(transform_points(Z_UP_TO_Y_UP, body.vertices), person.body_model.faces,
                                process=False)
-        if assembler.character is None:
+        if person.character is None:
             scene.add_geometry(mesh, node_name=human.name, geom_name=human.name)
-        else:  # the character is the human; the SMPL-X body its labels come from beside it
+        else:  # the character is the person; the SMPL-X body its labels come from beside it
             scene.add_geometry(mesh, node_name=f"{human.name}.smplx", geom_name=f"{human.name}.smplx")
-            (vertices, _), = assembler.posed_character([frame])
+            (vertices, _), = person.posed_character([frame])
             pieces = [trimesh.Trimesh(transform_points(Z_UP_TO_Y_UP, v), m.faces, process=False)
-                      for v, m in zip(vertices, assembler.character.meshes)]
+                      for v, m in zip(vertices, person.character.meshes)]
             character = pieces[0] if len(pieces) == 1 else trimesh.util.concatenate(pieces)
             scene.add_geometry(character, node_name=human.name, geom_name=human.name)
     return scene

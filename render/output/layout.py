@@ -48,12 +48,14 @@ CHANNELS = {  # channel name -> (GroundTruth field or "rgb", component)
     "flow_fw.X": ("flow_fw", 0), "flow_fw.Y": ("flow_fw", 1), "flow_bw.X": ("flow_bw", 0), "flow_bw.Y": ("flow_bw", 1),
     "flow_fw_valid": ("flow_fw_valid", None), "flow_bw_valid": ("flow_bw_valid", None),
     "scene_flow.X": ("scene_flow", 0), "scene_flow.Y": ("scene_flow", 1), "scene_flow.Z": ("scene_flow", 2),
-    "body_vertex": ("body_vertex", None), "body_uv.U": ("body_uv", 0), "body_uv.V": ("body_uv", 1),
+    "body_vertex": ("body_vertex", None), "body_person": ("body_person", None),
+    "body_uv.U": ("body_uv", 0), "body_uv.V": ("body_uv", 1),
 }
 PASS_OF = {"guide_albedo": "guides", "guide_normal": "guides",  # channel source -> the pass that asks for it
            "flow_fw": "flow", "flow_bw": "flow", "flow_fw_valid": "flow", "flow_bw_valid": "flow",
-           "body_vertex": "body_correspondence", "body_uv": "body_correspondence"}
-ID_CHANNELS = ("instance", "semantic", "contact", "part", "flow_fw_valid", "flow_bw_valid", "body_vertex")
+           "body_vertex": "body_correspondence", "body_person": "body_correspondence", "body_uv": "body_correspondence"}
+ID_CHANNELS = ("instance", "semantic", "contact", "part", "flow_fw_valid", "flow_bw_valid", "body_vertex",
+               "body_person")
 # --half: these become half floats (depth/distance stay float32: metres at 1e-3 relative would
 # be millimetres at 5 m; ids stay uint32)
 HALF_SOURCES = ("rgb", "normal", "flow_fw", "flow_bw", "scene_flow", "albedo", "noisy", "guide_albedo",

@@ -60,6 +60,11 @@ def sensor_parameters(camera):
     return fov_x, offset_x, offset_y
 
 
+def _person_key(k):
+    """The path-tracing scene's key of person k's mesh ("human" for the first, as with one person)."""
+    return "human" if k == 0 else f"human{k}"
+
+
 def _sensor_key(view, sampler="multijitter"):
     key = SENSOR_KEY if view == 0 else f"view{view}"  # not "sensor_1": Mitsuba 3.9 names that one "sensor" too
     return key if sampler == "multijitter" else f"{key}_{sampler}"
@@ -138,7 +143,6 @@ class MitsubaScene:
         self._moving = []     # (key, instance, part index whose transform the merged group follows)
         self._rewritten = []  # (key, instance, part index, part-space vertices): flat moving meshes
         self._bsdfs = {}      # material key -> one loaded BSDF, shared
-        self._body_vertex_index = None  # render vertex -> model vertex, when a texture splits seams
         static_triangles = sum(len(p.faces) for i in assembler.instances if not i.dynamic for p in i.parts)
         self.static_instanced = static_triangles > STATIC_FLAT_MAX_TRIANGLES if instanced is None else bool(instanced)
         frame0 = assembler.frame(0)
@@ -209,41 +213,51 @@ class MitsubaScene:
                 "emitter": {"type": "area", "radiance": {"type": "rgb", "value": list(emission)}}}
 
     def _body_shape(self, frame0):
-        """{"human": mesh} with its BSDF (textured: one render vertex per seam side), or {}."""
-        model = self.body_model = self.assembler.body_model
-        if model is None:
-            return {}
-        mi, body = self.mi, frame0.body
-        if self.assembler.character is not None:
-            return self._character_shapes(frame0.surface)
-        props = mi.Properties()
-        appearance = self.sequence.human.appearance
-        if appearance.get("texture") is not None:
-            bsdf, self._body_vertex_index, faces, uv = textured_body_bsdf(mi, model, appearance)
-            props["bsdf"] = mi.load_dict(bsdf)
-            index = self._body_vertex_index
-            return {"human": make_mesh(mi, "human", body.vertices[index], faces, normals=body.normals[index], uv=uv,
-                                       props=props)}
-        props["bsdf"] = mi.load_dict(bsdf_for(mi, None, "human", False))
-        return {"human": make_mesh(mi, "human", body.vertices, model.faces, normals=body.normals, props=props)}
+        """The people's meshes with their BSDFs: per person its body ("human": textured, one
+        render vertex per seam side) or one mesh per character material; {} without people."""
+        shapes = {}
+        crowd = self.assembler.human_surface
+        self._people_shapes = []  # per person: (key, render vertex -> surface vertex or None) of each mesh
+        for k, person in enumerate(self.assembler.people):
+            rows = crowd.person_vertices[k]
+            vertices, normals = frame0.surface.vertices[rows], frame0.surface.normals[rows]
+            made = self._character_shapes(person, k, vertices, normals) if person.character is not None else \
+                self._person_body(person, k, vertices, normals)
+            self._people_shapes.append([(key, index) for key, (_, index) in made.items()])
+            shapes.update({key: shape for key, (shape, _) in made.items()})
+        return shapes
 
-    def _character_shapes(self, surface):
-        """{"human_<k>": mesh} per character mesh, each with its own material (base colour
+    def _person_body(self, person, k, vertices, normals):
+        mi, model = self.mi, person.body_model
+        key = _person_key(k)
+        props = mi.Properties()
+        appearance = person.human.appearance
+        if appearance.get("texture") is not None:
+            bsdf, index, faces, uv = textured_body_bsdf(mi, model, appearance)
+            props["bsdf"] = mi.load_dict(bsdf)
+            return {key: (make_mesh(mi, key, vertices[index], faces, normals=normals[index], uv=uv, props=props), index)}
+        props["bsdf"] = mi.load_dict(bsdf_for(mi, None, "human", False))
+        return {key: (make_mesh(mi, key, vertices, model.faces, normals=normals, props=props), None)}
+
+    def _character_shapes(self, person, k, vertices, normals):
+        """{"human_<m>": mesh} per character mesh, each with its own material (base colour
         texture on the file's UVs, v down as Mitsuba's), from the surface the ground truth uses."""
         mi, shapes = self.mi, {}
-        for k, (mesh, vertices, faces) in enumerate(self.assembler.human_surface.pieces):
+        surface = person.surface_model
+        tint = person.human.character.get("tint")  # variation.characters' clothing jitter
+        for m, (mesh, rows, _) in enumerate(surface.pieces):
+            key = f"{_person_key(k)}_{m}"
             props = mi.Properties()
             colors = None if mesh.colors is None else mesh.colors * np.asarray(mesh.material.base_color[:3])
-            tint = self.sequence.human.character.get("tint")  # variation.characters' clothing jitter
             if colors is not None and tint is not None:
                 colors = tinted_colors(colors, tint)
-            opaque = (self.assembler.human_surface.opaque or {}).get(k)
+            opaque = (surface.opaque or {}).get(m)
             props["bsdf"] = mi.load_dict(character_bsdf(mi, mesh.material, mesh.uv is not None, colors is not None,
                                                         tint, opaque))
-            shapes[f"human_{k}"] = make_mesh(mi, f"human_{k}", surface.vertices[vertices], mesh.faces,
-                                             normals=surface.normals[vertices], uv=mesh.uv, props=props)
+            shape = make_mesh(mi, key, vertices[rows], mesh.faces, normals=normals[rows], uv=mesh.uv, props=props)
             if colors is not None:
-                shapes[f"human_{k}"].add_attribute("vertex_color", 3, np.ascontiguousarray(colors, np.float32).ravel())
+                shape.add_attribute("vertex_color", 3, np.ascontiguousarray(colors, np.float32).ravel())
+            shapes[key] = (shape, np.arange(rows.start, rows.stop))
         return shapes
 
     def _sensor_dicts(self, view_cameras):
@@ -288,16 +302,16 @@ class MitsubaScene:
             self.params[f"{key}_inst.to_world"] = transform_param(mi, frame_state.part_transforms[inst.id][p])
         for key, inst, p, vertices in self._rewritten:
             set_mesh_vertices(mi, self.params, key, transform_points(frame_state.part_transforms[inst.id][p], vertices))
-        if frame_state.body is not None and self.assembler.character is not None:
-            surface = frame_state.surface
-            for k, (_, vertices, _) in enumerate(self.assembler.human_surface.pieces):
-                set_mesh_vertices(mi, self.params, f"human_{k}", surface.vertices[vertices], surface.normals[vertices])
-        elif frame_state.body is not None:
-            index = self._body_vertex_index
-            vertices, normals = frame_state.body.vertices, frame_state.body.normals
-            if index is not None:
-                vertices, normals = vertices[index], normals[index]
-            set_mesh_vertices(mi, self.params, "human", vertices, normals)
+        if frame_state.surface is not None:
+            crowd = self.assembler.human_surface
+            for k, meshes in enumerate(self._people_shapes):
+                rows = crowd.person_vertices[k]
+                vertices, normals = frame_state.surface.vertices[rows], frame_state.surface.normals[rows]
+                for key, index in meshes:
+                    if index is None:
+                        set_mesh_vertices(mi, self.params, key, vertices, normals)
+                    else:
+                        set_mesh_vertices(mi, self.params, key, vertices[index], normals[index])
         for view, cam in enumerate(camera if isinstance(camera, (list, tuple)) else [camera]):
             self._set_sensor(cam, view)
         self.params.update()

@@ -27,8 +27,8 @@ SINGLE_VIEW = "main"  # the name of a single-view render's one view (its files l
 
 def fixed_camera(assembler, width, height, fov_x=DEFAULT_FOV_X):
     """A look-at camera seeing the whole motion: the fallback and the preview default."""
-    if assembler.sequence.human is not None:
-        path = assembler.body_joints(range(0, assembler.frames, max(1, assembler.frames // 16)))[:, 0]
+    if assembler.followed is not None:
+        path = assembler.followed.body_joints(range(0, assembler.frames, max(1, assembler.frames // 16)))[:, 0]
         target = path.mean(0)
         target[2] = 1.0
     else:
@@ -63,7 +63,7 @@ def plan_cameras(assembler, settings, camera_file=None, frames=None, **planner):
     frames = list(range(assembler.frames)) if frames is None else list(frames)
     if camera_file is not None:
         return cameras_for_frames(camera_file, frames, (settings.width, settings.height)), None
-    if assembler.sequence.human is None:
+    if assembler.followed is None:
         cam = offset_principal(fixed_camera(assembler, settings.width, settings.height, settings.fov_x), settings)
         return {t: cam for t in frames}, None
     result = plan_sequence(assembler, planner_config(settings, **planner), variant=settings.variant)
@@ -161,7 +161,7 @@ def _planned(assembler, settings, views, frames):
     if not any(v.type in ("adaptive", "alternative") for v in views):
         return None, None
     alternatives = [v for v in views if v.type == "alternative"]
-    if not alternatives or assembler.sequence.human is None:
+    if not alternatives or assembler.followed is None:
         return plan_cameras(assembler, settings, frames=frames)
     plan = plan_sequence(assembler, planner_config(settings), variant=settings.variant,
                          alternatives=max(v.rank for v in alternatives),

@@ -10,20 +10,26 @@ from scenes.engines.mitsuba_runtime import make_mesh
 QC_FRAMES = 8
 
 
-def character_record(assembler, cameras, frames):
-    """The meta.json `character` block, or None without a character. cameras: {frame: camera}
-    of the first view; frames: those rendered."""
-    driver = assembler.character
-    if driver is None:
+def character_records(assembler, cameras, frames):
+    """The meta.json `character` block: the one person's record (one person), or {name: record}
+    of each person with a character (several); None when nobody has one."""
+    records = {p.name: character_record(p, cameras, frames) for p in assembler.people if p.character is not None}
+    if not records:
         return None
-    everything = range(assembler.frames)
-    joints = assembler.body_joints(everything)
-    rig = assembler.character_joints(everything)
+    return next(iter(records.values())) if len(assembler.people) == 1 else records
+
+
+def character_record(person, cameras, frames):
+    """One person's record. cameras: {frame: camera} of the first view; frames: those rendered."""
+    driver = person.character
+    everything = range(person.frames)
+    joints = person.body_joints(everything)
+    rig = person.character_joints(everything)
     mapped = sorted(driver.bone_map)
     error = np.linalg.norm(rig[:, [driver.bone_map[j] for j in mapped]] - joints[:, mapped], axis=2)
     sample = [frames[i] for i in np.unique(np.linspace(0, len(frames) - 1, min(QC_FRAMES, len(frames))).astype(int))] \
         if frames else []
-    ious = [_silhouette_iou(assembler, cameras[t], t) for t in sample if t in cameras]
+    ious = [_silhouette_iou(person, cameras[t], t) for t in sample if t in cameras]
     return {**driver.record(), "frames": "all",
             "qc": {"joint_error_m": {"mean": float(error.mean()), "max": float(error.max())},
                    "silhouette_iou": {"frames": sample, "per_frame": [round(v, 4) for v in ious],
@@ -33,15 +39,15 @@ def character_record(assembler, cameras, frames):
                            "SMPL-X body's, pixel-centre rays from the render's camera"}}
 
 
-def _silhouette_iou(assembler, camera, t):
+def _silhouette_iou(person, camera, t):
     import mitsuba as mi
 
     origin, dirs, _ = camera.pixel_rays()
     rays = mi.Ray3f(mi.Point3f(*(mi.Float(np.full(len(dirs), c, np.float32)) for c in origin)),
                     mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3))))
     masks = []
-    for vertices, faces in ((assembler.body(t).vertices, assembler.body_model.faces),
-                            (assembler.surface(t).vertices, assembler.human_surface.faces)):
+    for vertices, faces in ((person.body(t).vertices, person.body_model.faces),
+                            (person.surface(t).vertices, person.surface_model.faces)):
         scene = mi.load_dict({"type": "scene", "human": make_mesh(mi, "human", vertices, faces)})
         masks.append(np.asarray(scene.ray_intersect_preliminary(rays).is_valid()))
     union = (masks[0] | masks[1]).sum()

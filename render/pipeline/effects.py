@@ -159,16 +159,19 @@ def _focus_distances(cameras, dof, assembler):
             raise InputError(f"focus distance must be positive, got {focus}", field="camera_effects.depth_of_field.focus")
         return {t: float(focus) for t in frames}
     if focus in ("hand", "body"):
-        if assembler.sequence.human is None:
+        if assembler.followed is None:
             raise InputError(f"focus: {focus} needs a human in the sequence", field="camera_effects.depth_of_field.focus")
-        joints = assembler.body_joints(frames).astype(np.float64)
+        joints = assembler.followed.body_joints(frames).astype(np.float64)  # the person the camera follows
         targets = {t: joints[i][[LEFT_WRIST, RIGHT_WRIST] if focus == "hand" else [PELVIS]]
                    for i, t in enumerate(frames)}
+    elif focus in [p.name for p in assembler.people]:  # a person by name: its pelvis
+        joints = assembler.person(focus).body_joints(frames).astype(np.float64)
+        targets = {t: joints[i][[PELVIS]] for i, t in enumerate(frames)}
     else:
         try:
             inst = assembler.instance(focus)
         except KeyError:
-            known = ", ".join(["hand", "body", *(i.name for i in assembler.instances)])
+            known = ", ".join(["hand", "body", *(i.name for i in assembler.instances), *(p.name for p in assembler.people)])
             raise InputError(f"focus '{focus}' is no instance (choose a distance or one of: {known})",
                              field="camera_effects.depth_of_field.focus") from None
         targets = {t: _instance_centre(inst, t)[None] for t in frames}

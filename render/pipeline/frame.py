@@ -53,9 +53,10 @@ class FrameRenderer:
         self.denoiser = Denoiser.of(pt)
         init_mitsuba(pt.variant, pt.threads)  # threads take effect before the first scene only
         self.ray_scenes = assembler.ray_scenes(pt.variant)
-        model = assembler.body_model
-        surface = assembler.human_surface  # the human as rendered: the body, or its character
-        self.vertex_part = None if model is None else surface.vertex_part
+        surface = assembler.human_surface  # the people as rendered: their bodies, or characters
+        self.vertex_part = None if surface is None else surface.vertex_part
+        self._label_index = None if surface is None or (surface.is_body and len(assembler.people) == 1) \
+            else assembler.label_index()
         self.timings = Timings()
         self._cameras_of_view = {}  # view -> {frame: camera}: flow projects into the neighbours' (set_cameras)
         self._rgb_frame = None  # the frame the path-tracing scene was last updated to
@@ -123,12 +124,12 @@ class FrameRenderer:
         return rgb, gt
 
     def _on_surface(self, vertex_contact):
-        """Per-SMPL-X-vertex labels on the rendered surface's vertices: a character's through
-        the SMPL-X vertex under each (scenes/human_surface.py)."""
-        surface = self.assembler.human_surface
-        if vertex_contact is None or surface is None or surface.is_body:
+        """Per-SMPL-X-vertex labels (the people's, concatenated in person order) on the rendered
+        surface's vertices: a character's through the SMPL-X vertex under each
+        (scenes/human_surface.py)."""
+        if vertex_contact is None or self._label_index is None:
             return vertex_contact
-        return vertex_contact[surface.smplx_vertex]
+        return vertex_contact[self._label_index]
 
     def _update_rgb_scene(self, t, state, camera, frame_cameras):
         """Build (first frame) or update the path-tracing scene to frame t; its seconds."""
@@ -202,7 +203,7 @@ class FrameRenderer:
         passes, rays = self.settings.passes, self.ray_scenes
         hits = gt.hits
         if "body_correspondence" in passes:
-            gt.body_vertex, gt.body_uv = motion.body_correspondence(rays, hits, camera)
+            gt.body_vertex, gt.body_person, gt.body_uv = motion.body_correspondence(rays, hits, camera)
         gt.amodal = None
         if "amodal" in passes:
             gt.amodal = motion.amodal_masks(rays, camera, self._amodal_static, self._recorder.part_leaves)

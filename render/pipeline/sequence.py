@@ -27,7 +27,7 @@ from ..pathtrace.denoise import Denoiser
 from ..pathtrace.spp_pilot import choose_spp
 from ..truth.depth_range import sequence_depth_range
 from .cameras import frames_to_plan, load_views, settings_for_camera_file, single_view, view_cameras
-from .character_qc import character_record
+from .character_qc import character_records
 from .effects import check_for_sequence as check_effects
 from .effects import describe as describe_effects
 from .effects import emitters_apart
@@ -74,8 +74,8 @@ def load_varied(source, settings, assembler=None):
     varied, drawn = vary(sequence, spec, settings.seed)
     if drawn is None:
         return assembler or SceneAssembler(sequence), _with_effects(settings, sequence, None), None
-    body_model = assembler.body_model if assembler is not None else None  # loaded once
-    return SceneAssembler(varied, body_model=body_model), _with_effects(with_camera_draw(settings, drawn), sequence,
+    models = assembler.body_models if assembler is not None else None  # loaded once
+    return SceneAssembler(varied, body_models=models), _with_effects(with_camera_draw(settings, drawn), sequence,
                                                                        drawn), drawn
 
 
@@ -108,12 +108,12 @@ def prepare_sequence(source, out_dir, settings, frames=None, camera_file=None, a
                                                  frames_to_plan(plan, frames, assembler.frames))
     prepared.plan_s = time.perf_counter() - t_plan
     prepared.plan, prepared.spp_auto = _auto_spp(assembler, plan, prepared.cameras[prepared.views[0].name], frames)
-    prepared.character = character_record(assembler, prepared.cameras[prepared.views[0].name], frames)
+    prepared.character = character_records(assembler, prepared.cameras[prepared.views[0].name], frames)
     if camera_plan is not None:
         write_plan(out_dir, camera_plan, assembler, plot=True)
         prepared.planned = True
     _write_sequence_files(prepared, out_dir)
-    contacts = _annotate(prepared, out_dir) if annotate and assembler.sequence.human is not None else None
+    contacts = _annotate(prepared, out_dir) if annotate and assembler.people else None
     return prepared, contacts
 
 
@@ -192,7 +192,16 @@ def sequence_meta(prepared, timings=None, **extra):
         "camera_effects": describe_effects(s.camera_effects, s.spp),
         "rgb_reproducibility": RGB_REPRODUCIBILITY,
         "character": prepared.character,
+        "people": people_record(prepared.assembler),
     }
+
+
+def people_record(assembler):
+    """meta.json `people`: each person's name and instance id, in order, and whom the camera follows."""
+    if not assembler.people:
+        return None
+    return {"names": [p.name for p in assembler.people], "ids": [p.id for p in assembler.people],
+            "followed": assembler.followed.name}
 
 
 def _versions():
@@ -222,7 +231,7 @@ def reopen_prepared(manifest, seq_dir, settings):
                                 {view.name: cameras_for_frames(files.camera_json, frames)}, frames,
                                 depth_range=None if depth is None else {view.name: tuple(depth)},
                                 planned=bool(meta.get("camera_planned")), character=meta.get("character"))
-    contacts = read_contact_labels(seq_dir) if "contact" in plan.passes else None
+    contacts = read_contact_labels(seq_dir, [p.name for p in assembler.people]) if "contact" in plan.passes else None
     return prepared, contacts
 
 

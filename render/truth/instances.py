@@ -31,13 +31,13 @@ class InstanceRecorder:
     def __init__(self, assembler, rays, amodal_static=()):
         self.assembler = assembler
         # instances whose amodal mask is computed: every dynamic one, the human, static on request
-        self.amodal_ids = {i.id for i in assembler.instances if i.dynamic} | set(amodal_static) | (
-            {assembler.sequence.human.id} if assembler.sequence.human is not None else set())
+        self.people = assembler.people
+        self.amodal_ids = {i.id for i in assembler.instances if i.dynamic} | set(amodal_static) | {
+            p.id for p in self.people}
         self.rays = rays
         self.instances = list(assembler.instances)
-        self.human = assembler.sequence.human
-        self.ids = np.array([i.id for i in self.instances] + ([self.human.id] if self.human else []), np.int32)
-        self.names = np.array([i.name for i in self.instances] + ([self.human.name] if self.human else []))
+        self.ids = np.array([i.id for i in self.instances] + [p.id for p in self.people], np.int32)
+        self.names = np.array([i.name for i in self.instances] + [p.name for p in self.people])
         self._extents = {}
         self.part_rows = [(inst, p) for inst in self.instances if inst.kind == "articulated"
                           for p in range(len(inst.parts))]
@@ -46,12 +46,12 @@ class InstanceRecorder:
         leaf_of = {(int(i), int(p)): lf for lf, (i, p) in enumerate(zip(rays.leaf_instance, rays.leaf_part))}
         self.part_leaf = [leaf_of[(inst.id, p)] for inst, p in self.part_rows]  # what hits report
         self.part_leaves = set(self.part_leaf)
-        model = assembler.body_model
-        self.hand_vertices = []
-        if model is not None:  # the rendered human's hands (a character's: its hand-weighted vertices)
-            for side in ("left_hand", "right_hand"):
-                self.hand_vertices.append(np.flatnonzero(assembler.human_surface.vertex_part ==
-                                                         PART_NAMES.index(side) + 1))
+        self.hand_vertices = []  # per person, per hand: crowd-surface vertices (a character's: hand-weighted)
+        crowd = assembler.human_surface
+        for k in range(len(self.people)):
+            mine = crowd.vertex_person == k
+            self.hand_vertices.append([np.flatnonzero(mine & (crowd.vertex_part == PART_NAMES.index(side) + 1))
+                                       for side in ("left_hand", "right_hand")])
 
     def _object_extent(self, inst, t):
         if inst.kind != "articulated" and inst.id in self._extents:
@@ -64,8 +64,8 @@ class InstanceRecorder:
         return extent
 
     def frame(self, t, camera, gt, amodal, vertex_contact=None, amodal_parts=None):
-        """The record of frame t: per instance (and the human, last) pixels, boxes and poses;
-        per articulated part the same; per hand its visibility and contact."""
+        """The record of frame t: per instance (and the people, last) pixels, boxes and poses;
+        per articulated part the same; per person and hand its visibility and contact."""
         record = {"frame": np.int32(t), "instance_ids": self.ids, "instance_names": self.names,
                   **self._pixels(gt, amodal), **self._poses(t, camera.world_to_camera)}
         if self.part_rows:
@@ -106,14 +106,17 @@ class InstanceRecorder:
             lo, hi = self._object_extent(inst, t)
             extent[k] = (lo, hi)
             corners[k] = _corners(lo, hi, to_camera[k])
-        if self.human is not None:  # the body's frame: the world axes at the pelvis
-            body, surface = self.assembler.body(t), self.assembler.surface(t)
+        crowd, surface = self.assembler.human_surface, self.assembler.surface(t)
+        for k, person in enumerate(self.people):  # a body's frame: the world axes at its pelvis
+            row = len(self.instances) + k
+            body = person.body(t)
+            mine = surface.vertices[crowd.person_vertices[k]]
             pelvis = np.eye(4)
             pelvis[:3, 3] = body.joints[0]
-            to_camera[-1] = exact_math.matmul(w2c, pelvis)
-            lo, hi = surface.vertices.min(0) - body.joints[0], surface.vertices.max(0) - body.joints[0]
-            extent[-1] = (lo, hi)
-            corners[-1] = _corners(lo, hi, to_camera[-1])
+            to_camera[row] = exact_math.matmul(w2c, pelvis)
+            lo, hi = mine.min(0) - body.joints[0], mine.max(0) - body.joints[0]
+            extent[row] = (lo, hi)
+            corners[row] = _corners(lo, hi, to_camera[row])
         return {"object_to_camera": to_camera.astype(np.float32), "box3d_extent": extent.astype(np.float32),
                 "box3d_corners_camera": corners}
 
@@ -150,29 +153,33 @@ class InstanceRecorder:
                 "part_bbox_visible": part_box_vis, "part_bbox_amodal": part_box_amodal}
 
     def _hands(self, t, camera, vertex_contact):
-        """Per hand (left, right): fraction of its vertices seen (inside the image, nothing
-        nearer along the ray from the camera), and the instance it touches (-1 none)."""
+        """Per person (rows, person order; hand_person: their instance ids) and hand (left,
+        right): fraction of its vertices seen (inside the image, nothing nearer along the ray
+        from the camera), and the instance it touches (-1 none). vertex_contact: per crowd-
+        surface vertex."""
         vertices = self.assembler.surface(t).vertices.astype(np.float64)
-        fraction = np.zeros(2, np.float32)
-        touched = np.full(2, -1, np.int32)
+        fraction = np.zeros((len(self.people), 2), np.float32)
+        touched = np.full((len(self.people), 2), -1, np.int32)
         self.rays.set_frame(t)
-        for side, ids in enumerate(self.hand_vertices):
-            pts = vertices[ids]
-            pix, z = camera.project(pts)
-            inside = (z > 0) & (pix[:, 0] >= -0.5) & (pix[:, 0] < camera.width - 0.5) & \
-                (pix[:, 1] >= -0.5) & (pix[:, 1] < camera.height - 0.5)
-            seen = np.zeros(len(ids), bool)
-            if inside.any():
-                vec = pts[inside] - camera.center
-                length = np.linalg.norm(vec, axis=1)
-                max_t = length - (OCCLUSION_SLACK_REL * length + OCCLUSION_SLACK_ABS)
-                first = self.rays.first_hit(np.broadcast_to(camera.center, vec.shape), vec / length[:, None],
-                                            np.maximum(max_t, 0.0))
-                seen[inside] = ~np.isfinite(first)
-            fraction[side] = seen.mean() if len(ids) else 0.0
-            if vertex_contact is not None:
-                c = vertex_contact[ids]
-                c = c[c > 0]
-                if len(c):
-                    touched[side] = int(np.bincount(c).argmax())
-        return {"hand_visible_fraction": fraction, "hand_contact_instance": touched}
+        for k, hands in enumerate(self.hand_vertices):
+            for side, ids in enumerate(hands):
+                pts = vertices[ids]
+                pix, z = camera.project(pts)
+                inside = (z > 0) & (pix[:, 0] >= -0.5) & (pix[:, 0] < camera.width - 0.5) & \
+                    (pix[:, 1] >= -0.5) & (pix[:, 1] < camera.height - 0.5)
+                seen = np.zeros(len(ids), bool)
+                if inside.any():
+                    vec = pts[inside] - camera.center
+                    length = np.linalg.norm(vec, axis=1)
+                    max_t = length - (OCCLUSION_SLACK_REL * length + OCCLUSION_SLACK_ABS)
+                    first = self.rays.first_hit(np.broadcast_to(camera.center, vec.shape), vec / length[:, None],
+                                                np.maximum(max_t, 0.0))
+                    seen[inside] = ~np.isfinite(first)
+                fraction[k, side] = seen.mean() if len(ids) else 0.0
+                if vertex_contact is not None:
+                    c = vertex_contact[ids]
+                    c = c[c > 0]
+                    if len(c):
+                        touched[k, side] = int(np.bincount(c).argmax())
+        return {"hand_person": np.array([p.id for p in self.people], np.int32),
+                "hand_visible_fraction": fraction, "hand_contact_instance": touched}

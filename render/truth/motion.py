@@ -46,7 +46,8 @@ def _leaf_motion(rays, t, t_other):
     parts and the body (which moves by its vertices)."""
     table = np.tile(np.eye(4)[:3].ravel(), (len(rays.leaf_instance), 1))
     by_id = {inst.id: inst for inst in rays.assembler.instances}
-    dynamic = np.flatnonzero((np.arange(len(table)) >= rays.static_count) & (np.arange(len(table)) != rays.body_leaf))
+    leaves = np.arange(len(table))
+    dynamic = np.flatnonzero((leaves >= rays.static_count) & ~rays.on_body(leaves))
     transforms = {}
     for lf in dynamic:
         inst = by_id[int(rays.leaf_instance[lf])]
@@ -134,7 +135,7 @@ def _carried(rays, hits, camera, t, t_other):
     p = [c[k] + dev["d"][k] * dev["t"] for k in range(3)]  # the hit at t, world
     moved = [m[4 * r] * p[0] + m[4 * r + 1] * p[1] + m[4 * r + 2] * p[2] + m[4 * r + 3] for r in range(3)]
     if rays.has_body:
-        on_body = dev["valid"] & (dev["leaf"] == rays.body_leaf)
+        on_body = dev["valid"] & rays.on_body(dev["leaf"])
         body_vertices = rays.body_buffer()
         corners = [dr.gather(mi.UInt32, rays.body_faces_device, dev["prim"] * 3 + k, on_body) for k in range(3)]
         weights = [1.0 - dev["u"] - dev["v"], dev["u"], dev["v"]]
@@ -163,21 +164,31 @@ def _blocked(rays, camera_other, moved, inside):
 
 
 def body_correspondence(rays, hits: Hits, camera):
-    """body_vertex (H, W) uint32 (nearest corner's SMPL-X index + 1, 0 elsewhere) and body_uv
-    (H, W, 2) on the model's UV layout (NaN off the body, or without a layout)."""
+    """body_vertex (H, W) uint32 (nearest corner's SMPL-X index + 1, 0 elsewhere), body_person
+    (H, W) uint32 (the instance id of the person that vertex is of, 0 elsewhere) and body_uv
+    (H, W, 2) on that person's model UV layout (NaN off the bodies, on characters, or without
+    a layout)."""
     h, w = camera.height, camera.width
     vertex = np.zeros(h * w, np.uint32)
+    person_id = np.zeros(h * w, np.uint32)
     uv = np.full((h * w, 2), np.nan, np.float32)
-    model, surface = rays.assembler.body_model, rays.assembler.human_surface
-    if model is not None and hits.body_corner is not None:
-        if not surface.is_body:  # a character: the SMPL-X vertex under its nearest corner
-            vertex[hits.on_body] = surface.smplx_vertex[hits.body_corner] + 1
-        else:
-            vertex[hits.on_body] = hits.body_corner + 1
-        if model.texcoords is not None and surface.is_body:
-            corners = model.texcoords[model.texcoord_faces[hits.prim[hits.on_body]]]
-            uv[hits.on_body] = np.einsum("nk,nkc->nc", hits.body_weights, corners)
-    return vertex.reshape(h, w), uv.reshape(h, w, 2)
+    people, crowd = rays.assembler.people, rays.assembler.human_surface
+    if people and hits.body_corner is not None:
+        on = np.flatnonzero(hits.on_body)
+        which = crowd.vertex_person[hits.body_corner]
+        for k, person in enumerate(people):
+            mine = which == k
+            if not mine.any():
+                continue
+            pixels, corner = on[mine], hits.body_corner[mine] - crowd.person_vertices[k].start
+            surface, model = person.surface_model, person.body_model
+            vertex[pixels] = (corner if surface.is_body else surface.smplx_vertex[corner]) + 1
+            person_id[pixels] = person.id
+            if model.texcoords is not None and surface.is_body:
+                faces = hits.prim[pixels] - crowd.person_faces[k].start
+                corners = model.texcoords[model.texcoord_faces[faces]]
+                uv[pixels] = np.einsum("nk,nkc->nc", hits.body_weights[mine], corners)
+    return vertex.reshape(h, w), person_id.reshape(h, w), uv.reshape(h, w, 2)
 
 
 def amodal_masks(rays, camera, static_requests=None, part_leaves=None):

@@ -36,6 +36,7 @@ class GroundTruth:
     flow_bw_valid: np.ndarray | None = None
     scene_flow: np.ndarray | None = None    # (H, W, 3) metres, camera frame of t
     body_vertex: np.ndarray | None = None   # (H, W) uint32, SMPL-X vertex index + 1
+    body_person: np.ndarray | None = None   # (H, W) uint32, the instance id of that vertex's person (0 none)
     body_uv: np.ndarray | None = None       # (H, W, 2)
     hits: object = None                     # truth.motion.Hits: what the motion passes start from
     amodal: dict | None = None              # {instance id: (H, W) bool}
@@ -59,7 +60,7 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
         offset = np.zeros(h * w)
         for _ in range(MAX_ALPHA_LAYERS):
             leaf, prim, bary = cast[5], cast[6], cast[7]
-            on_body = np.flatnonzero(leaf == scenes.body_leaf)
+            on_body = np.flatnonzero(scenes.on_body(leaf))
             holes = on_body[surface.holes(prim[on_body], bary[on_body])]
             if not len(holes):
                 break
@@ -70,7 +71,7 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
     part = np.zeros(h * w, np.uint32)
     contact = np.zeros(h * w, np.uint32)
     surface = scenes.assembler.human_surface  # the human as rendered: the body or its character
-    on_body = hit & (leaf == scenes.body_leaf)
+    on_body = hit & scenes.on_body(leaf)
     weights = corner = None
     if on_body.any() and surface is not None:
         faces = surface.faces[prim[on_body]]

@@ -18,8 +18,8 @@ Motion ground truth needs the scene at t-1 and t+1 as well as at t: `keep_frames
 that many dynamic scenes, each at its own frame, so rendering in order updates one of them per
 frame (the next frame's), not three.
 
-Leaf: what a hit reports, one per part (static parts first, then moving parts, then the body),
-with its instance and class id.
+Leaf: what a hit reports, one per part (static parts first, then moving parts, then one per
+person), with its instance and class id.
 """
 import numpy as np
 
@@ -68,13 +68,16 @@ class RayScenes:
                     leaf_class.append(inst.class_id)
                 v, f, _ = concatenate_meshes([(inst.parts[p].vertices, inst.parts[p].faces) for p in members])
                 dynamic_parts.append((v, f))
-        self.has_body = assembler.sequence.human is not None  # "body": the human as rendered (human_surface)
-        self.body_leaf = -1
+        people = assembler.people
+        self.has_body = bool(people)  # "body": the people as rendered (one crowd surface, human_surface)
+        self.body_leaf = -1  # the first person's leaf; person k's is body_leaf + k (the last leaves)
         if self.has_body:
             self.body_leaf = len(leaf_instance)
-            leaf_instance.append(assembler.sequence.human.id)
-            leaf_class.append(class_id("human"))
-            leaf_part.append(0)
+            for person in people:
+                leaf_instance.append(person.id)
+                leaf_class.append(class_id("human"))
+                leaf_part.append(0)
+        self.people_count = len(people)
         self.leaf_instance = np.array(leaf_instance or [0], np.uint32)
         self.leaf_class = np.array(leaf_class or [0], np.uint32)
         self.leaf_part = np.array(leaf_part or [0], np.int32)  # part index within its instance
@@ -113,6 +116,14 @@ class RayScenes:
     @property
     def body_faces_device(self):
         return self._body_faces
+
+    def on_body(self, leaf):
+        """Whether hits (leaves, numpy or Dr.Jit) are on a person: the people's leaves are the last."""
+        return (leaf >= self.body_leaf) if self.has_body else (leaf != leaf)
+
+    def person_of_leaf(self, leaf):
+        """Person index (numpy) of body-hit leaves."""
+        return np.asarray(leaf) - self.body_leaf
 
     def keep_frames(self, count):
         """Hold up to `count` dynamic scenes, each at its own frame (motion passes: t-1, t, t+1)."""
@@ -201,6 +212,8 @@ class RayScenes:
         self._body_faces = mi.UInt32(np.ascontiguousarray(self.assembler.human_surface.faces, np.uint32).ravel()) \
             if self.has_body else mi.UInt32(0)
         self._registry_group = mi.Int32([-2])
+        self._body_face_person = mi.Int32(np.asarray(self.assembler.human_surface.face_person, np.int32)) \
+            if self.has_body and self.people_count > 1 else mi.Int32(0)
 
     def ids(self, leaf):
         """(instance, class) ids of hits (Dr.Jit UInt32; 0 on misses) from their leaves."""
@@ -258,7 +271,11 @@ class RayScenes:
             g = mi.UInt32(dr.maximum(group, 0))
             face = dr.gather(mi.UInt32, self._dyn_face_offset, g, on_part) + pi_d.prim_index
             leaf = dr.select(on_part, dr.gather(mi.Int32, self._dyn_face_leaf, face, on_part), leaf)
-            leaf = dr.select(on_body, self.body_leaf, leaf)
+            if self.people_count > 1:  # which person: a table lookup by the hit's triangle
+                person = dr.gather(mi.Int32, self._body_face_person, pi_d.prim_index, on_body)
+                leaf = dr.select(on_body, self.body_leaf + person, leaf)
+            else:
+                leaf = dr.select(on_body, self.body_leaf, leaf)
             prim = dr.select(hit_d, pi_d.prim_index, prim)
             u, v = dr.select(hit_d, pi_d.prim_uv.x, u), dr.select(hit_d, pi_d.prim_uv.y, v)
             if self._groups:

@@ -90,6 +90,9 @@ class Human:
     model_to_world: np.ndarray     # (4, 4)
     appearance: dict = field(default_factory=dict)  # texture / normal_map / roughness_map / uv: resolved paths
     character: dict | None = None  # {file (resolved), skin, bones, fit}: scenes/character/, or None
+    gender: str = "neutral"        # the model the labels were made with (smplx_*.npz, exports)
+    field: str = "human"           # where the manifest gives this person (human, humans[i]): for messages
+    motion_path: Path | None = None
 
 
 @dataclass
@@ -97,7 +100,7 @@ class Sequence:
     path: Path
     manifest: SequenceManifest
     instances: list[Instance]
-    human: Human | None
+    humans: list[Human]           # the people, in the manifest's order (each an instance of class human)
     action_names: list[str] = field(default_factory=list)
     action_labels: np.ndarray | None = None   # (T, A) bool
     variation_drawn: dict | None = None       # scenes/sequence/variation.py: what was drawn and applied
@@ -117,8 +120,8 @@ class Sequence:
     def labels(self) -> dict:
         """labels.json content: instance ids, names and classes, and the class table."""
         instances = {str(i.id): {"name": i.name, "class": i.class_name} for i in self.instances}
-        if self.human is not None:
-            instances[str(self.human.id)] = {"name": self.human.name, "class": "human"}
+        for human in self.humans:
+            instances[str(human.id)] = {"name": human.name, "class": "human"}
         return {"instances": instances, "classes": classes_json()}
 
 
@@ -257,36 +260,9 @@ def load_sequence(path) -> Sequence:
                                   model.part_transforms(joint_values, frames)))
         next_id += 1
 
-    human = None
-    if manifest.human is not None:
-        spec = manifest.human
-        model_path = root / spec.model
-        if not model_path.is_file():
-            raise InputError("SMPL-X model file not found", file=model_path, field="human.model")
-        params = load_motion(root / spec.motion, spec.motion_format, spec.frame_start, frames,
-                             fps=manifest.fps, resample_fps=spec.resample, use_pca=spec.use_pca,
-                             betas_given=spec.betas is not None, manifest=path)
-        if spec.betas is not None:
-            params["betas"] = check_finite(np.asarray(spec.betas, np.float64), file=path, field="human.betas")
-        to_world = np.eye(4) if spec.model_to_world is None else _matrix(spec.model_to_world, path,
-                                                                         "human.model_to_world")
-        appearance = {}
-        for key in ("texture", "normal_map", "roughness_map", "uv"):
-            value = getattr(spec, key)
-            if value is not None:
-                if not (root / value).is_file():
-                    raise InputError("file not found", file=root / value, field=f"human.{key}")
-                appearance[key] = root / value
-        if appearance and "texture" not in appearance:
-            raise InputError("normal_map, roughness_map and uv describe a texture: give human.texture too",
-                             file=path, field="human.texture")
-        character = None
-        if spec.character is not None:
-            if not (root / spec.character.file).is_file():
-                raise InputError("character file not found", file=root / spec.character.file, field="human.character")
-            character = {**spec.character.model_dump(), "file": root / spec.character.file}
-        human = Human(next_id, spec.name, model_path, params, spec.use_pca, spec.flat_hand_mean, to_world, appearance,
-                      character)
+    humans = []
+    for where, spec in people_fields(manifest):
+        humans.append(_load_human(spec, where, next_id, manifest, path))
         next_id += 1
 
     for i, light in enumerate(manifest.lights):
@@ -309,8 +285,56 @@ def load_sequence(path) -> Sequence:
         check_shape(labels, (frames, len(manifest.actions.names)), file=lpath, field="actions.labels")
         labels = labels.astype(bool)
         names = list(manifest.actions.names)
-    _check_unique_names(instances, human, path)
-    return Sequence(path, manifest, instances, human, names, labels)
+    _check_unique_names(instances, humans, path)
+    _check_follow(manifest, humans, path)
+    return Sequence(path, manifest, instances, humans, names, labels)
+
+
+def people_fields(manifest):
+    """[(field, HumanSpec)] of the manifest's people: `human`, or `humans[i]`."""
+    if manifest.humans:
+        return [(f"humans[{i}]", spec) for i, spec in enumerate(manifest.humans)]
+    return [("human", manifest.human)] if manifest.human is not None else []
+
+
+def _load_human(spec, where, human_id, manifest, path):
+    """One person of the manifest (its `human:` or a `humans:` entry) -> Human."""
+    root = path.parent
+    model_path = root / spec.model
+    if not model_path.is_file():
+        raise InputError("SMPL-X model file not found", file=model_path, field=f"{where}.model")
+    params = load_motion(root / spec.motion, spec.motion_format, spec.frame_start, manifest.frames,
+                         fps=manifest.fps, resample_fps=spec.resample, use_pca=spec.use_pca,
+                         betas_given=spec.betas is not None, manifest=path)
+    if spec.betas is not None:
+        params["betas"] = check_finite(np.asarray(spec.betas, np.float64), file=path, field=f"{where}.betas")
+    to_world = np.eye(4) if spec.model_to_world is None else _matrix(spec.model_to_world, path,
+                                                                     f"{where}.model_to_world")
+    appearance = {}
+    for key in ("texture", "normal_map", "roughness_map", "uv"):
+        value = getattr(spec, key)
+        if value is not None:
+            if not (root / value).is_file():
+                raise InputError("file not found", file=root / value, field=f"{where}.{key}")
+            appearance[key] = root / value
+    if appearance and "texture" not in appearance:
+        raise InputError("normal_map, roughness_map and uv describe a texture: give a texture too",
+                         file=path, field=f"{where}.texture")
+    character = None
+    if spec.character is not None:
+        if not (root / spec.character.file).is_file():
+            raise InputError("character file not found", file=root / spec.character.file, field=f"{where}.character")
+        character = {**spec.character.model_dump(), "file": root / spec.character.file}
+    return Human(human_id, spec.name, model_path, params, spec.use_pca, spec.flat_hand_mean, to_world, appearance,
+                 character, gender=spec.gender, field=where, motion_path=root / spec.motion)
+
+
+def _check_follow(manifest, humans, path):
+    follow = manifest.camera.follow if manifest.camera is not None else None
+    if follow is not None and follow not in [h.name for h in humans]:
+        known = ", ".join(h.name for h in humans) or "nobody: the sequence has no human"
+        raise InputError(f"follows '{follow}', who is not in the sequence (people: {known})", file=path,
+                         field="camera.follow")
 
 
 def _joint_values(jpath):
@@ -395,11 +419,11 @@ def _check_lights(manifest, path):
                 raise InputError("environment map not found", file=env, field=f"{where}.filename")
 
 
-def _check_unique_names(instances, human, path):
+def _check_unique_names(instances, humans, path):
     seen = set()
-    for name in [i.name for i in instances] + ([human.name] if human else []):
+    for name, where in [(i.name, "name") for i in instances] + [(h.name, f"{h.field}.name") for h in humans]:
         if name in seen:
-            raise InputError(f"instance name '{name}' is used twice", file=path, field="name")
+            raise InputError(f"instance name '{name}' is used twice", file=path, field=where)
         seen.add(name)
 
 
@@ -417,8 +441,13 @@ def absolute_paths(manifest, root):
                 fix(entry, key)
             if isinstance(entry.get("material"), dict):
                 fix(entry["material"], "texture")
-    for key in ("model", "motion", "texture", "normal_map", "roughness_map", "uv"):
-        fix(manifest["human"], key)
+    for person in ([manifest["human"]] if manifest.get("human") else []) + list(manifest.get("humans") or []):
+        for key in ("model", "motion", "texture", "normal_map", "roughness_map", "uv"):
+            fix(person, key)
+        if isinstance(person.get("character"), dict):
+            fix(person["character"], "file")
+        elif isinstance(person.get("character"), str):
+            person["character"] = str((root / person["character"]).resolve())
     if manifest.get("actions"):
         fix(manifest["actions"], "labels")
     for light in manifest.get("lights", []):

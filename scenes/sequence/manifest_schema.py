@@ -102,6 +102,13 @@ class HumanSpec(_Named):
         return {"file": value} if isinstance(value, str) else value  # `character: FILE.glb` for short
 
 
+class CameraSpec(_Strict):
+    """Which person B.7's planner follows (`follow: NAME`); the others are scene content for
+    its visibility. Default: the person whose hand comes nearest a dynamic object, else the
+    first listed (scenes/people.py)."""
+    follow: str | None = None
+
+
 class ActionsSpec(_Strict):
     names: list[str]
     labels: str                          # npy (T, A) multi-hot
@@ -165,6 +172,33 @@ class CharacterVariation(_Ranges):
     hue_deg: Range = (0.0, 0.0)
     chroma_scale: Range = (1.0, 1.0)
     lightness_scale: Range = (1.0, 1.0)
+
+
+class PeopleVariation(_Ranges):
+    """Extra people drawn per sequence (BEDLAM-style): `count` of them, each with a motion
+    drawn from `motions` (files or folders of motion files), a character from `characters`
+    (none: the SMPL-X body) and a model from `models` (none: the first person's), placed at a
+    floor position and heading where, on every frame, its lowest point is within
+    `feet_tolerance_m` of the floor and no vertex is deeper than `max_penetration_m` inside
+    the scene or another person; `tries` placements per person before one warning
+    (scenes/sequence/placement.py)."""
+    count: tuple[int, int] = (1, 1)
+    motions: str | list[str]
+    motion_format: Literal["auto", "amass", "smplx", "trumans"] = "auto"
+    characters: list[str] = []
+    models: list[str] = []
+    feet_tolerance_m: float = Field(0.05, ge=0)
+    max_penetration_m: float = Field(0.02, ge=0)
+    tries: int = Field(200, ge=1, le=100000)
+    floor: list[str] = ["floor", "*floor*"]  # classes or instance names (fnmatch, any case) the feet stand on
+    up: Literal["auto", "z", "y"] = "auto"   # the motions' up axis (auto: TRUMANS .pkl y-up, else z-up)
+
+    @field_validator("count")
+    @classmethod
+    def _count(cls, value):
+        if not 0 <= value[0] <= value[1] <= 64:
+            raise ValueError(f"count must be 0 <= low <= high <= 64, got {list(value)}")
+        return value
 
 
 class CameraVariation(_Ranges):
@@ -312,6 +346,7 @@ class VariationSpec(_Strict):
     camera: CameraVariation | None = None
     camera_effects: EffectsVariation | None = None
     characters: CharacterVariation | None = None
+    people: PeopleVariation | None = None
 
 
 class ViewSpec(_Strict):
@@ -340,12 +375,25 @@ class SequenceManifest(_Strict):
     static: list[StaticSpec] = []
     rigid: list[RigidSpec] = []
     articulated: list[ArticulatedSpec] = []
-    human: HumanSpec | None = None
+    human: HumanSpec | None = None        # the one-person form of `humans`
+    humans: list[HumanSpec] = []          # several people, each its own instance (class human)
+    camera: CameraSpec | None = None
     actions: ActionsSpec | None = None
     lights: list[LightSpec] = []
     variation: VariationSpec | None = None
     views: list[ViewSpec] = []
     camera_effects: CameraEffectsSpec | None = None
+
+    @model_validator(mode="after")
+    def _one_form_of_people(self):
+        if self.human is not None and self.humans:
+            raise ValueError("give `human` (one person) or `humans` (a list), not both")
+        return self
+
+    @property
+    def people(self) -> list:
+        """The people's specs, in order: `humans`, or `human` as a list of one."""
+        return list(self.humans) if self.humans else ([self.human] if self.human is not None else [])
 
     @field_validator("name")
     @classmethod

@@ -18,6 +18,7 @@ from scenes.default_materials import effective_material
 from scenes.errors import InputError
 from scenes.sequence.manifest import read_spec_file
 from scenes.sequence.manifest_schema import LightSpec, VariationSpec
+from scenes.sequence.placement import draw_people, drawn_human
 
 HDR_SUFFIXES = (".exr", ".hdr")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -95,11 +96,14 @@ def draw(spec, sequence, seed, root):
                                    if bounds is not None}
     if spec.characters is not None:  # after every other draw: adding it leaves theirs as they were
         drawn["character"] = _draw_character(spec.characters, sequence, rng, root)
+    if spec.people is not None:  # last of all, for the same reason
+        drawn["people"] = draw_people(spec.people, sequence, rng, root)
     return drawn
 
 
 def _draw_character(c, sequence, rng, root):
-    if sequence.human is None:
+    """The first person's character (extra people draw theirs from variation.people.characters)."""
+    if not sequence.humans:
         raise InputError("variation.characters needs a human in the sequence", field="variation.characters")
     files = [root / f for f in c.files]
     for i, path in enumerate(files):
@@ -198,12 +202,15 @@ def apply(sequence, drawn):
     instances = [_varied_instance(inst, drawn.get("materials", {}).get(inst.name), gains.get(inst.name))
                  for inst in sequence.instances]
     manifest = sequence.manifest.model_copy(update={"lights": _varied_lights(sequence, drawn, gains)})
-    human = sequence.human
+    humans = list(sequence.humans)
     if "character" in drawn:  # the drawn character replaces the manifest's (its bones map was the other rig's)
         c = drawn["character"]
-        human = dataclasses.replace(human, character={"file": Path(c["file"]), "skin": None, "bones": None,
-                                                      "fit": c["fit"], "tint": c["tint"]})
-    return dataclasses.replace(sequence, instances=instances, manifest=manifest, human=human, variation_drawn=drawn)
+        humans[0] = dataclasses.replace(humans[0], character={"file": Path(c["file"]), "skin": None, "bones": None,
+                                                              "fit": c["fit"], "tint": c["tint"]})
+    next_id = max([i.id for i in instances] + [h.id for h in humans], default=0) + 1
+    for k, entry in enumerate(drawn.get("people", [])):
+        humans.append(drawn_human(entry, sequence, next_id + k))
+    return dataclasses.replace(sequence, instances=instances, manifest=manifest, humans=humans, variation_drawn=drawn)
 
 
 def _varied_instance(inst, entry, gain):

@@ -1,0 +1,281 @@
+"""Extra people placed in a scene (`variation.people`, BEDLAM-style): each draws a motion (and a
+model, and a character), then a floor position and heading where, on every frame of the
+sequence, its lowest vertex is within the stated tolerance of the floor under it and no vertex
+lies deeper than the stated depth inside the scene's objects or another person.
+
+Inside and depth come from the project's own signed-distance queries
+(scenes/engines/geometry_queries.MeshQuery: generalised winding numbers, exact closest points).
+A placement is tried on a stride of frames first (most bad places fail there) and accepted only
+after every frame passes. Everything is drawn from the variation's generator, in a fixed order,
+so a seed gives the same placement bit for bit.
+"""
+import fnmatch
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from scenes import exact_math
+from scenes.conventions import Y_UP_TO_Z_UP, transform_points
+from scenes.engines.geometry_queries import MeshQuery
+from scenes.errors import InputError
+from scenes.sequence.motion import load_motion
+
+log = logging.getLogger(__name__)
+
+MOTION_SUFFIXES = (".npz", ".pkl")
+FIELD = "variation.people"
+COARSE_STRIDE = 8  # frames checked first, before every frame
+
+
+@dataclass
+class _Obstacle:
+    instance: object
+    part: int
+    query: MeshQuery
+
+
+def draw_people(spec, sequence, rng, root):
+    """-> [{name, motion, motion_format, model, character, model_to_world, tries, ...}] of the
+    people placed (a draw that finds no place in `spec.tries` is left out with one warning)."""
+    from scenes.body.body_model import BodyModel
+
+    models_loaded = {}
+
+    def make_person(entry, human=None):
+        from scenes.people import Person
+
+        human = human or drawn_human(entry, sequence, 0, np.asarray(entry["base"]))
+        return Person(human, sequence.frames, lambda path: models_loaded.setdefault(str(path), BodyModel.load(path)))
+
+    motions = _motion_files(spec.motions, root)
+    models = [_existing(root, m, f"{FIELD}.models[{i}]") for i, m in enumerate(spec.models)] or \
+        [h.model_path for h in sequence.humans[:1]]
+    if not models:
+        raise InputError("the sequence has no human to take a body model from: give variation.people.models",
+                         field=f"{FIELD}.models")
+    characters = [_existing(root, c, f"{FIELD}.characters[{i}]") for i, c in enumerate(spec.characters)]
+    world = _PlacementWorld(sequence, spec)
+    others = []  # (T, V, 3) vertices and faces of everyone placed so far
+    for human in sequence.humans:
+        person = make_person(None, human=human)
+        others.append((world.track(person), person.body_model.faces))
+    count = int(rng.integers(spec.count[0], spec.count[1] + 1))
+    taken = {i.name for i in sequence.instances} | {h.name for h in sequence.humans}
+    placed = []
+    for k in range(count):
+        motion = motions[int(rng.integers(len(motions)))]
+        model = models[int(rng.integers(len(models)))]
+        character = characters[int(rng.integers(len(characters)))] if characters else None
+        name = _free_name(taken, k)
+        base = Y_UP_TO_Z_UP if _motion_is_y_up(motion, spec) else np.eye(4)
+        entry = {"name": name, "motion": str(motion), "motion_format": spec.motion_format, "model": str(model),
+                 "character": None if character is None else str(character), "base": base.tolist()}
+        person = make_person(entry)
+        vertices = world.track(person)  # (T, V, 3) in the motion's own world (z-up)
+        found = None
+        for attempt in range(spec.tries):
+            x, y = (float(rng.uniform(lo, hi)) for lo, hi in zip(*world.floor_xy))
+            heading = float(rng.uniform(0.0, 2 * np.pi))
+            move = world.placement(vertices, x, y, heading)
+            if move is not None and world.fits(transform_points(move, vertices), person.body_model.faces, others):
+                found = (move, attempt + 1)
+                break
+        if found is None:
+            log.warning("variation.people: no place found for %s in %d tries (feet within %g m of the floor, "
+                        "penetration under %g m): left out", motion.name, spec.tries, spec.feet_tolerance_m,
+                        spec.max_penetration_m)
+            continue
+        move, tries = found
+        taken.add(name)
+        others.append((transform_points(move, vertices), person.body_model.faces))
+        entry.pop("base")
+        placed.append({**entry, "model_to_world": exact_math.matmul(move, base).tolist(), "tries": tries,
+                       "position_m": [x, y], "heading_deg": float(np.degrees(heading))})
+    return placed
+
+
+def _motion_files(entries, root):
+    entries = [entries] if isinstance(entries, str) else list(entries)
+    found = []
+    for i, entry in enumerate(entries):
+        path = Path(entry) if Path(entry).is_absolute() else root / entry
+        if path.is_dir():
+            found += sorted(p for p in path.iterdir() if p.suffix.lower() in MOTION_SUFFIXES and p.is_file())
+        elif path.is_file():
+            found.append(path)
+        else:
+            raise InputError("motion file or folder not found", file=path, field=f"{FIELD}.motions")
+    if not found:
+        where = entries[0] if len(entries) == 1 else ", ".join(entries)
+        raise InputError(f"no motion file ({'/'.join(MOTION_SUFFIXES)}) found in {where}", field=f"{FIELD}.motions")
+    return found
+
+
+def _existing(root, entry, field):
+    path = Path(entry) if Path(entry).is_absolute() else root / entry
+    if not path.is_file():
+        raise InputError("file not found", file=path, field=field)
+    return path
+
+
+def _free_name(taken, k):
+    n = k + 1
+    while f"person_{n}" in taken:
+        n += 1
+    return f"person_{n}"
+
+
+def _motion_is_y_up(path, spec):
+    """TRUMANS segments (.pkl) are y-up; AMASS and hsi-render motions z-up (`up` overrides)."""
+    if spec.up != "auto":
+        return spec.up == "y"
+    return path.suffix == ".pkl"
+
+
+def drawn_human(entry, sequence, human_id, model_to_world=None):
+    """A drawn person (a draw_people entry) as a manifest Human of this sequence."""
+    from scenes.sequence.manifest import Human
+
+    motion = Path(entry["motion"])
+    params = load_motion(motion, entry["motion_format"], 0, sequence.frames, fps=sequence.fps, manifest=sequence.path)
+    character = None if entry["character"] is None else {"file": Path(entry["character"]), "skin": None,
+                                                         "bones": None, "fit": "skeleton"}
+    to_world = np.asarray(entry["model_to_world"] if model_to_world is None else model_to_world, np.float64)
+    return Human(human_id, entry["name"], Path(entry["model"]), params, False, True, to_world, {}, character,
+                 field=f"{FIELD} ({entry['name']})", motion_path=motion)
+
+
+class _PlacementWorld:
+    """The scene as placement sees it: the floor (its meshes, for the height under a point),
+    and every other object as obstacles with their signed-distance queries."""
+
+    def __init__(self, sequence, spec):
+        self.spec = spec
+        self.frames = sequence.frames
+        floors, self.obstacles = [], []
+        for inst in sequence.instances:
+            if inst.class_name == "light":
+                continue
+            is_floor = any(fnmatch.fnmatch(inst.class_name.lower(), p.lower()) or
+                           fnmatch.fnmatch(inst.name.lower(), p.lower()) for p in spec.floor)
+            for p, part in enumerate(inst.parts):
+                if is_floor:
+                    floors.append(transform_points(inst.part_transforms(0)[p], part.vertices)[part.faces])
+                elif len(part.faces):
+                    self.obstacles.append(_Obstacle(inst, p, MeshQuery(part.vertices, part.faces)))
+        if floors:
+            self.floor_triangles = np.concatenate(floors)
+            corners = self.floor_triangles.reshape(-1, 3)
+            self.floor_xy = (corners[:, :2].min(0), corners[:, :2].max(0))
+        else:  # no floor instance: the plane z = 0 under the scene's extent
+            self.floor_triangles = None
+            pts = [transform_points(i.part_transforms(0)[p], part.vertices)
+                   for i in sequence.instances for p, part in enumerate(i.parts)]
+            pts = np.vstack(pts) if pts else np.zeros((1, 3))
+            self.floor_xy = (pts[:, :2].min(0), pts[:, :2].max(0))
+
+    def track(self, person):
+        """(T, V, 3) float64 world vertices of a person over the whole sequence."""
+        return np.stack([b.vertices for b in person.bodies(range(self.frames))]).astype(np.float64)
+
+    def floor_height(self, xy):
+        """(N,) floor height under each (x, y), NaN where there is no floor."""
+        if self.floor_triangles is None:
+            return np.zeros(len(xy))
+        tri = self.floor_triangles
+        a, b, c = tri[:, 0, :2], tri[:, 1, :2], tri[:, 2, :2]
+        out = np.full(len(xy), np.nan)
+        for i, p in enumerate(np.asarray(xy, np.float64)):
+            v0, v1, v2 = b - a, c - a, p - a
+            d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+            d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
+            den = d00 * d11 - d01 * d01
+            with np.errstate(divide="ignore", invalid="ignore"):
+                v = (d11 * d20 - d01 * d21) / den
+                w = (d00 * d21 - d01 * d20) / den
+            inside = (den != 0) & (v >= 0) & (w >= 0) & (v + w <= 1)
+            if inside.any():
+                z = tri[inside, 0, 2] * (1 - v[inside] - w[inside]) + tri[inside, 1, 2] * v[inside] + \
+                    tri[inside, 2, 2] * w[inside]
+                out[i] = z.max()  # the top surface
+        return out
+
+    def placement(self, vertices, x, y, heading):
+        """The rigid move (rotation about z, then translation) putting the motion's first
+        pelvis-floor point at (x, y) with its lowest point on the floor, or None when the
+        floor is missing under it or the feet leave the floor on some frame."""
+        start = vertices[0].mean(0)
+        c, s = np.cos(heading), np.sin(heading)
+        rot = np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+        to_origin, to_place = np.eye(4), np.eye(4)
+        to_origin[:2, 3] = -start[:2]
+        to_place[:2, 3] = (x, y)
+        move = exact_math.matmul(to_place, exact_math.matmul(rot, to_origin))
+        centres = transform_points(move, vertices.mean(1))                     # (T, 3): where each frame stands
+        lowest = vertices[:, :, 2].min(1)                                      # (T,) heights are unchanged
+        floor = self.floor_height(centres[:, :2])
+        if np.isnan(floor).any():
+            return None
+        lift = float(np.median(floor - lowest))
+        if np.abs(lowest + lift - floor).max() > self.spec.feet_tolerance_m:
+            return None
+        move[2, 3] = lift
+        return move
+
+    def fits(self, placed, faces, others):
+        """No vertex of `placed` (T, V, 3; its faces) deeper than the limit inside an obstacle or
+        another person (others: [(T, V, 3), faces]), nor theirs inside it, on any frame (a
+        stride of frames first)."""
+        order = list(range(0, self.frames, COARSE_STRIDE)) + \
+            [t for t in range(self.frames) if t % COARSE_STRIDE]
+        for t in order:
+            if self.scene_depth(placed[t], t) > self.spec.max_penetration_m:
+                return False
+            for other, other_faces in others:
+                if person_depth((placed[t], faces), (other[t], other_faces)) > self.spec.max_penetration_m:
+                    return False
+        return True
+
+    def scene_depth(self, vertices, t):
+        """The deepest any vertex lies inside an obstacle at frame t (0 when none is inside)."""
+        deepest = 0.0
+        lo_body, hi_body = vertices.min(0), vertices.max(0)
+        for ob in self.obstacles:
+            world = ob.instance.part_transforms(t)[ob.part]
+            lo, hi = ob.query.bounds
+            corners = transform_points(world, np.array([[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1])
+                                                        for c in (lo[2], hi[2])]))
+            w_lo, w_hi = corners.min(0), corners.max(0)
+            if np.any(w_lo > hi_body) or np.any(w_hi < lo_body):
+                continue
+            idx = np.flatnonzero(np.all((vertices >= w_lo) & (vertices <= w_hi), axis=1))
+            if not len(idx):
+                continue
+            local = transform_points(exact_math.inverse_affine(world), vertices[idx])
+            scale = np.cbrt(abs(exact_math.determinant_3x3(world[:3, :3])))
+            _, dist, sign, face = ob.query.query(local, float(np.linalg.norm(hi - lo)) + 1e-6)
+            inside = (face >= 0) & (sign < 0)
+            if inside.any():
+                deepest = max(deepest, float(dist[inside].max() * scale))
+        return deepest
+
+
+def person_depth(a, b):
+    """The deepest a vertex of body `a` (vertices, faces) lies inside body `b`, or of `b` inside
+    `a` (0: none)."""
+    lo, hi = np.maximum(a[0].min(0), b[0].min(0)), np.minimum(a[0].max(0), b[0].max(0))
+    if np.any(lo > hi):
+        return 0.0
+    deepest = 0.0
+    for (inner, _), (outer, faces) in ((a, b), (b, a)):
+        idx = np.flatnonzero(np.all((inner >= lo) & (inner <= hi), axis=1))
+        if not len(idx):
+            continue
+        query = MeshQuery(outer, faces)
+        _, dist, sign, face = query.query(inner[idx], float(np.linalg.norm(outer.max(0) - outer.min(0))) + 1e-6)
+        inside = (face >= 0) & (sign < 0)
+        if inside.any():
+            deepest = max(deepest, float(dist[inside].max()))
+    return deepest
