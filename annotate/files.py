@@ -4,16 +4,14 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.output_names import ANNOTATION_FILES, ANNOTATIONS_DIR, person_parts
-
-PERSON_KEYS = ("contact", "keypoints", "smplx_world", "smplx_camera")  # a file per person
+from scenes.output_names import ANNOTATION_FILES, ANNOTATIONS_DIR, PERSON_ANNOTATIONS, person_parts
 
 
 def annotation_path(out_dir, key, person=0, name=None):
     """out_dir/annotations/<the file of `key`> (scenes/output_names.py's table); a per-person
     key of person `person` (index, named `name`) in that person's folder (person_parts)."""
     folder = Path(out_dir) / ANNOTATIONS_DIR
-    if key in PERSON_KEYS:
+    if key in PERSON_ANNOTATIONS:
         folder = folder.joinpath(*person_parts(person, name))
     return folder / ANNOTATION_FILES[key]
 

@@ -68,6 +68,7 @@ class SceneAssembler:
         return [Person(human, self.frames, self._load_model) for human in self.sequence.humans]
 
     def person(self, name_or_id) -> Person:
+        """The person of this name or instance id (KeyError when there is none)."""
         for person in self.people:
             if person.name == name_or_id or person.id == name_or_id:
                 return person
@@ -80,12 +81,42 @@ class SceneAssembler:
         return followed_person(self.people, camera.follow if camera is not None else None, self.instances,
                                lambda inst, t: inst.part_transforms(t), self.frames)
 
-    @property
-    def body_model(self) -> BodyModel | None:
-        """The one person's body model (None without people); several people: each Person's."""
+    # -- one-person conveniences: the only person's (several people: ask each Person) --------
+    def _only_person(self):
         if len(self.people) > 1:
             raise ValueError("this sequence holds several people: use SceneAssembler.people")
-        return self.people[0].body_model if self.people else None
+        return self.people[0] if self.people else None
+
+    @property
+    def body_model(self) -> BodyModel | None:
+        person = self._only_person()
+        return None if person is None else person.body_model
+
+    @property
+    def character(self):
+        person = self._only_person()
+        return None if person is None else person.character
+
+    def body(self, t):
+        """The only person's posed SMPL-X body at frame t (None without people)."""
+        person = self._only_person()
+        return None if person is None else person.body(t)
+
+    def bodies(self, frames):
+        """The only person's bodies at these frames (Person.bodies)."""
+        return self._only_person().bodies(frames)
+
+    def body_joints(self, frames=None):
+        """The only person's (T, 55, 3) world joints (Person.body_joints)."""
+        return self._only_person().body_joints(frames)
+
+    def posed_character(self, frames):
+        """The only person's posed character (Person.posed_character)."""
+        return self._only_person().posed_character(frames)
+
+    def character_joints(self, frames):
+        """The only person's character joints (Person.character_joints)."""
+        return self._only_person().character_joints(frames)
 
     def forget_bodies(self):
         """Drop the cached body (and character) blocks; the next access evaluates them again."""

@@ -35,6 +35,7 @@ ANNOTATION_FILES = {  # readers ask for an annotation by its key (RenderedSequen
     "instances": "instances.npz",
 }
 PEOPLE_DIR = "people"                  # annotations/people/<name>/: each person after the first
+PERSON_ANNOTATIONS = ("contact", "keypoints", "smplx_world", "smplx_camera")  # a file per person
 
 
 def person_parts(index, name):

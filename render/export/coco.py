@@ -34,8 +34,9 @@ COCO_SKELETON = [[16, 14], [14, 12], [17, 15], [15, 13], [12, 13], [6, 12], [7, 
                  [8, 10], [9, 11], [2, 3], [1, 2], [1, 3], [2, 4], [3, 5], [4, 6], [5, 7]]
 
 
-def _keypoints(seq):
-    data = seq.annotation("keypoints")
+def _keypoints(seq, person=0):
+    """{frame: COCO-17 keypoint row} of one person (index into seq.people)."""
+    data = seq.annotation("keypoints", person)
     if data is None:
         return {}
     frames, uv, vis = data["frames"], data["joints_2d"], data["visibility"]
@@ -66,7 +67,7 @@ def export_coco(root, out_json):
     for seq in (RenderedSequence(p) for p in rendered_folders(root)):
         files = seq.files
         class_of = {int(k): v["class"] for k, v in seq.labels["instances"].items()}
-        keypoints = _keypoints(seq)
+        keypoints = {iid: _keypoints(seq, k) for k, (iid, _) in enumerate(seq.people)}  # per person's instance id
         for t in seq.frames:
             frame, exr = seq.frame(t), files.exr(t)
             ids = frame.channel("instance")
@@ -97,9 +98,9 @@ def export_coco(root, out_json):
                                                   "counts": amodal[iid]["counts"].decode("ascii")}
                     ann["amodal_area"] = float(mask_utils.area(amodal[iid]))
                     ann["amodal_bbox"] = [float(x) for x in mask_utils.toBbox(amodal[iid])]
-                if class_of[iid] == "human" and t in keypoints:
-                    ann["keypoints"] = keypoints[t]
-                    ann["num_keypoints"] = int(sum(1 for v in keypoints[t][2::3] if v > 0))
+                if t in keypoints.get(iid, {}):  # each person its own annotation and keypoints
+                    ann["keypoints"] = keypoints[iid][t]
+                    ann["num_keypoints"] = int(sum(1 for v in keypoints[iid][t][2::3] if v > 0))
                 annotations.append(ann)
     write_json(out_json, {"info": {"description": "hsi-render export-coco", "version": "1.0"},
                           "images": images, "annotations": annotations, "categories": categories})

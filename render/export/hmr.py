@@ -16,6 +16,8 @@ data_processing/df_full_body.py writes and train/dataset/dataset.py reads:
   gtkps (N, 55, 3)    the 55 SMPL-X joints projected, (x, y, 1) (BEDLAM's homogeneous form; its
                       trainer reads the first 24)
   gender (N,)         'm', 'f' or 'n'; sub (N,) the sequence; expression (N, E), frame (N,)
+  person (N,)         the person's name (labels.json): a frame with several people has a row
+                      for each that passes the rule, as BEDLAM's files hold several people per image
 
 A person is exported at a frame by BEDLAM's own label writer's rule: at least MIN_JOINTS_INSIDE
 (8) of its 22 body joints project inside the image [0, W] x [0, H] (pixelite1201/BEDLAM,
@@ -65,52 +67,79 @@ def full_pose(params, row, global_orient):
 
 
 def _sequence_labels(seq, root, stride, crop, out_dir, min_inside, min_visible):
-    """{key: list} of one sequence folder's exported frames (empty without a human)."""
-    cam, world, kp = (seq.annotation(n) for n in ("smplx_camera", "smplx_world", "keypoints"))
-    if cam is None or kp is None:
+    """{key: list} of one sequence folder's exported rows: one per person per frame where the
+    person passes the rule, frame by frame, people in the sequence's order (None without a
+    person's labels)."""
+    people = [_PersonLabels(seq, k) for k in range(len(seq.people))]
+    people = [p for p in people if p.cam is not None and p.kp is not None]
+    if not people:
         return None
     seq.refuse_distortion("BEDLAM's")
-    if not bool(cam.get("flat_hand_mean", True)) or bool(cam.get("use_pca", False)):
-        raise InputError("hand poses are not full axis-angle with flat_hand_mean (annotations from an older "
-                         "hsi-render): re-run `hsi-render annotate`", file=seq.files.annotation("smplx_camera"))
-    gender = GENDER_CODE.get(str(cam.get("gender", "neutral")), "n")
     width, height = int(seq.meta["resolution"][0]), int(seq.meta["resolution"][1])
-    frames = [t for t in seq.frames if seq.row_of("smplx_camera", t) is not None and seq.row_of("keypoints", t) is not None]
     labels = {k: [] for k in ("imgname", "center", "scale", "pose_cam", "pose_world", "shape", "trans_cam",
-                              "trans_world", "cam_int", "cam_ext", "gtkps", "gender", "sub", "expression", "frame")}
+                              "trans_world", "cam_int", "cam_ext", "gtkps", "gender", "sub", "expression", "frame",
+                              "person")}
     if crop:
         labels["crop_imgname"] = []
+    frames = [t for t in seq.frames if any(p.rows(t) is not None for p in people)]
     for t in frames[::stride]:
-        r_kp, r_cam, r_world = seq.row_of("keypoints", t), seq.row_of("smplx_camera", t), seq.row_of("smplx_world", t)
-        uv, vis = kp["joints_2d"][r_kp].astype(np.float64), kp["visibility"][r_kp]
-        center, scale, inside = person_box(uv[:BODY_JOINTS], width, height)
-        if inside < min_inside or int((vis[:BODY_JOINTS] == 2).sum()) < min_visible:
-            continue
-        w2c, K = cam["world_to_camera"][r_cam], cam["K"][r_cam]
-        image = seq.files.rgb(t)
-        labels["imgname"].append(str(image.relative_to(root)))
-        labels["center"].append(center)
-        labels["scale"].append(scale)
-        labels["pose_cam"].append(full_pose(cam, r_cam, cam["global_orient"][r_cam]))
-        labels["pose_world"].append(full_pose(world, r_world, world["global_orient"][r_world]) if world is not None
-                                    else np.full(165, np.nan))
-        labels["shape"].append(np.asarray(cam["betas"], np.float64))
-        labels["trans_cam"].append(cam["transl"][r_cam] - w2c[:3, 3])
-        labels["trans_world"].append(world["transl"][r_world] if world is not None else np.full(3, np.nan))
-        labels["cam_int"].append(K)
-        labels["cam_ext"].append(w2c)
-        labels["gtkps"].append(np.concatenate([uv, np.ones((len(uv), 1))], 1))
-        labels["gender"].append(gender)
-        labels["sub"].append(seq.name)
-        labels["expression"].append(cam["expression"][r_cam] if "expression" in cam else np.zeros(0))
-        labels["frame"].append(t)
-        if crop:
-            labels["crop_imgname"].append(_write_crop(seq.readable(image), (width, height), center, scale, crop,
-                                                      out_dir, seq.name, t))
+        for person in people:
+            rows = person.rows(t)
+            if rows is None:
+                continue
+            r_kp, r_cam, r_world = rows
+            cam, world = person.cam, person.world
+            uv, vis = person.kp["joints_2d"][r_kp].astype(np.float64), person.kp["visibility"][r_kp]
+            center, scale, inside = person_box(uv[:BODY_JOINTS], width, height)
+            if inside < min_inside or int((vis[:BODY_JOINTS] == 2).sum()) < min_visible:
+                continue
+            w2c, K = cam["world_to_camera"][r_cam], cam["K"][r_cam]
+            image = seq.files.rgb(t)
+            labels["imgname"].append(str(image.relative_to(root)))
+            labels["center"].append(center)
+            labels["scale"].append(scale)
+            labels["pose_cam"].append(full_pose(cam, r_cam, cam["global_orient"][r_cam]))
+            labels["pose_world"].append(full_pose(world, r_world, world["global_orient"][r_world])
+                                        if world is not None else np.full(165, np.nan))
+            labels["shape"].append(np.asarray(cam["betas"], np.float64))
+            labels["trans_cam"].append(cam["transl"][r_cam] - w2c[:3, 3])
+            labels["trans_world"].append(world["transl"][r_world] if world is not None else np.full(3, np.nan))
+            labels["cam_int"].append(K)
+            labels["cam_ext"].append(w2c)
+            labels["gtkps"].append(np.concatenate([uv, np.ones((len(uv), 1))], 1))
+            labels["gender"].append(person.gender)
+            labels["sub"].append(seq.name)
+            labels["expression"].append(cam["expression"][r_cam] if "expression" in cam else np.zeros(0))
+            labels["frame"].append(t)
+            labels["person"].append(person.name)
+            if crop:
+                stem = f"{t:06d}" if person.index == 0 else f"{t:06d}_{person.name}"
+                labels["crop_imgname"].append(_write_crop(seq.readable(image), (width, height), center, scale, crop,
+                                                          out_dir, seq.name, stem))
     return labels
 
 
-def _write_crop(image_path, image_size, center, scale, size, out_dir, name, t):
+class _PersonLabels:
+    """One person's annotation files of a sequence folder, and its rows at a frame."""
+
+    def __init__(self, seq, index):
+        self.seq, self.index = seq, index
+        self.name = seq.people[index][1]
+        self.cam, self.world, self.kp = (seq.annotation(n, index) for n in ("smplx_camera", "smplx_world", "keypoints"))
+        if self.cam is not None and (not bool(self.cam.get("flat_hand_mean", True)) or bool(self.cam.get("use_pca", False))):
+            raise InputError("hand poses are not full axis-angle with flat_hand_mean (annotations from an older "
+                             "hsi-render): re-run `hsi-render annotate`", file=seq.files.annotation("smplx_camera"))
+        self.gender = GENDER_CODE.get(str(self.cam.get("gender", "neutral")), "n") if self.cam is not None else "n"
+
+    def rows(self, t):
+        """(keypoints row, smplx_camera row, smplx_world row or None) at frame t, or None."""
+        r_kp, r_cam = self.seq.row_of("keypoints", t, self.index), self.seq.row_of("smplx_camera", t, self.index)
+        if r_kp is None or r_cam is None:
+            return None
+        return r_kp, r_cam, self.seq.row_of("smplx_world", t, self.index)
+
+
+def _write_crop(image_path, image_size, center, scale, size, out_dir, name, stem):
     """The person's square box (side 200 x scale, outside the image black), resized to size x size."""
     from PIL import Image
 
@@ -119,7 +148,7 @@ def _write_crop(image_path, image_size, center, scale, size, out_dir, name, t):
                                    center[1] + side / 2))
     with open_image(image_path, image_size) as img:
         crop = img.convert("RGB").transform((size, size), Image.Transform.EXTENT, box, Image.Resampling.BILINEAR)
-    path = confined(out_dir, "crops", name, f"{t:06d}.png", what="sequence name")
+    path = confined(out_dir, "crops", name, f"{stem}.png", what="sequence name")
     write_png(path, np.asarray(crop))
     return str(path.relative_to(out_dir))
 

@@ -115,22 +115,29 @@ def _poses_resampled(poses, fps):
 
 
 class _Segment:
-    """One sequence folder as a TRUMANS segment, y-up, 30 fps."""
+    """One person of a sequence folder as a TRUMANS segment, y-up, 30 fps: a sequence with
+    several people is a segment per person (`<sequence>_<person>` after the first), each with
+    the same scene and objects."""
 
-    def __init__(self, folder):
+    def __init__(self, folder, person=0):
         self.rendered = RenderedSequence(folder)
+        self.person_index = person
         meta = self.rendered.meta
         manifest = meta.get("manifest")
         if not manifest or not Path(manifest).is_file():
             raise InputError("the sequence manifest this render came from is gone (meta.json `manifest`): the "
                              "release needs its meshes and body model", file=self.rendered.files.meta_json)
         self.assembler = SceneAssembler(load_sequence(manifest))
-        self.world = self.rendered.annotation("smplx_world")
-        if self.world is None:
+        self.world = self.rendered.annotation("smplx_world", person)
+        if self.world is None or not self.assembler.people:
             raise InputError("no smplx_world.npz: export-trumans needs a sequence with a human, annotated",
                              file=self.rendered.files.annotations)
-        self.name = self.assembler.sequence.name
-        self.gender = str(self.assembler.sequence.manifest.human.gender)  # the body the labels were made with
+        if len(self.assembler.people) != len(self.rendered.people):
+            raise InputError(f"the render has {len(self.rendered.people)} people but its manifest "
+                             f"{len(self.assembler.people)}", file=self.rendered.files.labels_json)
+        self.person = self.assembler.people[person]
+        self.name = self.assembler.sequence.name if person == 0 else f"{self.assembler.sequence.name}_{self.person.name}"
+        self.gender = str(self.person.human.gender)  # the body the labels were made with
         self.fps = float(meta.get("fps", FPS))
         self.frames = [int(t) for t in self.world["frames"]]
         if self.frames != list(range(self.frames[0], self.frames[0] + len(self.frames))):
@@ -139,7 +146,7 @@ class _Segment:
 
     def human(self):
         """{key: (T30, ...)} y-up parameters and joints, and notes on how the body differs."""
-        w, model = self.world, self.assembler.body_model
+        w, model = self.world, self.person.body_model
         betas = np.asarray(w["betas"], np.float64)
         pelvis = model.rest_joints(betas)[0].astype(np.float64)
         orient, transl = rigid_reparameterise(w["global_orient"], w["transl"], pelvis, Z_UP_TO_Y_UP[:3, :3],
@@ -155,8 +162,8 @@ class _Segment:
         notes = []
         if np.any(betas != 0):
             notes.append("nonzero betas (the release's joints use zero betas)")
-        if self.assembler.sequence.manifest.human.gender != "male":
-            notes.append(f"a {self.assembler.sequence.manifest.human.gender} body (the release uses the male model)")
+        if self.gender != "male":
+            notes.append(f"a {self.gender} body (the release uses the male model)")
         if abs(self.fps - FPS) > 1e-9:
             notes.append(f"resampled from {self.fps:g} fps")
         return out, notes
@@ -308,7 +315,7 @@ def export_trumans(root, out_dir, append=False, progress=True, action_map=None):
     action_map: {action name: TRUMANS label or None} over trumans_label's word match."""
     root, out_dir = Path(root), Path(out_dir)
     folders = rendered_folders(root)
-    segments = [_Segment(f) for f in folders]
+    segments = [_Segment(f, k) for f in folders for k in range(max(1, len(RenderedSequence(f).people)))]
     seg_names = _segment_names(segments)
     previous = _read_release(out_dir) if append else None
     taken = set() if previous is None else {str(s) for s in previous["seg_name"]}
@@ -411,7 +418,7 @@ def _segment_files(seg, name, out_dir, human, poses, count, spans):
         if key in seg.world:
             params[key] = _resampled(seg.world[key], seg.fps, rotations=key != "expression")[:count]
     write_pickle(confined(out_dir, "smplx_result", f"{name}_smplx_results.pkl", what="segment name"), params)
-    camera = seg.rendered.annotation("smplx_camera")
+    camera = seg.rendered.annotation("smplx_camera", seg.person_index)
     if camera is not None:
         write_pickle(confined(out_dir, "smplx_result_in_cam", f"{name}_smplx_results.pkl", what="segment name"),
                 {**{k: np.asarray(v) for k, v in camera.items() if k not in ("use_pca", "flat_hand_mean", "gender")},

@@ -18,7 +18,7 @@ import numpy as np
 from scenes.errors import InputError
 from scenes.importers.safe_arrays import load_npz
 from scenes.io_utils import readable_inside
-from scenes.output_names import ANNOTATION_FILES
+from scenes.output_names import ANNOTATION_FILES, PERSON_ANNOTATIONS, person_parts
 
 from .layout import CHANNELS, VIEWS_DIR, SequenceFiles, annotation_folders, channels_for, index_path, rendered_folders
 from .writers import decode_image, decode_rle, read_exr
@@ -26,7 +26,10 @@ from .writers import decode_image, decode_rle, read_exr
 # what ds[i] returns by default (those the frame has): fixed shapes per sequence, so PyTorch's
 # default collate batches them
 DEFAULT_FIELDS = ("rgb", "depth", "normal", "instance", "semantic", "part", "contact", "alpha", "flow_fw",
-                  "flow_bw", "keypoints_2d", "keypoints_visibility", "smplx", "K", "world_to_camera")
+                  "flow_bw", "keypoints_2d", "keypoints_visibility", "smplx", "K", "world_to_camera",
+                  "people_ids", "people_keypoints_2d", "people_keypoints_visibility")
+# keypoints_2d / keypoints_visibility / smplx: the first person's; people_*: every person's, a
+# person axis first (labels.json ids in people_ids), NaN / 0 where a person has no row
 FIELDS = DEFAULT_FIELDS + ("amodal",)
 MAX_SIDE = 65536  # pixels per side of a frame: what meta.json may claim  # amodal: {instance id: (H, W) bool}, as many as the frame has
 
@@ -147,29 +150,44 @@ class RenderedSequence:
                              f"{self.distortion['model']} lens distortion (render without it to export)",
                              file=self.files.camera_json, field="dist_coeffs")
 
-    def annotation(self, name):
-        """{key: array} of an annotation by its key (scenes/output_names.ANNOTATION_FILES: contact,
-        keypoints, smplx_world, ...; None when absent), read once per process; a view of a
-        multi-view render finds the scene-level ones (contact, actions) in the render's."""
-        cache = self.__dict__.setdefault("_annotations", {})
-        if name not in cache:
-            file_name = ANNOTATION_FILES[name]
-            path = next((p for p in (d / file_name for d in annotation_folders(self.root)) if p.is_file()), None)
-            if path is not None:
-                cache[name] = _checked_rows(name, _Annotation(load_npz(self.readable(path)), path))
-            else:
-                cache[name] = None
-        return cache[name]
+    @cached_property
+    def people(self):
+        """[(instance id, name)] of the people, in the sequence's order (meta.json `people`,
+        else the labels' human instances by id)."""
+        humans = {int(k): v["name"] for k, v in self.labels["instances"].items() if v["class"] == "human"}
+        record = self.meta.get("people")
+        if isinstance(record, dict) and isinstance(record.get("ids"), list) and \
+                sorted(record["ids"]) == sorted(humans) and all(isinstance(i, int) for i in record["ids"]):
+            return [(i, humans[i]) for i in record["ids"]]
+        return sorted(humans.items())
 
-    def row_of(self, name, t):
+    def annotation(self, name, person=0):
+        """{key: array} of an annotation by its key (scenes/output_names.ANNOTATION_FILES: contact,
+        keypoints, smplx_world, ...; None when absent), read once per process; per-person keys
+        of person `person` (index into `people`) from its folder. A view of a multi-view render
+        finds the scene-level ones (contact, actions) in the render's."""
+        cache = self.__dict__.setdefault("_annotations", {})
+        key = (name, person if name in PERSON_ANNOTATIONS else 0)
+        if key not in cache:
+            parts = person_parts(person, self.people[person][1]) if name in PERSON_ANNOTATIONS and person else ()
+            file_name = ANNOTATION_FILES[name]
+            path = next((p for p in (d.joinpath(*parts, file_name) for d in annotation_folders(self.root))
+                         if p.is_file()), None)
+            if path is not None:
+                cache[key] = _checked_rows(name, _Annotation(load_npz(self.readable(path)), path))
+            else:
+                cache[key] = None
+        return cache[key]
+
+    def row_of(self, name, t, person=0):
         """The row of frame t in annotations/<name>.npz (None without one)."""
-        data = self.annotation(name)
+        data = self.annotation(name, person)
         if data is None or "frames" not in data:
             return None
         rows = self.__dict__.setdefault("_rows", {})
-        if name not in rows:
-            rows[name] = {int(f): i for i, f in enumerate(data["frames"])}
-        return rows[name].get(int(t))
+        if (name, person) not in rows:
+            rows[name, person] = {int(f): i for i, f in enumerate(data["frames"])}
+        return rows[name, person].get(int(t))
 
     def frame(self, t):
         """Frame t of this sequence folder (a Frame, its files decoded on first use)."""
@@ -232,17 +250,30 @@ class Frame:
         width, height = self.sequence.meta["resolution"]
         return height, width
 
-    def _keypoints(self, key):
-        row = self.sequence.row_of("keypoints", self.t)
-        return None if row is None else self.sequence.annotation("keypoints")[key][row]
+    def _keypoints(self, key, person=0):
+        row = self.sequence.row_of("keypoints", self.t, person)
+        return None if row is None else self.sequence.annotation("keypoints", person)[key][row]
+
+    def _people_keypoints(self, key):
+        """(P, 55, ...) of every person (NaN / 0 where a person has no row), or None without people."""
+        rows = [self._keypoints(key, k) for k in range(len(self.sequence.people))]
+        known = next((r for r in rows if r is not None), None)
+        if known is None:
+            return None
+        blank = np.full_like(known, np.nan) if known.dtype.kind == "f" else np.zeros_like(known)
+        return np.stack([blank if r is None else r for r in rows])
 
     @property
     def smplx(self):
-        """The SMPL-X parameters of this frame in its camera frame (smplx_camera.npz), or None."""
-        row = self.sequence.row_of("smplx_camera", self.t)
+        """The first person's SMPL-X parameters in this frame's camera frame (smplx_camera.npz), or None."""
+        return self.person_smplx(0)
+
+    def person_smplx(self, person):
+        """Person `person`'s (index into sequence.people) SMPL-X parameters in the camera frame, or None."""
+        row = self.sequence.row_of("smplx_camera", self.t, person)
         if row is None:
             return None
-        data = self.sequence.annotation("smplx_camera")
+        data = self.sequence.annotation("smplx_camera", person)
         return {k: _collatable(v if k == "betas" or v.ndim == 0 else v[row]) for k, v in data.items()
                 if k not in ("frames", "K", "world_to_camera")}
 
@@ -255,6 +286,12 @@ class Frame:
             return self._keypoints("joints_2d")
         if field == "keypoints_visibility":
             return self._keypoints("visibility")
+        if field == "people_ids":
+            return np.array([i for i, _ in self.sequence.people], np.int32) if self.sequence.people else None
+        if field == "people_keypoints_2d":
+            return self._people_keypoints("joints_2d")
+        if field == "people_keypoints_visibility":
+            return self._people_keypoints("visibility")
         if field in ("K", "world_to_camera"):
             camera = self.sequence.cameras.get(self.t)
             return None if camera is None else camera[0 if field == "K" else 1]

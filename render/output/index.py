@@ -8,10 +8,12 @@ Columns (one row per frame of every sequence folder under DIR):
   visible_instances, visible_pixels (ids > 0 seen at pixel centres and their pixel counts, from
   the EXR's `instance` channel), visible_classes,
   hand_visible_left, hand_visible_right (fraction of the hand's 16 joints, wrist included, that
-  are visible in keypoints.npz; null without a human),
-  contact_instances, contact_classes (what the body touches), contact_parts (the body parts that
+  are visible in keypoints.npz; the first person's, null without a human),
+  contact_instances, contact_classes (what the bodies touch), contact_parts (the body parts that
   touch), contact_pairs (list of {part, instance, vertices}: body vertices in contact per part
-  and object, from contact.npz),
+  and object, from contact.npz; over every person),
+  people_visible (names of the people with a pixel in the frame), people (list of {name, id,
+  visible_pixels, hand_visible_left, hand_visible_right, contact_instances}: per person),
   K (9 values, row-major), world_to_camera (16 values, row-major).
 """
 import json
@@ -34,6 +36,9 @@ def _schema():
     import pyarrow as pa
 
     pair = pa.struct([("part", pa.string()), ("instance", pa.int32()), ("vertices", pa.int32())])
+    person = pa.struct([("name", pa.string()), ("id", pa.uint32()), ("visible_pixels", pa.int64()),
+                        ("hand_visible_left", pa.float32()), ("hand_visible_right", pa.float32()),
+                        ("contact_instances", pa.list_(pa.int32()))])
     return pa.schema([
         ("folder", pa.string()), ("sequence", pa.string()), ("split", pa.string()), ("frame", pa.int32()),
         ("spp", pa.int32()), ("seed", pa.int64()), ("variation_drawn", pa.string()),
@@ -44,6 +49,7 @@ def _schema():
         ("contact_instances", pa.list_(pa.int32())), ("contact_classes", pa.list_(pa.string())),
         ("contact_parts", pa.list_(pa.string())), ("contact_pairs", pa.list_(pair)),
         ("K", pa.list_(pa.float64(), 9)), ("world_to_camera", pa.list_(pa.float64(), 16)),
+        ("people_visible", pa.list_(pa.string())), ("people", pa.list_(person)),
     ])
 
 
@@ -52,8 +58,7 @@ def sequence_rows(folder, relative_to, pool=None):
     seq = RenderedSequence(folder)
     meta, classes = seq.meta, {int(k): v["class"] for k, v in seq.labels["instances"].items()}
     actions = seq.annotation("actions")
-    contact = seq.annotation("contact")
-    part_names = [str(p) for p in contact["part_names"]] if contact is not None and "part_names" in contact else None
+    people = seq.people
     base = {"folder": str(Path(folder).relative_to(relative_to)), "sequence": seq.name,
             "split": meta.get("split", "none"), "spp": int(meta.get("spp", 0)), "seed": int(meta.get("seed", 0)),
             "variation_drawn": None if meta.get("variation_drawn") is None else json.dumps(meta["variation_drawn"])}
@@ -61,9 +66,18 @@ def sequence_rows(folder, relative_to, pool=None):
     frames = seq.files.exr_frames()
     visible = (pool.map if pool is not None else map)(lambda item: _visible(seq.frame(item[0]), item[1]), frames)
     for (t, exr), (ids, counts) in zip(frames, visible):
+        contacts = [_contacts(seq, k, classes, t) for k in range(len(people))]
+        hands = [hand_visibility(seq, t, k) for k in range(len(people))]
+        pixels = dict(zip(ids, counts))
         row = {**base, "frame": t, "visible_instances": ids, "visible_pixels": counts,
                "visible_classes": [classes.get(i, "unknown") for i in ids],
-               "actions": _actions(seq, actions, t), **hand_visibility(seq, t), **_contacts(seq, contact, part_names, classes, t)}
+               "actions": _actions(seq, actions, t),
+               **(hands[0] if hands else {"hand_visible_left": None, "hand_visible_right": None}),
+               **_union(contacts),
+               "people_visible": [name for i, name in people if pixels.get(i, 0) > 0],
+               "people": [{"name": name, "id": i, "visible_pixels": int(pixels.get(i, 0)), **hands[k],
+                           "contact_instances": contacts[k]["contact_instances"]}
+                          for k, (i, name) in enumerate(people)]}
         K, w2c = seq.cameras[t]
         row.update(K=K.ravel().tolist(), world_to_camera=w2c.ravel().tolist())
         rows.append(row)
@@ -85,20 +99,39 @@ def _actions(seq, actions, t):
     return [str(n) for n, on in zip(actions["names"], actions["labels"][row]) if on]
 
 
-def hand_visibility(seq, t):
-    """{hand_visible_left, hand_visible_right}: the fraction of each hand's joints visible (None without keypoints)."""
-    row = seq.row_of("keypoints", t)
+def hand_visibility(seq, t, person=0):
+    """{hand_visible_left, hand_visible_right}: the fraction of each of a person's hands' joints
+    visible (None without keypoints)."""
+    row = seq.row_of("keypoints", t, person)
     if row is None:
         return {"hand_visible_left": None, "hand_visible_right": None}
-    vis = seq.annotation("keypoints")["visibility"][row]
+    vis = seq.annotation("keypoints", person)["visibility"][row]
     return {f"hand_visible_{side}": float(np.mean(vis[list(joints)] == 2)) for side, joints in HAND_JOINT_SETS.items()}
 
 
-def _contacts(seq, contact, part_names, classes, t):
-    row = seq.row_of("contact", t)
+def _union(contacts):
+    """The contact columns over every person (one person: its own)."""
+    if len(contacts) == 1:
+        return contacts[0]
+    instances = sorted({i for c in contacts for i in c["contact_instances"]})
+    classes = dict(pair for c in contacts for pair in zip(c["contact_instances"], c["contact_classes"]))
+    merged = {}
+    for c in contacts:
+        for pair in c["contact_pairs"]:
+            key = (pair["part"], pair["instance"])
+            merged[key] = merged.get(key, 0) + pair["vertices"]
+    return {"contact_instances": instances, "contact_classes": [classes[i] for i in instances],
+            "contact_parts": sorted({c for x in contacts for c in x["contact_parts"]}),
+            "contact_pairs": [{"part": p, "instance": i, "vertices": n} for (p, i), n in sorted(merged.items())]}
+
+
+def _contacts(seq, person, classes, t):
     empty = {"contact_instances": [], "contact_classes": [], "contact_parts": [], "contact_pairs": []}
+    contact = seq.annotation("contact", person)
+    row = seq.row_of("contact", t, person)
     if row is None:
         return empty
+    part_names = [str(p) for p in contact["part_names"]] if "part_names" in contact else None
     touched = contact["contact_instance"][row]
     where = touched >= 0
     if not where.any():

@@ -1,6 +1,6 @@
 """What a sequence page shows beside its images, as one JSON-able dict: frames and fps, the
-label table with palette colours, per-frame overlays (2-D keypoints with visibility, boxes
-with names, projected contact vertices, hand visibility), the camera plan (θ(t) with
+label table with palette colours, per-frame overlays (boxes with names; per person, in its
+label colour: 2-D keypoints with visibility, projected contact vertices, hand visibility), the camera plan (θ(t) with
 keyframes and captures, the top-down map) and the render's meta. Overlay coordinates are
 render pixels (OpenCV: pixel centres at integers); the page scales them to the image."""
 import json
@@ -52,11 +52,11 @@ def visible_boxes(frame, names):
             for i, c0, r0, c1, r1 in boxes]
 
 
-def _keypoints(seq, t):
-    row = seq.row_of("keypoints", t)
+def _keypoints(seq, t, person=0):
+    row = seq.row_of("keypoints", t, person)
     if row is None:
         return None
-    kp = seq.annotation("keypoints")
+    kp = seq.annotation("keypoints", person)
     return [[round(float(x), 3), round(float(y), 3), int(v)] for (x, y), v in zip(kp["joints_2d"][row], kp["visibility"][row])]
 
 
@@ -69,7 +69,7 @@ class ContactProjector:
         self.assembler = None
         contact = seq.annotation("contact")
         manifest = seq.meta.get("manifest")
-        if contact is None or not manifest:
+        if contact is None or not manifest or not seq.people:
             return
         seq.cameras  # camera.json is the output's own: a corrupt one is an error, not a missing overlay
         try:
@@ -78,23 +78,27 @@ class ContactProjector:
             from scenes.sequence.manifest import load_sequence
 
             self.assembler = SceneAssembler(load_sequence(manifest))
+            if [p.name for p in self.assembler.people] != [name for _, name in seq.people]:
+                raise ValueError("its people are not the render's")
             cams, frames = load_cameras(seq.files.camera_json)
             self.cameras = dict(zip(frames, cams))
         except Exception as exc:  # noqa: BLE001  (the overlay is optional; the page says it is missing)
             log.warning("contact vertices left out of %s: its manifest cannot be loaded (%s)", seq.root, exc)
             self.assembler = None
 
-    def __call__(self, t):
-        if self.assembler is None or self.assembler.sequence.human is None or t not in self.cameras:
+    def __call__(self, t, person=0):
+        """[[x, y, touched id]] of a person's touching vertices at frame t (None: no overlay)."""
+        if self.assembler is None or t not in self.cameras:
             return None
-        row = self.seq.row_of("contact", t)
+        row = self.seq.row_of("contact", t, person)
         if row is None:
             return []
-        touched = self.seq.annotation("contact")["contact_instance"][row]
+        touched = self.seq.annotation("contact", person)["contact_instance"][row]
         ids = np.flatnonzero(touched >= 0)[::CONTACT_VERTEX_STRIDE]
         if not len(ids):
             return []
-        pix, z = self.cameras[t].project(self.assembler.body(t).vertices[ids].astype(np.float64))
+        body = self.assembler.people[person].body(t)
+        pix, z = self.cameras[t].project(body.vertices[ids].astype(np.float64))
         return [[round(float(x), 2), round(float(y), 2), int(touched[v])] for (x, y), v, d in zip(pix, ids, z) if d > 0]
 
 
@@ -126,9 +130,12 @@ def sequence_data(seq, frames, channels, site_size, ext, depth_range, boxes):
     contact = ContactProjector(seq)
     per_frame = {}
     for t in frames:
-        hands = hand_visibility(seq, t)
-        per_frame[str(t)] = {"keypoints": _keypoints(seq, t), "boxes": boxes[t],
-                             "contact": contact(t), "hands": [hands["hand_visible_left"], hands["hand_visible_right"]]}
+        people = []
+        for k, (iid, name) in enumerate(seq.people):  # each person's overlays in its label colour
+            hands = hand_visibility(seq, t, k)
+            people.append({"id": iid, "name": name, "colour": _hex(iid), "keypoints": _keypoints(seq, t, k),
+                           "contact": contact(t, k), "hands": [hands["hand_visible_left"], hands["hand_visible_right"]]})
+        per_frame[str(t)] = {"boxes": boxes[t], "people": people}
     return {
         "name": seq.name, "split": meta.get("split", "none"), "fps": float(meta.get("fps", 30.0)),
         "frames": list(frames), "channels": channels, "ext": ext,

@@ -106,6 +106,13 @@ class Sequence:
     variation_drawn: dict | None = None       # scenes/sequence/variation.py: what was drawn and applied
 
     @property
+    def human(self) -> Human | None:
+        """The only person (None without one): for one-person callers; several: `humans`."""
+        if len(self.humans) > 1:
+            raise ValueError(f"{self.name} holds several people: use Sequence.humans")
+        return self.humans[0] if self.humans else None
+
+    @property
     def frames(self):
         return self.manifest.frames
 

@@ -58,21 +58,32 @@
         ctx.fillText(name, (x0 + 0.5) * sx + 2, (y0 + 0.5) * sy + 11);
       }
     }
-    if (overlays.contact && o.contact) {
-      ctx.fillStyle = "#ff3030";
-      for (const [x, y] of o.contact) ctx.fillRect(X(x) - 1, Y(y) - 1, 2, 2);
-    }
-    if (overlays.keypoints && o.keypoints) {
-      for (const [x, y, v] of o.keypoints) {
-        if (v !== VISIBLE && v !== OCCLUDED) continue;
-        ctx.fillStyle = v === VISIBLE ? "#00ff66" : "#ff00ff";
-        ctx.beginPath(); ctx.arc(X(x), Y(y), 2.5, 0, 2 * Math.PI); ctx.fill();
+    const people = o.people || [];
+    // each person's marks in its label colour (one person: green visible, magenta occluded, as before)
+    const several = people.length > 1;
+    for (const p of people) {
+      if (overlays.contact && p.contact) {
+        ctx.fillStyle = several ? p.colour : "#ff3030";
+        for (const [x, y] of p.contact) ctx.fillRect(X(x) - 1, Y(y) - 1, 2, 2);
+      }
+      if (overlays.keypoints && p.keypoints) {
+        for (const [x, y, v] of p.keypoints) {
+          if (v !== VISIBLE && v !== OCCLUDED) continue;
+          ctx.beginPath(); ctx.arc(X(x), Y(y), 2.5, 0, 2 * Math.PI);
+          if (!several) { ctx.fillStyle = v === VISIBLE ? "#00ff66" : "#ff00ff"; ctx.fill(); continue; }
+          ctx.lineWidth = 1.5; ctx.strokeStyle = "#000"; ctx.stroke();  // dark rim: legible on any colour
+          if (v === VISIBLE) { ctx.fillStyle = p.colour; ctx.fill(); }
+          else { ctx.strokeStyle = p.colour; ctx.lineWidth = 1; ctx.stroke(); }
+        }
       }
     }
-    if (overlays.hands && o.hands) {
+    if (overlays.hands && people.length) {
       const f = (v) => (v === null ? "–" : `${Math.round(100 * v)}%`);
-      ctx.font = "12px sans-serif"; ctx.fillStyle = "rgba(0,0,0,0.6)"; ctx.fillRect(0, 0, 150, 18);
-      ctx.fillStyle = "#fff"; ctx.fillText(`hands  L ${f(o.hands[0])}  R ${f(o.hands[1])}`, 4, 13);
+      ctx.font = "12px sans-serif"; ctx.fillStyle = "rgba(0,0,0,0.6)"; ctx.fillRect(0, 0, several ? 190 : 150, 18 * people.length);
+      people.forEach((p, k) => {
+        ctx.fillStyle = several ? p.colour : "#fff";
+        ctx.fillText(`${several ? p.name : "hands"}  L ${f(p.hands[0])}  R ${f(p.hands[1])}`, 4, 13 + 18 * k);
+      });
     }
   }
 
@@ -94,8 +105,11 @@
     const o = D.overlays[String(t)] || {};
     row(table, "frame", t);
     row(table, "visible instances", (o.boxes || []).map((b) => b[1]).join(", "));
-    row(table, "hand visibility", o.hands ? o.hands.map((v) => (v === null ? "–" : v.toFixed(2))).join(" / ") : null);
-    row(table, "contact vertices", o.contact ? o.contact.length : null);
+    for (const p of o.people || []) {
+      const who = (o.people.length > 1 ? ` (${p.name})` : "");
+      row(table, "hand visibility" + who, p.hands.map((v) => (v === null ? "–" : v.toFixed(2))).join(" / "));
+      row(table, "contact vertices" + who, p.contact ? p.contact.length : null);
+    }
     const visible = new Set((o.boxes || []).map((b) => b[0]));
     for (const tr of $("labels").tBodies[0].rows) tr.classList.toggle("current", visible.has(Number(tr.dataset.id)));
   }
