@@ -35,7 +35,7 @@ def run(frames=60):
     manifest, _ = demo_sequence(frames)
     base = SceneAssembler(load_sequence(manifest))
     base.body(0)
-    kwargs = lambda a, t: a._model_kwargs(a._params(np.array([t])))  # noqa: E731
+    kwargs = lambda a, t: a.people[0].model_kwargs(a.people[0]._params(np.array([t])))  # noqa: E731
     body_s = _per_frame(lambda t: base.body_model.forward(**kwargs(base, t)), range(frames))
     out = {"benchmark": "character", "frames": frames, "body_vertices": base.body_model.num_vertices,
            "smplx_body_forward_ms": body_s * 1e3}

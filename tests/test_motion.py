@@ -299,7 +299,8 @@ def test_render_writes_motion_channels_masks_and_instance_records(rendered_motio
     assert (data["part_visible_pixels"] <= data["part_amodal_pixels"]).all()
     mine = data["part_instance"] == cabinet.id
     np.testing.assert_array_equal(data["part_visible_pixels"][:, mine].sum(1), data["visible_pixels"][:, c])
-    assert data["hand_visible_fraction"].shape == (5, 2)
+    assert data["hand_visible_fraction"].shape == (5, 1, 2)  # frames, people, hands
+    assert data["hand_person"].tolist() == [demo_assembler.sequence.human.id]
     assert ((data["hand_visible_fraction"] >= 0) & (data["hand_visible_fraction"] <= 1)).all()
     assert (rendered_motion / "camera_plan_visibility.json").is_file()
 

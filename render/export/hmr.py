@@ -170,6 +170,9 @@ def export_hmr(root, out_dir, fps=None, crop=None, min_joints_inside=MIN_JOINTS_
         labels = _sequence_labels(seq, root, stride, crop, out_dir, min_joints_inside, min_joints_visible)
         if labels is None or not labels["imgname"]:
             continue
+        for key in ("shape", "expression"):  # people with fewer coefficients: zeros, the same body
+            width = max(len(v) for v in labels[key])
+            labels[key] = [np.pad(np.asarray(v), (0, width - len(v))) for v in labels[key]]
         save_npz(path, **{k: np.asarray(v) for k, v in labels.items()})
         written[path] = len(labels["imgname"])
     if not written:

@@ -46,12 +46,12 @@ def _warp():
                 wp.init()
 
         @wp.kernel
-        def closest_signed(mesh: wp.uint64, points: wp.array(dtype=wp.vec3), max_dist: float,
+        def closest_signed(mesh: wp.uint64, points: wp.array(dtype=wp.vec3), max_dist: float, threshold: float,
                            out_point: wp.array(dtype=wp.vec3), out_dist: wp.array(dtype=float),
                            out_sign: wp.array(dtype=float), out_face: wp.array(dtype=int)):
             tid = wp.tid()
             p = points[tid]
-            q = wp.mesh_query_point_sign_winding_number(mesh, p, max_dist, 2.0, 0.5)
+            q = wp.mesh_query_point_sign_winding_number(mesh, p, max_dist, 2.0, threshold)
             if q.result:
                 c = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
                 out_point[tid] = c
@@ -79,7 +79,9 @@ class MeshQuery:
         self.mesh = wp.Mesh(points=self._points, indices=self._indices)
         self.bounds = np.stack([vertices.min(0), vertices.max(0)])
 
-    def query(self, points, max_dist):
+    def query(self, points, max_dist, inside_threshold=0.5):
+        """inside_threshold: the winding number above which a point is inside (0.5: a closed
+        mesh's rule; lower counts points half-enclosed by an open shell as inside too)."""
         wp = _warp()
         n = len(points)
         if n == 0:
@@ -89,7 +91,7 @@ class MeshQuery:
         out_d = wp.zeros(n, dtype=float, device=self.device)
         out_s = wp.zeros(n, dtype=float, device=self.device)
         out_f = wp.zeros(n, dtype=int, device=self.device)
-        wp.launch(_kernel, dim=n, inputs=[self.mesh.id, pts, float(max_dist), out_p, out_d, out_s, out_f],
+        wp.launch(_kernel, dim=n, inputs=[self.mesh.id, pts, float(max_dist), float(inside_threshold), out_p, out_d, out_s, out_f],
                   device=self.device)
         return out_p.numpy(), out_d.numpy(), out_s.numpy(), out_f.numpy()
 

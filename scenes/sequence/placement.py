@@ -10,6 +10,7 @@ after every frame passes. Everything is drawn from the variation's generator, in
 so a seed gives the same placement bit for bit.
 """
 import fnmatch
+import functools
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,27 +28,35 @@ log = logging.getLogger(__name__)
 MOTION_SUFFIXES = (".npz", ".pkl")
 FIELD = "variation.people"
 COARSE_STRIDE = 8  # frames checked first, before every frame
+# Inside, for placement, already at a winding number of 1/4 (either sign): scene objects are often
+# open shells (a cabinet without its back face gives 1/2 inside it), and a placement errs on the
+# safe side.
+INSIDE_WINDING = 0.25
 
 
 @dataclass
 class _Obstacle:
-    instance: object
+    instance: object | None  # None: a static part, queried in the world frame
     part: int
     query: MeshQuery
+    flipped: MeshQuery       # the same faces wound the other way (see _inside)
+
+    def world(self, t):
+        return np.eye(4) if self.instance is None else self.instance.part_transforms(t)[self.part]
 
 
 def draw_people(spec, sequence, rng, root):
     """-> [{name, motion, motion_format, model, character, model_to_world, tries, ...}] of the
     people placed (a draw that finds no place in `spec.tries` is left out with one warning)."""
-    from scenes.body.body_model import BodyModel
-
-    models_loaded = {}
+    def load_model(path):
+        stat = Path(path).stat()
+        return _cached_model(str(path), stat.st_mtime_ns, stat.st_size)
 
     def make_person(entry, human=None):
         from scenes.people import Person
 
         human = human or drawn_human(entry, sequence, 0, np.asarray(entry["base"]))
-        return Person(human, sequence.frames, lambda path: models_loaded.setdefault(str(path), BodyModel.load(path)))
+        return Person(human, sequence.frames, load_model)
 
     motions = _motion_files(spec.motions, root)
     models = [_existing(root, m, f"{FIELD}.models[{i}]") for i, m in enumerate(spec.models)] or \
@@ -94,6 +103,15 @@ def draw_people(spec, sequence, rng, root):
         placed.append({**entry, "model_to_world": exact_math.matmul(move, base).tolist(), "tries": tries,
                        "position_m": [x, y], "heading_deg": float(np.degrees(heading))})
     return placed
+
+
+@functools.lru_cache(maxsize=4)
+def _cached_model(path, mtime_ns, size):
+    """A body model file loaded once per process while it is unchanged: a batch draws people
+    for every sequence from the same few models."""
+    from scenes.body.body_model import BodyModel
+
+    return BodyModel.load(path)
 
 
 def _motion_files(entries, root):
@@ -163,8 +181,13 @@ class _PlacementWorld:
             for p, part in enumerate(inst.parts):
                 if is_floor:
                     floors.append(transform_points(inst.part_transforms(0)[p], part.vertices)[part.faces])
+                elif len(part.faces) and not inst.dynamic:  # in the world: node transforms may scale unevenly
+                    world = transform_points(inst.part_transforms(0)[p], part.vertices)
+                    self.obstacles.append(_Obstacle(None, p, MeshQuery(world, part.faces),
+                                                    MeshQuery(world, part.faces[:, ::-1])))
                 elif len(part.faces):
-                    self.obstacles.append(_Obstacle(inst, p, MeshQuery(part.vertices, part.faces)))
+                    self.obstacles.append(_Obstacle(inst, p, MeshQuery(part.vertices, part.faces),
+                                                    MeshQuery(part.vertices, part.faces[:, ::-1])))
         if floors:
             self.floor_triangles = np.concatenate(floors)
             corners = self.floor_triangles.reshape(-1, 3)
@@ -243,7 +266,7 @@ class _PlacementWorld:
         deepest = 0.0
         lo_body, hi_body = vertices.min(0), vertices.max(0)
         for ob in self.obstacles:
-            world = ob.instance.part_transforms(t)[ob.part]
+            world = ob.world(t)
             lo, hi = ob.query.bounds
             corners = transform_points(world, np.array([[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1])
                                                         for c in (lo[2], hi[2])]))
@@ -255,8 +278,7 @@ class _PlacementWorld:
                 continue
             local = transform_points(exact_math.inverse_affine(world), vertices[idx])
             scale = np.cbrt(abs(exact_math.determinant_3x3(world[:3, :3])))
-            _, dist, sign, face = ob.query.query(local, float(np.linalg.norm(hi - lo)) + 1e-6)
-            inside = (face >= 0) & (sign < 0)
+            dist, inside = _inside(ob.query, ob.flipped, local, float(np.linalg.norm(hi - lo)) + 1e-6)
             if inside.any():
                 deepest = max(deepest, float(dist[inside].max() * scale))
         return deepest
@@ -273,9 +295,17 @@ def person_depth(a, b):
         idx = np.flatnonzero(np.all((inner >= lo) & (inner <= hi), axis=1))
         if not len(idx):
             continue
-        query = MeshQuery(outer, faces)
-        _, dist, sign, face = query.query(inner[idx], float(np.linalg.norm(outer.max(0) - outer.min(0))) + 1e-6)
-        inside = (face >= 0) & (sign < 0)
+        dist, inside = _inside(MeshQuery(outer, faces), MeshQuery(outer, faces[:, ::-1]), inner[idx],
+                               float(np.linalg.norm(outer.max(0) - outer.min(0))) + 1e-6)
         if inside.any():
             deepest = max(deepest, float(dist[inside].max()))
     return deepest
+
+
+def _inside(query, flipped, points, max_dist):
+    """(closest distances, inside) of points: inside where the winding number's magnitude is
+    above INSIDE_WINDING whichever way the faces are wound (scanned scene objects come wound
+    either way, and an open shell's points are enclosed by half)."""
+    _, dist, sign, face = query.query(points, max_dist, INSIDE_WINDING)
+    _, _, sign_flipped, _ = flipped.query(points, max_dist, INSIDE_WINDING)
+    return dist, (face >= 0) & ((sign < 0) | (sign_flipped < 0))
