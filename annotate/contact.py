@@ -121,23 +121,33 @@ class ContactAnnotator:
         body = person.body(t)
         result = self.label(body.vertices, body.normals, t)
         others = [p for p in people if p.id != person.id]
-        return self.people_contact(body.vertices, [(p.id, p.body(t).vertices) for p in others], result)
+        return self.people_contact(body.vertices, [(p.id, self._tree(p, t)) for p in others], result)
+
+    def _tree(self, person, t):
+        """(vertices, KD-tree) of a person at frame t, built once per frame for every other person's query."""
+        from scipy.spatial import cKDTree
+
+        cache = self.__dict__.setdefault("_trees", {})
+        if not cache or next(iter(cache))[0] != t:
+            cache.clear()
+        if (t, person.id) not in cache:
+            vertices = person.body(t).vertices
+            cache[t, person.id] = (vertices, cKDTree(vertices))
+        return cache[t, person.id]
 
     def people_contact(self, vertices, others, result) -> ContactFrame:
         """Merge person–person contact into a frame's labels: a vertex within the threshold of
         another person's nearest vertex touches that person where it is nearer than the object
-        it touches. others: [(instance id, (V, 3) vertices)]."""
-        from scipy.spatial import cKDTree
-
+        it touches. others: [(instance id, ((V, 3) vertices, their scipy cKDTree))]."""
         band = self.config.distance_threshold
         contact, instance, signed = result.contact.copy(), result.instance.copy(), result.signed_distance.copy()
         touched_at = np.where(contact, signed, np.inf)
-        for other_id, other in others:
+        for other_id, (other, tree) in others:
             lo, hi = other.min(0) - band, other.max(0) + band
             near = np.flatnonzero(np.all((vertices >= lo) & (vertices <= hi), axis=1))
             if not len(near):
                 continue
-            gap, _ = cKDTree(other).query(vertices[near], distance_upper_bound=band)
+            gap, _ = tree.query(vertices[near], distance_upper_bound=band)
             hit = np.isfinite(gap)
             gap = gap.astype(np.float32)
             signed[near[hit]] = np.minimum(signed[near[hit]], gap[hit])

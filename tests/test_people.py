@@ -27,7 +27,7 @@ SEGMENT = FIXTURES / "trumans" / "2023-02-12@22-16-01_smplx_results.pkl"
 W, H = 160, 120
 FRAMES = 8
 PASSES = ("rgb", "depth", "normal", "instance", "semantic", "contact", "part", "alpha", "body_correspondence",
-          "amodal")
+          "amodal", "flow")
 
 
 def _standing(manifest, name, xy, heading_deg=0.0):
@@ -122,6 +122,7 @@ def _independent_cast(assembler, t, camera):
         ids.append(np.full(len(faces), person.id))
         person_of.append(np.full(len(faces), k))
     offsets = np.cumsum([0] + [len(v) for v, _ in meshes])
+    face_start = np.cumsum([0] + [len(f) for _, f in meshes])
     mesh = trimesh.Trimesh(np.vstack([v for v, _ in meshes]),
                            np.vstack([f + o for (_, f), o in zip(meshes, offsets)]), process=False)
     face_ids, face_person = np.concatenate(ids), np.concatenate(person_of)
@@ -132,6 +133,7 @@ def _independent_cast(assembler, t, camera):
     n = len(dirs)
     instance, depth = np.zeros(n, np.int64), np.full(n, np.inf)
     person, part, clear = np.full(n, -1), np.zeros(n, np.int64), np.zeros(n, bool)
+    body_face, body_bary = np.full(n, -1), np.zeros((n, 3))
     instance[ray], depth[ray] = face_ids[tri], (loc - origin) @ camera.world_to_camera[2, :3]
     corners = mesh.vertices[mesh.faces[tri]]
     bary = trimesh.triangles.points_to_barycentric(corners, loc)
@@ -143,7 +145,9 @@ def _independent_cast(assembler, t, camera):
         local = mesh.faces[tri[on]] - offsets[len(offsets) - 1 - len(assembler.people) + k]
         nearest = local[np.arange(on.sum()), np.argmax(bary[on], axis=1)]
         part[ray[on]] = p.body_model.vertex_part[nearest]
-    return instance, depth, person, part, clear
+        body_face[ray[on]] = tri[on] - face_start[len(meshes) - len(assembler.people) + k]  # within its body
+        body_bary[ray[on]] = bary[on]
+    return instance, depth, person, part, clear, body_face, body_bary
 
 
 def test_each_person_is_its_own_instance_in_ids_depth_and_part(two_people):
@@ -156,7 +160,7 @@ def test_each_person_is_its_own_instance_in_ids_depth_and_part(two_people):
     assert all(labels[str(i)]["class"] == "human" for i in ids.values())
     for t in (0, 3, FRAMES - 1):
         gt, camera = _exr(out, t), _camera(out, t)
-        instance, depth, person, part, clear = _independent_cast(assembler, t, camera)
+        instance, depth, person, part, clear, _, _ = _independent_cast(assembler, t, camera)
         ours = gt["instance"].astype(np.int64).ravel()
         for name, iid in ids.items():
             mine = (instance == iid) & clear
@@ -166,6 +170,32 @@ def test_each_person_is_its_own_instance_in_ids_depth_and_part(two_people):
             np.testing.assert_array_equal(gt["part"].ravel()[mine], part[mine])
             np.testing.assert_array_equal(gt["body_person"].ravel()[mine], iid)  # correspondences say whose
         assert (ours[clear] == instance[clear]).all()
+
+
+def test_flow_and_amodal_masks_are_each_persons_own(two_people):
+    """Forward flow on each person's pixels is its hit point carried on its own body (same
+    triangle and barycentrics at t+1) and projected; each person has an amodal mask holding
+    its visible pixels, and the one behind has hidden pixels in it."""
+    from render.output.dataset import RenderedSequence
+
+    _, out, assembler = two_people
+    seq = RenderedSequence(out)
+    for t in (2, 5):
+        gt, camera = _exr(out, t), _camera(out, t)
+        instance, _, person, _, clear, face, bary = _independent_cast(assembler, t, camera)
+        flow = np.stack([gt["flow_fw.X"].ravel(), gt["flow_fw.Y"].ravel()], 1)
+        amodal = seq.frame(t).amodal
+        for k, p in enumerate(assembler.people):
+            mine = np.flatnonzero((person == k) & clear)
+            corners = p.body(t + 1).vertices.astype(np.float64)[p.body_model.faces[face[mine]]]
+            moved = np.einsum("nk,nkc->nc", bary[mine], corners)
+            pix, _ = camera.project(moved)
+            here = np.stack([mine % W, mine // W], 1)
+            np.testing.assert_allclose(flow[mine], pix - here, atol=2e-3)
+            visible = gt["instance"] == p.id
+            assert amodal[p.id][visible].all()
+        hidden = amodal[assembler.person("trumans").id] & (gt["instance"] != assembler.person("trumans").id)
+        assert hidden.sum() > 20
 
 
 def test_keypoints_of_each_person_are_its_projected_joints_and_hidden_ones_are_occluded(two_people):
@@ -497,3 +527,44 @@ def test_twenty_seeded_placements_in_the_kitchen_collide_with_nothing(kitchen):
     again = vary(sequence, spec, 7)[1]["people"]
     assert json.dumps(again) == json.dumps(vary(sequence, spec, 7)[1]["people"])
     assert json.dumps(again) != json.dumps(vary(sequence, spec, 8)[1]["people"])
+
+
+def test_the_camera_follows_the_named_person_else_the_hand_nearest_an_object(two_people, tmp_path):
+    """camera.follow names whom B.7 plans around (its human frame is that person's pelvis path);
+    without it, the person whose wrist comes nearest a dynamic object."""
+    from camera.human_frame import human_frames
+    from camera.planner import PlannerConfig, plan_sequence
+    from scenes.assembler import SceneAssembler
+    from scenes.body.smplx_layout import JOINT_INDEX
+    from scenes.sequence.manifest import load_sequence
+
+    manifest, _, assembler = two_people
+    sample = np.arange(FRAMES)
+    centres = np.array([[inst.part_transforms(t)[:, :3, 3].mean(0) for inst in assembler.instances
+                         if inst.dynamic and inst.class_name != "light"] for t in sample])
+    nearest = {p.name: float(np.linalg.norm(p.body_joints(sample)[:, [JOINT_INDEX["left_wrist"],
+                                                                      JOINT_INDEX["right_wrist"]], None]
+                                            - centres[:, None], axis=-1).min()) for p in assembler.people}
+    assert assembler.followed.name == min(nearest, key=nearest.get)
+    data = yaml.safe_load(manifest.read_text())
+    for name in ("amass", "trumans"):
+        data["camera"] = {"follow": name}
+        followed = SceneAssembler(load_sequence(write_yaml(manifest.with_name(f"follow_{name}.yaml"), data)))
+        assert followed.followed.name == name
+        result = plan_sequence(followed, PlannerConfig(width=W, height_px=H, keyframe_interval=4))
+        origin, _ = human_frames(followed.person(name).body_joints(), PlannerConfig().facing_sigma)
+        np.testing.assert_allclose(result.origin, origin)
+
+
+def test_a_person_with_no_place_is_one_warning_naming_the_motion(kitchen, caplog):
+    from scenes.sequence.manifest import load_sequence
+    from scenes.sequence.manifest_schema import VariationSpec
+    from scenes.sequence.variation import vary
+
+    spec = VariationSpec.model_validate({"people": {"count": [2, 2], "motions": [str(AMASS)], "tries": 3,
+                                                    "feet_tolerance_m": 0.0}})  # a walk never keeps every foot at 0
+    with caplog.at_level("WARNING", logger="scenes.sequence.placement"):
+        varied, drawn = vary(load_sequence(kitchen), spec, 0)
+    assert drawn["people"] == [] and len(varied.humans) == 1
+    lines = [r.getMessage() for r in caplog.records if r.name == "scenes.sequence.placement"]
+    assert len(lines) == 2 and all(AMASS.name in line and "3 tries" in line for line in lines)
