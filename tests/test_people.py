@@ -307,15 +307,11 @@ def test_hmr_export_of_two_people_reprojects_both_rows(two_people, tmp_path):
     assert any(sorted(v) == ["amass", "trumans"] for v in frame_rows.values())
     assert all(data["imgname"][i] == data["imgname"][i + 1] for i in range(count - 1)
                if data["frame"][i] == data["frame"][i + 1])
+    from tests.test_train_ready import bedlam_reprojection
+
     for i in range(count):
         model = assembler.person(str(data["person"][i])).body_model
-        pose = data["pose_cam"][i][None]
-        transl = (data["trans_cam"][i] + data["cam_ext"][i][:3, 3])[None]
-        joints = model.joints(pose[:, :3], pose[:, 3:66], pose[:, 75:120], pose[:, 120:165], transl,
-                              betas=data["shape"][i], jaw_pose=pose[:, 66:69], leye_pose=pose[:, 69:72],
-                              reye_pose=pose[:, 72:75], expression=data["expression"][i][None])[0].astype(np.float64)
-        uvw = joints @ data["cam_int"][i].T
-        np.testing.assert_allclose(uvw[:, :2] / uvw[:, 2:], data["gtkps"][i][:, :2], atol=0.5)
+        np.testing.assert_allclose(bedlam_reprojection(model, data, i), data["gtkps"][i][:, :2], atol=0.5)
 
 
 def test_every_export_and_reader_is_per_person(two_people, tmp_path):
@@ -568,3 +564,34 @@ def test_a_person_with_no_place_is_one_warning_naming_the_motion(kitchen, caplog
     assert drawn["people"] == [] and len(varied.humans) == 1
     lines = [r.getMessage() for r in caplog.records if r.name == "scenes.sequence.placement"]
     assert len(lines) == 2 and all(AMASS.name in line and "3 tries" in line for line in lines)
+
+
+def test_a_render_with_drawn_people_records_them_and_its_readers_see_them(tmp_path):
+    """variation.people in the demo: the drawn person is in labels.json, meta.json's draw and
+    people, its own annotation folder; export-trumans and the viewer read the render with it."""
+    from render import RenderSettings, export_trumans, render_sequence
+    from render.output.dataset import RenderedSequence
+    from render.view.sequence_data import ContactProjector
+    from scenes.demo import write_demo_sequence
+
+    manifest = write_demo_sequence(tmp_path / "demo", frames=4)
+    data = yaml.safe_load(manifest.read_text())
+    data["variation"] = {"people": {"count": [1, 1], "motions": [str(AMASS)]}}
+    write_yaml(manifest, data)
+    out = tmp_path / "out"
+    settings = RenderSettings(width=48, height=36, spp=1, denoise="none", progress=False, video=False,
+                              passes=("depth", "instance", "contact"))
+    meta = render_sequence(manifest, out, settings)
+    drawn = meta["variation_drawn"]["people"]
+    assert len(drawn) == 1 and drawn[0]["name"] == "person_1" and drawn[0]["motion"] == str(AMASS)
+    assert meta["people"]["names"] == ["human", "person_1"]
+    seq = RenderedSequence(out)
+    assert [name for _, name in seq.people] == ["human", "person_1"]
+    assert seq.annotation("keypoints", 1) is not None and (out / "annotations" / "people" / "person_1").is_dir()
+    source = seq.source_sequence()
+    assert [h.name for h in source.humans] == ["human", "person_1"]
+    np.testing.assert_array_equal(source.humans[1].model_to_world, np.asarray(drawn[0]["model_to_world"]))
+    report = export_trumans(out, tmp_path / "release", progress=False)
+    assert len(report["segments"]) == 2
+    projector = ContactProjector(seq)
+    assert projector.assembler is not None and projector(0, 1) is not None

@@ -152,6 +152,18 @@ def test_every_default_field_batches_with_a_default_collate(rendered):
     assert batch["smplx"]["gender"] == [samples[0]["smplx"]["gender"]] * 2
 
 
+def bedlam_reprojection(model, data, i):
+    """(55, 2) pixels of row i of a BEDLAM label file: SMPL-X posed from pose_cam, shape and
+    trans_cam + cam_ext's translation (as BEDLAM's trainer forms it), projected with cam_int."""
+    pose = data["pose_cam"][i][None]
+    transl = (data["trans_cam"][i] + data["cam_ext"][i][:3, 3])[None]
+    joints = model.joints(pose[:, :3], pose[:, 3:66], pose[:, 75:120], pose[:, 120:165], transl,
+                          betas=data["shape"][i], jaw_pose=pose[:, 66:69], leye_pose=pose[:, 69:72],
+                          reye_pose=pose[:, 72:75], expression=data["expression"][i][None])[0].astype(np.float64)
+    uvw = joints @ data["cam_int"][i].T
+    return uvw[:, :2] / uvw[:, 2:]
+
+
 def test_hmr_labels_repose_onto_their_keypoints(rendered, tmp_path):
     """BEDLAM's labels: SMPL-X posed from pose_cam, shape and trans_cam (+ cam_ext's
     translation, as its trainer forms it) and projected with cam_int lands on gtkps."""
@@ -168,13 +180,7 @@ def test_hmr_labels_repose_onto_their_keypoints(rendered, tmp_path):
     assert set(data["gender"]) <= {"m", "f", "n"} and all((out / name).is_file() for name in data["imgname"])
     model = assembler.body_model
     for i in range(count):
-        pose = data["pose_cam"][i][None]
-        transl = (data["trans_cam"][i] + data["cam_ext"][i][:3, 3])[None]
-        joints = model.joints(pose[:, :3], pose[:, 3:66], pose[:, 75:120], pose[:, 120:165], transl,
-                              betas=data["shape"][i], jaw_pose=pose[:, 66:69], leye_pose=pose[:, 69:72],
-                              reye_pose=pose[:, 72:75], expression=data["expression"][i][None])[0].astype(np.float64)
-        uvw = joints @ data["cam_int"][i].T
-        np.testing.assert_allclose(uvw[:, :2] / uvw[:, 2:], data["gtkps"][i][:, :2], atol=0.5)
+        np.testing.assert_allclose(bedlam_reprojection(model, data, i), data["gtkps"][i][:, :2], atol=0.5)
         inside = ((data["gtkps"][i][:22, :2] >= 0) & (data["gtkps"][i][:22, :2] <= [W, H])).all(1)
         assert inside.sum() >= MIN_JOINTS_INSIDE
         # the box BEDLAM's trainer crops: centred on the inside joints, max side / 200 x 1.2

@@ -42,7 +42,6 @@ from scenes.errors import InputError
 from scenes.importers.safe_arrays import load_npy
 from scenes.importers.trumans import TRUMANS_ACTIONS
 from scenes.io_utils import atomic_path, confined, readable_inside, write_json
-from scenes.sequence.manifest import load_sequence
 
 from ..output.dataset import RenderedSequence
 from ..output.layout import rendered_folders
@@ -127,7 +126,7 @@ class _Segment:
         if not manifest or not Path(manifest).is_file():
             raise InputError("the sequence manifest this render came from is gone (meta.json `manifest`): the "
                              "release needs its meshes and body model", file=self.rendered.files.meta_json)
-        self.assembler = SceneAssembler(load_sequence(manifest))
+        self.assembler = SceneAssembler(self.rendered.source_sequence())  # with the people its variation drew
         self.world = self.rendered.annotation("smplx_world", person)
         if self.world is None or not self.assembler.people:
             raise InputError("no smplx_world.npz: export-trumans needs a sequence with a human, annotated",

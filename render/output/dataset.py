@@ -150,6 +150,29 @@ class RenderedSequence:
                              f"{self.distortion['model']} lens distortion (render without it to export)",
                              file=self.files.camera_json, field="dist_coeffs")
 
+    def source_sequence(self):
+        """The Sequence this render came from (meta.json `manifest`), with the people its
+        variation drew (`variation_drawn.people`) added; None when the manifest is gone."""
+        import dataclasses
+
+        from scenes.sequence.manifest import load_sequence
+        from scenes.sequence.variation import drawn_people
+
+        manifest = self.meta.get("manifest")
+        if not isinstance(manifest, str) or not Path(manifest).is_file():
+            return None
+        sequence = load_sequence(manifest)
+        drawn = self.meta.get("variation_drawn")
+        people = drawn.get("people") if isinstance(drawn, dict) else None
+        if people:
+            try:
+                extra = drawn_people(sequence, people)
+            except (KeyError, TypeError, ValueError) as exc:
+                raise InputError(f"a drawn person is malformed ({type(exc).__name__}: {exc})",
+                                 file=self.files.meta_json, field="variation_drawn.people") from None
+            sequence = dataclasses.replace(sequence, humans=sequence.humans + extra)
+        return sequence
+
     @cached_property
     def people(self):
         """[(instance id, name)] of the people, in the sequence's order (meta.json `people`,

@@ -75,9 +75,8 @@ class ContactProjector:
         try:
             from scenes.assembler import SceneAssembler
             from camera.pinhole import load_cameras
-            from scenes.sequence.manifest import load_sequence
 
-            self.assembler = SceneAssembler(load_sequence(manifest))
+            self.assembler = SceneAssembler(seq.source_sequence())
             if [p.name for p in self.assembler.people] != [name for _, name in seq.people]:
                 raise ValueError("its people are not the render's")
             cams, frames = load_cameras(seq.files.camera_json)

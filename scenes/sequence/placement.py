@@ -32,6 +32,7 @@ COARSE_STRIDE = 8  # frames checked first, before every frame
 # open shells (a cabinet without its back face gives 1/2 inside it), and a placement errs on the
 # safe side.
 INSIDE_WINDING = 0.25
+ENCLOSURE_SLACK = 0.1  # m: a mesh spanning the floor's extent to within this is the room's enclosure
 
 
 @dataclass
@@ -39,7 +40,7 @@ class _Obstacle:
     instance: object | None  # None: a static part, queried in the world frame
     part: int
     query: MeshQuery
-    flipped: MeshQuery       # the same faces wound the other way (see _inside)
+    flipped: MeshQuery | None  # the same faces wound the other way (see _inside); None: an enclosure
 
     def world(self, t):
         return np.eye(4) if self.instance is None else self.instance.part_transforms(t)[self.part]
@@ -172,7 +173,7 @@ class _PlacementWorld:
     def __init__(self, sequence, spec):
         self.spec = spec
         self.frames = sequence.frames
-        floors, self.obstacles = [], []
+        floors, parts = [], []
         for inst in sequence.instances:
             if inst.class_name == "light":
                 continue
@@ -181,13 +182,8 @@ class _PlacementWorld:
             for p, part in enumerate(inst.parts):
                 if is_floor:
                     floors.append(transform_points(inst.part_transforms(0)[p], part.vertices)[part.faces])
-                elif len(part.faces) and not inst.dynamic:  # in the world: node transforms may scale unevenly
-                    world = transform_points(inst.part_transforms(0)[p], part.vertices)
-                    self.obstacles.append(_Obstacle(None, p, MeshQuery(world, part.faces),
-                                                    MeshQuery(world, part.faces[:, ::-1])))
                 elif len(part.faces):
-                    self.obstacles.append(_Obstacle(inst, p, MeshQuery(part.vertices, part.faces),
-                                                    MeshQuery(part.vertices, part.faces[:, ::-1])))
+                    parts.append((inst, p, part))
         if floors:
             self.floor_triangles = np.concatenate(floors)
             corners = self.floor_triangles.reshape(-1, 3)
@@ -198,6 +194,16 @@ class _PlacementWorld:
                    for i in sequence.instances for p, part in enumerate(i.parts)]
             pts = np.vstack(pts) if pts else np.zeros((1, 3))
             self.floor_xy = (pts[:, :2].min(0), pts[:, :2].max(0))
+        self.obstacles = []
+        for inst, p, part in parts:
+            static = not inst.dynamic  # in the world: node transforms may scale unevenly
+            vertices = transform_points(inst.part_transforms(0)[p], part.vertices) if static else part.vertices
+            world = vertices if static else transform_points(inst.part_transforms(0)[p], part.vertices)
+            # walls around the floor enclose the free space (wound inwards): inside them is outside
+            enclosure = bool(np.all(world[:, :2].min(0) <= self.floor_xy[0] + ENCLOSURE_SLACK) and
+                             np.all(world[:, :2].max(0) >= self.floor_xy[1] - ENCLOSURE_SLACK))
+            self.obstacles.append(_Obstacle(None if static else inst, p, MeshQuery(vertices, part.faces),
+                                            None if enclosure else MeshQuery(vertices, part.faces[:, ::-1])))
 
     def track(self, person):
         """(T, V, 3) float64 world vertices of a person over the whole sequence."""
@@ -305,7 +311,10 @@ def person_depth(a, b):
 def _inside(query, flipped, points, max_dist):
     """(closest distances, inside) of points: inside where the winding number's magnitude is
     above INSIDE_WINDING whichever way the faces are wound (scanned scene objects come wound
-    either way, and an open shell's points are enclosed by half)."""
+    either way, and an open shell's points are enclosed by half); an enclosure (flipped None:
+    walls around the floor) only by its own winding."""
     _, dist, sign, face = query.query(points, max_dist, INSIDE_WINDING)
-    _, _, sign_flipped, _ = flipped.query(points, max_dist, INSIDE_WINDING)
-    return dist, (face >= 0) & ((sign < 0) | (sign_flipped < 0))
+    inside = sign < 0
+    if flipped is not None:
+        inside |= flipped.query(points, max_dist, INSIDE_WINDING)[2] < 0
+    return dist, (face >= 0) & inside

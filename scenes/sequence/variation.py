@@ -207,10 +207,19 @@ def apply(sequence, drawn):
         c = drawn["character"]
         humans[0] = dataclasses.replace(humans[0], character={"file": Path(c["file"]), "skin": None, "bones": None,
                                                               "fit": c["fit"], "tint": c["tint"]})
-    next_id = max([i.id for i in instances] + [h.id for h in humans], default=0) + 1
-    for k, entry in enumerate(drawn.get("people", [])):
-        humans.append(drawn_human(entry, sequence, next_id + k))
+    humans += drawn_people(sequence, drawn.get("people", []), instances, humans)
     return dataclasses.replace(sequence, instances=instances, manifest=manifest, humans=humans, variation_drawn=drawn)
+
+
+def drawn_people(sequence, people, instances=None, humans=None):
+    """The Humans of a draw's `people` (placement.draw_people's entries), their ids after every
+    other instance's: what apply adds, and what a reader of a render adds to its manifest's."""
+    instances = sequence.instances if instances is None else instances
+    humans = sequence.humans if humans is None else humans
+    if not isinstance(people, list) or not all(isinstance(p, dict) for p in people):
+        raise InputError("variation_drawn.people must be a list of drawn people", field="variation_drawn.people")
+    next_id = max([i.id for i in instances] + [h.id for h in humans], default=0) + 1
+    return [drawn_human(entry, sequence, next_id + k) for k, entry in enumerate(people)]
 
 
 def _varied_instance(inst, entry, gain):
