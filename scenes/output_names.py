@@ -62,6 +62,8 @@ SITE_DATASET_JS = "dataset.js"
 SITE_SEQUENCE_JS = "sequence.js"
 SITE_ASSETS = "assets"
 SITE_SEQUENCES = "seq"
+SITE_PROBE_DIR = "probe"               # seq/<key>/probe/<frame>.js: the hover readout's per-pixel data
+SITE_FLOW_WHEEL = "flow_wheel.png"     # under assets/: the flow channel's legend
 
 
 def all_names():

@@ -196,7 +196,7 @@ def cmd_view(args):
     server = bind(site_dir, args.serve, args.host) if args.serve is not None else None
     try:
         index = build_site(args.dir, args.out, max_width=args.width, fmt=args.format, quality=args.quality,
-                           progress=not args.quiet)
+                           progress=not args.quiet, readout=not args.no_readout)
     except BaseException:
         if server is not None:
             server.server_close()
@@ -446,6 +446,8 @@ def _add_export_commands(sub):
     p.add_argument("--width", type=v.int_at_least(16), default=640, help="images wider than this are scaled down")
     p.add_argument("--format", choices=("webp", "png"), default="webp", help="image encoding (png: lossless)")
     p.add_argument("--quality", type=v.int_at_least(1), default=85, help="WebP quality (100: lossless)")
+    p.add_argument("--no-readout", action="store_true",
+                   help="leave out the hover readout's per-pixel data (about each frame's EXR size)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_view)
 

@@ -206,6 +206,12 @@ class SiteFiles:
     def legend(self, key):
         return self.sequence_dir(key) / names.DEPTH_LEGEND
 
+    def probe(self, key, t):
+        """seq/<key>/probe/<frame>.js: frame t's per-pixel data for the hover readout."""
+        return self.sequence_dir(key) / names.SITE_PROBE_DIR / f"{frame_stem(t)}.js"
+
+    flow_wheel = _under_root(names.SITE_ASSETS, names.SITE_FLOW_WHEEL)
+
 
 def index_path(out_dir):
     return Path(out_dir) / INDEX_FILE

@@ -261,25 +261,53 @@ def write_depth_legend(path, depth_range):
 _HUE_LUT = None
 
 
-def flow_preview(flow):
-    """The usual flow colour wheel: hue = direction, saturation = magnitude (scaled to the
-    frame's 99th percentile); black where flow is invalid."""
+def flow_scale(flow):
+    """The magnitude (pixels) flow_preview saturates at: the frame's 99th percentile (None without flow)."""
+    ok = np.isfinite(flow[..., 0])
+    if not ok.any():
+        return None
+    return max(float(np.percentile(np.hypot(flow[ok, 0], flow[ok, 1])[::7], 99)), 1e-3)
+
+
+def flow_colours(fx, fy, scale):
+    """(N, 3) uint8 colour-wheel colours of flow vectors: hue = direction, saturation = magnitude / scale."""
     global _HUE_LUT
     if _HUE_LUT is None:  # 360 fully saturated hues, from matplotlib's HSV conversion
         from matplotlib.colors import hsv_to_rgb
 
         _HUE_LUT = hsv_to_rgb(np.stack([np.arange(360) / 360.0, np.ones(360), np.ones(360)], -1)).astype(np.float32)
+    mag = np.hypot(fx, fy)
+    hue = ((np.arctan2(-fy, -fx) / (2 * np.pi) + 0.5) * 360).astype(np.int32) % 360
+    sat = np.clip(mag / scale, 0, 1)[:, None]
+    return ((1 - sat + sat * _HUE_LUT[hue]) * 255).astype(np.uint8)
+
+
+def flow_preview(flow):
+    """The usual flow colour wheel: hue = direction, saturation = magnitude (scaled to the
+    frame's 99th percentile, flow_scale); black where flow is invalid."""
     h, w = flow.shape[:2]
     out = np.zeros((h, w, 3), np.uint8)
-    ok = np.isfinite(flow[..., 0])
-    if ok.any():
-        fx, fy = flow[ok, 0], flow[ok, 1]
-        mag = np.hypot(fx, fy)
-        scale = max(float(np.percentile(mag[::7], 99)), 1e-3)
-        hue = ((np.arctan2(-fy, -fx) / (2 * np.pi) + 0.5) * 360).astype(np.int32) % 360
-        sat = np.clip(mag / scale, 0, 1)[:, None]
-        out[ok] = ((1 - sat + sat * _HUE_LUT[hue]) * 255).astype(np.uint8)
+    scale = flow_scale(flow)
+    if scale is not None:
+        ok = np.isfinite(flow[..., 0])
+        out[ok] = flow_colours(flow[ok, 0], flow[ok, 1], scale)
     return out
+
+
+def flow_wheel(size=96):
+    """(size, size, 3) uint8: the colour wheel flow_preview uses, radius = its full magnitude."""
+    c = (np.arange(size) - (size - 1) / 2) / ((size - 1) / 2)
+    fx, fy = np.meshgrid(c, c)
+    out = np.full((size, size, 3), 255, np.uint8)
+    inside = np.hypot(fx, fy) <= 1
+    out[inside] = flow_colours(fx[inside], fy[inside], 1.0)
+    return out
+
+
+def depth_colours(count=64):
+    """The depth previews' colour map sampled at `count` even steps from near to far (hex)."""
+    lut = _turbo_lut()
+    return ["#%02x%02x%02x" % tuple(int(c) for c in lut[int(round(i * 255 / (count - 1)))]) for i in range(count)]
 
 
 def rle_json(mask):

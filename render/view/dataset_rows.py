@@ -46,8 +46,9 @@ def visible_classes(seq, instance_ids):
 
 
 def dataset_rows(root, folders, keys, index_file, failures_file, built):
-    """built: {folder: (instance ids seen in its frames, its missing outputs' lines)}, as the
-    site's build found them."""
+    """built: {folder: {seen: instance ids seen in its frames, missing: its missing outputs'
+    lines, thumbnail: its image's path in the site, frame_rows: per frame what a query
+    matches}}, as the site's build found them."""
     index = None
     if index_file.is_file() or index_file.is_symlink():
         index = {}  # folder -> its frames' rows, grouped in one pass
@@ -61,16 +62,18 @@ def dataset_rows(root, folders, keys, index_file, failures_file, built):
         folder_name = str(folder.resolve().relative_to(root.resolve())) if folder != root else "."
         row = (_from_index(index.get(folder_name)) if index is not None else None) or _from_outputs(seq)
         meta = seq.meta
+        made = built[str(folder)]
         row.update(key=keys[str(folder)], sequence=seq.name, view=meta.get("view"),
-                   classes=visible_classes(seq, built[str(folder)][0]), missing=built[str(folder)][1],
+                   classes=visible_classes(seq, made["seen"]), missing=made["missing"],
                    split=meta.get("split", "none"), spp=meta.get("spp"),
-                   failures=failures.get(seq.name, []), url=f"seq/{keys[str(folder)]}/index.html")
+                   failures=failures.get(seq.name, []), url=f"seq/{keys[str(folder)]}/index.html",
+                   thumbnail=made["thumbnail"], frame_rows=made["frame_rows"])
         rows.append(row)
     shown = {r["sequence"] for r in rows}
     for name, errors in sorted(failures.items()):  # failed before anything viewable was written
         if name not in shown:
             rows.append({"key": None, "sequence": name, "view": None, "split": None, "spp": None, "frames": 0,
                          "classes": [], "contact_frames": None, "hand_visibility": None, "failures": errors,
-                         "missing": [],
+                         "missing": [], "thumbnail": None, "frame_rows": [],
                          "url": None, "source": failures_file.name})
     return rows

@@ -8,6 +8,8 @@ import logging
 
 import numpy as np
 
+from scenes.body.smplx_layout import JOINT_NAMES, PARENTS, PART_NAMES
+
 from ..output import writers
 from ..output.index import hand_visibility
 from ..output.layout import plan_files
@@ -118,6 +120,44 @@ def camera_plan(seq):
             "captures": plan["captures"], "map": plan.get("map")}
 
 
+STRUCTURE_CLASSES = ("floor", "wall", "ceiling")  # their boxes are off unless asked for
+
+
+def part_table():
+    """[{id, name, colour}] of the body parts (the `part` channel's ids, 1-based)."""
+    return [{"id": k + 1, "name": name, "colour": _hex(k + 1)} for k, name in enumerate(PART_NAMES)]
+
+
+def skeleton():
+    """SMPL-X's kinematic tree as [child, parent] joint pairs, and the joint names."""
+    return {"bones": [[int(j), int(p)] for j, p in enumerate(PARENTS) if p >= 0], "joints": list(JOINT_NAMES)}
+
+
+def timeline(seq, frames, plan):
+    """Per frame, what the strip under the player marks: the frames each instance is touched
+    (any person's contact.npz), each action's frames, and the plan's keyframes."""
+    names = instance_names(seq)
+    touched = {}
+    for k in range(len(seq.people)):
+        contact = seq.annotation("contact", k)
+        if contact is None:
+            continue
+        for row, t in enumerate(contact["frames"]):
+            for iid in np.unique(contact["contact_instance"][row]):
+                if iid >= 0:
+                    touched.setdefault(int(iid), set()).add(int(t))
+    shown = set(frames)
+    rows = [{"id": i, "name": names.get(i, str(i)), "colour": _hex(i), "frames": sorted(f & shown)}
+            for i, f in sorted(touched.items())]
+    actions = seq.annotation("actions")
+    action_rows = []
+    if actions is not None:
+        for a, name in enumerate(str(n) for n in actions["names"]):
+            on = [int(t) for t, v in zip(actions["frames"], actions["labels"][:, a]) if v and int(t) in shown]
+            action_rows.append({"name": name, "frames": on})
+    return {"contact": rows, "actions": action_rows, "keyframes": list(plan["keyframes"]) if plan else []}
+
+
 def instance_names(seq):
     return {int(k): v["name"] for k, v in seq.labels["instances"].items()}
 
@@ -126,6 +166,7 @@ def sequence_data(seq, frames, channels, site_size, ext, depth_range, boxes):
     """The dict a sequence page reads (window.HSI_SEQUENCE); boxes: {frame: visible_boxes}, made
     while the frame's images were (its EXR decoded once)."""
     meta = seq.meta
+    plan = camera_plan(seq)
     contact = ContactProjector(seq)
     per_frame = {}
     for t in frames:
@@ -141,7 +182,9 @@ def sequence_data(seq, frames, channels, site_size, ext, depth_range, boxes):
         "render_size": list(meta.get("resolution", site_size)), "site_size": list(site_size),
         "labels": label_table(seq), "classes": class_table(seq),
         "depth_range_m": None if depth_range is None else [float(depth_range[0]), float(depth_range[1])],
-        "overlays": per_frame, "plan": camera_plan(seq),
+        "overlays": per_frame, "plan": plan, "parts": part_table(), "skeleton": skeleton(),
+        "structure_classes": list(STRUCTURE_CLASSES), "depth_colours": writers.depth_colours(),
+        "timeline": timeline(seq, frames, plan),
         "missing": missing_outputs(seq), "missing_frames": {"rgb": missing_frames(seq)["rgb"]},
         "plan_missing": plan_missing(seq),
         "meta": {k: meta.get(k) for k in ("spp", "seed", "variant", "resolution", "passes", "variation_drawn",

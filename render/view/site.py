@@ -20,8 +20,10 @@ from scenes.io_utils import atomic_path
 
 from ..output.dataset import RenderedSequence
 from ..output.layout import SITE_DIR, BatchFiles, SiteFiles, index_path, rendered_folders
+from ..output import writers
 from . import images
 from .dataset_rows import dataset_rows
+from .probe import probe_script
 from .sequence_data import instance_names, sequence_data, visible_boxes
 
 log = logging.getLogger("hsi-render.view")
@@ -52,8 +54,9 @@ def site_size(render_size, max_width):
     return int(max_width), max(1, int(round(h * max_width / w)))
 
 
-def build_site(root, out=None, max_width=640, fmt="webp", quality=85, workers=4, progress=True):
-    """Write the site; -> its index.html."""
+def build_site(root, out=None, max_width=640, fmt="webp", quality=85, workers=4, progress=True, readout=True):
+    """Write the site; -> its index.html. readout: write each frame's per-pixel data for the
+    hover readout (render/view/probe.py; about the size of the frame's EXR)."""
     root = Path(root)
     if fmt not in FORMATS:
         raise InputError(f"unknown image format '{fmt}' (choose from {', '.join(FORMATS)})", field="--format")
@@ -65,7 +68,7 @@ def build_site(root, out=None, max_width=640, fmt="webp", quality=85, workers=4,
         key = sequence_key(folder, root)
         keys[str(folder)] = key
         built[str(folder)] = _build_sequence(RenderedSequence(folder), key, site, max_width, fmt, quality, workers,
-                                             progress)
+                                             progress, readout)
     rows = dataset_rows(root, folders, keys, index_path(root), BatchFiles(root).failures, built)
     _write_text(site.dataset_js, _script("HSI_DATASET", {"root": str(root), "sequences": rows}))
     _write_text(site.index_html, _page("dataset.html", title=f"hsi-render: {root.name}", depth=""))
@@ -77,6 +80,8 @@ def _copy_assets(site):
     for path in sorted(STATIC.iterdir()):  # the pages' scripts and styles (the templates stay here)
         if path.suffix in (".js", ".css"):
             shutil.copyfile(path, site.assets / path.name)
+    with atomic_path(site.flow_wheel) as tmp:  # the flow channel's legend: the previews' own colours
+        tmp.write_bytes(images.encode(writers.flow_wheel(), "png", 100))
 
 
 def _page(template, title, depth):
@@ -86,7 +91,7 @@ def _page(template, title, depth):
     return html.replace("{{title}}", html_lib.escape(title)).replace("{{root}}", depth)
 
 
-def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
+def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress, readout=True):
     """The sequence's page and images; -> (the instance ids visible in its frames, its missing
     outputs' lines)."""
     frames = seq.frames
@@ -104,8 +109,12 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
     names = instance_names(seq)
 
     def encode_frame(t):
-        """The frame's channel images written; -> its boxes (the overlay), from the same decode."""
+        """The frame's channel images (and readout data) written; -> its boxes (the overlay)
+        and its flow colour scale, from the same decode."""
         frame = seq.frame(t)
+        if readout:
+            with atomic_path(site.probe(key, t)) as tmp:
+                tmp.write_text(probe_script(t, frame), encoding="ascii")
         for name in channels:
             if name == "rgb" and frame.rgb is None:
                 continue  # its PNG is missing: the page marks the frame (render/view/missing.py)
@@ -116,18 +125,48 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress):
             path = site.image(key, name, t, fmt)
             with atomic_path(path) as tmp:
                 tmp.write_bytes(data)
-        return visible_boxes(frame, names)
+        flow = frame.channel("flow_fw") if "flow" in channels else None
+        return visible_boxes(frame, names), None if flow is None else writers.flow_scale(flow)
 
     with ThreadPoolExecutor(max_workers=workers) as pool:  # zlib, libwebp and OpenEXR release the GIL
-        boxes = dict(zip(frames, tqdm(pool.map(encode_frame, frames), total=len(frames), desc=f"view {key}",
-                                      unit="frame", disable=not progress)))
+        encoded = dict(zip(frames, tqdm(pool.map(encode_frame, frames), total=len(frames), desc=f"view {key}",
+                                        unit="frame", disable=not progress)))
+    boxes = {t: b for t, (b, _) in encoded.items()}
     if seq.files.depth_legend.is_file():
         shutil.copyfile(seq.readable(seq.files.depth_legend), site.legend(key))
     data = sequence_data(seq, frames, channels, size, fmt, depth_range, boxes)
+    data["readout"] = bool(readout)
+    for t, (_, scale) in encoded.items():
+        data["overlays"][str(t)]["flow_scale"] = scale
     for line in data["missing"]:
         log.warning("%s: %s", seq.root, line)
     data["legend"] = site.legend(key).name if seq.files.depth_legend.is_file() else None
     data["key"] = key
     _write_text(site.sequence_js(key), _script("HSI_SEQUENCE", data))
     _write_text(site.sequence_html(key), _page("sequence.html", title=f"{seq.name} ({key})", depth="../../"))
-    return {box[0] for frame_boxes in boxes.values() for box in frame_boxes}, data["missing"]
+    middle = frames[len(frames) // 2]
+    thumb = "rgb" if "rgb" in channels and middle not in data["missing_frames"].get("rgb", []) else channels[0]
+    return {"seen": {box[0] for frame_boxes in boxes.values() for box in frame_boxes}, "missing": data["missing"],
+            "thumbnail": site.image(key, thumb, middle, fmt).relative_to(site.root).as_posix(),
+            "frame_rows": frame_rows(seq, data)}
+
+
+def frame_rows(seq, data):
+    """Per frame what the dataset page's query matches: visible classes, touched classes,
+    actions, the first person's hand visibility (mean of both hands)."""
+    classes = {int(k): v["class"] for k, v in seq.labels["instances"].items()}
+    touched, acting = {}, {}
+    for row in data["timeline"]["contact"]:
+        for t in row["frames"]:
+            touched.setdefault(t, set()).add(classes.get(row["id"], "unknown"))
+    for row in data["timeline"]["actions"]:
+        for t in row["frames"]:
+            acting.setdefault(t, []).append(row["name"])
+    out = []
+    for t in data["frames"]:
+        o = data["overlays"][str(t)]
+        hands = [v for v in (o["people"][0]["hands"] if o.get("people") else []) if v is not None]
+        out.append({"frame": t, "classes": sorted({classes.get(b[0], "unknown") for b in o["boxes"]}),
+                    "contact": sorted(touched.get(t, ())), "actions": acting.get(t, []),
+                    "hands": round(float(np.mean(hands)), 3) if hands else None})
+    return out
