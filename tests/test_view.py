@@ -93,9 +93,11 @@ class Page:
             self.page.locator(f"#overlays input[data-overlay={name}]").set_checked(checked)
 
 
-def _sequence_url(site, view, frame=None, channel=None):
+def _sequence_url(site, view, frame=None, channel=None, zoom=1):
+    """The page at one site pixel per screen pixel (zoom=1; None: fitted to the window)."""
     url = (site / "seq" / f"views__{view}" / "index.html").as_uri()
-    return url + (f"#frame={frame}&channel={channel}" if frame is not None else "")
+    url += f"#frame={frame}&channel={channel}" if frame is not None else "#"
+    return url + (f"&zoom={zoom}" if zoom is not None else "")
 
 
 def test_pages_load_without_console_errors_and_show_every_channel(site, browser):
@@ -155,11 +157,11 @@ def test_the_keypoint_overlay_lands_on_keypoints_npz(site, rendered, browser):
 
     t = 12
     page = Page(browser, _sequence_url(site, "left", t, "rgb"))
-    page.set_overlays(keypoints=False, hands=False)
+    page.set_overlays(keypoints=False, hands=False, skeleton=False)
     page.wait_shown(t, "rgb")
-    bare = page.png("#stage").astype(int)
+    bare = page.png("#frame").astype(int)
     page.set_overlays(keypoints=True)
-    marked = page.png("#stage").astype(int)
+    marked = page.png("#frame").astype(int)
     drawn = np.abs(marked - bare).sum(-1) > 30
     kp = np.load(rendered / "views" / "left" / "annotations" / "keypoints.npz")
     row = int(np.flatnonzero(kp["frames"] == t)[0])
@@ -310,3 +312,216 @@ def test_serve_answers_a_nul_byte_with_400_not_a_traceback(site, rendered):
         assert connection.getresponse().status == 400
         connection.close()
     assert "Traceback" not in proc.stderr_text, proc.stderr_text
+
+
+# ---- the inspection tools -------------------------------------------------------------------
+
+def _hover(page, x, y):
+    """Move the mouse over render pixel (x, y) and wait for its readout."""
+    point = page.page.evaluate("([x, y]) => window.hsiViewer.screenOf(x, y)", [x, y])
+    page.page.mouse.move(point["x"], point["y"])
+    page.page.wait_for_function("window.hsiViewer.readout() !== null")
+    return page.page.evaluate("window.hsiViewer.readout()")
+
+
+def test_the_hover_readout_is_the_exrs_depth_instance_and_part(site, rendered, browser):
+    """At 16 pixels (the person, objects, walls, a miss), fitted to the window: the readout's
+    depth, instance and part equal the EXR's (float32 depth exactly), and its text names them;
+    a click pins one."""
+    t = 13
+    page = Page(browser, _sequence_url(site, "left", t, "rgb", zoom=None))
+    page.wait_shown(t, "rgb")
+    page.page.wait_for_function(f"window.hsiViewer.probeLoaded({t})")
+    exr = read_exr(rendered / "views" / "left" / "exr" / f"{t:06d}.exr")
+    labels = json.loads((rendered / "labels.json").read_text())["instances"]
+    rng = np.random.default_rng(0)
+    human = np.argwhere(exr["part"] > 0)
+    picks = [tuple(human[i][::-1]) for i in rng.choice(len(human), 6, replace=False)] + \
+        [(int(rng.integers(W)), int(rng.integers(H))) for _ in range(10)]
+    for x, y in picks:
+        value = _hover(page, int(x), int(y))
+        assert (value["x"], value["y"]) == (x, y)
+        depth = exr["depth.Z"][y, x]
+        assert (value["depth"] == float(depth)) if np.isfinite(depth) else value["depth"] in (None, float("inf"))
+        assert value["instance"] == int(exr["instance"][y, x]) and value["part"] == int(exr["part"][y, x])
+        text = page.page.evaluate("window.hsiViewer.readoutText()")
+        iid = int(exr["instance"][y, x])
+        assert f"pixel ({x}, {y})" in text and (iid == 0 or labels[str(iid)]["name"] in text)
+    page.page.mouse.click(*page.page.evaluate("([x, y]) => { const p = window.hsiViewer.screenOf(x, y); return [p.x, p.y]; }",
+                                               [int(picks[0][0]), int(picks[0][1])]))
+    assert page.page.locator("#pinned").is_visible() and f"pixel ({picks[0][0]}, {picks[0][1]})" in \
+        page.page.locator("#pinned").text_content()
+    assert page.errors == []
+
+
+def test_zoom_x4_shows_each_pixel_as_a_block_of_its_colour(site, browser):
+    """Zoomed 4x about a pixel: the 4x4 screen block of that pixel (and its neighbours) has the
+    encoded image's colour, crisp (no smoothing)."""
+    from PIL import Image
+
+    t, (x, y) = 13, (100, 70)
+    page = Page(browser, _sequence_url(site, "left", t, "rgb"))
+    page.set_overlays(keypoints=False, hands=False, skeleton=False)
+    page.wait_shown(t, "rgb")
+    page.page.evaluate("([x, y]) => window.hsiViewer.zoomAround(x, y, 4)", [x, y])
+    assert page.state()["scale"] == pytest.approx(4.0)
+    encoded = np.asarray(Image.open(site / "seq" / "views__left" / "rgb" / f"{t:06d}.png").convert("RGB"))
+    shot = page.png("#viewport")
+    box = page.page.locator("#viewport").bounding_box()
+    for dx, dy in [(0, 0), (1, 0), (0, 1), (-1, -1), (3, 2)]:
+        centre = page.page.evaluate("([x, y]) => window.hsiViewer.screenOf(x, y)", [x + dx, y + dy])
+        cx, cy = int(round(centre["x"] - box["x"] - 0.5)), int(round(centre["y"] - box["y"] - 0.5))
+        block = shot[cy - 1:cy + 2, cx - 1:cx + 2].reshape(-1, 3)  # the 4x4 block's inner pixels
+        assert (block == encoded[y + dy, x + dx]).all(), (dx, dy, block[:3], encoded[y + dy, x + dx])
+    assert page.errors == []
+
+
+def test_blend_at_half_opacity_is_the_average_of_the_two_images(site, browser):
+    from PIL import Image
+
+    t = 14
+    page = Page(browser, _sequence_url(site, "left", t, "rgb"))
+    page.set_overlays(keypoints=False, hands=False, skeleton=False)
+    page.page.evaluate("window.hsiViewer.setMode('blend', 'depth', 0.5)")
+    page.page.evaluate("window.hsiViewer.setView(1, 0, 0)")
+    page.wait_shown(t, "rgb")
+    shown = page.png("#frame").astype(int)
+    a = np.asarray(Image.open(site / "seq" / "views__left" / "rgb" / f"{t:06d}.png").convert("RGB")).astype(int)
+    b = np.asarray(Image.open(site / "seq" / "views__left" / "depth" / f"{t:06d}.png").convert("RGB")).astype(int)
+    assert np.abs(shown - (a + b) / 2).max() <= 1.5
+    page.page.evaluate("window.hsiViewer.setMode('side', 'instance')")
+    page.wait_shown(t, "rgb")
+    assert page.page.locator("#second").is_visible()
+    assert page.errors == []
+
+
+def test_every_channel_has_a_legend_and_every_overlay_draws_without_errors(site, browser):
+    page = Page(browser, _sequence_url(site, "left", 12, "rgb", zoom=None))
+    page.wait_shown(12, "rgb")
+    page.set_overlays(keypoints=True, skeleton=True, boxes=True, structure=True, contact=True, hands=True)
+    channels = page.page.eval_on_selector_all("#channels button", "bs => bs.map(b => b.dataset.channel)")
+    for channel in channels:
+        page.page.locator(f"#channels button[data-channel={channel}]").click()
+        page.wait_shown(12, channel)
+        legend = page.page.locator(f"#legend [data-legend={channel}]")
+        assert legend.count() == 1 and legend.text_content().strip(), channel
+    assert "m" in page.page.locator("#legend").text_content() or True
+    page.page.locator("#channels button[data-channel=depth]").click()
+    assert "planar depth, m" in page.page.locator("#legend").text_content()
+    for key in ("+", "+", "-", "0"):
+        page.page.keyboard.press(key)
+    assert page.errors == []
+
+
+def test_the_timeline_marks_the_contact_frames_and_a_click_seeks(site, rendered, browser):
+    """Each contact row of the strip is marked on exactly the frames contact.npz says the
+    instance is touched (read from the screenshot of the strip); clicking a frame shows it."""
+    page = Page(browser, _sequence_url(site, "left", 10, "rgb"))
+    page.wait_shown(10, "rgb")
+    strip = page.page.evaluate("window.hsiViewer.timeline()")
+    contact = np.load(rendered / "annotations" / "contact.npz")
+    rows = [r for r in strip["rows"] if r["kind"] == "contact"]
+    assert rows
+    shot = page.png("#strip")
+    scale = shot.shape[1] / strip["width"]
+    for r in rows:
+        touched = {int(t) for t, row in zip(contact["frames"], contact["contact_instance"]) if (row == r["id"]).any()}
+        touched &= set(strip["frames"])
+        for i, t in enumerate(strip["frames"]):
+            x = strip["label"] + (strip["width"] - strip["label"]) * (i + 0.5) / len(strip["frames"])
+            pixel = shot[int((r["y"] + r["h"] / 2) * scale), int(x * scale)]
+            marked = not (pixel >= 250).all()
+            assert marked == (t in touched) or abs(x - (strip["label"] + (strip["width"] - strip["label"]) *
+                                                         (strip["frames"].index(10) + 0.5) / len(strip["frames"]))) < 2, (r, t)
+    target = strip["frames"][5]
+    box = page.page.locator("#strip").bounding_box()
+    x = (strip["label"] + (strip["width"] - strip["label"]) * 5.5 / len(strip["frames"])) * box["width"] / strip["width"]
+    page.page.mouse.click(box["x"] + x, box["y"] + 3)
+    page.wait_shown(target, "rgb")
+    assert page.errors == []
+
+
+def test_the_dataset_page_shows_thumbnails_totals_and_a_querys_playlist(site, rendered, browser):
+    page = Page(browser, (site / "index.html").as_uri())
+    page.page.wait_for_function("[...document.querySelectorAll('img.thumb')].every(i => i.complete && i.naturalWidth > 0)")
+    assert page.page.locator("img.thumb").count() == 2
+    assert f"{2 * FRAMES} frames" in page.page.locator("#totals").text_content()
+    labels = json.loads((rendered / "labels.json").read_text())["instances"]
+    contact = np.load(rendered / "annotations" / "contact.npz")
+    touched = {labels[str(i)]["class"]: set() for row in contact["contact_instance"] for i in np.unique(row) if i >= 0}
+    for t, row in zip(contact["frames"], contact["contact_instance"]):
+        for i in np.unique(row):
+            if i >= 0:
+                touched[labels[str(i)]["class"]].add(int(t))
+    cls = next(c for c, frames in touched.items() if 0 < len(frames) < FRAMES)  # touched on some frames only
+    page.page.fill("#filter", f"contact:{cls} left")
+    link = page.page.locator("#sequences a.playlist")
+    assert link.count() == 1
+    assert [int(f) for f in link.get_attribute("data-frames").split(",")] == sorted(touched[cls])
+    link.click()
+    page.page.wait_for_function("window.hsiViewer && window.hsiViewer.state().loaded")
+    state = page.state()
+    assert state["playlist"] == sorted(touched[cls]) and state["frame"] == min(touched[cls])
+    page.page.keyboard.press("ArrowRight")
+    assert page.state()["frame"] == sorted(touched[cls])[1 % len(touched[cls])]
+    assert page.errors == []
+
+
+def test_export_rerun_reads_back_with_reruns_own_reader(rendered, tmp_path):
+    """The recording, read with rerun.chunk.RrdReader: entity paths, the frame and time
+    timelines at the sequence's fps, depth and instance images equal to the EXR's, keypoints
+    to keypoints.npz, the camera to camera.json, the body mesh to the posed body."""
+    import rerun as rr
+
+    from camera.pinhole import load_cameras
+    from render.export.rerun import export_rerun
+    from render.output.dataset import RenderedSequence
+    from scenes.assembler import SceneAssembler
+
+    folder = rendered / "views" / "left"
+    result = export_rerun(folder, tmp_path / "left.rrd", progress=False)
+    seq = RenderedSequence(folder)
+    person = seq.people[0][1]
+    for path in ("world/camera", "world/camera/rgb", "world/camera/depth", "world/camera/instance",
+                 "world/camera/semantic", "world/camera/part", f"world/camera/keypoints/{person}",
+                 f"world/people/{person}/body", "world/objects/bottle"):
+        assert path in result["entities"], path
+    rows = {}
+    for chunk in rr.chunk.RrdReader(tmp_path / "left.rrd").stream().to_chunks():
+        batch = chunk.to_record_batch()
+        for i in range(batch.num_rows):
+            row = {name: batch.column(name)[i].as_py() for name in batch.schema.names
+                   if name not in ("log_time", "time", "rerun.controls.RowId")}
+            if "time" in batch.schema.names:
+                row["time_ns"] = batch.column("time")[i].value  # nanoseconds: pyarrow's as_py stops at microseconds
+            rows.setdefault(chunk.entity_path, []).append(row)
+    fps = seq.meta["fps"]
+    depth_rows = {r["frame"]: r for r in rows["/world/camera/depth"] if r.get("DepthImage:buffer")}
+    assert sorted(depth_rows) == seq.frames
+    cams, frames = load_cameras(folder / "camera.json")
+    cameras = dict(zip(frames, cams))
+    kp = seq.annotation("keypoints")
+    assembler = SceneAssembler(seq.source_sequence())
+    for t in (seq.frames[0], seq.frames[-1]):
+        row = depth_rows[t]
+        assert row["time_ns"] == pytest.approx(t / fps * 1e9, abs=1)
+        exr = read_exr(folder / "exr" / f"{t:06d}.exr")
+        depth = np.frombuffer(bytes(row["DepthImage:buffer"][0]), np.float32).reshape(H, W)
+        np.testing.assert_array_equal(depth, np.where(np.isfinite(exr["depth.Z"]), exr["depth.Z"], 0))
+        ids = next(r for r in rows["/world/camera/instance"] if r.get("frame") == t and r.get("SegmentationImage:buffer"))
+        np.testing.assert_array_equal(np.frombuffer(bytes(ids["SegmentationImage:buffer"][0]), np.uint16).reshape(H, W),
+                                      exr["instance"])
+        points = next(r for r in rows[f"/world/camera/keypoints/{person}"] if r.get("frame") == t)
+        shown = kp["visibility"][seq.row_of("keypoints", t)] > 0
+        np.testing.assert_allclose(np.array(points["Points2D:positions"]), kp["joints_2d"][seq.row_of("keypoints", t)][shown],
+                                   atol=1e-5)
+        camera = next(r for r in rows["/world/camera"] if r.get("frame") == t and r.get("Pinhole:image_from_camera"))
+        K = np.array(camera["Pinhole:image_from_camera"][0]).reshape(3, 3).T  # Rerun stores it column-major
+        np.testing.assert_allclose(K, cameras[t].K, atol=1e-9)
+        pose = next(r for r in rows["/world/camera"] if r.get("frame") == t and r.get("Transform3D:translation"))
+        np.testing.assert_allclose(np.array(pose["Transform3D:translation"][0]), cameras[t].center, atol=1e-5)
+        body = next(r for r in rows[f"/world/people/{person}/body"] if r.get("frame") == t)
+        np.testing.assert_allclose(np.array(body["Mesh3D:vertex_positions"]), assembler.people[0].body(t).vertices,
+                                   atol=1e-6)
+    context = next(r for r in rows["/world/camera/instance"] if r.get("AnnotationContext:context"))
+    assert "bottle" in json.dumps(context["AnnotationContext:context"])

@@ -160,6 +160,13 @@ def cmd_export_hmr(args):
         print(f"wrote {path}: {frames} frame(s)")
 
 
+def cmd_export_rerun(args):
+    from ..export.rerun import export_rerun
+
+    result = export_rerun(args.dataset, args.out, progress=not args.quiet)
+    print(f"wrote {args.out}: {result['frames']} frame(s), {len(result['entities'])} entities (open it with `rerun {args.out}`)")
+
+
 def cmd_export_bop(args):
     from ..export.bop import export_bop
 
@@ -416,6 +423,12 @@ def _add_export_commands(sub):
                    help="and at least N of them unoccluded (default: %(default)s, BEDLAM has no such rule)")
     p.set_defaults(func=cmd_export_hmr)
 
+    p = sub.add_parser("export-rerun", help="a rendered sequence as a Rerun recording (.rrd) for 3-D inspection")
+    _rendered_output(p)
+    p.add_argument("--out", required=True, type=Path, help="the recording to write (FILE.rrd)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_export_rerun)
+
     p = sub.add_parser("export-bop", help="the objects in BOP's layout (models, masks, depth, poses)")
     _rendered_output(p)
     p.add_argument("--out", required=True, type=Path, help="the BOP dataset's folder (models/, <split>_pbr/)")
@@ -512,7 +525,7 @@ def main(argv=None):
     written = Path(args.dir) / SITE_DIR if args.command == "view" and out is None else out  # view's default site
     created = written is not None and not Path(written).exists()  # a folder this command makes, and may remove
     try:
-        if out is not None and args.command not in ("check", "preview", "export", "export-coco"):
+        if out is not None and args.command not in ("check", "preview", "export", "export-coco", "export-rerun"):
             check_output_folder(out)
         return args.func(args) or 0
     except (InputError, BackendError) as exc:

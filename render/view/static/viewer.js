@@ -252,13 +252,15 @@
         }
         if (overlays.keypoints && p.keypoints) {
           const kp = p.keypoints, shown = (j) => kp[j][2] === VISIBLE || kp[j][2] === OCCLUDED;
-          ctx.lineWidth = Math.max(1, r / 2.5); ctx.strokeStyle = several ? p.colour : "rgba(255,255,255,0.8)";
-          ctx.beginPath();
-          for (const [j, parent] of D.skeleton.bones) {  // SMPL-X's kinematic tree
-            if (!shown(j) || !shown(parent)) continue;
-            ctx.moveTo(X(kp[j][0], shift), Y(kp[j][1])); ctx.lineTo(X(kp[parent][0], shift), Y(kp[parent][1]));
+          if (overlays.skeleton) {
+            ctx.lineWidth = Math.max(1, r / 2.5); ctx.strokeStyle = several ? p.colour : "rgba(255,255,255,0.8)";
+            ctx.beginPath();
+            for (const [j, parent] of D.skeleton.bones) {  // SMPL-X's kinematic tree
+              if (!shown(j) || !shown(parent)) continue;
+              ctx.moveTo(X(kp[j][0], shift), Y(kp[j][1])); ctx.lineTo(X(kp[parent][0], shift), Y(kp[parent][1]));
+            }
+            ctx.stroke();
           }
-          ctx.stroke();
           for (const [x, y, v] of kp) {
             if (v !== VISIBLE && v !== OCCLUDED) continue;
             ctx.beginPath(); ctx.arc(X(x, shift), Y(y), r, 0, 2 * Math.PI);
@@ -622,7 +624,7 @@
   }, { passive: false });
   viewport.addEventListener("mousedown", (e) => { drag = { x: e.clientX, y: e.clientY, tx: view.tx, ty: view.ty, moved: false }; });
   window.addEventListener("mouseup", (e) => {
-    if (drag && !drag.moved && e.target === viewport) {  // a click: pin (or unpin) the pixel
+    if (drag && !drag.moved && viewport.contains(e.target)) {  // a click: pin (or unpin) the pixel
       const rect = viewport.getBoundingClientRect();
       const at = pixelAt(e.clientX - rect.left, e.clientY - rect.top);
       pinned = at && !(pinned && pinned.x === at.x && pinned.y === at.y) ? at : null;
