@@ -405,7 +405,6 @@ def test_every_channel_has_a_legend_and_every_overlay_draws_without_errors(site,
         page.wait_shown(12, channel)
         legend = page.page.locator(f"#legend [data-legend={channel}]")
         assert legend.count() == 1 and legend.text_content().strip(), channel
-    assert "m" in page.page.locator("#legend").text_content() or True
     page.page.locator("#channels button[data-channel=depth]").click()
     assert "planar depth, m" in page.page.locator("#legend").text_content()
     for key in ("+", "+", "-", "0"):

@@ -13,7 +13,7 @@
   const [RW, RH] = D.render_size;
   const sx = W / RW, sy = H / RH;   // site pixels per render pixel
   const GAP = 8;                    // site pixels between the two images side by side
-  const PRELOAD = 16, CACHE_MAX = 600, PROBES_MAX = 6;
+  const PRELOAD = 16, CACHE_MAX = 600, PROBES_MAX = 6, PROBE_DELAY_MS = 120;
   const VISIBLE = 2, OCCLUDED = 1;  // keypoints.npz visibility codes (0: outside the image)
   const BLANK = "data:image/gif;base64,R0lGODlhAQABAAAAACw=";  // a 1x1 transparent stand-in for a missing file
   const cache = new Map(), probes = new Map(), probeWaiting = new Map();
@@ -28,7 +28,7 @@
   const FRAMES = playlist.length ? playlist : D.frames;  // a dataset query's frames, or every frame
   let index = 0, channel = D.channels[0], other = D.channels.find((c) => c !== channel) || channel;
   let mode = "single", opacity = 0.5, playing = false, lastStep = 0;
-  let view = { s: 1, tx: 0, ty: 0 }, fitted = true, hover = null, pinned = null, drag = null;
+  let view = { s: 1, tx: 0, ty: 0 }, fitted = true, hover = null, pinned = null, drag = null, probeTimer = null;
 
   $("title").textContent = `${D.name}  ·  ${D.split}  ·  ${D.frames.length} frames @ ${D.fps} fps` +
     (playlist.length ? `  ·  playlist of ${playlist.length}` : "");
@@ -70,8 +70,9 @@
     const vh = Math.round(Math.max(200, Math.min(window.innerHeight - 330, (vw * H) / contentWidth())));
     viewport.style.width = `${vw}px`; viewport.style.height = `${vh}px`;
     overlay.width = vw; overlay.height = vh;
-    strip.width = vw;
+    strip.width = vw;  // (assigning a size clears a canvas: the strip is drawn again)
     if (fitted) fit(); else apply();
+    drawStrip();
   }
 
   function fit() {
@@ -111,18 +112,28 @@
   // ---- readout data -----------------------------------------------------------------------
   const DTYPES = { f4: Float32Array, u1: Uint8Array, u2: Uint16Array, u4: Uint32Array, f2: null };
 
-  function half(bits) {  // float16 -> number
-    const s = bits & 0x8000 ? -1 : 1, e = (bits >> 10) & 0x1f, f = bits & 0x3ff;
-    if (e === 0) return s * 2 ** -14 * (f / 1024);
-    if (e === 31) return f ? NaN : s * Infinity;
-    return s * 2 ** (e - 15) * (1 + f / 1024);
+  let HALF = null;  // float16 bits -> value, all 65,536 of them, made once
+  function halfTable() {
+    if (HALF) return HALF;
+    HALF = new Float32Array(65536);
+    for (let bits = 0; bits < 65536; bits++) {
+      const sign = bits & 0x8000 ? -1 : 1, e = (bits >> 10) & 0x1f, f = bits & 0x3ff;
+      HALF[bits] = e === 0 ? sign * 2 ** -14 * (f / 1024) : e === 31 ? (f ? NaN : sign * Infinity)
+        : sign * 2 ** (e - 15) * (1 + f / 1024);
+    }
+    return HALF;
   }
 
   async function inflate(b64, dtype) {
-    const raw = Uint8Array.from(atob(b64), (c) => c.charCodeAt(0));
+    const text = atob(b64), raw = new Uint8Array(text.length);
+    for (let i = 0; i < text.length; i++) raw[i] = text.charCodeAt(i);
     const stream = new Blob([raw]).stream().pipeThrough(new DecompressionStream("deflate"));
     const buffer = await new Response(stream).arrayBuffer();
-    if (dtype === "f2") { const u = new Uint16Array(buffer); return Float32Array.from(u, half); }
+    if (dtype === "f2") {
+      const u = new Uint16Array(buffer), table = halfTable(), out = new Float32Array(u.length);
+      for (let i = 0; i < u.length; i++) out[i] = table[u[i]];
+      return out;
+    }
     return new DTYPES[dtype](buffer);
   }
 
@@ -311,9 +322,20 @@
   strip.height = Math.max(10, 4 + ROWS.length * ROW);
   const frameX = (i) => LABEL + ((strip.width - LABEL) * (i + 0.5)) / FRAMES.length;
 
+  let stripBackground = null;  // the rows drawn once (per size); each frame adds only its cursor
   function drawStrip() {
     const ctx = strip.getContext("2d");
+    if (!stripBackground || stripBackground.width !== strip.width) {
+      stripBackground = document.createElement("canvas");
+      stripBackground.width = strip.width; stripBackground.height = strip.height;
+      drawStripRows(stripBackground.getContext("2d"));
+    }
     ctx.clearRect(0, 0, strip.width, strip.height);
+    ctx.drawImage(stripBackground, 0, 0);
+    ctx.strokeStyle = "#000"; ctx.beginPath(); ctx.moveTo(frameX(index), 0); ctx.lineTo(frameX(index), strip.height); ctx.stroke();
+  }
+
+  function drawStripRows(ctx) {
     ctx.font = "8px sans-serif";
     const cw = Math.max(1, (strip.width - LABEL) / FRAMES.length);
     const at = new Map(FRAMES.map((t, i) => [t, i]));
@@ -335,7 +357,6 @@
       ctx.fillStyle = r.colour;
       for (const t of r.frames) if (at.has(t)) ctx.fillRect(frameX(at.get(t)) - cw / 2, r.y, cw, r.h);
     }
-    ctx.strokeStyle = "#000"; ctx.beginPath(); ctx.moveTo(frameX(index), 0); ctx.lineTo(frameX(index), strip.height); ctx.stroke();
   }
 
   // ---- legends ------------------------------------------------------------------------------
@@ -384,8 +405,13 @@
     else box.appendChild(document.createTextNode("sRGB image"));
   }
 
+  let legendKey = null;
   function legend() {
     const box = $("legend");
+    const o = D.overlays[String(FRAMES[index])] || {};
+    const key = JSON.stringify([channel, mode, other, (o.boxes || []).map((b) => b[0]), o.flow_scale]);
+    if (key === legendKey) return;  // the same legend: leave the DOM alone (scrubbing)
+    legendKey = key;
     box.innerHTML = "";
     const shown = mode === "single" ? [channel] : [channel, other];
     for (const ch of [...new Set(shown)]) {
@@ -474,18 +500,42 @@
     return [1, 2, 5, 10].map((k) => k * p).find((s) => s >= raw) || raw;
   }
 
+  let planCache = null;  // the charts drawn once; each frame adds only its markers
   function drawPlan(t) {
-    const plan = D.plan;
     const theta = $("theta").getContext("2d"), map = $("map").getContext("2d");
-    for (const ctx of [theta, map]) { ctx.clearRect(0, 0, ctx.canvas.width, ctx.canvas.height); ctx.font = "10px sans-serif"; }
+    if (!planCache) planCache = drawPlanBackground();
+    for (const [ctx, bg] of [[theta, planCache.theta], [map, planCache.map]]) {
+      ctx.clearRect(0, 0, ctx.canvas.width, ctx.canvas.height);
+      if (bg) ctx.drawImage(bg, 0, 0);
+    }
+    const g = planCache.geometry;
+    if (!g) return;
+    const ft = Math.max(0, t - D.frames[0]);
+    theta.strokeStyle = "#000"; theta.beginPath(); theta.moveTo(g.px(ft), g.T); theta.lineTo(g.px(ft), g.bottom); theta.stroke();
+    const m = D.plan.map;
+    if (!m || !g.mx) return;
+    const f = Math.min(ft, m.camera.length - 1);
+    for (const [p, colour] of [[m.human[f], "#d62728"], [m.camera[f], "#1f77b4"]]) {
+      map.fillStyle = colour; map.beginPath(); map.arc(g.mx(p[0]), g.my(p[1]), 4, 0, 7); map.fill();
+    }
+  }
+
+  function drawPlanBackground() {
+    const plan = D.plan;
+    const canvases = ["theta", "map"].map((id) => {
+      const c = document.createElement("canvas"); c.width = $(id).width; c.height = $(id).height; return c;
+    });
+    const theta = canvases[0].getContext("2d"), map = canvases[1].getContext("2d");
+    for (const ctx of [theta, map]) ctx.font = "10px sans-serif";
     if (!plan || !plan.theta) {
       theta.fillText(D.plan_missing ? "camera plan missing (see the warnings above)" : "fixed camera: no plan", 8, 16);
-      return;
+      return { theta: canvases[0], map: canvases[1], geometry: null };
     }
     const th = unwrap(plan.theta).map((v) => (v * 180) / Math.PI);
     const lo = Math.min(...th) - 20, hi = Math.max(...th) + 20, n = th.length;
     const cw = theta.canvas.width, ch = theta.canvas.height, L = 40, B = 28, T = 16;
     const px = (f) => L + ((cw - L - 10) * f) / Math.max(1, n - 1), py = (v) => ch - B - ((ch - B - T) * (v - lo)) / (hi - lo);
+    const geometry = { px, T, bottom: ch - B };
     theta.strokeStyle = "#888"; theta.fillStyle = "#444"; theta.lineWidth = 1;
     theta.beginPath(); theta.moveTo(L, T); theta.lineTo(L, ch - B); theta.lineTo(cw - 10, ch - B); theta.stroke();
     const ys = niceStep(hi - lo, 4);
@@ -511,16 +561,15 @@
       });
       theta.fillStyle = "#d62728"; theta.beginPath(); theta.arc(px(k), py((chosen[i] * 180) / Math.PI), 3, 0, 7); theta.fill();
     });
-    const ft = Math.max(0, t - D.frames[0]);
-    theta.strokeStyle = "#000"; theta.beginPath(); theta.moveTo(px(ft), T); theta.lineTo(px(ft), ch - B); theta.stroke();
     theta.fillStyle = "#000"; theta.fillText("keyframe choice (red), capturing proposals (blue)", L + 60, 10);
     const m = plan.map;
-    if (!m) return;
+    if (!m) return { theta: canvases[0], map: canvases[1], geometry };
     const pts = [...m.outlines.flat(), ...m.human, ...m.camera];
     const xs = pts.map((p) => p[0]), yv = pts.map((p) => p[1]);
     const x0 = Math.min(...xs), x1 = Math.max(...xs), y0 = Math.min(...yv), y1 = Math.max(...yv);
     const mw = map.canvas.width, mh = map.canvas.height, s = Math.min((mw - 50) / (x1 - x0 || 1), (mh - 40) / (y1 - y0 || 1));
     const mx = (x) => 40 + (x - x0) * s, my = (y) => mh - 24 - (y - y0) * s;
+    geometry.mx = mx; geometry.my = my;
     map.strokeStyle = "#888"; map.fillStyle = "#444";
     map.beginPath(); map.moveTo(40, 14); map.lineTo(40, mh - 24); map.lineTo(mw - 6, mh - 24); map.stroke();
     const step = niceStep(Math.max(x1 - x0, y1 - y0), 4);
@@ -530,11 +579,8 @@
     const path = (line, colour) => { map.strokeStyle = colour; map.beginPath(); line.forEach((p, i) => (i ? map.lineTo(mx(p[0]), my(p[1])) : map.moveTo(mx(p[0]), my(p[1])))); map.stroke(); };
     m.outlines.forEach((o) => path(o, "#aaa"));
     path(m.human, "#d62728"); path(m.camera, "#1f77b4");
-    const f = Math.min(ft, m.camera.length - 1);
-    for (const [p, colour] of [[m.human[f], "#d62728"], [m.camera[f], "#1f77b4"]]) {
-      map.fillStyle = colour; map.beginPath(); map.arc(mx(p[0]), my(p[1]), 4, 0, 7); map.fill();
-    }
     map.fillStyle = "#000"; map.fillText("top-down: human (red), camera (blue)", 60, 10);
+    return { theta: canvases[0], map: canvases[1], geometry };
   }
 
   function warnings() {
@@ -561,7 +607,8 @@
     slider.value = String(index);
     $("frame-label").textContent = `frame ${t}  (${index + 1} / ${FRAMES.length})` + (gone ? `  · ${channel} missing` : "");
     drawOverlay(t); frameMeta(t); drawPlan(t); drawStrip(); legend();
-    if (!playing) loadProbe(t);
+    clearTimeout(probeTimer);  // the readout's data once the player rests on a frame, not while scrubbing
+    if (!playing) probeTimer = setTimeout(() => loadProbe(t), PROBE_DELAY_MS);
     showReadout();
     history.replaceState(null, "", `#frame=${t}&channel=${channel}` + (playlist.length ? `&playlist=${playlist.join(",")}` : "") +
       (fitted ? "" : `&zoom=${view.s.toFixed(4)}`));
@@ -641,6 +688,7 @@
       apply();
     }
     hover = { at: pixelAt(mx, my), joint: nearestJoint(mx, my) };
+    if (hover.at) loadProbe(FRAMES[index]);
     showReadout();
   });
   viewport.addEventListener("mouseleave", () => { hover = null; showReadout(); });
