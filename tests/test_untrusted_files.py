@@ -214,6 +214,23 @@ def _forged_sparse_model(out):
     _edit_json(out / "meta.json", lambda d: d.__setitem__("manifest", str(copy / "sequence.yaml")))
 
 
+def _drawn_person(out, motion=None):
+    """meta.json's variation draw -> an extra person (its readers re-create it): a malformed
+    entry, or one whose motion is a pickle that would run code."""
+    def add(meta):
+        meta["variation_drawn"] = {"people": ["a person"] if motion is None else [
+            {"name": "person_1", "motion": str(motion(out)), "motion_format": "auto",
+             "model": str(Path(meta["manifest"]).parent / "assets" / "SMPLX_NEUTRAL.npz"), "character": None,
+             "model_to_world": np.eye(4).tolist()}]}
+    _edit_json(out / "meta.json", add)
+
+
+def _code_motion(out):
+    path = out.parent / "motion_evil.pkl"
+    path.write_bytes(pickle.dumps({"global_orient": CodeInPickle()}, protocol=2))
+    return path
+
+
 EVERY_READER = ("view", "index", "check", "export-bop", "export-hmr", "export-coco", "open_dataset")
 FRAME_READERS = ("view", "index", "check", "export-bop", "export-coco", "open_dataset")
 
@@ -263,6 +280,9 @@ OUTPUT_CASES = {
     "failures.json garbage": (lambda o: (o / "failures.json").write_text('[{"unit": 3}, "x"]'), "failures.json",
                               ("view", "check")),
     "manifest -> forged sparse model": (_forged_sparse_model, "SMPLX_NEUTRAL.pkl", ("view", "export-trumans")),
+    "drawn person not a mapping": (_drawn_person, "meta.json", ("export-trumans",)),
+    "drawn person's motion runs code": (lambda o: _drawn_person(o, _code_motion), "motion_evil.pkl",
+                                        ("export-trumans",)),
 }
 
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from scenes.errors import InputError
 from scenes.importers.safe_arrays import load_npz
-from scenes.io_utils import readable_inside
+from scenes.io_utils import readable_inside, safe_name
 from scenes.output_names import ANNOTATION_FILES, PERSON_ANNOTATIONS, person_parts
 
 from .layout import CHANNELS, VIEWS_DIR, SequenceFiles, annotation_folders, channels_for, index_path, rendered_folders
@@ -165,6 +165,9 @@ class RenderedSequence:
         drawn = self.meta.get("variation_drawn")
         people = drawn.get("people") if isinstance(drawn, dict) else None
         if people:
+            if not isinstance(people, list) or not all(isinstance(p, dict) for p in people):
+                raise InputError("must be a list of drawn people", file=self.files.meta_json,
+                                 field="variation_drawn.people")
             try:
                 extra = drawn_people(sequence, people)
             except (KeyError, TypeError, ValueError) as exc:
@@ -192,7 +195,10 @@ class RenderedSequence:
         cache = self.__dict__.setdefault("_annotations", {})
         key = (name, person if name in PERSON_ANNOTATIONS else 0)
         if key not in cache:
-            parts = person_parts(person, self.people[person][1]) if name in PERSON_ANNOTATIONS and person else ()
+            parts = ()
+            if name in PERSON_ANNOTATIONS and person:  # a person's folder: its name must be one path component
+                parts = person_parts(person, safe_name(self.people[person][1], what="person name",
+                                                       file=self.files.labels_json, field="instances"))
             file_name = ANNOTATION_FILES[name]
             path = next((p for p in (d.joinpath(*parts, file_name) for d in annotation_folders(self.root))
                          if p.is_file()), None)
