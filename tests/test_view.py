@@ -524,3 +524,14 @@ def test_export_rerun_reads_back_with_reruns_own_reader(rendered, tmp_path):
                                    atol=1e-6)
     context = next(r for r in rows["/world/camera/instance"] if r.get("AnnotationContext:context"))
     assert "bottle" in json.dumps(context["AnnotationContext:context"])
+
+
+def test_export_rerun_from_the_command_line_writes_one_file_or_one_line(rendered, tmp_path):
+    ok = subprocess.run([sys.executable, "-m", "render.cli", "export-rerun", str(rendered / "views" / "left"),
+                         "--out", str(tmp_path / "left.rrd"), "--quiet"], capture_output=True, text=True, timeout=600)
+    assert ok.returncode == 0, ok.stderr[-2000:]
+    assert (tmp_path / "left.rrd").is_file() and "rerun " in ok.stdout
+    both = subprocess.run([sys.executable, "-m", "render.cli", "export-rerun", str(rendered), "--out",
+                           str(tmp_path / "both.rrd"), "--quiet"], capture_output=True, text=True, timeout=600)
+    assert both.returncode == 2 and len(both.stderr.strip().splitlines()) == 1 and "2 sequence folders" in both.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["left.rrd"]  # nothing half-written

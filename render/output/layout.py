@@ -182,7 +182,8 @@ class BatchFiles:
 
 class SiteFiles:
     """`hsi-render view`'s static site (render/view/): a dataset page, a page per sequence
-    folder with its channel images, and the page's own scripts and styles."""
+    folder with its channel images and per-frame readout data (probe/), and the pages' own
+    scripts, styles and flow legend."""
 
     def __init__(self, root):
         self.root = Path(root)
