@@ -225,6 +225,16 @@ def _drawn_person(out, motion=None):
     _edit_json(out / "meta.json", add)
 
 
+def _escaping_person(out):
+    """labels.json with a second person whose name would leave the annotations folder."""
+    _edit_json(out / "labels.json", lambda d: d["instances"].__setitem__("99", {"name": "../../escaped", "class": "human"}))
+
+
+def _escaping_drawn_person(out):
+    _drawn_person(out, _code_motion)
+    _edit_json(out / "meta.json", lambda d: d["variation_drawn"]["people"][0].__setitem__("name", "../../escaped"))
+
+
 def _code_motion(out):
     path = out.parent / "motion_evil.pkl"
     path.write_bytes(pickle.dumps({"global_orient": CodeInPickle()}, protocol=2))
@@ -283,6 +293,9 @@ OUTPUT_CASES = {
     "drawn person not a mapping": (_drawn_person, "meta.json", ("export-trumans",)),
     "drawn person's motion runs code": (lambda o: _drawn_person(o, _code_motion), "motion_evil.pkl",
                                         ("export-trumans",)),
+    "drawn person named ../../escaped": (_escaping_drawn_person, "meta.json", ("export-trumans",)),
+    "person named ../../escaped": (_escaping_person, "labels.json",
+                                   ("view", "index", "export-hmr", "export-coco", "open_dataset")),
 }
 
 

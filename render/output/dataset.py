@@ -168,6 +168,9 @@ class RenderedSequence:
             if not isinstance(people, list) or not all(isinstance(p, dict) for p in people):
                 raise InputError("must be a list of drawn people", file=self.files.meta_json,
                                  field="variation_drawn.people")
+            for k, person in enumerate(people):  # a name becomes folder and segment names
+                safe_name(person.get("name"), what="person name", file=self.files.meta_json,
+                          field=f"variation_drawn.people[{k}].name")
             try:
                 extra = drawn_people(sequence, people)
             except (KeyError, TypeError, ValueError) as exc:
@@ -180,7 +183,9 @@ class RenderedSequence:
     def people(self):
         """[(instance id, name)] of the people, in the sequence's order (meta.json `people`,
         else the labels' human instances by id)."""
-        humans = {int(k): v["name"] for k, v in self.labels["instances"].items() if v["class"] == "human"}
+        # a person's name becomes its annotation folder: one path component, checked here for every reader
+        humans = {int(k): safe_name(v["name"], what="person name", file=self.files.labels_json, field="instances")
+                  for k, v in self.labels["instances"].items() if v["class"] == "human"}
         record = self.meta.get("people")
         if isinstance(record, dict) and isinstance(record.get("ids"), list) and \
                 sorted(record["ids"]) == sorted(humans) and all(isinstance(i, int) for i in record["ids"]):
@@ -195,10 +200,7 @@ class RenderedSequence:
         cache = self.__dict__.setdefault("_annotations", {})
         key = (name, person if name in PERSON_ANNOTATIONS else 0)
         if key not in cache:
-            parts = ()
-            if name in PERSON_ANNOTATIONS and person:  # a person's folder: its name must be one path component
-                parts = person_parts(person, safe_name(self.people[person][1], what="person name",
-                                                       file=self.files.labels_json, field="instances"))
+            parts = person_parts(person, self.people[person][1]) if name in PERSON_ANNOTATIONS and person else ()
             file_name = ANNOTATION_FILES[name]
             path = next((p for p in (d.joinpath(*parts, file_name) for d in annotation_folders(self.root))
                          if p.is_file()), None)
