@@ -471,11 +471,30 @@ def _deepest_inside(mesh, points):
     return float(distance.max())
 
 
+def _floor_under(floor, xy):
+    """The highest floor triangle's height at (x, y), by brute-force barycentric coordinates
+    over every triangle (None: no floor there)."""
+    tri = floor.triangles
+    a, b, c = tri[:, 0, :2], tri[:, 1, :2], tri[:, 2, :2]
+    v0, v1, v2 = b - a, c - a, np.asarray(xy) - a
+    d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+    d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
+    den = d00 * d11 - d01 * d01
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v, w = (d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den
+    inside = (den != 0) & (v >= 0) & (w >= 0) & (v + w <= 1)
+    if not inside.any():
+        return None
+    z = tri[inside, 0, 2] * (1 - v[inside] - w[inside]) + tri[inside, 1, 2] * v[inside] + tri[inside, 2, 2] * w[inside]
+    return float(z.max())
+
+
 def test_twenty_seeded_placements_in_the_kitchen_collide_with_nothing(kitchen):
     """20 seeds, 3 extra people each (the AMASS and TRUMANS motions): on every frame, no body
     deeper than the stated depth inside a scene object or another person (trimesh's
     containment and closest points, not the placement's own queries), the lowest vertex within
-    the stated tolerance of the floor under the body (trimesh's ray cast), recorded in the
+    the stated tolerance of the floor under the body (brute-force barycentric coordinates, not
+    the placement's ray cast), recorded in the
     draw; the same seed draws the same placement bit for bit."""
     import fnmatch
 
@@ -513,11 +532,9 @@ def test_twenty_seeded_placements_in_the_kitchen_collide_with_nothing(kitchen):
                 for other in range(len(people)):
                     if other != k:
                         assert _deepest_inside(meshes[other][t], v) <= depth + 1e-4, (seed, k, other, t)
-                centre = v.mean(0)
-                locations, _, _ = floor.ray.intersects_location([[centre[0], centre[1], centre[2] + 5.0]],
-                                                                [[0, 0, -1.0]])
-                assert len(locations), (seed, k, t)  # a floor under the body
-                assert abs(v[:, 2].min() - locations[:, 2].max()) <= tol + 1e-6, (seed, k, t)
+                under = _floor_under(floor, v.mean(0)[:2])
+                assert under is not None, (seed, k, t)  # a floor under the body
+                assert abs(v[:, 2].min() - under) <= tol + 1e-6, (seed, k, t)
         assert drawn["people"][0]["tries"] >= 1 and "model_to_world" in drawn["people"][0]
     assert placed_total == 60
     again = vary(sequence, spec, 7)[1]["people"]

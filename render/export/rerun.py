@@ -149,12 +149,10 @@ def _log_person(rr, log, seq, person, k, t, iid):
 
 
 def _world_mesh(inst, t):
+    """An instance's parts at frame t as one world mesh."""
     from scenes.conventions import transform_points
+    from scenes.engines.mitsuba_runtime import concatenate_meshes
 
-    mats = inst.part_transforms(t)
-    vertices, faces, offset = [], [], 0
-    for part, m in zip(inst.parts, mats):
-        vertices.append(transform_points(m, part.vertices).astype(np.float32))
-        faces.append(part.faces + offset)
-        offset += len(part.vertices)
-    return np.vstack(vertices), np.vstack(faces).astype(np.uint32)
+    vertices, faces, _ = concatenate_meshes([(transform_points(m, part.vertices), part.faces)
+                                             for part, m in zip(inst.parts, inst.part_transforms(t))])
+    return vertices, faces

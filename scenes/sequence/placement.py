@@ -115,6 +115,13 @@ def _cached_model(path, mtime_ns, size):
     return BodyModel.load(path)
 
 
+@functools.lru_cache(maxsize=16)
+def _cached_motion(path, stamp, motion_format, frames, fps, manifest):
+    """A drawn person's motion, loaded once per process while the file is unchanged: the draw
+    tries it, and the varied sequence then uses it (the arrays are read, never written)."""
+    return load_motion(Path(path), motion_format, 0, frames, fps=fps, manifest=Path(manifest))
+
+
 def _motion_files(entries, root):
     entries = [entries] if isinstance(entries, str) else list(entries)
     found = []
@@ -158,7 +165,9 @@ def drawn_human(entry, sequence, human_id, model_to_world=None):
     from scenes.sequence.manifest import Human
 
     motion = Path(entry["motion"])
-    params = load_motion(motion, entry["motion_format"], 0, sequence.frames, fps=sequence.fps, manifest=sequence.path)
+    stat = motion.stat() if motion.is_file() else None
+    params = dict(_cached_motion(str(motion), None if stat is None else (stat.st_mtime_ns, stat.st_size),
+                                 entry["motion_format"], sequence.frames, sequence.fps, str(sequence.path)))
     character = None if entry["character"] is None else {"file": Path(entry["character"]), "skin": None,
                                                          "bones": None, "fit": "skeleton"}
     to_world = np.asarray(entry["model_to_world"] if model_to_world is None else model_to_world, np.float64)
@@ -184,12 +193,15 @@ class _PlacementWorld:
                     floors.append(transform_points(inst.part_transforms(0)[p], part.vertices)[part.faces])
                 elif len(part.faces):
                     parts.append((inst, p, part))
+        self._person_queries = {}  # (placed person, frame) -> its body's queries
         if floors:
-            self.floor_triangles = np.concatenate(floors)
-            corners = self.floor_triangles.reshape(-1, 3)
+            import trimesh
+
+            corners = np.concatenate(floors).reshape(-1, 3)
+            self.floor_mesh = trimesh.Trimesh(corners, np.arange(len(corners)).reshape(-1, 3), process=False)
             self.floor_xy = (corners[:, :2].min(0), corners[:, :2].max(0))
         else:  # no floor instance: the plane z = 0 under the scene's extent
-            self.floor_triangles = None
+            self.floor_mesh = None
             pts = [transform_points(i.part_transforms(0)[p], part.vertices)
                    for i in sequence.instances for p, part in enumerate(i.parts)]
             pts = np.vstack(pts) if pts else np.zeros((1, 3))
@@ -210,26 +222,17 @@ class _PlacementWorld:
         return np.stack([b.vertices for b in person.bodies(range(self.frames))]).astype(np.float64)
 
     def floor_height(self, xy):
-        """(N,) floor height under each (x, y), NaN where there is no floor."""
-        if self.floor_triangles is None:
+        """(N,) floor height under each (x, y) — the highest floor surface a ray cast down from
+        above the scene meets (trimesh's ray caster) — NaN where there is no floor."""
+        if self.floor_mesh is None:
             return np.zeros(len(xy))
-        tri = self.floor_triangles
-        a, b, c = tri[:, 0, :2], tri[:, 1, :2], tri[:, 2, :2]
-        out = np.full(len(xy), np.nan)
-        for i, p in enumerate(np.asarray(xy, np.float64)):
-            v0, v1, v2 = b - a, c - a, p - a
-            d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
-            d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
-            den = d00 * d11 - d01 * d01
-            with np.errstate(divide="ignore", invalid="ignore"):
-                v = (d11 * d20 - d01 * d21) / den
-                w = (d00 * d21 - d01 * d20) / den
-            inside = (den != 0) & (v >= 0) & (w >= 0) & (v + w <= 1)
-            if inside.any():
-                z = tri[inside, 0, 2] * (1 - v[inside] - w[inside]) + tri[inside, 1, 2] * v[inside] + \
-                    tri[inside, 2, 2] * w[inside]
-                out[i] = z.max()  # the top surface
-        return out
+        xy = np.asarray(xy, np.float64)
+        origins = np.column_stack([xy, np.full(len(xy), self.floor_mesh.bounds[1, 2] + 1.0)])
+        down = np.tile([0.0, 0.0, -1.0], (len(xy), 1))
+        hits, rays, _ = self.floor_mesh.ray.intersects_location(origins, down, multiple_hits=True)
+        out = np.full(len(xy), -np.inf)
+        np.maximum.at(out, rays, hits[:, 2])
+        return np.where(np.isfinite(out), out, np.nan)
 
     def placement(self, vertices, x, y, heading):
         """The rigid move (rotation about z, then translation) putting the motion's first
@@ -262,10 +265,21 @@ class _PlacementWorld:
         for t in order:
             if self.scene_depth(placed[t], t) > self.spec.max_penetration_m:
                 return False
-            for other, other_faces in others:
-                if person_depth((placed[t], faces), (other[t], other_faces)) > self.spec.max_penetration_m:
+            for k, (other, other_faces) in enumerate(others):
+                if person_depth((placed[t], faces), (other[t], other_faces), self._queries_of(k, t, other, other_faces)) \
+                        > self.spec.max_penetration_m:
                     return False
         return True
+
+    def _queries_of(self, k, t, other, faces):
+        """A placed person's body at frame t as (query, flipped query), built once for every try
+        of every later person (lazily: only where bodies come near)."""
+        def build():
+            key = (k, t)
+            if key not in self._person_queries:
+                self._person_queries[key] = (MeshQuery(other[t], faces), MeshQuery(other[t], faces[:, ::-1]))
+            return self._person_queries[key]
+        return build
 
     def scene_depth(self, vertices, t):
         """The deepest any vertex lies inside an obstacle at frame t (0 when none is inside)."""
@@ -290,19 +304,19 @@ class _PlacementWorld:
         return deepest
 
 
-def person_depth(a, b):
+def person_depth(a, b, b_queries=None):
     """The deepest a vertex of body `a` (vertices, faces) lies inside body `b`, or of `b` inside
-    `a` (0: none)."""
+    `a` (0: none). b_queries(): b's (query, flipped query) when the caller keeps them."""
     lo, hi = np.maximum(a[0].min(0), b[0].min(0)), np.minimum(a[0].max(0), b[0].max(0))
     if np.any(lo > hi):
         return 0.0
     deepest = 0.0
-    for (inner, _), (outer, faces) in ((a, b), (b, a)):
+    for (inner, _), (outer, faces), queries in ((a, b, b_queries), (b, a, None)):
         idx = np.flatnonzero(np.all((inner >= lo) & (inner <= hi), axis=1))
         if not len(idx):
             continue
-        dist, inside = _inside(MeshQuery(outer, faces), MeshQuery(outer, faces[:, ::-1]), inner[idx],
-                               float(np.linalg.norm(outer.max(0) - outer.min(0))) + 1e-6)
+        query, flipped = queries() if queries is not None else (MeshQuery(outer, faces), MeshQuery(outer, faces[:, ::-1]))
+        dist, inside = _inside(query, flipped, inner[idx], float(np.linalg.norm(outer.max(0) - outer.min(0))) + 1e-6)
         if inside.any():
             deepest = max(deepest, float(dist[inside].max()))
     return deepest

@@ -237,22 +237,13 @@
     const copies = mode === "side" ? [0, W + GAP] : [0];
     const r = Math.max(2, Math.min(7, 1.2 * view.s * sx));  // marks grow with the zoom, within bounds
     for (const shift of copies) {
-      if (overlays.boxes && o.boxes) {
-        ctx.lineWidth = 1.5; ctx.font = "11px sans-serif";
-        for (const [id, name, x0, y0, x1, y1] of o.boxes) {
-          if (structure.has(id) && !overlays.structure) continue;  // floor, walls, ceiling: on request
-          const colour = (labels.get(id) || {}).colour || "#fff";
-          ctx.strokeStyle = colour; ctx.fillStyle = colour;
-          ctx.strokeRect(X(x0, shift), Y(y0), view.s * (x1 - x0) * sx, view.s * (y1 - y0) * sy);
-          ctx.fillText(name, X(x0, shift) + 2, Y(y0) + 11);
-        }
-      } else if (overlays.structure && o.boxes) {
-        ctx.lineWidth = 1.5;
-        for (const [id, , x0, y0, x1, y1] of o.boxes) {
-          if (!structure.has(id)) continue;
-          ctx.strokeStyle = (labels.get(id) || {}).colour || "#fff";
-          ctx.strokeRect(X(x0, shift), Y(y0), view.s * (x1 - x0) * sx, view.s * (y1 - y0) * sy);
-        }
+      ctx.lineWidth = 1.5; ctx.font = "11px sans-serif";
+      for (const [id, name, x0, y0, x1, y1] of o.boxes || []) {
+        if (!(structure.has(id) ? overlays.structure : overlays.boxes)) continue;  // floor, walls, ceiling: on request
+        const colour = (labels.get(id) || {}).colour || "#fff";
+        ctx.strokeStyle = colour; ctx.fillStyle = colour;
+        ctx.strokeRect(X(x0, shift), Y(y0), view.s * (x1 - x0) * sx, view.s * (y1 - y0) * sy);
+        ctx.fillText(name, X(x0, shift) + 2, Y(y0) + 11);
       }
       const people = o.people || [];
       const several = people.length > 1;  // one person: green visible, magenta occluded, as before
