@@ -6,6 +6,8 @@ from functools import cached_property
 
 import numpy as np
 
+from scenes import exact_math
+
 from scenes.body.smplx_layout import JOINT_INDEX
 from scenes.conventions import transform_points, transform_vectors
 from scenes.errors import InputError
@@ -132,7 +134,11 @@ class Person:
             return None
         from scenes.character.driver import CharacterDriver
 
-        return CharacterDriver(self.human.character, self.body_model.rest_joints(self.human.params["betas"]))
+        betas = self.human.params["betas"]
+        world_up_in_model = exact_math.matrix_vector(exact_math.inverse_3x3(self.human.model_to_world[:3, :3]),
+                                                     np.array([0.0, 0.0, 1.0]))
+        return CharacterDriver(self.human.character, self.body_model.rest_joints(betas),
+                               self.body_model.rest_feet(betas), world_up_in_model)
 
     @cached_property
     def surface_model(self):

@@ -4,8 +4,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-FIXTURES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures"
+# HSI_FIXTURES: where the real fixtures are (tests/test_structure.py runs the fixture modules
+# with it pointed at an empty folder, as a clone with no ../shared has them).
+FIXTURES = Path(os.environ.get("HSI_FIXTURES") or Path(__file__).resolve().parents[1].parent / "shared" / "fixtures")
 os.environ.setdefault("DRJIT_NUM_THREADS", "2")
+
+
+def needs(*paths):
+    """Skips a test (or a parameter: `pytest.param(..., marks=needs(p))`) whose real fixtures are
+    absent, naming the first missing one: a clone without ../shared runs the rest of the suite."""
+    missing = [p for p in paths if not Path(p).exists()]
+    return pytest.mark.skipif(bool(missing), reason=f"fixture {missing[0] if missing else ''} not found")
+
+
+def fixture_file(path):
+    """`path`, or the calling test (or fixture) skipped when it is absent (see `needs`)."""
+    if not Path(path).exists():
+        pytest.skip(f"fixture {path} not found")
+    return Path(path)
 
 
 @pytest.fixture(scope="session")

@@ -56,6 +56,8 @@ def character():
     from scenes.sequence.motion import load_motion
     from tests.conftest import FIXTURES
 
+    if not (FIXTURES / "trumans" / "test.glb").is_file():
+        return {}  # a clone without the fixtures: the demo's digests are compared alone
     model = BodyModel.load(write_standin(Path(sys.argv[1]) / "standin" / "SMPLX_NEUTRAL.npz"))
     m = load_motion(FIXTURES / "trumans" / "2023-02-12@22-16-01_smplx_results.pkl", frames=20)
     world_rot, joints = model.joint_frames(m["global_orient"], m["body_pose"], m["left_hand_pose"],

@@ -15,11 +15,14 @@ from scenes.character.retarget import Retarget
 from scenes.character.skinning import skin_vertices
 from scenes.errors import InputError
 from scenes.sequence.motion import load_motion
-from tests.conftest import FIXTURES
+from tests.conftest import FIXTURES, fixture_file, needs
 from tests.rig_builder import write_rig
 
 SOLDIER = FIXTURES / "characters" / "Soldier.glb"
 CC_RIG = FIXTURES / "trumans" / "test.glb"
+ROOM = FIXTURES / "trumans" / "room.glb"     # a glTF with no skin
+CHAIR = FIXTURES / "trumans" / "objects" / "kitchen_chair_1.obj"
+FEET = {JOINT_INDEX[f"{side}_{j}"] for side in ("left", "right") for j in ("ankle", "foot")}
 MOTIONS = {"amass": FIXTURES / "amass" / "amass_sample.npz",
            "trumans": FIXTURES / "trumans" / "2023-02-12@22-16-01_smplx_results.pkl"}
 
@@ -31,14 +34,16 @@ def rest(body_model):
 
 @pytest.fixture(scope="module", params=sorted(MOTIONS))
 def motion(request, body_model):
-    """(world rotations, joints) of a real motion on the stand-in body, 30 fps (the AMASS one
-    every 4th frame: 125 frames)."""
-    m = load_motion(MOTIONS[request.param], fps=30)
-    return body_model.joint_frames(m["global_orient"], m["body_pose"], m["left_hand_pose"], m["right_hand_pose"],
-                                   m["transl"], np.zeros(10))
+    """(world rotations, joints, its name, its parameters) of a real motion on the stand-in body,
+    30 fps (the AMASS one resampled: 125 frames; the TRUMANS segment every 4th frame)."""
+    m = load_motion(fixture_file(MOTIONS[request.param]), fps=30)
+    step = 1 if request.param == "amass" else 4
+    params = {k: m[k][::step] for k in ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "transl")}
+    return (*body_model.joint_frames(**params, betas=np.zeros(10)), request.param, params)
 
 
-@pytest.mark.parametrize("path, convention, mapped", [(SOLDIER, "mixamo", 49), (CC_RIG, "character_creator", 55)])
+@pytest.mark.parametrize("path, convention, mapped", [pytest.param(SOLDIER, "mixamo", 49, marks=needs(SOLDIER)),
+                                                       pytest.param(CC_RIG, "character_creator", 55, marks=needs(CC_RIG))])
 def test_the_fixture_rigs_conventions_are_detected(path, convention, mapped):
     skin = load_skin(path)
     bone_map, found = detect_bone_map(skin)
@@ -95,12 +100,13 @@ def _bone_angles_deg(x, joints, bone_map):
     return out
 
 
-@pytest.mark.parametrize("path", [SOLDIER, CC_RIG], ids=["mixamo", "character_creator"])
+@pytest.mark.parametrize("path", [pytest.param(SOLDIER, marks=needs(SOLDIER)), pytest.param(CC_RIG, marks=needs(CC_RIG))],
+                         ids=["mixamo", "character_creator"])
 def test_retargeted_rig_follows_the_smplx_joints(path, rest, motion):
     """After the fit every mapped joint is on the SMPL-X joint (mean ≤ 1 cm, max ≤ 3 cm, wrists
     ≤ 5 mm) and every mapped bone points along SMPL-X's (≤ 3°); without the fit the bones still
     point along SMPL-X's, at the rig's own lengths."""
-    world_rot, joints = motion
+    world_rot, joints = motion[:2]
     skin = load_skin(path)
     bone_map, _ = detect_bone_map(skin)
     _, x = Retarget(skin, bone_map, rest, "skeleton").pose(world_rot, joints)
@@ -125,6 +131,7 @@ def _glb_accessor(doc, blob, index):
     return np.stack([np.frombuffer(blob, dtype, width, start + i * stride) for i in range(accessor["count"])])
 
 
+@needs(SOLDIER)
 def test_skinning_equals_an_independent_gltf_skinning():
     """The Soldier's body under random joint world matrices G: sum of w x G x IBM x v computed
     from the file's bytes here equals skin_vertices within 1e-6 m."""
@@ -150,6 +157,7 @@ def test_skinning_equals_an_independent_gltf_skinning():
     assert np.abs(got - expected).max() <= 1e-6
 
 
+@needs(SOLDIER)
 def test_the_rest_pose_turns_an_a_pose_rig_into_the_t_pose(rest):
     """At SMPL-X's rest pose the fitted Soldier's arm bones point along SMPL-X's T-pose arms,
     whatever its bind pose (the rest correction)."""
@@ -166,7 +174,7 @@ def test_the_rest_pose_turns_an_a_pose_rig_into_the_t_pose(rest):
 ])
 def test_a_bad_rig_is_one_error_naming_the_file(tmp_path, rest, case, needle):
     if case == "no skin":
-        path = FIXTURES / "trumans" / "room.glb"
+        path = fixture_file(ROOM)
     else:
         names = {j: f"bone{j}" for j in range(55)} if case == "non-humanoid" else _names(MIXAMO)
         path = write_rig(tmp_path / "rig.glb", rest, names, weights=case != "no weights",
@@ -177,30 +185,132 @@ def test_a_bad_rig_is_one_error_naming_the_file(tmp_path, rest, case, needle):
     assert path.name in str(info.value)
 
 
-def test_twist_bones_share_the_forearm_twist_by_where_they_sit(rest, motion):
-    """CC's forearm twist bones turn about the forearm by their share of the hand's twist (none
-    at the elbow, all at the wrist), not left at rest with the forearm."""
+@needs(CC_RIG)
+def test_every_twist_bone_stays_on_its_limb_and_takes_its_share_of_smplx_twist(rest, motion, body_model):
+    """Each CC twist bone (forearm, upper arm, thigh, calf, neck) through the motion, a deep knee
+    bend among its frames: its limb's bind direction, turned by the bone's Δ, is the posed limb
+    (<= 1 degree: a twist bone only twists), and its twist about the limb is its stated share of
+    SMPL-X's own twist of the next joint down the limb, split in SMPL-X's rest frame."""
     from scenes.character.retarget import twist_angle
 
-    world_rot, _ = motion
+    world_rot = motion[0]
     skin = load_skin(CC_RIG)
     bone_map, _ = detect_bone_map(skin)
     retarget = Retarget(skin, bone_map, rest)
     delta = retarget.rotations(world_rot)
+    knee = JOINT_INDEX["left_knee"]
+    bend = np.degrees(np.arccos(np.clip((np.trace(np.swapaxes(world_rot[:, JOINT_INDEX["left_hip"]], 1, 2) @
+                                                  world_rot[:, knee], axis1=1, axis2=2) - 1) / 2, -1, 1)))
     index = {name: k for k, name in enumerate(skin.joint_names)}
-    forearm, hand = index["CC_Base_L_Forearm"], index["CC_Base_L_Hand"]
-    axis = retarget.twists[index["CC_Base_L_ForearmTwist01"]][2]
-    hand_twist = twist_angle(np.swapaxes(delta[:, forearm], 1, 2) @ delta[:, hand], axis)
-    assert np.abs(hand_twist).max() > np.radians(5)  # the motion twists the wrist
-    fractions = []
-    for name in ("CC_Base_L_ForearmTwist01", "CC_Base_L_ForearmTwist02"):
-        k = index[name]
-        parent, child, _, fraction = retarget.twists[k]
-        assert (parent, child) == (forearm, hand) and 0 <= fraction <= 1
-        own = twist_angle(np.swapaxes(delta[:, forearm], 1, 2) @ delta[:, k], axis)
-        np.testing.assert_allclose(own, fraction * hand_twist, atol=1e-6)  # R is float32: orthonormal to 1e-7
-        fractions.append(fraction)
-    assert fractions[0] != fractions[1]
+    assert {"CC_Base_L_ThighTwist01", "CC_Base_L_ForearmTwist01", "CC_Base_L_UpperarmTwist01"} <= set(
+        skin.joint_names[k] for k in retarget.twists)
+    fractions = set()
+    for k, (limb, child, axis, fraction) in retarget.twists.items():
+        joint, child_joint = retarget.joint_of[limb], retarget.joint_of[child]
+        limb_rot = world_rot[:, joint]
+        posed_axis = limb_rot @ axis
+        bind_axis = retarget.corrections[k].T @ axis  # the limb's direction in the aligned bind pose
+        turned = delta[:, k] @ bind_axis
+        off_axis = np.degrees(np.arccos(np.clip((turned * posed_axis).sum(1), -1, 1)))
+        assert off_axis.max() <= 1.0, (skin.joint_names[k], off_axis.max())
+        smplx_twist = twist_angle(np.swapaxes(limb_rot, 1, 2) @ world_rot[:, child_joint], axis)
+        own = twist_angle(np.swapaxes(limb_rot, 1, 2) @ delta[:, k] @ retarget.corrections[k].T, axis)
+        np.testing.assert_allclose(own, fraction * smplx_twist, atol=1e-5)
+        fractions.add(round(fraction, 3))
+    assert len(fractions) > 1
+    if motion[2] == "trumans":
+        assert bend.max() > 120  # the TRUMANS segment's crouch
+
+
+def _rig_fixtures():
+    return [pytest.param(SOLDIER, marks=needs(SOLDIER), id="mixamo"),
+            pytest.param(CC_RIG, marks=needs(CC_RIG), id="character_creator")]
+
+
+# The bound on a rest correction, stated in the README: a T-posed rig at SMPL-X's T-pose needs
+# small turns on its trunk and legs (a spine curved unlike SMPL-X's: up to 17 degrees on the
+# fixtures); hands, thumbs and feet keep their rig's own anatomy (wrists 35, thumbs 28).
+TRUNK_CORRECTION_DEG = 20
+ANY_CORRECTION_DEG = 40
+TRUNK = ("pelvis", "spine1", "spine2", "spine3", "neck", "head", "left_hip", "right_hip", "left_knee", "right_knee")
+
+
+def _correction_deg(matrix):
+    return float(np.degrees(np.arccos(np.clip((np.trace(matrix) - 1) / 2, -1, 1))))
+
+
+@pytest.mark.parametrize("path", _rig_fixtures())
+def test_rest_corrections_are_small_and_no_groin_face_flips_at_the_rest_pose(path, rest, body_model):
+    """Every mapped bone's rest correction within the stated bound (the pelvis's was 139 degrees
+    on the CC rig, from a sum of its children's directions that nearly cancels); at SMPL-X's
+    rest pose no face of the pelvis, hips or thighs turns over against the bind pose."""
+    from scenes.body.smplx_layout import JOINT_NAMES
+    from scenes.character.skinning import dominant_joint
+
+    skin = load_skin(path)
+    bone_map, _ = detect_bone_map(skin)
+    retarget = Retarget(skin, bone_map, rest, body_feet=body_model.rest_feet(np.zeros(10)))
+    angles = {JOINT_NAMES[j]: _correction_deg(retarget.corrections[k]) for j, k in bone_map.items()}
+    assert max(angles[name] for name in TRUNK) <= TRUNK_CORRECTION_DEG, angles
+    assert max(angles.values()) <= ANY_CORRECTION_DEG, angles
+    matrices, _ = retarget.pose(np.tile(np.eye(3), (1, 55, 1, 1)), rest[None])
+    # the groin, inside-out on the CC rig before (the Soldier's vest still turns 12 of its 3,464
+    # spine faces over where the fit moves its spine joints: stated in the README)
+    trunk_bones = {bone_map[JOINT_INDEX[name]] for name in ("pelvis", "left_hip", "right_hip")}  # hip joint: thigh bone
+    for mesh in skin.meshes:
+        posed = skin_vertices(mesh, matrices)[0]
+        bind = mesh.vertices.astype(np.float64) @ retarget.to_body.T
+        faces = mesh.faces[np.isin(dominant_joint(mesh)[mesh.faces], list(trunk_bones)).all(1)]
+
+        def normal(v):
+            return np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
+        n_bind, n_posed = normal(bind), normal(posed)
+        real = np.linalg.norm(n_bind, axis=1) > 1e-12
+        assert not ((n_bind * n_posed).sum(1)[real] < 0).any(), mesh.name
+
+
+def _thick_soled(skin, retarget, extra):
+    """The rig with its feet (every vertex on a foot bone) `extra` metres lower (a thick sole),
+    in its bind space."""
+    import copy
+
+    thick = copy.deepcopy(skin)
+    down = np.linalg.solve(retarget.to_body, -retarget.up)  # bind-space direction of SMPL-X's down
+    down /= np.linalg.norm(retarget.to_body @ down)
+    for mesh in thick.meshes:
+        on_foot = retarget.foot_vertices(mesh, "left") | retarget.foot_vertices(mesh, "right")
+        mesh.vertices = mesh.vertices.copy()
+        mesh.vertices[on_foot] += (extra * down).astype(mesh.vertices.dtype)
+    return thick
+
+
+@pytest.mark.parametrize("path", _rig_fixtures())
+@pytest.mark.parametrize("thick", [False, True], ids=["own sole", "sole 4 cm thicker"])
+def test_the_characters_soles_stay_where_the_bodys_are_through_a_walk_and_a_crouch(path, thick, rest, motion,
+                                                                                   body_model):
+    """The character's lowest foot point against the SMPL-X body's on every frame of a walk
+    (AMASS) and the TRUMANS crouch, on each rig fixture and on one whose soles are 4 cm thicker
+    than its own (SMPL-X's sole is thinner than the Soldier's): within 2.5 cm, where the rig's
+    own rigid foot sank 12 cm (the rest: skin weights that blend the foot with the calf)."""
+    from scenes.body.smplx_layout import PART_NAMES
+
+    world_rot, joints, name, params = motion
+    up = np.array([0.0, 0.0, 1.0]) if name == "amass" else np.array([0.0, 1.0, 0.0])
+    skin = load_skin(path)
+    bone_map, _ = detect_bone_map(skin)
+    feet = body_model.rest_feet(np.zeros(10))
+    if thick:
+        skin = _thick_soled(skin, Retarget(skin, bone_map, rest), 0.04)
+    retarget = Retarget(skin, bone_map, rest, body_feet=feet, up_axis=up)
+    low = np.minimum(*retarget.sole_heights(retarget.pose(world_rot, joints)[0]).values())
+    body = body_model.forward(**params, betas=np.zeros(10), with_normals=False).vertices
+    on_feet = np.isin(body_model.vertex_part, [PART_NAMES.index("left_foot") + 1, PART_NAMES.index("right_foot") + 1])
+    body_low = (body[:, on_feet] @ up).min(1)
+    assert np.abs(low - body_low).max() <= 0.025, (low - body_low).min()
+    uncorrected = Retarget(skin, bone_map, rest, up_axis=up)
+    sunk = np.minimum(*uncorrected.sole_heights(uncorrected.pose(world_rot, joints)[0]).values()) - body_low
+    if thick:
+        assert sunk.min() < -0.04  # the check fails without the correction
 
 
 def _demo_with_character(demo_manifest, tmp_path, character, **extra):
@@ -227,6 +337,7 @@ def _cli(*args):
                           timeout=300, cwd=Path(__file__).resolve().parents[1])
 
 
+@needs(CC_RIG)
 def test_export_writes_the_posed_character_beside_the_smplx_body(demo_manifest, tmp_path):
     """`hsi-render export` poses the manifest's character (node `human`) beside the SMPL-X body
     of its labels (`human.smplx`), equal to the assembler's posed character; its fitted joints
@@ -248,7 +359,8 @@ def test_export_writes_the_posed_character_beside_the_smplx_body(demo_manifest, 
     assert np.abs(exported - vertices[0]).max() <= 1e-5
     joints = assembler.body(30).joints
     mapped = assembler.character.bone_map
-    assert max(np.linalg.norm(rig_joints[k] - joints[j]) for j, k in mapped.items()) <= 1e-5
+    # every mapped joint on SMPL-X's but the feet's, lifted to keep the rig's soles at the body's
+    assert max(np.linalg.norm(rig_joints[k] - joints[j]) for j, k in mapped.items() if j not in FEET) <= 1e-5
 
 
 @pytest.mark.parametrize("case, needle", [
@@ -258,7 +370,7 @@ def test_export_writes_the_posed_character_beside_the_smplx_body(demo_manifest, 
 def test_a_bad_character_is_one_line_and_writes_nothing(demo_manifest, tmp_path, rest, case, needle):
     extra = {}
     if case == "no skin":
-        rig = FIXTURES / "trumans" / "room.glb"
+        rig = fixture_file(ROOM)
     else:
         names = {j: f"bone{j}" for j in range(55)} if case == "non-humanoid" else _names(MIXAMO)
         rig = write_rig(tmp_path / "rig.glb", rest, names, weights=case != "no weights",
@@ -288,6 +400,7 @@ def character_render(demo_manifest, tmp_path_factory):
     return manifest, out, folder / "posed.glb"
 
 
+@needs(CC_RIG)
 def test_character_ground_truth_equals_an_independent_cast_of_the_exported_character(character_render):
     """ids and depth of every pixel against trimesh/Embree rays through the exported posed
     character and scene (>= 99.99 % equal, depth within float32), and the part channel equal to
@@ -350,6 +463,7 @@ def test_character_ground_truth_equals_an_independent_cast_of_the_exported_chara
     assert (got == expected).mean() >= 0.999
 
 
+@needs(CC_RIG)
 def test_character_renders_and_its_labels_stay_the_smplx_bodys(character_render, demo_manifest, tmp_path):
     """The RGB shows the character where the ground truth has the human; keypoints and the
     SMPL-X parameters are the body's: equal to a render of the same sequence without it."""
@@ -377,10 +491,35 @@ def test_character_renders_and_its_labels_stay_the_smplx_bodys(character_render,
         np.testing.assert_array_equal(a["joints_2d"], b["joints_2d"])
     record = json.loads((out / "meta.json").read_text())["character"]  # which character, its fit, its QC
     assert record["file"] == str(CC_RIG) and record["convention"] == "character_creator" and record["fit"] == "skeleton"
-    assert record["qc"]["joint_error_m"]["max"] <= 1e-5  # fitted: every mapped joint on SMPL-X's
-    assert 0.5 < record["qc"]["silhouette_iou"]["mean"] < 1.0  # the same person, in other clothes
+    qc = record["qc"]
+    assert qc["joint_error_m"]["max"] <= 0.03  # fitted: every mapped joint on SMPL-X's, the feet lifted to the soles
+    assert 0.5 < qc["silhouette_iou"]["mean"] < 1.0  # the same person, in other clothes
+    assert qc["sole_error_m"]["max_abs"] <= 0.025 and qc["flipped_faces_at_rest"]["groin"] == 0
+    assert qc["largest_rest_correction"]["trunk_degrees"] <= 20 and qc["problems"] == []
 
 
+@needs(CC_RIG)
+def test_a_broken_character_is_reported_in_meta_json_and_by_check(demo_manifest, tmp_path):
+    """The CC rig with its hips mapped to each other's bones (a wrong `bones:` map): meta.json's QC
+    names the turned bone and `hsi-render check` reports it (exit 1), where the right map passes."""
+    manifest = _demo_with_character(demo_manifest, tmp_path, CC_RIG,
+                                    bones={"left_hip": "CC_Base_R_Thigh", "right_hip": "CC_Base_L_Thigh"})
+    out = tmp_path / "out"
+    result = _cli("render", manifest, "--out", out, "--frames", "30:31", "--res", "32x24", "--spp", 1,
+                  "--passes", "depth", "--quiet")
+    assert result.returncode == 0, result.stderr[-800:]
+    qc = json.loads((out / "meta.json").read_text())["character"]["qc"]
+    assert qc["largest_rest_correction"]["degrees"] > 40 and qc["problems"]
+    checked = _cli("check", out)
+    assert checked.returncode == 1 and "rest correction" in checked.stdout, checked.stdout
+    # the same character from a --camera file (the QC once ran before any Mitsuba variant was set)
+    fixed = _cli("render", manifest, "--out", tmp_path / "fixed", "--frames", "30:31", "--camera", out / "camera.json",
+                 "--passes", "depth", "--quiet")
+    assert fixed.returncode == 0, fixed.stderr[-800:]
+    assert json.loads((tmp_path / "fixed" / "meta.json").read_text())["character"]["qc"]["silhouette_iou"]["mean"]
+
+
+@needs(CC_RIG, CHAIR)
 def test_the_fitted_characters_hand_stays_on_the_carried_chair_and_its_feet_on_the_floor(demo_manifest, tmp_path):
     """A real TRUMANS chair carried on the SMPL-X right hand (B.6 contact in every frame): the
     fitted CC character's right-hand vertices (largest weight on a hand bone) come within 1 cm
@@ -395,7 +534,7 @@ def test_the_fitted_characters_hand_stays_on_the_carried_chair_and_its_feet_on_t
     from scenes.sequence.manifest import load_sequence
     from tests.carried_chair import write_carried_chair
 
-    manifest = write_carried_chair(demo_manifest, FIXTURES / "trumans" / "objects" / "kitchen_chair_1.obj",
+    manifest = write_carried_chair(demo_manifest, CHAIR,
                                    tmp_path / "seq", frames=12, start=24)
     data = yaml.safe_load(manifest.read_text())
     data["human"]["character"] = str(CC_RIG)
@@ -422,6 +561,7 @@ def test_the_fitted_characters_hand_stays_on_the_carried_chair_and_its_feet_on_t
     assert floor_checks and all(-0.02 <= z <= 0.01 for z in floor_checks), floor_checks
 
 
+@needs(SOLDIER, CC_RIG)
 def test_variation_draws_a_character_per_sequence_and_tints_its_clothes(demo_manifest, tmp_path):
     """`variation.characters`: one of the files per sequence, by the seed (the same seed, the
     same draw), recorded in the draw; its clothing colours jittered in LCh as scene materials'."""
@@ -443,6 +583,7 @@ def test_variation_draws_a_character_per_sequence_and_tints_its_clothes(demo_man
     assert shifted[0, 0, 1] > shifted[0, 0, 0]  # red turned towards green
 
 
+@needs(SOLDIER)
 def test_a_character_material_keeps_the_files_textures_and_factors():
     """The Soldier's body material: its base colour texture times the file's 0.8 factor (in
     linear), its normal map around the principled BSDF, its roughness factor."""
@@ -497,6 +638,7 @@ def _alpha_tested_soldier(path):
     return path
 
 
+@needs(SOLDIER)
 def test_alpha_tested_pieces_are_holes_in_the_ground_truth_and_the_rgb(demo_manifest, tmp_path):
     """A MASK material's transparent texels let the pixel-centre ray through, in the ground truth
     (ids and depth equal an independent trimesh cast that skips hits whose u mod 1 < 0.5), and

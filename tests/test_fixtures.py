@@ -4,12 +4,13 @@ import numpy as np
 import pytest
 import trimesh
 
-from tests.conftest import CodeInPickle, FIXTURES, write_yaml
+from tests.conftest import CodeInPickle, FIXTURES, needs, write_yaml
 
-pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason=f"real fixtures not found at {FIXTURES}")
 TRUMANS = FIXTURES / "trumans"
 SEGMENT = TRUMANS / "2023-02-12@22-16-01_smplx_results.pkl"
 CABINET = FIXTURES / "partnet-mobility" / "40147" / "mobility.urdf"
+pytestmark = needs(TRUMANS / "room.glb", TRUMANS / "test.glb", SEGMENT, CABINET, TRUMANS / "objects",
+                   FIXTURES / "amass" / "amass_sample.npz")
 
 
 @pytest.fixture(scope="module")

@@ -17,13 +17,13 @@ import yaml
 
 from pathlib import Path
 
-from tests.conftest import FIXTURES, write_yaml
+from tests.conftest import FIXTURES, needs, write_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason="needs ../shared/fixtures")
 
 AMASS = FIXTURES / "amass" / "amass_sample.npz"
 SEGMENT = FIXTURES / "trumans" / "2023-02-12@22-16-01_smplx_results.pkl"
+pytestmark = needs(AMASS, SEGMENT, FIXTURES / "trumans" / "test.glb")
 W, H = 160, 120
 FRAMES = 8
 PASSES = ("rgb", "depth", "normal", "instance", "semantic", "contact", "part", "alpha", "body_correspondence",

@@ -56,7 +56,7 @@ def sequences(tmp_path_factory, standin_path):
 
     root = tmp_path_factory.mktemp("same_bits")
     manifests = [write_demo_sequence(root / "demo", frames=18)]
-    if FIXTURES.is_dir():
+    if all(p.exists() for p in (TRUMANS / "test.glb", TRUMANS / "objects", FIXTURES / "partnet-mobility")):
         manifests.append(_real_kitchen(root / "kitchen", standin_path))
     return manifests
 
@@ -105,7 +105,8 @@ def test_world_state_and_ground_truth_are_identical_under_every_blas_configurati
     reference_cfg = configs[0]
     reference = results[reference_cfg]
     assert set(reference) == {Path(m).parent.name for m in sequences} | {"character"}
-    assert reference["character"].keys() == {"matrices", "vertices"}  # a rig driven by the motion too
+    if (TRUMANS / "test.glb").is_file():
+        assert reference["character"].keys() == {"matrices", "vertices"}  # a rig driven by the motion too
     for name, digests in ((n, d) for n, d in reference.items() if n != "character"):
         assert {"vertices", "joints", "normals", "object_poses", "camera.json"} <= digests.keys()
         assert any(k.endswith("/depth.Z") for k in digests) and any(k.endswith("/instance") for k in digests)

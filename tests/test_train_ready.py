@@ -5,11 +5,12 @@ import multiprocessing
 import numpy as np
 import pytest
 
-from tests.conftest import FIXTURES
+from tests.conftest import FIXTURES, needs
 
-pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason=f"real fixtures not found at {FIXTURES}")
 TRUMANS = FIXTURES / "trumans"
 SEGMENT = TRUMANS / "2023-02-12@22-16-01_smplx_results.pkl"
+pytestmark = needs(TRUMANS / "room.glb", SEGMENT, TRUMANS / "objects" / "kitchen_chair_1.obj",
+                   TRUMANS / "objects" / "sofa.obj")
 W, H = 64, 48
 FRAMES = range(1200, 1206)
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import FIXTURES, CodeInPickle, write_yaml
+from tests.conftest import FIXTURES, CodeInPickle, needs, write_yaml
 from tests.py2_pickle import dumps_python2
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -473,6 +473,12 @@ GROUPS = {"output": OUTPUT_CASES, "release": RELEASE_CASES, "segment pickle": SE
 ALL_CASES = [f"{group}: {name}" for group, cases in GROUPS.items() for name in sorted(cases)]
 
 
+def _needs_segment(key):
+    """Cases built from the real TRUMANS segment (skipped, and not built, without the fixtures)."""
+    group, name = key.split(": ", 1)
+    return group == "release" or key in ("segment pickle: truncated", "segment pickle: (N, 3, 3) orientations")
+
+
 @pytest.fixture(scope="module")
 def runner():
     from tests.fork_runner import ForkRunner
@@ -487,6 +493,8 @@ def cases(small_render, demo_manifest, runner, tmp_path_factory):
     """Every case built, then every reader run, two at a time (the machine's two cores)."""
     built = {}
     for key in ALL_CASES:
+        if _needs_segment(key) and not SEGMENT.is_file():
+            continue
         group, name = key.split(": ", 1)
         folder = tmp_path_factory.mktemp("case") / "case"
         folder.mkdir()
@@ -503,11 +511,13 @@ def cases(small_render, demo_manifest, runner, tmp_path_factory):
     return built
 
 
-@pytest.mark.parametrize("case", ALL_CASES)
+@pytest.mark.parametrize("case", [pytest.param(key, marks=needs(SEGMENT) if _needs_segment(key) else ())
+                                  for key in ALL_CASES])
 def test_a_hostile_file_is_refused_by_every_reader_in_one_line(cases, case):
     cases[case].check()
 
 
+@needs(SEGMENT)
 def test_the_real_segment_and_its_release_still_import(runner, tmp_path):
     """The same reader accepts the untampered files (the fuzz's cases fail for their tampering)."""
     _write_release(tmp_path / "release", _segment_arrays())

@@ -26,6 +26,7 @@ def check_sequence(seq_dir):
         lo, hi = meta["frames"]  # the rendered range; camera.json may hold the neighbours' cameras too
         frames = [int(f["frame"]) for f in cams["frames"] if lo <= int(f["frame"]) <= hi]
         passes = meta["passes"]
+        problems += _character_problems(seq_dir.name, meta.get("character"))
     except InputError as exc:
         return [f"{seq_dir.name}: {exc}"]
     except (ValueError, KeyError, TypeError, AttributeError) as exc:
@@ -52,6 +53,20 @@ def check_sequence(seq_dir):
             if problem:
                 problems.append(f"{seq_dir.name}: frame {t}: {image.relative_to(seq_dir)} {problem}")
     return problems
+
+
+def _character_problems(name, record):
+    """meta.json's character QC problems (render/pipeline/character_qc.py), one line each: a
+    record, or {person: record} with several people."""
+    if not isinstance(record, dict):
+        return []
+    records = {None: record} if "qc" in record else record
+    out = []
+    for person, rec in records.items():
+        problems = rec.get("qc", {}).get("problems", []) if isinstance(rec, dict) else []
+        for problem in problems if isinstance(problems, list) else []:
+            out.append(f"{name}: character{'' if person is None else f' of {person}'}: {str(problem)[:300]}")
+    return out
 
 
 def _image_problem(seq, path, width, height):

@@ -1,26 +1,38 @@
 """What meta.json says of a sequence's rigged character (scenes/character/): which file drove
-every frame, its bone convention and fit, and two checks of the retargeting — the mapped joints'
-world positions against the SMPL-X body's (mean, max, every frame) and the silhouette IoU of the
-character against the SMPL-X body from the render's own cameras (at up to QC_FRAMES frames,
-pixel-centre rays)."""
+every frame, its bone convention and fit, and checks of the retargeting that fail on a broken
+rig — the mapped joints' world positions against the SMPL-X body's (every frame), the
+character's lowest foot point against the body's (up to SOLE_FRAMES frames), the largest rest
+correction, the faces that turn over at the rest pose, and the silhouette IoU of the character
+against the SMPL-X body from the render's own cameras (up to QC_FRAMES frames, pixel-centre
+rays). `problems` lists what is past its bound; `hsi-render check` reports them."""
 import numpy as np
 
-from scenes.engines.mitsuba_runtime import make_mesh
+from scenes.body.smplx_layout import JOINT_INDEX, JOINT_NAMES, PART_NAMES
+from scenes.character.skinning import dominant_joint, skin_vertices
+from scenes.engines.mitsuba_runtime import init_mitsuba, make_mesh
 
 QC_FRAMES = 8
+SOLE_FRAMES = 64
+# Past these a character is reported broken (README, "Characters"): the fixtures' figures with room.
+SOLE_ERROR_BOUND_M = 0.025
+TRUNK_CORRECTION_BOUND_DEG = 20
+CORRECTION_BOUND_DEG = 40
+TRUNK = ("pelvis", "spine1", "spine2", "spine3", "neck", "head", "left_hip", "right_hip", "left_knee", "right_knee")
 
 
-def character_records(assembler, cameras, frames):
+def character_records(assembler, cameras, frames, variant):
     """The meta.json `character` block: the one person's record (one person), or {name: record}
     of each person with a character (several); None when nobody has one."""
-    records = {p.name: character_record(p, cameras, frames) for p in assembler.people if p.character is not None}
+    records = {p.name: character_record(p, cameras, frames, variant)
+               for p in assembler.people if p.character is not None}
     if not records:
         return None
     return next(iter(records.values())) if len(assembler.people) == 1 else records
 
 
-def character_record(person, cameras, frames):
-    """One person's record. cameras: {frame: camera} of the first view; frames: those rendered."""
+def character_record(person, cameras, frames, variant):
+    """One person's record. cameras: {frame: camera} of the first view; frames: those rendered;
+    variant: the render's Mitsuba variant (a --camera render has set none before this)."""
     driver = person.character
     everything = range(person.frames)
     joints = person.body_joints(everything)
@@ -29,19 +41,82 @@ def character_record(person, cameras, frames):
     error = np.linalg.norm(rig[:, [driver.bone_map[j] for j in mapped]] - joints[:, mapped], axis=2)
     sample = [frames[i] for i in np.unique(np.linspace(0, len(frames) - 1, min(QC_FRAMES, len(frames))).astype(int))] \
         if frames else []
-    ious = [_silhouette_iou(person, cameras[t], t) for t in sample if t in cameras]
+    mi = init_mitsuba(variant)
+    ious = [_silhouette_iou(mi, person, cameras[t], t) for t in sample if t in cameras]
+    sole = _sole_error(person, driver)
+    corrections = {JOINT_NAMES[j]: _angle_deg(driver.retarget.corrections[k]) for j, k in driver.bone_map.items()}
+    worst = max(corrections, key=corrections.get)
+    trunk = max((corrections[n] for n in TRUNK if n in corrections), default=0.0)
+    flipped = _flipped_at_rest(driver)
+    problems = []
+    if sole is not None and sole["max_abs"] > SOLE_ERROR_BOUND_M:
+        problems.append(f"the character's soles are {sole['max_abs'] * 100:.1f} cm from the body's "
+                        f"(bound {SOLE_ERROR_BOUND_M * 100:g} cm)")
+    if trunk > TRUNK_CORRECTION_BOUND_DEG or corrections[worst] > CORRECTION_BOUND_DEG:
+        problems.append(f"a rest correction of {corrections[worst]:.0f} degrees at '{worst}' ({trunk:.0f} on the "
+                        f"trunk and legs; bounds {TRUNK_CORRECTION_BOUND_DEG} there, {CORRECTION_BOUND_DEG} "
+                        "elsewhere): check the bone map")
+    if flipped["groin"]:
+        problems.append(f"{flipped['groin']} face(s) of the pelvis and thighs turn over at the rest pose")
     return {**driver.record(), "frames": "all",
             "qc": {"joint_error_m": {"mean": float(error.mean()), "max": float(error.max())},
+                   "sole_error_m": sole,
+                   "largest_rest_correction": {"bone": worst, "degrees": round(corrections[worst], 2),
+                                               "trunk_degrees": round(trunk, 2)},
+                   "flipped_faces_at_rest": flipped,
                    "silhouette_iou": {"frames": sample, "per_frame": [round(v, 4) for v in ious],
                                       "mean": float(np.mean(ious)) if ious else None},
+                   "problems": problems,
                    "note": "joint error: the character's mapped joints against the SMPL-X joints, world, every "
-                           "frame (0 with fit: skeleton); silhouette IoU: the character's pixels against the "
-                           "SMPL-X body's, pixel-centre rays from the render's camera"}}
+                           "frame (with fit: skeleton, only the feet's sole lift); sole error: the character's "
+                           "lowest foot point less the body's along the world's up; largest rest correction: a "
+                           "bone's turn from the aligned bind pose to SMPL-X's T-pose; flipped faces: turned over "
+                           "at the rest pose against the bind pose (groin: the pelvis's and thighs'); silhouette "
+                           "IoU: the character's pixels against the SMPL-X body's, pixel-centre rays from the "
+                           "render's own camera"}}
 
 
-def _silhouette_iou(person, camera, t):
-    import mitsuba as mi
+def _angle_deg(rotation):
+    return float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1, 1))))
 
+
+def _sole_error(person, driver):
+    """{max_abs, mean, frames}: the character's lowest foot point less the SMPL-X body's along
+    the world's up, at up to SOLE_FRAMES frames spread over the sequence; None for a rig with no
+    feet mapped."""
+    retarget = driver.retarget
+    if not retarget.feet:
+        return None
+    frames = np.unique(np.linspace(0, person.frames - 1, min(SOLE_FRAMES, person.frames)).astype(int))
+    feet = np.isin(person.body_model.vertex_part, [PART_NAMES.index(f"{side}_foot") + 1 for side in ("left", "right")])
+    body_low = np.array([b.vertices[feet, 2].min() for b in person.bodies(frames)])
+    character_low = np.array([min(v[retarget.foot_vertices(mesh, side), 2].min(initial=np.inf)
+                                  for v, mesh in zip(vertices, driver.meshes) for side in ("left", "right"))
+                              for vertices, _ in person.posed_character(frames)])
+    error = character_low - body_low
+    return {"max_abs": float(np.abs(error).max()), "mean": float(error.mean()), "frames": int(len(frames))}
+
+
+def _flipped_at_rest(driver):
+    """{all, groin}: faces whose normal turns over between the aligned bind pose and SMPL-X's
+    rest pose."""
+    retarget = driver.retarget
+    matrices, _ = retarget.pose(np.tile(np.eye(3), (1, 55, 1, 1)), retarget.rest_joints[None])
+    groin = [driver.bone_map[JOINT_INDEX[n]] for n in ("pelvis", "left_hip", "right_hip")  # hips: the thigh bones
+             if JOINT_INDEX[n] in driver.bone_map]
+    total = in_groin = 0
+    for mesh in driver.meshes:
+        f = mesh.faces
+        bind, posed = mesh.vertices.astype(np.float64) @ retarget.to_body.T, skin_vertices(mesh, matrices)[0]
+        n_bind = np.cross(bind[f[:, 1]] - bind[f[:, 0]], bind[f[:, 2]] - bind[f[:, 0]])
+        n_posed = np.cross(posed[f[:, 1]] - posed[f[:, 0]], posed[f[:, 2]] - posed[f[:, 0]])
+        flipped = ((n_bind * n_posed).sum(1) < 0) & (np.linalg.norm(n_bind, axis=1) > 1e-12)
+        total += int(flipped.sum())
+        in_groin += int((flipped & np.isin(dominant_joint(mesh)[f], groin).all(1)).sum())
+    return {"all": total, "groin": in_groin}
+
+
+def _silhouette_iou(mi, person, camera, t):
     origin, dirs, _ = camera.pixel_rays()
     rays = mi.Ray3f(mi.Point3f(*(mi.Float(np.full(len(dirs), c, np.float32)) for c in origin)),
                     mi.Vector3f(*(mi.Float(np.ascontiguousarray(dirs[:, k], np.float32)) for k in range(3))))

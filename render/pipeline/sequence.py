@@ -108,7 +108,8 @@ def prepare_sequence(source, out_dir, settings, frames=None, camera_file=None, a
                                                  frames_to_plan(plan, frames, assembler.frames))
     prepared.plan_s = time.perf_counter() - t_plan
     prepared.plan, prepared.spp_auto = _auto_spp(assembler, plan, prepared.cameras[prepared.views[0].name], frames)
-    prepared.character = character_records(assembler, prepared.cameras[prepared.views[0].name], frames)
+    prepared.character = character_records(assembler, prepared.cameras[prepared.views[0].name], frames,
+                                           prepared.plan.variant)
     if camera_plan is not None:
         write_plan(out_dir, camera_plan, assembler, plot=True)
         prepared.planned = True

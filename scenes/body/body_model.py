@@ -19,7 +19,7 @@ from scenes import exact_math
 from scenes.errors import InputError, check_finite
 from scenes.importers.safe_arrays import load_npz
 from scenes.importers.safe_pickle import load_numpy_pickle
-from scenes.body.smplx_layout import JOINT_TO_PART, NUM_BODY_JOINTS, NUM_JOINTS, PARENTS
+from scenes.body.smplx_layout import JOINT_TO_PART, NUM_BODY_JOINTS, NUM_JOINTS, PARENTS, PART_NAMES
 
 REQUIRED_KEYS = ("v_template", "f", "shapedirs", "posedirs", "J_regressor", "weights", "kintree_table")
 _CHUNK = 64  # frames per vectorised block: bounds memory at ~V·16·4·64 bytes
@@ -201,6 +201,17 @@ class BodyModel:
     def rest_joints(self, betas=None):
         """(J, 3) joint positions of the shaped body in its rest pose."""
         return self._regressor @ (self.v_template + self._shape_offsets(betas))
+
+    def rest_vertices(self, betas=None):
+        """(V, 3) vertices of the shaped body in its rest pose (no pose correctives)."""
+        return self.v_template + self._shape_offsets(betas)
+
+    def rest_feet(self, betas=None):
+        """{"left", "right": (the rest vertices of that foot part, each one's largest-weight joint)}:
+        where a character's soles go."""
+        rest, dominant = self.rest_vertices(betas), np.argmax(self.weights, axis=1)
+        feet = {side: self.vertex_part == PART_NAMES.index(f"{side}_foot") + 1 for side in ("left", "right")}
+        return {side: (rest[mask], dominant[mask]) for side, mask in feet.items()}
 
     def _shape_offsets(self, betas):
         if betas is None or len(betas) == 0:

@@ -23,13 +23,15 @@ class PosedCharacter:
 
 
 class CharacterDriver:
-    def __init__(self, spec, rest_joints):
+    def __init__(self, spec, rest_joints, body_feet=None, up_axis=None):
         """spec: the Human's `character` {file, skin, bones, fit}; rest_joints (55, 3): the SMPL-X
-        rest skeleton of the sequence's betas."""
+        rest skeleton of the sequence's betas; body_feet: its rest foot vertices (BodyModel.rest_feet),
+        where the rig's soles are kept; up_axis: the world's up in the model frame."""
         self.spec = spec
         self.skin = load_skin(spec["file"], spec.get("skin"))
         self.bone_map, self.convention = detect_bone_map(self.skin, spec.get("bones"))
-        self.retarget = Retarget(self.skin, self.bone_map, rest_joints, spec.get("fit", "skeleton"))
+        self.retarget = Retarget(self.skin, self.bone_map, rest_joints, spec.get("fit", "skeleton"), body_feet,
+                                 up_axis)
         self.parts = [self._vertex_parts(mesh) for mesh in self.skin.meshes]
 
     @property

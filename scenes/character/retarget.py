@@ -70,34 +70,67 @@ def _frame(primary, secondary):
     return np.stack([first, second, _cross(first, second)])
 
 
+def _outer(a, b):
+    return a[:, None] * b[None, :]
+
+
+def _polar_rotation(h):
+    """The rotation nearest the (3, 3) matrix h (its polar factor), by Newton's iteration
+    R <- (R + R^-T) / 2 in elementwise arithmetic (LAPACK's SVD would not give the same bits
+    under every kernel); None when h is singular or its factor a reflection."""
+    det = exact_math.determinant_3x3(h)
+    if not det > 1e-12 * float(exact_math.dot(h.ravel(), h.ravel())) ** 1.5:
+        return None
+    r = h / np.cbrt(det)
+    for _ in range(60):  # quadratic once close; a fixed count keeps the bits schedule-free
+        r = (r + exact_math.inverse_3x3(r).T) / 2
+    return r
+
+
 def _turn(sources, targets):
     """The rotation taking the source directions onto the target ones: the minimal one for one
-    pair; for several, the one taking the frame of their mean direction and the first-minus-last
-    difference onto the targets' (both sets built alike, so a rig shaped as SMPL-X maps exactly)."""
+    pair; for several, the best fit of their unit directions (Kabsch: the polar factor of
+    sum t s^T), with the normals of consecutive pairs fitted too, so three nearly coplanar
+    directions (a pelvis's spine and hips) still fix the rotation. A rig shaped as SMPL-X maps
+    exactly; a sum of directions (the former rule) nearly cancels at the pelvis and turned it
+    by up to 140 degrees."""
     if len(sources) == 1:
         a, b = _unit(sources[0]), _unit(targets[0])
         axis, cos = _cross(a, b), float(exact_math.dot(a, b))
         if _norm(axis) < 1e-12:
             return np.eye(3) if cos > 0 else _axis_angle(_unit(_cross(a, [1.0, 0, 0]) + 1e-9), np.pi)
         return _axis_angle(_unit(axis), np.arctan2(_norm(axis), cos))
-    def frame(vectors):
-        units = [_unit(v) for v in vectors]
-        return _frame(sum(units), units[0] - units[-1])
-    return exact_math.matmul(frame(targets).T, frame(sources))
+    units_s, units_t = [_unit(v) for v in sources], [_unit(v) for v in targets]
+    h = sum(_outer(t, s) for s, t in zip(units_s, units_t))
+    for i in range(len(units_s) - 1):
+        h = h + _outer(_cross(units_t[i], units_t[i + 1]), _cross(units_s[i], units_s[i + 1]))
+    rotation = _polar_rotation(h)
+    if rotation is None:  # directions all along one line: the minimal turn of their mean
+        return _turn([sum(units_s)], [sum(units_t)])
+    return rotation
+
+
+# SMPL-X joints whose bone direction does not define their parent's rest orientation: the jaw
+# and eyes sit at rig-specific places in the head (CC's head turned 36 degrees by them), so the
+# head keeps its parent's correction, as a bone with no mapped children does.
+FACE_LEAVES = {JOINT_INDEX[name] for name in ("jaw", "left_eye_smplhf", "right_eye_smplhf")}
 
 
 class Retarget:
     """A rig (CharacterSkin + bone map) set up against the SMPL-X rest skeleton of one betas;
     `pose(world_rot, joints)` gives the rig's skinning matrices per frame."""
 
-    def __init__(self, skin, bone_map, rest_joints, fit="skeleton"):
+    def __init__(self, skin, bone_map, rest_joints, fit="skeleton", body_feet=None, up_axis=None):
+        """body_feet: {"left", "right": (N, 3) the SMPL-X body's foot-part vertices at the rest
+        pose}, to keep the rig's soles at the body's (see `sole_lifts`); up: the world's up in
+        the model frame (up_axis; default: the body's own at rest, head over pelvis)."""
         self.skin, self.bone_map, self.fit = skin, dict(bone_map), fit
         self.joint_of = {bone: joint for joint, bone in self.bone_map.items()}
         parents = skin.parents
         self.order = self._topological(parents)
         bind = skin.bind
         positions = bind[:, :3, 3]
-        smplx = np.asarray(rest_joints, np.float64)
+        smplx = self.rest_joints = np.asarray(rest_joints, np.float64)
         b = {name: positions[self.bone_map[JOINT_INDEX[name]]] for name in
              ("pelvis", "head", "left_shoulder", "right_shoulder", "left_hip", "right_hip", "left_ankle", "right_ankle")}
         s = {name: smplx[JOINT_INDEX[name]] for name in b}
@@ -105,6 +138,7 @@ class Retarget:
         body_frame = _frame(s["head"] - s["pelvis"], s["left_shoulder"] - s["right_shoulder"] + s["left_hip"] - s["right_hip"])
         turn = exact_math.matmul(body_frame.T, rig_frame)  # the rig's up and left onto SMPL-X's
         up = body_frame[0]
+        self.up = up if up_axis is None else _unit(np.asarray(up_axis, np.float64))
         rig_height = exact_math.dot(exact_math.matrix_vector(turn, b["head"] - (b["left_ankle"] + b["right_ankle"]) / 2), up)
         body_height = exact_math.dot(s["head"] - (s["left_ankle"] + s["right_ankle"]) / 2, up)
         self.scale = float(body_height / rig_height)
@@ -119,6 +153,9 @@ class Retarget:
         for k in self.placement[1:]:
             anchor = self.anchors[k]
             self.offsets[k] = exact_math.matrix_vector(self.corrections[anchor].T, self.rest[k] - self.rest[anchor])
+        self.feet = {}
+        if body_feet is not None and fit == "skeleton":
+            self.feet = self._foot_points(body_feet)
 
     @staticmethod
     def _topological(parents):
@@ -138,6 +175,10 @@ class Retarget:
     def _mapped_children(self, joint):
         return [c for c in range(len(PARENTS)) if PARENTS[c] == joint and c in self.bone_map]
 
+    def _orienting_children(self, joint):
+        """The mapped children whose directions set the joint's rest correction."""
+        return [c for c in self._mapped_children(joint) if c not in FACE_LEAVES]
+
     def _corrections(self, smplx):
         """A_k per bone (3, 3): mapped bones from their children's directions, others their
         parent's (the root's: identity)."""
@@ -145,7 +186,7 @@ class Retarget:
         p = self.bind_positions
         for k in self.order:
             joint = self.joint_of.get(k)
-            children = [] if joint is None else self._mapped_children(joint)
+            children = [] if joint is None else self._orienting_children(joint)
             if children:
                 sources = [p[self.bone_map[c]] - p[k] for c in children]
                 targets = [smplx[c] - smplx[joint] for c in children]
@@ -214,6 +255,92 @@ class Retarget:
             out[k] = (limb, child, _unit(bone), float(np.clip(along / exact_math.dot(bone, bone), 0.0, 1.0)))
         return out
 
+    foot_side = {JOINT_INDEX[f"{side}_{j}"]: side for side in ("left", "right") for j in ("ankle", "foot")}
+
+    def _descends_from(self, bone):
+        """(K,) bool: the bones that are `bone` or below it."""
+        parents, out = self.skin.parents, np.zeros(len(self.skin.parents), bool)
+        for k in range(len(parents)):
+            a = k
+            while a >= 0 and a != bone:
+                a = parents[a]
+            out[k] = a >= 0 and bone >= 0
+        return out
+
+    def foot_vertices(self, mesh, side):
+        """(V,) bool: the mesh's vertices whose largest weight is on a bone of the `side` foot
+        (the ankle, the ball and the bones below them)."""
+        bones = np.zeros(len(self.skin.parents), bool)
+        for j in ("ankle", "foot"):
+            if JOINT_INDEX[f"{side}_{j}"] in self.bone_map:
+                bones |= self._descends_from(self.bone_map[JOINT_INDEX[f"{side}_{j}"]])
+        from .skinning import dominant_joint
+
+        return bones[dominant_joint(mesh)]
+
+    def sole_heights(self, matrices):
+        """{"left", "right": (T,) the lowest foot vertex along up} of posed skinning matrices."""
+        from .skinning import skin_vertices
+
+        out = {}
+        for side in ("left", "right"):
+            lows = [exact_math.dot(skin_vertices(mesh, matrices)[:, self.foot_vertices(mesh, side)], self.up).min(1)
+                    for mesh in self.skin.meshes if self.foot_vertices(mesh, side).any()]
+            out[side] = np.min(lows, 0) if lows else np.full(len(matrices), np.nan)
+        return out
+
+    def _foot_points(self, body_feet):
+        """{side: [(SMPL-X joint, the body's points, the rig's points)]}: each foot in two rigid
+        pieces, the ankle's and the ball's (toes), relative to that joint at the rest pose."""
+        self.feet = {}
+        matrices, _ = self.pose(np.tile(np.eye(3), (1, 55, 1, 1)), self.rest_joints[None])
+        from .skinning import dominant_joint, skin_vertices
+
+        feet = {}
+        for side in ("left", "right"):
+            ankle, ball = JOINT_INDEX[f"{side}_ankle"], JOINT_INDEX[f"{side}_foot"]
+            if ankle not in self.bone_map:
+                continue
+            body_points, body_joint = body_feet[side]
+            rig_points, rig_joint = [], []
+            for mesh in self.skin.meshes:
+                on_foot = self.foot_vertices(mesh, side)
+                rig_points.append(skin_vertices(mesh, matrices)[0][on_foot])
+                under_ball = self._descends_from(self.bone_map.get(ball, -1))
+                rig_joint.append(np.where(under_ball[dominant_joint(mesh)[on_foot]], ball, ankle))
+            rig_points, rig_joint = np.concatenate(rig_points), np.concatenate(rig_joint)
+            body_joint = np.where(np.asarray(body_joint) == ball, ball, ankle)
+            pieces = []
+            for joint in (ankle, ball):
+                body, rig = body_points[body_joint == joint], rig_points[rig_joint == joint]
+                if len(body) or len(rig):
+                    pieces.append((joint, np.asarray(body, np.float64) - self.rest_joints[joint],
+                                   rig - self.rest_joints[joint]))
+            if any(len(rig) for _, _, rig in pieces) and any(len(body) for _, body, _ in pieces):
+                feet[side] = pieces
+        return feet
+
+    def sole_lifts(self, world_rot, joints):
+        """{side: (T,) the lift along up} that puts the rig's lowest foot point at the body's on
+        every frame. The fit places the ankle on SMPL-X's, but the foot is rigid with the rig's
+        own sole depth and slope: a thicker sole sank (11 cm in a crouch), a thinner one floated.
+        Each foot is two pieces rigid with an SMPL-X joint (ankle, ball) of rotation R and
+        position a, so a piece's lowest point along up u is a . u + min_p p . R^T u: the lift is
+        the body's lowest less the rig's."""
+        frames = len(world_rot)
+        up = np.broadcast_to(self.up, (frames, 3))
+        out = {}
+        for side, pieces in self.feet.items():
+            lows = {"body": np.full(frames, np.inf), "rig": np.full(frames, np.inf)}
+            for joint, body, rig in pieces:
+                local_up = exact_math.matrix_vector(np.swapaxes(world_rot[:, joint], 1, 2), up)
+                base = exact_math.dot(joints[:, joint], up)
+                for who, points in (("body", body), ("rig", rig)):
+                    if len(points):
+                        lows[who] = np.minimum(lows[who], base + (points[None] * local_up[:, None]).sum(-1).min(1))
+            out[side] = lows["body"] - lows["rig"]
+        return out
+
     def rotations(self, world_rot):
         """Δ (T, K, 3, 3): each bone's rotation from the aligned bind pose at each frame."""
         world_rot = np.asarray(world_rot, np.float64)
@@ -226,22 +353,32 @@ class Retarget:
             else:
                 delta[:, k] = delta[:, anchor]
         for k, (parent, child, axis, fraction) in self.twists.items():
-            relative = exact_math.matmul(np.swapaxes(delta[:, parent], 1, 2), delta[:, child])
+            # The twist is split and applied in one frame, SMPL-X's rest frame, where `axis` (the
+            # limb's rest direction) lives: the child joint's rotation relative to the limb's, then
+            # Δ = R_limb · twist · A. Split in the bind frame, it swung the bone off the limb
+            # (43 degrees in a deep knee bend) and overstated the twist.
+            limb_rot = world_rot[:, self.joint_of[parent]]
+            relative = exact_math.matmul(np.swapaxes(limb_rot, 1, 2), world_rot[:, self.joint_of[child]])
             twist = _axis_angle(axis, fraction * twist_angle(relative, axis))
-            delta[:, k] = exact_math.matmul(delta[:, parent], twist)
+            delta[:, k] = exact_math.matmul(exact_math.matmul(limb_rot, twist),
+                                            np.broadcast_to(self.corrections[k], (frames, 3, 3)))
         return delta
 
     def pose(self, world_rot, joints):
         """(skinning matrices (T, K, 3, 4) taking bind-space points to the SMPL-X model frame,
         joint positions (T, K, 3)) at frames of SMPL-X joint rotations and positions."""
-        joints = np.asarray(joints, np.float64)
+        joints, world_rot = np.asarray(joints, np.float64), np.asarray(world_rot, np.float64)
         delta = self.rotations(world_rot)
         frames = len(joints)
+        lifts = self.sole_lifts(world_rot, joints)
         x = np.empty((frames, len(self.order), 3))
         for k in self.placement:
             joint, anchor = self.joint_of.get(k), self.anchors[k]
             if anchor is None or (joint is not None and self.fit == "skeleton"):
                 x[:, k] = joints[:, joint]
+                side = self.foot_side.get(joint)
+                if side in lifts:
+                    x[:, k] += lifts[side][:, None] * self.up
             else:
                 x[:, k] = x[:, anchor] + exact_math.matrix_vector(delta[:, anchor], np.broadcast_to(
                     self.offsets[k], (frames, 3)))
