@@ -16,7 +16,7 @@ from camera.lens import Distortion  # noqa: E402
 from camera.pinhole import PinholeCamera, intrinsics_from_fov, load_cameras, look_at  # noqa: E402
 from scenes.sequence.manifest import load_sequence  # noqa: E402
 from scenes.sequence.manifest_schema import CameraEffectsSpec  # noqa: E402
-from tests.conftest import FIXTURES, write_yaml  # noqa: E402
+from tests.conftest import FIXTURES, needs, write_yaml  # noqa: E402
 from tests.test_camera_effects import _opencv_project, opencv_pixel_rays  # noqa: E402
 
 W, H = 64, 48
@@ -79,6 +79,7 @@ def _camera(out, t):
     return dict(zip(frames, cams))[t]
 
 
+@pytest.mark.no_fixtures
 @pytest.mark.parametrize("effect", list(EFFECTS))
 def test_ground_truth_is_exact_with_each_effect_on(effect, demo_manifest, demo_assembler, baseline, tmp_path):
     out = tmp_path / effect
@@ -135,6 +136,7 @@ def _check_distorted_annotations(out, assembler, camera, t, gt):
         export_hmr(out, out.parent / "hmr")
 
 
+@pytest.mark.no_fixtures
 def test_shaken_cameras_are_the_planned_path_jittered_by_the_asked_amount(demo_manifest, tmp_path):
     """camera.json holds the shaken path: against the unshaken one, the per-axis RMS rotation
     and translation are the asked amplitudes (within 10 %), and nothing else changed."""
@@ -183,6 +185,7 @@ def _board_scene(tmp_path):
     return SceneAssembler(load_sequence(path))
 
 
+@pytest.mark.no_fixtures
 def test_checkerboard_calibration_recovers_the_lens(tmp_path):
     """Rendered views (>= 10) of a checkerboard through a distorted lens: OpenCV's corner finder and
     calibrateCamera give back K within 0.5 px, k1 and k2 within 5 %, at RMS <= 0.2 px."""
@@ -225,7 +228,7 @@ def test_checkerboard_calibration_recovers_the_lens(tmp_path):
 
 # ---- a real scene: the Draco-compressed TRUMANS kitchen ----------------------------------
 
-@pytest.mark.skipif(not (FIXTURES / "trumans" / "test.glb").is_file(), reason="real fixtures not found")
+@needs(FIXTURES / "trumans" / "test.glb")
 @pytest.mark.parametrize("lens", [Distortion("opencv", (-0.22, 0.05, 0.002, -0.001, -0.004)),
                                   Distortion("fisheye", (0.08, -0.02, 0.004, -0.001))], ids=lambda d: d.model)
 def test_distorted_ids_in_the_trumans_kitchen_equal_an_opencv_ray_cast(tmp_path, lens):
@@ -252,6 +255,7 @@ def test_distorted_ids_in_the_trumans_kitchen_equal_an_opencv_ray_cast(tmp_path,
     assert (cast_ground_truth(rays, pinhole).instance != gt.instance).mean() > 0.05  # the lens does matter
 
 
+@pytest.mark.no_fixtures
 def test_a_stereo_pair_shares_its_shutter_lens_and_shake(demo_manifest, demo_assembler, tmp_path):
     """Multi-view with every camera effect: the right camera of a stereo pair is its shaken left
     camera moved by the baseline, with the same lens model; both views' ground truth matches an

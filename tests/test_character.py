@@ -365,7 +365,7 @@ def test_export_writes_the_posed_character_beside_the_smplx_body(demo_manifest, 
 
 @pytest.mark.parametrize("case, needle", [
     ("non-humanoid", "not a humanoid rig"), ("no weights", "a skin with no weights"),
-    ("missing bone", "names bone 'NoSuchBone'"), ("no skin", "has no skin"), ("two skins", "choose one"),
+    ("missing bone", "names bone 'NoSuchBone'"), ("no skin", "has no skin"), ("two skins", "choose one with `human.character.skin:`"),
 ])
 def test_a_bad_character_is_one_line_and_writes_nothing(demo_manifest, tmp_path, rest, case, needle):
     extra = {}

@@ -406,8 +406,9 @@ def test_a_one_person_manifest_renders_the_same_as_a_list_of_one(demo_manifest, 
     assert plan[0] == plan[1]
 
 
-@pytest.mark.parametrize("case", ["same_name", "follow_nobody", "empty_motions"])
-def test_bad_people_are_one_line_and_nothing_is_written(case, demo_manifest, tmp_path):
+@pytest.mark.parametrize("command", ["render", "export"])
+@pytest.mark.parametrize("case", ["same_name", "follow_nobody", "empty_motions", "missing_motions"])
+def test_bad_people_are_one_line_and_nothing_is_written(case, command, demo_manifest, tmp_path):
     data = yaml.safe_load(demo_manifest.read_text())
     person = data.pop("human")
     for key in ("model", "motion", "texture"):
@@ -421,19 +422,22 @@ def test_bad_people_are_one_line_and_nothing_is_written(case, demo_manifest, tmp
         if isinstance((entry.get("material") or {}).get("texture"), str):
             entry["material"]["texture"] = str((demo_manifest.parent / entry["material"]["texture"]).resolve())
     expected = {"same_name": ("humans[1].name", "used twice"), "follow_nobody": ("camera.follow", "nobody_here"),
-                "empty_motions": ("variation.people.motions", "no motion file")}[case]
+                "empty_motions": ("variation.people.motions", "no motion file"),
+                "missing_motions": ("variation.people.motions", "not found")}[case]
     if case == "same_name":
         data["humans"][1]["name"] = person["name"]
     elif case == "follow_nobody":
         data["camera"] = {"follow": "nobody_here"}
     else:
-        (tmp_path / "motions").mkdir()
+        if case == "empty_motions":
+            (tmp_path / "motions").mkdir()
         data["variation"] = {"people": {"count": [1, 2], "motions": str(tmp_path / "motions")}}
     manifest = write_yaml(tmp_path / "bad.yaml", data)
     out = tmp_path / "out"
-    run = subprocess.run([sys.executable, "-m", "render.cli.main", "render", str(manifest), "--out", str(out),
-                          "--res", "32x24", "--spp", "1", "--quiet"], cwd=ROOT, capture_output=True, text=True,
-                         timeout=600)
+    args = (["--out", str(out), "--res", "32x24", "--spp", "1", "--quiet"] if command == "render" else
+            ["--frame", "1", "--out", str(out / "frame.glb")])
+    run = subprocess.run([sys.executable, "-m", "render.cli.main", command, str(manifest), *args], cwd=ROOT,
+                         capture_output=True, text=True, timeout=600)
     assert run.returncode == 2, run.stderr[-2000:]
     lines = [line for line in run.stderr.splitlines() if line.strip() and "RuntimeWarning" not in line
              and "runpy" not in line]
@@ -612,3 +616,59 @@ def test_a_render_with_drawn_people_records_them_and_its_readers_see_them(tmp_pa
     assert len(report["segments"]) == 2
     projector = ContactProjector(seq)
     assert projector.assembler is not None and projector(0, 1) is not None
+    # `export` of a frame holds the same world: the drawn person too, where render put it
+    import trimesh
+
+    from scenes.conventions import Y_UP_TO_Z_UP, transform_points
+
+    run = subprocess.run([sys.executable, "-m", "render.cli.main", "export", str(manifest), "--frame", "2", "--out",
+                          str(tmp_path / "frame.glb")], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    scene = trimesh.load(tmp_path / "frame.glb", process=False)
+    assert {"human", "person_1"} <= set(scene.geometry)
+    body = source_assembler_body(source, 2)
+    np.testing.assert_allclose(transform_points(Y_UP_TO_Z_UP, scene.geometry["person_1"].vertices), body, atol=1e-5)
+    other = subprocess.run([sys.executable, "-m", "render.cli.main", "export", str(manifest), "--frame", "2", "--out",
+                            str(tmp_path / "seed7.glb"), "--seed", "7"], cwd=ROOT, capture_output=True, text=True,
+                           timeout=600)
+    assert other.returncode == 0, other.stderr[-2000:]
+    moved = trimesh.load(tmp_path / "seed7.glb", process=False).geometry["person_1"].vertices
+    assert np.abs(moved - scene.geometry["person_1"].vertices).max() > 0.01  # another seed, another draw
+
+
+def source_assembler_body(sequence, frame):
+    """The drawn person's body at `frame`, as the render's readers re-create it."""
+    from scenes.assembler import SceneAssembler
+
+    return SceneAssembler(sequence).people[1].body(frame).vertices
+
+
+def test_a_floor_named_otherwise_is_found_and_no_person_walks_off_it(tmp_path, caplog):
+    """The demo's floor as a node named `Plane` of class `other` (as in a real kitchen): placement
+    warns once naming `variation.people.floor`, stands people on the scene's lowest level surface,
+    and on every frame each placed person's feet are over that floor (never past its edge) and
+    on it within the tolerance."""
+    from scenes.assembler import SceneAssembler
+    from scenes.demo import ROOM, write_demo_sequence
+    from scenes.sequence.manifest import load_sequence
+    from scenes.sequence.manifest_schema import VariationSpec
+    from scenes.sequence.variation import vary
+
+    manifest = write_demo_sequence(tmp_path / "demo", frames=24)
+    data = yaml.safe_load(manifest.read_text())
+    floor = next(e for e in data["static"] if e["name"] == "floor")
+    floor.update(name="Plane", **{"class": "other"})
+    write_yaml(manifest, data)
+    spec = VariationSpec.model_validate({"people": {"count": [3, 3], "motions": [str(AMASS)], "tries": 400}})
+    with caplog.at_level("WARNING", logger="scenes.sequence.placement"):
+        varied, drawn = vary(load_sequence(manifest), spec, 3)
+    warnings = [r.getMessage() for r in caplog.records if "variation.people.floor" in r.getMessage()]
+    assert len(warnings) == 1 and "Plane" not in warnings[0] and "lowest level" in warnings[0], warnings
+    assert len(drawn["people"]) >= 1
+    half = ROOM / 2  # the demo floor: a square about the origin, top at z = 0 (scenes/demo.py)
+    people = SceneAssembler(varied).people
+    for person in people[1:]:
+        for body in person.bodies(range(varied.frames)):
+            feet = body.vertices[body.vertices[:, 2] < body.vertices[:, 2].min() + 0.05]
+            assert (np.abs(feet[:, :2]) <= half + 1e-6).all()  # over the floor
+            assert abs(body.vertices[:, 2].min()) <= spec.people.feet_tolerance_m + 1e-6

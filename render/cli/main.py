@@ -134,11 +134,12 @@ def cmd_preview(args):
 
 
 def cmd_export(args):
-    from scenes.assembler import SceneAssembler
     from render.export.gltf import export_frame
-    from scenes.sequence.manifest import load_sequence
 
-    assembler = SceneAssembler(load_sequence(args.sequence))
+    from ..pipeline.sequence import load_varied
+
+    # the world `render` sees for the same --seed and --variation: drawn people, appearance, all
+    assembler, _, _ = load_varied(args.sequence, RenderSettings(seed=args.seed, variation=args.variation))
     if not 0 <= args.frame < assembler.frames:
         raise InputError(f"frame {args.frame} outside 0..{assembler.frames - 1}", file=args.sequence, frame=args.frame)
     print(f"wrote {export_frame(assembler, args.frame, args.out)}")
@@ -389,6 +390,10 @@ def _add_dataset_commands(sub):
     p.add_argument("sequence", type=v.sequence_path, help="manifest, or a folder with one")
     p.add_argument("--frame", type=v.int_at_least(0), required=True, help="the frame to export")
     p.add_argument("--out", required=True, type=Path, help="the .glb file to write")
+    p.add_argument("--seed", type=v.int_at_least(0), default=RenderSettings.seed,
+                   help="the variation draw's seed: the same world (drawn people too) as `render --seed`")
+    p.add_argument("--variation", type=v.existing_path, default=None, metavar="FILE.yaml",
+                   help="a variation YAML (else the manifest's block), as for `render`")
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("import-trumans", help="TRUMANS data -> sequence manifests")

@@ -207,7 +207,7 @@ def _read_skin(doc, blob, path, skin):
     if skin is None:
         if len(doc.skins) > 1:
             names = ", ".join(sorted({n.name or f"#{i}" for i, n in skinned_nodes}))
-            raise InputError(f"has {len(doc.skins)} skins; choose one with `character_skin:` (an index or one of "
+            raise InputError(f"has {len(doc.skins)} skins; choose one with `human.character.skin:` (an index or one of "
                              f"the nodes they skin: {names})", file=path, field="skins")
         chosen = 0
     elif isinstance(skin, int):
@@ -215,9 +215,9 @@ def _read_skin(doc, blob, path, skin):
     else:
         chosen = next((n.skin for _, n in skinned_nodes if n.name == skin), None)
         if chosen is None:
-            raise InputError(f"no node named {skin!r} is skinned", file=path, field="character_skin")
+            raise InputError(f"no node named {skin!r} is skinned", file=path, field="human.character.skin")
     if not 0 <= chosen < len(doc.skins):
-        raise InputError(f"has no skin {chosen}", file=path, field="character_skin")
+        raise InputError(f"has no skin {chosen}", file=path, field="human.character.skin")
     gltf_skin = doc.skins[chosen]
     joints = list(gltf_skin.joints or [])
     if not joints or any(not isinstance(j, int) or not 0 <= j < len(doc.nodes) for j in joints) or \

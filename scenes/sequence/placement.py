@@ -175,6 +175,31 @@ def drawn_human(entry, sequence, human_id, model_to_world=None):
                  field=f"{FIELD} ({entry['name']})", motion_path=motion)
 
 
+LEVEL_NORMAL_Z = 0.95   # a triangle this level (|n_z|) counts as floor when no instance is named so
+# the floor: level triangles up to this above the lowest sizeable level (a slab's underside and
+# top, a rug; a sofa's seat is higher), of which floor_height takes the highest under a point
+LEVEL_BAND_M = 0.3
+LEVEL_MIN_AREA_M2 = 0.5
+
+
+def _lowest_level(triangle_sets):
+    """(triangles (N, 3, 3), their area, the band's top height) of the level triangles (wound
+    either way: scans are) from the lowest level holding LEVEL_MIN_AREA_M2 to LEVEL_BAND_M above
+    it, or ()."""
+    if not triangle_sets:
+        return ()
+    tris = np.concatenate(triangle_sets).astype(np.float64)
+    cross = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    area = np.linalg.norm(cross, axis=1) / 2
+    level = (area > 0) & (np.abs(cross[:, 2]) >= LEVEL_NORMAL_Z * 2 * np.maximum(area, 1e-30))
+    heights = tris[:, :, 2].mean(1)
+    for h in np.sort(np.unique(np.round(heights[level], 3))):
+        if area[level & (np.abs(heights - h) <= 0.005)].sum() >= LEVEL_MIN_AREA_M2:
+            band = level & (heights >= h - 0.005) & (heights <= h + LEVEL_BAND_M)
+            return tris[band], float(area[band].sum()), float(heights[band].max())
+    return ()
+
+
 class _PlacementWorld:
     """The scene as placement sees it: the floor (its meshes, for the height under a point),
     and every other object as obstacles with their signed-distance queries."""
@@ -194,18 +219,24 @@ class _PlacementWorld:
                 elif len(part.faces):
                     parts.append((inst, p, part))
         self._person_queries = {}  # (placed person, frame) -> its body's queries
-        if floors:
-            import trimesh
+        if not floors:
+            # A floor in a node named otherwise (a kitchen's `Plane`): the lowest level of
+            # upward-facing surfaces, never a plane beyond the scene's floor (people walked off it).
+            floors = _lowest_level([transform_points(inst.part_transforms(0)[p], part.vertices)[part.faces]
+                                    for inst, p, part in parts])
+            if not floors:
+                raise InputError(f"no instance matches floor {list(spec.floor)} and the scene has no level "
+                                 f"surface to stand people on: name the floor's class or instance there",
+                                 file=sequence.path, field=f"{FIELD}.floor")
+            log.warning("%s.floor: no instance matches %s; people stand on the scene's lowest level surfaces "
+                        "(%.1f m2 at z = %.2f m): name the floor's class or instance there to choose it",
+                        FIELD, list(spec.floor), floors[1], floors[2])
+            floors = [floors[0]]
+        import trimesh
 
-            corners = np.concatenate(floors).reshape(-1, 3)
-            self.floor_mesh = trimesh.Trimesh(corners, np.arange(len(corners)).reshape(-1, 3), process=False)
-            self.floor_xy = (corners[:, :2].min(0), corners[:, :2].max(0))
-        else:  # no floor instance: the plane z = 0 under the scene's extent
-            self.floor_mesh = None
-            pts = [transform_points(i.part_transforms(0)[p], part.vertices)
-                   for i in sequence.instances for p, part in enumerate(i.parts)]
-            pts = np.vstack(pts) if pts else np.zeros((1, 3))
-            self.floor_xy = (pts[:, :2].min(0), pts[:, :2].max(0))
+        corners = np.concatenate(floors).reshape(-1, 3)
+        self.floor_mesh = trimesh.Trimesh(corners, np.arange(len(corners)).reshape(-1, 3), process=False)
+        self.floor_xy = (corners[:, :2].min(0), corners[:, :2].max(0))
         self.obstacles = []
         for inst, p, part in parts:
             static = not inst.dynamic  # in the world: node transforms may scale unevenly
@@ -224,8 +255,6 @@ class _PlacementWorld:
     def floor_height(self, xy):
         """(N,) floor height under each (x, y) — the highest floor surface a ray cast down from
         above the scene meets (trimesh's ray caster) — NaN where there is no floor."""
-        if self.floor_mesh is None:
-            return np.zeros(len(xy))
         xy = np.asarray(xy, np.float64)
         origins = np.column_stack([xy, np.full(len(xy), self.floor_mesh.bounds[1, 2] + 1.0)])
         down = np.tile([0.0, 0.0, -1.0], (len(xy), 1))
