@@ -11,6 +11,7 @@ from scenes import exact_math
 from scenes.body.smplx_layout import JOINT_INDEX
 from scenes.conventions import transform_points, transform_vectors
 from scenes.errors import InputError
+from scenes.io_utils import check_stop
 from scenes.sequence.motion import params_at
 
 from .human_surface import SurfaceState, body_surface, character_surface
@@ -89,6 +90,7 @@ class Person:
 
     def _block(self, index):
         if index not in self._cache:
+            check_stop()
             if len(self._cache) >= 2:  # sequential access needs the current block and one more
                 self._cache.pop(next(iter(self._cache)))
             window = slice(index * BODY_BLOCK, min((index + 1) * BODY_BLOCK, self.frames))
@@ -105,6 +107,7 @@ class Person:
 
     def bodies(self, frames) -> list:
         """BodyState for an arbitrary set of frames, evaluated in one batch (e.g. keyframes)."""
+        check_stop()  # a person's batch is a unit of work: a stop signal holds through many people
         frames = np.asarray(list(frames))
         v, j, n = self._world(self.body_model.forward(**self.model_kwargs(self._params(frames))))
         return [BodyState(v[i], j[i], n[i]) for i in range(len(frames))]

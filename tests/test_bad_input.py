@@ -890,3 +890,65 @@ def test_focus_at_infinity_is_a_lens_not_an_error(tmp_path, capsys, demo_manifes
 
     rgb = np.stack([read_exr(out / "exr" / "000030.exr")[c] for c in "RGB"], -1)
     assert np.isfinite(rgb).all() and rgb.std() > 0.01  # an image, not a uniform frame
+
+
+def _many_people(tmp_path, standin_path, count, frames=6, name=None):
+    d, data = _base(tmp_path, standin_path, frames)
+    person = data.pop("human")
+    data["humans"] = [{**person, "name": name or f"p{k}"} for k in range(count)]
+    return write_yaml(d / "seq.yaml", data)
+
+
+@pytest.mark.parametrize("command", ["render", "export"])
+def test_sigterm_stops_a_long_list_of_people_while_it_loads(tmp_path, standin_path, command):
+    """64 people, each a 120 fps motion to read and resample (half a second each): SIGTERM while
+    they load stops the command at the next person (exit 143, one line), as between frames."""
+    manifest = _many_people(tmp_path, standin_path, 64, frames=3000)
+    np.savez(tmp_path / "in" / "motion.npz", **zero_motion(12000), mocap_framerate=np.array(120.0))
+    out = tmp_path / "out"
+    args = ["--out", out, "--res", "32x24", "--spp", "1", "--quiet"] if command == "render" else \
+        ["--frame", "1", "--out", out / "frame.glb"]
+    proc = _hsi(command, manifest, *args)
+    time.sleep(5)  # past the imports, into the people (they take 30 s)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGTERM)
+    t0 = time.perf_counter()
+    _, err = proc.communicate(timeout=120)
+    assert time.perf_counter() - t0 < 10, err[-800:]
+    assert proc.returncode == 143 and "Traceback" not in err, err[-800:]
+    assert [line for line in err.splitlines() if line.strip()][-1].startswith("hsi-render: stopped by SIGTERM")
+
+
+def test_people_beyond_the_bound_and_repeated_names_are_one_line_before_any_motion_is_read(tmp_path, standin_path,
+                                                                                            capsys):
+    manifest = _many_people(tmp_path, standin_path, 65)
+    status, err = _cli(capsys, "export", manifest, "--frame", 1, "--out", tmp_path / "o.glb")
+    _assert_one_line(status, err, "humans", "64")
+    (tmp_path / "in" / "motion.npz").unlink()  # no motion read: the names fail first
+    manifest = _many_people(tmp_path, standin_path, 3, name="same")
+    (tmp_path / "in" / "motion.npz").unlink()
+    status, err = _cli(capsys, "export", manifest, "--frame", 1, "--out", tmp_path / "o.glb")
+    _assert_one_line(status, err, "humans[1].name", "used twice")
+
+
+def test_a_missing_motion_names_its_person_and_a_repeated_warning_is_said_once(tmp_path, standin_path, capsys):
+    manifest = _many_people(tmp_path, standin_path, 3)
+    import yaml
+
+    data = yaml.safe_load(manifest.read_text())
+    data["humans"][1]["motion"] = "gone.npz"
+    write_yaml(manifest, data)
+    status, err = _cli(capsys, "export", manifest, "--frame", 1, "--out", tmp_path / "o.glb")
+    _assert_one_line(status, err, "humans[1].motion", "gone.npz")
+    # the same warning for each of five people (a 120 fps motion resampled): once, then its count
+    d = tmp_path / "in"
+    np.savez(d / "fast.npz", **zero_motion(24))
+    data["humans"] = [{**data["humans"][0], "name": f"q{k}", "motion": "fast.npz"} for k in range(5)]
+    data["fps"] = 30
+    write_yaml(manifest, data)
+    motion = dict(np.load(d / "fast.npz"))
+    np.savez(d / "fast.npz", **motion, mocap_framerate=np.array(120.0))
+    run = _hsi("export", manifest, "--frame", 1, "--out", tmp_path / "o.glb")
+    _, stderr = run.communicate(timeout=300)
+    repeated = [line for line in stderr.splitlines() if "resampled" in line]
+    assert run.returncode == 0 and len(repeated) == 2 and "said 5 times" in repeated[1], stderr

@@ -16,6 +16,7 @@ from ..pathtrace.denoise import DENOISERS, QUALITIES
 from ..pipeline.settings import FILMS, RenderSettings, parse_passes
 from . import values as v
 from .effects_flags import add_effect_options, effects_from_args, joined_values
+from .repeats import RepeatedWarnings
 
 EXIT_BAD_INPUT = 2
 # commands whose output is whole or absent: a folder one of them made is removed when it fails
@@ -522,6 +523,9 @@ def main(argv=None):
 
     args = build_parser().parse_args(joined_values(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
+    repeats = RepeatedWarnings()
+    for handler in logging.getLogger().handlers:
+        handler.addFilter(repeats)
     from scenes.io_utils import Stopped
 
     previous = {sig: signal.signal(sig, _on_stop_signal) for sig in (signal.SIGTERM, signal.SIGINT)} \
@@ -532,7 +536,10 @@ def main(argv=None):
     try:
         if out is not None and args.command not in ("check", "preview", "export", "export-coco", "export-rerun"):
             check_output_folder(out)
-        return args.func(args) or 0
+        status = args.func(args) or 0
+        for line in repeats.summary():  # a refusal stays its one line
+            print(line, file=sys.stderr)
+        return status
     except (InputError, BackendError) as exc:
         print(f"hsi-render: error: {exc}", file=sys.stderr)
         if created:
@@ -554,6 +561,8 @@ def main(argv=None):
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        for handler in logging.getLogger().handlers:
+            handler.removeFilter(repeats)
 
 
 def _main_thread():

@@ -29,6 +29,7 @@ from scenes.conventions import transform_points
 from scenes.engines.mitsuba_runtime import (DEFAULT_VARIANT, concatenate_meshes, init_mitsuba, make_mesh,
                                             scalar_transform, set_mesh_vertices, transform_param)
 from scenes.errors import InputError
+from scenes.io_utils import check_stop
 
 
 class RayScenes:
@@ -132,6 +133,7 @@ class RayScenes:
     def set_frame(self, t, body_vertices=None, part_transforms=None):
         """Move the dynamic scene to frame t (free when a held scene is already there).
         body_vertices / part_transforms ({instance id: (P, 4, 4)}): pass them when computed."""
+        check_stop()  # each frame's scene update is a unit of work (planner, ground truth, keypoints)
         if self._slot is None:
             return
         held = next((s for s in self._slots if s.frame == t), None)

@@ -11,6 +11,7 @@ from scenes import exact_math
 from scenes.classes import class_id, classes_json
 from scenes.conventions import Y_UP_TO_Z_UP
 from scenes.errors import InputError, check_finite, check_shape
+from scenes.io_utils import check_stop
 from scenes.importers.articulated import ArticulatedModel
 from scenes.importers.meshes import MeshPart, ensure_uv, group_parts, load_mesh_parts
 from scenes.sequence.manifest_schema import SequenceManifest
@@ -218,6 +219,7 @@ def load_sequence(path) -> Sequence:
     next_id = 1
 
     for i, spec in enumerate(manifest.static):
+        check_stop()
         where = f"static[{i}]"
         class_id(spec.class_, file=path, field=f"{where}.class")
         if (root / spec.mesh).is_dir():
@@ -267,8 +269,10 @@ def load_sequence(path) -> Sequence:
                                   model.part_transforms(joint_values, frames)))
         next_id += 1
 
+    _check_unique_people_names(manifest, path)  # before any motion is read: a long list fails at once
     humans = []
     for where, spec in people_fields(manifest):
+        check_stop()  # SIGTERM holds while a long list of people loads, as between frames
         humans.append(_load_human(spec, where, next_id, manifest, path))
         next_id += 1
 
@@ -310,6 +314,8 @@ def _load_human(spec, where, human_id, manifest, path):
     model_path = root / spec.model
     if not model_path.is_file():
         raise InputError("SMPL-X model file not found", file=model_path, field=f"{where}.model")
+    if not (root / spec.motion).is_file():
+        raise InputError("motion file not found", file=root / spec.motion, field=f"{where}.motion")
     params = load_motion(root / spec.motion, spec.motion_format, spec.frame_start, manifest.frames,
                          fps=manifest.fps, resample_fps=spec.resample, use_pca=spec.use_pca,
                          betas_given=spec.betas is not None, manifest=path)
@@ -424,6 +430,14 @@ def _check_lights(manifest, path):
             env = path.parent / light.filename
             if not env.is_file():
                 raise InputError("environment map not found", file=env, field=f"{where}.filename")
+
+
+def _check_unique_people_names(manifest, path):
+    seen = set()
+    for where, spec in people_fields(manifest):
+        if spec.name in seen:
+            raise InputError(f"instance name '{spec.name}' is used twice", file=path, field=f"{where}.name")
+        seen.add(spec.name)
 
 
 def _check_unique_names(instances, humans, path):

@@ -17,6 +17,9 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+MAX_PEOPLE = 64  # people in one sequence, listed or drawn (BEDLAM renders up to ten)
+
+
 class MaterialSpec(_Strict):
     """Overrides what the mesh file says; base_color is linear RGB in [0, 1]."""
     base_color: tuple[float, float, float] | None = None
@@ -196,8 +199,8 @@ class PeopleVariation(_Ranges):
     @field_validator("count")
     @classmethod
     def _count(cls, value):
-        if not 0 <= value[0] <= value[1] <= 64:
-            raise ValueError(f"count must be 0 <= low <= high <= 64, got {list(value)}")
+        if not 0 <= value[0] <= value[1] <= MAX_PEOPLE:
+            raise ValueError(f"count must be 0 <= low <= high <= {MAX_PEOPLE}, got {list(value)}")
         return value
 
 
@@ -376,7 +379,7 @@ class SequenceManifest(_Strict):
     rigid: list[RigidSpec] = []
     articulated: list[ArticulatedSpec] = []
     human: HumanSpec | None = None        # the one-person form of `humans`
-    humans: list[HumanSpec] = []          # several people, each its own instance (class human)
+    humans: list[HumanSpec] = Field([], max_length=MAX_PEOPLE)  # several people, each an instance (class human)
     camera: CameraSpec | None = None
     actions: ActionsSpec | None = None
     lights: list[LightSpec] = []

@@ -21,6 +21,7 @@ from scenes import exact_math
 from scenes.conventions import Y_UP_TO_Z_UP, transform_points
 from scenes.engines.geometry_queries import MeshQuery
 from scenes.errors import InputError
+from scenes.io_utils import check_stop
 from scenes.sequence.motion import load_motion
 
 log = logging.getLogger(__name__)
@@ -86,6 +87,7 @@ def draw_people(spec, sequence, rng, root):
         vertices = world.track(person)  # (T, V, 3) in the motion's own world (z-up)
         found = None
         for attempt in range(spec.tries):
+            check_stop()  # a stop signal holds through placement, as between frames
             x, y = (float(rng.uniform(lo, hi)) for lo, hi in zip(*world.floor_xy))
             heading = float(rng.uniform(0.0, 2 * np.pi))
             move = world.placement(vertices, x, y, heading)
@@ -93,9 +95,12 @@ def draw_people(spec, sequence, rng, root):
                 found = (move, attempt + 1)
                 break
         if found is None:
+            upright = float(np.median(np.ptp(vertices[:, :, 2], axis=1)))  # a standing body is ~1.2 m or more tall in z
+            hint = (f"; its body is {upright:.2f} m tall in z: is the motion y-up? set {FIELD}.up: y"
+                    if upright < 0.6 and not _motion_is_y_up(motion, spec) else "")
             log.warning("variation.people: no place found for %s in %d tries (feet within %g m of the floor, "
-                        "penetration under %g m): left out", motion.name, spec.tries, spec.feet_tolerance_m,
-                        spec.max_penetration_m)
+                        "penetration under %g m): left out%s", motion.name, spec.tries, spec.feet_tolerance_m,
+                        spec.max_penetration_m, hint)
             continue
         move, tries = found
         taken.add(name)
