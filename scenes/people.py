@@ -197,7 +197,11 @@ class Person:
 
 def followed_person(people, follow, instances, part_transforms_at, frames):
     """The person B.7's camera follows: `camera.follow`'s, else the one whose wrist comes
-    nearest a dynamic object's origin (sampled frames), else the first; None without people."""
+    nearest a dynamic object's surface (exact closest points, 16 sampled frames; an object's
+    origin would favour a hand near the middle of a big cabinet over one touching its door),
+    else the first; None without people."""
+    from scenes.engines.geometry_queries import MeshQuery
+
     if not people:
         return None
     if follow is not None:
@@ -207,10 +211,18 @@ def followed_person(people, follow, instances, part_transforms_at, frames):
         return people[0]
     sample = np.unique(np.linspace(0, frames - 1, min(frames, 16)).astype(int))
     wrists = [JOINT_INDEX[j] for j in HAND_JOINTS]
-    centres = np.stack([[part_transforms_at(inst, t)[:, :3, 3].mean(0) for inst in dynamic] for t in sample])
-    nearest = []
-    for person in people:
-        hands = person.body_joints(sample)[:, wrists].astype(np.float64)          # (S, 2, 3)
-        gaps = np.linalg.norm(hands[:, :, None] - centres[:, None], axis=-1)       # (S, 2, O)
-        nearest.append(float(gaps.min()))
+    hands = [person.body_joints(sample)[:, wrists].astype(np.float64) for person in people]  # each (S, 2, 3)
+    nearest = np.full(len(people), np.inf)
+    for inst in dynamic:
+        for p, part in enumerate(inst.parts):
+            if not len(part.faces):
+                continue
+            query = MeshQuery(part.vertices, part.faces)  # in the part's frame: the hands are moved there
+            for k, t in enumerate(sample):
+                to_part = exact_math.inverse_affine(part_transforms_at(inst, t)[p])
+                points = np.concatenate([transform_points(to_part, h[k]) for h in hands])
+                _, distance, _, _ = query.query(points, 1e3)
+                # distances in the part's frame: scaled back by the transform's (uniform) scale
+                scale = np.cbrt(abs(np.linalg.det(part_transforms_at(inst, t)[p][:3, :3])))
+                nearest = np.minimum(nearest, (distance * scale).reshape(len(people), -1).min(1))
     return people[int(np.argmin(nearest))]

@@ -57,3 +57,33 @@ def test_export_glb_names_nodes_and_converts_to_y_up(demo_assembler, tmp_path):
     exported = scene.geometry["human"].vertices
     np.testing.assert_allclose(exported, body @ np.linalg.inv(Y_UP_TO_Z_UP)[:3, :3].T, atol=1e-5)
     assert exported[:, 1].max() > 1.5  # up is +Y in glTF
+
+
+def test_the_followed_person_is_the_one_whose_wrist_is_nearest_an_objects_surface():
+    """A 2 m wide box (a wardrobe): one person's wrist 5.9 cm from its side face but 1 m from its
+    centre, another's 13.5 cm in front of its face centre (nearer the centre): the first is
+    followed, by the surface distance (the former rule, the origin, chose the second)."""
+    from types import SimpleNamespace
+
+    import trimesh
+
+    from scenes.body.smplx_layout import JOINT_INDEX
+    from scenes.people import followed_person
+
+    box = trimesh.creation.box(extents=(2.0, 0.6, 2.0))
+    part = SimpleNamespace(vertices=np.asarray(box.vertices), faces=np.asarray(box.faces))
+    wardrobe = SimpleNamespace(dynamic=True, class_name="cabinet", parts=[part])
+    place = np.eye(4)
+    place[:3, 3] = (3.0, 0.0, 1.0)
+
+    def person(name, wrist):
+        joints = np.zeros((55, 3))
+        joints[JOINT_INDEX["left_wrist"]] = joints[JOINT_INDEX["right_wrist"]] = wrist
+        return SimpleNamespace(name=name, body_joints=lambda frames: np.tile(joints, (len(frames), 1, 1)))
+
+    side = person("side", (3.0 + 1.0 + 0.059, 0.0, 1.0))       # beside the box's +x face
+    front = person("front", (3.0 + 0.5, 0.3 + 0.135, 1.0))     # in front of its +y face, 0.5 m off centre
+    gaps = {"side": 0.059, "front": 0.135}
+    assert np.linalg.norm(np.array([4.059, 0, 1]) - place[:3, 3]) > np.linalg.norm(np.array([3.5, 0.435, 1]) - place[:3, 3])
+    chosen = followed_person([front, side], None, [wardrobe], lambda inst, t: place[None], 4)
+    assert chosen.name == min(gaps, key=gaps.get) == "side"

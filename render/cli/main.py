@@ -158,8 +158,8 @@ def cmd_export_hmr(args):
 
     written = export_hmr(args.dataset, args.out, fps=args.fps, crop=args.crop,
                          min_joints_inside=args.min_joints_inside, min_joints_visible=args.min_joints_visible)
-    for path, frames in written.items():
-        print(f"wrote {path}: {frames} frame(s)")
+    for path, rows in written.items():  # a row per visible person per image, BEDLAM's layout
+        print(f"wrote {path}: {rows} row(s) (one per visible person and image)")
 
 
 def cmd_export_rerun(args):

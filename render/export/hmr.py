@@ -155,7 +155,8 @@ def _write_crop(image_path, image_size, center, scale, size, out_dir, name, stem
 
 def export_hmr(root, out_dir, fps=None, crop=None, min_joints_inside=MIN_JOINTS_INSIDE,
                min_joints_visible=MIN_JOINTS_VISIBLE):
-    """Write the label files; returns {file: frames} (sequences without a person are skipped).
+    """Write the label files; returns {file: rows} (a row per visible person and image;
+    sequences without a person are skipped).
     A person is kept at a frame with at least `min_joints_inside` of its 22 body joints inside
     the image and `min_joints_visible` of them unoccluded (defaults: BEDLAM's rule)."""
     root, out_dir = Path(root), Path(out_dir)
