@@ -535,3 +535,129 @@ def test_export_rerun_from_the_command_line_writes_one_file_or_one_line(rendered
                            str(tmp_path / "both.rrd"), "--quiet"], capture_output=True, text=True, timeout=600)
     assert both.returncode == 2 and len(both.stderr.strip().splitlines()) == 1 and "2 sequence folders" in both.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["left.rrd"]  # nothing half-written
+
+
+def test_a_mouse_drag_that_starts_on_the_image_pans_and_stops_on_release(site, browser):
+    """A real mouse drag (down on the image, moves, up): the view pans by the drag; after the
+    release moving the mouse pans nothing (the browser's own image drag once took over)."""
+    page = Page(browser, _sequence_url(site, "left", 13, "rgb"))
+    page.wait_shown(13, "rgb")
+    before = page.page.evaluate("window.hsiViewer.view()")
+    start = page.page.evaluate("window.hsiViewer.screenOf(120, 90)")
+    mouse = page.page.mouse
+    mouse.move(start["x"], start["y"])
+    mouse.down()
+    for k in range(1, 11):
+        mouse.move(start["x"] + 8 * k, start["y"] + 5 * k)
+    mouse.up()
+    after = page.page.evaluate("window.hsiViewer.view()")
+    assert (after["tx"] - before["tx"], after["ty"] - before["ty"]) == pytest.approx((80, 50), abs=0.01)
+    mouse.move(start["x"] + 200, start["y"] + 150)
+    assert page.page.evaluate("window.hsiViewer.view()") == after  # released: nothing follows the mouse
+    assert page.state()["frame"] == 13 and page.errors == []
+
+
+def test_the_readout_names_the_pixel_the_browser_drew_under_the_cursor(site, rendered, browser):
+    """At the default fit zoom, every screen column along a row (and every row along a
+    column): the readout's pixel is the one whose colour the browser drew at that screen pixel
+    (the instance channel, each id its own colour; the screen pixel's centre, not its corner)."""
+    from PIL import Image
+
+    t = 13
+    page = Page(browser, _sequence_url(site, "left", t, "instance", zoom=None))
+    page.set_overlays(keypoints=False, hands=False, skeleton=False)
+    page.wait_shown(t, "instance")
+    page.page.wait_for_function(f"window.hsiViewer.probeLoaded({t})")
+    assert page.state()["scale"] != pytest.approx(round(page.state()["scale"]))  # a fractional zoom
+    encoded = np.asarray(Image.open(site / "seq" / "views__left" / "instance" / f"{t:06d}.png").convert("RGB"))
+    box = page.page.locator("#viewport").bounding_box()
+    shot = page.png("#viewport")
+    top = page.page.evaluate("window.hsiViewer.screenOf(0, 0)")
+    bottom = page.page.evaluate(f"window.hsiViewer.screenOf({W - 1}, {H - 1})")
+    row = int(round((top["y"] + bottom["y"]) / 2))
+    column = int(round((top["x"] + bottom["x"]) / 2))
+    wrong, checked = [], 0
+    points = [(x, row) for x in range(int(top["x"]) + 1, int(bottom["x"]))] + \
+        [(column, y) for y in range(int(top["y"]) + 1, int(bottom["y"]))]
+    for sx, sy in points:
+        page.page.mouse.move(sx, sy)
+        value = page.page.evaluate("window.hsiViewer.readout()")
+        drawn = shot[int(sy - round(box["y"])), int(sx - round(box["x"]))]
+        checked += 1
+        if value is None or tuple(encoded[value["y"], value["x"]]) != tuple(drawn):
+            wrong.append((sx, sy, value and (value["x"], value["y"])))
+    assert checked > 300 and not wrong, wrong[:10]
+
+
+def test_the_default_sites_id_channels_are_lossless(rendered, tmp_path):
+    """The default format (WebP): every instance, semantic and part pixel is exactly its id's
+    palette colour (the EXR's ids through the label palette), every contact-touched pixel too."""
+    from PIL import Image
+
+    from render.output import writers
+    from render.view.site import build_site
+
+    site = build_site(rendered, out=tmp_path / "site", progress=False).parent
+    folder = next((site / "seq").glob("views__left"))
+    t = 13
+    exr = read_exr(rendered / "views" / "left" / "exr" / f"{t:06d}.exr")
+    for channel in ("instance", "semantic", "part"):
+        path = folder / channel / f"{t:06d}.webp"
+        shown = np.asarray(Image.open(path).convert("RGB"))
+        expected = writers.id_palette(exr[channel].astype(np.int64))
+        assert shown.shape == expected.shape and (shown == expected).all(), channel
+
+
+def test_readout_text_keys_and_the_frame_box(site, rendered, browser):
+    """The depth text parses back to the EXR's float32; the contact-vertex count is contact.npz's;
+    Home/End, the frame box and the key help work; a deep link restores zoom and pan; the URL
+    changes when the player rests, not on every frame while it plays."""
+    t = 13
+    page = Page(browser, _sequence_url(site, "left", t, "rgb", zoom=None))
+    page.wait_shown(t, "rgb")
+    page.page.wait_for_function(f"window.hsiViewer.probeLoaded({t})")
+    exr = read_exr(rendered / "views" / "left" / "exr" / f"{t:06d}.exr")
+    y, x = np.argwhere(np.isfinite(exr["depth.Z"]) & (exr["part"] > 0))[0]
+    _hover(page, int(x), int(y))
+    text = page.page.evaluate("window.hsiViewer.readoutText()")
+    depth = re.search(r"depth ([0-9.e+-]+) m", text)[1]
+    assert np.float32(float(depth)) == exr["depth.Z"][y, x]
+    with np.load(rendered / "annotations" / "contact.npz") as c:
+        row = list(c["frames"]).index(t)
+        expected = int((c["contact_instance"][row] >= 0).sum())
+    cells = page.page.eval_on_selector_all("#frame-meta tr", "rs => rs.map(r => r.textContent)")
+    assert any(c.startswith("contact vertices") and c.endswith(str(expected)) for c in cells), cells
+    page.page.keyboard.press("End")
+    assert page.state()["frame"] == 10 + FRAMES - 1
+    page.page.keyboard.press("Home")
+    assert page.state()["frame"] == 10
+    page.page.fill("#frame-box", "12")
+    page.page.press("#frame-box", "Enter")
+    assert page.state()["frame"] == 12
+    page.page.locator("body").click(position={"x": 5, "y": 5})
+    page.page.keyboard.press("?")
+    assert page.page.locator("#keys").is_visible() and "Home" in page.page.locator("#keys").text_content()
+    page.page.evaluate("window.hsiViewer.setView(2.5, -40, -30)")
+    page.page.wait_for_function("location.hash.includes('tx=-40.0')")
+    linked = Page(browser, page.page.url)
+    linked.wait_shown(12, "rgb")
+    assert linked.page.evaluate("window.hsiViewer.view()") == {"s": 2.5, "tx": -40, "ty": -30}
+    page.page.evaluate("window.hsiViewer.show(0)")
+    page.page.wait_for_function("location.hash.startsWith('#frame=10&')")
+    page.page.click("#play")
+    page.page.wait_for_function("window.hsiViewer.state().frame >= 13")
+    assert page.page.evaluate("location.hash").startswith("#frame=10&")  # playing: the address waits
+    page.page.click("#play")
+    frame = page.state()["frame"]
+    page.page.wait_for_function(f"location.hash.startsWith('#frame={frame}&')")
+    assert page.errors == [] and linked.errors == []
+
+
+def test_an_unknown_query_key_is_an_error_not_an_empty_list(site, browser):
+    page = Page(browser, (site / "index.html").as_uri())
+    page.page.fill("#filter", "contcat>0")
+    assert page.page.locator("#query-error").is_visible()
+    assert "contcat" in page.page.locator("#query-error").text_content()
+    page.page.fill("#filter", "contact>0")
+    assert not page.page.locator("#query-error").is_visible()
+    assert page.errors == []

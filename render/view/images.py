@@ -60,6 +60,9 @@ def channel_image(frame, name, depth_range):
 
 
 ID_CHANNELS = ("instance", "semantic", "part", "amodal")  # colours that name an id: never blended
+# colours that name an id, encoded losslessly in every format (WebP at quality 85 left 66 % of
+# instance pixels their id's colour): the contact channel's touched pixels too
+LOSSLESS_CHANNELS = ID_CHANNELS + ("contact",)
 
 
 def resized(image, size, channel="rgb"):
@@ -72,13 +75,15 @@ def resized(image, size, channel="rgb"):
     return np.asarray(Image.fromarray(image).resize(tuple(size), method))
 
 
-def encode(image, fmt, quality):
-    """Bytes of the image as WebP (lossy at `quality`, or lossless for quality 100) or PNG."""
+def encode(image, fmt, quality, lossless=False):
+    """Bytes of the image as WebP (lossy at `quality`, or lossless for quality 100 or
+    `lossless`) or PNG."""
     from PIL import Image
 
     buffer = io.BytesIO()
     if fmt == "webp":
-        Image.fromarray(image).save(buffer, format="WEBP", quality=int(quality), lossless=quality >= 100, method=2)
+        Image.fromarray(image).save(buffer, format="WEBP", quality=int(quality), lossless=lossless or quality >= 100,
+                                    method=2)
     else:
         Image.fromarray(image).save(buffer, format="PNG", compress_level=1)
     return buffer.getvalue()

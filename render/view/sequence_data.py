@@ -87,6 +87,16 @@ class ContactProjector:
             log.warning("contact vertices left out of %s: its manifest cannot be loaded (%s)", seq.root, exc)
             self.assembler = None
 
+    def touched(self, t, person=0):
+        """(the number of the person's touching vertices in contact.npz, the instance ids they
+        touch) at frame t: what the side panel and the contact legend say (the overlay draws a
+        sample)."""
+        row = self.seq.row_of("contact", t, person)
+        if row is None:
+            return None, []
+        touched = self.seq.annotation("contact", person)["contact_instance"][row]
+        return int((touched >= 0).sum()), sorted(int(i) for i in np.unique(touched[touched >= 0]))
+
     def __call__(self, t, person=0):
         """[[x, y, touched id]] of a person's touching vertices at frame t (None: no overlay)."""
         if self.assembler is None or t not in self.cameras:
@@ -173,8 +183,10 @@ def sequence_data(seq, frames, channels, site_size, ext, depth_range, boxes):
         people = []
         for k, (iid, name) in enumerate(seq.people):  # each person's overlays in its label colour
             hands = hand_visibility(seq, t, k)
+            count, touched = contact.touched(t, k) if seq.annotation("contact", k) is not None else (None, [])
             people.append({"id": iid, "name": name, "colour": _hex(iid), "keypoints": _keypoints(seq, t, k),
-                           "contact": contact(t, k), "hands": [hands["hand_visible_left"], hands["hand_visible_right"]]})
+                           "contact": contact(t, k), "contact_count": count, "contact_ids": touched,
+                           "hands": [hands["hand_visible_left"], hands["hand_visible_right"]]})
         per_frame[str(t)] = {"boxes": boxes[t], "people": people}
     return {
         "name": seq.name, "split": meta.get("split", "none"), "fps": float(meta.get("fps", 30.0)),

@@ -121,7 +121,8 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress, 
             image = images.channel_image(frame, name, depth_range)
             if image is None:
                 continue
-            data = images.encode(images.resized(image, size, name), fmt, quality)
+            data = images.encode(images.resized(image, size, name), fmt, quality,
+                                 lossless=name in images.LOSSLESS_CHANNELS)
             path = site.image(key, name, t, fmt)
             with atomic_path(path) as tmp:
                 tmp.write_bytes(data)

@@ -69,8 +69,19 @@
 
   function cell(tr, text) { const td = tr.insertCell(); td.textContent = text; return td; }
 
+  // the keys a term may name: the rows' own fields, their aliases, the frame terms'
+  const KNOWN = new Set([...rows.flatMap((r) => Object.keys(r)), ...Object.keys(ALIASES), ...Object.keys(FRAME_KEYS)]);
+
+  function unknownKeys(terms) {
+    return terms.map((t) => (t.match(/^(\w+)(>=|<=|>|<|=|:)(.+)$/) || [])[1]).filter((k) => k && !KNOWN.has(k));
+  }
+
   function draw() {
     const all = $("filter").value.trim().split(/\s+/).filter(Boolean);
+    const unknown = unknownKeys(all);  // a typo'd key matched nothing, silently: say so instead
+    $("query-error").hidden = !unknown.length;
+    $("query-error").textContent = unknown.length ? `unknown key ${unknown.map((k) => `'${k}'`).join(", ")}: ` +
+      `known keys are ${[...KNOWN].filter((k) => !["url", "thumbnail", "frame_rows", "key"].includes(k)).sort().join(", ")}` : "";
     const frameTerms = all.filter(isFrameTerm), tokens = all.filter((t) => !isFrameTerm(t));
     const split = $("split").value;
     const shown = rows.filter((r) => (!split || r.split === split) && tokens.every((t) => matches(r, t)) &&

@@ -29,6 +29,7 @@
   let index = 0, channel = D.channels[0], other = D.channels.find((c) => c !== channel) || channel;
   let mode = "single", opacity = 0.5, playing = false, lastStep = 0;
   let view = { s: 1, tx: 0, ty: 0 }, fitted = true, hover = null, pinned = null, drag = null, probeTimer = null;
+  let urlTimer = null;
 
   $("title").textContent = `${D.name}  ·  ${D.split}  ·  ${D.frames.length} frames @ ${D.fps} fps` +
     (playlist.length ? `  ·  playlist of ${playlist.length}` : "");
@@ -92,6 +93,8 @@
 
   function apply() {
     stage.style.transform = `translate(${view.tx}px, ${view.ty}px) scale(${view.s})`;
+    clearTimeout(urlTimer);
+    if (!playing) urlTimer = setTimeout(updateUrl, PROBE_DELAY_MS);
     $("zoom-label").textContent = `${(view.s / sx).toFixed(view.s / sx < 10 ? 2 : 1)}× render pixels`;
     drawOverlay(FRAMES[index]);
   }
@@ -100,8 +103,10 @@
   const X = (x, shift = 0) => view.tx + view.s * ((x + 0.5) * sx + shift);
   const Y = (y) => view.ty + view.s * (y + 0.5) * sy;
 
+  // mx, my: a mouse position in whole CSS pixels, the top-left corner of the screen pixel under
+  // the cursor; the browser draws there the render pixel under that screen pixel's centre (+0.5)
   function pixelAt(mx, my) {
-    let x = (mx - view.tx) / view.s, y = (my - view.ty) / view.s;
+    let x = (mx + 0.5 - view.tx) / view.s, y = (my + 0.5 - view.ty) / view.s;
     let side = 0;
     if (mode === "side" && x >= W + GAP) { x -= W + GAP; side = 1; }
     const px = Math.floor(x / sx), py = Math.floor(y / sy);
@@ -202,7 +207,7 @@
   function readoutText(v) {
     const f3 = (a) => a.map((c) => (Number.isFinite(c) ? c.toFixed(3) : "–")).join(", ");
     const lines = [`pixel (${v.x}, ${v.y})`];
-    if (v.depth !== null) lines.push(`depth ${Number.isFinite(v.depth) ? `${v.depth.toPrecision(7)} m` : "∞ (nothing hit)"}`);
+    if (v.depth !== null) lines.push(`depth ${Number.isFinite(v.depth) ? `${v.depth.toPrecision(9)} m` : "∞ (nothing hit)"}`);
     if (v.instance !== null) lines.push(`instance ${named(v.instance, labels)}`);
     if (v.semantic !== null) lines.push(`semantic ${v.semantic ? `${v.semantic} ${(classes.get(v.semantic) || {}).name || ""}` : "none"}`);
     if (v.part !== null) lines.push(`part ${v.part ? `${v.part} ${(parts.get(v.part) || {}).name || ""}` : "none"}`);
@@ -361,13 +366,19 @@
 
   function depthBar(box) {
     const [lo, hi] = D.depth_range_m || [0, 1];
-    const c = document.createElement("canvas"); c.width = 300; c.height = 30;
+    const BAR = 280, LEFT = 14;
+    const c = document.createElement("canvas"); c.width = BAR + 2 * LEFT + 20; c.height = 30; c.id = "depth-bar";
     const ctx = c.getContext("2d"), n = D.depth_colours.length;
-    D.depth_colours.forEach((col, i) => { ctx.fillStyle = col; ctx.fillRect(10 + (280 * i) / n, 0, 280 / n + 1, 14); });
+    for (let x = 0; x < BAR; x++) {  // colour i of n is depth lo + (hi - lo) i / (n - 1): the preview's own steps
+      ctx.fillStyle = D.depth_colours[Math.round(((x + 0.5) / BAR) * (n - 1))];
+      ctx.fillRect(LEFT + x, 0, 1, 14);
+    }
     ctx.fillStyle = "#222"; ctx.font = "10px sans-serif";
     for (let k = 0; k <= 4; k++) {
-      const x = 10 + (280 * k) / 4; ctx.fillRect(x, 14, 1, 4);
-      const v = lo + ((hi - lo) * k) / 4; ctx.fillText(`${v.toFixed(v < 10 ? 2 : 1)}`, x - 8, 28);
+      const x = LEFT + (BAR * k) / 4; ctx.fillRect(Math.min(x, LEFT + BAR - 1), 14, 1, 4);
+      const v = lo + ((hi - lo) * k) / 4, text = `${v.toFixed(v < 10 ? 2 : 1)}`;
+      ctx.textAlign = k === 0 ? "left" : k === 4 ? "right" : "center";  // the end labels stay on the canvas
+      ctx.fillText(text, k === 0 ? Math.max(0, x - 4) : k === 4 ? Math.min(c.width, x + 4) : x, 28);
     }
     box.appendChild(c); box.appendChild(document.createTextNode(" planar depth, m (black: nothing hit)"));
   }
@@ -385,8 +396,10 @@
       swatches(box, (D.classes || []).filter((c) => present.has(c.name)).map((c) => ({ colour: c.colour, name: `${c.id} ${c.name}` })));
     } else if (ch === "part") swatches(box, (D.parts || []).map((p) => ({ colour: p.colour, name: `${p.id} ${p.name}` })));
     else if (ch === "contact") {
-      box.appendChild(document.createTextNode("touched instance's colour over the dimmed RGB: "));
-      swatches(box, TL.contact.map((c) => ({ colour: c.colour, name: c.name })));
+      const touched = new Set((o.people || []).flatMap((p) => p.contact_ids || []));
+      box.appendChild(document.createTextNode(touched.size ? "touched instance's colour over the dimmed RGB: "
+        : "no contact on this frame"));
+      swatches(box, D.labels.filter((l) => touched.has(l.id)).map((l) => ({ colour: l.colour, name: `${l.id} ${l.name}` })));
     } else if (ch === "flow") {
       const wheel = document.createElement("img"); wheel.src = `${D.assets || "../../assets/"}flow_wheel.png`; wheel.width = 48; wheel.height = 48;
       box.appendChild(wheel);
@@ -400,7 +413,8 @@
   function legend() {
     const box = $("legend");
     const o = D.overlays[String(FRAMES[index])] || {};
-    const key = JSON.stringify([channel, mode, other, (o.boxes || []).map((b) => b[0]), o.flow_scale]);
+    const key = JSON.stringify([channel, mode, other, (o.boxes || []).map((b) => b[0]), o.flow_scale,
+      (o.people || []).map((p) => p.contact_ids)]);
     if (key === legendKey) return;  // the same legend: leave the DOM alone (scrubbing)
     legendKey = key;
     box.innerHTML = "";
@@ -445,7 +459,7 @@
     for (const p of o.people || []) {
       const who = (o.people.length > 1 ? ` (${p.name})` : "");
       row(table, "hand visibility" + who, p.hands.map((v) => (v === null ? "–" : v.toFixed(2))).join(" / "));
-      row(table, "contact vertices" + who, p.contact ? p.contact.length : null);
+      row(table, "contact vertices" + who, p.contact_count ?? null);
     }
     const visible = new Set((o.boxes || []).map((b) => b[0]));
     for (const tr of $("labels").tBodies[0].rows) tr.classList.toggle("current", visible.has(Number(tr.dataset.id)));
@@ -596,14 +610,21 @@
     img.dataset.channel = channel;
     img.dataset.missing = gone ? "1" : "";
     slider.value = String(index);
+    if (document.activeElement !== $("frame-box")) $("frame-box").value = String(t);
     $("frame-label").textContent = `frame ${t}  (${index + 1} / ${FRAMES.length})` + (gone ? `  · ${channel} missing` : "");
     drawOverlay(t); frameMeta(t); drawPlan(t); drawStrip(); legend();
     clearTimeout(probeTimer);  // the readout's data once the player rests on a frame, not while scrubbing
     if (!playing) probeTimer = setTimeout(() => loadProbe(t), PROBE_DELAY_MS);
     showReadout();
-    history.replaceState(null, "", `#frame=${t}&channel=${channel}` + (playlist.length ? `&playlist=${playlist.join(",")}` : "") +
-      (fitted ? "" : `&zoom=${view.s.toFixed(4)}`));
+    clearTimeout(urlTimer);  // the address once the player rests (replaceState per frame cost 42 % under load)
+    if (!playing) urlTimer = setTimeout(updateUrl, PROBE_DELAY_MS);
     preload(index);
+  }
+
+  function updateUrl() {
+    history.replaceState(null, "", `#frame=${FRAMES[index]}&channel=${channel}` +
+      (playlist.length ? `&playlist=${playlist.join(",")}` : "") +
+      (fitted ? "" : `&zoom=${view.s.toFixed(4)}&tx=${view.tx.toFixed(1)}&ty=${view.ty.toFixed(1)}`));
   }
 
   function setChannel(name) {
@@ -632,7 +653,7 @@
   function setPlaying(on) {
     playing = on;
     $("play").innerHTML = on ? "&#10074;&#10074;" : "&#9654;";
-    if (on) requestAnimationFrame(tick); else loadProbe(FRAMES[index]);
+    if (on) requestAnimationFrame(tick); else { loadProbe(FRAMES[index]); updateUrl(); }
   }
 
   // ---- controls -------------------------------------------------------------------------------
@@ -660,7 +681,13 @@
     const rect = viewport.getBoundingClientRect();
     zoomAt(e.deltaY < 0 ? 1.25 : 0.8, e.clientX - rect.left, e.clientY - rect.top);
   }, { passive: false });
-  viewport.addEventListener("mousedown", (e) => { drag = { x: e.clientX, y: e.clientY, tx: view.tx, ty: view.ty, moved: false }; });
+  for (const im of [img, second, blend]) im.draggable = false;
+  viewport.addEventListener("dragstart", (e) => e.preventDefault());  // the browser's own image drag stole the pan
+  viewport.addEventListener("mousedown", (e) => {
+    if (e.button !== 0) return;
+    e.preventDefault();  // no text selection or image drag: the drag is the pan
+    drag = { x: e.clientX, y: e.clientY, tx: view.tx, ty: view.ty, moved: false };
+  });
   window.addEventListener("mouseup", (e) => {
     if (drag && !drag.moved && viewport.contains(e.target)) {  // a click: pin (or unpin) the pixel
       const rect = viewport.getBoundingClientRect();
@@ -673,6 +700,7 @@
   viewport.addEventListener("mousemove", (e) => {
     const rect = viewport.getBoundingClientRect();
     const mx = e.clientX - rect.left, my = e.clientY - rect.top;
+    if (drag && !(e.buttons & 1)) drag = null;  // released outside the window: no pan follows the mouse
     if (drag && (drag.moved || Math.hypot(e.clientX - drag.x, e.clientY - drag.y) > 3)) {
       drag.moved = true; fitted = false;
       view.tx = drag.tx + e.clientX - drag.x; view.ty = drag.ty + e.clientY - drag.y;
@@ -698,7 +726,19 @@
     else if (e.key === "+" || e.key === "=") zoomAt(1.5, overlay.width / 2, overlay.height / 2);
     else if (e.key === "-") zoomAt(1 / 1.5, overlay.width / 2, overlay.height / 2);
     else if (e.key === "0") { fit(); show(index); }
+    else if (e.key === "Home") { show(0); e.preventDefault(); }
+    else if (e.key === "End") { show(FRAMES.length - 1); e.preventDefault(); }
+    else if (e.key === "?") $("keys").hidden = !$("keys").hidden;
+    else if (e.key === "Escape") $("keys").hidden = true;
   });
+  $("frame-box").addEventListener("change", () => {  // a frame number: that frame, or the nearest shown
+    const want = Number($("frame-box").value);
+    if (!Number.isFinite(want)) return;
+    let best = 0;
+    FRAMES.forEach((t, i) => { if (Math.abs(t - want) < Math.abs(FRAMES[best] - want)) best = i; });
+    show(best);
+  });
+  $("help").addEventListener("click", () => { $("keys").hidden = !$("keys").hidden; });
   window.addEventListener("resize", layout);
 
   const start = FRAMES.indexOf(Number(params.get("frame")));
@@ -706,7 +746,10 @@
   labelTable(); renderMeta(); warnings();
   index = start >= 0 ? start : 0;
   layout();
-  if (params.get("zoom")) { const s = Number(params.get("zoom")); if (s > 0) { view = { s, tx: 0, ty: 0 }; fitted = false; apply(); } }
+  if (params.get("zoom")) {  // a deep link's view: zoom and pan
+    const s = Number(params.get("zoom")), tx = Number(params.get("tx") || 0), ty = Number(params.get("ty") || 0);
+    if (s > 0 && Number.isFinite(tx) && Number.isFinite(ty)) { view = { s, tx, ty }; fitted = false; apply(); }
+  }
   setChannel(channel);
 
   // for tests and scripts: the frame, channel, view and readout the page shows
@@ -721,6 +764,7 @@
     screenOf,
     readout: () => { const t = FRAMES[index]; const at = hover && hover.at; return at ? readoutValues(t, at) : null; },
     readoutText: () => $("readout").textContent,
+    view: () => ({ ...view }),
     probeLoaded: (t) => probes.has(t === undefined ? FRAMES[index] : t),
     timeline: () => ({ label: LABEL, width: strip.width, frames: FRAMES.slice(),
                        rows: ROWS.map((r) => ({ kind: r.kind, label: r.label, y: r.y, h: r.h, id: r.id, frames: r.frames })) }),
