@@ -511,17 +511,38 @@ def test_export_rerun_reads_back_with_reruns_own_reader(rendered, tmp_path):
         np.testing.assert_array_equal(np.frombuffer(bytes(ids["SegmentationImage:buffer"][0]), np.uint16).reshape(H, W),
                                       exr["instance"])
         points = next(r for r in rows[f"/world/camera/keypoints/{person}"] if r.get("frame") == t)
-        shown = kp["visibility"][seq.row_of("keypoints", t)] > 0
-        np.testing.assert_allclose(np.array(points["Points2D:positions"]), kp["joints_2d"][seq.row_of("keypoints", t)][shown],
-                                   atol=1e-5)
+        visibility = kp["visibility"][seq.row_of("keypoints", t)]
+        shown = visibility > 0
+        # Rerun's image space: pixel centres at +0.5 (OpenCV's at integers)
+        np.testing.assert_allclose(np.array(points["Points2D:positions"]),
+                                   kp["joints_2d"][seq.row_of("keypoints", t)][shown] + 0.5, atol=1e-5)
+        colours = np.array(points["Points2D:colors"], np.uint32)
+        assert len(set(colours[visibility[shown] == 2])) <= 1 and set(colours[visibility[shown] == 2]).isdisjoint(
+            colours[visibility[shown] == 1])  # occluded joints coloured apart from visible ones
         camera = next(r for r in rows["/world/camera"] if r.get("frame") == t and r.get("Pinhole:image_from_camera"))
         K = np.array(camera["Pinhole:image_from_camera"][0]).reshape(3, 3).T  # Rerun stores it column-major
-        np.testing.assert_allclose(K, cameras[t].K, atol=1e-9)
+        np.testing.assert_allclose(K, cameras[t].K + [[0, 0, 0.5], [0, 0, 0.5], [0, 0, 0]], atol=1e-9)
         pose = next(r for r in rows["/world/camera"] if r.get("frame") == t and r.get("Transform3D:translation"))
         np.testing.assert_allclose(np.array(pose["Transform3D:translation"][0]), cameras[t].center, atol=1e-5)
         body = next(r for r in rows[f"/world/people/{person}/body"] if r.get("frame") == t)
-        np.testing.assert_allclose(np.array(body["Mesh3D:vertex_positions"]), assembler.people[0].body(t).vertices,
-                                   atol=1e-6)
+        assert not body.get("Mesh3D:triangle_indices")  # the faces are static, logged once
+        posed = assembler.people[0].body(t).vertices
+        np.testing.assert_allclose(np.array(body["Mesh3D:vertex_positions"]), posed, atol=1e-6)
+        # back-projection with the logged K in Rerun's convention (pixel (u, v) centred at u + 0.5)
+        # lands on the posed body: the former OpenCV K put it 1.4 mm (median) off
+        import trimesh
+
+        on_body = (exr["part"] > 0) & np.isfinite(exr["depth.Z"])
+        v, u = np.nonzero(on_body)
+        z = exr["depth.Z"][v, u].astype(np.float64)
+        rays = np.linalg.solve(K, np.stack([u + 0.5, v + 0.5, np.ones_like(z)]))
+        rotation = np.array(pose["Transform3D:mat3x3"][0]).reshape(3, 3).T
+        world = (rotation @ (rays * z)).T + cameras[t].center
+        mesh = trimesh.Trimesh(posed, assembler.people[0].body_model.faces, process=False)
+        _, distance, _ = trimesh.proximity.closest_point(mesh, world)
+        assert np.median(distance) <= 1e-4, np.median(distance)
+    faces = [r for r in rows[f"/world/people/{person}/body"] if r.get("Mesh3D:triangle_indices")]
+    assert len(faces) == 1 and "frame" not in faces[0]
     context = next(r for r in rows["/world/camera/instance"] if r.get("AnnotationContext:context"))
     assert "bottle" in json.dumps(context["AnnotationContext:context"])
 

@@ -2,16 +2,20 @@
 3-D inspection (`rerun FILE.rrd`). Per frame, on the timelines `frame` (the frame number) and
 `time` (seconds at the sequence's fps):
 
-  world/camera                 the camera's pose (Transform3D, camera to world) and Pinhole (K,
-                               OpenCV axes: x right, y down, z forward)
+  world/camera                 the camera's pose (Transform3D, camera to world) and Pinhole (K
+                               in Rerun's image space, whose pixel centres are at +0.5: OpenCV's
+                               K with the principal point moved by half a pixel; axes x right,
+                               y down, z forward)
   world/camera/rgb             the sRGB image; world/camera/depth planar depth, metres
   world/camera/instance|semantic|part   segmentation images, each under its annotation
                                context (ids -> names and colours: the label table, the class
                                table, the body parts), so hovering shows the label
-  world/camera/keypoints/<person>       the 55 SMPL-X joints in pixels (visible or occluded),
-                               class 0 of the keypoints' context: SMPL-X's joint names and
-                               kinematic-tree connections
-  world/people/<person>/body   the posed SMPL-X body (Mesh3D, the labels' body)
+  world/camera/keypoints/<person>       the 55 SMPL-X joints in pixels (Rerun's +0.5 convention;
+                               visible in the person's colour, occluded in grey), class 0 of the
+                               keypoints' context: SMPL-X's joint names and kinematic-tree
+                               connections
+  world/people/<person>/body   the posed SMPL-X body (Mesh3D, the labels' body: its faces and
+                               colour logged once, static; its vertices and normals per frame)
   world/people/<person>/contact the body vertices in contact (Points3D, coloured by the
                                touched instance)
   world/objects/<name>         every instance's mesh (static ones once, as static data;
@@ -19,7 +23,8 @@
 
 World: z-up metres, as the render's. Images, depth and ids are the render's own files (PNG and
 EXR); the geometry is posed from the sequence's manifest (meta.json `manifest`, with its drawn
-people)."""
+people). The recording opens on a blueprint: the camera's RGB (with keypoints) and its
+segmentation side by side, the 3-D world in a second tab."""
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +38,29 @@ from ..output.dataset import RenderedSequence
 from ..output.layout import rendered_folders
 
 SEGMENTATIONS = ("instance", "semantic", "part")
+OCCLUDED_GREY = [150, 150, 150]  # an occluded keypoint's colour (a visible one has its person's)
+RERUN_PIXEL_CENTRE = 0.5         # Rerun's image space: pixel (u, v) covers [u, u + 1); OpenCV's centre is at u
+
+
+def rerun_intrinsics(K):
+    """OpenCV's K (pixel centres at integers) in Rerun's image space (centres at +0.5)."""
+    K = np.array(K, np.float64)
+    K[0, 2] += RERUN_PIXEL_CENTRE
+    K[1, 2] += RERUN_PIXEL_CENTRE
+    return K
+
+
+def _blueprint():
+    import rerun.blueprint as rrb
+
+    camera = rrb.Horizontal(
+        rrb.Spatial2DView(name="RGB + keypoints", origin="world/camera",
+                          contents=["world/camera/rgb", "world/camera/keypoints/**"]),
+        rrb.Spatial2DView(name="segmentation", origin="world/camera",
+                          contents=["world/camera/instance", "world/camera/keypoints/**"]),
+        name="camera")
+    return rrb.Blueprint(rrb.Tabs(camera, rrb.Spatial3DView(name="world", origin="world"), active_tab=0),
+                         collapse_panels=False)
 TIMELINE, CLOCK = "frame", "time"
 
 
@@ -79,7 +107,7 @@ def export_rerun(root, out_file, progress=True):
     rec = rr.RecordingStream("hsi-render", recording_id=f"hsi-render/{seq.name}")
     entities = set()
     with atomic_path(out_file) as tmp:
-        rec.save(str(tmp))
+        rec.save(str(tmp), default_blueprint=_blueprint())
 
         def log(path, item, static=False):
             entities.add(path)
@@ -89,6 +117,10 @@ def export_rerun(root, out_file, progress=True):
         for name, context in _contexts(rr, seq).items():
             log(f"world/camera/{name}", context, static=True)
         names = {i.id: i for i in (assembler.instances if assembler else [])}
+        for iid, person in (zip([p for p, _ in seq.people], assembler.people) if assembler else []):
+            # the faces once: they were 60 of the recording's 181 decoded MB when logged per frame
+            log(f"world/people/{person.name}/body", rr.Mesh3D.from_fields(
+                triangle_indices=person.body_model.faces, albedo_factor=_hex_rgb(iid)), static=True)
         for inst in names.values():
             if not inst.dynamic:
                 vertices, faces = _world_mesh(inst, 0)
@@ -102,7 +134,7 @@ def export_rerun(root, out_file, progress=True):
             c2w = np.linalg.inv(w2c)
             height, width = frame.size
             log("world/camera", rr.Transform3D(translation=c2w[:3, 3], mat3x3=c2w[:3, :3]))
-            log("world/camera", rr.Pinhole(image_from_camera=K, width=width, height=height,
+            log("world/camera", rr.Pinhole(image_from_camera=rerun_intrinsics(K), width=width, height=height,
                                            camera_xyz=rr.ViewCoordinates.RDF))
             if frame.rgb is not None:
                 log("world/camera/rgb", rr.Image(frame.rgb))
@@ -119,10 +151,12 @@ def export_rerun(root, out_file, progress=True):
                 row = seq.row_of("keypoints", t, k)
                 if row is not None:
                     kp = seq.annotation("keypoints", k)
-                    shown = kp["visibility"][row] > 0
+                    visibility = kp["visibility"][row]
+                    shown = visibility > 0
+                    colours = np.where((visibility[shown] == 2)[:, None], _hex_rgb(iid), OCCLUDED_GREY)
                     log(f"world/camera/keypoints/{person}", rr.Points2D(
-                        kp["joints_2d"][row][shown], class_ids=0, keypoint_ids=np.flatnonzero(shown),
-                        colors=_hex_rgb(iid), radii=-2.0))
+                        kp["joints_2d"][row][shown] + RERUN_PIXEL_CENTRE, class_ids=0,
+                        keypoint_ids=np.flatnonzero(shown), colors=colours.astype(np.uint8), radii=-2.0))
                 if assembler is not None:
                     _log_person(rr, log, seq, assembler.people[k], k, t, iid)
             for inst in names.values():
@@ -137,9 +171,8 @@ def export_rerun(root, out_file, progress=True):
 
 def _log_person(rr, log, seq, person, k, t, iid):
     body = person.body(t)
-    log(f"world/people/{person.name}/body", rr.Mesh3D(vertex_positions=body.vertices,
-                                                      triangle_indices=person.body_model.faces,
-                                                      vertex_normals=body.normals, albedo_factor=_hex_rgb(iid)))
+    log(f"world/people/{person.name}/body", rr.Mesh3D.from_fields(vertex_positions=body.vertices,
+                                                                  vertex_normals=body.normals))
     row = seq.row_of("contact", t, k)
     if row is not None:
         touched = seq.annotation("contact", k)["contact_instance"][row]
