@@ -145,6 +145,11 @@ def test_every_default_field_batches_with_a_default_collate(rendered):
     assert isinstance(samples[0]["smplx"]["gender"], str)
     for sample in samples:
         _batchable(sample, "ds[i]")
+        for key in ("instance", "semantic", "part", "contact"):
+            if key in sample:  # ids as int64 (torch's uint32 has no arithmetic nor cross_entropy)
+                assert sample[key].dtype == np.int64, key
+        for key, value in sample.items():
+            assert not isinstance(value, np.ndarray) or value.flags.writeable, key  # torch warns on read-only
     try:
         from torch.utils.data import default_collate
     except ImportError:

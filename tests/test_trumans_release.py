@@ -85,3 +85,28 @@ def test_split_table_is_b2_and_configurable():
     assert [split_for(i) for i in (1, 70, 71, 80, 85, 91, 100, None)] == \
         ["train", "train", "val", "val", "none", "test", "test", "none"]
     assert split_for(85, {"val": (81, 90)}) == "val"
+
+
+def test_a_release_of_a_sequence_without_rigid_objects_still_has_the_folders_the_trainer_lists(tmp_path):
+    """The demo without its bottle: export-trumans writes Object_chairs/Object/ (TrumansDataset
+    lists it at start-up: FileNotFoundError without it) and the Object_all folders, empty, and
+    object_flag has no object."""
+    import os
+
+    import yaml
+
+    from render import RenderSettings, export_trumans, render_sequence
+    from scenes.demo import write_demo_sequence
+
+    manifest = write_demo_sequence(tmp_path / "demo", frames=4)
+    data = yaml.safe_load(manifest.read_text())
+    data["rigid"] = []
+    manifest.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    render_sequence(manifest, out, RenderSettings(width=32, height=24, spp=1, denoise="none", progress=False,
+                                                  video=False, passes=("depth", "instance")))
+    release = tmp_path / "release"
+    export_trumans(out, release, progress=False)
+    assert os.listdir(release / "Object_chairs" / "Object") == []  # what TrumansDataset does first
+    assert (release / "Object_all" / "Object_mesh").is_dir() and (release / "Object_all" / "Object_pose").is_dir()
+    assert (np.load(release / "object_flag.npy") == -1).all()

@@ -20,7 +20,9 @@ the object's whole silhouette, also where the frame cuts it (the toolkit renders
 three times the image's size, the image in its middle; so does WholeSilhouettes here, by
 pixel-centre rays against the object alone), visib_fract = px_count_visib / px_count_all, a box
 is [x_min, y_min, x_max - x_min, y_max - y_min] of the pixels (misc.calc_2d_bbox), and both
-boxes are [-1, -1, -1, -1] when no pixel is visible.
+boxes are [-1, -1, -1, -1] when no pixel is visible. One departure, on purpose (README): the
+visible pixels are the exact instance channel's, not the toolkit's depth test with its 15 mm
+tolerance.
 
 Exported: the rigid and static object instances (not the human, the room's floor, walls and
 ceiling, lights, nor articulated objects, whose shape changes) in frames that hold their amodal

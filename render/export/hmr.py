@@ -93,6 +93,8 @@ def _sequence_labels(seq, root, stride, crop, out_dir, min_inside, min_visible):
             center, scale, inside = person_box(uv[:BODY_JOINTS], width, height)
             if inside < min_inside or int((vis[:BODY_JOINTS] == 2).sum()) < min_visible:
                 continue
+            if "depth" in person.kp and (np.asarray(person.kp["depth"][r_kp]) <= 0).any():
+                continue  # BEDLAM's writer drops a person with any vertex behind the camera: here any joint
             w2c, K = cam["world_to_camera"][r_cam], cam["K"][r_cam]
             image = seq.files.rgb(t)
             labels["imgname"].append(str(image.relative_to(root)))

@@ -443,8 +443,13 @@ def _scene_files(segments, scene_names, out_dir):
 
 
 def _object_files(segments, out_dir):
-    """Object_all/Object_mesh/<name>.obj (object space, y-up) and the trainer's point sets."""
+    """Object_all/Object_mesh/<name>.obj (object space, y-up) and the trainer's point sets. The
+    folders are written with no rigid object too: TrumansDataset lists Object_chairs/Object
+    (FileNotFoundError without it)."""
     import trimesh
+
+    for folder in (("Object_all", "Object_mesh"), ("Object_all", "Object_pose"), ("Object_chairs", "Object")):
+        confined(out_dir, *folder, what="release folder").mkdir(parents=True, exist_ok=True)
 
     for seg in segments:
         for inst in seg.assembler.instances:

@@ -371,7 +371,7 @@ class RenderedDataset:
         for field in self.fields:
             value = frame.get(field)
             if value is not None:
-                sample[field] = value
+                sample[field] = _trainable(value)
         return sample
 
     def select(self, where=None, **equals):
@@ -387,6 +387,20 @@ class RenderedDataset:
                     and (where is None or where(row)):
                 kept.append((self.root / row["folder"], row["frame"]))
         return RenderedDataset(self.root, self.fields, kept)
+
+
+def _trainable(value):
+    """A sample's value as a trainer takes it: ids (uint16/32/64) as int64 — torch has no
+    uint32 arithmetic, comparison or cross_entropy (2.4–2.13) and older torch no uint32 at
+    all —, and every array writable (torch.from_numpy warns on a read-only one, every run)."""
+    if isinstance(value, dict):
+        return {k: _trainable(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind == "u" and value.dtype.itemsize > 1:
+            return value.astype(np.int64)
+        if not value.flags.writeable:
+            return value.copy()
+    return value
 
 
 def open_dataset(root, fields=DEFAULT_FIELDS):
