@@ -178,7 +178,7 @@ def alpha_opaque(material):
     if material.alpha_mode not in ("MASK", "BLEND") or material.texture is None:
         return None
     field = f"human.character: base colour texture of material '{material.name}'"
-    if "A" not in open_image_bytes(material.texture, field=field).getbands():
+    if "A" not in open_image_bytes(material.texture, file=material.source, field=field).getbands():
         return None
-    alpha = decode_image_bytes(material.texture, "RGBA", field=field)[..., 3] / 255.0 * float(material.base_color[3])
+    alpha = decode_image_bytes(material.texture, "RGBA", file=material.source, field=field)[..., 3] / 255.0 * float(material.base_color[3])
     return alpha >= (material.alpha_cutoff if material.alpha_mode == "MASK" else 0.5)

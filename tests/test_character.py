@@ -777,3 +777,41 @@ def test_an_embedded_texture_claiming_100000_squared_pixels_is_refused_before_de
     data[at + 17:at + 21] = struct.pack(">I", zlib.crc32(bytes(data[at:at + 17])))
     with pytest.raises(InputError, match="claims 12000x12000"):
         alpha_opaque(CharacterMaterial(name="forged", texture=bytes(data), alpha_mode="MASK"))
+
+
+def test_a_gltf_with_a_data_uri_or_a_sidecar_bin_reads_as_its_glb(tmp_path, rest):
+    """Exporters write .gltf files whose buffer is a data: URI or a .bin beside them: each reads
+    as the GLB does (the same vertices, weights, bind); a buffer outside the .gltf's folder (or
+    a link) is one line naming the file."""
+    import os
+
+    import pygltflib
+
+    glb = write_rig(tmp_path / "rig.glb", rest, _names(MIXAMO))
+    expected = load_skin(glb)
+    for kind, buffer_format in (("data uri", pygltflib.BufferFormat.DATAURI),
+                                ("sidecar", pygltflib.BufferFormat.BINFILE)):
+        folder = tmp_path / kind.replace(" ", "_")
+        folder.mkdir()
+        doc = pygltflib.GLTF2().load(str(glb))
+        doc.convert_buffers(buffer_format)
+        if buffer_format == pygltflib.BufferFormat.BINFILE:
+            doc.buffers[0].uri = "rig.bin"
+            (folder / "rig.bin").write_bytes(pygltflib.GLTF2().load(str(glb)).binary_blob())
+        doc.save_json(str(folder / "rig.gltf"))
+        skin = load_skin(folder / "rig.gltf")
+        assert skin.joint_names == expected.joint_names
+        np.testing.assert_array_equal(skin.meshes[0].vertices, expected.meshes[0].vertices)
+        np.testing.assert_array_equal(skin.inverse_bind, expected.inverse_bind)
+    outside = tmp_path / "sidecar" / "rig.gltf"
+    data = json.loads(outside.read_text())
+    data["buffers"][0]["uri"] = "../outside.bin"
+    (tmp_path / "outside.bin").write_bytes((tmp_path / "sidecar" / "rig.bin").read_bytes())
+    outside.write_text(json.dumps(data))
+    with pytest.raises(InputError, match="inside the .gltf's folder"):
+        load_skin(outside)
+    data["buffers"][0]["uri"] = "link.bin"
+    os.symlink(tmp_path / "outside.bin", tmp_path / "sidecar" / "link.bin")
+    outside.write_text(json.dumps(data))
+    with pytest.raises(InputError, match="inside the .gltf's folder"):
+        load_skin(outside)

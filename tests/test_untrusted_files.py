@@ -74,7 +74,7 @@ def _assert_refused(reader, result, needle):
     else:
         assert result.returncode == 2, where
         assert len(err) == 1 and "Traceback" not in err[0], where
-        assert needle in err[0], where
+        assert all(n in err[0] for n in (needle if isinstance(needle, tuple) else (needle,))), where
 
 
 class Case:
@@ -469,7 +469,147 @@ def _build_model_case(name, demo_manifest, folder):
                                      "--out", folder / "runs" / "posed.glb"])], file_name)
 
 
-GROUPS = {"output": OUTPUT_CASES, "release": RELEASE_CASES, "segment pickle": SEGMENT_PICKLES, "model": MODEL_CASES}
+# ---- rigged characters from elsewhere (human.character: a glTF/GLB) ---------------------------------
+
+def _primitive(doc):
+    return doc.meshes[0].primitives[0]
+
+
+def _forge_stride(doc, stride, uint8=False):
+    doc.bufferViews[doc.accessors[_primitive(doc).attributes.POSITION].bufferView].byteStride = stride
+    if uint8:  # uint8 positions walked back through process memory: exit 0 and a different file each run
+        doc.accessors[_primitive(doc).attributes.POSITION].componentType = 5121
+
+
+def _append_accessor(doc, values, kind):
+    """Append float32 `values` as a new accessor of type `kind`; -> its index."""
+    import pygltflib
+
+    blob = bytearray(doc.binary_blob())
+    offset = len(blob)
+    blob += np.asarray(values, np.float32).tobytes()
+    doc.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=offset, byteLength=len(blob) - offset))
+    doc.accessors.append(pygltflib.Accessor(bufferView=len(doc.bufferViews) - 1, componentType=5126,
+                                            count=len(values), type=kind))
+    doc.buffers[0].byteLength = len(blob)
+    doc.set_binary_blob(bytes(blob))
+    return len(doc.accessors) - 1
+
+
+def _forge_uv(doc, value, rows=None):
+    count = doc.accessors[_primitive(doc).attributes.POSITION].count
+    _primitive(doc).attributes.TEXCOORD_0 = _append_accessor(doc, np.full((rows or count, 2), value), "VEC2")
+
+
+def _forge_scaled(doc, accessor, factor, first_only=False):
+    """The accessor's values multiplied by factor (the first matrix only), as a new accessor."""
+    import pygltflib
+
+    acc = doc.accessors[accessor]
+    view = doc.bufferViews[acc.bufferView]
+    width = {"VEC3": 3, "MAT4": 16}[acc.type]
+    start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+    values = np.frombuffer(doc.binary_blob()[start:start + acc.count * width * 4], np.float32).reshape(acc.count, width)
+    values = values.copy()
+    if first_only:
+        values[0] *= factor
+    else:
+        values *= factor
+    return _append_accessor(doc, values, acc.type), pygltflib
+
+
+def _forge_positions(doc):
+    _primitive(doc).attributes.POSITION = _forge_scaled(doc, _primitive(doc).attributes.POSITION, 1e37)[0]
+
+
+def _forge_bind(doc):
+    doc.skins[0].inverseBindMatrices = _forge_scaled(doc, doc.skins[0].inverseBindMatrices, 1e30, True)[0]
+
+
+def _forge_material(doc, factor):
+    import pygltflib
+
+    doc.materials.append(pygltflib.Material(name="cloth", pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
+        baseColorFactor=factor)))
+    _primitive(doc).material = len(doc.materials) - 1
+
+
+def _forge_float_indices(doc):
+    doc.accessors[_primitive(doc).indices].componentType = 5126
+
+
+def _forge_no_triangles(doc):
+    doc.accessors[_primitive(doc).indices].count = 0
+
+
+def _forge_missing_skin(doc):
+    import pygltflib
+
+    doc.nodes.append(pygltflib.Node(name="stray", mesh=0, skin=7))
+    doc.scenes[0].nodes.append(len(doc.nodes) - 1)
+
+
+def _forge_joint_chain(doc, count):
+    import pygltflib
+
+    first = len(doc.nodes)
+    for k in range(count):
+        doc.nodes.append(pygltflib.Node(name=f"chain{k}", children=[first + k + 1] if k + 1 < count else []))
+    doc.skins[0].joints = doc.skins[0].joints + list(range(first, first + count))
+
+
+CHARACTER_CASES = {  # name -> (forge(doc), needle in the one line; the file's name is checked too)
+    "negative byteStride": (lambda doc: _forge_stride(doc, -12), "byteStride"),
+    "negative byteStride, uint8 positions": (lambda doc: _forge_stride(doc, -3, uint8=True), "byteStride"),
+    "byteStride under its element": (lambda doc: _forge_stride(doc, 8), "byteStride"),
+    "float32 indices": (_forge_float_indices, "indices"),
+    "a primitive with no triangles": (_forge_no_triangles, "no triangles"),
+    "TEXCOORD_0 shorter than POSITION": (lambda doc: _forge_uv(doc, 0.5, rows=3), "TEXCOORD_0"),
+    "NaN texture coordinates": (lambda doc: _forge_uv(doc, np.nan), "texture coordinates"),
+    "3e38 texture coordinates": (lambda doc: _forge_uv(doc, 3e38), "texture coordinates"),
+    "positions x 1e37": (_forge_positions, "positions"),
+    "an inverse bind matrix x 1e30": (_forge_bind, "inverseBindMatrices"),
+    "a NaN baseColorFactor": (lambda doc: _forge_material(doc, [0.125, 1.0, 1.0, 1.0]), "baseColorFactor"),
+    "a mesh node naming a missing skin": (_forge_missing_skin, "skin 7"),
+    "an unknown required extension": (lambda doc: setattr(doc, "extensionsRequired", ["EXT_from_the_future"]),
+                                      "EXT_from_the_future"),
+    "30,000 chained joints": (lambda doc: _forge_joint_chain(doc, 30_000), "joints"),
+}
+
+
+def _build_character_case(name, demo_manifest, folder):
+    """The demo with a forged rig as its character: `export` (and, for the strides that read
+    outside the buffer, `render`) must refuse it in one line naming the file."""
+    import pygltflib
+    import yaml
+
+    from scenes.body.smplx_layout import JOINT_INDEX
+    from scenes.body.standin_model import rest_joints
+    from scenes.character.bone_maps import MIXAMO
+    from tests.rig_builder import write_rig
+
+    forge, needle = CHARACTER_CASES[name]
+    sequence = folder / "sequence"
+    shutil.copytree(demo_manifest.parent, sequence)
+    rig = write_rig(sequence / "forged_rig.glb", rest_joints().astype(np.float64),
+                    {JOINT_INDEX[j]: b for j, b in MIXAMO.items()})
+    doc = pygltflib.GLTF2().load(str(rig))
+    forge(doc)
+    doc.save_binary(str(rig))
+    if "NaN" in name:  # pygltflib writes no NaN; a file from elsewhere may (Python's JSON reads it)
+        rig.write_bytes(rig.read_bytes().replace(b"0.125", b"NaN  ", 1))
+    data = yaml.safe_load((sequence / "sequence.yaml").read_text())
+    data["human"]["character"] = "forged_rig.glb"
+    write_yaml(sequence / "sequence.yaml", data)
+    runs = [("export", ["export", sequence / "sequence.yaml", "--frame", "3", "--out", folder / "runs" / "posed.glb"])]
+    if "byteStride" in name:
+        runs.append(("render", ["render", sequence / "sequence.yaml", "--out", folder / "runs" / "render", "--frames",
+                                "3:4", "--res", "32x24", "--spp", "1", "--quiet"]))
+    return Case(folder, runs, (rig.name, needle))
+
+
+GROUPS = {"output": OUTPUT_CASES, "release": RELEASE_CASES, "segment pickle": SEGMENT_PICKLES, "model": MODEL_CASES,
+          "character": CHARACTER_CASES}
 ALL_CASES = [f"{group}: {name}" for group, cases in GROUPS.items() for name in sorted(cases)]
 
 
@@ -501,6 +641,7 @@ def cases(small_render, demo_manifest, runner, tmp_path_factory):
         built[key] = (_build_output_case(name, small_render, folder) if group == "output" else
                       _build_release_case(name, folder) if group == "release" else
                       _build_pickle_case(name, folder) if group == "segment pickle" else
+                      _build_character_case(name, demo_manifest, folder) if group == "character" else
                       _build_model_case(name, demo_manifest, folder))
     with ThreadPoolExecutor(2) as pool:
         for case in built.values():

@@ -95,7 +95,8 @@ def tinted_image(image, tint):
 
 
 def _decoded(data, mode, material, what):
-    return decode_image_bytes(data, mode, field=f"human.character: {what} texture of material '{material.name}'")
+    return decode_image_bytes(data, mode, file=material.source,
+                              field=f"human.character: {what} texture of material '{material.name}'")
 
 
 def character_bsdf(mi, material, has_uv, has_colors=False, tint=None, opaque=None):

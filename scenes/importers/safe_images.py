@@ -2,6 +2,7 @@
 header's size is checked before any pixel is decoded, and every decoder failure is one
 InputError naming the file."""
 import io
+import warnings
 
 import numpy as np
 
@@ -15,7 +16,9 @@ def open_image_bytes(data, file=None, field=None):
     from PIL import Image
 
     try:
-        image = Image.open(io.BytesIO(data))
+        with warnings.catch_warnings():  # PIL's bomb warning before the refusal below is noise: one line
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            image = Image.open(io.BytesIO(data))
     except Image.DecompressionBombError as exc:  # PIL's own header check, past 2 x its limit
         raise InputError(f"an embedded image claims too many pixels ({exc})", file=file, field=field) from None
     except (OSError, ValueError, SyntaxError) as exc:
