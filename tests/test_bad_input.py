@@ -952,3 +952,10 @@ def test_a_missing_motion_names_its_person_and_a_repeated_warning_is_said_once(t
     _, stderr = run.communicate(timeout=300)
     repeated = [line for line in stderr.splitlines() if "resampled" in line]
     assert run.returncode == 0 and len(repeated) == 2 and "said 5 times" in repeated[1], stderr
+
+
+def test_shake_past_a_hands_is_one_line(tmp_path, capsys, demo_manifest):
+    """--shake 1e300,1e300 once reached the shake's SVD as inf (a traceback): bounded at 30 degrees, 100 cm."""
+    status, err = _cli(capsys, "render", demo_manifest, "--out", tmp_path / "o", "--shake", "1e300,1e300")
+    _assert_one_line(status, err, "--shake")
+    assert not (tmp_path / "o").exists()

@@ -244,8 +244,60 @@ def _code_motion(out):
 EVERY_READER = ("view", "index", "check", "export-bop", "export-hmr", "export-coco", "open_dataset")
 FRAME_READERS = ("view", "index", "check", "export-bop", "export-coco", "open_dataset")
 
+def _linked_sequence(o):
+    """A batch root whose one sequence folder is a link to a render elsewhere."""
+    outside = o.parent / "elsewhere"
+    shutil.move(str(o), str(outside))
+    o.mkdir()
+    (o / "seq_a").symlink_to(outside, target_is_directory=True)
+
+
+def _edit_npz(path, key, make):
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays[key] = make(arrays[key])
+    np.savez(path, **arrays)
+
+
+def _edit_camera(o, change):
+    _edit_json(o / "camera.json", lambda d: change(d["frames"][0]))
+
+
+def _drawn_nan_person(d):
+    d["variation_drawn"] = {**(d.get("variation_drawn") or {}), "people": [
+        {"name": "person_1", "motion": "m.npz", "model": "m.npz", "model_to_world": [[float("nan")] * 4] * 4}]}
+
+
 # case -> (tamper(out), the file the line names, readers that open it)
 OUTPUT_CASES = {
+    "keypoints.npz joints_2d of 54 joints": (lambda o: _edit_npz(o / "annotations" / "keypoints.npz", "joints_2d",
+                                                                 lambda a: a[:, :54]), "keypoints.npz",
+                                             ("view", "export-hmr", "export-coco", "export-rerun", "open_dataset")),
+    "contact.npz contact_instance of another width": (lambda o: _edit_npz(o / "annotations" / "contact.npz",
+                                                                          "contact_instance", lambda a: a[:, :7]),
+                                                      "contact.npz", ("view", "index", "export-rerun")),
+    "camera.json an all-zero K": (lambda o: _edit_camera(o, lambda f: f.__setitem__("K", [[0] * 3] * 3)),
+                                  "camera.json", ("index", "check", "export-bop", "export-rerun", "open_dataset")),
+    "camera.json fx 1e300": (lambda o: _edit_camera(o, lambda f: f["K"][0].__setitem__(0, 1e300)),
+                             "camera.json", ("index", "check", "export-bop", "export-rerun", "open_dataset")),
+    "camera.json a singular world_to_camera": (lambda o: _edit_camera(o, lambda f: f.__setitem__(
+        "world_to_camera", [[0] * 4] * 3 + [[0, 0, 0, 1]])), "camera.json",
+        ("index", "check", "export-bop", "export-rerun", "open_dataset")),
+    "meta.json a NaN depth range": (lambda o: _edit_json(o / "meta.json", lambda d: d.__setitem__(
+        "depth_preview_range_m", [0.0, float("nan")])), "meta.json", ("view",)),
+    "meta.json a drawn person's NaN model_to_world": (lambda o: _edit_json(o / "meta.json", _drawn_nan_person),
+                                                      "meta.json", ("view", "export-rerun")),
+    "labels.json 65 people": (lambda o: _edit_json(o / "labels.json", lambda d: d["instances"].update(
+        {str(1000 + k): {"name": f"p{k}", "class": "human"} for k in range(65)})), "labels.json",
+        ("view", "export-rerun", "export-hmr", "open_dataset")),
+    "meta.json spp many": (lambda o: _edit_json(o / "meta.json", lambda d: d.__setitem__("spp", "many")),
+                           "meta.json", ("index",)),
+    "camera_plan.json not JSON": (lambda o: (o / "camera_plan.json").write_text("{not json"), "camera_plan.json",
+                                  ("view",)),
+    "camera_plan.json a chosen index past its proposals": (lambda o: _edit_json(
+        o / "camera_plan.json", lambda d: d["chosen"].__setitem__(0, 10 ** 6)), "camera_plan.json", ("view",)),
+    "a batch root whose sequence folder is a link": (_linked_sequence, "never followed",
+                                                     EVERY_READER + ("export-trumans", "export-rerun")),
     "meta.json a list": (lambda o: (o / "meta.json").write_text("[1, 2]"), "meta.json", EVERY_READER),
     "meta.json resolution [0, 0]": (lambda o: _edit_json(o / "meta.json", lambda d: d.__setitem__("resolution", [0, 0])),
                                     "meta.json", ("view", "index", "export-bop", "export-coco", "open_dataset")),
@@ -335,6 +387,25 @@ def _raw_case(key, make):
     return lambda root, arrays: (root / f"{key}.npy").write_bytes(make(root / f"{key}.npy"))
 
 
+def _object_track(root, frames):
+    (root / "Object_all" / "Object_pose").mkdir(parents=True)
+    (root / "Object_all" / "Object_mesh").mkdir(parents=True)
+    track = {"chair": {"location": np.zeros((frames, 3)), "rotation": np.zeros((frames, 3))}}
+    np.save(root / "Object_all" / "Object_pose" / "2023-02-12@22-16-01.npy", track, allow_pickle=True)
+
+
+def _linked_object_mesh(root, arrays):
+    _object_track(root, len(arrays["seg_name"]))
+    outside = root.parent / "outside.obj"
+    outside.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    (root / "Object_all" / "Object_mesh" / "chair.obj").symlink_to(outside)
+
+
+def _short_object_pose(root, arrays):
+    _object_track(root, len(arrays["seg_name"]) - 1)  # one row short: refused after motion.npz is written
+    (root / "Object_all" / "Object_mesh" / "chair.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+
+
 def _empty_release(root, arrays):
     for key, value in arrays.items():
         np.save(root / f"{key}.npy", value[:0] if key != "scene_list" else value)
@@ -363,6 +434,11 @@ RELEASE_CASES = {
     "frame_id floats": (_array_case("frame_id", lambda v: v + 0.5), "frame_id.npy"),
     "action_label 3 wide": (_array_case("action_label", lambda v: v[:, :3]), "action_label.npy"),
     "an empty release": (_empty_release, "seg_name.npy"),
+    "scene_list naming an absolute path": (lambda root, a: np.save(root / "scene_list.npy",
+                                                                   np.array([str(root.parent / "outside")])),
+                                           "scene_list.npy"),
+    "Object_mesh a link out of the release": (_linked_object_mesh, "Object_mesh"),
+    "an object pose of other rows (after the motion is written)": (_short_object_pose, "Object_pose"),
 }
 
 SEGMENT_PICKLES = {  # built object by object, or opcode by opcode where no Python object pickles so
@@ -377,8 +453,15 @@ SEGMENT_PICKLES = {  # built object by object, or opcode by opcode where no Pyth
     "attributes set on an allowed class": b"\x80\x02cnumpy\nndarray\nN}S'tofile'\nS'x'\ns\x86b.",
     "_reconstruct of 10^12 elements": b"\x80\x02cnumpy.core.multiarray\n_reconstruct\ncnumpy\nndarray\n"
                                       b"\x8a\x06\x00\x10\xa5\xd4\xe8\x00\x85U\x01b\x87R.",
+    "BINBYTES8 declaring 1 TiB": b"\x80\x04\x8e" + struct.pack("<Q", 2 ** 40) + b"abc.",
+    "BINUNICODE8 declaring 1 TiB": b"\x80\x04\x8d" + struct.pack("<Q", 2 ** 40) + b"abc.",
+    "FRAME declaring 1 TiB": b"\x80\x04\x95" + struct.pack("<Q", 2 ** 40) + b"N.",
+    "lists nested 10^5 deep": b"\x80\x02" + b"]" * 100_000 + b"a" * 99_999 + b".",
+    "a 3.35 GiB uninitialised ndarray": b"\x80\x02cnumpy\nndarray\nJ" + struct.pack("<i", 450_000_000) +
+                                        b"\x85\x85R.",
     "truncated": None,
     "(N, 3, 3) orientations": None,
+    "a sparse global_orient": None,
 }
 
 
@@ -403,6 +486,12 @@ def _build_pickle_case(name, folder):
         data = _segment_arrays()
         data["global_orient"] = np.tile(np.eye(3), (len(data["global_orient"]), 1, 1))
         pkl.write_bytes(pickle.dumps(data, protocol=2))
+    elif name == "a sparse global_orient":
+        import scipy.sparse
+
+        data = _segment_arrays()
+        data["global_orient"] = scipy.sparse.csr_matrix(data["global_orient"])
+        pkl.write_bytes(pickle.dumps(data, protocol=4))
     else:
         pkl.write_bytes(SEGMENT_PICKLES[name])
     return _import_case(folder, pkl, SEGMENT.name)
@@ -549,6 +638,12 @@ def _forge_missing_skin(doc):
     doc.scenes[0].nodes.append(len(doc.nodes) - 1)
 
 
+def _forge_plain_nodes(doc, count):
+    import pygltflib
+
+    doc.nodes += [pygltflib.Node(name=f"n{k}") for k in range(count)]
+
+
 def _forge_joint_chain(doc, count):
     import pygltflib
 
@@ -574,6 +669,7 @@ CHARACTER_CASES = {  # name -> (forge(doc), needle in the one line; the file's n
     "an unknown required extension": (lambda doc: setattr(doc, "extensionsRequired", ["EXT_from_the_future"]),
                                       "EXT_from_the_future"),
     "30,000 chained joints": (lambda doc: _forge_joint_chain(doc, 30_000), "joints"),
+    "200,000 plain nodes": (lambda doc: _forge_plain_nodes(doc, 200_000), "nodes"),
 }
 
 
@@ -616,7 +712,8 @@ ALL_CASES = [f"{group}: {name}" for group, cases in GROUPS.items() for name in s
 def _needs_segment(key):
     """Cases built from the real TRUMANS segment (skipped, and not built, without the fixtures)."""
     group, name = key.split(": ", 1)
-    return group == "release" or key in ("segment pickle: truncated", "segment pickle: (N, 3, 3) orientations")
+    return group == "release" or key in ("segment pickle: truncated", "segment pickle: (N, 3, 3) orientations",
+                                         "segment pickle: a sparse global_orient")
 
 
 @pytest.fixture(scope="module")
@@ -667,3 +764,83 @@ def test_the_real_segment_and_its_release_still_import(runner, tmp_path):
                             tmp_path, tmp_path / "logs")
         assert result.returncode == 0, result.stderr[-800:]
         assert list((tmp_path / source.name).glob("*/sequence.yaml"))
+
+
+# ---- a downloaded output that ships links where `view` writes or serves ------------------------------
+
+@pytest.mark.parametrize("link", ["site", "site/assets", "site/seq"])
+def test_view_never_writes_through_a_link_the_download_ships(small_render, runner, tmp_path, link):
+    """`view DIR` writes its site inside the dataset: where the download holds site/ (or a folder
+    in it) as a link to a folder outside, view refuses in one line and the outside is unchanged."""
+    downloaded = tmp_path / "downloaded"
+    shutil.copytree(small_render, downloaded, symlinks=True)
+    victim = tmp_path / "outside"
+    victim.mkdir()
+    (victim / "viewer.js").write_text("the victim's own file")
+    where = downloaded / link
+    where.parent.mkdir(parents=True, exist_ok=True)
+    where.symlink_to(victim, target_is_directory=True)
+    result = runner.run(["view", downloaded, "--quiet", "--format", "png"], tmp_path, tmp_path / "logs")
+    _assert_refused("view", result, "link")
+    assert sorted(p.name for p in victim.iterdir()) == ["viewer.js"]
+    assert (victim / "viewer.js").read_text() == "the victim's own file"
+
+
+def test_serve_answers_only_regular_files_inside_the_site(small_render, tmp_path, monkeypatch):
+    """A site holding links (leak.txt -> /etc/passwd, root -> /): 404 for both and for a folder
+    without index.html (no listing), 200 for the page; 40 idle connections (past the bound) do
+    not stop it answering once they time out, and print no traceback."""
+    import socket
+    import threading
+    import time
+    import urllib.error
+    import urllib.request
+
+    from render.view import serve as serving
+    from render.view.site import build_site
+
+    site = build_site(small_render, out=tmp_path / "site", progress=False, fmt="png").parent
+    (site / "leak.txt").symlink_to("/etc/passwd")
+    (site / "root").symlink_to("/", target_is_directory=True)
+    monkeypatch.setattr(serving._SiteHandler, "timeout", 1)
+    server = serving.bind(site, 0)
+    port = server.server_address[1]
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+
+    def status(path):
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=5) as reply:
+                return reply.status
+        except urllib.error.HTTPError as exc:
+            return exc.code
+    try:
+        assert status("/index.html") == 200 and status("/") == 200
+        assert status("/leak.txt") == 404 and status("/root/") == 404 and status("/root/etc/passwd") == 404
+        assert status("/seq/") == 404  # a folder without its page: no listing
+        idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(40)]
+        time.sleep(2.5)  # past the idle timeout: their slots are free again
+        assert status("/index.html") == 200
+        for sock in idle:
+            sock.close()
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+def test_a_linked_sequence_folder_beside_real_ones_is_left_out_with_one_warning(small_render, runner, tmp_path):
+    """A batch root with one real sequence folder and one linked to a render outside: `index`
+    indexes the real one only (it once wrote the outside render's rows into the root's
+    index.parquet), saying once that it left the link out."""
+    from render.output.index import read_index
+
+    root = tmp_path / "batch"
+    root.mkdir()
+    shutil.copytree(small_render, root / "seq_a", symlinks=True)
+    shutil.copytree(small_render, tmp_path / "elsewhere", symlinks=True)
+    (root / "seq_b").symlink_to(tmp_path / "elsewhere", target_is_directory=True)
+    result = runner.run(["index", root, "--quiet"], tmp_path, tmp_path / "logs")
+    assert result.returncode == 0, result.stderr[-800:]
+    warnings = [line for line in result.stderr.splitlines() if "never followed" in line]
+    assert len(warnings) == 1 and "seq_b" in warnings[0], result.stderr
+    assert {row["folder"] for row in read_index(root)} == {"seq_a"}

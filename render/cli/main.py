@@ -552,6 +552,10 @@ def main(argv=None):
         if created:
             (remove_written_folder if args.command in WHOLE_OUTPUT_COMMANDS else remove_if_holds_no_files)(written)
         return EXIT_BAD_INPUT
+    except Exception:  # a failure no check foresaw: what this command made goes, then the traceback
+        if created and args.command in WHOLE_OUTPUT_COMMANDS:
+            remove_written_folder(written)
+        raise
     except (Stopped, KeyboardInterrupt) as exc:
         removed = remove_active_temporaries()
         name = exc.signal_name if isinstance(exc, Stopped) else "SIGINT"

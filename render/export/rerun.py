@@ -99,6 +99,9 @@ def export_rerun(root, out_file, progress=True):
     if len(folders) != 1:
         raise InputError(f"{len(folders)} sequence folders here: point export-rerun at one of them", file=root)
     seq = RenderedSequence(folders[0])
+    seq.cameras  # every file checked before the recording starts: a refusal is its one line, no progress bar
+    for k in range(len(seq.people)):
+        seq.annotation("keypoints", k), seq.annotation("contact", k)
     sequence = seq.source_sequence()
     assembler = SceneAssembler(sequence) if sequence is not None else None
     out_file = Path(out_file)

@@ -110,8 +110,9 @@ def check_output(out_dir):
     out_dir = Path(out_dir)
     if not out_dir.is_dir():
         raise InputError("output folder to check not found", file=out_dir)
-    seq_dirs = sequence_folders(out_dir)
-    problems = batch_failures(out_dir)
+    links = []
+    seq_dirs = sequence_folders(out_dir, links)
+    problems = batch_failures(out_dir) + [f"{link}: a linked sequence folder, never followed" for link in links]
     for seq_dir in seq_dirs:
         problems += check_sequence(seq_dir)
     if not seq_dirs:

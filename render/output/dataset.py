@@ -19,6 +19,7 @@ from scenes.errors import InputError
 from scenes.importers.safe_arrays import load_npz
 from scenes.io_utils import readable_inside, safe_name
 from scenes.output_names import ANNOTATION_FILES, PERSON_ANNOTATIONS, person_parts
+from scenes.sequence.manifest_schema import MAX_PEOPLE  # one bound for manifests and renders
 
 from .layout import CHANNELS, VIEWS_DIR, SequenceFiles, annotation_folders, channels_for, index_path, rendered_folders
 from .writers import decode_image, decode_rle, read_exr
@@ -44,6 +45,9 @@ def _channel_groups():
 
 
 _CHANNEL_GROUPS = _channel_groups()
+
+
+MAX_FOCAL_PX = 1e7  # a focal length in pixels past any lens: camera.json from elsewhere is checked against it
 
 
 class RenderedSequence:
@@ -132,6 +136,17 @@ class RenderedSequence:
             if K.shape != (3, 3) or w2c.shape != (4, 4) or not (np.isfinite(K).all() and np.isfinite(w2c).all()):
                 raise InputError("K must be a finite 3x3 and world_to_camera a finite 4x4", file=path,
                                  field="frames", frame=t)
+            # a camera, not just numbers: focal lengths of a lens (an all-zero K or fx = 1e300 reached
+            # the exporters), K's last row (0, 0, 1), a rigid world_to_camera (a singular one too)
+            if not (0 < K[0, 0] < MAX_FOCAL_PX and 0 < K[1, 1] < MAX_FOCAL_PX) or \
+                    np.abs(K[2] - (0, 0, 1)).max() > 1e-9 or np.abs(K[:2, 2]).max() > MAX_FOCAL_PX:
+                raise InputError("K is not a camera's intrinsics (0 < fx, fy < 1e7 px, last row 0 0 1)", file=path,
+                                 field="frames.K", frame=t)
+            rotation = w2c[:3, :3]
+            if np.abs(rotation @ rotation.T - np.eye(3)).max() > 1e-4 or np.abs(w2c[3] - (0, 0, 0, 1)).max() > 1e-9 \
+                    or np.linalg.det(rotation) <= 0:
+                raise InputError("world_to_camera is not a rigid transform (a rotation and a translation)", file=path,
+                                 field="frames.world_to_camera", frame=t)
             out[t] = (K, w2c)
         return out
 
@@ -171,6 +186,14 @@ class RenderedSequence:
             for k, person in enumerate(people):  # a name becomes folder and segment names
                 safe_name(person.get("name"), what="person name", file=self.files.meta_json,
                           field=f"variation_drawn.people[{k}].name")
+                matrix = person.get("model_to_world")
+                try:
+                    finite = np.isfinite(np.asarray(matrix, np.float64)).all() and np.shape(matrix) == (4, 4)
+                except (TypeError, ValueError):
+                    finite = False
+                if not finite:  # NaN once reached the viewer's strict JSON as a traceback
+                    raise InputError("must be a finite 4x4 matrix", file=self.files.meta_json,
+                                     field=f"variation_drawn.people[{k}].model_to_world")
             try:
                 extra = drawn_people(sequence, people)
             except (KeyError, TypeError, ValueError) as exc:
@@ -186,6 +209,9 @@ class RenderedSequence:
         # a person's name becomes its annotation folder: one path component, checked here for every reader
         humans = {int(k): safe_name(v["name"], what="person name", file=self.files.labels_json, field="instances")
                   for k, v in self.labels["instances"].items() if v["class"] == "human"}
+        if len(humans) > MAX_PEOPLE:  # a render holds at most what a manifest may (10^5 ran for minutes)
+            raise InputError(f"{len(humans)} people (a render holds at most {MAX_PEOPLE})", file=self.files.labels_json,
+                             field="instances")
         record = self.meta.get("people")
         if isinstance(record, dict) and isinstance(record.get("ids"), list) and \
                 sorted(record["ids"]) == sorted(humans) and all(isinstance(i, int) for i in record["ids"]):
@@ -453,6 +479,11 @@ PER_FRAME_ARRAYS = {"contact": ("contact", "contact_instance", "signed_distance"
                     "smplx_world": _SMPLX_PER_FRAME, "smplx_camera": _SMPLX_PER_FRAME + ("K", "world_to_camera")}
 
 
+# each row's shape: a tuple, or the name of the array whose rows it must match
+ROW_SHAPES = {"keypoints": {"joints_2d": (55, 2), "depth": (55,), "visibility": (55,)},
+              "contact": {"contact_instance": "contact", "signed_distance": "contact"}}
+
+
 def _checked_rows(name, data):
     """The annotation with `frames` integers and each per-frame array one row per frame (a
     forged row count would index past an array in a reader)."""
@@ -465,6 +496,12 @@ def _checked_rows(name, data):
     for key in PER_FRAME_ARRAYS[name]:
         if key in data and (data[key].ndim == 0 or len(data[key]) != len(frames)):
             raise InputError(f"has {data[key].shape[:1]} rows, `frames` {len(frames)}", file=data.path, field=key)
+    for key, trailing in ROW_SHAPES.get(name, {}).items():  # a row's own width (readers index into it)
+        if key in data:
+            want = data[trailing].shape[1:] if isinstance(trailing, str) else trailing
+            if data[key].shape[1:] != tuple(want):
+                raise InputError(f"rows of shape {data[key].shape[1:]}, expected {tuple(want)}", file=data.path,
+                                 field=key)
     return data
 
 

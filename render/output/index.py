@@ -53,6 +53,14 @@ def _schema():
     ])
 
 
+def _meta_int(seq, key):
+    """meta.json's integer `key` (0 when absent), one line naming it when it is not one."""
+    value = seq.meta.get(key, 0)
+    if not isinstance(value, int) or isinstance(value, bool) or not -2 ** 63 <= value < 2 ** 63:
+        raise InputError(f"{key} {value!r} is not an integer", file=seq.files.meta_json, field=key)
+    return value
+
+
 def sequence_rows(folder, relative_to, pool=None):
     """The index rows of one sequence folder (its EXRs decoded on `pool`'s threads)."""
     seq = RenderedSequence(folder)
@@ -60,7 +68,7 @@ def sequence_rows(folder, relative_to, pool=None):
     actions = seq.annotation("actions")
     people = seq.people
     base = {"folder": str(Path(folder).relative_to(relative_to)), "sequence": seq.name,
-            "split": meta.get("split", "none"), "spp": int(meta.get("spp", 0)), "seed": int(meta.get("seed", 0)),
+            "split": meta.get("split", "none"), "spp": _meta_int(seq, "spp"), "seed": _meta_int(seq, "seed"),
             "variation_drawn": None if meta.get("variation_drawn") is None else json.dumps(meta["variation_drawn"])}
     rows = []
     frames = seq.files.exr_frames()

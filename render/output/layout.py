@@ -19,11 +19,14 @@ multi-view render: DIR/views/<view>/):
 
 A batch output holds one such folder per sequence, and batch.log, summary.json, failures.json.
 """
+import logging
 from pathlib import Path
 
 from scenes import output_names as names
 from scenes.errors import InputError
 from scenes.output_names import DONE_DIR, INDEX_FILE, SITE_DIR, VIEWS_DIR  # noqa: F401  (re-exported for readers)
+
+log = logging.getLogger("hsi-render.outputs")
 
 # ---- passes ------------------------------------------------------------------------------
 
@@ -244,12 +247,20 @@ def plan_files(folder):
 def rendered_folders(root):
     """The rendered sequence folders under root (each with camera.json, meta.json and exr/: a
     render, a view of a multi-view render, a batch's sequences), in order; InputError when
-    there is none, the one message every reader of outputs gives."""
+    there is none, the one message every reader of outputs gives. A sequence folder that is a
+    link (a download may ship one pointing anywhere) is never followed: left out with one
+    warning, or the one error when nothing else is here."""
     root = Path(root)
-    found = [p for p in sequence_folders(root) if _rendered(SequenceFiles(p))] if root.is_dir() else []
+    links = []
+    found = [p for p in sequence_folders(root, links) if _rendered(SequenceFiles(p))] if root.is_dir() else []
+    named = ", ".join(str(p) for p in sorted(links)[:3]) + (" ..." if len(links) > 3 else "")
+    if not found and links:
+        raise InputError(f"its sequence folders are links ({named}), which are never followed", file=root)
     if not found:
         raise InputError("no rendered sequence here (a render, demo or batch output: folders with "
                          f"{names.CAMERA_JSON}, {names.META_JSON} and {names.EXR_DIR}/)", file=root)
+    if links:
+        log.warning("%d linked sequence folder(s) left out, never followed: %s", len(links), named)
     return found
 
 
@@ -257,13 +268,26 @@ def _rendered(files):
     return files.camera_json.is_file() and files.meta_json.is_file() and files.exr_dir.is_dir()
 
 
-def sequence_folders(out_dir):
+def sequence_folders(out_dir, links=None):
     """The rendered sequence folders under an output: the views of a multi-view render, the
-    folder itself, or a batch's sequences (those with a camera.json or batch markers)."""
+    folder itself, or a batch's sequences (those with a camera.json or batch markers). Folders
+    that are links are left out (appended to `links` when given)."""
     out_dir = Path(out_dir)
-    if (out_dir / VIEWS_DIR).is_dir():
-        return sorted(p for p in (out_dir / VIEWS_DIR).iterdir() if SequenceFiles(p).camera_json.is_file())
+    links = [] if links is None else links
+    views = out_dir / VIEWS_DIR
+    if views.is_symlink():
+        links.append(views)
+        return []
+    if views.is_dir():
+        return sorted(p for p in _not_links(views.iterdir(), links) if SequenceFiles(p).camera_json.is_file())
     if SequenceFiles(out_dir).camera_json.is_file():
         return [out_dir]
-    return sorted(p for p in out_dir.iterdir()
+    return sorted(p for p in _not_links(out_dir.iterdir(), links)
                   if p.is_dir() and (SequenceFiles(p).done.is_dir() or SequenceFiles(p).camera_json.is_file()))
+
+
+def _not_links(paths, links):
+    kept = []
+    for p in paths:
+        (links if p.is_symlink() else kept).append(p)
+    return kept

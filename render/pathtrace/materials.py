@@ -110,9 +110,13 @@ def character_bsdf(mi, material, has_uv, has_colors=False, tint=None, opaque=Non
     if material.texture is not None and has_uv:
         image = _decoded(material.texture, "RGB", material, "base colour")
         factor = np.asarray(material.base_color[:3], np.float64)
-        if np.any(factor != 1.0):  # glTF multiplies the factor in linear
-            linear = colour.cctf_decoding(image / 255.0, function="sRGB") * factor
-            image = np.round(np.clip(colour.cctf_encoding(linear, function="sRGB"), 0, 1) * 255).astype(np.uint8)
+        if np.any(factor != 1.0):
+            # glTF multiplies the factor in linear: a 256-entry table per channel, never an
+            # image-sized float64 copy (an 11k x 11k texture asked for 2.7 GiB)
+            levels = colour.cctf_decoding(np.arange(256) / 255.0, function="sRGB")
+            tables = [np.round(np.clip(colour.cctf_encoding(levels * f, function="sRGB"), 0, 1) * 255).astype(np.uint8)
+                      for f in factor]
+            image = np.stack([tables[c][image[..., c]] for c in range(3)], -1)
         if tint is not None:
             image = tinted_image(image, tint)
         base = {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(image)), "raw": False,
@@ -125,9 +129,9 @@ def character_bsdf(mi, material, has_uv, has_colors=False, tint=None, opaque=Non
     bsdf = {"type": "principled", "base_color": base, "roughness": float(np.clip(material.roughness, 0, 1)),
             "metallic": float(np.clip(material.metallic, 0, 1))}
     if material.metallic_roughness_texture is not None and has_uv:
-        channels = _decoded(material.metallic_roughness_texture, "RGB", material, "metallic-roughness") / 255.0
+        channels = _decoded(material.metallic_roughness_texture, "RGB", material, "metallic-roughness")
         for key, channel, factor in (("roughness", 1, material.roughness), ("metallic", 2, material.metallic)):
-            values = np.ascontiguousarray(channels[..., channel:channel + 1] * factor, np.float32)
+            values = channels[..., channel:channel + 1].astype(np.float32) * np.float32(factor / 255.0)
             bsdf[key] = {"type": "bitmap", "bitmap": mi.Bitmap(values), "raw": True}
     if material.normal_texture is not None and has_uv:
         normal = np.ascontiguousarray(_decoded(material.normal_texture, "RGB", material, "normal"), np.float32) / 255.0

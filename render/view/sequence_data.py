@@ -5,10 +5,12 @@ keyframes and captures, the top-down map) and the render's meta. Overlay coordin
 render pixels (OpenCV: pixel centres at integers); the page scales them to the image."""
 import json
 import logging
+from pathlib import Path
 
 import numpy as np
 
 from scenes.body.smplx_layout import JOINT_NAMES, PARENTS, PART_NAMES
+from scenes.errors import InputError
 
 from ..output import writers
 from ..output.index import hand_visibility
@@ -83,9 +85,16 @@ class ContactProjector:
                 raise ValueError("its people are not the render's")
             cams, frames = load_cameras(seq.files.camera_json)
             self.cameras = dict(zip(frames, cams))
+        except InputError as exc:
+            if Path(exc.file or "") == seq.files.meta_json:
+                raise  # the output's own record is forged (a NaN matrix): an error, not a missing overlay
+            self._left_out(exc)
         except Exception as exc:  # noqa: BLE001  (the overlay is optional; the page says it is missing)
-            log.warning("contact vertices left out of %s: its manifest cannot be loaded (%s)", seq.root, exc)
-            self.assembler = None
+            self._left_out(exc)
+
+    def _left_out(self, exc):
+        log.warning("contact vertices left out of %s: its manifest cannot be loaded (%s)", self.seq.root, exc)
+        self.assembler = None
 
     def touched(self, t, person=0):
         """(the number of the person's touching vertices in contact.npz, the instance ids they
@@ -123,11 +132,28 @@ def camera_plan(seq):
     kinds = {v["name"]: v.get("type", "adaptive") for v in seq.meta.get("views") or []}
     if path is None or kinds.get(view, "adaptive") == "fixed":
         return None
-    plan = json.loads(path.read_text())
-    angles = np.asarray(plan["proposal_angles"])
-    return {"theta": plan.get("theta_per_frame"), "keyframes": plan["keyframes"],
-            "chosen_theta": angles[plan["chosen"]].tolist(), "proposal_angles": angles.tolist(),
-            "captures": plan["captures"], "map": plan.get("map")}
+    def bad(why):
+        raise InputError(f"is not a camera plan ({why})", file=path)
+    if path.is_symlink():
+        bad("a link, never followed")
+    try:
+        plan = json.loads(path.read_text(encoding="utf-8"))
+        angles = np.asarray(plan["proposal_angles"], np.float64)
+        chosen = np.asarray(plan["chosen"])
+        keyframes = [int(k) for k in plan["keyframes"]]
+    except (ValueError, TypeError, KeyError, UnicodeDecodeError, RecursionError) as exc:
+        bad(f"{type(exc).__name__}: {' '.join(str(exc).split())[:120]}")
+    if angles.ndim != 1 or not np.isfinite(angles).all() or chosen.dtype.kind not in "iu" or \
+            (chosen.size and (chosen.min() < 0 or chosen.max() >= len(angles))):
+        bad("its proposal angles are not finite, or a chosen index names no proposal")
+    out = {"theta": plan.get("theta_per_frame"), "keyframes": keyframes,
+           "chosen_theta": angles[chosen].tolist(), "proposal_angles": angles.tolist(),
+           "captures": plan.get("captures"), "map": plan.get("map")}
+    try:
+        json.dumps(out, allow_nan=False)  # what the page's script is written with
+    except (ValueError, TypeError):
+        bad("it holds NaN, infinity or values that are not JSON")
+    return out
 
 
 STRUCTURE_CLASSES = ("floor", "wall", "ceiling")  # their boxes are off unless asked for

@@ -8,7 +8,7 @@ them lazily (the current frame and a few ahead)."""
 import html as html_lib
 import json
 import logging
-import shutil
+import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -47,6 +47,12 @@ def sequence_key(folder, root):
     return "__".join(rel.parts) or "main"
 
 
+def _finite_range(value):
+    return (isinstance(value, (list, tuple)) and len(value) == 2 and
+            all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in value) and
+            value[0] < value[1])
+
+
 def site_size(render_size, max_width):
     w, h = render_size
     if max_width is None or w <= max_width:
@@ -62,6 +68,7 @@ def build_site(root, out=None, max_width=640, fmt="webp", quality=85, workers=4,
         raise InputError(f"unknown image format '{fmt}' (choose from {', '.join(FORMATS)})", field="--format")
     folders = rendered_folders(root)
     site = SiteFiles(out if out is not None else root / SITE_DIR)
+    _refuse_links(site.root, root)
     _copy_assets(site)
     keys, built = {}, {}
     for folder in folders:
@@ -75,11 +82,33 @@ def build_site(root, out=None, max_width=640, fmt="webp", quality=85, workers=4,
     return site.index_html
 
 
+def _refuse_links(site_root, dataset_root):
+    """No write may go through a link: the site folder (inside a downloaded dataset by default)
+    is refused when it, a folder above it, or anything in it is a link (a download may ship
+    `site/` or `site/assets` pointing elsewhere); new files are written by rename, which
+    replaces a path and never follows it."""
+    site_root, dataset_root = Path(site_root), Path(dataset_root)
+    inside = [p for p in site_root.parents if dataset_root in (p, *p.parents) and p != dataset_root]
+    for path in [site_root, *inside]:  # the folders a download controls (a chosen --out's parents are the user's)
+        if path.is_symlink():
+            raise InputError("the site folder is or lies under a link: write the site elsewhere with --out",
+                             file=path, field="--out")
+    if site_root.is_dir():
+        for folder, dirs, files in os.walk(site_root):  # never follows links
+            for name in dirs + files:
+                if (Path(folder) / name).is_symlink():
+                    raise InputError("the site folder holds a link (never written through): remove it, or write "
+                                     "the site elsewhere with --out", file=Path(folder) / name, field="--out")
+    elif site_root.exists():
+        raise InputError("is not a folder", file=site_root, field="--out")
+
+
 def _copy_assets(site):
     site.assets.mkdir(parents=True, exist_ok=True)
     for path in sorted(STATIC.iterdir()):  # the pages' scripts and styles (the templates stay here)
         if path.suffix in (".js", ".css"):
-            shutil.copyfile(path, site.assets / path.name)
+            with atomic_path(site.assets / path.name) as tmp:  # a rename: never through a link
+                tmp.write_bytes(path.read_bytes())
     with atomic_path(site.flow_wheel) as tmp:  # the flow channel's legend: the previews' own colours
         tmp.write_bytes(images.encode(writers.flow_wheel(), "png", 100))
 
@@ -101,6 +130,9 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress, 
     size = site_size(render_size, max_width)
     channels = images.available(seq.frame(frames[0]))
     depth_range = seq.meta.get("depth_preview_range_m")
+    if depth_range is not None and not _finite_range(depth_range):
+        raise InputError(f"depth_preview_range_m {depth_range!r} is not two finite numbers, near < far",
+                         file=seq.files.meta_json, field="depth_preview_range_m")
     if depth_range is None and "depth" in channels:  # one scale for the sequence, from its own frames
         samples = np.concatenate([seq.frame(t).channel("depth")[::7, ::7].ravel() for t in frames[::max(1, len(frames) // 8)]])
         samples = samples[np.isfinite(samples)]
@@ -134,7 +166,8 @@ def _build_sequence(seq, key, site, max_width, fmt, quality, workers, progress, 
                                         unit="frame", disable=not progress)))
     boxes = {t: b for t, (b, _) in encoded.items()}
     if seq.files.depth_legend.is_file():
-        shutil.copyfile(seq.readable(seq.files.depth_legend), site.legend(key))
+        with atomic_path(site.legend(key)) as tmp:
+            tmp.write_bytes(seq.readable(seq.files.depth_legend).read_bytes())
     data = sequence_data(seq, frames, channels, size, fmt, depth_range, boxes)
     data["readout"] = bool(readout)
     for t, (_, scale) in encoded.items():

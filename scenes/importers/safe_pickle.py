@@ -15,7 +15,9 @@ stand-ins and copyreg wrapper, so a pickle that sets attributes on what it was a
 changes nothing for the rest of the process.
 """
 import copyreg
+import io
 import pickle
+from pathlib import Path
 
 import numpy as np
 
@@ -46,7 +48,9 @@ _MODULES = {
 MAX_SPARSE_ELEMENTS = 2 ** 26  # a dense SMPL-X J_regressor is 55 x 10,475 (576k); 64M is far past any model
 
 
-MAX_ARRAY_BYTES = 8 * 2 ** 30  # an array a pickle asks to allocate: far past any model or motion
+MAX_ARRAY_BYTES = 2 ** 30  # an array a pickle asks to allocate: far past any model (SMPL-X's shapedirs: 100 MB)
+MAX_PICKLE_BYTES = 4 * 2 ** 30  # a pickle file read whole into memory (its declared lengths then cannot
+# reach past its real bytes: BINBYTES8 or FRAME declaring a terabyte asked a file read to allocate it)
 
 
 def _checked_size(shape, dtype):
@@ -100,29 +104,42 @@ class NumpyOnlyUnpickler(pickle.Unpickler):
         raise pickle.UnpicklingError(f"refusing to load {module}.{name}: only numpy data is allowed{hint}")
 
 
-def load_numpy_pickle(path):
+def load_numpy_pickle(path, sparse=True):
     """The pickle's content as plain data: dicts, lists, numpy arrays and scalars, strings; its
-    sparse matrices as checked dense arrays (InputError naming the file otherwise)."""
+    sparse matrices as checked dense arrays (InputError naming the file otherwise). sparse=False:
+    a sparse matrix anywhere is refused, naming its key (motions hold dense arrays only)."""
     try:
-        with open(path, "rb") as fh:
-            data = NumpyOnlyUnpickler(fh, encoding="latin1").load()
+        size = Path(path).stat().st_size
+        if size > MAX_PICKLE_BYTES:
+            raise InputError(f"a pickle of {size} bytes (at most {MAX_PICKLE_BYTES} are read)", file=path)
+        data = NumpyOnlyUnpickler(io.BytesIO(Path(path).read_bytes()), encoding="latin1").load()
     except FileNotFoundError:
         raise InputError("file not found", file=path) from None
-    except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, TypeError, IndexError) as exc:
-        raise InputError(f"not a numpy-only pickle ({exc})", file=path) from None
-    return _plain(data, path, "")
+    except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, TypeError, IndexError, OverflowError) as exc:
+        raise InputError(f"not a numpy-only pickle ({' '.join(str(exc).split())[:200]})", file=path) from None
+    except MemoryError:
+        raise InputError("not a numpy-only pickle (it asks for more memory than the machine has)", file=path) from None
+    except RecursionError:
+        raise InputError("not a numpy-only pickle (its containers nest too deeply)", file=path) from None
+    try:
+        return _plain(data, path, "", sparse)
+    except RecursionError:
+        raise InputError("its containers nest too deeply to be data", file=path) from None
 
 
-def _plain(value, path, where):
+def _plain(value, path, where, sparse=True):
     """Sparse stand-ins inside dicts, lists and tuples replaced by their checked dense arrays."""
     if isinstance(value, _SparseState):
+        if not sparse:
+            raise InputError("is a sparse matrix: this file's arrays must be dense", file=path,
+                             field=where.lstrip(".") or None)
         return sparse_state_to_dense(value, path, where.lstrip("."))
     if isinstance(value, np.ndarray) and type(value) is not np.ndarray:
         return value.view(np.ndarray)  # a _BoundedArray: the plain array it holds
     if isinstance(value, dict):
-        return {k: _plain(v, path, f"{where}.{k}") for k, v in value.items()}
+        return {k: _plain(v, path, f"{where}.{k}", sparse) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return type(value)(_plain(v, path, f"{where}[{i}]") for i, v in enumerate(value))
+        return type(value)(_plain(v, path, f"{where}[{i}]", sparse) for i, v in enumerate(value))
     return value
 
 

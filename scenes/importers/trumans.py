@@ -12,9 +12,11 @@ TRUMANS is y-up (floor y = 0, the body faces +z at zero yaw); hsi-render is z-up
 converted by `model_to_world = Y_UP_TO_Z_UP`, meshes by `up: y`, and object poses P_y by
 C·P_y·C⁻¹ with C = Y_UP_TO_Z_UP. Splits follow B.2 (scenes 1–70 train, 71–80 val, 91–100 test).
 """
+import contextlib
 import io
 import pickle
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -91,8 +93,10 @@ def load_object_npy(path):
             (fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0)(fh)
             data = NumpyOnlyUnpickler(io.BytesIO(fh.read()), encoding="latin1").load()
         except (pickle.UnpicklingError, EOFError, ValueError, KeyError, TypeError, IndexError,
-                AttributeError, ImportError) as exc:  # what corrupt pickles raise
+                AttributeError, ImportError, OverflowError) as exc:  # what corrupt pickles raise
             raise InputError(f"not a numpy-only pickled .npy ({type(exc).__name__}: {exc})", file=path) from None
+        except (MemoryError, RecursionError) as exc:  # a forged length or a nesting past any data
+            raise InputError(f"not a numpy-only pickled .npy ({type(exc).__name__})", file=path) from None
     if isinstance(data, np.ndarray) and data.dtype == object and data.shape == ():
         data = data.item()
     if not isinstance(data, dict):
@@ -127,7 +131,7 @@ def _write_manifest(path, manifest):
 def import_segment_pickle(pkl, out_dir, model, scene_mesh=None, scene_id=None, splits=None):
     """One `*_smplx_results.pkl` segment -> OUT/<segment>/sequence.yaml."""
     pkl = Path(pkl)
-    data = load_numpy_pickle(pkl)
+    data = load_numpy_pickle(pkl, sparse=False)
     if not isinstance(data, dict):
         raise InputError(f"holds a {type(data).__name__}, expected a dict of SMPL-X parameter arrays", file=pkl)
     name = safe_name(pkl.name.replace("_smplx_results.pkl", ""), what="segment name", file=pkl)
@@ -168,60 +172,88 @@ def import_release(root, out_dir, model, segment=None, splits=None):
         raise InputError(f"flag {int(flags[outside[0]])} is not an index into scene_list.npy's "
                          f"{len(arrays['scene_list'])} scene(s)", file=root / "scene_flag.npy", frame=int(outside[0]))
     written = []
-    for seg in map(str, dict.fromkeys(seg_names)):
-        if segment is not None and seg != segment:
-            continue
-        rows = np.flatnonzero(seg_names == seg)
-        rows = rows[np.argsort(arrays["frame_id"][rows], kind="stable")]
-        scene_name = str(arrays["scene_list"][int(arrays["scene_flag"][rows[0]])])
-        scene_id = scene_number(scene_name)
-        safe_name(seg, what="segment name", file=root / "seg_name.npy", field="seg_name")
-        seq_dir = inside(out_dir, out_dir / seg, file=root / "seg_name.npy", field="seg_name")
-        params = {"global_orient": arrays["human_orient"][rows], "body_pose": arrays["human_pose"][rows],
-                  "transl": arrays["human_transl"][rows], "left_hand_pose": arrays["left_hand_pose"][rows],
-                  "right_hand_pose": arrays["right_hand_pose"][rows], "betas": np.zeros(10)}
-        save_motion(seq_dir / "motion.npz", params)
-        frames = len(rows)
-        manifest = {"format": "hsi-render/sequence-1", "name": seg, "fps": FPS, "frames": frames,
-                    "split": split_for(scene_id, splits), "scene_id": scene_id, "static": [], "rigid": []}
-        scene_mesh = root / "Scene" / f"{scene_name}.obj"
-        if not scene_mesh.is_file():  # hsi-render's export keeps meshes out of Scene/ (the trainer lists it)
-            scene_mesh = root / "Scene_mesh" / f"{scene_name}.obj"
-        if scene_mesh.is_file():
-            manifest["static"].append({"name": scene_name, "class": "other", "mesh": str(scene_mesh.resolve()),
-                                       "up": "y"})
-        pose_file = root / "Object_all" / "Object_pose" / f"{seg}.npy"
-        if pose_file.is_file():
-            for obj_name, track in load_object_npy(readable_inside(root, pose_file)).items():
-                safe_name(obj_name, what="object name", file=pose_file)
-                if not isinstance(track, dict) or not {"location", "rotation"} <= set(track):
-                    raise InputError("needs a dict with 'location' (T, 3) and 'rotation' (T, 3)", file=pose_file,
-                                     field=obj_name)
-                mesh = root / "Object_all" / "Object_mesh" / f"{obj_name}.obj"
-                location, rotation = (np.asarray(track[k]) for k in ("location", "rotation"))
-                for key, arr in (("location", location), ("rotation", rotation)):
-                    if arr.ndim != 2 or arr.shape[1] != 3 or arr.dtype.kind not in "fiu" or len(arr) != len(location):
-                        raise InputError(f"{key} has shape {arr.shape}, expected ({len(location)}, 3) numbers",
-                                         file=pose_file, field=f"{obj_name}.{key}")
-                    check_finite(arr.astype(np.float64), file=pose_file, field=f"{obj_name}.{key}")
-                poses = _convert_pose(location.astype(np.float64), rotation.astype(np.float64))
-                if len(poses) != frames:
-                    raise InputError(f"object '{obj_name}' has {len(poses)} frames, the motion {frames}",
-                                     file=pose_file, field=obj_name)
-                save_pose_track(inside(seq_dir, seq_dir / f"pose_{obj_name}.npy", file=pose_file, field=obj_name), poses)
-                manifest["rigid"].append({"name": obj_name, "class": _guess_class(obj_name),
-                                          "mesh": str(mesh.resolve()), "poses": f"pose_{obj_name}.npy", "up": "y"})
-        if "action_label" in arrays:
-            with atomic_path(seq_dir / "actions.npy") as tmp, open(tmp, "wb") as fh:
-                np.save(fh, arrays["action_label"][rows].astype(bool))
-            manifest["actions"] = {"names": TRUMANS_ACTIONS, "labels": "actions.npy"}
-        manifest["human"] = {"name": "human", "model": _model_entry(model, seq_dir), "gender": "male",
-                             "motion": "motion.npz", "motion_format": "smplx",
-                             "model_to_world": Y_UP_TO_Z_UP.tolist()}
-        written.append(_write_manifest(seq_dir / "sequence.yaml", manifest))
+    with _removed_on_failure(out_dir):
+        for seg in map(str, dict.fromkeys(seg_names)):
+            if segment is not None and seg != segment:
+                continue
+            written.append(_import_release_segment(root, out_dir, model, splits, arrays, seg_names, seg))
     if segment is not None and not written:
         raise InputError(f"no segment named '{segment}'", file=root / "seg_name.npy", field="seg_name")
     return written
+
+
+@contextlib.contextmanager
+def _removed_on_failure(out_dir):
+    """A refusal leaves nothing it wrote: the segment folders this import made are removed (the
+    ones that were there before stay)."""
+    out_dir = Path(out_dir)
+    before = set(out_dir.iterdir()) if out_dir.is_dir() else set()
+    try:
+        yield
+    except BaseException:
+        if out_dir.is_dir():
+            for made in set(out_dir.iterdir()) - before:
+                if made.is_dir() and not made.is_symlink():
+                    shutil.rmtree(made, ignore_errors=True)
+                else:
+                    made.unlink(missing_ok=True)
+        raise
+
+
+def _import_release_segment(root, out_dir, model, splits, arrays, seg_names, seg):
+    """One segment of the release -> its folder and manifest (the manifest's path)."""
+    rows = np.flatnonzero(seg_names == seg)
+    rows = rows[np.argsort(arrays["frame_id"][rows], kind="stable")]
+    scene_name = str(arrays["scene_list"][int(arrays["scene_flag"][rows[0]])])
+    # a name becomes an instance name and a path: one component (an absolute path named a mesh
+    # outside the release)
+    safe_name(scene_name, what="scene name", file=root / "scene_list.npy", field="scene_list")
+    scene_id = scene_number(scene_name)
+    safe_name(seg, what="segment name", file=root / "seg_name.npy", field="seg_name")
+    seq_dir = inside(out_dir, out_dir / seg, file=root / "seg_name.npy", field="seg_name")
+    params = {"global_orient": arrays["human_orient"][rows], "body_pose": arrays["human_pose"][rows],
+              "transl": arrays["human_transl"][rows], "left_hand_pose": arrays["left_hand_pose"][rows],
+              "right_hand_pose": arrays["right_hand_pose"][rows], "betas": np.zeros(10)}
+    save_motion(seq_dir / "motion.npz", params)
+    frames = len(rows)
+    manifest = {"format": "hsi-render/sequence-1", "name": seg, "fps": FPS, "frames": frames,
+                "split": split_for(scene_id, splits), "scene_id": scene_id, "static": [], "rigid": []}
+    scene_mesh = root / "Scene" / f"{scene_name}.obj"
+    if not scene_mesh.is_file():  # hsi-render's export keeps meshes out of Scene/ (the trainer lists it)
+        scene_mesh = root / "Scene_mesh" / f"{scene_name}.obj"
+    if scene_mesh.is_file() or scene_mesh.is_symlink():
+        readable_inside(root, scene_mesh)  # a link the release ships is never written into a manifest
+        manifest["static"].append({"name": scene_name, "class": "other", "mesh": str(scene_mesh.resolve()),
+                                   "up": "y"})
+    pose_file = root / "Object_all" / "Object_pose" / f"{seg}.npy"
+    if pose_file.is_file():
+        for obj_name, track in load_object_npy(readable_inside(root, pose_file)).items():
+            safe_name(obj_name, what="object name", file=pose_file)
+            if not isinstance(track, dict) or not {"location", "rotation"} <= set(track):
+                raise InputError("needs a dict with 'location' (T, 3) and 'rotation' (T, 3)", file=pose_file,
+                                 field=obj_name)
+            mesh = readable_inside(root, root / "Object_all" / "Object_mesh" / f"{obj_name}.obj")
+            location, rotation = (np.asarray(track[k]) for k in ("location", "rotation"))
+            for key, arr in (("location", location), ("rotation", rotation)):
+                if arr.ndim != 2 or arr.shape[1] != 3 or arr.dtype.kind not in "fiu" or len(arr) != len(location):
+                    raise InputError(f"{key} has shape {arr.shape}, expected ({len(location)}, 3) numbers",
+                                     file=pose_file, field=f"{obj_name}.{key}")
+                check_finite(arr.astype(np.float64), file=pose_file, field=f"{obj_name}.{key}")
+            poses = _convert_pose(location.astype(np.float64), rotation.astype(np.float64))
+            if len(poses) != frames:
+                raise InputError(f"object '{obj_name}' has {len(poses)} frames, the motion {frames}",
+                                 file=pose_file, field=obj_name)
+            save_pose_track(inside(seq_dir, seq_dir / f"pose_{obj_name}.npy", file=pose_file, field=obj_name), poses)
+            manifest["rigid"].append({"name": obj_name, "class": _guess_class(obj_name),
+                                      "mesh": str(mesh.resolve()), "poses": f"pose_{obj_name}.npy", "up": "y"})
+    if "action_label" in arrays:
+        with atomic_path(seq_dir / "actions.npy") as tmp, open(tmp, "wb") as fh:
+            np.save(fh, arrays["action_label"][rows].astype(bool))
+        manifest["actions"] = {"names": TRUMANS_ACTIONS, "labels": "actions.npy"}
+    manifest["human"] = {"name": "human", "model": _model_entry(model, seq_dir), "gender": "male",
+                         "motion": "motion.npz", "motion_format": "smplx",
+                         "model_to_world": Y_UP_TO_Z_UP.tolist()}
+    return _write_manifest(seq_dir / "sequence.yaml", manifest)
 
 
 def _guess_class(name):
@@ -247,4 +279,5 @@ def import_trumans(root, out_dir, model, segment=None, scene_mesh=None, scene_id
         raise InputError("neither the released layout (seg_name.npy) nor *_smplx_results.pkl found", file=root)
     if scene_mesh is None and root.is_dir() and (root / "room.glb").is_file():
         scene_mesh = root / "room.glb"
-    return [import_segment_pickle(p, out_dir, model, scene_mesh, scene_id, splits) for p in pickles]
+    with _removed_on_failure(out_dir):
+        return [import_segment_pickle(p, out_dir, model, scene_mesh, scene_id, splits) for p in pickles]

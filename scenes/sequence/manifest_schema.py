@@ -274,15 +274,16 @@ class SensorSpec(_Strict):
 class ShakeSpec(_Strict):
     """Hand-held jitter on top of the planned path: RMS rotation (degrees, per axis) and
     translation (cm, per axis), band-limited to band_hz."""
-    rotation_deg: float = Field(0.3, ge=0)
-    translation_cm: float = Field(0.5, ge=0)
+    # bounded: a hand shakes by degrees and centimetres (1e300 reached the SVD as inf)
+    rotation_deg: float = Field(0.3, ge=0, le=30)
+    translation_cm: float = Field(0.5, ge=0, le=100)
     band_hz: tuple[float, float] = (0.5, 4.0)
 
     @field_validator("band_hz")
     @classmethod
     def _band(cls, value):
-        if not 0 < value[0] < value[1]:
-            raise ValueError(f"band_hz must be 0 < low < high, got {list(value)}")
+        if not 0 < value[0] < value[1] <= 1000:
+            raise ValueError(f"band_hz must be 0 < low < high <= 1000, got {list(value)}")
         return value
 
 

@@ -172,7 +172,7 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
     if not path.is_file():
         raise InputError("motion file not found", file=path)
     if path.suffix == ".pkl":
-        data = load_numpy_pickle(path)
+        data = load_numpy_pickle(path, sparse=False)
         if not isinstance(data, dict):
             raise InputError("TRUMANS pickle must hold a dict of arrays", file=path)
     else:
