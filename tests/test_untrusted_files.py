@@ -832,7 +832,7 @@ def test_a_linked_sequence_folder_beside_real_ones_is_left_out_with_one_warning(
     """A batch root with one real sequence folder and one linked to a render outside: `index`
     indexes the real one only (it once wrote the outside render's rows into the root's
     index.parquet), saying once that it left the link out."""
-    from render.output.index import read_index
+    from render.output.dataset import read_index
 
     root = tmp_path / "batch"
     root.mkdir()

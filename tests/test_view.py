@@ -124,7 +124,7 @@ def test_the_slider_shows_the_frame_it_is_moved_to(site, rendered, browser):
     index = 5  # frame 15
     page.page.eval_on_selector("#slider", "(el, v) => { el.value = v; el.dispatchEvent(new Event('input')); }", index)
     page.wait_shown(15, "rgb")
-    assert "frame=15" in page.page.url
+    page.page.wait_for_function("location.hash.includes('frame=15&')")  # the address, once the player rests
     shown = page.png("#frame")
     encoded = np.asarray(Image.open(site / "seq" / "views__left" / "rgb" / "000015.png").convert("RGB"))
     np.testing.assert_array_equal(shown, encoded)

@@ -30,6 +30,8 @@ class _SiteHandler(http.server.SimpleHTTPRequestHandler):
         try:
             path = Path(self.translate_path(self.path))
         except ValueError:
+            path = None
+        if path is None or "\0" in str(path):
             self.send_error(400, "bad path")
             return None
         root = Path(self.directory)
