@@ -129,6 +129,9 @@ def check_lens(camera, file=None, frame=None, field="dist_coeffs"):
                          frame=frame)
 
 
+MAX_FOCAL_PX = 1e7  # past any lens (a camera.json from elsewhere claimed fx = 1e300)
+
+
 def check_camera(K, world_to_camera, width, height, file=None, frame=None):
     """Everything a renderer needs of a camera, checked before any work starts."""
     def fail(msg, field):
@@ -138,8 +141,9 @@ def check_camera(K, world_to_camera, width, height, file=None, frame=None):
         fail(f"image size must be positive integers, got {width}x{height}", "width")
     if K.shape != (3, 3) or not np.isfinite(K).all():
         fail("K must be a finite 3x3 matrix", "K")
-    if not (K[0, 0] > 0 and K[1, 1] > 0) or np.any(K[2] != [0, 0, 1]) or K[1, 0] != 0:
-        fail("K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0", "K")
+    if not (0 < K[0, 0] < MAX_FOCAL_PX and 0 < K[1, 1] < MAX_FOCAL_PX) or np.abs(K[:2, 2]).max() > MAX_FOCAL_PX or \
+            np.any(K[2] != [0, 0, 1]) or K[1, 0] != 0:
+        fail(f"K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with 0 < fx, fy < {MAX_FOCAL_PX:g} px", "K")
     if world_to_camera.shape != (4, 4) or not np.isfinite(world_to_camera).all():
         fail("world_to_camera must be a finite 4x4 matrix", "world_to_camera")
     R = world_to_camera[:3, :3]

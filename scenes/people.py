@@ -219,10 +219,11 @@ def followed_person(people, follow, instances, part_transforms_at, frames):
                 continue
             query = MeshQuery(part.vertices, part.faces)  # in the part's frame: the hands are moved there
             for k, t in enumerate(sample):
-                to_part = exact_math.inverse_affine(part_transforms_at(inst, t)[p])
-                points = np.concatenate([transform_points(to_part, h[k]) for h in hands])
+                world_from_part = part_transforms_at(inst, t)[p]
+                points = np.concatenate([transform_points(exact_math.inverse_affine(world_from_part), h[k])
+                                         for h in hands])
                 _, distance, _, _ = query.query(points, 1e3)
                 # distances in the part's frame: scaled back by the transform's (uniform) scale
-                scale = np.cbrt(abs(np.linalg.det(part_transforms_at(inst, t)[p][:3, :3])))
+                scale = np.cbrt(abs(np.linalg.det(world_from_part[:3, :3])))
                 nearest = np.minimum(nearest, (distance * scale).reshape(len(people), -1).min(1))
     return people[int(np.argmin(nearest))]

@@ -591,28 +591,23 @@ def _forge_uv(doc, value, rows=None):
 
 
 def _forge_scaled(doc, accessor, factor, first_only=False):
-    """The accessor's values multiplied by factor (the first matrix only), as a new accessor."""
-    import pygltflib
-
+    """A new accessor holding the accessor's values times factor (its first row only); -> its index."""
     acc = doc.accessors[accessor]
     view = doc.bufferViews[acc.bufferView]
     width = {"VEC3": 3, "MAT4": 16}[acc.type]
     start = (view.byteOffset or 0) + (acc.byteOffset or 0)
     values = np.frombuffer(doc.binary_blob()[start:start + acc.count * width * 4], np.float32).reshape(acc.count, width)
     values = values.copy()
-    if first_only:
-        values[0] *= factor
-    else:
-        values *= factor
-    return _append_accessor(doc, values, acc.type), pygltflib
+    values[:1 if first_only else None] *= factor
+    return _append_accessor(doc, values, acc.type)
 
 
 def _forge_positions(doc):
-    _primitive(doc).attributes.POSITION = _forge_scaled(doc, _primitive(doc).attributes.POSITION, 1e37)[0]
+    _primitive(doc).attributes.POSITION = _forge_scaled(doc, _primitive(doc).attributes.POSITION, 1e37)
 
 
 def _forge_bind(doc):
-    doc.skins[0].inverseBindMatrices = _forge_scaled(doc, doc.skins[0].inverseBindMatrices, 1e30, True)[0]
+    doc.skins[0].inverseBindMatrices = _forge_scaled(doc, doc.skins[0].inverseBindMatrices, 1e30, True)
 
 
 def _forge_material(doc, factor):

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from camera.pinhole import check_camera
 from scenes.errors import InputError
 from scenes.importers.safe_arrays import load_npz
 from scenes.io_utils import readable_inside, safe_name
@@ -45,9 +46,6 @@ def _channel_groups():
 
 
 _CHANNEL_GROUPS = _channel_groups()
-
-
-MAX_FOCAL_PX = 1e7  # a focal length in pixels past any lens: camera.json from elsewhere is checked against it
 
 
 class RenderedSequence:
@@ -123,8 +121,9 @@ class RenderedSequence:
 
     @cached_property
     def cameras(self):
-        """{frame: (K (3, 3), world_to_camera (4, 4))} from camera.json, each finite and of its
-        shape (InputError naming the frame otherwise)."""
+        """{frame: (K (3, 3), world_to_camera (4, 4))} from camera.json, each a camera's
+        (camera.pinhole.check_camera: finite, fx and fy of a lens, a rigid pose; InputError naming
+        the frame otherwise)."""
         out, path = {}, self.files.camera_json
         for entry in self.camera_file["frames"]:
             try:
@@ -133,20 +132,7 @@ class RenderedSequence:
             except (KeyError, TypeError, ValueError) as exc:
                 raise InputError(f"a frame entry without a valid frame, K and world_to_camera ({exc})",
                                  file=path, field="frames") from None
-            if K.shape != (3, 3) or w2c.shape != (4, 4) or not (np.isfinite(K).all() and np.isfinite(w2c).all()):
-                raise InputError("K must be a finite 3x3 and world_to_camera a finite 4x4", file=path,
-                                 field="frames", frame=t)
-            # a camera, not just numbers: focal lengths of a lens (an all-zero K or fx = 1e300 reached
-            # the exporters), K's last row (0, 0, 1), a rigid world_to_camera (a singular one too)
-            if not (0 < K[0, 0] < MAX_FOCAL_PX and 0 < K[1, 1] < MAX_FOCAL_PX) or \
-                    np.abs(K[2] - (0, 0, 1)).max() > 1e-9 or np.abs(K[:2, 2]).max() > MAX_FOCAL_PX:
-                raise InputError("K is not a camera's intrinsics (0 < fx, fy < 1e7 px, last row 0 0 1)", file=path,
-                                 field="frames.K", frame=t)
-            rotation = w2c[:3, :3]
-            if np.abs(rotation @ rotation.T - np.eye(3)).max() > 1e-4 or np.abs(w2c[3] - (0, 0, 0, 1)).max() > 1e-9 \
-                    or np.linalg.det(rotation) <= 0:
-                raise InputError("world_to_camera is not a rigid transform (a rotation and a translation)", file=path,
-                                 field="frames.world_to_camera", frame=t)
+            check_camera(K, w2c, self.camera_file.get("width"), self.camera_file.get("height"), file=path, frame=t)
             out[t] = (K, w2c)
         return out
 

@@ -7,8 +7,8 @@ import threading
 from pathlib import Path
 
 from scenes.errors import InputError
+from scenes.io_utils import check_stop, readable_inside
 from scenes.output_names import SITE_INDEX
-from scenes.io_utils import check_stop
 
 
 MAX_CONNECTIONS = 32      # open at once: past this a new one is closed at once (idle ones once took every thread)
@@ -38,11 +38,8 @@ class _SiteHandler(http.server.SimpleHTTPRequestHandler):
         if path.is_dir() and not path.is_symlink():
             path = path / SITE_INDEX
         try:
-            parts = path.relative_to(root).parts
-            chain = [root.joinpath(*parts[:k]) for k in range(1, len(parts) + 1)]  # each step below the site
-            ok = path.is_file() and not any(p.is_symlink() for p in chain) and \
-                root.resolve() in path.resolve().parents
-        except (OSError, ValueError):
+            ok = path.is_file() and readable_inside(root, path) is not None
+        except (InputError, OSError, ValueError):
             ok = False
         if not ok:
             self.send_error(404, "not found")

@@ -243,7 +243,8 @@ def load_skin(path, skin=None):
 
 
 def _check_json_bounds(path):
-    """The file's JSON (a .gltf, or a GLB's JSON chunk) counted before pygltflib parses it."""
+    """The file's JSON (a .gltf, or a GLB's JSON chunk) counted before pygltflib parses it: a
+    second read of the JSON alone, as json.loads is fast where pygltflib's objects took minutes."""
     import json
     import struct
 

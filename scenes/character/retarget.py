@@ -258,55 +258,60 @@ class Retarget:
     foot_side = {JOINT_INDEX[f"{side}_{j}"]: side for side in ("left", "right") for j in ("ankle", "foot")}
 
     def _descends_from(self, bone):
-        """(K,) bool: the bones that are `bone` or below it."""
-        parents, out = self.skin.parents, np.zeros(len(self.skin.parents), bool)
-        for k in range(len(parents)):
-            a = k
-            while a >= 0 and a != bone:
-                a = parents[a]
-            out[k] = a >= 0 and bone >= 0
+        """(K,) bool: the bones that are `bone` or below it (one pass, parents before children)."""
+        out = np.zeros(len(self.skin.parents), bool)
+        for k in self.order:
+            out[k] = bone >= 0 and (k == bone or (self.skin.parents[k] >= 0 and out[self.skin.parents[k]]))
         return out
 
     def foot_vertices(self, mesh, side):
         """(V,) bool: the mesh's vertices whose largest weight is on a bone of the `side` foot
-        (the ankle, the ball and the bones below them)."""
-        bones = np.zeros(len(self.skin.parents), bool)
-        for j in ("ankle", "foot"):
-            if JOINT_INDEX[f"{side}_{j}"] in self.bone_map:
-                bones |= self._descends_from(self.bone_map[JOINT_INDEX[f"{side}_{j}"]])
-        from .skinning import dominant_joint
+        (the ankle, the ball and the bones below them); computed once per mesh and side."""
+        cache = self.__dict__.setdefault("_foot_masks", {})
+        key = (id(mesh), side)
+        if key not in cache:
+            from .skinning import dominant_joint
 
-        return bones[dominant_joint(mesh)]
+            bones = np.zeros(len(self.skin.parents), bool)
+            for j in ("ankle", "foot"):
+                if JOINT_INDEX[f"{side}_{j}"] in self.bone_map:
+                    bones |= self._descends_from(self.bone_map[JOINT_INDEX[f"{side}_{j}"]])
+            cache[key] = bones[dominant_joint(mesh)]
+        return cache[key]
 
     def sole_heights(self, matrices):
         """{"left", "right": (T,) the lowest foot vertex along up} of posed skinning matrices."""
         from .skinning import skin_vertices
 
-        out = {}
-        for side in ("left", "right"):
-            lows = [exact_math.dot(skin_vertices(mesh, matrices)[:, self.foot_vertices(mesh, side)], self.up).min(1)
-                    for mesh in self.skin.meshes if self.foot_vertices(mesh, side).any()]
-            out[side] = np.min(lows, 0) if lows else np.full(len(matrices), np.nan)
-        return out
+        lows = {"left": [], "right": []}
+        for mesh in self.skin.meshes:
+            masks = {side: self.foot_vertices(mesh, side) for side in lows}
+            if not any(m.any() for m in masks.values()):
+                continue
+            posed = skin_vertices(mesh, matrices)  # once per mesh, for both feet
+            for side, mask in masks.items():
+                if mask.any():
+                    lows[side].append(exact_math.dot(posed[:, mask], self.up).min(1))
+        return {side: np.min(v, 0) if v else np.full(len(matrices), np.nan) for side, v in lows.items()}
 
     def _foot_points(self, body_feet):
         """{side: [(SMPL-X joint, the body's points, the rig's points)]}: each foot in two rigid
         pieces, the ankle's and the ball's (toes), relative to that joint at the rest pose."""
-        self.feet = {}
-        matrices, _ = self.pose(np.tile(np.eye(3), (1, 55, 1, 1)), self.rest_joints[None])
+        matrices, _ = self.pose(np.tile(np.eye(3), (1, 55, 1, 1)), self.rest_joints[None])  # self.feet: {} yet
         from .skinning import dominant_joint, skin_vertices
 
+        rest = [skin_vertices(mesh, matrices)[0] for mesh in self.skin.meshes]
         feet = {}
         for side in ("left", "right"):
             ankle, ball = JOINT_INDEX[f"{side}_ankle"], JOINT_INDEX[f"{side}_foot"]
             if ankle not in self.bone_map:
                 continue
             body_points, body_joint = body_feet[side]
+            under_ball = self._descends_from(self.bone_map.get(ball, -1))
             rig_points, rig_joint = [], []
-            for mesh in self.skin.meshes:
+            for mesh, posed in zip(self.skin.meshes, rest):
                 on_foot = self.foot_vertices(mesh, side)
-                rig_points.append(skin_vertices(mesh, matrices)[0][on_foot])
-                under_ball = self._descends_from(self.bone_map.get(ball, -1))
+                rig_points.append(posed[on_foot])
                 rig_joint.append(np.where(under_ball[dominant_joint(mesh)[on_foot]], ball, ankle))
             rig_points, rig_joint = np.concatenate(rig_points), np.concatenate(rig_joint)
             body_joint = np.where(np.asarray(body_joint) == ball, ball, ankle)

@@ -16,7 +16,6 @@ import contextlib
 import io
 import pickle
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +27,7 @@ from scenes.conventions import Y_UP_TO_Z_UP
 from scenes.errors import InputError, check_finite
 from scenes.importers.safe_arrays import load_npy
 from scenes.importers.safe_pickle import NumpyOnlyUnpickler, load_numpy_pickle
-from scenes.io_utils import atomic_path, inside, readable_inside, safe_name, write_text
+from scenes.io_utils import atomic_path, inside, readable_inside, remove_written_folder, safe_name, write_text
 from scenes.sequence.motion import checked_params, save_motion
 from scenes.sequence.pose_tracks import save_pose_track
 
@@ -193,8 +192,8 @@ def _removed_on_failure(out_dir):
     except BaseException:
         if out_dir.is_dir():
             for made in set(out_dir.iterdir()) - before:
-                if made.is_dir() and not made.is_symlink():
-                    shutil.rmtree(made, ignore_errors=True)
+                if made.is_dir():
+                    remove_written_folder(made)  # never through a link
                 else:
                     made.unlink(missing_ok=True)
         raise

@@ -433,16 +433,17 @@ def _check_lights(manifest, path):
 
 
 def _check_unique_people_names(manifest, path):
-    seen = set()
-    for where, spec in people_fields(manifest):
-        if spec.name in seen:
-            raise InputError(f"instance name '{spec.name}' is used twice", file=path, field=f"{where}.name")
-        seen.add(spec.name)
+    _unique([(spec.name, f"{where}.name") for where, spec in people_fields(manifest)], path)
 
 
 def _check_unique_names(instances, humans, path):
+    _unique([(i.name, "name") for i in instances] + [(h.name, f"{h.field}.name") for h in humans], path)
+
+
+def _unique(names, path):
+    """[(name, field)]: one line naming the field of the first name used twice."""
     seen = set()
-    for name, where in [(i.name, "name") for i in instances] + [(h.name, f"{h.field}.name") for h in humans]:
+    for name, where in names:
         if name in seen:
             raise InputError(f"instance name '{name}' is used twice", file=path, field=where)
         seen.add(name)
