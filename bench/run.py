@@ -33,6 +33,7 @@ BENCHMARKS = {
     "startup": ("bench.bench_startup", "#30: hsi-render --help, the imports of a preview before its first frame, and colour-science's import (fresh interpreters, median of 5)"),
     "character": ("bench.bench_character", "#32: rigged character per frame (retarget + skin, Mixamo 7.4k and CC 14k vertices) vs the SMPL-X body's forward pass (<= 1x)"),
     "people": ("bench.bench_people", "#33: per-frame update and ground truth (and B.6 contact per person) with 1, 3 and 6 people on the demo, 320x240"),
+    "front3d_house": ("bench.bench_front3d", "#41: a 3D-FRONT house, 100 pieces / ~1M triangles: load (cold, warm), models held once, per-frame update + GT vs the house without them, 320x240"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 

@@ -699,8 +699,52 @@ def _build_character_case(name, demo_manifest, folder):
     return Case(folder, runs, (rig.name, needle))
 
 
+# ---- 3D-FRONT houses from elsewhere (scene.front3d: a house JSON) ---------------------------------
+
+def _first_child(doc):
+    return doc["scene"]["room"][0]["children"][0]
+
+
+def _many_children(doc, count):
+    doc["scene"]["room"][0]["children"] = [{"ref": "x"}] * count
+
+
+def _set(target, key, value):
+    target[key] = value
+
+
+HOUSE_CASES = {  # name -> (edit(doc), needle in the one line, whether `rooms` reads that far)
+    "a jid of ../../x": (lambda doc: _set(doc["furniture"][0], "jid", "../../x"), "furniture[0].jid", False),
+    "a texture jid of ../../etc": (lambda doc: _set(doc["material"][1], "jid", "../../etc"), "material[1].jid", False),
+    "a room id with a slash": (lambda doc: _set(doc["scene"]["room"][0], "instanceid", "../up"), "room id", False),
+    "xyz not a multiple of 3": (lambda doc: doc["mesh"][0]["xyz"].pop(), "mesh[0].xyz", True),
+    "a face index out of range": (lambda doc: _set(doc["mesh"][1], "faces", [0, 1, 99]), "mesh[1].faces[2]", True),
+    "a NaN position": (lambda doc: _set(_first_child(doc), "pos", [0.0, float("nan"), 0.0]),
+                       "scene.room[0].children[0].pos[1]", True),
+    "a text in a rotation": (lambda doc: _set(_first_child(doc), "rot", ["w", 0, 0, 1]),
+                             "scene.room[0].children[0].rot[0]", True),
+    "a zero scale": (lambda doc: _set(_first_child(doc), "scale", [1, 0, 1]), "scene.room[0].children[0].scale", True),
+    "a million children": (lambda doc: _many_children(doc, 1_000_000), "100,000", True),
+    "furniture that is not a list": (lambda doc: _set(doc, "furniture", {"uid": "1"}), "furniture", True),
+}
+
+
+def _build_house_case(name, demo_manifest, folder):
+    """The demo's person in a forged house: `export` (it loads the scene) and, where the forgery
+    is in what it reads, `rooms` must refuse it in one line naming the house and the field."""
+    from tests.test_front3d import house_manifest
+
+    edit, needle, rooms_reads_it = HOUSE_CASES[name]
+    manifest = house_manifest(demo_manifest, folder, edit=edit)
+    house = folder / "download" / "house.json"
+    runs = [("export", ["export", manifest, "--frame", "3", "--out", folder / "runs" / "posed.glb"])]
+    if rooms_reads_it:
+        runs.append(("rooms", ["rooms", house]))
+    return Case(folder, runs, (house.name, needle))
+
+
 GROUPS = {"output": OUTPUT_CASES, "release": RELEASE_CASES, "segment pickle": SEGMENT_PICKLES, "model": MODEL_CASES,
-          "character": CHARACTER_CASES}
+          "character": CHARACTER_CASES, "house": HOUSE_CASES}
 ALL_CASES = [f"{group}: {name}" for group, cases in GROUPS.items() for name in sorted(cases)]
 
 
@@ -734,6 +778,7 @@ def cases(small_render, demo_manifest, runner, tmp_path_factory):
                       _build_release_case(name, folder) if group == "release" else
                       _build_pickle_case(name, folder) if group == "segment pickle" else
                       _build_character_case(name, demo_manifest, folder) if group == "character" else
+                      _build_house_case(name, demo_manifest, folder) if group == "house" else
                       _build_model_case(name, demo_manifest, folder))
     with ThreadPoolExecutor(2) as pool:
         for case in built.values():

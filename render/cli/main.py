@@ -223,6 +223,25 @@ def cmd_import_trumans(args):
         print(f"wrote {p}")
 
 
+def cmd_rooms(args):
+    import json
+
+    from scenes.importers.front3d import room_summaries
+    from scenes.importers.front3d_house import read_house
+
+    rows = room_summaries(read_house(args.house))
+    if args.json:
+        print(json.dumps(rows, indent=1))
+        return
+    width = max([len("room")] + [len(r["room"]) for r in rows])
+    kinds = max([len("type")] + [len(r["type"]) for r in rows])
+    print(f"{'room':<{width}}  {'type':<{kinds}}  {'size (m)':>13}  {'floor m2':>8}  furniture")
+    for r in rows:
+        size = f"{r['size_m'][0]:.2f} x {r['size_m'][1]:.2f}"
+        print(f"{r['room']:<{width}}  {r['type']:<{kinds}}  {size:>13}  {r['floor_area_m2']:>8.2f}  {r['furniture']}")
+    print(f"{len(rows)} room(s); name them in a manifest's `scene: {{front3d: ..., rooms: [...]}}`")
+
+
 def cmd_camera(args):
     from camera.outputs import write_plan
     from camera.pinhole import cameras_json
@@ -407,6 +426,11 @@ def _add_dataset_commands(sub):
                    help="the TRUMANS scene number, which picks the split (B.2)")
     p.add_argument("--splits", type=v.splits, default=None, help="e.g. train=1-70,val=71-80,test=91-100")
     p.set_defaults(func=cmd_import_trumans)
+
+    p = sub.add_parser("rooms", help="the rooms of a 3D-FRONT house: type, floor size, furniture count")
+    p.add_argument("house", type=v.existing_path, help="a 3D-FRONT house JSON")
+    p.add_argument("--json", action="store_true", help="one JSON list instead of the table")
+    p.set_defaults(func=cmd_rooms)
 
 
 def _rendered_output(p, name="dataset"):

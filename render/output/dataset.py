@@ -157,13 +157,14 @@ class RenderedSequence:
         import dataclasses
 
         from scenes.sequence.manifest import load_sequence
-        from scenes.sequence.variation import drawn_people
+        from scenes.sequence.variation import drawn_people, scene_spec
 
         manifest = self.meta.get("manifest")
         if not isinstance(manifest, str) or not Path(manifest).is_file():
             return None
-        sequence = load_sequence(manifest)
         drawn = self.meta.get("variation_drawn")
+        scene = drawn.get("scene") if isinstance(drawn, dict) else None
+        sequence = load_sequence(manifest, scene=None if scene is None else scene_spec(scene))
         people = drawn.get("people") if isinstance(drawn, dict) else None
         if people:
             if not isinstance(people, list) or not all(isinstance(p, dict) for p in people):

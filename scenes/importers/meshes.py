@@ -40,7 +40,7 @@ class MeshPart:
     node_transform: np.ndarray = field(default_factory=lambda: np.eye(4))  # object <- part
 
 
-def _srgb_to_linear(c):
+def srgb_to_linear(c):
     c = np.asarray(c, np.float64)
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
@@ -66,14 +66,14 @@ def material_from_visual(visual) -> tuple[Material, np.ndarray | None]:
             mat.given = src.baseColorFactor is not None or src.baseColorTexture is not None or bool(mat.name)
         elif isinstance(src, trimesh.visual.material.SimpleMaterial):
             if src.diffuse is not None:
-                mat.base_color = tuple(_srgb_to_linear(np.asarray(src.diffuse[:3]) / 255.0))
+                mat.base_color = tuple(srgb_to_linear(np.asarray(src.diffuse[:3]) / 255.0))
             if src.image is not None:
                 mat.texture = np.asarray(src.image.convert("RGB"))
                 mat.base_color = (1.0, 1.0, 1.0)
             mat.name = src.name or ""
             mat.given = src.diffuse is not None or src.image is not None or bool(mat.name)
     elif isinstance(visual, trimesh.visual.color.ColorVisuals) and visual.defined:
-        mat.base_color = tuple(_srgb_to_linear(np.asarray(visual.main_color[:3]) / 255.0))
+        mat.base_color = tuple(srgb_to_linear(np.asarray(visual.main_color[:3]) / 255.0))
         mat.given = True
     if mat.texture is None:
         uv = None
@@ -121,7 +121,7 @@ def _check_gltf(path, exclude=()):
                     "leave them out with `exclude: [%s]`", path, ", ".join(skinned), ", ".join(map(repr, skinned)))
 
 
-def _part_from_trimesh(name, mesh, path, node_transform=None):
+def part_from_trimesh(name, mesh, path, node_transform=None):
     if not isinstance(mesh, trimesh.Trimesh):
         return None  # point clouds, paths: nothing to render
     if len(mesh.faces) == 0:
@@ -190,7 +190,7 @@ def load_mesh_parts(path, up="z", exclude=()) -> list[MeshPart]:
         if any(fnmatch(node_name, pattern) for pattern in exclude):
             continue
         geometry_name = scene.graph.transforms.node_data[node_name]["geometry"]
-        part = _part_from_trimesh(node_name, scene.geometry[geometry_name], path,
+        part = part_from_trimesh(node_name, scene.geometry[geometry_name], path,
                                   exact_math.matmul(axis_fix, _node_transform(scene.graph, node_name)))
         if part is not None:
             parts.append(part)

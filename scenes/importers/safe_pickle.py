@@ -17,6 +17,7 @@ changes nothing for the rest of the process.
 import copyreg
 import io
 import pickle
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -84,38 +85,131 @@ class _SparseState:
     format = None
 
 
+class _JoblibArrayState:
+    """What joblib's NumpyArrayWrapper rebuilds into here: its attributes (shape, order, dtype,
+    alignment); the array's bytes follow it in the file and are read by JoblibUnpickler."""
+
+
+def _own_classes():
+    """Fresh per load: what a pickle does to them stays with this load."""
+    return {
+        "csc_matrix": type("csc_matrix", (_SparseState,), {"format": "csc"}),
+        "csr_matrix": type("csr_matrix", (_SparseState,), {"format": "csr"}),
+        "_reconstructor": lambda cls, base, state: copyreg._reconstructor(cls, base, state),
+        "ndarray": type("ndarray", (_BoundedArray,), {}),
+        "_reconstruct": lambda subtype, shape, dtype: _bounded_reconstruct(subtype, shape, dtype),
+        "NumpyArrayWrapper": type("NumpyArrayWrapper", (_JoblibArrayState,), {}),
+    }
+
+
+def _find_allowed(own, module, name, extra=None):
+    if name in _MODULES.get(module, ()) or name in (extra or {}).get(module, ()):
+        return own[name] if name in own else _ALLOWED[name]
+    hint = " (a chumpy object: convert the file with smplx's tools/clean_ch.py)" if module.startswith("chumpy") else ""
+    raise pickle.UnpicklingError(f"refusing to load {module}.{name}: only numpy data is allowed{hint}")
+
+
 class NumpyOnlyUnpickler(pickle.Unpickler):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        self._own = {  # fresh per load: what a pickle does to them stays with this load
-            "csc_matrix": type("csc_matrix", (_SparseState,), {"format": "csc"}),
-            "csr_matrix": type("csr_matrix", (_SparseState,), {"format": "csr"}),
-            "_reconstructor": lambda cls, base, state: copyreg._reconstructor(cls, base, state),
-            "ndarray": type("ndarray", (_BoundedArray,), {}),
-            "_reconstruct": lambda subtype, shape, dtype: _bounded_reconstruct(subtype, shape, dtype),
-        }
+        self._own = _own_classes()
 
     def find_class(self, module, name):
-        if name in _MODULES.get(module, ()):
-            if name in self._own:
-                return self._own[name]
-            return _ALLOWED[name]
-        hint = " (a chumpy object: convert the file with smplx's tools/clean_ch.py)" if module.startswith("chumpy") else ""
-        raise pickle.UnpicklingError(f"refusing to load {module}.{name}: only numpy data is allowed{hint}")
+        return _find_allowed(self._own, module, name)
 
 
-def load_numpy_pickle(path, sparse=True):
+class JoblibUnpickler(pickle._Unpickler):
+    """A joblib `.p`/`.pkl` (joblib.dump): a pickle whose arrays are NumpyArrayWrapper records,
+    each followed in the stream by the array's raw bytes (after one padding-length byte and its
+    padding, in joblib >= 1.2). The same allowed names as NumpyOnlyUnpickler, plus the wrapper,
+    which rebuilds into its attributes only; the bytes are read here with the shape and dtype
+    checked first. Python's own unpickler: joblib hooks its BUILD opcode the same way."""
+    dispatch = dict(pickle._Unpickler.dispatch)
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._own = _own_classes()
+
+    def find_class(self, module, name):
+        return _find_allowed(self._own, module, name, {"joblib.numpy_pickle": {"NumpyArrayWrapper"}})
+
+    def load_build(self):
+        pickle._Unpickler.load_build(self)
+        if isinstance(self.stack[-1], _JoblibArrayState):
+            self.stack[-1] = self._joblib_array(vars(self.stack[-1]))
+
+    dispatch[pickle.BUILD[0]] = load_build
+
+    def _joblib_array(self, state):
+        shape, order, dtype = state.get("shape"), state.get("order", "C"), state.get("dtype")
+        if not isinstance(dtype, np.dtype) or dtype.hasobject:
+            raise pickle.UnpicklingError(f"a joblib array of dtype {dtype!r}: only numeric arrays are read")
+        if not isinstance(shape, tuple) or order not in ("C", "F"):
+            raise pickle.UnpicklingError(f"a joblib array of shape {shape!r} and order {order!r}")
+        dims = _checked_size(shape, dtype)
+        if state.get("numpy_array_alignment_bytes") is not None:
+            padding = self.read(1)
+            if len(padding) != 1:
+                raise pickle.UnpicklingError("a joblib array's data is cut short")
+            self.read(padding[0])
+        nbytes = int(np.prod(dims, dtype=object)) * dtype.itemsize
+        data = self.read(nbytes)
+        if len(data) != nbytes:
+            raise pickle.UnpicklingError(f"a joblib array of shape {dims} holds {len(data)} of its {nbytes} bytes")
+        array = np.frombuffer(data, dtype=dtype).copy()
+        return array.reshape(dims[::-1]).T if order == "F" else array.reshape(dims)
+
+
+def _decompressed(raw):
+    """joblib.dump(..., compress=...) files: gzip, bz2, xz/lzma by their magic (stdlib decoders,
+    output bounded); anything else as it is."""
+    import bz2
+    import gzip
+    import lzma
+
+    import zlib
+
+    if raw.startswith(b"x"):  # joblib's default compressor: a zlib stream (a pickle starts with 0x80)
+        inflate = zlib.decompressobj()
+        out = inflate.decompress(raw, MAX_PICKLE_BYTES + 1)
+        if len(out) > MAX_PICKLE_BYTES:
+            raise InputError(f"decompresses past {MAX_PICKLE_BYTES} bytes")
+        return out
+    for magic, opener in ((b"\x1f\x8b", lambda b: gzip.GzipFile(fileobj=b)), (b"BZh", bz2.BZ2File),
+                          (b"\xfd7zXZ", lzma.LZMAFile), (b"\x5d\x00\x00", lzma.LZMAFile)):  # xz, then legacy .lzma
+        if raw.startswith(magic):
+            with opener(io.BytesIO(raw)) as fh:
+                out = fh.read(MAX_PICKLE_BYTES + 1)
+            if len(out) > MAX_PICKLE_BYTES:
+                raise InputError(f"decompresses past {MAX_PICKLE_BYTES} bytes")
+            return out
+    return raw
+
+
+def load_numpy_pickle(path, sparse=True, joblib=False):
     """The pickle's content as plain data: dicts, lists, numpy arrays and scalars, strings; its
     sparse matrices as checked dense arrays (InputError naming the file otherwise). sparse=False:
-    a sparse matrix anywhere is refused, naming its key (motions hold dense arrays only)."""
+    a sparse matrix anywhere is refused, naming its key (motions hold dense arrays only).
+    joblib: the file is joblib.dump's (its arrays' bytes inline, maybe compressed)."""
     try:
         size = Path(path).stat().st_size
         if size > MAX_PICKLE_BYTES:
             raise InputError(f"a pickle of {size} bytes (at most {MAX_PICKLE_BYTES} are read)", file=path)
-        data = NumpyOnlyUnpickler(io.BytesIO(Path(path).read_bytes()), encoding="latin1").load()
+        raw = Path(path).read_bytes()
+        if joblib:
+            try:
+                raw = _decompressed(raw)
+            except InputError as exc:
+                raise InputError(str(exc), file=path) from None
+            except (OSError, EOFError, lzma_error(), zlib_error()) as exc:
+                raise InputError(f"not a joblib file (a compressed stream that does not decode: {exc})",
+                                 file=path) from None
+        reader = JoblibUnpickler if joblib else NumpyOnlyUnpickler
+        data = reader(io.BytesIO(raw), encoding="latin1").load()
     except FileNotFoundError:
         raise InputError("file not found", file=path) from None
-    except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, TypeError, IndexError, OverflowError) as exc:
+    except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, TypeError, IndexError, OverflowError,
+            KeyError, struct.error) as exc:  # Python's own unpickler (joblib files) raises the last two
         raise InputError(f"not a numpy-only pickle ({' '.join(str(exc).split())[:200]})", file=path) from None
     except MemoryError:
         raise InputError("not a numpy-only pickle (it asks for more memory than the machine has)", file=path) from None
@@ -125,6 +219,18 @@ def load_numpy_pickle(path, sparse=True):
         return _plain(data, path, "", sparse)
     except RecursionError:
         raise InputError("its containers nest too deeply to be data", file=path) from None
+
+
+def lzma_error():
+    import lzma
+
+    return lzma.LZMAError
+
+
+def zlib_error():
+    import zlib
+
+    return zlib.error
 
 
 def _plain(value, path, where, sparse=True):

@@ -1,5 +1,6 @@
 """Load and validate a sequence manifest into plain data: instances, human motion, actions."""
 import json
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -9,7 +10,7 @@ from pydantic import ValidationError
 
 from scenes import exact_math
 from scenes.classes import class_id, classes_json
-from scenes.conventions import Y_UP_TO_Z_UP
+from scenes.conventions import Y_UP_TO_Z_UP, transform_points
 from scenes.errors import InputError, check_finite, check_shape
 from scenes.io_utils import check_stop
 from scenes.importers.articulated import ArticulatedModel
@@ -18,6 +19,8 @@ from scenes.sequence.manifest_schema import SequenceManifest
 from scenes.sequence.motion import load_motion
 from scenes.sequence.pose_tracks import load_pose_track
 from scenes.subframe import screw_interpolate
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -32,6 +35,7 @@ class Instance:
     world_from_object: np.ndarray  # (4, 4) or (T, 4, 4)
     object_from_part: np.ndarray   # (P, 4, 4) or (T, P, 4, 4)
     emission: tuple | None = None  # area-light radiance (linear RGB, W m^-2 sr^-1); None: not an emitter
+    attributes: dict = field(default_factory=dict)  # kept in labels.json beside the class (a 3D-FRONT piece's category, jid, room)
 
     @property
     def class_id(self):
@@ -127,7 +131,7 @@ class Sequence:
 
     def labels(self) -> dict:
         """labels.json content: instance ids, names and classes, and the class table."""
-        instances = {str(i.id): {"name": i.name, "class": i.class_name} for i in self.instances}
+        instances = {str(i.id): {**i.attributes, "name": i.name, "class": i.class_name} for i in self.instances}
         for human in self.humans:
             instances[str(human.id)] = {"name": human.name, "class": "human"}
         return {"instances": instances, "classes": classes_json()}
@@ -201,9 +205,10 @@ def _frames_match(array, frames, file, field_name):
     return array
 
 
-def load_sequence(path) -> Sequence:
+def load_sequence(path, scene=None) -> Sequence:
     """A sequence manifest (YAML or JSON) -> a validated Sequence: instances, human, motion,
     cameras' views, effects and variation, every path resolved from the manifest's folder.
+    scene: a Front3dSceneSpec in place of the manifest's `scene:` (a variation's drawn room).
     Bad input raises InputError naming the file, field and frame."""
     path = Path(path).resolve()
     raw = _read_manifest(path)
@@ -233,6 +238,17 @@ def load_sequence(path) -> Sequence:
             instances.append(Instance(next_id, name, cls, "static", group, world,
                                       np.stack([p.node_transform for p in group])))
             next_id += 1
+
+    house = None
+    if scene is not None:
+        manifest = manifest.model_copy(update={"scene": scene})
+    if manifest.scene is not None:
+        house = _house(manifest.scene, root)
+        for piece in house.pieces:
+            instances.append(Instance(next_id, piece.name, piece.class_name, "static", piece.parts, piece.world,
+                                      piece.object_from_part, attributes=piece.attributes))
+            next_id += 1
+        manifest = manifest.model_copy(update={"lights": list(manifest.lights) + house.lights})
 
     for i, spec in enumerate(manifest.rigid):
         where = f"rigid[{i}]"
@@ -298,7 +314,38 @@ def load_sequence(path) -> Sequence:
         names = list(manifest.actions.names)
     _check_unique_names(instances, humans, path)
     _check_follow(manifest, humans, path)
+    if house is not None:
+        _warn_off_the_floor(humans, house.floors)
     return Sequence(path, manifest, instances, humans, names, labels)
+
+
+def _house(spec, root):
+    from scenes.importers.front3d import house_scene
+
+    return house_scene(root / spec.front3d, root / spec.models, root / spec.textures, spec.rooms, spec.lamp_intensity)
+
+
+def _warn_off_the_floor(humans, floors):
+    """One warning per person whose root leaves the chosen rooms' floors (a motion captured in
+    another room): it is rendered where its file puts it."""
+    if not floors:
+        return
+    tris = np.concatenate(list(floors.values()))[:, :, :2]
+    for human in humans:
+        transl = np.asarray(human.params.get("transl", np.zeros((1, 3))), np.float64).reshape(-1, 3)
+        xy = transform_points(human.model_to_world, transl)[:, :2]
+        a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+        def side(p, q, r):
+            return (q[None, :, 0] - p[None, :, 0]) * (r[:, None, 1] - p[None, :, 1]) - \
+                (q[None, :, 1] - p[None, :, 1]) * (r[:, None, 0] - p[None, :, 0])
+        d1, d2, d3 = side(a, b, xy), side(b, c, xy), side(c, a, xy)
+        over = (((d1 >= 0) & (d2 >= 0) & (d3 >= 0)) | ((d1 <= 0) & (d2 <= 0) & (d3 <= 0))).any(axis=1)
+        if not over.all():
+            first = int(np.flatnonzero(~over)[0])
+            log.warning("%s (%s): the motion leaves the room's floor on %d of %d frames (first: frame %d); it is "
+                        "rendered where the file puts it: move it with model_to_world, or draw people with "
+                        "variation.people, which are placed on the floor", human.motion_path, human.name,
+                        int((~over).sum()), len(over), first)
 
 
 def people_fields(manifest):
@@ -481,3 +528,12 @@ def absolute_paths(manifest, root):
         fix(entry, "textures")
     for view in manifest.get("views", []):
         fix(view, "camera")
+    if isinstance(manifest.get("scene"), dict):
+        for key in ("front3d", "models", "textures"):
+            fix(manifest["scene"], key)
+    scenes = variation.get("scenes")
+    if isinstance(scenes, dict):
+        for key in ("models", "textures"):
+            fix(scenes, key)
+        scenes["houses"] = [str((root / f).resolve()) if not Path(f).is_absolute() else f
+                            for f in scenes.get("houses", [])]

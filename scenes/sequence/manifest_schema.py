@@ -105,6 +105,17 @@ class HumanSpec(_Named):
         return {"file": value} if isinstance(value, str) else value  # `character: FILE.glb` for short
 
 
+class Front3dSceneSpec(_Strict):
+    """A 3D-FRONT house as the scene, read unchanged (scenes/importers/front3d.py): the house
+    JSON, the 3D-FUTURE-model and 3D-FRONT-texture folders, and the rooms by their instanceid
+    (every room when left out)."""
+    front3d: str
+    models: str
+    textures: str
+    rooms: list[str] | None = Field(None, min_length=1)
+    lamp_intensity: float = Field(8.0, ge=0, le=1e6)   # W/sr of each lamp's point light
+
+
 class CameraSpec(_Strict):
     """Which person B.7's planner follows (`follow: NAME`); the others are scene content for
     its visibility. Default: the person whose hand comes nearest a dynamic object, else the
@@ -202,6 +213,17 @@ class PeopleVariation(_Ranges):
         if not 0 <= value[0] <= value[1] <= MAX_PEOPLE:
             raise ValueError(f"count must be 0 <= low <= high <= {MAX_PEOPLE}, got {list(value)}")
         return value
+
+
+class SceneVariation(_Strict):
+    """A 3D-FRONT room drawn per sequence: a house from `houses` (files or folders of house
+    JSONs), then one of its rooms whose instanceid or type matches `rooms` (fnmatch; none
+    given: any room with a floor). It replaces the manifest's `scene:`."""
+    houses: list[str] = Field(min_length=1)
+    models: str
+    textures: str
+    rooms: list[str] = []
+    lamp_intensity: float = Field(8.0, ge=0, le=1e6)
 
 
 class CameraVariation(_Ranges):
@@ -351,6 +373,7 @@ class VariationSpec(_Strict):
     camera_effects: EffectsVariation | None = None
     characters: CharacterVariation | None = None
     people: PeopleVariation | None = None
+    scenes: SceneVariation | None = None
 
 
 class ViewSpec(_Strict):
@@ -377,6 +400,7 @@ class SequenceManifest(_Strict):
     split: Literal["train", "val", "test", "none"] = "none"
     scene_id: int | None = None
     static: list[StaticSpec] = []
+    scene: Front3dSceneSpec | None = None  # a 3D-FRONT house (its instances after `static`'s)
     rigid: list[RigidSpec] = []
     articulated: list[ArticulatedSpec] = []
     human: HumanSpec | None = None        # the one-person form of `humans`

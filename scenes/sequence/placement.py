@@ -212,17 +212,22 @@ class _PlacementWorld:
     def __init__(self, sequence, spec):
         self.spec = spec
         self.frames = sequence.frames
-        floors, parts = [], []
+        floors, parts, extents = [], [], []
         for inst in sequence.instances:
-            if inst.class_name == "light":
+            if inst.emission is not None:  # an area light's rectangle is no obstacle (a lamp's body is)
                 continue
             is_floor = any(fnmatch.fnmatch(inst.class_name.lower(), p.lower()) or
                            fnmatch.fnmatch(inst.name.lower(), p.lower()) for p in spec.floor)
+            own = []
             for p, part in enumerate(inst.parts):
                 if is_floor:
-                    floors.append(transform_points(inst.part_transforms(0)[p], part.vertices)[part.faces])
+                    own.append(transform_points(inst.part_transforms(0)[p], part.vertices)[part.faces])
                 elif len(part.faces):
                     parts.append((inst, p, part))
+            if own:
+                floors += own
+                corners = np.concatenate(own).reshape(-1, 3)[:, :2]
+                extents.append((corners.min(0), corners.max(0)))
         self._person_queries = {}  # (placed person, frame) -> its body's queries
         if not floors:
             # A floor in a node named otherwise (a kitchen's `Plane`): the lowest level of
@@ -237,6 +242,8 @@ class _PlacementWorld:
                         "(%.1f m2 at z = %.2f m): name the floor's class or instance there to choose it",
                         FIELD, list(spec.floor), floors[1], floors[2])
             floors = [floors[0]]
+            corners = floors[0].reshape(-1, 3)[:, :2]
+            extents = [(corners.min(0), corners.max(0))]
         import trimesh
 
         corners = np.concatenate(floors).reshape(-1, 3)
@@ -247,9 +254,11 @@ class _PlacementWorld:
             static = not inst.dynamic  # in the world: node transforms may scale unevenly
             vertices = transform_points(inst.part_transforms(0)[p], part.vertices) if static else part.vertices
             world = vertices if static else transform_points(inst.part_transforms(0)[p], part.vertices)
-            # walls around the floor enclose the free space (wound inwards): inside them is outside
-            enclosure = bool(np.all(world[:, :2].min(0) <= self.floor_xy[0] + ENCLOSURE_SLACK) and
-                             np.all(world[:, :2].max(0) >= self.floor_xy[1] - ENCLOSURE_SLACK))
+            # walls around a floor enclose the free space (wound inwards): inside them is outside.
+            # Per floor: a house's rooms each have their own floor and walls.
+            lo, hi = world[:, :2].min(0), world[:, :2].max(0)
+            enclosure = any(bool(np.all(lo <= f_lo + ENCLOSURE_SLACK) and np.all(hi >= f_hi - ENCLOSURE_SLACK))
+                            for f_lo, f_hi in extents)
             self.obstacles.append(_Obstacle(None if static else inst, p, MeshQuery(vertices, part.faces),
                                             None if enclosure else MeshQuery(vertices, part.faces[:, ::-1])))
 

@@ -8,16 +8,19 @@ lights; the loaded one is left as it was) and the draw itself, JSON-able: the re
 its `camera` part to its settings and records it in meta.json as `variation_drawn`.
 """
 import dataclasses
+import fnmatch
 import zlib
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 
 from scenes.classes import class_id
 from scenes.default_materials import effective_material
 from scenes.errors import InputError
-from scenes.sequence.manifest import read_spec_file
-from scenes.sequence.manifest_schema import LightSpec, VariationSpec
+
+from scenes.sequence.manifest import load_sequence, read_spec_file
+from scenes.sequence.manifest_schema import Front3dSceneSpec, LightSpec, VariationSpec
 from scenes.sequence.placement import draw_people, drawn_human
 
 HDR_SUFFIXES = (".exr", ".hdr")
@@ -190,8 +193,45 @@ def vary(sequence, spec, seed):
     Files the spec names are found beside the sequence's manifest."""
     if spec is None:
         return sequence, None
+    scene = None
+    if spec.scenes is not None:  # first: the other draws are of the room drawn
+        scene = draw_scene(spec.scenes, sequence.manifest.name, seed, sequence.path.parent)
+        sequence = load_sequence(sequence.path, scene=scene_spec(scene))
     drawn = draw(spec, sequence, seed, sequence.path.parent)
+    if scene is not None:
+        drawn["scene"] = scene
     return apply(sequence, drawn), drawn
+
+
+def draw_scene(spec, sequence_name, seed, root):
+    """{front3d, room, models, textures, lamp_intensity}: a house of `spec.houses`, then one of
+    its rooms that matches `spec.rooms` and has a floor. Its own generator: adding `scenes` to a
+    variation leaves every other draw's values as they were."""
+    from scenes.importers.front3d import room_summaries
+    from scenes.importers.front3d_house import read_house
+
+    rng = _rng(sequence_name + "/scenes", seed)
+    houses = _files(spec.houses, (".json",), root, "variation.scenes.houses")
+    house_path = houses[int(rng.integers(len(houses)))]
+    rooms = [r for r in room_summaries(read_house(house_path)) if r["floor_area_m2"] > 0 and
+             (not spec.rooms or any(fnmatch.fnmatch(name.lower(), pattern.lower()) for pattern in spec.rooms
+                                    for name in (r["room"], r["type"])))]
+    if not rooms:
+        raise InputError(f"no room with a floor matches {spec.rooms or 'any room'}", file=house_path,
+                         field="variation.scenes.rooms")
+    room = rooms[int(rng.integers(len(rooms)))]
+    return {"front3d": str(house_path), "room": room["room"], "models": str(root / spec.models),
+            "textures": str(root / spec.textures), "lamp_intensity": float(spec.lamp_intensity)}
+
+
+def scene_spec(drawn_scene):
+    """A draw's (or a render's meta.json's) `scene` as the manifest block it stands for."""
+    try:
+        return Front3dSceneSpec(front3d=drawn_scene["front3d"], models=drawn_scene["models"],
+                                textures=drawn_scene["textures"], rooms=[drawn_scene["room"]],
+                                lamp_intensity=drawn_scene.get("lamp_intensity", 8.0))
+    except (KeyError, TypeError, ValidationError) as exc:
+        raise InputError(f"is not a drawn scene ({type(exc).__name__})", field="variation_drawn.scene") from None
 
 
 def apply(sequence, drawn):
