@@ -50,6 +50,8 @@ class Person:
     @cached_property
     def body_model(self):
         model = self._load_model(self.human.model_path)
+        if self.human.v_template is not None:  # GRAB: the subject's own template, not betas
+            model = model.with_template(self.human.v_template, self.human.motion_path)
         self._check_motion_fits(model)
         return model
 

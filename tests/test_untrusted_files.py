@@ -743,8 +743,101 @@ def _build_house_case(name, demo_manifest, folder):
     return Case(folder, runs, (house.name, needle))
 
 
+# ---- human–object datasets from elsewhere (human.motion_format: omomo, grab, ...) -------------------
+
+def _rewrite_joblib(path, change):
+    import joblib
+
+    data = _plain_joblib(path)
+    change(data)
+    joblib.dump(data, path)
+
+
+def _plain_joblib(path):
+    from scenes.importers.safe_pickle import load_numpy_pickle
+
+    return load_numpy_pickle(path, joblib=True)
+
+
+def _first_omomo(data):
+    return data[1]
+
+
+def _rewrite_npz(path, change):
+    from scenes.importers.safe_arrays import load_npz
+
+    data = load_npz(path, objects=True)
+    change(data)
+    np.savez(path, **data)
+
+
+def _rewrite_pickle(path, change):
+    from scenes.importers.safe_pickle import load_numpy_pickle
+
+    data = load_numpy_pickle(path)
+    change(data)
+    path.write_bytes(pickle.dumps(data))
+
+
+def _first_frame(folder, *parts):
+    frame = sorted(p for p in folder.iterdir() if p.is_dir())[0]
+    return frame.joinpath(*parts)
+
+
+DATASET_CASES = {  # name -> (dataset writer key, forge(root, motion path), needle in the one line)
+    "omomo: a missing obj_rot": ("omomo", lambda root, m: _rewrite_joblib(m, lambda d: d[1].pop("obj_rot")), "obj_rot"),
+    "omomo: obj_rot not a rotation": ("omomo", lambda root, m: _rewrite_joblib(
+        m, lambda d: d[1].__setitem__("obj_rot", d[1]["obj_rot"] * 3)), "obj_rot"),
+    "omomo: code in the joblib file": ("omomo", lambda root, m: m.write_bytes(pickle.dumps({0: CodeInPickle()})),
+                                       "not a numpy-only pickle"),
+    "omomo: an object name that escapes": ("omomo", lambda root, m: (_rewrite_joblib(
+        m, lambda d: d[1].__setitem__("seq_name", "sub7_../../x_012")), {"sequence": 1})[1], "seq_name"),
+    "grab: a missing body.vtemp": ("grab", lambda root, m: _rewrite_npz(m, lambda d: d["body"].pop("vtemp")),
+                                   "body.vtemp"),
+    "grab: a vtemp path out of the root": ("grab", lambda root, m: _rewrite_npz(
+        m, lambda d: d["body"].__setitem__("vtemp", "../../../etc/passwd")), "body.vtemp"),
+    "grab: a body_pose of 62 values": ("grab", lambda root, m: _rewrite_npz(
+        m, lambda d: d["body"]["params"].__setitem__("body_pose", d["body"]["params"]["body_pose"][:, :62])),
+        "body_pose"),
+    "behave: a fit without pose": ("behave", lambda root, m: _rewrite_pickle(
+        _first_frame(m, "person", "fit02", "person_fit.pkl"), lambda d: d.pop("pose")), "pose"),
+    "behave: a NaN object translation": ("behave", lambda root, m: _rewrite_pickle(
+        _first_frame(m, "boxmedium", "fit01", "boxmedium_fit.pkl"),
+        lambda d: d.__setitem__("trans", np.array([0.0, np.nan, 0.0]))), "trans"),
+    "intercap: a track of other length": ("intercap", lambda root, m: _rewrite_pickle(
+        m / "res.pkl", lambda d: d.pop()), "ob_pose"),
+    "prox: a cam2world that is no rigid motion": ("prox", lambda root, m: (root / "cam2world" / "N3OpenArea.json")
+                                                   .write_text(json.dumps((2 * np.eye(4)).tolist())), "cam2world"),
+    "prox: a fit without body_pose": ("prox", lambda root, m: _rewrite_pickle(
+        _first_frame(m / "results", "000.pkl"), lambda d: d.pop("body_pose")), "body_pose"),
+    "circle: no frame rate": ("circle", lambda root, m: _rewrite_npz(m, lambda d: d.pop("mocap_framerate")),
+                              "mocap_framerate"),
+    "hoim3: object_R of another shape": ("hoim3", lambda root, m: _rewrite_npz(
+        root / "object" / m.name, lambda d: d.__setitem__("object_R", d["object_R"][:, :2])), "object_R"),
+    "hoim3: no object_name": ("hoim3", lambda root, m: _rewrite_npz(root / "object" / m.name,
+                                                                     lambda d: d.pop("object_name")), "object_name"),
+}
+
+
+def _build_dataset_case(name, demo_manifest, folder):
+    """A dataset's take forged one key at a time: `export` (it loads the take) refuses it in one
+    line naming the file and the key."""
+    from tests.test_hsi_datasets import WRITERS, write_manifest
+
+    key, forge, needle = DATASET_CASES[name]
+    model = demo_manifest.parent / "assets" / "SMPLX_NEUTRAL.npz"
+    written = WRITERS[key](folder / "data", model)
+    motion = Path(written.person["motion"])
+    chosen = forge(folder / "data", motion)
+    if isinstance(chosen, dict):  # a forge may choose the take by index
+        written.person.update(chosen)
+    manifest = write_manifest(folder, written, model, frames=3)
+    return Case(folder, [("export", ["export", manifest, "--frame", "1", "--out", folder / "runs" / "posed.glb"])],
+                needle)
+
+
 GROUPS = {"output": OUTPUT_CASES, "release": RELEASE_CASES, "segment pickle": SEGMENT_PICKLES, "model": MODEL_CASES,
-          "character": CHARACTER_CASES, "house": HOUSE_CASES}
+          "character": CHARACTER_CASES, "house": HOUSE_CASES, "dataset": DATASET_CASES}
 ALL_CASES = [f"{group}: {name}" for group, cases in GROUPS.items() for name in sorted(cases)]
 
 
@@ -779,6 +872,7 @@ def cases(small_render, demo_manifest, runner, tmp_path_factory):
                       _build_pickle_case(name, folder) if group == "segment pickle" else
                       _build_character_case(name, demo_manifest, folder) if group == "character" else
                       _build_house_case(name, demo_manifest, folder) if group == "house" else
+                      _build_dataset_case(name, demo_manifest, folder) if group == "dataset" else
                       _build_model_case(name, demo_manifest, folder))
     with ThreadPoolExecutor(2) as pool:
         for case in built.values():

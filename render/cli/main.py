@@ -223,6 +223,13 @@ def cmd_import_trumans(args):
         print(f"wrote {p}")
 
 
+def cmd_import_dataset(args):
+    from scenes.importers.hsi_datasets.import_takes import import_dataset
+
+    for path in import_dataset(args.dataset, args.source, args.out, args.model):
+        print(f"wrote {path}")
+
+
 def cmd_rooms(args):
     import json
 
@@ -426,6 +433,13 @@ def _add_dataset_commands(sub):
                    help="the TRUMANS scene number, which picks the split (B.2)")
     p.add_argument("--splits", type=v.splits, default=None, help="e.g. train=1-70,val=71-80,test=91-100")
     p.set_defaults(func=cmd_import_trumans)
+
+    for dataset, what in (("omomo", "an OMOMO .p (joblib) of many sequences"), ("grab", "a GRAB folder (grab/s*/*.npz)")):
+        p = sub.add_parser(f"import-{dataset}", help=f"{dataset.upper()} -> one sequence manifest per take")
+        p.add_argument("source", type=v.existing_path, help=what)
+        p.add_argument("--out", required=True, type=Path, help="folder for <take>/sequence.yaml")
+        p.add_argument("--model", default="standin", help="SMPL-X model file, or 'standin'")
+        p.set_defaults(func=cmd_import_dataset, dataset=dataset)
 
     p = sub.add_parser("rooms", help="the rooms of a 3D-FRONT house: type, floor size, furniture count")
     p.add_argument("house", type=v.existing_path, help="a 3D-FRONT house JSON")

@@ -185,6 +185,19 @@ class BodyModel:
             raise InputError("model file must be .npz or .pkl", file=path)
         return cls(data, path)
 
+    def with_template(self, v_template, source=None):
+        """The same model around a personalised template (GRAB's `vtemp`: a subject's own rest
+        mesh in place of v_template + betas), sharing every other array."""
+        import copy
+
+        template = np.asarray(v_template, np.float32)
+        if template.shape != self.v_template.shape:
+            raise InputError(f"a personalised template of shape {template.shape}; the model {Path(self.path).name} "
+                             f"has {self.v_template.shape}", file=source, field="vtemp")
+        model = copy.copy(self)
+        model.v_template = check_finite(template, file=source, field="vtemp")
+        return model
+
     @property
     def num_vertices(self):
         return self.v_template.shape[0]

@@ -47,10 +47,32 @@ def load_npy(path):
         raise InputError(f"cannot read the .npy ({exc})", file=path) from None
 
 
-def load_npz(path, keys=None, skip_objects=False):
+def _object_member(fh, path, key):
+    """An object member (np.savez of dicts: GRAB) through the numpy-only unpickler: its plain
+    data, a 0-d array's one object unwrapped."""
+    from scenes.importers.safe_pickle import NumpyOnlyUnpickler, plain_data
+
+    version = np.lib.format.read_magic(fh)
+    reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+    reader(fh)
+    import pickle
+
+    try:
+        value = NumpyOnlyUnpickler(fh, encoding="latin1").load()
+    except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, TypeError, IndexError, OverflowError,
+            KeyError, MemoryError, RecursionError) as exc:
+        raise InputError(f"an object member that is not numpy-only data ({' '.join(str(exc).split())[:160]})",
+                         file=path, field=key) from None
+    if isinstance(value, np.ndarray) and value.dtype.hasobject and value.ndim == 0:
+        value = value.item()
+    return plain_data(value, path, key)
+
+
+def load_npz(path, keys=None, skip_objects=False, objects=False):
     """{member: array} of an .npz: the `keys` asked for (those it has), else every member; each
     header checked against the member's declared uncompressed size before it is read (zipfile
-    reads no further than that size). skip_objects: leave object arrays out instead of refusing."""
+    reads no further than that size). skip_objects: leave object arrays out instead of refusing;
+    objects: read them through the numpy-only unpickler (scenes/importers/safe_pickle.py)."""
     path = Path(path)
     out = {}
     try:
@@ -62,6 +84,10 @@ def load_npz(path, keys=None, skip_objects=False):
                     try:
                         _checked_header(fh, info.file_size, path, key)
                     except InputError as exc:
+                        if objects and "object array" in str(exc):
+                            with archive.open(info) as again:
+                                out[key] = _object_member(again, path, key)
+                            continue
                         if skip_objects and "object array" in str(exc):
                             continue
                         raise

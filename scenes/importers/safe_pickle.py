@@ -233,6 +233,14 @@ def zlib_error():
     return zlib.error
 
 
+def plain_data(value, path, where=""):
+    """What a NumpyOnlyUnpickler loaded, as plain data (sparse matrices refused)."""
+    try:
+        return _plain(value, path, where, sparse=False)
+    except RecursionError:
+        raise InputError("its containers nest too deeply to be data", file=path) from None
+
+
 def _plain(value, path, where, sparse=True):
     """Sparse stand-ins inside dicts, lists and tuples replaced by their checked dense arrays."""
     if isinstance(value, _SparseState):

@@ -14,6 +14,7 @@ from scenes.conventions import Y_UP_TO_Z_UP, transform_points
 from scenes.errors import InputError, check_finite, check_shape
 from scenes.io_utils import check_stop
 from scenes.importers.articulated import ArticulatedModel
+from scenes.importers.hsi_datasets import DATASET_FORMATS
 from scenes.importers.meshes import MeshPart, ensure_uv, group_parts, load_mesh_parts
 from scenes.sequence.manifest_schema import SequenceManifest
 from scenes.sequence.motion import load_motion
@@ -98,6 +99,8 @@ class Human:
     gender: str = "neutral"        # the model the labels were made with (smplx_*.npz, exports)
     field: str = "human"           # where the manifest gives this person (human, humans[i]): for messages
     motion_path: Path | None = None
+    v_template: np.ndarray | None = None  # a personalised template (GRAB's vtemp) in place of the model's
+    dataset: dict | None = None  # the dataset take it came from (scenes/importers/hsi_datasets/)
 
 
 @dataclass
@@ -133,7 +136,8 @@ class Sequence:
         """labels.json content: instance ids, names and classes, and the class table."""
         instances = {str(i.id): {**i.attributes, "name": i.name, "class": i.class_name} for i in self.instances}
         for human in self.humans:
-            instances[str(human.id)] = {"name": human.name, "class": "human"}
+            instances[str(human.id)] = {"name": human.name, "class": "human", **({"dataset": human.dataset}
+                                                                                if human.dataset else {})}
         return {"instances": instances, "classes": classes_json()}
 
 
@@ -289,7 +293,20 @@ def load_sequence(path, scene=None) -> Sequence:
     humans = []
     for where, spec in people_fields(manifest):
         check_stop()  # SIGTERM holds while a long list of people loads, as between frames
-        humans.append(_load_human(spec, where, next_id, manifest, path))
+        take = None
+        if spec.motion_format in DATASET_FORMATS:  # the dataset's objects and scene come first, then its person
+            take = _dataset_take(spec, where, manifest, path)
+            for name, parts, world in take.scenes:
+                instances.append(Instance(next_id, name, "other", "static", parts, world,
+                                          np.stack([p.node_transform for p in parts]),
+                                          attributes={"dataset": take.take.dataset}))
+                next_id += 1
+            for name, cls, parts, poses in take.objects:
+                instances.append(Instance(next_id, f"{spec.name}_{name}" if len(manifest.people) > 1 else name, cls,
+                                          "rigid", parts, poses, np.stack([p.node_transform for p in parts]),
+                                          attributes={"dataset": take.take.dataset, "object": name}))
+                next_id += 1
+        humans.append(_load_human(spec, where, next_id, manifest, path, take))
         next_id += 1
 
     for i, light in enumerate(manifest.lights):
@@ -355,21 +372,40 @@ def people_fields(manifest):
     return [("human", manifest.human)] if manifest.human is not None else []
 
 
-def _load_human(spec, where, human_id, manifest, path):
-    """One person of the manifest (its `human:` or a `humans:` entry) -> Human."""
+def _dataset_take(spec, where, manifest, path):
+    from scenes.sequence.dataset_takes import take_in_sequence
+
     root = path.parent
     model_path = root / spec.model
     if not model_path.is_file():
         raise InputError("SMPL-X model file not found", file=model_path, field=f"{where}.model")
-    if not (root / spec.motion).is_file():
+    if spec.model_to_world is not None:
+        _matrix(spec.model_to_world, path, f"{where}.model_to_world")
+    return take_in_sequence(spec, where, root, manifest, path, model_path)
+
+
+def _load_human(spec, where, human_id, manifest, path, take=None):
+    """One person of the manifest (its `human:` or a `humans:` entry) -> Human; take: its
+    dataset take (scenes/sequence/dataset_takes.py) when its motion is a dataset's."""
+    root = path.parent
+    model_path = root / spec.model
+    if not model_path.is_file():
+        raise InputError("SMPL-X model file not found", file=model_path, field=f"{where}.model")
+    if take is None and not (root / spec.motion).is_file():
         raise InputError("motion file not found", file=root / spec.motion, field=f"{where}.motion")
-    params = load_motion(root / spec.motion, spec.motion_format, spec.frame_start, manifest.frames,
-                         fps=manifest.fps, resample_fps=spec.resample, use_pca=spec.use_pca,
-                         betas_given=spec.betas is not None, manifest=path)
+    if take is not None:
+        params = take.params
+    else:
+        params = load_motion(root / spec.motion, spec.motion_format, spec.frame_start, manifest.frames,
+                             fps=manifest.fps, resample_fps=spec.resample, use_pca=spec.use_pca,
+                             betas_given=spec.betas is not None, manifest=path)
     if spec.betas is not None:
         params["betas"] = check_finite(np.asarray(spec.betas, np.float64), file=path, field=f"{where}.betas")
-    to_world = np.eye(4) if spec.model_to_world is None else _matrix(spec.model_to_world, path,
-                                                                     f"{where}.model_to_world")
+    if take is not None:
+        to_world = take.model_to_world
+    else:
+        to_world = np.eye(4) if spec.model_to_world is None else _matrix(spec.model_to_world, path,
+                                                                         f"{where}.model_to_world")
     appearance = {}
     for key in ("texture", "normal_map", "roughness_map", "uv"):
         value = getattr(spec, key)
@@ -385,8 +421,13 @@ def _load_human(spec, where, human_id, manifest, path):
         if not (root / spec.character.file).is_file():
             raise InputError("character file not found", file=root / spec.character.file, field=f"{where}.character")
         character = {**spec.character.model_dump(), "file": root / spec.character.file}
-    return Human(human_id, spec.name, model_path, params, spec.use_pca, spec.flat_hand_mean, to_world, appearance,
-                 character, gender=spec.gender, field=where, motion_path=root / spec.motion)
+    use_pca, flat_hand_mean = (take.take.use_pca, take.take.flat_hand_mean) if take is not None else \
+        (spec.use_pca, spec.flat_hand_mean)
+    return Human(human_id, spec.name, model_path, params, use_pca, flat_hand_mean, to_world, appearance,
+                 character, gender=spec.gender, field=where, motion_path=root / spec.motion,
+                 v_template=None if take is None else take.take.v_template,
+                 dataset=None if take is None else {"dataset": take.take.dataset, "take": take.take.name,
+                                                    **take.take.notes})
 
 
 def _check_follow(manifest, humans, path):

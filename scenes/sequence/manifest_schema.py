@@ -6,6 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from scenes.importers.hsi_datasets import DATASET_FORMATS
 from scenes.io_utils import safe_name
 
 Matrix4 = list[list[float]]
@@ -85,8 +86,16 @@ class HumanSpec(_Named):
     name: str = "human"
     model: str                           # SMPLX_{NEUTRAL,MALE,FEMALE}.npz / .pkl
     gender: Literal["neutral", "male", "female"] = "neutral"
-    motion: str                          # AMASS-style npz, hsi-render npz, or TRUMANS pkl
-    motion_format: Literal["auto", "amass", "smplx", "trumans"] = "auto"
+    motion: str                          # AMASS-style npz, hsi-render npz, TRUMANS pkl, or a dataset's file/folder
+    motion_format: Literal["auto", "amass", "smplx", "trumans", *DATASET_FORMATS] = "auto"
+    # a dataset's take (scenes/importers/hsi_datasets/): which one in a many-sequence file, the
+    # dataset's root (meshes, scans, calibration; default: found from `motion` by its layout),
+    # its static scene (CIRCLE's GLB, PROX's scan), whether its objects come along, HOI-M3's rotations
+    sequence: str | int | None = None
+    dataset_root: str | None = None
+    dataset_scene: str | None = None
+    objects: bool = True
+    rotations: Literal["auto", "as_stored", "transposed"] = "auto"
     frame_start: int = Field(0, ge=0)    # first frame of the motion file used
     use_pca: bool = False
     flat_hand_mean: bool = True

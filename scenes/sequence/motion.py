@@ -44,7 +44,7 @@ def _from_smplh(poses, data, path, betas_given=False):
     return out
 
 
-def _from_amass(data, path=None, betas_given=False):
+def from_amass(data, path=None, betas_given=False):
     poses = np.asarray(data["poses"])
     if poses.ndim == 2 and poses.shape[1] == SMPLH_WIDTH:
         return _from_smplh(poses, data, path, betas_given)
@@ -180,20 +180,30 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
     if motion_format == "auto":
         motion_format = "amass" if "poses" in data else "smplx"
     try:
-        params = _from_amass(data, path, betas_given) if motion_format == "amass" else {
+        params = from_amass(data, path, betas_given) if motion_format == "amass" else {
             k: np.asarray(data[k]) for k in list(PARAM_WIDTHS) + ["betas"] if k in data
         }
     except InputError as exc:
         raise InputError(str(exc), file=path) from None
+    return windowed(params, source_fps(data), path, frame_start, frames, fps, resample_fps, use_pca, manifest)[0]
+
+
+def windowed(params, rate, path, frame_start=0, frames=None, fps=None, resample_fps=True, use_pca=False,
+             manifest=None):
+    """(params, times): a motion's parameters checked, resampled from its rate to the sequence's
+    fps and cut to [frame_start, frame_start + frames); times (T,) the source frame (fractional)
+    each output frame is taken at, for what moves with the motion (a dataset's objects)."""
     params = checked_params(params, path)
     total = len(params["global_orient"])
-    rate = source_fps(data)
+    times = np.arange(total, dtype=np.float64)
     if fps is not None and rate is not None and abs(rate - fps) > 1e-6 * fps:
         if not resample_fps:
             raise InputError(f"motion is at {rate:g} fps but the sequence is at {fps:g} fps; set "
                              f"`human.resample: true` or the manifest's fps to {rate:g}", file=path,
                              field="mocap_framerate")
-        params = resample(params, rate, fps, use_pca)
+        count = int(np.floor((total - 1) * fps / rate + 1e-9)) + 1
+        times = np.arange(count) * (rate / fps)
+        params = params_at(params, times, use_pca)
         total = len(params["global_orient"])
         log.warning("%s: resampled from %g to %g fps (%d frames; slerp for rotations, linear for translation)",
                     path, rate, fps, total)
@@ -206,7 +216,7 @@ def load_motion(path, motion_format="auto", frame_start=0, frames=None, fps=None
                          file=manifest or path, field=field, frame=total)
     check_hand_widths(params, use_pca, path)
     window = slice(frame_start, frame_start + frames)
-    return {k: (v if k == "betas" else v[window]) for k, v in params.items()}
+    return {k: (v if k == "betas" else v[window]) for k, v in params.items()}, times[window]
 
 
 def save_motion(path, params):
