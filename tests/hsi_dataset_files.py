@@ -89,7 +89,8 @@ def write_omomo(root, model=None, seed=0):
     for index, name in enumerate(["sub3_largebox_003", "sub7_woodchair_012"]):
         p = _pose(rng)
         rot, trans = _track(rng)
-        scale = 1.0 + 0.05 * np.arange(FRAMES)
+        # OMOMO's objects keep one scale; the reader also takes one per frame (the first sequence)
+        scale = 1.0 + 0.05 * np.arange(FRAMES) if index == 0 else np.full(FRAMES, 1.1)
         held = _at_wrist(model, {"global_orient": p["global_orient"], "body_pose": p["body_pose"],
                                  "transl": p["transl"]}, rot.astype(np.float32).astype(np.float64), scale)
         trans = trans if held is None else held
@@ -240,7 +241,7 @@ def write_prox(root, seed=3):
 
 
 def write_intercap(root, calibrated=True, model=None, seed=4):
-    """root/Res/01/08_suitcase/Seg_0/<frame>/000.pkl, res.pkl (per-frame dicts), camera.json;
+    """root/Res/01/08_suitcase/Seg_0/<frame>/000.pkl, res.pkl (per-frame dicts), calibration.json;
     root/objects/08_suitcase.ply."""
     rng = np.random.default_rng(seed)
     root = Path(root)
@@ -258,7 +259,7 @@ def write_intercap(root, calibrated=True, model=None, seed=4):
         to_world = np.eye(4)
         to_world[:3, :3] = Rotation.from_euler("x", -95, degrees=True).as_matrix()
         to_world[:3, 3] = [0.2, 0.1, 1.3]
-        (segment / "camera.json").write_text(json.dumps({"R": to_world[:3, :3].tolist(), "T": to_world[:3, 3].tolist()}))
+        (segment / "calibration.json").write_text(json.dumps({"R": to_world[:3, :3].tolist(), "T": to_world[:3, 3].tolist()}))
     vertices = _box_mesh(root / "objects" / "08_suitcase.ply")
     return Written({"motion": str(segment), "motion_format": "intercap"}, 30.0, {**_as_stored(p), "betas": betas},
                    to_world, {"08_suitcase": (vertices, _rigid(Rotation.from_rotvec(orient).as_matrix(), trans))},

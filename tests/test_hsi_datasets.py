@@ -210,3 +210,50 @@ def test_import_omomo_and_grab_write_one_manifest_per_sequence(standin_path, tmp
     assert result.returncode == 0, result.stderr
     manifests = sorted((tmp_path / "grab_out").rglob("*.yaml"))
     assert len(manifests) == 1 and load_sequence(manifests[0]).frames == files.FRAMES  # 48 at 120 fps -> 12 at 30
+
+
+def test_augment_varies_a_dataset_object_and_retargets_its_hand(standin_path, tmp_path):
+    """B.5 on OMOMO's held object: the augmented manifest names the object as a rigid entry (its
+    mesh scaled, its world track kept) and the person as an smplx motion with the take's world
+    transform; it loads, and the report measured contact with the varied object."""
+    from scenes.sequence.manifest import load_sequence
+
+    written = files.write_omomo(tmp_path / "data", standin_path)
+    manifest = write_manifest(tmp_path, written, standin_path)
+    out = tmp_path / "augmented"
+    result = _run("augment", manifest, "--object", "woodchair", "--scale", "1.2", "--out", out)
+    assert result.returncode == 0, result.stderr
+    data = yaml.safe_load((out / "sequence.yaml").read_text())
+    assert data["human"]["motion_format"] == "smplx" and "sequence" not in data["human"]
+    assert [e["name"] for e in data["rigid"]] == ["woodchair"]
+    sequence = load_sequence(out / "sequence.yaml")
+    original = load_sequence(manifest)
+    np.testing.assert_allclose(sequence.instances[0].world_from_object, original.instances[0].world_from_object)
+    np.testing.assert_allclose(sequence.humans[0].model_to_world, original.humans[0].model_to_world)
+    report = json.loads((out / "augment_report.json").read_text())
+    assert report["events"], "the held object gave B.5 contact events"
+
+
+def test_omomo_per_frame_scale_and_sequence_by_index(standin_path, tmp_path):
+    """`sequence: 0` picks the file's first take, whose object scale changes per frame: its
+    vertices are still v = s R v + t (joblib's own reader gives the truth), its track rigid."""
+    import joblib
+    import trimesh
+
+    from scenes.assembler import SceneAssembler
+    from scenes.sequence.manifest import load_sequence
+
+    written = files.write_omomo(tmp_path / "data", standin_path)
+    written.person["sequence"] = 0
+    assembler = SceneAssembler(load_sequence(write_manifest(tmp_path, written, standin_path)))
+    truth = joblib.load(written.person["motion"])[0]
+    mesh = trimesh.load(tmp_path / "data" / "captured_objects" / "largebox_cleaned_simplified.obj", force="mesh",
+                        process=False).vertices
+    inst = next(i for i in assembler.instances if i.attributes.get("object") == "largebox")
+    for t in (0, 5, 11):
+        r, s, trans = truth["obj_rot"][t].astype(np.float64), truth["obj_scale"][t], truth["obj_trans"][t, :, 0]
+        expected = s * mesh @ r.T + trans
+        ours = [v for i, _, v in assembler.world_parts(t) if i.id == inst.id][0]
+        assert np.abs(np.sort(ours, axis=0) - np.sort(expected, axis=0)).max() < 1e-6
+        rotation = inst.world_from_object[t][:3, :3]
+        np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-6)  # obj_rot is float32 in the file

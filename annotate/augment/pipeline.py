@@ -186,6 +186,9 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
     if instance.kind == "articulated":
         raise InputError("augmentation varies rigid or static objects, not articulated ones", file=seq_path,
                          field=object_name)
+    if np.ndim(instance.object_from_part) == 4:  # a dataset object scaled differently on each frame
+        raise InputError("augmentation varies objects of one shape; this one changes scale per frame", file=seq_path,
+                         field=object_name)
     replace_parts = load_mesh_parts(replace) if replace is not None else None
     varied_point, varied_mesh = _varied_object(instance, scale, replace_parts)
     # B.5 re-targets the person who interacts with the object: of several, the one with the most
@@ -219,6 +222,7 @@ def augment_sequence(seq_path, object_name, out_dir, scale=1.0, replace=None, wi
     # The new sequence: the original manifest with absolute asset paths, the varied mesh and motion.
     manifest = yaml.safe_load(seq_path.read_text())
     absolute_paths(manifest, seq_path.parent)
+    _written_out_takes(manifest, assembler, out_dir)
     section, entry = _find_entry(manifest, object_name)
     if replace is not None:
         entry["mesh"] = str(Path(replace).resolve())
@@ -315,6 +319,54 @@ def _write_scaled(mesh_path, scale, up, out):
         baked.add_geometry(mesh, node_name=f"part_{i}")
     with atomic_path(out) as tmp:
         baked.export(tmp, file_type="glb")
+
+
+def _written_out_takes(manifest, assembler, out_dir):
+    """A manifest whose people come from a dataset's take (motion_format omomo, grab, ...) as
+    plain entries: each take's objects `rigid` (their mesh and world pose track), its scene
+    `static`, its person an smplx motion at the sequence's frames with its world transform,
+    hands and template: what B.5 then varies and re-targets like any object and motion."""
+    from scenes.importers.hsi_datasets import DATASET_FORMATS
+
+    entries = manifest["humans"] if manifest.get("humans") else [manifest["human"]]
+    if not any(e.get("motion_format") in DATASET_FORMATS for e in entries):
+        return
+    assets = out_dir / "assets"
+    assets.mkdir(parents=True, exist_ok=True)
+    for inst in assembler.instances:
+        if inst.source is None:
+            continue
+        mesh, up, scale = inst.source
+        if np.ndim(scale):
+            raise InputError(f"object '{inst.name}' is scaled differently on each frame; B.5 writes rigid tracks "
+                             f"over one mesh", field="--object")
+        if scale != 1.0:  # the take's uniform scale (OMOMO's obj_scale) baked into a mesh of its own
+            scaled = assets / f"{inst.name}_take_scale.glb"
+            _write_scaled(Path(mesh), np.full(3, scale), up, scaled)
+            mesh, up = scaled.resolve(), "z"
+        if inst.kind == "rigid":
+            poses = assets / f"{inst.name}_poses.npy"
+            with atomic_path(poses) as tmp, open(tmp, "wb") as fh:
+                np.save(fh, inst.world_from_object)
+            manifest.setdefault("rigid", []).append({"name": inst.name, "class": inst.class_name, "mesh": str(mesh),
+                                                     "poses": str(poses.resolve()), "up": up})
+        else:
+            manifest.setdefault("static", []).append({"name": inst.name, "class": inst.class_name, "mesh": str(mesh),
+                                                      "transform": np.asarray(inst.world_from_object).tolist(),
+                                                      "up": up})
+    for entry, person in zip(entries, assembler.people):
+        human = person.human
+        if entry.get("motion_format") not in DATASET_FORMATS:
+            continue
+        motion = assets / f"{human.name}_motion.npz"
+        save_motion(motion, human.params)
+        for key in ("sequence", "dataset_root", "dataset_scene", "objects", "rotations"):
+            entry.pop(key, None)
+        entry.update(motion=str(motion.resolve()), motion_format="smplx", frame_start=0,
+                     model_to_world=np.asarray(human.model_to_world).tolist(), use_pca=bool(human.use_pca),
+                     flat_hand_mean=bool(human.flat_hand_mean))
+        if human.dataset and "template" in human.dataset:
+            entry["template"] = human.dataset["template"]
 
 
 def _find_entry(manifest, name):

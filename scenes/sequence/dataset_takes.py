@@ -15,7 +15,8 @@ from scenes.sequence.motion import windowed
 
 log = logging.getLogger(__name__)
 
-FLOOR_STRIDE = 5  # frames whose body is posed to find the lowest point of a take with no floor
+FLOOR_STRIDE = 5
+SCALE_TOLERANCE = 1e-6  # relative: one scale over the take (datasets store rotations in float32)  # frames whose body is posed to find the lowest point of a take with no floor
 
 
 @dataclass
@@ -23,8 +24,20 @@ class TakeInSequence:
     take: object                 # the DatasetTake
     params: dict                 # at the sequence's frames
     model_to_world: np.ndarray   # the manifest's model_to_world after the dataset's own
-    objects: list = field(default_factory=list)  # (name, class, parts, (T, 4, 4) world poses)
-    scenes: list = field(default_factory=list)   # (name, parts, (4, 4) world)
+    objects: list = field(default_factory=list)  # TakeMesh, poses (T, 4, 4)
+    scenes: list = field(default_factory=list)   # TakeMesh, poses (4, 4)
+
+
+@dataclass
+class TakeMesh:
+    name: str
+    class_name: str
+    parts: list
+    poses: np.ndarray            # world from the mesh file's space: (T, 4, 4) moving, (4, 4) static
+    mesh: object                 # the file (what an augmented manifest names)
+    up: str = "z"
+    scale: object = 1.0          # the uniform scale taken out of the poses (a float, or (T,) per frame)
+    object_from_part: np.ndarray | None = None  # (P, 4, 4), or (T, P, 4, 4) with a per-frame scale
 
 
 def poses_at(poses, times):
@@ -50,6 +63,34 @@ def poses_at(poses, times):
     out[:, :3, 3] = poses[lo, :3, 3] * (1 - alpha)[:, None] + poses[hi, :3, 3] * alpha[:, None]
     exact = alpha < 1e-12
     out[exact] = poses[lo[exact]]
+    return out
+
+
+def _scale_into_parts(parts, poses):
+    """(parts, rigid poses, scale): a placement s R v + t (OMOMO) as a rigid track over the mesh
+    scaled once (a constant s, as OMOMO's objects have) or per frame (object_from_part (T, P, 4,
+    4)), so every reader of a rigid track (exports, B.5) gets a rotation and a translation."""
+    import dataclasses
+
+    nodes = np.stack([p.node_transform for p in parts])
+    scale = np.cbrt(np.linalg.det(poses[:, :3, :3]))
+    if np.abs(scale - 1).max() < SCALE_TOLERANCE:
+        return parts, nodes, poses, 1.0
+    rigid = poses.copy()
+    rigid[:, :3, :3] /= scale[:, None, None]
+    if np.ptp(scale) <= SCALE_TOLERANCE * scale[0]:
+        s = float(scale[0])
+        scaled = [dataclasses.replace(p, vertices=p.vertices * s, node_transform=_scaled_node(p.node_transform, s))
+                  for p in parts]
+        return scaled, np.stack([p.node_transform for p in scaled]), rigid, s
+    per_frame = np.stack([exact_math.matmul(np.diag([s, s, s, 1.0]), nodes) for s in scale])  # (T, P, 4, 4)
+    return parts, per_frame, rigid, scale
+
+
+def _scaled_node(node, s):
+    """A part's node transform with its translation scaled: s (N v + n) = N (s v) + s n."""
+    out = np.array(node, np.float64)
+    out[:3, 3] *= s
     return out
 
 
@@ -96,8 +137,11 @@ def take_in_sequence(spec, where, root, manifest, manifest_path, model_path) -> 
     if spec.objects:
         for obj in take.objects:
             poses = exact_math.matmul(to_world, poses_at(obj.poses, times))
-            out.objects.append((obj.name, obj.class_name, load_mesh_parts(obj.mesh, obj.up), poses))
+            parts, object_from_part, poses, scale = _scale_into_parts(load_mesh_parts(obj.mesh, obj.up), poses)
+            out.objects.append(TakeMesh(obj.name, obj.class_name, parts, poses, obj.mesh, obj.up, scale,
+                                        object_from_part))
     for k, scene in enumerate(take.scenes):
         world = exact_math.matmul(manifest_to_world, scene.transform)
-        out.scenes.append((f"{take.dataset}_scene" + (f"_{k}" if k else ""), load_mesh_parts(scene.mesh), world))
+        out.scenes.append(TakeMesh(f"{take.dataset}_scene" + (f"_{k}" if k else ""), "other",
+                                   load_mesh_parts(scene.mesh), world, scene.mesh))
     return out

@@ -37,6 +37,7 @@ class Instance:
     object_from_part: np.ndarray   # (P, 4, 4) or (T, P, 4, 4)
     emission: tuple | None = None  # area-light radiance (linear RGB, W m^-2 sr^-1); None: not an emitter
     attributes: dict = field(default_factory=dict)  # kept in labels.json beside the class (a 3D-FRONT piece's category, jid, room)
+    source: tuple | None = None    # (mesh file, up, scale) it was read from, where no manifest entry names it (a dataset's object)
 
     @property
     def class_id(self):
@@ -296,15 +297,17 @@ def load_sequence(path, scene=None) -> Sequence:
         take = None
         if spec.motion_format in DATASET_FORMATS:  # the dataset's objects and scene come first, then its person
             take = _dataset_take(spec, where, manifest, path)
-            for name, parts, world in take.scenes:
-                instances.append(Instance(next_id, name, "other", "static", parts, world,
-                                          np.stack([p.node_transform for p in parts]),
-                                          attributes={"dataset": take.take.dataset}))
+            for mesh in take.scenes:
+                instances.append(Instance(next_id, mesh.name, mesh.class_name, "static", mesh.parts, mesh.poses,
+                                          np.stack([p.node_transform for p in mesh.parts]),
+                                          attributes={"dataset": take.take.dataset}, source=(mesh.mesh, mesh.up, 1.0)))
                 next_id += 1
-            for name, cls, parts, poses in take.objects:
-                instances.append(Instance(next_id, f"{spec.name}_{name}" if len(manifest.people) > 1 else name, cls,
-                                          "rigid", parts, poses, np.stack([p.node_transform for p in parts]),
-                                          attributes={"dataset": take.take.dataset, "object": name}))
+            for mesh in take.objects:
+                name = f"{spec.name}_{mesh.name}" if len(manifest.people) > 1 else mesh.name
+                instances.append(Instance(next_id, name, mesh.class_name, "rigid", mesh.parts, mesh.poses,
+                                          mesh.object_from_part,
+                                          attributes={"dataset": take.take.dataset, "object": mesh.name},
+                                          source=(mesh.mesh, mesh.up, mesh.scale)))
                 next_id += 1
         humans.append(_load_human(spec, where, next_id, manifest, path, take))
         next_id += 1
@@ -425,9 +428,20 @@ def _load_human(spec, where, human_id, manifest, path, take=None):
         (spec.use_pca, spec.flat_hand_mean)
     return Human(human_id, spec.name, model_path, params, use_pca, flat_hand_mean, to_world, appearance,
                  character, gender=spec.gender, field=where, motion_path=root / spec.motion,
-                 v_template=None if take is None else take.take.v_template,
+                 v_template=take.take.v_template if take is not None else _template(spec, where, root),
                  dataset=None if take is None else {"dataset": take.take.dataset, "take": take.take.name,
-                                                    **take.take.notes})
+                                                    **take.take.notes,
+                                                    **({"template": str(take.take.v_template_path)}
+                                                       if take.take.v_template_path is not None else {})})
+
+
+def _template(spec, where, root):
+    """`human.template`: a mesh whose vertices are this person's own rest shape (GRAB's vtemp)."""
+    if spec.template is None:
+        return None
+    from scenes.importers.hsi_datasets.take import mesh_vertices
+
+    return mesh_vertices(root / spec.template, f"{where}.template")
 
 
 def _check_follow(manifest, humans, path):
@@ -552,7 +566,8 @@ def absolute_paths(manifest, root):
             if isinstance(entry.get("material"), dict):
                 fix(entry["material"], "texture")
     for person in ([manifest["human"]] if manifest.get("human") else []) + list(manifest.get("humans") or []):
-        for key in ("model", "motion", "texture", "normal_map", "roughness_map", "uv"):
+        for key in ("model", "motion", "texture", "normal_map", "roughness_map", "uv", "dataset_root",
+                    "dataset_scene", "template"):
             fix(person, key)
         if isinstance(person.get("character"), dict):
             fix(person["character"], "file")

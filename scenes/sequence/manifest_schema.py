@@ -96,6 +96,7 @@ class HumanSpec(_Named):
     dataset_scene: str | None = None
     objects: bool = True
     rotations: Literal["auto", "as_stored", "transposed"] = "auto"
+    template: str | None = None          # a mesh whose vertices replace the model's v_template (GRAB's vtemp)
     frame_start: int = Field(0, ge=0)    # first frame of the motion file used
     use_pca: bool = False
     flat_hand_mean: bool = True

@@ -59,7 +59,8 @@ def read(path, sequence=None, root=None, **_):
         params[side] = array(params_in, side, path, (None, n_comps))
     same_length(path, **{f"body.params.{k}": v for k, v in params.items()})
     frames = len(params["transl"])
-    vtemp = mesh_vertices(relative_file(root, body.get("vtemp"), path, "body.vtemp"), "body.vtemp")
+    vtemp_path = relative_file(root, body.get("vtemp"), path, "body.vtemp")
+    vtemp = mesh_vertices(vtemp_path, "body.vtemp")
     fps = float(array(data, "framerate", path, ())) if "framerate" in data else 120.0
     objects = []
     mesh, poses = _rigid(data, "object", "object_mesh", root, path, frames)
@@ -70,5 +71,6 @@ def read(path, sequence=None, root=None, **_):
         objects.append(TakeObject("table", "table", mesh, poses))
     gender = text(data, "gender", path, "neutral")
     name = safe_name(f"{path.parent.name}_{path.stem}", what="sequence name", file=path)
-    return DatasetTake("grab", name, params, fps, np.eye(4), objects, v_template=vtemp, use_pca=True,
+    return DatasetTake("grab", name, params, fps, np.eye(4), objects, v_template=vtemp, v_template_path=vtemp_path,
+                       use_pca=True,
                        flat_hand_mean=False, gender=gender if gender in ("male", "female", "neutral") else "neutral")

@@ -4,7 +4,7 @@ colour camera's frame, and the object's track in `res.pkl`: a list of per-frame 
 dict of per-frame arrays) with `ob_pose` (axis-angle) and `ob_trans`, on the object mesh
 `objects/<object>.ply` (or .obj) under the InterCap root, the object named by `obj_name` in
 res.pkl or else the folder above the segment. The camera's calibration JSON beside the segment
-(`camera.json`: `camera_to_world` 4x4, or `R` 3x3 and `T` 3 taking camera points to the world)
+(`calibration.json`: `camera_to_world` 4x4, or `R` 3x3 and `T` 3 taking camera points to the world)
 takes bodies and objects to its world, z up; without one the OpenCV camera axes are turned to
 z up, (x, y, z) -> (x, z, -y), and the take set on the floor by the body's lowest point. 30 fps."""
 import json
@@ -87,7 +87,7 @@ def read(path, sequence=None, root=None, **_):
                 None)
     if mesh is None:
         raise InputError(f"object mesh not found (objects/{name}.ply or .obj)", file=base / "objects")
-    calibration = folder / "camera.json"
+    calibration = folder / "calibration.json"
     to_world = _calibration(calibration) if calibration.is_file() else CAMERA_TO_Z_UP.copy()
     return DatasetTake("intercap", safe_name(f"{folder.parent.name}_{folder.name}", what="sequence name", file=folder),
                        params, FPS, to_world, [TakeObject(name, object_class(name), mesh, poses)], use_pca=True,

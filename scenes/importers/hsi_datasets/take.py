@@ -39,6 +39,7 @@ class DatasetTake:
     objects: list = field(default_factory=list)
     scenes: list = field(default_factory=list)
     v_template: np.ndarray | None = None  # GRAB: the subject's personalised template (V, 3)
+    v_template_path: Path | None = None   # the mesh file it was read from
     use_pca: bool = False
     flat_hand_mean: bool = True
     gender: str = "neutral"
