@@ -883,8 +883,10 @@ def cases(small_render, demo_manifest, runner, tmp_path_factory):
     return built
 
 
-@pytest.mark.parametrize("case", [pytest.param(key, marks=needs(SEGMENT) if _needs_segment(key) else ())
-                                  for key in ALL_CASES])
+# A case that needs no fixture reads none: the fixture-free run (tests/test_fixture_free.py)
+# leaves it to the main run, which builds every case once.
+@pytest.mark.parametrize("case", [pytest.param(key, marks=needs(SEGMENT) if _needs_segment(key) else
+                                               pytest.mark.no_fixtures) for key in ALL_CASES])
 def test_a_hostile_file_is_refused_by_every_reader_in_one_line(cases, case):
     cases[case].check()
 
