@@ -31,6 +31,78 @@ def _manifest(base, people):
     return path
 
 
+def _grouped_people(base, frames):
+    """#43: the people in one shapegroup (render/pathtrace/scene.PEOPLE_IN_GROUP) against flat
+    meshes, same run: the path-tracing scene's update and the RGB time at 4 and 8 spp."""
+    import render.pathtrace.scene as scene_module
+    from render import FrameRenderer, RenderSettings, fixed_camera
+    from scenes.assembler import SceneAssembler
+    from scenes.sequence.manifest import load_sequence
+
+    out = {}
+    default = scene_module.PEOPLE_IN_GROUP
+    try:
+        for grouped in (False, True):
+            scene_module.PEOPLE_IN_GROUP = grouped
+            for people in (1, 6):
+                for spp in (4, 8):
+                    assembler = SceneAssembler(load_sequence(_manifest(base, people)))
+                    renderer = FrameRenderer(assembler, RenderSettings(width=320, height=240, spp=spp, denoise="none",
+                                                                       progress=False, passes=("rgb",)))
+                    camera = fixed_camera(assembler, 320, 240)
+                    for t in range(frames):
+                        renderer.render(t, camera)
+                    tm = renderer.timings
+                    out[f"{'group' if grouped else 'flat'}_{people}_people_{spp}spp"] = {
+                        "rgb_scene_update_ms": float(np.median(tm.rgb_update[2:]) * 1e3),
+                        "rgb_ms": float(np.median(tm.rgb[2:]) * 1e3)}
+    finally:
+        scene_module.PEOPLE_IN_GROUP = default
+    return out
+
+
+def _update_profile(base, frames):
+    """#43: where a frame's update goes, per stage, for 1 and 6 people (medians, ms)."""
+    import drjit as dr
+
+    from render import FrameRenderer, RenderSettings, fixed_camera
+    from scenes.assembler import SceneAssembler
+    from scenes.engines.mitsuba_runtime import set_mesh_vertices
+    from scenes.sequence.manifest import load_sequence
+
+    out = {}
+    for people in (1, 6):
+        assembler = SceneAssembler(load_sequence(_manifest(base, people)))
+        renderer = FrameRenderer(assembler, RenderSettings(width=320, height=240, spp=1, denoise="none",
+                                                           progress=False, passes=("rgb", "depth", "instance")))
+        camera = fixed_camera(assembler, 320, 240)
+        renderer.render(0, camera)
+        stages = {"pose_people_ms": [], "ray_scenes_set_frame_ms": [], "vertex_upload_ms": [],
+                  "path_tracing_params_update_ms": []}
+        for t in range(1, frames):
+            assembler.forget_bodies()
+            t0 = time.perf_counter()
+            state = assembler.frame(t)
+            t1 = time.perf_counter()
+            renderer.ray_scenes.set_frame(t, state.surface.vertices, state.part_transforms)
+            t2 = time.perf_counter()
+            scene, crowd = renderer.rgb_scene, assembler.human_surface
+            for k, meshes in enumerate(scene._people_shapes):
+                rows = crowd.person_vertices[k]
+                v, n = state.surface.vertices[rows], state.surface.normals[rows]
+                for key, index in meshes:
+                    set_mesh_vertices(scene.mi, scene.params, key, v if index is None else v[index],
+                                      n if index is None else n[index])
+            t3 = time.perf_counter()
+            scene.params.update()
+            dr.eval()
+            t4 = time.perf_counter()
+            for name, seconds in zip(stages, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+                stages[name].append(seconds * 1e3)
+        out[f"people_{people}"] = {k: float(np.median(v)) for k, v in stages.items()}
+    return out
+
+
 def run(frames=12):
     from render import FrameRenderer, RenderSettings, fixed_camera
     from annotate.contact import ContactAnnotator
@@ -38,7 +110,8 @@ def run(frames=12):
     from scenes.sequence.manifest import load_sequence
 
     base, _ = demo_sequence(frames)
-    out = {"benchmark": "people", "frames": frames, "resolution": [320, 240]}
+    out = {"benchmark": "people", "frames": frames, "resolution": [320, 240],
+           "update_profile": _update_profile(base, frames), "people_in_one_shapegroup": _grouped_people(base, frames)}
     for people in (1, 3, 6):
         assembler = SceneAssembler(load_sequence(_manifest(base, people)))
         settings = RenderSettings(width=320, height=240, spp=1, denoise="none", progress=False,

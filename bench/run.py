@@ -34,6 +34,8 @@ BENCHMARKS = {
     "character": ("bench.bench_character", "#32: rigged character per frame (retarget + skin, Mixamo 7.4k and CC 14k vertices) vs the SMPL-X body's forward pass (<= 1x)"),
     "people": ("bench.bench_people", "#33: per-frame update and ground truth (and B.6 contact per person) with 1, 3 and 6 people on the demo, 320x240"),
     "front3d_house": ("bench.bench_front3d", "#41: a 3D-FRONT house, 100 pieces / ~1M triangles: load (cold, warm), models held once, per-frame update + GT vs the house without them, 320x240"),
+    "scale": ("bench.bench_scale", "#43: TRUMANS-style default render (640x480, 8 spp denoised, every pass, kitchen, character, 2 drawn people, 120 frames): s/frame by stage, peak memory, frames/day, node-days for 1.6 M"),
+    "denoise_table": ("bench.bench_denoise_table", "#43: (spp, OIDN quality, prefiltered guides) -> error vs a converged reference and time per frame, demo + kitchen, 320x240"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 

@@ -33,6 +33,7 @@ GUIDE_SPP_MAX = 16  # guides at the beauty's spp up to this (their own samples a
 SPECTRAL_EMISSION_SPP = 36  # spectral variants: directly visible emitters over the whole frame, 6x6 strata
 QUALITIES = ("high", "balanced", "fast")  # OIDN's: faster, more error (figures: bench/RESULTS.md)
 CLEAN_AUX = True    # the guides are box-filtered aov renders of the beauty's samples: no prefiltering
+PREFILTER_GUIDES = False  # denoise the guides first (OIDN's prefiltering); bench `denoise_table` measures it (#43)
 BORDER = 16         # mirror padding for OIDN (pixels a side), cropped after
 
 
@@ -178,6 +179,9 @@ class Denoiser:
             pad = ((BORDER, BORDER), (BORDER, BORDER), (0, 0))
             padded = [np.ascontiguousarray(np.pad(a, pad, mode="reflect"), np.float32)
                       for a in (rgb, guides.albedo, guides.normal)]
+            if PREFILTER_GUIDES:
+                padded[1] = np.ascontiguousarray(np.clip(pyoidn.denoise(padded[1], quality=self.quality), 0, 1))
+                padded[2] = np.ascontiguousarray(pyoidn.denoise(padded[2], quality=self.quality))
             out = pyoidn.denoise(padded[0], albedo=padded[1], normal=padded[2], hdr=True, quality=self.quality,
                                  clean_aux=CLEAN_AUX)
             return np.ascontiguousarray(out[BORDER:-BORDER, BORDER:-BORDER])

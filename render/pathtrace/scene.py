@@ -60,6 +60,10 @@ def sensor_parameters(camera):
     return fov_x, offset_x, offset_y
 
 
+PEOPLE_GROUP = "people"
+PEOPLE_IN_GROUP = False  # see MitsubaScene._body_shape
+
+
 def _person_key(k):
     """The path-tracing scene's key of person k's mesh ("human" for the first, as with one person)."""
     return "human" if k == 0 else f"human{k}"
@@ -214,17 +218,25 @@ class MitsubaScene:
 
     def _body_shape(self, frame0):
         """The people's meshes with their BSDFs: per person its body ("human": textured, one
-        render vertex per seam side) or one mesh per character material; {} without people."""
+        render vertex per seam side) or one mesh per character material; {} without people.
+        With PEOPLE_IN_GROUP they sit in one shapegroup under one instance: Mitsuba 3.9.1's CPU
+        update rebuilds a changed flat mesh with the top level (~2.4x the cost of a group's
+        rebuild), but its JIT build traces instances slower, which costs more than it saves at
+        any spp a render uses (bench `people`, bench/RESULTS.md #43): off."""
         shapes = {}
         crowd = self.assembler.human_surface
-        self._people_shapes = []  # per person: (key, render vertex -> surface vertex or None) of each mesh
+        self._people_shapes = []  # per person: (parameter key, render vertex -> surface vertex or None) of each mesh
         for k, person in enumerate(self.assembler.people):
             rows = crowd.person_vertices[k]
             vertices, normals = frame0.surface.vertices[rows], frame0.surface.normals[rows]
             made = self._character_shapes(person, k, vertices, normals) if person.character is not None else \
                 self._person_body(person, k, vertices, normals)
-            self._people_shapes.append([(key, index) for key, (_, index) in made.items()])
+            prefix = f"{PEOPLE_GROUP}." if PEOPLE_IN_GROUP else ""
+            self._people_shapes.append([(prefix + key, index) for key, (_, index) in made.items()])
             shapes.update({key: shape for key, (shape, _) in made.items()})
+        if PEOPLE_IN_GROUP and shapes:
+            return {PEOPLE_GROUP: {"type": "shapegroup", **shapes},
+                    f"{PEOPLE_GROUP}_inst": {"type": "instance", "shapegroup": {"type": "ref", "id": PEOPLE_GROUP}}}
         return shapes
 
     def _person_body(self, person, k, vertices, normals):
