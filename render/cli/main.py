@@ -230,6 +230,13 @@ def cmd_import_dataset(args):
         print(f"wrote {path}")
 
 
+def cmd_schema(args):
+    """The manifest's JSON Schema on stdout (`hsi-render schema > sequence.schema.json`)."""
+    from scenes.sequence.manifest_reference import markdown_reference, schema_text
+
+    sys.stdout.write(markdown_reference() + "\n" if args.markdown else schema_text())
+
+
 def cmd_rooms(args):
     import json
 
@@ -445,6 +452,10 @@ def _add_dataset_commands(sub):
     p.add_argument("house", type=v.existing_path, help="a 3D-FRONT house JSON")
     p.add_argument("--json", action="store_true", help="one JSON list instead of the table")
     p.set_defaults(func=cmd_rooms)
+
+    p = sub.add_parser("schema", help="the sequence manifest's JSON Schema (for editors), or its reference page")
+    p.add_argument("--markdown", action="store_true", help="the reference page (Markdown) instead of the JSON Schema")
+    p.set_defaults(func=cmd_schema)
 
 
 def _rendered_output(p, name="dataset"):
