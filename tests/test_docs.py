@@ -77,8 +77,9 @@ def test_the_site_builds_strict_and_offline(site):
     api = (site / "api.html").read_text()
     assert "open_dataset" in api and "A sequence manifest (YAML or JSON)" in api  # load_sequence's docstring
     html = " ".join(p.read_text(errors="replace") for p in site.rglob("*.html"))
-    for remote in ("fonts.googleapis.com", "fonts.gstatic.com", "cdn.jsdelivr.net", "unpkg.com"):
-        assert remote not in html, remote
+    fetched = re.findall(r"<(?:script|link|img)\b[^>]*\b(?:src|href)=\"((?:https?:)?//[^\"]+)", html)
+    assert fetched == [], "a page loads something from the network"
+    assert "<script" in html and "assets/iframe-worker" in html  # the check sees the pages' own scripts
     for image in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", " ".join(p.read_text() for p in DOCS.glob("*.md"))):
         assert (DOCS / image).is_file(), image
 
