@@ -18,7 +18,7 @@ import trimesh
 import yaml
 from scipy.spatial.transform import Rotation
 
-from tests.conftest import write_yaml
+from tests.conftest import write_yaml, zero_motion
 from tests.front3d_house import BEDROOM, CHAIRS, CHIRAL, FLOOR_UV_TRANSFORM, HEIGHT, LIVING, ROOMS, WARDROBE, write_house
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -182,6 +182,34 @@ def test_one_room_and_a_motion_off_its_floor(demo_manifest, tmp_path, caplog):
     assert {i.attributes.get("room") for i in sequence.instances if i.emission is None} == {LIVING}
     off = [r.getMessage() for r in caplog.records if "leaves the room's floor" in r.getMessage()]
     assert len(off) == 1 and "motion.npz" in off[0]
+
+
+def test_a_motion_through_a_wall_is_one_warning(demo_manifest, tmp_path, caplog):
+    """Both rooms: a root that jumps from the bedroom to the living room between two frames stays
+    over the floors on every frame, but its path meets the shared wall: one warning naming the
+    motion and the frames. The demo's motion, inside the bedroom, gets none."""
+    from scenes.sequence.manifest import load_sequence
+
+    caplog.set_level(logging.WARNING)
+    manifest = house_manifest(demo_manifest, tmp_path)
+    data = yaml.safe_load(manifest.read_text())
+    load_sequence(manifest)
+    assert not [r for r in caplog.records if "through a wall" in r.getMessage() or "leaves the room" in r.getMessage()]
+
+    frames = data["frames"]
+    half = frames // 2
+    transl = np.zeros((frames, 3))
+    transl[:half, :2] = (0.5, 0.0)                                   # the bedroom: x < 1.5
+    transl[half:, :2] = (ROOMS[LIVING][0][0] + 0.7, 0.0)             # the living room, past the 12 cm wall
+    np.savez(tmp_path / "jump.npz", **zero_motion(frames, transl=transl))
+    data["human"].update(motion=str(tmp_path / "jump.npz"), motion_format="smplx", model_to_world=np.eye(4).tolist())
+    data["human"].pop("frame_start", None)
+    write_yaml(manifest, data)
+    caplog.clear()
+    load_sequence(manifest)
+    walls = [r.getMessage() for r in caplog.records if "through a wall" in r.getMessage()]
+    assert len(walls) == 1 and "jump.npz" in walls[0] and f"frames {half - 1}-{half}" in walls[0], walls
+    assert not [r for r in caplog.records if "leaves the room's floor" in r.getMessage()]
 
 
 @pytest.fixture(scope="module")

@@ -68,6 +68,7 @@ class HouseScene:
     lights: list                # LightSpec
     rooms: list                 # [{room, type, ...}]
     floors: dict = field(default_factory=dict)  # room -> (N, 3, 3) floor triangles, world
+    walls: dict = field(default_factory=dict)   # room -> (N, 3, 3) wall triangles, world (doors are holes in them)
 
 
 def room_summaries(house: House) -> list[dict]:
@@ -123,7 +124,7 @@ class _Builder:
     def __init__(self, house, models, textures, lamp_intensity):
         self.house, self.models, self.textures = house, Path(models), Path(textures)
         self.lamp_intensity = lamp_intensity
-        self.pieces, self.lights, self.floors = [], [], {}
+        self.pieces, self.lights, self.floors, self.walls = [], [], {}, {}
         self.skipped = {"not valid": [], "missing": [], "unreadable": [], "unknown reference": []}
         self.missing_textures = set()
         self._textures = {}
@@ -197,8 +198,9 @@ class _Builder:
                 continue
             inst = self._instance(f"{room.instanceid}_{kind}", KIND_CLASS[kind], parts, np.eye(4),
                                   room=room.instanceid, kind=kind, mesh_types=sorted(types))
-            if kind == "floor":
-                self.floors[room.instanceid] = np.concatenate([p.vertices[p.faces] for p in inst.parts])
+            if kind in ("floor", "wall"):
+                (self.floors if kind == "floor" else self.walls)[room.instanceid] = \
+                    np.concatenate([p.vertices[p.faces] for p in inst.parts])
 
     # -- furniture ---------------------------------------------------------------------------
     def furniture(self, room, child, piece):
@@ -362,4 +364,4 @@ def house_scene(path, models, textures, rooms=None, lamp_intensity=LAMP_INTENSIT
     builder.warn_skipped()
     if not builder.pieces:
         raise InputError("the chosen rooms hold no geometry", file=house.path, field=f"{field_name}.rooms")
-    return HouseScene(builder.pieces, builder.lights, room_summaries(house), builder.floors)
+    return HouseScene(builder.pieces, builder.lights, room_summaries(house), builder.floors, builder.walls)

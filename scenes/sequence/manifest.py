@@ -335,7 +335,7 @@ def load_sequence(path, scene=None) -> Sequence:
     _check_unique_names(instances, humans, path)
     _check_follow(manifest, humans, path)
     if house is not None:
-        _warn_off_the_floor(humans, house.floors)
+        _warn_outside_the_rooms(humans, house.floors, house.walls)
     return Sequence(path, manifest, instances, humans, names, labels)
 
 
@@ -345,27 +345,66 @@ def _house(spec, root):
     return house_scene(root / spec.front3d, root / spec.models, root / spec.textures, spec.rooms, spec.lamp_intensity)
 
 
-def _warn_off_the_floor(humans, floors):
+WALL_TEST_HEIGHT_M = 1.0  # the root's path is tested against the walls at torso height above the floor
+
+
+def _warn_outside_the_rooms(humans, floors, walls):
     """One warning per person whose root leaves the chosen rooms' floors (a motion captured in
-    another room): it is rendered where its file puts it."""
+    another room), and one per person whose root's path between two frames passes through a
+    wall (doors are openings in 3D-FRONT's walls, so walking through one is not a crossing): it
+    is rendered where its file puts it."""
     if not floors:
         return
-    tris = np.concatenate(list(floors.values()))[:, :, :2]
     for human in humans:
         transl = np.asarray(human.params.get("transl", np.zeros((1, 3))), np.float64).reshape(-1, 3)
-        xy = transform_points(human.model_to_world, transl)[:, :2]
-        a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
-        def side(p, q, r):
-            return (q[None, :, 0] - p[None, :, 0]) * (r[:, None, 1] - p[None, :, 1]) - \
-                (q[None, :, 1] - p[None, :, 1]) * (r[:, None, 0] - p[None, :, 0])
-        d1, d2, d3 = side(a, b, xy), side(b, c, xy), side(c, a, xy)
-        over = (((d1 >= 0) & (d2 >= 0) & (d3 >= 0)) | ((d1 <= 0) & (d2 <= 0) & (d3 <= 0))).any(axis=1)
+        root = transform_points(human.model_to_world, transl)
+        over = _over_the_floor(root[:, :2], np.concatenate(list(floors.values()))[:, :, :2])
         if not over.all():
             first = int(np.flatnonzero(~over)[0])
             log.warning("%s (%s): the motion leaves the room's floor on %d of %d frames (first: frame %d); it is "
                         "rendered where the file puts it: move it with model_to_world, or draw people with "
                         "variation.people, which are placed on the floor", human.motion_path, human.name,
                         int((~over).sum()), len(over), first)
+        crossing = _through_a_wall(root, floors, walls)
+        if crossing.any():
+            log.warning("%s (%s): the motion passes through a wall between %d pair(s) of frames (first: frames %d-%d); "
+                        "it is rendered where the file puts it: move it with model_to_world, or draw people with "
+                        "variation.people, which are placed inside the walls", human.motion_path, human.name,
+                        int(crossing.sum()), int(np.flatnonzero(crossing)[0]), int(np.flatnonzero(crossing)[0]) + 1)
+
+
+def _over_the_floor(xy, tris):
+    """(T,) whether each root position lies over one of the floor triangles (their xy)."""
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+
+    def side(p, q, r):
+        return (q[None, :, 0] - p[None, :, 0]) * (r[:, None, 1] - p[None, :, 1]) - \
+            (q[None, :, 1] - p[None, :, 1]) * (r[:, None, 0] - p[None, :, 0])
+    d1, d2, d3 = side(a, b, xy), side(b, c, xy), side(c, a, xy)
+    return (((d1 >= 0) & (d2 >= 0) & (d3 >= 0)) | ((d1 <= 0) & (d2 <= 0) & (d3 <= 0))).any(axis=1)
+
+
+def _through_a_wall(root, floors, walls):
+    """(T-1,) whether the root's horizontal path from frame t to t+1, at WALL_TEST_HEIGHT_M above
+    the floor, meets a wall triangle (trimesh's ray cast, the first hit within the step)."""
+    import trimesh
+
+    if len(root) < 2 or not walls:
+        return np.zeros(max(len(root) - 1, 0), bool)
+    tris = np.concatenate(list(walls.values()))
+    height = float(np.concatenate(list(floors.values()))[:, :, 2].min()) + WALL_TEST_HEIGHT_M
+    mesh = trimesh.Trimesh(tris.reshape(-1, 3), np.arange(len(tris) * 3).reshape(-1, 3), process=False)
+    start = np.column_stack([root[:-1, :2], np.full(len(root) - 1, height)])
+    step = np.column_stack([root[1:, :2] - root[:-1, :2], np.zeros(len(root) - 1)])
+    length = np.linalg.norm(step, axis=1)
+    moving = np.flatnonzero(length > 1e-9)
+    crossing = np.zeros(len(root) - 1, bool)
+    if len(moving):
+        hits, rays, _ = mesh.ray.intersects_location(start[moving], step[moving] / length[moving, None],
+                                                    multiple_hits=False)
+        near = np.linalg.norm(hits - start[moving][rays], axis=1) <= length[moving][rays]
+        crossing[moving[rays[near]]] = True
+    return crossing
 
 
 def people_fields(manifest):
