@@ -131,7 +131,8 @@ def inside(root, path, *, file=None, field=None):
     """`path`, resolved, if it lies inside `root`; an error naming both otherwise."""
     root_r, path_r = Path(root).resolve(), Path(path).resolve()
     if path_r != root_r and root_r not in path_r.parents:
-        raise InputError(f"output path {path_r} would leave the output folder {root_r}", file=file, field=field)
+        raise InputError(f"{path_r} lies outside its folder {root_r} (a name or a link that leaves it)", file=file,
+                         field=field)
     return path_r
 
 

@@ -212,6 +212,30 @@ def test_a_motion_through_a_wall_is_one_warning(demo_manifest, tmp_path, caplog)
     assert not [r for r in caplog.records if "leaves the room's floor" in r.getMessage()]
 
 
+@pytest.mark.parametrize("linked", ["folder", "file"])
+def test_a_model_linked_out_of_the_download_is_refused(demo_manifest, tmp_path, linked):
+    """A model folder, or its raw_model.obj, that is a link to somewhere outside 3D-FUTURE-model is
+    one error naming the house and the piece's jid (never read)."""
+    import shutil
+
+    from scenes.errors import InputError
+    from scenes.sequence.manifest import load_sequence
+
+    manifest = house_manifest(demo_manifest, tmp_path)
+    folder = tmp_path / "download" / "3D-FUTURE-model" / CHIRAL
+    outside = tmp_path / "elsewhere"
+    if linked == "folder":
+        shutil.move(folder, outside)
+        folder.symlink_to(outside, target_is_directory=True)
+    else:
+        outside.mkdir()
+        shutil.move(folder / "raw_model.obj", outside / "raw_model.obj")
+        (folder / "raw_model.obj").symlink_to(outside / "raw_model.obj")
+    with pytest.raises(InputError, match=r"lies outside its folder") as error:
+        load_sequence(manifest)
+    assert "house.json" in str(error.value) and ".jid" in str(error.value)
+
+
 @pytest.fixture(scope="module")
 def rendered(demo_manifest, tmp_path_factory):
     """The demo motion in the house with two drawn people, B.7's camera, three frames."""

@@ -257,3 +257,38 @@ def test_omomo_per_frame_scale_and_sequence_by_index(standin_path, tmp_path):
         assert np.abs(np.sort(ours, axis=0) - np.sort(expected, axis=0)).max() < 1e-6
         rotation = inst.world_from_object[t][:3, :3]
         np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-6)  # obj_rot is float32 in the file
+
+
+def test_an_object_mesh_linked_out_of_the_dataset_is_refused(standin_path, tmp_path):
+    """OMOMO's captured_objects/<object>_cleaned_simplified.obj as a link to a file outside the
+    dataset's root: one error naming it, the mesh never read."""
+    import shutil
+
+    from scenes.errors import InputError
+    from scenes.sequence.manifest import load_sequence
+
+    written = files.write_omomo(tmp_path / "data", standin_path)
+    mesh = tmp_path / "data" / "captured_objects" / "largebox_cleaned_simplified.obj"
+    shutil.move(mesh, tmp_path / "elsewhere.obj")
+    mesh.symlink_to(tmp_path / "elsewhere.obj")
+    written.person["sequence"] = 0
+    with pytest.raises(InputError, match=r"lies outside its folder"):
+        load_sequence(write_manifest(tmp_path, written, standin_path))
+
+
+def test_a_frame_folder_linked_out_of_the_take_is_refused(standin_path, tmp_path):
+    """BEHAVE's per-frame layout: a frame folder (t*.000) that is a link to a folder outside the
+    take is one error naming it, not followed."""
+    import shutil
+
+    from scenes.errors import InputError
+    from scenes.sequence.manifest import load_sequence
+
+    written = files.write_behave(tmp_path / "data", model=standin_path)
+    take = Path(written.person["motion"])
+    frame = sorted(p for p in take.iterdir() if p.is_dir() and p.name.startswith("t"))[-1]
+    shutil.move(frame, tmp_path / "elsewhere")
+    frame.symlink_to(tmp_path / "elsewhere", target_is_directory=True)
+    with pytest.raises(InputError, match=r"lies outside its folder") as error:
+        load_sequence(write_manifest(tmp_path, written, standin_path))
+    assert frame.name in str(error.value)

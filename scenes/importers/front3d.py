@@ -208,13 +208,13 @@ class _Builder:
         if not piece.valid:
             self.skipped["not valid"].append(jid)
             return
-        folder = confined(self.models, jid, what="jid", file=self.house.path, field=f"{piece.where}.jid")
-        path = folder / MODEL_FILE
+        # each file through confined: a model folder or file linked out of the download is refused
+        path, texture = (confined(self.models, jid, name, what="jid", file=self.house.path, field=f"{piece.where}.jid")
+                         for name in (MODEL_FILE, MODEL_TEXTURE))
         if not path.is_file():
             self.skipped["missing"].append(jid)
             return
         stat = path.stat()
-        texture = folder / MODEL_TEXTURE
         tstat = texture.stat() if texture.is_file() else None
         try:
             parts = _model_parts(str(path), stat.st_mtime_ns, stat.st_size,

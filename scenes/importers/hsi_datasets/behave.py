@@ -18,7 +18,8 @@ import numpy as np
 
 from scenes.errors import InputError
 from scenes.importers.hsi_datasets.classes import object_class
-from scenes.importers.hsi_datasets.take import DatasetTake, TakeObject, array, axis_angle_poses, existing, same_length
+from scenes.importers.hsi_datasets.take import (DatasetTake, TakeObject, array, axis_angle_poses, existing, listed,
+                                                same_length)
 from scenes.importers.safe_arrays import load_npz
 from scenes.importers.safe_pickle import load_numpy_pickle
 from scenes.io_utils import confined, safe_name
@@ -57,7 +58,7 @@ def _packed(folder, obj):
 
 
 def _per_frame(folder, obj):
-    frames = sorted(p for p in folder.iterdir() if p.is_dir() and p.name.startswith("t"))
+    frames = listed(folder, sorted(p for p in folder.iterdir() if p.is_dir() and p.name.startswith("t")))
     if not frames:
         raise InputError("holds neither frame folders (t*.000) nor smpl_fit_all.npz", file=folder)
     poses, trans, angles, obj_trans = [], [], [], []

@@ -15,8 +15,8 @@ import numpy as np
 
 from scenes.errors import InputError
 from scenes.importers.hsi_datasets.classes import object_class
-from scenes.importers.hsi_datasets.take import (DatasetTake, TakeObject, array, axis_angle_poses, existing, mapping,
-                                                mesh_vertices, relative_file, same_length, text)
+from scenes.importers.hsi_datasets.take import (DatasetTake, TakeObject, array, axis_angle_poses, existing, listed,
+                                                mapping, mesh_vertices, relative_file, same_length, text)
 from scenes.importers.safe_arrays import load_npz
 from scenes.io_utils import safe_name
 
@@ -30,7 +30,7 @@ def grab_root(path):
 
 def sequences(folder):
     """The sequence files under a GRAB folder (grab/s*/*.npz, or any .npz below it), sorted."""
-    return sorted(Path(folder).rglob("*.npz"))
+    return listed(folder, sorted(Path(folder).rglob("*.npz")))
 
 
 def _rigid(data, key, mesh_key, root, path, frames):

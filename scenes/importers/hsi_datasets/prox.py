@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from scenes.errors import InputError
-from scenes.importers.hsi_datasets.take import DatasetTake, TakeScene, array, betas_of, existing, same_length
+from scenes.importers.hsi_datasets.take import (DatasetTake, TakeScene, array, betas_of, existing, listed,
+                                                same_length)
 from scenes.importers.safe_pickle import load_numpy_pickle
 from scenes.io_utils import confined, safe_name
 
@@ -25,7 +26,7 @@ HAND_KEYS = ("left_hand_pose", "right_hand_pose")
 def frame_fits(folder, fit_name="000.pkl"):
     """SMPL-X parameters over the frame folders `folder/<frame>/<fit_name>`, in name order, and
     the first fit's betas: (params, fit files)."""
-    frames = sorted(p for p in Path(folder).iterdir() if p.is_dir()) if Path(folder).is_dir() else []
+    frames = listed(folder, sorted(p for p in Path(folder).iterdir() if p.is_dir())) if Path(folder).is_dir() else []
     if not frames:
         raise InputError(f"holds no frame folders with {fit_name}", file=folder)
     rows = {k: [] for k in (*ROW_KEYS, *HAND_KEYS, "expression")}

@@ -142,6 +142,16 @@ def existing(path, field_name, what="file"):
     return path
 
 
+def listed(folder, paths):
+    """`paths` found by listing `folder` (frame folders, sequence files), each checked to stay
+    inside it: a link out of a downloaded dataset is refused, not followed."""
+    from scenes.io_utils import inside
+
+    for path in paths:
+        inside(folder, path, file=path)
+    return paths
+
+
 def betas_of(data, key, path):
     """One shape vector (B,): a (B,) array, or (1, B) / (T, B) rows that are all the same."""
     if not isinstance(data, dict) or key not in data:
