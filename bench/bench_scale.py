@@ -58,7 +58,7 @@ def run(frames=FRAMES):
     node_per_day = per_core * NODE_CORES * 86400
     ray_per_day = node_per_day * RAY_EFFICIENCY
     return {"benchmark": "scale", "frames": frames, "resolution": [640, 480], "spp": 8, "denoise": "oidn",
-            "passes": list(passes), "people": len(meta["people"]) if isinstance(meta.get("people"), list) else None,
+            "passes": list(passes), "people": (meta.get("people") or {}).get("names"),
             "wall_s": wall, "seconds_per_frame": wall / frames, "per_frame_by_stage_s": per_frame,
             "camera_plan_s": timings.get("camera_plan_s"),
             "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,

@@ -28,6 +28,7 @@ from scenes import exact_math
 from scenes.conventions import Y_UP_TO_Z_UP
 from scenes.errors import InputError
 from scenes.io_utils import confined, safe_name
+from scenes.sequence.manifest_schema import LAMP_INTENSITY, LightSpec
 from scenes.importers.front3d_classes import KIND_CLASS, architecture_kind, furniture_class
 from scenes.importers.front3d_house import House, read_house
 from scenes.importers.meshes import Material, MeshPart, part_from_trimesh, srgb_to_linear
@@ -37,7 +38,6 @@ log = logging.getLogger(__name__)
 
 MODEL_FILE = "raw_model.obj"
 MODEL_TEXTURE = "texture.png"
-LAMP_INTENSITY = 8.0        # W/sr per lamp: the demo's 0.8 m x 0.8 m ceiling light of radiance 12
 ROOM_LIGHT_SIZE = (0.8, 0.8)
 ROOM_LIGHT_RADIANCE = 12.0  # W m^-2 sr^-1, as the demo's
 HANGING_LAMP_M = 1.5        # a lamp whose bottom is higher hangs: its light goes below it
@@ -93,10 +93,9 @@ def room_summaries(house: House) -> list[dict]:
 
 def child_transform(child):
     """The z-up world from a model (or mesh) of this child: C T(pos) R(q) S(scale)."""
-    x, y, z, w = child.rot / np.sqrt(float(exact_math.dot(child.rot, child.rot)))
-    rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    from scipy.spatial.transform import Rotation
+
+    rotation = Rotation.from_quat(child.rot).as_matrix()  # scipy's order is 3D-FRONT's: [x, y, z, w]
     local = np.eye(4)
     local[:3, :3] = rotation * child.scale[None, :]  # R diag(s), term by term
     local[:3, 3] = child.pos
@@ -223,15 +222,13 @@ class _Builder:
             log.info("%s", exc)
             self.skipped["unreadable"].append(jid)
             return
-        cls = furniture_class(piece.category)
-        self._instance(f"{room.instanceid}_{_slug(piece.category)}", cls, parts, child_transform(child),
+        cls, world = furniture_class(piece.category), child_transform(child)
+        self._instance(f"{room.instanceid}_{_slug(piece.category)}", cls, parts, world,
                        room=room.instanceid, category=piece.category, jid=jid, uid=piece.uid)
         if cls == "light":
-            self._lamp_light(parts, child_transform(child))
+            self._lamp_light(parts, world)
 
     def _lamp_light(self, parts, world):
-        from scenes.sequence.manifest_schema import LightSpec
-
         corners = np.concatenate([exact_math.transform_points(exact_math.matmul(world, p.node_transform), p.vertices)
                                   for p in parts])
         lo, hi = corners.min(0), corners.max(0)
@@ -242,8 +239,6 @@ class _Builder:
 
     def room_light(self, room, ceiling_parts):
         """The documented default of a room without a lamp: an area light under its ceiling's centre."""
-        from scenes.sequence.manifest_schema import LightSpec
-
         floor = self.floors.get(room.instanceid)
         if floor is None:
             return
@@ -263,13 +258,16 @@ class _Builder:
         counts = {why: len(jids) for why, jids in self.skipped.items() if jids}
         if counts:
             jids = [j for why in self.skipped for j in self.skipped[why]]
-            shown = ", ".join(jids[:SKIPPED_SHOWN]) + (" ..." if len(jids) > SKIPPED_SHOWN else "")
             log.warning("%s: %d furniture piece(s) skipped (%s): %s", self.house.path, len(jids),
-                        ", ".join(f"{n} {why}" for why, n in counts.items()), shown)
+                        ", ".join(f"{n} {why}" for why, n in counts.items()), _first_few(jids))
         if self.missing_textures:
             names = sorted(self.missing_textures)
             log.warning("%s: %d texture(s) not in the textures folder, their colour used instead: %s", self.house.path,
-                        len(names), ", ".join(names[:SKIPPED_SHOWN]) + (" ..." if len(names) > SKIPPED_SHOWN else ""))
+                        len(names), _first_few(names))
+
+
+def _first_few(names):
+    return ", ".join(names[:SKIPPED_SHOWN]) + (" ..." if len(names) > SKIPPED_SHOWN else "")
 
 
 def _uv_affine(m):

@@ -14,10 +14,14 @@ pointer) and turned into a dense numpy array by numpy alone: scipy's C code trus
 stand-ins and copyreg wrapper, so a pickle that sets attributes on what it was allowed to name
 changes nothing for the rest of the process.
 """
+import bz2
 import copyreg
+import gzip
 import io
+import lzma
 import pickle
 import struct
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -161,29 +165,23 @@ class JoblibUnpickler(pickle._Unpickler):
 
 
 def _decompressed(raw):
-    """joblib.dump(..., compress=...) files: gzip, bz2, xz/lzma by their magic (stdlib decoders,
-    output bounded); anything else as it is."""
-    import bz2
-    import gzip
-    import lzma
+    """joblib.dump(..., compress=...) files: zlib (joblib's default), gzip, bz2, xz/lzma by their
+    magic (stdlib decoders, output bounded); anything else as it is."""
+    if raw.startswith(b"x"):  # a zlib stream (a pickle starts with 0x80)
+        out = zlib.decompressobj().decompress(raw, MAX_PICKLE_BYTES + 1)
+    else:
+        opener = next((o for magic, o in _COMPRESSED if raw.startswith(magic)), None)
+        if opener is None:
+            return raw
+        with opener(io.BytesIO(raw)) as fh:
+            out = fh.read(MAX_PICKLE_BYTES + 1)
+    if len(out) > MAX_PICKLE_BYTES:
+        raise InputError(f"decompresses past {MAX_PICKLE_BYTES} bytes")
+    return out
 
-    import zlib
 
-    if raw.startswith(b"x"):  # joblib's default compressor: a zlib stream (a pickle starts with 0x80)
-        inflate = zlib.decompressobj()
-        out = inflate.decompress(raw, MAX_PICKLE_BYTES + 1)
-        if len(out) > MAX_PICKLE_BYTES:
-            raise InputError(f"decompresses past {MAX_PICKLE_BYTES} bytes")
-        return out
-    for magic, opener in ((b"\x1f\x8b", lambda b: gzip.GzipFile(fileobj=b)), (b"BZh", bz2.BZ2File),
-                          (b"\xfd7zXZ", lzma.LZMAFile), (b"\x5d\x00\x00", lzma.LZMAFile)):  # xz, then legacy .lzma
-        if raw.startswith(magic):
-            with opener(io.BytesIO(raw)) as fh:
-                out = fh.read(MAX_PICKLE_BYTES + 1)
-            if len(out) > MAX_PICKLE_BYTES:
-                raise InputError(f"decompresses past {MAX_PICKLE_BYTES} bytes")
-            return out
-    return raw
+_COMPRESSED = ((b"\x1f\x8b", lambda b: gzip.GzipFile(fileobj=b)), (b"BZh", bz2.BZ2File),
+               (b"\xfd7zXZ", lzma.LZMAFile), (b"\x5d\x00\x00", lzma.LZMAFile))  # xz, then legacy .lzma
 
 
 def load_numpy_pickle(path, sparse=True, joblib=False):
@@ -201,7 +199,7 @@ def load_numpy_pickle(path, sparse=True, joblib=False):
                 raw = _decompressed(raw)
             except InputError as exc:
                 raise InputError(str(exc), file=path) from None
-            except (OSError, EOFError, lzma_error(), zlib_error()) as exc:
+            except (OSError, EOFError, lzma.LZMAError, zlib.error) as exc:
                 raise InputError(f"not a joblib file (a compressed stream that does not decode: {exc})",
                                  file=path) from None
         reader = JoblibUnpickler if joblib else NumpyOnlyUnpickler
@@ -219,18 +217,6 @@ def load_numpy_pickle(path, sparse=True, joblib=False):
         return _plain(data, path, "", sparse)
     except RecursionError:
         raise InputError("its containers nest too deeply to be data", file=path) from None
-
-
-def lzma_error():
-    import lzma
-
-    return lzma.LZMAError
-
-
-def zlib_error():
-    import zlib
-
-    return zlib.error
 
 
 def plain_data(value, path, where=""):

@@ -15,8 +15,8 @@ from scenes.sequence.motion import windowed
 
 log = logging.getLogger(__name__)
 
-FLOOR_STRIDE = 5
-SCALE_TOLERANCE = 1e-6  # relative: one scale over the take (datasets store rotations in float32)  # frames whose body is posed to find the lowest point of a take with no floor
+FLOOR_STRIDE = 5  # frames whose body is posed to find the lowest point of a take with no floor
+SCALE_TOLERANCE = 1e-6  # relative: one scale over the take (datasets store rotations in float32)
 
 
 @dataclass

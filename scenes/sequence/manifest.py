@@ -352,55 +352,51 @@ def _warn_outside_the_rooms(humans, floors, walls):
     """One warning per person whose root leaves the chosen rooms' floors (a motion captured in
     another room), and one per person whose root's path between two frames passes through a
     wall (doors are openings in 3D-FRONT's walls, so walking through one is not a crossing): it
-    is rendered where its file puts it."""
+    is rendered where its file puts it. Both by trimesh's ray cast: down onto the floors, along
+    each step at WALL_TEST_HEIGHT_M above the floor against the walls."""
     if not floors:
         return
+    floor, wall = _triangle_mesh(floors), _triangle_mesh(walls) if walls else None
+    height = float(floor.bounds[0, 2]) + WALL_TEST_HEIGHT_M
     for human in humans:
         transl = np.asarray(human.params.get("transl", np.zeros((1, 3))), np.float64).reshape(-1, 3)
         root = transform_points(human.model_to_world, transl)
-        over = _over_the_floor(root[:, :2], np.concatenate(list(floors.values()))[:, :, :2])
+        above = np.column_stack([root[:, :2], np.full(len(root), floor.bounds[1, 2] + 1.0)])
+        over = floor.ray.intersects_any(above, np.tile([0.0, 0.0, -1.0], (len(root), 1)))
         if not over.all():
             first = int(np.flatnonzero(~over)[0])
             log.warning("%s (%s): the motion leaves the room's floor on %d of %d frames (first: frame %d); it is "
                         "rendered where the file puts it: move it with model_to_world, or draw people with "
                         "variation.people, which are placed on the floor", human.motion_path, human.name,
                         int((~over).sum()), len(over), first)
-        crossing = _through_a_wall(root, floors, walls)
+        crossing = _through_a_wall(root[:, :2], height, wall)
         if crossing.any():
+            first = int(np.flatnonzero(crossing)[0])
             log.warning("%s (%s): the motion passes through a wall between %d pair(s) of frames (first: frames %d-%d); "
                         "it is rendered where the file puts it: move it with model_to_world, or draw people with "
                         "variation.people, which are placed inside the walls", human.motion_path, human.name,
-                        int(crossing.sum()), int(np.flatnonzero(crossing)[0]), int(np.flatnonzero(crossing)[0]) + 1)
+                        int(crossing.sum()), first, first + 1)
 
 
-def _over_the_floor(xy, tris):
-    """(T,) whether each root position lies over one of the floor triangles (their xy)."""
-    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
-
-    def side(p, q, r):
-        return (q[None, :, 0] - p[None, :, 0]) * (r[:, None, 1] - p[None, :, 1]) - \
-            (q[None, :, 1] - p[None, :, 1]) * (r[:, None, 0] - p[None, :, 0])
-    d1, d2, d3 = side(a, b, xy), side(b, c, xy), side(c, a, xy)
-    return (((d1 >= 0) & (d2 >= 0) & (d3 >= 0)) | ((d1 <= 0) & (d2 <= 0) & (d3 <= 0))).any(axis=1)
-
-
-def _through_a_wall(root, floors, walls):
-    """(T-1,) whether the root's horizontal path from frame t to t+1, at WALL_TEST_HEIGHT_M above
-    the floor, meets a wall triangle (trimesh's ray cast, the first hit within the step)."""
+def _triangle_mesh(triangles_by_room):
     import trimesh
 
-    if len(root) < 2 or not walls:
-        return np.zeros(max(len(root) - 1, 0), bool)
-    tris = np.concatenate(list(walls.values()))
-    height = float(np.concatenate(list(floors.values()))[:, :, 2].min()) + WALL_TEST_HEIGHT_M
-    mesh = trimesh.Trimesh(tris.reshape(-1, 3), np.arange(len(tris) * 3).reshape(-1, 3), process=False)
-    start = np.column_stack([root[:-1, :2], np.full(len(root) - 1, height)])
-    step = np.column_stack([root[1:, :2] - root[:-1, :2], np.zeros(len(root) - 1)])
+    tris = np.concatenate(list(triangles_by_room.values()))
+    return trimesh.Trimesh(tris.reshape(-1, 3), np.arange(len(tris) * 3).reshape(-1, 3), process=False)
+
+
+def _through_a_wall(xy, height, wall):
+    """(T-1,) whether the horizontal step from frame t to t+1 at `height` meets the wall mesh
+    within its length."""
+    crossing = np.zeros(max(len(xy) - 1, 0), bool)
+    if wall is None or len(xy) < 2:
+        return crossing
+    start = np.column_stack([xy[:-1], np.full(len(xy) - 1, height)])
+    step = np.column_stack([xy[1:] - xy[:-1], np.zeros(len(xy) - 1)])
     length = np.linalg.norm(step, axis=1)
     moving = np.flatnonzero(length > 1e-9)
-    crossing = np.zeros(len(root) - 1, bool)
     if len(moving):
-        hits, rays, _ = mesh.ray.intersects_location(start[moving], step[moving] / length[moving, None],
+        hits, rays, _ = wall.ray.intersects_location(start[moving], step[moving] / length[moving, None],
                                                     multiple_hits=False)
         near = np.linalg.norm(hits - start[moving][rays], axis=1) <= length[moving][rays]
         crossing[moving[rays[near]]] = True
@@ -414,25 +410,26 @@ def people_fields(manifest):
     return [("human", manifest.human)] if manifest.human is not None else []
 
 
-def _dataset_take(spec, where, manifest, path):
-    from scenes.sequence.dataset_takes import take_in_sequence
-
-    root = path.parent
+def _model_file(spec, where, root):
     model_path = root / spec.model
     if not model_path.is_file():
         raise InputError("SMPL-X model file not found", file=model_path, field=f"{where}.model")
+    return model_path
+
+
+def _dataset_take(spec, where, manifest, path):
+    from scenes.sequence.dataset_takes import take_in_sequence
+
     if spec.model_to_world is not None:
         _matrix(spec.model_to_world, path, f"{where}.model_to_world")
-    return take_in_sequence(spec, where, root, manifest, path, model_path)
+    return take_in_sequence(spec, where, path.parent, manifest, path, _model_file(spec, where, path.parent))
 
 
 def _load_human(spec, where, human_id, manifest, path, take=None):
     """One person of the manifest (its `human:` or a `humans:` entry) -> Human; take: its
     dataset take (scenes/sequence/dataset_takes.py) when its motion is a dataset's."""
     root = path.parent
-    model_path = root / spec.model
-    if not model_path.is_file():
-        raise InputError("SMPL-X model file not found", file=model_path, field=f"{where}.model")
+    model_path = _model_file(spec, where, root)
     if take is None and not (root / spec.motion).is_file():
         raise InputError("motion file not found", file=root / spec.motion, field=f"{where}.motion")
     if take is not None:

@@ -19,6 +19,7 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, use_attribute_docstrings=True)
 
 
+LAMP_INTENSITY = 8.0  # W/sr per 3D-FRONT lamp: the demo's 0.8 m x 0.8 m ceiling light of radiance 12
 MAX_PEOPLE = 64  # people in one sequence, listed or drawn (BEDLAM renders up to ten)
 
 
@@ -173,7 +174,7 @@ class Front3dSceneSpec(_Strict):
     """the 3D-FRONT-texture folder"""
     rooms: list[str] | None = Field(None, min_length=1)
     """room instanceids (every room when left out)"""
-    lamp_intensity: float = Field(8.0, ge=0, le=1e6)
+    lamp_intensity: float = Field(LAMP_INTENSITY, ge=0, le=1e6)
     """W/sr of each lamp's point light"""
 
 
@@ -314,7 +315,7 @@ class SceneVariation(_Strict):
     """the 3D-FRONT-texture folder"""
     rooms: list[str] = []
     """fnmatch patterns on room instanceid or type (none: any room with a floor)"""
-    lamp_intensity: float = Field(8.0, ge=0, le=1e6)
+    lamp_intensity: float = Field(LAMP_INTENSITY, ge=0, le=1e6)
 
 
 class CameraVariation(_Ranges):

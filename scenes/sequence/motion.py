@@ -126,9 +126,13 @@ ROTATION_KEYS = ("global_orient", "body_pose", "jaw_pose", "leye_pose", "reye_po
 def resample(params, src_fps, dst_fps, use_pca=False):
     """Per-frame parameters at dst_fps: joint rotations by slerp, translation and blend-shape
     coefficients linearly. Frame k of the result is at time k / dst_fps."""
-    total = len(params["global_orient"])
+    return params_at(params, resampled_times(len(params["global_orient"]), src_fps, dst_fps), use_pca)
+
+
+def resampled_times(total, src_fps, dst_fps):
+    """The source frame (fractional) of each frame at dst_fps, over a motion of `total` frames."""
     count = int(np.floor((total - 1) * dst_fps / src_fps + 1e-9)) + 1
-    return params_at(params, np.arange(count) * (src_fps / dst_fps), use_pca)
+    return np.arange(count) * (src_fps / dst_fps)
 
 
 def params_at(params, times, use_pca=False):
@@ -201,8 +205,7 @@ def windowed(params, rate, path, frame_start=0, frames=None, fps=None, resample_
             raise InputError(f"motion is at {rate:g} fps but the sequence is at {fps:g} fps; set "
                              f"`human.resample: true` or the manifest's fps to {rate:g}", file=path,
                              field="mocap_framerate")
-        count = int(np.floor((total - 1) * fps / rate + 1e-9)) + 1
-        times = np.arange(count) * (rate / fps)
+        times = resampled_times(total, rate, fps)
         params = params_at(params, times, use_pca)
         total = len(params["global_orient"])
         log.warning("%s: resampled from %g to %g fps (%d frames; slerp for rotations, linear for translation)",

@@ -18,9 +18,8 @@ from pydantic import ValidationError
 from scenes.classes import class_id
 from scenes.default_materials import effective_material
 from scenes.errors import InputError
-
 from scenes.sequence.manifest import load_sequence, read_spec_file
-from scenes.sequence.manifest_schema import Front3dSceneSpec, LightSpec, VariationSpec
+from scenes.sequence.manifest_schema import LAMP_INTENSITY, Front3dSceneSpec, LightSpec, VariationSpec
 from scenes.sequence.placement import draw_people, drawn_human
 
 HDR_SUFFIXES = (".exr", ".hdr")
@@ -229,7 +228,7 @@ def scene_spec(drawn_scene):
     try:
         return Front3dSceneSpec(front3d=drawn_scene["front3d"], models=drawn_scene["models"],
                                 textures=drawn_scene["textures"], rooms=[drawn_scene["room"]],
-                                lamp_intensity=drawn_scene.get("lamp_intensity", 8.0))
+                                lamp_intensity=drawn_scene.get("lamp_intensity", LAMP_INTENSITY))
     except (KeyError, TypeError, ValidationError) as exc:
         raise InputError(f"is not a drawn scene ({type(exc).__name__})", field="variation_drawn.scene") from None
 

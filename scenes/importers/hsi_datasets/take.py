@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes import exact_math
-from scenes.errors import InputError
+from scenes.errors import InputError, check_finite, check_shape
 
 
 @dataclass
@@ -60,15 +60,8 @@ def array(data, key, path, shape, kind="f"):
         raise InputError(f"is not an array ({type(value).__name__})", file=path, field=key) from None
     if value.dtype.kind not in ("fiub" if kind == "f" else "iub"):
         raise InputError(f"holds {value.dtype} values, expected numbers", file=path, field=key)
-    ok = value.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, value.shape))
-    if not ok:
-        want = "(" + ", ".join("T" if s is None else str(s) for s in shape) + ")"
-        raise InputError(f"has shape {value.shape}, expected {want}", file=path, field=key)
-    value = value.astype(np.float64 if kind == "f" else np.int64)
-    if kind == "f" and not np.isfinite(value).all():
-        bad = np.argwhere(~np.isfinite(value))[0]
-        raise InputError("contains NaN or inf", file=path, field=key, frame=int(bad[0]) if value.ndim > 1 else None)
-    return value
+    check_shape(value, shape, file=path, field=key)
+    return check_finite(value.astype(np.float64 if kind == "f" else np.int64), file=path, field=key)
 
 
 def mapping(data, key, path):
