@@ -36,6 +36,7 @@ BENCHMARKS = {
     "front3d_house": ("bench.bench_front3d", "#41: a 3D-FRONT house, 100 pieces / ~1M triangles: load (cold, warm), models held once, per-frame update + GT vs the house without them, 320x240"),
     "scale": ("bench.bench_scale", "#43: TRUMANS-style default render (640x480, 8 spp denoised, every pass, kitchen, character, 2 drawn people, 120 frames): s/frame by stage, peak memory, frames/day, node-days for 1.6 M"),
     "denoise_table": ("bench.bench_denoise_table", "#43: (spp, OIDN quality, prefiltered guides) -> error vs a converged reference and time per frame, demo + kitchen, 320x240"),
+    "edge_slips": ("bench.bench_edge_slips", "#39: the ground truth's second look at rays that slip between triangles sharing an edge: cost vs the plain cast (same run), pixels cast again and mended, demo + kitchen, 640x480"),
     "contact": ("bench.bench_contact", "contact + penetration, 10,475 vertices vs the demo scene (>= 100 frames/s)"),
 }
 

@@ -209,12 +209,13 @@ def test_every_twist_bone_stays_on_its_limb_and_takes_its_share_of_smplx_twist(r
         joint, child_joint = retarget.joint_of[limb], retarget.joint_of[child]
         limb_rot = world_rot[:, joint]
         posed_axis = limb_rot @ axis
-        bind_axis = retarget.corrections[k].T @ axis  # the limb's direction in the aligned bind pose
-        turned = delta[:, k] @ bind_axis
+        bind_axis = np.linalg.solve(retarget.rest_linear[k], axis)  # the limb's direction in the aligned bind pose
+        turned = delta[:, k] @ retarget.stretches[k] @ bind_axis
+        turned /= np.linalg.norm(turned, axis=1, keepdims=True)
         off_axis = np.degrees(np.arccos(np.clip((turned * posed_axis).sum(1), -1, 1)))
         assert off_axis.max() <= 1.0, (skin.joint_names[k], off_axis.max())
         smplx_twist = twist_angle(np.swapaxes(limb_rot, 1, 2) @ world_rot[:, child_joint], axis)
-        own = twist_angle(np.swapaxes(limb_rot, 1, 2) @ delta[:, k] @ retarget.corrections[k].T, axis)
+        own = twist_angle(np.swapaxes(limb_rot, 1, 2) @ delta[:, k] @ retarget.frames[k].T, axis)
         np.testing.assert_allclose(own, fraction * smplx_twist, atol=1e-5)
         fractions.add(round(fraction, 3))
     assert len(fractions) > 1
@@ -239,11 +240,18 @@ def _correction_deg(matrix):
     return float(np.degrees(np.arccos(np.clip((np.trace(matrix) - 1) / 2, -1, 1))))
 
 
+# Faces turned over at SMPL-X's rest pose, stated in docs/characters.md: none at the groin, and
+# at most this share of all faces (the fixtures: 28 of the Soldier's 11,186, 43 of the CC body's
+# 28,092; rigid bones moved onto SMPL-X's joints turned 179 and 294 over, 1.6 % and 1.0 %).
+FLIPPED_SHARE_BOUND = 0.003
+
+
 @pytest.mark.parametrize("path", _rig_fixtures())
-def test_rest_corrections_are_small_and_no_groin_face_flips_at_the_rest_pose(path, rest, body_model):
+def test_rest_corrections_are_small_and_few_faces_flip_at_the_rest_pose(path, rest, body_model):
     """Every mapped bone's rest correction within the stated bound (the pelvis's was 139 degrees
     on the CC rig, from a sum of its children's directions that nearly cancels); at SMPL-X's
-    rest pose no face of the pelvis, hips or thighs turns over against the bind pose."""
+    rest pose no face of the pelvis, hips or thighs turns over against the bind pose, and few
+    anywhere (FLIPPED_SHARE_BOUND)."""
     from scenes.body.smplx_layout import JOINT_NAMES
     from scenes.character.skinning import dominant_joint
 
@@ -254,19 +262,46 @@ def test_rest_corrections_are_small_and_no_groin_face_flips_at_the_rest_pose(pat
     assert max(angles[name] for name in TRUNK) <= TRUNK_CORRECTION_DEG, angles
     assert max(angles.values()) <= ANY_CORRECTION_DEG, angles
     matrices, _ = retarget.pose(np.tile(np.eye(3), (1, 55, 1, 1)), rest[None])
-    # the groin, inside-out on the CC rig before (the Soldier's vest still turns 12 of its 3,464
-    # spine faces over where the fit moves its spine joints: stated in the README)
-    trunk_bones = {bone_map[JOINT_INDEX[name]] for name in ("pelvis", "left_hip", "right_hip")}  # hip joint: thigh bone
+    groin_bones = {bone_map[JOINT_INDEX[name]] for name in ("pelvis", "left_hip", "right_hip")}  # hip joint: thigh bone
+    flipped = faces = 0
     for mesh in skin.meshes:
         posed = skin_vertices(mesh, matrices)[0]
         bind = mesh.vertices.astype(np.float64) @ retarget.to_body.T
-        faces = mesh.faces[np.isin(dominant_joint(mesh)[mesh.faces], list(trunk_bones)).all(1)]
 
         def normal(v):
-            return np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
+            return np.cross(v[mesh.faces[:, 1]] - v[mesh.faces[:, 0]], v[mesh.faces[:, 2]] - v[mesh.faces[:, 0]])
         n_bind, n_posed = normal(bind), normal(posed)
-        real = np.linalg.norm(n_bind, axis=1) > 1e-12
-        assert not ((n_bind * n_posed).sum(1)[real] < 0).any(), mesh.name
+        turned = ((n_bind * n_posed).sum(1) < 0) & (np.linalg.norm(n_bind, axis=1) > 1e-12)
+        in_groin = np.isin(dominant_joint(mesh)[mesh.faces], list(groin_bones)).all(1)
+        assert not (turned & in_groin).any(), mesh.name
+        flipped, faces = flipped + int(turned.sum()), faces + len(mesh.faces)
+    assert flipped <= FLIPPED_SHARE_BOUND * faces, (flipped, faces)
+
+
+@pytest.mark.parametrize("path", _rig_fixtures())
+def test_a_fitted_bones_far_end_meets_its_childs_joint(path, rest, motion):
+    """With fit: skeleton each bone with one mapped child is stretched to SMPL-X's length: its
+    skinning transform takes the child's bind joint onto the child's placed joint on every
+    frame of a real motion, where the child's own transform puts it (a rigid bone moved onto
+    SMPL-X's joints overran or fell short of its child by the length difference, centimetres,
+    and the skin between them folded)."""
+    from scenes.character.retarget import FACE_LEAVES
+
+    skin = load_skin(path)
+    bone_map, _ = detect_bone_map(skin)
+    retarget = Retarget(skin, bone_map, rest)  # no body feet: no sole lift moves the ankles off SMPL-X's
+    matrices, placed = retarget.pose(motion[0], motion[1])
+    bind_joints = skin.bind[:, :3, 3]
+    checked = 0
+    for joint, bone in bone_map.items():
+        children = [c for c in range(55) if PARENTS[c] == joint and c in bone_map and c not in FACE_LEAVES]
+        if len(children) != 1:
+            continue
+        child = bone_map[children[0]]
+        far_end = matrices[:, bone, :, :3] @ bind_joints[child] + matrices[:, bone, :, 3]
+        np.testing.assert_allclose(far_end, placed[:, child], atol=1e-6, err_msg=JOINT_NAMES[joint])
+        checked += 1
+    assert checked >= 30
 
 
 def _thick_soled(skin, retarget, extra):
@@ -495,6 +530,7 @@ def test_character_renders_and_its_labels_stay_the_smplx_bodys(character_render,
     assert qc["joint_error_m"]["max"] <= 0.03  # fitted: every mapped joint on SMPL-X's, the feet lifted to the soles
     assert 0.5 < qc["silhouette_iou"]["mean"] < 1.0  # the same person, in other clothes
     assert qc["sole_error_m"]["max_abs"] <= 0.025 and qc["flipped_faces_at_rest"]["groin"] == 0
+    assert qc["flipped_faces_at_rest"]["share"] <= FLIPPED_SHARE_BOUND
     assert qc["largest_rest_correction"]["trunk_degrees"] <= 20 and qc["problems"] == []
 
 
@@ -510,6 +546,7 @@ def test_a_broken_character_is_reported_in_meta_json_and_by_check(demo_manifest,
     assert result.returncode == 0, result.stderr[-800:]
     qc = json.loads((out / "meta.json").read_text())["character"]["qc"]
     assert qc["largest_rest_correction"]["degrees"] > 40 and qc["problems"]
+    assert qc["flipped_faces_at_rest"]["share"] > 0.01 and any("turn over" in p for p in qc["problems"]), qc
     checked = _cli("check", out)
     assert checked.returncode == 1 and "rest correction" in checked.stdout, checked.stdout
     # the same character from a --camera file (the QC once ran before any Mitsuba variant was set)

@@ -40,6 +40,43 @@ def test_plane_depth_is_exact_and_distance_is_depth_over_cos(tmp_path):
     assert (gt.instance == 1).all() and (gt.semantic == 23).all()
 
 
+def _plane_meshed_along_pixel_rays(tmp_path, cam, normal, point):
+    """An OBJ of the plane (normal, point) meshed with a vertex on every other pixel-centre ray
+    of `cam`, so the rays between them meet shared edges exactly (a row of pixels is one plane
+    through the centre), and the plane's depth at every pixel."""
+    origin, dirs, cos_z = cam.pixel_rays()
+    t = ((point - origin) @ normal) / (dirs.astype(np.float64) @ normal)
+    grid = (origin + t[:, None] * dirs).reshape(cam.height, cam.width, 3)[::2, ::2]
+    rows, cols = grid.shape[:2]
+    index = np.arange(rows * cols).reshape(rows, cols) + 1
+    a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, 1:], index[1:, :-1]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in grid.reshape(-1, 3)] + [f"f {i} {j} {k}" for i, j, k in faces]
+    (tmp_path / "meshed.obj").write_text("\n".join(lines) + "\n")
+    return (t * cos_z).reshape(cam.height, cam.width)
+
+
+def test_a_ray_on_an_edge_two_triangles_share_meets_them_not_what_lies_behind(tmp_path):
+    """A tilted plane meshed along the pixel-centre rays, so nearly every ray meets an edge or a
+    vertex, in front of a wall: every pixel's depth, id and normal are the plane's (Embree's
+    non-robust test let 448 of 6,417 rays through to the wall, 3.5 m too deep)."""
+    cam = PinholeCamera(intrinsics_from_fov(W, H, 50), look_at([0, 0, 1.0], [3, 0.4, 1.2]), W, H)
+    normal = np.array([-1.0, 0.25, 0.15]) / np.linalg.norm([-1.0, 0.25, 0.15])
+    depth = _plane_meshed_along_pixel_rays(tmp_path, cam, normal, np.array([2.5, 0.0, 1.0]))
+    (tmp_path / "wall.obj").write_text("v 6 -9 -9\nv 6 9 -9\nv 6 9 9\nv 6 -9 9\nf 1 2 3\nf 1 3 4\n")
+    path = write_yaml(tmp_path / "s.yaml", {"name": "edges", "frames": 1, "static": [
+        {"name": "meshed", "class": "other", "mesh": "meshed.obj"}, {"name": "wall", "class": "wall", "mesh": "wall.obj"}]})
+    assembler = SceneAssembler(load_sequence(path))
+    _, gt = _renderer(assembler).render(0, cam)
+    inside = np.zeros((H, W), bool)
+    inside[1:H - 2, 1:W - 2] = True  # the mesh's own border is a silhouette: either side is right there
+    np.testing.assert_allclose(gt.depth[inside], depth[inside], rtol=1e-6, atol=1e-6)
+    assert (gt.instance[inside] == assembler.instance("meshed").id).all()
+    facing = normal @ cam.world_to_camera[:3, :3].T
+    np.testing.assert_allclose(gt.normal[inside], np.broadcast_to(-facing if facing[2] > 0 else facing,
+                                                                  (inside.sum(), 3)), atol=1e-4)
+
+
 def test_box_mask_equals_its_analytic_projection(tmp_path):
     box = trimesh.creation.box(extents=[0.8, 0.5, 0.6])
     box.apply_transform(trimesh.transformations.rotation_matrix(0.4, [0, 0, 1]))

@@ -17,6 +17,7 @@ SOLE_FRAMES = 64
 SOLE_ERROR_BOUND_M = 0.025
 TRUNK_CORRECTION_BOUND_DEG = 20
 CORRECTION_BOUND_DEG = 40
+FLIPPED_SHARE_BOUND = 0.01  # the fixtures: 0.25 % (Soldier), 0.15 % (CC)
 TRUNK = ("pelvis", "spine1", "spine2", "spine3", "neck", "head", "left_hip", "right_hip", "left_knee", "right_knee")
 
 
@@ -58,6 +59,9 @@ def character_record(person, cameras, frames, variant):
                         "elsewhere): check the bone map")
     if flipped["groin"]:
         problems.append(f"{flipped['groin']} face(s) of the pelvis and thighs turn over at the rest pose")
+    if flipped["share"] > FLIPPED_SHARE_BOUND:
+        problems.append(f"{flipped['all']} face(s), {flipped['share']:.1%} of the character's, turn over at the rest "
+                        f"pose (bound {FLIPPED_SHARE_BOUND:.0%}): check the bone map")
     return {**driver.record(), "frames": "all",
             "qc": {"joint_error_m": {"mean": float(error.mean()), "max": float(error.max())},
                    "sole_error_m": sole,
@@ -98,14 +102,15 @@ def _sole_error(person, driver):
 
 
 def _flipped_at_rest(driver):
-    """{all, groin}: faces whose normal turns over between the aligned bind pose and SMPL-X's
-    rest pose."""
+    """{all, share, groin}: faces whose normal turns over between the aligned bind pose and
+    SMPL-X's rest pose (share: of all the character's faces)."""
     retarget = driver.retarget
     matrices, _ = retarget.pose(np.tile(np.eye(3), (1, 55, 1, 1)), retarget.rest_joints[None])
     groin = [driver.bone_map[JOINT_INDEX[n]] for n in ("pelvis", "left_hip", "right_hip")  # hips: the thigh bones
              if JOINT_INDEX[n] in driver.bone_map]
-    total = in_groin = 0
+    total = in_groin = faces = 0
     for mesh in driver.meshes:
+        faces += len(mesh.faces)
         f = mesh.faces
         bind, posed = mesh.vertices.astype(np.float64) @ retarget.to_body.T, skin_vertices(mesh, matrices)[0]
         n_bind = np.cross(bind[f[:, 1]] - bind[f[:, 0]], bind[f[:, 2]] - bind[f[:, 0]])
@@ -113,7 +118,7 @@ def _flipped_at_rest(driver):
         flipped = ((n_bind * n_posed).sum(1) < 0) & (np.linalg.norm(n_bind, axis=1) > 1e-12)
         total += int(flipped.sum())
         in_groin += int((flipped & np.isin(dominant_joint(mesh)[f], groin).all(1)).sum())
-    return {"all": total, "groin": in_groin}
+    return {"all": total, "share": round(total / max(faces, 1), 5), "groin": in_groin}
 
 
 def _silhouette_iou(mi, person, camera, t):

@@ -10,6 +10,7 @@ import numpy as np
 
 from scenes import exact_math
 
+from .edge_leaks import slip_candidates, slipped, turned_directions
 from .motion import Hits
 
 
@@ -54,7 +55,7 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
     h, w = camera.height, camera.width
     R = camera.world_to_camera[:3, :3]
     dirs_cam = camera.camera_directions()
-    cast = _cast_vectorised(scenes, camera, R, albedo_scene, motion)
+    cast = _cast_mended(scenes, camera, R, albedo_scene, motion)
     surface = scenes.assembler.human_surface
     if surface is not None and surface.opaque:  # alpha-tested character pieces (hair cards): cast on through holes
         offset = np.zeros(h * w)
@@ -65,7 +66,7 @@ def cast_ground_truth(scenes, camera, vertex_part=None, vertex_contact=None, bod
             if not len(holes):
                 break
             offset[holes] = cast[1][holes] + ALPHA_STEP  # distance so far, past the transparent texel
-            cast = _cast_vectorised(scenes, camera, R, albedo_scene, motion, offset)
+            cast = _cast_mended(scenes, camera, R, albedo_scene, motion, offset)
     depth, distance, n_cam, instance, semantic, leaf, prim, bary, albedo_rgb, device = cast
     hit = leaf >= 0
     part = np.zeros(h * w, np.uint32)
@@ -99,16 +100,66 @@ MAX_ALPHA_LAYERS = 8   # transparent texels a pixel-centre ray passes before it 
 ALPHA_STEP = 1e-5      # metres past a transparent texel where the ray goes on
 
 
-def _cast_vectorised(scenes, camera, R, albedo_scene=None, motion=False, offset=None):
+MEND_ROUNDS = 3  # a slipped pixel beside another is a pit only once its neighbour is mended
+
+
+def _cast_mended(scenes, camera, R, albedo_scene=None, motion=False, offset=None):
+    """_cast_vectorised, with the pixels whose ray slipped between two triangles sharing an edge
+    cast again (render/truth/edge_leaks.py)."""
+    cast = _cast_vectorised(scenes, camera, R, albedo_scene, motion, offset)
+    for _ in range(MEND_ROUNDS):
+        cast, mended = _mend_slips(scenes, camera, R, cast, albedo_scene, offset)
+        if not mended:
+            break
+    return cast
+
+
+def _mend_slips(scenes, camera, R, cast, albedo_scene, offset):
+    """(the cast with its slipped pixels' hits replaced, how many were)."""
+    distance = cast[1]
+    candidates = slip_candidates(distance, camera.height, camera.width)
+    if not len(candidates):
+        return cast, 0
+    directions = np.asarray(camera.camera_directions(), np.float64)[candidates]
+    turned = turned_directions(directions)
+    start = None if offset is None else np.tile(offset[candidates], 4)
+    again = _cast_vectorised(scenes, camera, R, albedo_scene, False, start, turned.reshape(-1, 3))
+    pick, mean = slipped(distance[candidates], again[1].reshape(4, -1))
+    mended = pick >= 0
+    if not mended.any():
+        return cast, 0
+    pixels, rows = candidates[mended], pick[mended] * len(candidates) + np.flatnonzero(mended)
+    out = [None if a is None else np.array(a) for a in cast[:9]]
+    for k, values in enumerate(again[:9]):
+        if values is not None and k != 1:
+            out[k][pixels] = values[rows]
+    out[1][pixels] = mean[mended]
+    out[0][pixels] = mean[mended] * directions[mended, 2]  # planar depth along the pixel's own ray
+    device = cast[9]
+    if device is not None:  # the motion passes start from these hits
+        mi = scenes.mi
+        device = dict(device, valid=mi.Bool(np.isfinite(out[1])), t=mi.Float(out[1].astype(np.float32)),
+                      leaf=mi.Int32(out[5].astype(np.int32)), prim=mi.UInt32(out[6].astype(np.uint32)),
+                      u=mi.Float(np.ascontiguousarray(out[7][:, 0], np.float32)),
+                      v=mi.Float(np.ascontiguousarray(out[7][:, 1], np.float32)))
+    return (*out, device), len(pixels)
+
+
+def _cast_vectorised(scenes, camera, R, albedo_scene=None, motion=False, offset=None, directions=None):
     """One Dr.Jit kernel: nearest hit of the static and dynamic scenes, ids by table lookup,
     planar depth, camera-space normals turned towards the camera (rays also hit back faces).
     offset (N,): metres along each ray where it starts (past alpha-tested holes); distances and
-    depths count from the camera all the same."""
+    depths count from the camera all the same. directions (K, 3): camera-space unit directions
+    to cast instead of the pixel centres'."""
     import drjit as dr
 
     mi = scenes.mi
-    d_cam = scenes.camera_directions(camera)
-    n = camera.width * camera.height
+    if directions is None:
+        d_cam = scenes.camera_directions(camera)
+        n = camera.width * camera.height
+    else:
+        d_cam = [mi.Float(np.ascontiguousarray(directions[:, k], np.float32)) for k in range(3)]
+        n = len(directions)
     # Camera values enter as opaque variables, not literals: a literal changes the kernel's IR,
     # and each change recompiles it.
     rows = [[dr.opaque(mi.Float, float(x)) for x in row] for row in R]  # world -> camera

@@ -7,17 +7,20 @@ bind pose is 0.22 units tall). Then each mapped bone gets a rest correction A_k:
 that turns its bind-pose direction(s) towards its mapped children onto SMPL-X's rest (T-pose)
 directions — the minimal rotation for one child, the best fit (Kabsch) for several. At frame t
 the bone's rotation is Δ_k(t) = R_j(t) · A_k, R_j the world rotation of its SMPL-X joint's frame,
-so every mapped bone points where SMPL-X's does and twists with it. Bones that map to no joint
+so every mapped bone points where SMPL-X's does and twists with it (with the fit, the bone's
+rest map is F_k · S_k, a frame and a stretch, F_k = A_k on limbs: `_frames_and_stretches`). Bones that map to no joint
 (CC's share bones, spine extras, finger tips) turn with their parent; twist bones (a `Twist` in
 their name) take the twist, about their bone, of the next mapped joint down the limb, in
 proportion to where they sit along it (none at the parent joint, all at the child's).
 
 Fit (the default, as TRUMANS B.4 matched each character's bone lengths to the actor's): every
 mapped joint is placed on the SMPL-X joint of the sequence's betas, so the rig's hands and feet
-are where the body's are and contacts survive; an unmapped bone keeps its offset from its parent
-(turned by the parent's correction, at the uniform scale). What it keeps: the mesh around each
-bone, which moves rigidly with it (proportions of limbs' girth, hands, head). `fit: none`
-keeps the rig's own bone lengths (uniformly scaled): only the root follows the SMPL-X pelvis.
+are where the body's are and contacts survive, and each bone's mesh is stretched along it to the
+new length (the trunk's sheared onto SMPL-X's spine: see `_frames_and_stretches`), so a bone's
+far end meets its child's near end; an unmapped bone keeps its offset from its parent (mapped as
+the parent's mesh is). What it keeps: limbs' girth, hands' and head's shape. `fit: none` keeps
+the rig's own bone lengths (uniformly scaled), each bone rigid: only the root follows the SMPL-X
+pelvis.
 """
 import numpy as np
 
@@ -110,6 +113,27 @@ def _turn(sources, targets):
     return rotation
 
 
+def _linear_fit(sources, targets):
+    """The (3, 3) map S taking bind offsets `sources` onto rest offsets `targets` (in the bone's
+    frame): for one, the shear and stretch that maps it exactly and leaves its normal plane
+    alone; for several, least squares ridged by RIDGE towards I."""
+    if len(sources) == 1:
+        s, t = sources[0], targets[0]
+        length_squared = float(exact_math.dot(s, s))
+        return np.eye(3) + _outer(t - s, s) / length_squared if length_squared > 1e-18 else np.eye(3)
+    ridge = RIDGE * sum(float(exact_math.dot(s, s)) for s in sources) / len(sources) * np.eye(3)
+    return exact_math.matmul(sum(_outer(t, s) for s, t in zip(sources, targets)) + ridge,
+                             exact_math.inverse_3x3(sum(_outer(s, s) for s in sources) + ridge))
+
+
+# The trunk's joints whose bones shear rather than turn, in the frame of the first vertebra (see
+# Retarget._frames_and_stretches); spine1 itself turns: sheared in the pelvis's frame, it left
+# the waist 3 flipped faces at the Soldier's groin.
+SHEARED = {JOINT_INDEX[name] for name in ("spine2", "spine3", "neck")}
+# How far a fit to several children is held towards no stretch: a fraction of the children's
+# mean squared offset (at 1 a direction no child spans keeps its length; measured on the fixture
+# rigs, flips at the rest pose fall from 0.03 to 1 and level off: bench/RESULTS.md, stop 14).
+RIDGE = 1.0
 # SMPL-X joints whose bone direction does not define their parent's rest orientation: the jaw
 # and eyes sit at rig-specific places in the head (CC's head turned 36 degrees by them), so the
 # head keeps its parent's correction, as a bone with no mapped children does.
@@ -145,6 +169,8 @@ class Retarget:
         self.to_body = self.scale * turn                     # bind space -> SMPL-X model axes (no offset)
         self.bind_positions = exact_math.matrix_vector(self.to_body, positions)  # p~_k
         self.corrections = self._corrections(smplx)
+        self.frames, self.stretches = self._frames_and_stretches(smplx)
+        self.rest_linear = exact_math.matmul(self.frames, self.stretches)  # bind offsets -> rest offsets
         self.rest = self._rest_positions(smplx)
         self.twists = self._twists()
         self.anchors = [self._anchor(k) for k in range(len(self.order))]  # walked once, read per frame block
@@ -152,7 +178,8 @@ class Retarget:
         self.offsets = np.zeros_like(self.rest)
         for k in self.placement[1:]:
             anchor = self.anchors[k]
-            self.offsets[k] = exact_math.matrix_vector(self.corrections[anchor].T, self.rest[k] - self.rest[anchor])
+            self.offsets[k] = exact_math.matrix_vector(exact_math.inverse_3x3(self.rest_linear[anchor]),
+                                                       self.rest[k] - self.rest[anchor])
         self.feet = {}
         if body_feet is not None and fit == "skeleton":
             self.feet = self._foot_points(body_feet)
@@ -195,6 +222,42 @@ class Retarget:
                 out[k] = out[self.skin.parents[k]]
         return out
 
+    def _frames_and_stretches(self, smplx):
+        """Each bone's bind -> rest linear map as F_k S_k (3, 3 each, in the aligned bind frame):
+        F_k its frame (a rotation, the one Δ turns), S_k its stretch. With fit: skeleton a mapped
+        bone is stretched so its far end lands on its child's joint, where the child's own near
+        end is: S = I + (F^T t - s) s^T / |s|^2 for one child (s the bind offset, t SMPL-X's), a
+        least-squares fit ridged towards I for several (a fan of finger bases says nothing of the
+        palm's thickness). Limbs turn: F is the bone's rest correction, and S only stretches
+        along the bone. The spine above its first vertebra and the neck shear instead: F is the
+        first vertebra's, and S takes each offset to SMPL-X's, leaving the torso's
+        cross-sections as they are; turned one by one (20-27 degrees apart, a spine curved
+        unlike SMPL-X's), neighbouring vertebrae tore the torso between them. Bones with no
+        orienting children keep their parent's frame unstretched; unmapped bones take both (a
+        limb's twist bones stretch with it). Rigid bones moved onto SMPL-X's joints had overrun
+        or fallen short of their children and turned the faces between them over: at the rest
+        pose 179 of the Soldier's 11,186 faces and 294 of the CC body's 28,092, now 28 and 43
+        (tests/test_character.py)."""
+        frames = np.tile(np.eye(3), (len(self.order), 1, 1))
+        stretches = frames.copy()
+        p, parents = self.bind_positions, self.skin.parents
+        for k in self.order:
+            joint, parent = self.joint_of.get(k), parents[k]
+            inherited = frames[parent] if parent >= 0 else np.eye(3)
+            children = [] if joint is None else self._orienting_children(joint)
+            if self.fit != "skeleton":
+                frames[k] = self.corrections[k]
+            elif joint is None:
+                frames[k], stretches[k] = inherited, stretches[parent] if parent >= 0 else np.eye(3)
+            elif not children:
+                frames[k] = inherited
+            else:
+                frames[k] = inherited if joint in SHEARED else self.corrections[k]
+                sources = [p[self.bone_map[c]] - p[k] for c in children]
+                targets = [exact_math.matrix_vector(frames[k].T, smplx[c] - smplx[joint]) for c in children]
+                stretches[k] = _linear_fit(sources, targets)
+        return frames, stretches
+
     def _anchor(self, k):
         """Where bone k is placed from: the nearest mapped ancestor for a mapped bone (unmapped
         bones between two mapped ones, as CC's Pelvis between Hip and Thigh, do not bend the
@@ -231,7 +294,7 @@ class Retarget:
                 direction = _unit(smplx[joint] - smplx[self.joint_of[anchor]])
                 rest[k] = rest[anchor] + _norm(p[k] - p[anchor]) * direction
             else:
-                rest[k] = rest[anchor] + exact_math.matrix_vector(self.corrections[anchor], p[k] - p[anchor])
+                rest[k] = rest[anchor] + exact_math.matrix_vector(self.rest_linear[anchor], p[k] - p[anchor])
         return rest
 
     def _twists(self):
@@ -250,7 +313,7 @@ class Retarget:
                 continue
             child = self.bone_map[children[0]]
             bone = self.rest[child] - self.rest[limb]
-            along = exact_math.dot(exact_math.matrix_vector(self.corrections[limb], self.bind_positions[k] -
+            along = exact_math.dot(exact_math.matrix_vector(self.rest_linear[limb], self.bind_positions[k] -
                                                             self.bind_positions[limb]), bone)
             out[k] = (limb, child, _unit(bone), float(np.clip(along / exact_math.dot(bone, bone), 0.0, 1.0)))
         return out
@@ -347,14 +410,15 @@ class Retarget:
         return out
 
     def rotations(self, world_rot):
-        """Δ (T, K, 3, 3): each bone's rotation from the aligned bind pose at each frame."""
+        """Δ (T, K, 3, 3): each bone's frame (F_k) turned by the motion at each frame; `pose`
+        applies the bone's stretch S_k before it."""
         world_rot = np.asarray(world_rot, np.float64)
         frames = len(world_rot)
         delta = np.empty((frames, len(self.order), 3, 3))
         for k in self.placement:
             joint, anchor = self.joint_of.get(k), self.anchors[k]
             if joint is not None:
-                delta[:, k] = exact_math.matmul(world_rot[:, joint], np.broadcast_to(self.corrections[k], (frames, 3, 3)))
+                delta[:, k] = exact_math.matmul(world_rot[:, joint], np.broadcast_to(self.frames[k], (frames, 3, 3)))
             else:
                 delta[:, k] = delta[:, anchor]
         for k, (parent, child, axis, fraction) in self.twists.items():
@@ -366,15 +430,17 @@ class Retarget:
             relative = exact_math.matmul(np.swapaxes(limb_rot, 1, 2), world_rot[:, self.joint_of[child]])
             twist = _axis_angle(axis, fraction * twist_angle(relative, axis))
             delta[:, k] = exact_math.matmul(exact_math.matmul(limb_rot, twist),
-                                            np.broadcast_to(self.corrections[k], (frames, 3, 3)))
+                                            np.broadcast_to(self.frames[k], (frames, 3, 3)))
         return delta
 
     def pose(self, world_rot, joints):
         """(skinning matrices (T, K, 3, 4) taking bind-space points to the SMPL-X model frame,
         joint positions (T, K, 3)) at frames of SMPL-X joint rotations and positions."""
         joints, world_rot = np.asarray(joints, np.float64), np.asarray(world_rot, np.float64)
-        delta = self.rotations(world_rot)
         frames = len(joints)
+        # Δ S: each bone's stretch, then its frame turned by the motion
+        linear_parts = exact_math.matmul(self.rotations(world_rot),
+                                         np.broadcast_to(self.stretches, (frames, *self.stretches.shape)))
         lifts = self.sole_lifts(world_rot, joints)
         x = np.empty((frames, len(self.order), 3))
         for k in self.placement:
@@ -385,8 +451,8 @@ class Retarget:
                 if side in lifts:
                     x[:, k] += lifts[side][:, None] * self.up
             else:
-                x[:, k] = x[:, anchor] + exact_math.matrix_vector(delta[:, anchor], np.broadcast_to(
+                x[:, k] = x[:, anchor] + exact_math.matrix_vector(linear_parts[:, anchor], np.broadcast_to(
                     self.offsets[k], (frames, 3)))
-        linear = exact_math.matmul(delta, np.broadcast_to(self.to_body, delta.shape))
-        offset = x - exact_math.matrix_vector(delta, np.broadcast_to(self.bind_positions, x.shape))
+        linear = exact_math.matmul(linear_parts, np.broadcast_to(self.to_body, linear_parts.shape))
+        offset = x - exact_math.matrix_vector(linear_parts, np.broadcast_to(self.bind_positions, x.shape))
         return np.concatenate([linear, offset[..., None]], -1), x
