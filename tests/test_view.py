@@ -682,3 +682,96 @@ def test_an_unknown_query_key_is_an_error_not_an_empty_list(site, browser):
     page.page.fill("#filter", "contact>0")
     assert not page.page.locator("#query-error").is_visible()
     assert page.errors == []
+
+
+def test_the_depth_bar_reads_what_its_ticks_say_and_keeps_its_end_labels(site, browser):
+    """Each column of the depth legend's bar, decoded through the previews' own colour map
+    (render/output/writers.py), is the depth its tick scale gives that column, to half a colour
+    step (the bar once drew the colour for i/63 at i/64: up to 1.6 % of the range, 0.1 m, low);
+    every tick is drawn and no label runs off the canvas (the last one was clipped)."""
+    from render.output import writers
+
+    page = Page(browser, _sequence_url(site, "left", 12, "depth", zoom=None))
+    page.wait_shown(12, "depth")
+    bar = page.page.evaluate("""() => { const c = document.getElementById('depth-bar');
+        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height);
+        return {width: c.width, height: c.height, data: Array.from(d.data), range: window.HSI_SEQUENCE.depth_range_m}; }""")
+    pixels = np.asarray(bar["data"], np.uint8).reshape(bar["height"], bar["width"], 4)
+    lo, hi = bar["range"]
+    lut = writers._turbo_lut().astype(np.int64)
+    left, width = 14, 280  # the bar's place on its canvas (viewer.js depthBar)
+    errors = []
+    for x in range(width):
+        colour = pixels[7, left + x, :3].astype(np.int64)
+        j = int(np.argmin(np.abs(lut - colour).sum(1)))
+        assert np.abs(lut[j] - colour).sum() == 0, (x, colour)  # a colour of the previews' map
+        shown = (j + 0.5) / 255  # the middle of the depths the preview paints this colour
+        errors.append(abs(shown - (x + 0.5) / width))
+    colour_step = 1 / 63  # the legend's 64 colours (writers.depth_colours)
+    assert max(errors) <= colour_step / 2 + 1 / 255, max(errors) * (hi - lo)
+    ink = (pixels[..., 3] > 0) & (pixels[..., :3].max(-1) < 100)
+    for k in range(5):
+        x = min(left + width * k // 4, left + width - 1)
+        assert ink[14:18, x].all(), k  # the tick
+    labels = np.flatnonzero(ink[19:].any(0))
+    assert labels.min() > 0 and labels.max() < bar["width"] - 1  # no label touches an edge: none clipped
+    assert labels.max() >= left + width - 10  # the last label is drawn, ending at its tick
+    assert page.errors == []
+
+
+def test_the_contact_legend_names_only_the_frames_own_contacts(site, rendered, browser):
+    """On each frame the contact channel's legend lists exactly the instances contact.npz says the
+    body touches on that frame, and says there is no contact where there is none (it listed every
+    instance touched anywhere in the sequence, on frames with no contact too)."""
+    with np.load(rendered / "annotations" / "contact.npz") as c:
+        touched = {int(t): {int(i) for i in row if i > 0} for t, row in zip(c["frames"], c["contact_instance"])}
+    frames = [t for t in range(10, 10 + FRAMES)]
+    everything = set().union(*touched.values())
+    assert any(touched[t] for t in frames) and any(touched[t] != everything for t in frames)  # the test can tell
+    page = Page(browser, _sequence_url(site, "left", frames[0], "contact", zoom=None))
+    for t in frames:
+        page.page.evaluate(f"window.hsiViewer.show({frames.index(t)})")
+        page.wait_shown(t, "contact")
+        legend = page.page.locator("#legend [data-legend=contact]")
+        names = legend.locator(".item").all_text_contents()
+        assert {int(n.split()[0]) for n in names} == touched[t], (t, names)
+        assert ("no contact on this frame" in legend.text_content()) == (not touched[t]), t
+    assert page.errors == []
+
+
+def test_the_rerun_recording_opens_on_the_camera_with_rgb_beside_the_segmentation(rendered, tmp_path):
+    """The recording's default blueprint, read back with Rerun's own reader: the viewport's root
+    is a set of tabs whose active tab holds, side by side, a 2-D view of the camera showing the
+    RGB (with keypoints) and one showing the instance segmentation; the 3-D world is the other tab
+    (it opened on a 3-D view from outside the room)."""
+    import uuid
+
+    import rerun as rr
+
+    from render.export.rerun import export_rerun
+
+    export_rerun(rendered / "views" / "left", tmp_path / "left.rrd", progress=False)
+    reader = rr.chunk.RrdReader(tmp_path / "left.rrd")
+    blueprints = reader.blueprints()
+    assert len(blueprints) == 1
+    entities = {}
+    for chunk in reader.stream(store=blueprints[0]).to_chunks():
+        batch = chunk.to_record_batch()
+        for i in range(batch.num_rows):
+            row = {name: batch.column(name)[i].as_py() for name in batch.schema.names if ":" in name}
+            entities.setdefault(chunk.entity_path.lstrip("/"), {}).update(
+                {k: v for k, v in row.items() if v is not None and ":" in k})
+    root = "container/" + str(uuid.UUID(bytes=bytes(entities["viewport"]["ViewportBlueprint:root_container"][0])))
+    tabs = entities[root]
+    assert tabs["ContainerBlueprint:container_kind"] == [1]  # Tabs
+    active = tabs["ContainerBlueprint:active_tab"][0]
+    assert active == tabs["ContainerBlueprint:contents"][0]
+    camera = entities[active]
+    assert camera["ContainerBlueprint:container_kind"] == [2]  # Horizontal: side by side
+    views = [entities[v] for v in camera["ContainerBlueprint:contents"]]
+    contents = [entities[v + "/ViewContents"]["ViewContents:query"] for v in camera["ContainerBlueprint:contents"]]
+    assert [v["ViewBlueprint:class_identifier"] for v in views] == [["2D"], ["2D"]]
+    assert all(v["ViewBlueprint:space_origin"] == ["world/camera"] for v in views)
+    assert "world/camera/rgb" in contents[0] and "world/camera/instance" in contents[1]
+    other = entities[tabs["ContainerBlueprint:contents"][1]]
+    assert other["ViewBlueprint:class_identifier"] == ["3D"]
