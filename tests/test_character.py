@@ -168,6 +168,74 @@ def test_the_rest_pose_turns_an_a_pose_rig_into_the_t_pose(rest):
     assert angles["left_elbow"] <= 0.1 and angles["right_wrist"] <= 0.1
 
 
+def _ancestors_and_self(parents, k):
+    out = []
+    while k >= 0:
+        out.append(k)
+        k = parents[k]
+    return out
+
+
+def _rebound_in_a_pose(skin, bone_map, degrees=45):
+    """The same rig bound in A-pose: its arms lowered `degrees` at the shoulders by its own skin
+    (its bind pose posed, then taken as the new bind), meshes and inverse bind matrices both."""
+    import dataclasses
+
+    from scenes import exact_math
+    from scenes.character.gltf_skin import CharacterSkin
+    from scenes.character.retarget import _axis_angle
+
+    bind = skin.bind
+    position = bind[:, :3, 3]
+
+    def at(name):
+        return position[bone_map[JOINT_INDEX[name]]]
+    up = at("head") - at("pelvis")
+    up /= np.linalg.norm(up)
+    forward = np.cross(up, at("left_shoulder") - at("right_shoulder"))
+    forward /= np.linalg.norm(forward)
+    moves = np.tile(np.eye(4), (len(bind), 1, 1))
+    for side in ("left", "right"):
+        shoulder = bone_map[JOINT_INDEX[f"{side}_shoulder"]]
+        arm = at(f"{side}_wrist") - position[shoulder]
+        turn = min((_axis_angle(forward, s * np.radians(degrees)) for s in (1, -1)), key=lambda r: (r @ arm) @ up)
+        move = np.eye(4)
+        move[:3, :3], move[:3, 3] = turn, position[shoulder] - turn @ position[shoulder]
+        moves[[shoulder in _ancestors_and_self(skin.parents, k) for k in range(len(bind))]] = move
+    meshes = [dataclasses.replace(mesh, vertices=skin_vertices(mesh, moves[None, :, :3])[0]) for mesh in skin.meshes]
+    for mesh in meshes:
+        mesh.__dict__.pop("_weight_matrix", None)  # the copy's weights cache belongs to the original
+    return CharacterSkin(skin.file, skin.joint_names, skin.parents, exact_math.inverse_affine(moves @ bind), meshes)
+
+
+# An A-pose bind against the T-pose bind of the same rig, posed by the same motion: the bound
+# stated in docs/characters.md (measured on the Soldier: 3.2 cm at most, 99 % within 1.1 cm).
+A_POSE_MAX_M, A_POSE_P99_M = 0.04, 0.015
+
+
+@needs(SOLDIER)
+def test_an_a_pose_bind_poses_within_the_stated_bound_of_the_t_pose_bind(rest, motion, body_model):
+    """The Soldier re-bound in A-pose and driven by a real motion against itself in T-pose: the
+    posed meshes lie within A_POSE_MAX_M everywhere and A_POSE_P99_M for 99 % of the vertex
+    positions, and what differs is at the shoulders (linear blend skinning's turn there and
+    back again is not the identity): skin with no weight on an arm bone is the same to a
+    millimetre."""
+    skin = load_skin(SOLDIER)
+    bone_map, _ = detect_bone_map(skin)
+    posed = []
+    for bound in (skin, _rebound_in_a_pose(skin, bone_map)):
+        matrices, _ = Retarget(bound, bone_map, rest, body_feet=body_model.rest_feet(np.zeros(10))).pose(
+            motion[0], motion[1])
+        posed.append(np.concatenate([skin_vertices(mesh, matrices) for mesh in bound.meshes], 1))
+    apart = np.linalg.norm(posed[0] - posed[1], axis=2)
+    assert apart.max() <= A_POSE_MAX_M and np.percentile(apart, 99) <= A_POSE_P99_M, (apart.max(), np.percentile(apart, 99))
+    shoulders = [bone_map[JOINT_INDEX[f"{side}_shoulder"]] for side in ("left", "right")]
+    moved = np.array([any(a in shoulders for a in _ancestors_and_self(skin.parents, k)) for k in range(len(skin.parents))])
+    touched = np.concatenate([(np.isin(mesh.joints, np.flatnonzero(moved)) & (mesh.weights > 0)).any(1)
+                              for mesh in skin.meshes])
+    assert apart[:, ~touched].max() <= 0.001  # skin on no arm bone: the same
+
+
 @pytest.mark.parametrize("case, needle", [
     ("non-humanoid", "not a humanoid rig"), ("no weights", "a skin with no weights"), ("missing bone", "names bone"),
     ("no skin", "has no skin"), ("two skins", "choose one"),
