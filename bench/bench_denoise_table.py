@@ -36,20 +36,24 @@ def _scene_rows(assembler, camera, frame):
         for spp in SPPS:
             Denoiser("oidn", "llvm_ad_rgb", quality).render(scene, spp, 1)
     rows = {}
-    for quality in QUALITIES:
-        denoiser = Denoiser("oidn", "llvm_ad_rgb", quality)
-        for guides in GUIDES:
-            denoise_module.PREFILTER_GUIDES = guides == "prefiltered"
-            denoise_module.CLEAN_AUX = guides != "noisy"
-            for spp in SPPS:
-                errors, seconds = [], []
-                for seed in SEEDS:
-                    t0 = time.perf_counter()
-                    image = denoiser.render(scene, spp, seed).rgb
-                    seconds.append(time.perf_counter() - t0)
-                    errors.append(float(np.mean(relative_squared_error(image, reference))) - own)
-                rows[(spp, quality, guides)] = {"relative_mse": float(np.mean(errors)), "seconds": float(np.median(seconds))}
-    denoise_module.PREFILTER_GUIDES, denoise_module.CLEAN_AUX = False, True
+    defaults = denoise_module.PREFILTER_GUIDES, denoise_module.CLEAN_AUX
+    try:
+        for quality in QUALITIES:
+            denoiser = Denoiser("oidn", "llvm_ad_rgb", quality)
+            for guides in GUIDES:
+                denoise_module.PREFILTER_GUIDES = guides == "prefiltered"
+                denoise_module.CLEAN_AUX = guides != "noisy"
+                for spp in SPPS:
+                    errors, seconds = [], []
+                    for seed in SEEDS:
+                        t0 = time.perf_counter()
+                        image = denoiser.render(scene, spp, seed).rgb
+                        seconds.append(time.perf_counter() - t0)
+                        errors.append(float(np.mean(relative_squared_error(image, reference))) - own)
+                    rows[(spp, quality, guides)] = {"relative_mse": float(np.mean(errors)),
+                                                    "seconds": float(np.median(seconds))}
+    finally:
+        denoise_module.PREFILTER_GUIDES, denoise_module.CLEAN_AUX = defaults
     return rows
 
 

@@ -45,7 +45,7 @@ def run(frames=FRAMES):
 
     manifest = scale_manifest(frames)
     out = scratch_dir("hsi-scale-") / "out"
-    passes = tuple(p for p in ALL_PASSES)
+    passes = tuple(ALL_PASSES)
     settings = RenderSettings(width=640, height=480, spp=8, progress=False, video=False, passes=passes)
     t0 = time.perf_counter()
     meta = render_sequence(manifest, out, settings)

@@ -178,7 +178,8 @@ def _ancestors_and_self(parents, k):
 
 def _rebound_in_a_pose(skin, bone_map, degrees=45):
     """The same rig bound in A-pose: its arms lowered `degrees` at the shoulders by its own skin
-    (its bind pose posed, then taken as the new bind), meshes and inverse bind matrices both."""
+    (its bind pose posed, then taken as the new bind), meshes and inverse bind matrices both; and
+    (J,) which bones moved (the shoulders' and every bone under them)."""
     import dataclasses
 
     from scenes import exact_math
@@ -195,17 +196,17 @@ def _rebound_in_a_pose(skin, bone_map, degrees=45):
     forward = np.cross(up, at("left_shoulder") - at("right_shoulder"))
     forward /= np.linalg.norm(forward)
     moves = np.tile(np.eye(4), (len(bind), 1, 1))
+    moved = np.zeros(len(bind), bool)
     for side in ("left", "right"):
         shoulder = bone_map[JOINT_INDEX[f"{side}_shoulder"]]
         arm = at(f"{side}_wrist") - position[shoulder]
         turn = min((_axis_angle(forward, s * np.radians(degrees)) for s in (1, -1)), key=lambda r: (r @ arm) @ up)
         move = np.eye(4)
         move[:3, :3], move[:3, 3] = turn, position[shoulder] - turn @ position[shoulder]
-        moves[[shoulder in _ancestors_and_self(skin.parents, k) for k in range(len(bind))]] = move
+        under = np.array([shoulder in _ancestors_and_self(skin.parents, k) for k in range(len(bind))])
+        moves[under], moved = move, moved | under
     meshes = [dataclasses.replace(mesh, vertices=skin_vertices(mesh, moves[None, :, :3])[0]) for mesh in skin.meshes]
-    for mesh in meshes:
-        mesh.__dict__.pop("_weight_matrix", None)  # the copy's weights cache belongs to the original
-    return CharacterSkin(skin.file, skin.joint_names, skin.parents, exact_math.inverse_affine(moves @ bind), meshes)
+    return CharacterSkin(skin.file, skin.joint_names, skin.parents, exact_math.inverse_affine(moves @ bind), meshes), moved
 
 
 # An A-pose bind against the T-pose bind of the same rig, posed by the same motion: the bound
@@ -222,15 +223,14 @@ def test_an_a_pose_bind_poses_within_the_stated_bound_of_the_t_pose_bind(rest, m
     millimetre."""
     skin = load_skin(SOLDIER)
     bone_map, _ = detect_bone_map(skin)
+    a_posed, moved = _rebound_in_a_pose(skin, bone_map)
     posed = []
-    for bound in (skin, _rebound_in_a_pose(skin, bone_map)):
+    for bound in (skin, a_posed):
         matrices, _ = Retarget(bound, bone_map, rest, body_feet=body_model.rest_feet(np.zeros(10))).pose(
             motion[0], motion[1])
         posed.append(np.concatenate([skin_vertices(mesh, matrices) for mesh in bound.meshes], 1))
     apart = np.linalg.norm(posed[0] - posed[1], axis=2)
     assert apart.max() <= A_POSE_MAX_M and np.percentile(apart, 99) <= A_POSE_P99_M, (apart.max(), np.percentile(apart, 99))
-    shoulders = [bone_map[JOINT_INDEX[f"{side}_shoulder"]] for side in ("left", "right")]
-    moved = np.array([any(a in shoulders for a in _ancestors_and_self(skin.parents, k)) for k in range(len(skin.parents))])
     touched = np.concatenate([(np.isin(mesh.joints, np.flatnonzero(moved)) & (mesh.weights > 0)).any(1)
                               for mesh in skin.meshes])
     assert apart[:, ~touched].max() <= 0.001  # skin on no arm bone: the same

@@ -48,11 +48,11 @@ def _plane_meshed_along_pixel_rays(tmp_path, cam, normal, point):
     t = ((point - origin) @ normal) / (dirs.astype(np.float64) @ normal)
     grid = (origin + t[:, None] * dirs).reshape(cam.height, cam.width, 3)[::2, ::2]
     rows, cols = grid.shape[:2]
-    index = np.arange(rows * cols).reshape(rows, cols) + 1
+    index = np.arange(rows * cols).reshape(rows, cols)
     a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, 1:], index[1:, :-1]
     faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
-    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in grid.reshape(-1, 3)] + [f"f {i} {j} {k}" for i, j, k in faces]
-    (tmp_path / "meshed.obj").write_text("\n".join(lines) + "\n")
+    # every digit kept: the vertices must stay on the rays (trimesh's default is 8)
+    trimesh.Trimesh(grid.reshape(-1, 3), faces, process=False).export(tmp_path / "meshed.obj", digits=17)
     return (t * cos_z).reshape(cam.height, cam.width)
 
 
@@ -63,7 +63,7 @@ def test_a_ray_on_an_edge_two_triangles_share_meets_them_not_what_lies_behind(tm
     cam = PinholeCamera(intrinsics_from_fov(W, H, 50), look_at([0, 0, 1.0], [3, 0.4, 1.2]), W, H)
     normal = np.array([-1.0, 0.25, 0.15]) / np.linalg.norm([-1.0, 0.25, 0.15])
     depth = _plane_meshed_along_pixel_rays(tmp_path, cam, normal, np.array([2.5, 0.0, 1.0]))
-    (tmp_path / "wall.obj").write_text("v 6 -9 -9\nv 6 9 -9\nv 6 9 9\nv 6 -9 9\nf 1 2 3\nf 1 3 4\n")
+    trimesh.Trimesh([[6, -9, -9], [6, 9, -9], [6, 9, 9], [6, -9, 9]], [[0, 1, 2], [0, 2, 3]]).export(tmp_path / "wall.obj")
     path = write_yaml(tmp_path / "s.yaml", {"name": "edges", "frames": 1, "static": [
         {"name": "meshed", "class": "other", "mesh": "meshed.obj"}, {"name": "wall", "class": "wall", "mesh": "wall.obj"}]})
     assembler = SceneAssembler(load_sequence(path))

@@ -120,7 +120,7 @@ def _mend_slips(scenes, camera, R, cast, albedo_scene, offset):
     candidates = slip_candidates(distance, camera.height, camera.width)
     if not len(candidates):
         return cast, 0
-    directions = np.asarray(camera.camera_directions(), np.float64)[candidates]
+    directions = camera.camera_directions()[candidates].astype(np.float64)
     turned = turned_directions(directions)
     start = None if offset is None else np.tile(offset[candidates], 4)
     again = _cast_vectorised(scenes, camera, R, albedo_scene, False, start, turned.reshape(-1, 3))

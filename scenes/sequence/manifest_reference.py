@@ -57,7 +57,7 @@ def _cell(text):
     return str(text).replace("|", "\\|").replace("\n", " ")
 
 
-def _model_section(name, node, required_note=True):
+def _model_section(name, node):
     lines = [f"## {name}", ""]
     if node.get("description"):
         lines += [" ".join(node["description"].split()), ""]

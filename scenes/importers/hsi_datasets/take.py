@@ -12,6 +12,7 @@ import numpy as np
 
 from scenes import exact_math
 from scenes.errors import InputError, check_finite, check_shape
+from scenes.io_utils import inside
 
 
 @dataclass
@@ -138,8 +139,6 @@ def existing(path, field_name, what="file"):
 def listed(folder, paths):
     """`paths` found by listing `folder` (frame folders, sequence files), each checked to stay
     inside it: a link out of a downloaded dataset is refused, not followed."""
-    from scenes.io_utils import inside
-
     for path in paths:
         inside(folder, path, file=path)
     return paths
