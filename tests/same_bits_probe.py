@@ -52,7 +52,6 @@ def character():
     from scenes.character.bone_maps import detect_bone_map
     from scenes.character.gltf_skin import load_skin
     from scenes.character.retarget import Retarget
-    from scenes.character.skinning import skin_vertices
     from scenes.sequence.motion import load_motion
     from tests.conftest import FIXTURES
 
@@ -63,8 +62,12 @@ def character():
     world_rot, joints = model.joint_frames(m["global_orient"], m["body_pose"], m["left_hand_pose"],
                                            m["right_hand_pose"], m["transl"], m["betas"])
     skin = load_skin(FIXTURES / "trumans" / "test.glb")
-    matrices, _ = Retarget(skin, detect_bone_map(skin)[0], model.rest_joints(m["betas"])).pose(world_rot, joints)
-    return {"matrices": _digest(matrices), "vertices": _digest(skin_vertices(skin.meshes[0], matrices))}
+    retarget = Retarget(skin, detect_bone_map(skin)[0], model.rest_joints(m["betas"]),
+                        body_feet=model.rest_feet(m["betas"]))
+    matrices, _ = retarget.pose(world_rot, joints)
+    # the unfolded bind vertices (an L-BFGS of its own: unfold.py) and the mesh skinned from them
+    return {"matrices": _digest(matrices), "unfolded": _digest(retarget.vertices[0]),
+            "vertices": _digest(retarget.skinned(matrices)[0])}
 
 
 if __name__ == "__main__":

@@ -308,20 +308,21 @@ def _correction_deg(matrix):
     return float(np.degrees(np.arccos(np.clip((np.trace(matrix) - 1) / 2, -1, 1))))
 
 
-# Faces turned over at SMPL-X's rest pose, stated in docs/characters.md: none at the groin, and
-# at most this share of all faces (the fixtures: 28 of the Soldier's 11,186, 43 of the CC body's
-# 28,092; rigid bones moved onto SMPL-X's joints turned 179 and 294 over, 1.6 % and 1.0 %).
-FLIPPED_SHARE_BOUND = 0.003
+# The largest move the unfold (scenes/character/unfold.py) may make to keep every face on its
+# side at the rest pose, stated in docs/characters.md: about a face across (the fixtures: 0.9 cm on
+# the Soldier, whose faces are 1.2 cm across, 0.3 cm on the CC body).
+UNFOLD_MOVE_BOUND_M = 0.015
 
 
 @pytest.mark.parametrize("path", _rig_fixtures())
-def test_rest_corrections_are_small_and_few_faces_flip_at_the_rest_pose(path, rest, body_model):
+def test_rest_corrections_are_small_and_no_face_flips_at_the_rest_pose(path, rest, body_model):
     """Every mapped bone's rest correction within the stated bound (the pelvis's was 139 degrees
     on the CC rig, from a sum of its children's directions that nearly cancels); at SMPL-X's
-    rest pose no face of the pelvis, hips or thighs turns over against the bind pose, and few
-    anywhere (FLIPPED_SHARE_BOUND)."""
+    rest pose no face turns over against the bind pose (normals from the posed and bind
+    vertices, computed here), where the rig's own bind vertices skinned the same way turn
+    faces over (28 of the Soldier's, 43 of the CC body's): the unfold moves vertices by at most
+    UNFOLD_MOVE_BOUND_M, and only near those faces."""
     from scenes.body.smplx_layout import JOINT_NAMES
-    from scenes.character.skinning import dominant_joint
 
     skin = load_skin(path)
     bone_map, _ = detect_bone_map(skin)
@@ -330,20 +331,49 @@ def test_rest_corrections_are_small_and_few_faces_flip_at_the_rest_pose(path, re
     assert max(angles[name] for name in TRUNK) <= TRUNK_CORRECTION_DEG, angles
     assert max(angles.values()) <= ANY_CORRECTION_DEG, angles
     matrices, _ = retarget.pose(np.tile(np.eye(3), (1, 55, 1, 1)), rest[None])
-    groin_bones = {bone_map[JOINT_INDEX[name]] for name in ("pelvis", "left_hip", "right_hip")}  # hip joint: thigh bone
-    flipped = faces = 0
-    for mesh in skin.meshes:
-        posed = skin_vertices(mesh, matrices)[0]
+    folded_before = 0
+    for mesh, unfolded in zip(skin.meshes, retarget.vertices):
         bind = mesh.vertices.astype(np.float64) @ retarget.to_body.T
+        posed, plain = skin_vertices(mesh, matrices, unfolded)[0], skin_vertices(mesh, matrices)[0]
 
-        def normal(v):
-            return np.cross(v[mesh.faces[:, 1]] - v[mesh.faces[:, 0]], v[mesh.faces[:, 2]] - v[mesh.faces[:, 0]])
-        n_bind, n_posed = normal(bind), normal(posed)
-        turned = ((n_bind * n_posed).sum(1) < 0) & (np.linalg.norm(n_bind, axis=1) > 1e-12)
-        in_groin = np.isin(dominant_joint(mesh)[mesh.faces], list(groin_bones)).all(1)
-        assert not (turned & in_groin).any(), mesh.name
-        flipped, faces = flipped + int(turned.sum()), faces + len(mesh.faces)
-    assert flipped <= FLIPPED_SHARE_BOUND * faces, (flipped, faces)
+        def turned(v):
+            def normal(x):
+                return np.cross(x[mesh.faces[:, 1]] - x[mesh.faces[:, 0]], x[mesh.faces[:, 2]] - x[mesh.faces[:, 0]])
+            n_bind = normal(bind)
+            return ((n_bind * normal(v)).sum(1) < 0) & (np.linalg.norm(n_bind, axis=1) > 1e-12)
+        assert not turned(posed).any(), (mesh.name, np.flatnonzero(turned(posed)))
+        folded = turned(plain)
+        folded_before += int(folded.sum())
+        move = np.linalg.norm(posed - plain, axis=1)
+        assert move.max() <= UNFOLD_MOVE_BOUND_M, (mesh.name, move.max())
+        if folded.any():  # what moved lies within a few rings of what had folded (seam copies as one)
+            welded = np.unique(bind, axis=0, return_inverse=True)[1].ravel()
+            faces = welded[mesh.faces]
+            near = np.zeros(welded.max() + 1, bool)
+            near[faces[folded].ravel()] = True
+            for _ in range(12):
+                near[faces[near[faces].any(1)].ravel()] = True
+            assert not (move[~near[welded]] > 0).any(), mesh.name
+    assert folded_before > 0  # the rig's own vertices fold: the unfold has something to do
+
+
+@pytest.mark.parametrize("path", _rig_fixtures())
+def test_the_unfolds_moves_are_carried_by_the_bones_through_a_motion(path, rest, motion, body_model):
+    """Through a real motion the unfolded mesh stays within the rest pose's largest move of the
+    rig's own vertices skinned the same way (the move lives in bind space and turns with its
+    bones), and is that mesh exactly wherever nothing moved at rest."""
+    world_rot, joints = motion[:2]
+    skin = load_skin(path)
+    bone_map, _ = detect_bone_map(skin)
+    retarget = Retarget(skin, bone_map, rest, body_feet=body_model.rest_feet(np.zeros(10)))
+    rest_matrices, _ = retarget.pose(np.tile(np.eye(3), (1, 55, 1, 1)), rest[None])
+    matrices, _ = retarget.pose(world_rot[::10], joints[::10])
+    for mesh, unfolded in zip(skin.meshes, retarget.vertices):
+        rest_move = np.linalg.norm(skin_vertices(mesh, rest_matrices, unfolded) - skin_vertices(mesh, rest_matrices),
+                                   axis=2)[0]
+        move = np.linalg.norm(skin_vertices(mesh, matrices, unfolded) - skin_vertices(mesh, matrices), axis=2)
+        assert (move[:, rest_move == 0] == 0).all(), mesh.name
+        assert move.max() <= 1.5 * rest_move.max() + 1e-9, (mesh.name, move.max(), rest_move.max())
 
 
 @pytest.mark.parametrize("path", _rig_fixtures())
@@ -597,8 +627,8 @@ def test_character_renders_and_its_labels_stay_the_smplx_bodys(character_render,
     qc = record["qc"]
     assert qc["joint_error_m"]["max"] <= 0.03  # fitted: every mapped joint on SMPL-X's, the feet lifted to the soles
     assert 0.5 < qc["silhouette_iou"]["mean"] < 1.0  # the same person, in other clothes
-    assert qc["sole_error_m"]["max_abs"] <= 0.025 and qc["flipped_faces_at_rest"]["groin"] == 0
-    assert qc["flipped_faces_at_rest"]["share"] <= FLIPPED_SHARE_BOUND
+    assert qc["sole_error_m"]["max_abs"] <= 0.025 and qc["flipped_faces_at_rest"]["all"] == 0
+    assert 0 < qc["flipped_faces_at_rest"]["largest_unfold_m"] <= UNFOLD_MOVE_BOUND_M
     assert qc["largest_rest_correction"]["trunk_degrees"] <= 20 and qc["problems"] == []
 
 

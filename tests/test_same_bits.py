@@ -106,7 +106,7 @@ def test_world_state_and_ground_truth_are_identical_under_every_blas_configurati
     reference = results[reference_cfg]
     assert set(reference) == {Path(m).parent.name for m in sequences} | {"character"}
     if (TRUMANS / "test.glb").is_file():
-        assert reference["character"].keys() == {"matrices", "vertices"}  # a rig driven by the motion too
+        assert reference["character"].keys() == {"matrices", "unfolded", "vertices"}  # a rig driven by the motion too
     for name, digests in ((n, d) for n, d in reference.items() if n != "character"):
         assert {"vertices", "joints", "normals", "object_poses", "camera.json"} <= digests.keys()
         assert any(k.endswith("/depth.Z") for k in digests) and any(k.endswith("/instance") for k in digests)

@@ -7,8 +7,10 @@ against the SMPL-X body from the render's own cameras (up to QC_FRAMES frames, p
 rays). `problems` lists what is past its bound; `hsi-render check` reports them."""
 import numpy as np
 
+from scenes import exact_math
 from scenes.body.smplx_layout import JOINT_INDEX, JOINT_NAMES, PART_NAMES
 from scenes.character.skinning import dominant_joint, skin_vertices
+from scenes.character.unfold import face_normals, turned_over
 from scenes.engines.mitsuba_runtime import init_mitsuba, make_mesh
 
 QC_FRAMES = 8
@@ -17,7 +19,6 @@ SOLE_FRAMES = 64
 SOLE_ERROR_BOUND_M = 0.025
 TRUNK_CORRECTION_BOUND_DEG = 20
 CORRECTION_BOUND_DEG = 40
-FLIPPED_SHARE_BOUND = 0.01  # the fixtures: 0.25 % (Soldier), 0.15 % (CC)
 TRUNK = ("pelvis", "spine1", "spine2", "spine3", "neck", "head", "left_hip", "right_hip", "left_knee", "right_knee")
 
 
@@ -57,11 +58,9 @@ def character_record(person, cameras, frames, variant):
         problems.append(f"a rest correction of {corrections[worst]:.0f} degrees at '{worst}' ({trunk:.0f} on the "
                         f"trunk and legs; bounds {TRUNK_CORRECTION_BOUND_DEG} there, {CORRECTION_BOUND_DEG} "
                         "elsewhere): check the bone map")
-    if flipped["groin"]:
-        problems.append(f"{flipped['groin']} face(s) of the pelvis and thighs turn over at the rest pose")
-    if flipped["share"] > FLIPPED_SHARE_BOUND:
-        problems.append(f"{flipped['all']} face(s), {flipped['share']:.1%} of the character's, turn over at the rest "
-                        f"pose (bound {FLIPPED_SHARE_BOUND:.0%}): check the bone map")
+    if flipped["all"]:  # the rest pose's folds are unfolded (scenes/character/unfold.py): none is left on a sound rig
+        problems.append(f"{flipped['all']} face(s), {flipped['share']:.1%} of the character's ({flipped['groin']} at the "
+                        "pelvis and thighs), turn over at the rest pose: check the bone map")
     return {**driver.record(), "frames": "all",
             "qc": {"joint_error_m": {"mean": float(error.mean()), "max": float(error.max())},
                    "sole_error_m": sole,
@@ -75,7 +74,9 @@ def character_record(person, cameras, frames, variant):
                            "frame (with fit: skeleton, only the feet's sole lift); sole error: the character's "
                            "lowest foot point less the body's along the world's up; largest rest correction: a "
                            "bone's turn from the aligned bind pose to SMPL-X's T-pose; flipped faces: turned over "
-                           "at the rest pose against the bind pose (groin: the pelvis's and thighs'); silhouette "
+                           "at the rest pose against the bind pose, after the rest pose's folds are unfolded "
+                           "(groin: the pelvis's and thighs'; largest unfold: the most a vertex was moved to "
+                           "unfold them); silhouette "
                            "IoU: the character's pixels against the SMPL-X body's, pixel-centre rays from the "
                            "render's own camera"}}
 
@@ -102,23 +103,26 @@ def _sole_error(person, driver):
 
 
 def _flipped_at_rest(driver):
-    """{all, share, groin}: faces whose normal turns over between the aligned bind pose and
-    SMPL-X's rest pose (share: of all the character's faces)."""
+    """{all, share, groin, largest_unfold_m}: faces whose normal turns over between the aligned
+    bind pose and SMPL-X's rest pose (share: of all the character's faces), and the largest move
+    the unfold made to the rest pose's vertices."""
     retarget = driver.retarget
     matrices, _ = retarget.pose(np.tile(np.eye(3), (1, 55, 1, 1)), retarget.rest_joints[None])
     groin = [driver.bone_map[JOINT_INDEX[n]] for n in ("pelvis", "left_hip", "right_hip")  # hips: the thigh bones
              if JOINT_INDEX[n] in driver.bone_map]
     total = in_groin = faces = 0
-    for mesh in driver.meshes:
+    largest_unfold = 0.0
+    for mesh, posed in zip(driver.meshes, retarget.skinned(matrices)):
+        plain = skin_vertices(mesh, matrices)[0]  # the rig's own bind vertices
+        largest_unfold = max(largest_unfold, float(np.linalg.norm(posed[0] - plain, axis=1).max()))
         faces += len(mesh.faces)
         f = mesh.faces
-        bind, posed = mesh.vertices.astype(np.float64) @ retarget.to_body.T, skin_vertices(mesh, matrices)[0]
-        n_bind = np.cross(bind[f[:, 1]] - bind[f[:, 0]], bind[f[:, 2]] - bind[f[:, 0]])
-        n_posed = np.cross(posed[f[:, 1]] - posed[f[:, 0]], posed[f[:, 2]] - posed[f[:, 0]])
-        flipped = ((n_bind * n_posed).sum(1) < 0) & (np.linalg.norm(n_bind, axis=1) > 1e-12)
+        bind_normals = face_normals(exact_math.matrix_vector(retarget.to_body, mesh.vertices.astype(np.float64)), f)
+        flipped = turned_over(bind_normals, posed[0], f)
         total += int(flipped.sum())
         in_groin += int((flipped & np.isin(dominant_joint(mesh)[f], groin).all(1)).sum())
-    return {"all": total, "share": round(total / max(faces, 1), 5), "groin": in_groin}
+    return {"all": total, "share": round(total / max(faces, 1), 5), "groin": in_groin,
+            "largest_unfold_m": round(largest_unfold, 6)}
 
 
 def _silhouette_iou(mi, person, camera, t):

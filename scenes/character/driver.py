@@ -12,7 +12,7 @@ from scenes.body.smplx_layout import JOINT_TO_PART
 from .bone_maps import detect_bone_map
 from .gltf_skin import load_skin
 from .retarget import Retarget
-from .skinning import dominant_joint, skin_vertices
+from .skinning import dominant_joint
 
 
 @dataclass
@@ -52,7 +52,7 @@ class CharacterDriver:
     def pose(self, world_rot, joints):
         """[PosedCharacter] for frames of SMPL-X joint rotations (T, 55, 3, 3) and positions."""
         matrices, rig_joints = self.retarget.pose(world_rot, joints)
-        per_mesh = [skin_vertices(mesh, matrices) for mesh in self.skin.meshes]
+        per_mesh = self.retarget.skinned(matrices)
         return [PosedCharacter([v[t] for v in per_mesh], rig_joints[t]) for t in range(len(matrices))]
 
     def record(self):

@@ -18,7 +18,9 @@ mapped joint is placed on the SMPL-X joint of the sequence's betas, so the rig's
 are where the body's are and contacts survive, and each bone's mesh is stretched along it to the
 new length (the trunk's sheared onto SMPL-X's spine: see `_frames_and_stretches`), so a bone's
 far end meets its child's near end; an unmapped bone keeps its offset from its parent (mapped as
-the parent's mesh is). What it keeps: limbs' girth, hands' and head's shape. `fit: none` keeps
+the parent's mesh is). What it keeps: limbs' girth, hands' and head's shape. Where bones moved
+by different amounts fold the skin between them at the rest pose, the folds are unfolded once
+(unfold.py): `vertices` are the bind vertices every pose skins. `fit: none` keeps
 the rig's own bone lengths (uniformly scaled), each bone rigid: only the root follows the SMPL-X
 pelvis.
 """
@@ -26,6 +28,9 @@ import numpy as np
 
 from scenes import exact_math
 from scenes.body.smplx_layout import JOINT_INDEX, PARENTS
+
+from .skinning import dominant_joint, skin_vertices
+from .unfold import unfolded_vertices
 
 FITS = ("skeleton", "none")
 
@@ -180,9 +185,14 @@ class Retarget:
             anchor = self.anchors[k]
             self.offsets[k] = exact_math.matrix_vector(exact_math.inverse_3x3(self.rest_linear[anchor]),
                                                        self.rest[k] - self.rest[anchor])
+        self.vertices = [None] * len(skin.meshes)  # each mesh's own bind vertices, until unfolded below
         self.feet = {}
         if body_feet is not None and fit == "skeleton":
             self.feet = self._foot_points(body_feet)
+        # The rest pose's folds turned back (unfold.py), with the soles' lifts in place: the
+        # feet's own points stay as measured on the rig's mesh.
+        rest_matrices, _ = self.pose(np.tile(np.eye(3), (1, 55, 1, 1)), self.rest_joints[None])
+        self.vertices = [unfolded_vertices(mesh, rest_matrices[0], self.to_body) for mesh in skin.meshes]
 
     @staticmethod
     def _topological(parents):
@@ -236,8 +246,8 @@ class Retarget:
         orienting children keep their parent's frame unstretched; unmapped bones take both (a
         limb's twist bones stretch with it). Rigid bones moved onto SMPL-X's joints had overrun
         or fallen short of their children and turned the faces between them over: at the rest
-        pose 179 of the Soldier's 11,186 faces and 294 of the CC body's 28,092, now 28 and 43
-        (tests/test_character.py)."""
+        pose 179 of the Soldier's 11,186 faces and 294 of the CC body's 28,092, now 28 and 43,
+        and none once unfolded (unfold.py, tests/test_character.py)."""
         frames = np.tile(np.eye(3), (len(self.order), 1, 1))
         stretches = frames.copy()
         p, parents = self.bind_positions, self.skin.parents
@@ -333,8 +343,6 @@ class Retarget:
         cache = self.__dict__.setdefault("_foot_masks", {})
         key = (id(mesh), side)
         if key not in cache:
-            from .skinning import dominant_joint
-
             bones = np.zeros(len(self.skin.parents), bool)
             for j in ("ankle", "foot"):
                 if JOINT_INDEX[f"{side}_{j}"] in self.bone_map:
@@ -344,14 +352,12 @@ class Retarget:
 
     def sole_heights(self, matrices):
         """{"left", "right": (T,) the lowest foot vertex along up} of posed skinning matrices."""
-        from .skinning import skin_vertices
-
         lows = {"left": [], "right": []}
-        for mesh in self.skin.meshes:
+        for mesh, vertices in zip(self.skin.meshes, self.vertices):
             masks = {side: self.foot_vertices(mesh, side) for side in lows}
             if not any(m.any() for m in masks.values()):
                 continue
-            posed = skin_vertices(mesh, matrices)  # once per mesh, for both feet
+            posed = skin_vertices(mesh, matrices, vertices)  # once per mesh, for both feet
             for side, mask in masks.items():
                 if mask.any():
                     lows[side].append(exact_math.dot(posed[:, mask], self.up).min(1))
@@ -361,9 +367,7 @@ class Retarget:
         """{side: [(SMPL-X joint, the body's points, the rig's points)]}: each foot in two rigid
         pieces, the ankle's and the ball's (toes), relative to that joint at the rest pose."""
         matrices, _ = self.pose(np.tile(np.eye(3), (1, 55, 1, 1)), self.rest_joints[None])  # self.feet: {} yet
-        from .skinning import dominant_joint, skin_vertices
-
-        rest = [skin_vertices(mesh, matrices)[0] for mesh in self.skin.meshes]
+        rest = [posed[0] for posed in self.skinned(matrices)]
         feet = {}
         for side in ("left", "right"):
             ankle, ball = JOINT_INDEX[f"{side}_ankle"], JOINT_INDEX[f"{side}_foot"]
@@ -432,6 +436,11 @@ class Retarget:
             delta[:, k] = exact_math.matmul(exact_math.matmul(limb_rot, twist),
                                             np.broadcast_to(self.frames[k], (frames, 3, 3)))
         return delta
+
+    def skinned(self, matrices):
+        """[(T, V, 3)] each mesh's vertices in the SMPL-X model frame under skinning matrices
+        (T, K, 3, 4) from `pose`: the unfolded bind vertices skinned."""
+        return [skin_vertices(mesh, matrices, vertices) for mesh, vertices in zip(self.skin.meshes, self.vertices)]
 
     def pose(self, world_rot, joints):
         """(skinning matrices (T, K, 3, 4) taking bind-space points to the SMPL-X model frame,

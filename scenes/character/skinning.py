@@ -20,13 +20,19 @@ def weight_matrix(mesh, joint_count):
     return cached
 
 
-def skin_vertices(mesh, matrices):
-    """(T, V, 3) vertices of a SkinnedMesh under skinning matrices (T, J, 3, 4) (the glTF rule's
-    joint world matrix x inverse bind matrix, or retarget.py's): Σ weight x (M v + m)."""
+def blended_transforms(mesh, matrices):
+    """(V, 3, 4, T): each vertex's weighted sum of its joints' skinning matrices (T, J, 3, 4)."""
     frames, joints = matrices.shape[:2]
     blended = weight_matrix(mesh, joints) @ np.ascontiguousarray(matrices.transpose(1, 2, 3, 0)).reshape(joints, -1)
-    blended = np.asarray(blended).reshape(len(mesh.vertices), 3, 4, frames)
-    v = mesh.vertices
+    return np.asarray(blended).reshape(len(mesh.vertices), 3, 4, frames)
+
+
+def skin_vertices(mesh, matrices, vertices=None):
+    """(T, V, 3) vertices of a SkinnedMesh under skinning matrices (T, J, 3, 4) (the glTF rule's
+    joint world matrix x inverse bind matrix, or retarget.py's): Σ weight x (M v + m); v the
+    mesh's bind vertices, or `vertices` (V, 3) in their place (the unfolded rest: unfold.py)."""
+    blended = blended_transforms(mesh, matrices)
+    v = mesh.vertices if vertices is None else vertices
     out = blended[:, :, 3].copy()
     for k in range(3):
         out += blended[:, :, k] * v[:, k, None, None]
