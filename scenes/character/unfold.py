@@ -137,7 +137,8 @@ def _dot(a, b):
 
 def _lbfgs(energy, x):
     """A local minimum of energy(x) -> (value, gradient) from x: L-BFGS with an Armijo
-    backtracking line search; every reduction exactly rounded, so the path has one set of bits."""
+    backtracking line search; every reduction summed in index order, so the path has one set of
+    bits."""
     value, gradient = energy(x)
     history = []  # (s, y, 1 / y.s), newest last
     slow = 0
