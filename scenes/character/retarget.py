@@ -190,7 +190,8 @@ class Retarget:
         if body_feet is not None and fit == "skeleton":
             self.feet = self._foot_points(body_feet)
         # The rest pose's folds turned back (unfold.py), with the soles' lifts in place: the
-        # feet's own points stay as measured on the rig's mesh.
+        # feet's own points stay as measured on the rig's mesh (7 of the Soldier's 88 moved
+        # vertices are on a foot, none its lowest: its sole heights keep their bits).
         rest_matrices, _ = self.pose(np.tile(np.eye(3), (1, 55, 1, 1)), self.rest_joints[None])
         self.vertices = [unfolded_vertices(mesh, rest_matrices[0], self.to_body) for mesh in skin.meshes]
 
