@@ -107,7 +107,7 @@ def _flipped_at_rest(driver):
     bind pose and SMPL-X's rest pose (share: of all the character's faces), and the largest move
     the unfold made to the rest pose's vertices."""
     retarget = driver.retarget
-    matrices, _ = retarget.pose(np.tile(np.eye(3), (1, 55, 1, 1)), retarget.rest_joints[None])
+    matrices, _ = retarget.rest_pose()
     groin = [driver.bone_map[JOINT_INDEX[n]] for n in ("pelvis", "left_hip", "right_hip")  # hips: the thigh bones
              if JOINT_INDEX[n] in driver.bone_map]
     total = in_groin = faces = 0

@@ -192,7 +192,7 @@ class Retarget:
         # The rest pose's folds turned back (unfold.py), with the soles' lifts in place: the
         # feet's own points stay as measured on the rig's mesh (7 of the Soldier's 88 moved
         # vertices are on a foot, none its lowest: its sole heights keep their bits).
-        rest_matrices, _ = self.pose(np.tile(np.eye(3), (1, 55, 1, 1)), self.rest_joints[None])
+        rest_matrices, _ = self.rest_pose()
         self.vertices = [unfolded_vertices(mesh, rest_matrices[0], self.to_body) for mesh in skin.meshes]
 
     @staticmethod
@@ -367,7 +367,7 @@ class Retarget:
     def _foot_points(self, body_feet):
         """{side: [(SMPL-X joint, the body's points, the rig's points)]}: each foot in two rigid
         pieces, the ankle's and the ball's (toes), relative to that joint at the rest pose."""
-        matrices, _ = self.pose(np.tile(np.eye(3), (1, 55, 1, 1)), self.rest_joints[None])  # self.feet: {} yet
+        matrices, _ = self.rest_pose()  # self.feet: {} yet
         rest = [posed[0] for posed in self.skinned(matrices)]
         feet = {}
         for side in ("left", "right"):
@@ -442,6 +442,10 @@ class Retarget:
         """[(T, V, 3)] each mesh's vertices in the SMPL-X model frame under skinning matrices
         (T, K, 3, 4) from `pose`: the unfolded bind vertices skinned."""
         return [skin_vertices(mesh, matrices, vertices) for mesh, vertices in zip(self.skin.meshes, self.vertices)]
+
+    def rest_pose(self):
+        """`pose` at SMPL-X's rest pose (no joint turned), one frame."""
+        return self.pose(np.tile(np.eye(3), (1, len(PARENTS), 1, 1)), self.rest_joints[None])
 
     def pose(self, world_rot, joints):
         """(skinning matrices (T, K, 3, 4) taking bind-space points to the SMPL-X model frame,

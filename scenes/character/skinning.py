@@ -31,11 +31,14 @@ def skin_vertices(mesh, matrices, vertices=None):
     """(T, V, 3) vertices of a SkinnedMesh under skinning matrices (T, J, 3, 4) (the glTF rule's
     joint world matrix x inverse bind matrix, or retarget.py's): Σ weight x (M v + m); v the
     mesh's bind vertices, or `vertices` (V, 3) in their place (the unfolded rest: unfold.py)."""
-    blended = blended_transforms(mesh, matrices)
-    v = mesh.vertices if vertices is None else vertices
+    return apply_blended(blended_transforms(mesh, matrices), mesh.vertices if vertices is None else vertices)
+
+
+def apply_blended(blended, vertices):
+    """(T, V, 3): blended transforms (V, 3, 4, T) applied to bind vertices (V, 3), term by term."""
     out = blended[:, :, 3].copy()
     for k in range(3):
-        out += blended[:, :, k] * v[:, k, None, None]
+        out += blended[:, :, k] * vertices[:, k, None, None]
     return out.transpose(2, 0, 1)
 
 

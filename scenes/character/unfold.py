@@ -19,7 +19,7 @@ import numpy as np
 
 from scenes import exact_math
 
-from .skinning import blended_transforms
+from .skinning import apply_blended, blended_transforms
 
 # A face of the patch must keep this share of its bind-pose area facing its bind-pose normal
 # (a margin over 0, so the solution does not sit on the fold).
@@ -63,8 +63,9 @@ def unfolded_vertices(mesh, rest_matrices, to_body):
     frame); the mesh's own vertices where nothing folds, and wherever the patch cannot unfold
     (the character's QC then counts what is left)."""
     vertices = mesh.vertices.astype(np.float64)
-    blended = blended_transforms(mesh, rest_matrices[None])[:, :, :, 0]  # (V, 3, 4)
-    posed = exact_math.matrix_vector(blended[:, :, :3], vertices) + blended[:, :, 3]
+    blended = blended_transforms(mesh, rest_matrices[None])  # (V, 3, 4, 1)
+    posed = apply_blended(blended, vertices)[0]  # skinning's own arithmetic: the bits every pose gets
+    blended = blended[..., 0]
     bind_normals = face_normals(exact_math.matrix_vector(to_body, vertices), mesh.faces)
     folded = turned_over(bind_normals, posed, mesh.faces)
     if not folded.any() or folded.mean() > MOST_FOLDED_SHARE:
@@ -82,10 +83,11 @@ def unfolded_vertices(mesh, rest_matrices, to_body):
             moved, left = tried, still
         if not left:
             break
-    changed = np.flatnonzero((moved[welded] != posed).any(1))
+    moved = moved[welded]
+    changed = np.flatnonzero((moved != posed).any(1))
     out = vertices.copy()
     inverse = exact_math.inverse_3x3(blended[changed, :, :3])
-    out[changed] = exact_math.matrix_vector(inverse, moved[welded][changed] - blended[changed, :, 3])
+    out[changed] = exact_math.matrix_vector(inverse, moved[changed] - blended[changed, :, 3])
     return out
 
 
