@@ -9,7 +9,7 @@ squares) while every face of that patch keeps at least UNFOLDED_SHARE of its bin
 facing its bind-pose normal. The result is stored as bind-space vertices, so the posed mesh is
 ordinary skinning of them: the unfolded mesh at the rest pose, carried by the bones in every
 other pose. On the fixture rigs every face then keeps its side, the largest move being 0.9 cm
-on the Soldier (faces about 1.2 cm across) and 0.34 cm on the CC body (tests/test_character.py).
+on the Soldier (faces about 1.2 cm across) and 0.33 cm on the CC body (tests/test_character.py).
 
 The minimisation is an L-BFGS written here in elementwise numpy and sums taken in index order
 (cumulative sums, bincount): scipy's L-BFGS-B sums through BLAS, whose order depends on the thread count and
